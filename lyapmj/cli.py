@@ -1,0 +1,103 @@
+"""lyapmj list | run SCENARIO | validate.
+
+Exit status 0 when the runs completed, whatever the verdicts; otherwise one
+line on stderr and status 2, with nothing half-written."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from . import experiment, report
+from .scenario import ScenarioError, builtin_names, load
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UsageError(message)
+
+
+class UsageError(Exception):
+    pass
+
+
+def _duration(text):
+    try:
+        val = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--duration: expected a number, got {text!r}") from None
+    if not (math.isfinite(val) and val > 0):
+        raise argparse.ArgumentTypeError(f"--duration: must be finite and > 0, got {text!r}")
+    return val
+
+
+def _parser():
+    p = _Parser(prog="lyapmj", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+    sub.add_parser("list", help="the built-in scenarios, one line each")
+    r = sub.add_parser("run", help="run one scenario")
+    r.add_argument("scenario", help="a built-in name or a .toml file")
+    r.add_argument("--engine", choices=["kinematic", "physics", "both"], default="both")
+    r.add_argument("--duration", type=_duration, default=None, help="time units (default: the scenario's)")
+    r.add_argument("--out", default=None, help="output folder (default: results/SCENARIO)")
+    v = sub.add_parser("validate", help="every built-in scenario with both engines")
+    v.add_argument("--out", default="results", help="output folder (default: results)")
+    return p
+
+
+def _check_writable(out: Path):
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".lyapmj-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise UsageError(f"--out: cannot write to {str(out)!r}: {e.strerror or e}") from None
+
+
+def main(argv=None) -> int:
+    try:
+        args = _parser().parse_args(argv)
+        if args.cmd == "list":
+            for name in builtin_names():
+                s = load(name)
+                print(f"{name:22s} {s.title}  [{s.source}]")
+            return 0
+        if args.cmd == "run":
+            s = load(args.scenario)
+            out = Path(args.out or Path("results") / s.name)
+            _check_writable(out)
+            engines = experiment.ENGINES if args.engine == "both" else (args.engine,)
+            res = experiment.run(s, engines, args.duration)
+            experiment.write_result(res, out)
+            for e, m in res.metrics.items():
+                print(f"{s.name} [{e}] " + "; ".join(f"{k}: {v}" for k, v in report.verdict_rows(m).items()))
+            print(f"wrote {out}")
+            return 0
+        if args.cmd == "validate":
+            out = Path(args.out)
+            _check_writable(out)
+            results = [experiment.run(name) for name in builtin_names()]
+            all_m = []
+            for res in results:
+                experiment.write_result(res, out / res.scenario.name)
+                all_m += [res.metrics[e] for e in experiment.ENGINES]
+            experiment.write_atomic(out / "report.json", json.dumps(experiment.jsonable(all_m), indent=2) + "\n")
+            experiment.write_atomic(out / "report.md", report.markdown(all_m))
+            print(report.markdown(all_m).split("## Details")[0].rstrip())
+            print(f"wrote {out / 'report.md'}")
+            return 0
+    except (UsageError, ScenarioError, ValueError, FileNotFoundError) as e:
+        print(f"lyapmj: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("lyapmj: interrupted", file=sys.stderr)
+        return 130
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,57 @@
+"""The Lyapunov controller, Ali (2006) section 2.4.1:
+
+    V(q, v) = K(v) + P(q),   dq/dt = A(q) v,   dv/dt = u,
+    dV/dt   = dK/dv . u + grad P . A(q) v,
+    G(q)    = A(q)^T grad P(q),
+    u       = s(v) * (-alpha * v - G),
+
+so that dV/dt = -sum_j alpha_j v_j^2 <= 0 for both kinetic terms in the thesis:
+
+* ``kinetic = "quadratic"``: K = 1/2 |v|^2 (eq. (2.9)); s(v) = 1.
+* ``kinetic = "abs"``: K = sum |v_j| (section 2.6.1, V1); dK/dv = sign(v) and
+  s(v) = |v|, which is the thesis's ``u_j = (-alpha_j v_j - G_j) |v_j|``.
+  Along it, v_j keeps its sign (dv_j/dt vanishes with v_j).
+
+The controller never looks at what kind of robot it drives: all it uses is
+the potential and A(q). Inputs carry a leading batch axis.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+KINETIC = ("quadratic", "abs")
+
+
+class LyapunovController:
+    def __init__(self, potential, alpha, kinetic: str = "quadratic"):
+        self.potential = potential
+        self.robot = potential.robot
+        self.alpha = np.asarray(alpha, dtype=float)
+        nv = len(self.robot.velocities)
+        if self.alpha.shape != (nv,):
+            raise ValueError(f"alpha: need {nv} values (one per velocity {list(self.robot.velocities)})")
+        if not np.all(np.isfinite(self.alpha)) or np.any(self.alpha <= 0):
+            raise ValueError("alpha: every value must be finite and > 0")
+        if kinetic not in KINETIC:
+            raise ValueError(f"kinetic: {kinetic!r} is not one of {KINETIC}")
+        self.kinetic = kinetic
+
+    def K(self, v):
+        return 0.5 * np.sum(v * v, axis=1) if self.kinetic == "quadratic" else np.sum(np.abs(v), axis=1)
+
+    def evaluate(self, q, v):
+        """For q (B, nq), v (B, nv): dict of V (B,), u (B, nv), G (B, nv), W (B, m), A (B, nq, nv)."""
+        P, gradP, W = self.potential.evaluate(q)
+        A = self.robot.A(q)
+        G = np.einsum("bqv,bq->bv", A, gradP)
+        u = -self.alpha * v - G
+        if self.kinetic == "abs":
+            u = u * np.abs(v)
+        return {"V": self.K(v) + P, "u": u, "G": G, "W": W, "A": A, "P": P}
+
+    def u(self, q, v):
+        return self.evaluate(q, v)["u"]
+
+    def V(self, q, v):
+        return self.evaluate(q, v)["V"]

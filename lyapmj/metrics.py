@@ -1,0 +1,132 @@
+"""Verdicts from a trajectory: does it reach the target, does V decrease, does
+every body stay clear of every obstacle, and how far does physics drift from
+the kinematic model. Every verdict comes with the number behind it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .physics import clearance
+
+# V may rise by integration error alone: the reference runs at rtol 1e-8 per
+# step, so a rise above the running minimum of more than 1e-6 of V(0) is an
+# increase, not round-off.
+V_RISE_TOL = 1e-6
+# Convergence of the controllers u -> 0 is judged over the last tenth of a run.
+TAIL = 0.1
+
+
+def _running_rise(V):
+    V = V[np.isfinite(V)]
+    if len(V) == 0:
+        return 0.0
+    return float(np.max(V - np.minimum.accumulate(V)))
+
+
+def _point(scenario, q, name):
+    pos, _ = scenario.robot.points(np.atleast_2d(q))
+    return pos[:, scenario.robot.point_names.index(name)]
+
+
+def _contacts(names, intended, t, dist):
+    out = []
+    for j, name in enumerate(names):
+        hit = dist[:, j] < 0
+        if hit.any():
+            g1, g2 = name.split("|")
+            out.append({"geom1": g1, "geom2": g2, "first_time": float(t[np.argmax(hit)]),
+                        "max_penetration": float(-dist[:, j].min()), "intended": bool(intended[j])})
+    return out
+
+
+def evaluate(scenario, traj, scene, reference=None) -> dict:
+    """The metrics dict of one run (JSON-ready). ``reference`` is the kinematic
+    trajectory to compare a physics run against."""
+    s = scenario
+    t = traj.t
+    p = _point(s, traj.q, s.controlled_point)
+    err = np.linalg.norm(p - s.target, axis=1)
+    below = err <= s.tolerance
+    # first time after which the error stays under the tolerance
+    conv = None
+    if below[-1]:
+        last_above = np.flatnonzero(~below)
+        conv = float(t[last_above[-1] + 1]) if len(last_above) else float(t[0])
+    completed = traj.left_domain is None and traj.diverged is None
+    final_errors = {a.point: float(np.linalg.norm(
+        (_point(s, traj.q[-1], a.point)[0] - np.array(a.target))[list(a.axes)])) for a in s.attract}
+
+    dist = clearance(scene, traj.q)
+    contacts = _contacts(scene.pair_names, scene.intended, t, dist)
+    finite_W = np.where(np.isfinite(traj.W), traj.W, np.inf)
+    tail = t >= t[-1] - TAIL * (t[-1] - t[0]) if len(t) > 1 else np.ones(1, bool)
+
+    vel_names, v = s.robot.velocities, traj.v
+    accel = traj.extra.get("a_real", traj.u)
+    accel = np.where(np.isfinite(accel), accel, 0.0)
+    m = {
+        "scenario": s.name,
+        "variant": s.variant,
+        "engine": traj.engine,
+        "duration": s.duration,
+        "time_end": float(t[-1]),
+        "completed": completed,
+        "target": s.target.tolist(),
+        "controlled_point": s.controlled_point,
+        "tolerance": s.tolerance,
+        "target_reached": bool(completed and below[-1]),
+        "final_error": float(err[-1]),
+        "final_errors": final_errors,
+        "convergence_time": conv,
+        "claimed_time": s.claimed_time,
+        "final_q": dict(zip(s.robot.coords, map(float, traj.q[-1]))),
+        "V_initial": float(traj.V[0]),
+        "V_final": float(traj.V[np.isfinite(traj.V)][-1]),
+        "V_monotone": _running_rise(traj.V) <= V_RISE_TOL * max(abs(float(traj.V[0])), 1.0),
+        "V_max_increase": _running_rise(traj.V),
+        "left_domain": traj.left_domain,
+        "diverged": traj.diverged,
+        "min_margin": {n: float(finite_W[:, i].min()) for i, n in enumerate(s.potential.names)},
+        "min_clearance": {n: float(dist[:, j].min()) for j, n in enumerate(scene.pair_names)},
+        "contact_free": not any(not c["intended"] for c in contacts),
+        "contacts": contacts,
+        "peak_speed": {n: float(np.max(np.abs(v[:, i]))) for i, n in enumerate(vel_names)},
+        "peak_accel": {n: float(np.max(np.abs(accel[:, i]))) for i, n in enumerate(vel_names)},
+        "u_tail_max": float(np.max(np.abs(traj.u[tail]))),
+        "samples": int(len(t)),
+    }
+    if traj.engine == "kinematic":
+        m["integrator"] = {"method": "Dormand-Prince 5(4), domain-aware",
+                           "rtol": traj.extra["rtol"], "atol": traj.extra["atol"],
+                           "steps": traj.extra["steps"]}
+    if traj.engine == "physics":
+        a, u = traj.extra["a_real"], traj.u
+        ok = np.all(np.isfinite(a), axis=1)
+        num = float(np.sqrt(np.mean((a[ok] - u[ok]) ** 2))) if ok.any() else float("nan")
+        den = float(np.sqrt(np.mean(u[ok] ** 2))) if ok.any() else float("nan")
+        m["accel_tracking_error"] = num / den if den > 0 else num
+        m["accel_tracking_rms"] = num
+        m["peak_accel_commanded"] = {n: float(np.max(np.abs(u[:, i]))) for i, n in enumerate(vel_names)}
+        m["timestep"] = traj.extra["timestep"]
+        m["integrator"] = traj.extra["integrator"]
+        if reference is not None:
+            m.update(deviation(s, traj, reference))
+    return m
+
+
+def deviation(scenario, traj, reference) -> dict:
+    """Physics against the kinematic reference at the physics sample times, over
+    the span both cover (the reference is interpolated linearly in q)."""
+    span = traj.t <= reference.t[-1]
+    t = traj.t[span]
+    qk = np.stack([np.interp(t, reference.t, reference.q[:, i]) for i in range(reference.q.shape[1])], axis=1)
+    pp = _point(scenario, traj.q[span], scenario.controlled_point)
+    pk = _point(scenario, qk, scenario.controlled_point)
+    d = np.linalg.norm(pp - pk, axis=1)
+    return {
+        "max_deviation_from_kinematic": float(d.max()),
+        "final_deviation_from_kinematic": float(d[-1]),
+        "max_deviation_q": dict(zip(scenario.robot.coords,
+                                    map(float, np.max(np.abs(traj.q[span] - qk), axis=0)))),
+        "deviation_compared_until": float(t[-1]),
+    }

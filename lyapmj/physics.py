@@ -1,0 +1,181 @@
+"""The one place that touches MuJoCo.
+
+* ``Scene``: the compiled MJCF of a scenario, the map from the robot's named
+  coordinates to joints and actuators, and the geom pairs to judge.
+* ``simulate``: closed-loop physics. At every step the controller reads q, v
+  from ``qpos``/``qvel`` and its acceleration u goes to a velocity servo as an
+  acceleration command (``dyntype="integrator"``, ``actearly``: the servo's
+  reference velocity integrates u inside MuJoCo's step; MUJOCO notes give a
+  relative error ~1e-3 at kv = 1e6). The realised acceleration
+  (qvel' - qvel) / dt is recorded beside the commanded one.
+* ``clearance``: the signed distance of every judged geom pair along any
+  trajectory (physics or kinematic), by setting qpos and asking MuJoCo, so
+  both engines are judged by one geometry.
+
+The robot's velocity coordinates are the joint rates here (A(q) = I for every
+robot that has a MuJoCo model so far); coordinate i is joint ``coords[i]`` and
+actuator ``coords[i]``.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from .trajectory import Trajectory
+
+DISTMAX = 100.0       # distances are capped here; far larger than any scene
+
+
+class Scene:
+    def __init__(self, scenario):
+        self.scenario = scenario
+        try:
+            self.model = mujoco.MjModel.from_xml_path(str(scenario.scene))
+        except ValueError as e:
+            raise ValueError(f"scene: {scenario.scene.name} does not compile: {e}") from None
+        m = self.model
+        coords = scenario.robot.coords
+        try:
+            jids = [m.joint(c).id for c in coords]
+            self.act = np.array([m.actuator(c).id for c in coords])
+        except KeyError as e:
+            raise ValueError(f"scene: {scenario.scene.name} lacks a joint or actuator named after "
+                             f"every coordinate {list(coords)}: {e}") from None
+        self.qadr = np.array([m.jnt_qposadr[j] for j in jids])
+        self.vadr = np.array([m.jnt_dofadr[j] for j in jids])
+        self.actadr = np.array([m.actuator_actadr[a] for a in self.act])
+        self.sites = np.array([m.site(p).id if _has(m.site, p) else -1
+                               for p in scenario.robot.point_names])
+        self.pairs, self.pair_names = judged_pairs(m)
+        names = {tuple(sorted(c)) for c in scenario.physics.intended_contacts}
+        geoms = {m.geom(g).name for g in range(m.ngeom)}
+        for c in scenario.physics.intended_contacts:
+            for g in c:
+                if g not in geoms:
+                    raise ValueError(f"physics.intended_contacts: no geom {g!r} in {scenario.scene.name}")
+        self.intended = np.array([tuple(sorted(n.split("|"))) in names for n in self.pair_names], dtype=bool)
+
+    def data_at(self, q, v=None):
+        d = mujoco.MjData(self.model)
+        d.qpos[self.qadr] = q
+        if v is not None:
+            d.qvel[self.vadr] = v
+            d.act[self.actadr] = v       # the servo's reference starts at the current rate
+        mujoco.mj_forward(self.model, d)
+        return d
+
+
+def _has(accessor, name):
+    try:
+        accessor(name)
+        return True
+    except KeyError:
+        return False
+
+
+def judged_pairs(m):
+    """Every (moving geom, other geom) pair that can collide, robot geom first.
+
+    Collision geoms are those with a nonzero contype or conaffinity. Pairs in one
+    body, or in a parent and its child (joined at their joint), are not judged:
+    MuJoCo does not collide them either -- unless the parent is the world.
+    """
+    coll = [g for g in range(m.ngeom) if m.geom_contype[g] or m.geom_conaffinity[g]]
+    moving = [g for g in coll if m.body_weldid[m.geom_bodyid[g]] != 0]
+    pairs, seen = [], set()
+    for g1 in moving:
+        for g2 in coll:
+            b1, b2 = m.geom_bodyid[g1], m.geom_bodyid[g2]
+            adjacent = (m.body_parentid[b1] == b2 and b2 != 0) or (m.body_parentid[b2] == b1 and b1 != 0)
+            if b1 == b2 or adjacent:
+                continue
+            key = frozenset((g1, g2))
+            if key in seen:
+                continue
+            seen.add(key)
+            pairs.append((g1, g2))
+    names = [f"{m.geom(a).name}|{m.geom(b).name}" for a, b in pairs]
+    return np.array(pairs, dtype=int).reshape(-1, 2), names
+
+
+def _warnings(d):
+    return sum(int(w.number) for w in d.warning)
+
+
+def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
+    scene = scene or Scene(scenario)
+    m, ctrl = scene.model, scenario.controller
+    d = scene.data_at(scenario.q0, scenario.v0)
+    dt = m.opt.timestep
+    n = int(round(duration / dt))
+    nq, nv, nm = len(scenario.q0), len(scenario.v0), len(scenario.potential.names)
+    t = np.empty(n + 1)
+    q = np.empty((n + 1, nq))
+    v = np.empty((n + 1, nv))
+    u = np.zeros((n + 1, nv))
+    a_real = np.full((n + 1, nv), np.nan)
+    V = np.empty(n + 1)
+    W = np.empty((n + 1, nm))
+    left, diverged = None, None
+    warn0 = _warnings(d)
+    names = scenario.potential.names
+    k = 0
+    for k in range(n + 1):
+        qk, vk = d.qpos[scene.qadr], d.qvel[scene.vadr]
+        t[k], q[k], v[k] = d.time, qk, vk
+        if not (np.all(np.isfinite(qk)) and np.all(np.isfinite(vk))):
+            diverged = {"time": float(d.time), "reason": "non-finite MuJoCo state"}
+            break
+        ev = ctrl.evaluate(qk[None], vk[None])
+        V[k], W[k], u[k] = ev["V"][0], ev["W"][0], ev["u"][0]
+        if nm and W[k].min() <= 0:
+            i = int(np.argmin(W[k]))
+            left = {"term": names[i], "time": float(d.time),
+                    "reason": f"the physics state left D(V): {names[i]} = {W[k, i]:.6g} <= 0"}
+            break
+        if not (np.all(np.isfinite(u[k])) and np.isfinite(V[k])):
+            diverged = {"time": float(d.time), "reason": "non-finite V or u"}
+            break
+        if k == n:
+            break
+        d.ctrl[scene.act] = u[k]
+        mujoco.mj_step(m, d)
+        a_real[k] = (d.qvel[scene.vadr] - vk) / dt
+        if _warnings(d) != warn0:
+            kinds = [mujoco.mjtWarning(i).name for i, w in enumerate(d.warning) if w.number]
+            diverged = {"time": float(d.time), "reason": f"MuJoCo warning {', '.join(kinds)}"}
+            k += 1
+            t[k], q[k], v[k] = d.time, d.qpos[scene.qadr], d.qvel[scene.vadr]
+            V[k], W[k] = np.nan, np.nan
+            break
+    end = k + 1
+    return Trajectory(
+        engine="physics", t=t[:end], q=q[:end], v=v[:end], u=u[:end], V=V[:end], W=W[:end],
+        left_domain=left, diverged=diverged,
+        extra={"a_real": a_real[:end], "timestep": dt, "integrator": mujoco.mjtIntegrator(m.opt.integrator).name})
+
+
+def clearance(scene: Scene, q_traj) -> np.ndarray:
+    """Signed distance (N, n_pairs) of every judged pair at each configuration."""
+    m = scene.model
+    d = mujoco.MjData(m)
+    out = np.empty((len(q_traj), len(scene.pairs)))
+    for i, qi in enumerate(q_traj):
+        d.qpos[scene.qadr] = qi
+        mujoco.mj_kinematics(m, d)
+        for j, (g1, g2) in enumerate(scene.pairs):
+            out[i, j] = mujoco.mj_geomDistance(m, d, g1, g2, DISTMAX, None)
+    return out
+
+
+def site_positions(scene: Scene, q):
+    """MuJoCo's (x, y) of every robot point that has a site of its name, (N, n_points, 2)."""
+    d = mujoco.MjData(scene.model)
+    out = np.full((len(q), len(scene.sites), 2), np.nan)
+    for i, qi in enumerate(q):
+        d.qpos[scene.qadr] = qi
+        mujoco.mj_kinematics(scene.model, d)
+        ok = scene.sites >= 0
+        out[i, ok] = d.site_xpos[scene.sites[ok], :2]
+    return out

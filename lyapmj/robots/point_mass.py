@@ -1,0 +1,23 @@
+"""A planar point driven by its own accelerations: the moving circle of
+Ali (2006), chapter 3, eq. (3.1): x9, x10 its centre, x11, x12 their rates,
+u4, u5 its controls."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class PointMass:
+    def __init__(self, name: str):
+        self.name = name
+        self.coords = (f"{name}_x", f"{name}_y")
+        self.velocities = (f"{name}_x_dot", f"{name}_y_dot")
+        self.point_names = (name,)
+
+    def points(self, q):
+        B = q.shape[0]
+        jac = np.broadcast_to(np.eye(2), (B, 1, 2, 2))
+        return q[:, None, :].copy(), jac.copy()
+
+    def A(self, q):
+        return np.broadcast_to(np.eye(2), (q.shape[0], 2, 2))

@@ -1,0 +1,319 @@
+"""Scenarios as data: TOML files, one per thesis table (``lyapmj/scenarios/``).
+
+A scenario names the robot (as geometry), the initial state, the target
+attraction F, the avoidance functions W_i with their beta_i, the gains
+alpha, the MuJoCo scene, and the intended contacts. Numbers may be written as
+multiples of pi the way the thesis prints them (``"pi/3"``, ``"-2pi/3"``).
+Nothing in a file is executed.
+
+Every mistake is refused with one ``ScenarioError`` whose message names the
+field.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .controller import KINETIC, LyapunovController
+from .potential import AXES, Attraction, Bound, Circle, Potential
+from .robots import Composite, PlanarArm, PointMass
+
+ROBOT_KINDS = {"planar_arm": PlanarArm, "point_mass": PointMass}
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be loaded; the message names the field."""
+
+
+def mjcf_dir() -> Path:
+    """The MJCF models: shipped as ``lyapmj/mjcf`` in a wheel, ``mjcf/`` in a checkout."""
+    here = Path(__file__).resolve().parent
+    for cand in (here / "mjcf", here.parent / "mjcf"):
+        if cand.is_dir():
+            return cand
+    raise FileNotFoundError("the mjcf/ models are not installed beside the lyapmj package")
+
+
+_PI = re.compile(r"^\s*([+-]?)\s*(\d*\.?\d*)\s*pi\s*(?:/\s*(\d+\.?\d*))?\s*$")
+
+
+def number(x, field_name: str) -> float:
+    """A finite float from a TOML number or a pi multiple like "-2pi/3"."""
+    if isinstance(x, bool):
+        raise ScenarioError(f"{field_name}: expected a number, got {x!r}")
+    if isinstance(x, (int, float)):
+        val = float(x)
+    elif isinstance(x, str) and (m := _PI.match(x)):
+        sign = -1.0 if m.group(1) == "-" else 1.0
+        k = float(m.group(2)) if m.group(2) not in ("", ".") else 1.0
+        den = float(m.group(3)) if m.group(3) else 1.0
+        val = sign * k * math.pi / den
+    else:
+        raise ScenarioError(f"{field_name}: expected a number or a multiple of pi like 'pi/3', got {x!r}")
+    if not math.isfinite(val):
+        raise ScenarioError(f"{field_name}: must be finite, got {x!r}")
+    return val
+
+
+class _Table:
+    """A TOML table read key by key; leftover keys are refused by ``done()``."""
+
+    def __init__(self, data, where: str):
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{where}: expected a table")
+        self.data, self.where, self.used = data, where, set()
+
+    def _f(self, key):
+        return f"{self.where}.{key}" if self.where else key
+
+    def get(self, key, default=..., kind=None):
+        self.used.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise ScenarioError(f"{self._f(key)}: missing")
+            return default
+        val = self.data[key]
+        if kind is not None and (not isinstance(val, kind) or (isinstance(val, bool) and kind is not bool)):
+            raise ScenarioError(f"{self._f(key)}: wrong type {type(val).__name__}")
+        return val
+
+    def num(self, key, default=...):
+        self.used.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise ScenarioError(f"{self._f(key)}: missing")
+            return default
+        return number(self.data[key], self._f(key))
+
+    def positive(self, key, default=...):
+        val = self.num(key, default)
+        if val is not None and val <= 0:
+            raise ScenarioError(f"{self._f(key)}: must be > 0, got {val}")
+        return val
+
+    def vector(self, key, n, default=...):
+        self.used.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise ScenarioError(f"{self._f(key)}: missing")
+            return default
+        val = self.data[key]
+        if not isinstance(val, list) or len(val) != n:
+            raise ScenarioError(f"{self._f(key)}: expected a list of {n} numbers")
+        return tuple(number(x, f"{self._f(key)}[{i}]") for i, x in enumerate(val))
+
+    def table(self, key, default=...):
+        return _Table(self.get(key, default, dict), self._f(key))
+
+    def done(self):
+        extra = sorted(set(self.data) - self.used)
+        if extra:
+            raise ScenarioError(f"{self._f(extra[0])}: unknown key")
+
+
+@dataclass(frozen=True)
+class PhysicsSettings:
+    # The time step, integrator and servo gains live in the MJCF (one source of
+    # truth); the scenario says only which contacts are meant to happen.
+    intended_contacts: tuple[tuple[str, str], ...] = ()
+
+
+@dataclass
+class Scenario:
+    name: str
+    title: str
+    source: str
+    variant: str
+    scene: Path
+    duration: float
+    tolerance: float
+    claimed_time: float | None
+    controlled_point: str
+    target: np.ndarray                            # (2,) published (p1, p2)
+    q0: np.ndarray
+    v0: np.ndarray
+    controller: LyapunovController
+    physics: PhysicsSettings
+    notes: str = ""
+    path: Path | None = None
+    attract: list = field(default_factory=list)
+
+    @property
+    def robot(self):
+        return self.controller.robot
+
+    @property
+    def potential(self):
+        return self.controller.potential
+
+
+def _named_vector(t: _Table, key: str, names, field_name: str):
+    tab = t.table(key)
+    vals = []
+    for n in names:
+        vals.append(tab.num(n))
+    tab.done()
+    return np.array(vals)
+
+
+def _avoid_term(t: _Table) -> Bound | Circle:
+    name = t.get("name", kind=str)
+    beta = t.positive("beta")
+    t.get("source", "", str)
+    if "circle" in t.data:
+        t.used.add("circle")
+        c = t.data["circle"]
+        center = c if isinstance(c, str) else t.vector("circle", 2)
+        return Circle(name, beta, t.get("point", kind=str), center, t.positive("radius"))
+    keys = [k for k in ("coord", "abs", "point") if k in t.data]
+    if len(keys) != 1:
+        raise ScenarioError(f"{t.where}: give exactly one of coord, abs, point (with axis) or circle")
+    feat = t.get(keys[0], kind=str)
+    if keys[0] == "point":
+        axis = t.get("axis", kind=str)
+        if axis not in AXES:
+            raise ScenarioError(f"{t._f('axis')}: must be 'x' or 'y', got {axis!r}")
+        feat = f"{feat}.{axis}"
+    sides = [k for k in ("above", "below") if k in t.data]
+    if len(sides) != 1:
+        raise ScenarioError(f"{t.where}: give exactly one of above or below")
+    c = t.num(sides[0])
+    return Bound(name, beta, feat, +1 if sides[0] == "above" else -1, c, absolute=keys[0] == "abs")
+
+
+def load(path_or_name) -> Scenario:
+    """Load a built-in scenario by name or a TOML file by path."""
+    p = Path(path_or_name)
+    if p.suffix == ".toml":
+        if not p.is_file():
+            raise ScenarioError(f"scenario file {str(p)!r} not found")
+        text, origin = p.read_text(), p
+    else:
+        names = builtin_names()
+        if path_or_name not in names:
+            raise ScenarioError(f"unknown scenario {path_or_name!r} (built-in: {', '.join(names)})")
+        res = resources.files("lyapmj.scenarios") / f"{path_or_name}.toml"
+        text, origin = res.read_text(), None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"scenario file is not valid TOML: {e}") from None
+    return from_dict(data, origin)
+
+
+def builtin_names() -> list[str]:
+    return sorted(r.name[:-5] for r in resources.files("lyapmj.scenarios").iterdir()
+                  if r.name.endswith(".toml"))
+
+
+def from_dict(data: dict, origin: Path | None = None) -> Scenario:
+    t = _Table(data, "")
+    name = t.get("name", kind=str)
+    title = t.get("title", kind=str)
+    source = t.get("source", kind=str)
+    variant = t.get("variant", "thesis", str)
+    notes = t.get("notes", "", str)
+    duration = t.positive("duration")
+    tolerance = t.positive("tolerance")
+    claimed = t.positive("claimed_time", None)
+    kinetic = t.get("kinetic", "quadratic", str)
+    if kinetic not in KINETIC:
+        raise ScenarioError(f"kinetic: {kinetic!r} is not one of {KINETIC}")
+
+    scene_rel = t.get("scene", kind=str)
+    base = origin.parent if origin is not None else mjcf_dir()
+    scene = (base / scene_rel).resolve() if origin is not None else (mjcf_dir() / scene_rel)
+    if not scene.is_file():
+        raise ScenarioError(f"scene: model file {scene_rel!r} not found")
+
+    parts = []
+    robots = t.get("robot", kind=list)
+    for i, r in enumerate(robots):
+        rt = _Table(r, f"robot[{i}]")
+        kind = rt.get("kind", kind=str)
+        rt.get("source", "", str)
+        if kind == "planar_arm":
+            links = rt.get("links", kind=list)
+            links = [number(x, f"robot[{i}].links[{j}]") for j, x in enumerate(links)]
+            if not links or any(x <= 0 for x in links):
+                raise ScenarioError(f"robot[{i}].links: every link length must be > 0")
+            base_xy = rt.vector("base", 2, (0.0, 0.0))
+            prefix = rt.get("prefix", "", str)
+            parts.append(PlanarArm(links, base_xy, prefix))
+        elif kind == "point_mass":
+            parts.append(PointMass(rt.get("name", kind=str)))
+        else:
+            raise ScenarioError(f"robot[{i}].kind: {kind!r} is not one of {sorted(ROBOT_KINDS)}")
+        rt.done()
+    if not parts:
+        raise ScenarioError("robot: at least one robot is needed")
+    try:
+        robot = Composite(parts) if len(parts) > 1 else parts[0]
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
+
+    init = t.table("initial")
+    q0 = _named_vector(init, "q", robot.coords, "initial.q")
+    v0 = _named_vector(init, "v", robot.velocities, "initial.v")
+    init.get("source", "", str)
+    init.done()
+
+    gains = t.table("gains")
+    alpha = _named_vector(gains, "alpha", robot.velocities, "gains.alpha")
+    gains.get("source", "", str)
+    gains.done()
+
+    attract = []
+    for i, a in enumerate(t.get("attract", kind=list)):
+        at = _Table(a, f"attract[{i}]")
+        axes = at.get("axes", ["x", "y"], list)
+        if not axes or any(ax not in AXES for ax in axes):
+            raise ScenarioError(f"attract[{i}].axes: a list of 'x' and/or 'y'")
+        norm = at.get("norm", "quadratic", str)
+        if norm not in ("quadratic", "abs"):
+            raise ScenarioError(f"attract[{i}].norm: 'quadratic' or 'abs', got {norm!r}")
+        attract.append(Attraction(at.get("point", kind=str), at.vector("target", 2),
+                                  tuple(AXES[ax] for ax in axes), norm))
+        at.get("source", "", str)
+        at.done()
+
+    terms = []
+    for i, a in enumerate(t.get("avoid", [], list)):
+        at = _Table(a, f"avoid[{i}]")
+        terms.append(_avoid_term(at))
+        at.done()
+
+    target_t = t.table("target")
+    controlled = target_t.get("point", kind=str)
+    target = np.array(target_t.vector("position", 2))
+    target_t.get("source", "", str)
+    target_t.done()
+    if controlled not in robot.point_names:
+        raise ScenarioError(f"target.point: unknown point {controlled!r} (robot has {list(robot.point_names)})")
+
+    ph = t.table("physics")
+    contacts = ph.get("intended_contacts", [], list)
+    if any(not (isinstance(c, list) and len(c) == 2 and all(isinstance(g, str) for g in c)) for c in contacts):
+        raise ScenarioError("physics.intended_contacts: a list of [geom, geom] name pairs")
+    physics = PhysicsSettings(intended_contacts=tuple(tuple(c) for c in contacts))
+    ph.get("source", "", str)
+    ph.done()
+    t.done()
+
+    try:
+        potential = Potential(robot, attract, terms)
+        controller = LyapunovController(potential, alpha, kinetic)
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
+    return Scenario(name=name, title=title, source=source, variant=variant, scene=scene,
+                    duration=duration, tolerance=tolerance, claimed_time=claimed,
+                    controlled_point=controlled, target=target, q0=q0, v0=v0,
+                    controller=controller, physics=physics, notes=notes, path=origin,
+                    attract=attract)

@@ -1,0 +1,33 @@
+<!-- Shared defaults of the arm scenes. The motion is planar in the horizontal x-y
+     plane: every hinge turns about z and gravity (along -z) does no work on it,
+     so the kinematic thesis model and the physics see the same (gravity-free)
+     planar problem. -->
+<mujoco>
+  <compiler angle="radian" autolimits="true"/>
+  <!-- dt = 1 ms: the largest alpha (300, Table 3.2) gives alpha*dt = 0.3 under a
+       zero-order hold. implicitfast keeps the stiff velocity servos stable. -->
+  <option timestep="0.001" integrator="implicitfast"/>
+  <default>
+    <default class="arm">
+      <joint type="hinge" axis="0 0 1"/>
+      <geom type="capsule" size="0.05" density="100" rgba="0.25 0.45 0.8 1"/>
+      <site size="0.06" rgba="0.9 0.3 0.2 1" group="3"/>
+      <default class="visual">
+        <geom contype="0" conaffinity="0" group="1" rgba="0.35 0.35 0.4 1"/>
+      </default>
+    </default>
+    <!-- Acceleration command into a velocity servo: act' = ctrl = u,
+         force = kv (act - qvel), applied in the same step (actearly).
+         kv = 1e6 against link inertias of order 1 to 10 kg m^2 keeps the servo lag
+         M/kv far below the time step. -->
+    <default class="accel">
+      <general dyntype="integrator" gainprm="1e6" biastype="affine" biasprm="0 0 -1e6" actearly="true"/>
+    </default>
+    <default class="obstacle">
+      <geom type="box" rgba="0.55 0.55 0.5 1"/>
+    </default>
+  </default>
+  <visual>
+    <global offwidth="640" offheight="480"/>
+  </visual>
+</mujoco>

@@ -1,0 +1,31 @@
+<!-- Anchored planar 3-link arm of Ali (2006), Tables 2.2 and 3.2: links 3, 2.5, 2.
+     Provenance of every number: README.md beside this file. -->
+<mujoco model="arm3_table22">
+  <include file="arm_defaults.xml"/>
+  <worldbody>
+    <body name="base" childclass="arm">
+      <geom name="mount" class="visual" type="cylinder" size="0.25 0.06"/>
+      <body name="link1">
+        <joint name="theta1"/>
+        <geom name="link1_mount" class="visual" fromto="0 0 0 0.25 0 0"/>
+        <geom name="link1" fromto="0.25 0 0 3 0 0"/>
+        <body name="link2" pos="3 0 0">
+          <joint name="theta2"/>
+          <site name="elbow1"/>
+          <geom name="link2" fromto="0 0 0 2.5 0 0"/>
+          <body name="link3" pos="2.5 0 0">
+            <joint name="theta3"/>
+            <site name="elbow2"/>
+            <geom name="link3" fromto="0 0 0 2 0 0"/>
+            <site name="tip" pos="2 0 0"/>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <general class="accel" name="theta1" joint="theta1"/>
+    <general class="accel" name="theta2" joint="theta2"/>
+    <general class="accel" name="theta3" joint="theta3"/>
+  </actuator>
+</mujoco>
