@@ -38,13 +38,14 @@ class LyapunovController:
         self.kinetic = kinetic
 
     def K(self, v):
-        return 0.5 * np.sum(v * v, axis=1) if self.kinetic == "quadratic" else np.sum(np.abs(v), axis=1)
+        return 0.5 * (v * v).sum(axis=1) if self.kinetic == "quadratic" else np.abs(v).sum(axis=1)
 
     def evaluate(self, q, v):
-        """For q (B, nq), v (B, nv): dict of V (B,), u (B, nv), G (B, nv), W (B, m), A (B, nq, nv)."""
+        """For q (B, nq), v (B, nv): dict of V (B,), u (B, nv), G (B, nv), W (B, m),
+        P (B,) and A ((B or 1), nq, nv)."""
         P, gradP, W = self.potential.evaluate(q)
         A = self.robot.A(q)
-        G = np.einsum("bqv,bq->bv", A, gradP)
+        G = np.matmul(gradP[:, None, :], A)[:, 0]                  # A^T grad P, A may broadcast
         u = -self.alpha * v - G
         if self.kinetic == "abs":
             u = u * np.abs(v)

@@ -1,9 +1,13 @@
 """The kinematic reference: dq/dt = A(q) v, dv/dt = u(q, v), integrated the
 way the thesis checked its controllers, but never outside D(V).
 
-The integrator is an embedded Dormand-Prince 5(4) pair with step-size control
+The method is the embedded Dormand-Prince 5(4) pair with step-size control
 (the method of scipy's RK45), written out here because scipy's solvers accept
-a step before anyone can look at it. A step is accepted only if
+a step before anyone can look at it. (A stiff Rosenbrock-W method, ROS34PW2,
+was tried: at the reference tolerance the runs are accuracy-limited, not
+stiffness-limited, and it took 1.5 to 3 times as many steps.)
+
+A step is accepted only if
 
 * its error estimate is within tolerance,
 * every stage and the end point lie in D(V) (every W_i > 0) with finite u, and
@@ -20,9 +24,42 @@ import numpy as np
 
 from .trajectory import Trajectory
 
-# Dormand-Prince 5(4) tableau (Hairer, Norsett, Wanner, Table 5.2).
-_C = np.array([0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1, 1])
-_A = [
+MARGIN_DROP = 0.9     # a step may consume at most 90 % of any margin W_i
+RTOL, ATOL = 1e-8, 1e-10
+# A margin this small relative to its start means the step size collapsed
+# against that barrier, not somewhere in the open domain.
+BARRIER_NEAR = 1e-3
+
+
+class _Rhs:
+    """f(y) = (A(q) v, u(q, v)) for a batch of states, with what the record needs."""
+
+    def __init__(self, controller, nq):
+        self.c, self.nq = controller, nq
+
+    def __call__(self, Y):
+        Y = np.atleast_2d(Y)
+        q, v = Y[:, :self.nq], Y[:, self.nq:]
+        ev = self.c.evaluate(q, v)
+        dq = np.matmul(ev["A"], v[:, :, None])[:, :, 0]
+        dy = np.concatenate([dq, ev["u"]], axis=1)
+        W = ev["W"]
+        in_domain = W.min(axis=1) > 0 if W.shape[1] else np.ones(len(Y), bool)
+        finite = np.all(np.isfinite(dy), axis=1) & np.isfinite(ev["V"])
+        return dy, ev["u"], ev["V"], W, in_domain, finite
+
+
+def _why(W, in_domain, finite, row=0):
+    if not in_domain[row]:
+        return ("domain", int(np.argmin(W[row])))
+    if not finite[row]:
+        return ("nonfinite", None)
+    return None
+
+
+# ---------------------------------------------------------------- DOPRI5 ----
+# Dormand-Prince 5(4) tableau (Hairer, Norsett, Wanner I, Table 5.2).
+_DP_A = [
     [],
     [1 / 5],
     [3 / 40, 9 / 40],
@@ -31,32 +68,27 @@ _A = [
     [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
     [35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
 ]
-_B = np.array([35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0])
-_E = _B - np.array([5179 / 57600, 0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40])
-
-MARGIN_DROP = 0.9     # a step may consume at most 90 % of any margin W_i
-RTOL, ATOL = 1e-8, 1e-10
+_DP_B = np.array([35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0])
+_DP_E = _DP_B - np.array([5179 / 57600, 0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40])
 
 
-class _Eval:
-    """One right-hand-side evaluation and what the record needs of it."""
+def _dopri_step(f, y, h, f0, err_norm):
+    """One attempt. Returns (why_rejected or None, y_new, f(y_new) tuple, err)."""
+    K = [f0[0][0]]
+    for s in range(1, 7):
+        ys = y + h * sum(a * K[j] for j, a in enumerate(_DP_A[s]) if a)
+        fs = f(ys)
+        why = _why(fs[3], fs[4], fs[5])
+        if why:
+            return why, None, None, np.inf
+        K.append(fs[0][0])
+    # FSAL: the 7th stage was evaluated at y_new.
+    y_new = ys
+    err = err_norm(h * sum(e * K[j] for j, e in enumerate(_DP_E) if e), y, y_new)
+    return None, y_new, fs, err
 
-    __slots__ = ("dy", "u", "V", "W", "ok", "why")
 
-    def __init__(self, controller, y, nq):
-        q, v = y[None, :nq], y[None, nq:]
-        ev = controller.evaluate(q, v)
-        self.W = ev["W"][0]
-        self.u = ev["u"][0]
-        self.V = float(ev["V"][0])
-        dq = ev["A"][0] @ v[0]
-        self.dy = np.concatenate([dq, self.u])
-        self.ok, self.why = True, None
-        if self.W.size and np.min(self.W) <= 0:
-            self.ok, self.why = False, ("domain", int(np.argmin(self.W)))
-        elif not (np.all(np.isfinite(self.dy)) and np.isfinite(self.V)):
-            self.ok, self.why = False, ("nonfinite", None)
-
+# ------------------------------------------------------------ the driver ----
 
 def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01, h_min=1e-10):
     """Integrate from (q0, v0) for ``duration``; returns a Trajectory.
@@ -65,74 +97,65 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
     """
     nq = len(q0)
     names = controller.potential.names
+    f = _Rhs(controller, nq)
     y = np.concatenate([np.asarray(q0, float), np.asarray(v0, float)])
+
+    def err_norm(e, y0, y1):
+        return float(np.sqrt(np.mean((e / (atol + rtol * np.maximum(np.abs(y0), np.abs(y1)))) ** 2)))
+
+    fy = f(y)
     t = 0.0
-    k = _Eval(controller, y, nq)
-    rec_t, rec_y, rec_u, rec_V, rec_W = [t], [y], [k.u], [k.V], [k.W]
-    left, diverged = None, None
-    if not k.ok:
-        left, diverged = _verdict(k, names, t, initial=True)
+    rec = {"t": [t], "y": [y], "u": [fy[1][0]], "V": [fy[2][0]], "W": [fy[3][0]]}
+    left = diverged = None
+    why0 = _why(fy[3], fy[4], fy[5])
+    if why0:
+        left, diverged = _verdict_initial(why0, names, fy[3][0])
     h = min(h_max, 1e-3)
     last_fail = None
+    steps = rejected = 0
     while left is None and diverged is None and t < duration - 1e-12:
         h = min(h, duration - t)
-        K = [k.dy]
-        stages_ok, fail = True, None
-        for s in range(1, 7):
-            ys = y + h * sum(a * K[j] for j, a in enumerate(_A[s]) if a)
-            ks = _Eval(controller, ys, nq)
-            if not ks.ok:
-                stages_ok, fail = False, ks
-                break
-            K.append(ks.dy)
-        if stages_ok:
-            y_new = y + h * sum(b * K[j] for j, b in enumerate(_B) if b)
-            # FSAL: the 7th stage was evaluated at y_new.
-            k_new = ks
-            err_vec = h * sum(e * K[j] for j, e in enumerate(_E) if e)
-            scale = atol + rtol * np.maximum(np.abs(y), np.abs(y_new))
-            err = float(np.sqrt(np.mean((err_vec / scale) ** 2)))
-            drop_ok = (not k.W.size) or np.all(k_new.W > (1.0 - MARGIN_DROP) * k.W)
-            if err <= 1.0 and drop_ok:
-                t += h
-                y, k = y_new, k_new
-                rec_t.append(t)
-                rec_y.append(y)
-                rec_u.append(k.u)
-                rec_V.append(k.V)
-                rec_W.append(k.W)
-                factor = 5.0 if err == 0 else min(5.0, max(0.2, 0.9 * err ** -0.2))
-                h = min(h_max, h * factor)
-                last_fail = None
-                continue
-            if not drop_ok:
-                last_fail = ("drop", int(np.argmin(k_new.W / k.W)))
-            factor = 0.25 if not drop_ok else max(0.2, 0.9 * err ** -0.2)
-            h *= factor
-        else:
-            last_fail = fail.why
+        why, y_new, f_new, err = _dopri_step(f, y, h, fy, err_norm)
+        if why is None and err <= 1.0:
+            W_old, W_new = fy[3][0], f_new[3][0]
+            if W_old.size and not np.all(W_new > (1.0 - MARGIN_DROP) * W_old):
+                why = ("drop", int(np.argmin(W_new / W_old)))
+        if why is None and err <= 1.0:
+            t += h
+            y, fy = y_new, f_new
+            steps += 1
+            rec["t"].append(t)
+            rec["y"].append(y)
+            rec["u"].append(fy[1][0])
+            rec["V"].append(fy[2][0])
+            rec["W"].append(fy[3][0])
+            factor = 5.0 if err == 0 else min(5.0, max(0.2, 0.9 * err ** -0.2))
+            h = min(h_max, h * factor)
+            last_fail = None
+            continue
+        rejected += 1
+        if why is not None:
+            last_fail = why
             h *= 0.25
+        else:
+            h *= max(0.2, 0.9 * err ** -0.2)
         if h < h_min:
-            left, diverged = _verdict_fail(last_fail, names, t, k.W, rec_W[0])
-    y_rec = np.array(rec_y)
+            left, diverged = _verdict_fail(last_fail, names, t, fy[3][0], rec["W"][0])
+    y_rec = np.array(rec["y"])
     return Trajectory(
-        engine="kinematic", t=np.array(rec_t), q=y_rec[:, :nq], v=y_rec[:, nq:],
-        u=np.array(rec_u), V=np.array(rec_V), W=np.array(rec_W).reshape(len(rec_t), len(names)),
+        engine="kinematic", t=np.array(rec["t"]), q=y_rec[:, :nq], v=y_rec[:, nq:],
+        u=np.array(rec["u"]), V=np.array(rec["V"]),
+        W=np.array(rec["W"]).reshape(len(rec["t"]), len(names)),
         left_domain=left, diverged=diverged,
-        extra={"rtol": rtol, "atol": atol, "steps": len(rec_t) - 1})
+        extra={"method": "Dormand-Prince 5(4), domain-aware", "rtol": rtol, "atol": atol, "steps": steps, "rejected": rejected})
 
 
-def _verdict(k, names, t, initial=False):
-    kind, i = k.why
+def _verdict_initial(why, names, W):
+    kind, i = why
     if kind == "domain":
-        return ({"term": names[i], "time": t,
-                 "reason": f"initial state outside D(V): {names[i]} = {k.W[i]:.6g} <= 0"}, None)
-    return None, {"time": t, "reason": "non-finite V or u at the initial state"}
-
-
-# A margin this small relative to its start means the step size collapsed
-# against that barrier, not somewhere in the open domain.
-BARRIER_NEAR = 1e-3
+        return ({"term": names[i], "time": 0.0,
+                 "reason": f"initial state outside D(V): {names[i]} = {W[i]:.6g} <= 0"}, None)
+    return None, {"time": 0.0, "reason": "non-finite V or u at the initial state"}
 
 
 def _verdict_fail(why, names, t, W, W0):

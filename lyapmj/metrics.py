@@ -96,9 +96,7 @@ def evaluate(scenario, traj, scene, reference=None) -> dict:
         "samples": int(len(t)),
     }
     if traj.engine == "kinematic":
-        m["integrator"] = {"method": "Dormand-Prince 5(4), domain-aware",
-                           "rtol": traj.extra["rtol"], "atol": traj.extra["atol"],
-                           "steps": traj.extra["steps"]}
+        m["integrator"] = {k: traj.extra[k] for k in ("method", "rtol", "atol", "steps", "rejected")}
     if traj.engine == "physics":
         a, u = traj.extra["a_real"], traj.u
         ok = np.all(np.isfinite(a), axis=1)

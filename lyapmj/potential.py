@@ -70,10 +70,8 @@ class Attraction:
     norm: str = "quadratic"
 
 
-def _sign(x):
-    # sign(0) = 0: the subgradient of |.| at 0 chosen so that a state resting on
-    # the kink feels no push either way (see the arm-wall scenario's notes).
-    return np.sign(x)
+# d|s|/ds is taken as sign(s) with sign(0) = 0 (np.sign): the subgradient that
+# leaves a state resting exactly on the kink without a push either way.
 
 
 class Potential:
@@ -105,25 +103,39 @@ class Potential:
                     "nor 'point.x' / 'point.y'")
             return 2 * point_index(point, field) + AXES[axis]
 
-        order = {t.name: i for i, t in enumerate(self.terms)}
+        nf = 2 * npts + nq
         bounds = [t for t in self.terms if isinstance(t, Bound)]
         circles = [t for t in self.terms if isinstance(t, Circle)]
-        self._b_slot = np.array([order[t.name] for t in bounds], dtype=int)
+        # Internally bounds come first, then circles; _perm restores report order.
+        internal = bounds + circles
+        perm = np.array([internal.index(t) for t in self.terms], dtype=int)
+        self._perm = None if np.array_equal(perm, np.arange(len(perm))) else perm
+        self._inv = None if self._perm is None else np.argsort(perm)
+        self._nb = len(bounds)
         self._b_idx = np.array([feature_index(t.feature, f"avoid.{t.name}") for t in bounds], dtype=int)
         self._b_s = np.array([float(t.side) for t in bounds])
         self._b_c = np.array([t.c for t in bounds])
-        self._b_abs = np.array([t.absolute for t in bounds], dtype=bool)
-        self._c_slot = np.array([order[t.name] for t in circles], dtype=int)
-        self._c_p = np.array([point_index(t.point, f"avoid.{t.name}") for t in circles], dtype=int)
-        self._c_moving = np.array([isinstance(t.center, str) for t in circles], dtype=bool)
-        self._c_o = np.array(
-            [point_index(t.center, f"avoid.{t.name}") if isinstance(t.center, str) else 0
-             for t in circles], dtype=int)
-        self._c_fixed = np.array(
-            [(0.0, 0.0) if isinstance(t.center, str) else t.center for t in circles],
-            dtype=float).reshape(-1, 2)
+        absolute = np.array([t.absolute for t in bounds], dtype=bool)
+        self._b_absf, self._b_linf = absolute.astype(float), (~absolute).astype(float)
+        self._b_sel = np.zeros((len(bounds), nf))                    # dW_b / dX = (dW_b/df) * sel
+        self._b_sel[np.arange(len(bounds)), self._b_idx] = 1.0
+        p_idx = np.array([point_index(t.point, f"avoid.{t.name}") for t in circles], dtype=int)
+        moving = np.array([isinstance(t.center, str) for t in circles], dtype=bool)
+        o_idx = np.array([point_index(t.center, f"avoid.{t.name}") if isinstance(t.center, str) else 0
+                          for t in circles], dtype=int)
+        self._c_pidx = (2 * p_idx[:, None] + np.arange(2)).reshape(-1, 2)
+        self._c_oidx = (2 * o_idx[:, None] + np.arange(2)).reshape(-1, 2)
+        self._c_movf = moving.astype(float)[:, None]
+        self._c_fixed = np.array([(0.0, 0.0) if isinstance(t.center, str) else t.center
+                                  for t in circles], dtype=float).reshape(-1, 2)
         self._c_r2 = np.array([t.radius ** 2 for t in circles])
+        # dW_c / dX = d_x * sel[0] + d_y * sel[1], with d = p - o: +1 on p, -1 on a moving o.
+        self._c_sel = np.zeros((2, len(circles), nf))
+        for a in (0, 1):
+            self._c_sel[a, np.arange(len(circles)), self._c_pidx[:, a]] += 1.0
+            self._c_sel[a, np.arange(len(circles)), self._c_oidx[:, a]] -= moving
         self.beta = np.array([t.beta for t in self.terms])
+        self._beta_int = self.beta if self._inv is None else self.beta[self._inv]
 
         f_idx, f_t, f_abs = [], [], []
         for a in attraction:
@@ -136,8 +148,10 @@ class Potential:
             raise ValueError("attract: at least one target is needed")
         self._f_idx = np.array(f_idx, dtype=int)
         self._f_t = np.array(f_t)
-        self._f_abs = np.array(f_abs, dtype=bool)
-        self._eye = np.eye(nq)
+        f_abs = np.array(f_abs, dtype=bool)
+        self._f_absf, self._f_linf = f_abs.astype(float), (~f_abs).astype(float)
+        self._f_sel = np.zeros((len(f_idx), nf))
+        self._f_sel[np.arange(len(f_idx)), self._f_idx] = 1.0
 
     # -- pieces --------------------------------------------------------------
     # Every margin and F depend on q only through the features
@@ -156,38 +170,31 @@ class Potential:
         return np.einsum("b...f,bfq->b...q", dX[..., :k], Jp) + dX[..., k:]
 
     def _margins_X(self, X):
-        B = X.shape[0]
-        W = np.empty((B, len(self.terms)))
-        dWdX = np.zeros((B, len(self.terms), X.shape[1]))
-        if len(self._b_idx):
-            f = X[:, self._b_idx]
-            dg = np.where(self._b_abs, _sign(f), 1.0)
-            W[:, self._b_slot] = self._b_s * (f * dg - self._b_c)      # f * sign(f) = |f|
-            dWdX[:, self._b_slot, self._b_idx] = self._b_s * dg
-        if len(self._c_p):
-            px = X[:, 2 * self._c_p[:, None] + (0, 1)]                   # (B, mc, 2)
-            ox = np.where(self._c_moving[:, None], X[:, 2 * self._c_o[:, None] + (0, 1)], self._c_fixed)
-            d = px - ox
-            W[:, self._c_slot] = 0.5 * (np.sum(d * d, axis=-1) - self._c_r2)
-            for a in (0, 1):
-                dWdX[:, self._c_slot, 2 * self._c_p + a] = d[..., a]
-                # a moving centre is pushed the other way: dW/do = -(p - o)
-                dWdX[:, self._c_slot, 2 * self._c_o + a] -= np.where(self._c_moving, d[..., a], 0.0)
-        return W, dWdX
+        """W (B, m) in internal order, dW/df of the bounds (B, mb), d = p - o of the circles (B, mc, 2)."""
+        f = X[:, self._b_idx]
+        dg = self._b_absf * np.sign(f) + self._b_linf                # sign(f) for |f|, else 1
+        gb = self._b_s * dg
+        Wb = gb * f - self._b_s * self._b_c                           # s (g(f) - c), g(f) = dg * f
+        d = X[:, self._c_pidx] - (X[:, self._c_oidx] * self._c_movf + self._c_fixed)
+        Wc = 0.5 * ((d * d).sum(axis=-1) - self._c_r2)
+        return np.concatenate([Wb, Wc], axis=1), gb, d
 
     def _attraction_X(self, X):
         e = X[:, self._f_idx] - self._f_t
-        de = np.where(self._f_abs, _sign(e), e)
-        F = np.sum(np.where(self._f_abs, e * de, 0.5 * e * e), axis=1)
-        dFdX = np.zeros_like(X)
-        np.add.at(dFdX, (slice(None), self._f_idx), de)
-        return F, dFdX
+        de = self._f_absf * np.sign(e) + self._f_linf * e              # dF/de
+        F = (de * e * (self._f_absf + 0.5 * self._f_linf)).sum(axis=1)  # |e| or e^2 / 2
+        return F, de @ self._f_sel
+
+    def _report(self, W):
+        return W if self._perm is None else W[..., self._perm]
 
     def margins(self, q):
         """W (B, m) and grad W (B, m, nq), in the order of ``names``."""
         X, Jp = self.features(q)
-        W, dWdX = self._margins_X(X)
-        return W, self._to_q(dWdX, Jp)
+        W, gb, d = self._margins_X(X)
+        dWdX = np.concatenate([gb[..., None] * self._b_sel,
+                               d[..., 0, None] * self._c_sel[0] + d[..., 1, None] * self._c_sel[1]], axis=1)
+        return self._report(W), self._report(self._to_q(dWdX, Jp).transpose(0, 2, 1)).transpose(0, 2, 1)
 
     def attraction(self, q):
         """F (B,) and grad F (B, nq)."""
@@ -201,8 +208,12 @@ class Potential:
         """P (B,), grad P (B, nq), W (B, m). Meaningful only where every W > 0."""
         X, Jp = self.features(q)
         F, dFdX = self._attraction_X(X)
-        W, dWdX = self._margins_X(X)
-        ratio = self.beta / W                                         # (B, m)
+        W, gb, d = self._margins_X(X)
+        ratio = self._beta_int / W                                    # beta_i / W_i
         S = 1.0 + ratio.sum(axis=1)
-        dPdX = dFdX * S[:, None] - F[:, None] * np.einsum("bm,bmf->bf", ratio / W, dWdX)
-        return F * S, self._to_q(dPdX, Jp), W
+        w = ratio / W                                                 # beta_i / W_i^2
+        nb = self._nb
+        wc = w[:, nb:, None] * d
+        sum_dW = (w[:, :nb] * gb) @ self._b_sel + wc[..., 0] @ self._c_sel[0] + wc[..., 1] @ self._c_sel[1]
+        dPdX = dFdX * S[:, None] - F[:, None] * sum_dW
+        return F * S, self._to_q(dPdX, Jp), self._report(W)

@@ -7,7 +7,8 @@ configurations ``q`` of shape ``(B, nq)``:
 * ``velocities``: the names of the velocity coordinates v (``dq/dt = A(q) v``),
 * ``point_names`` and ``points(q) -> (pos, jac)`` with ``pos`` of shape
   ``(B, n_points, 2)`` and ``jac = d pos / d q`` of shape ``(B, n_points, 2, nq)``,
-* ``A(q)`` of shape ``(B, nq, nv)``.
+* ``A(q)`` of shape ``(B, nq, nv)``, or ``(1, nq, nv)`` where it does not
+  depend on q (it broadcasts).
 
 Everything the Lyapunov core needs comes through this interface, so the core
 never branches on the kind of robot.
@@ -71,10 +72,11 @@ class Composite:
         return pos, jac
 
     def A(self, q):
-        B = q.shape[0]
+        parts = [p.A(q[:, sq]) for p, sq in zip(self.parts, self._q_slices)]
+        B = max(a.shape[0] for a in parts)
         out = np.zeros((B, len(self.coords), len(self.velocities)))
-        for p, sq, sv in zip(self.parts, self._q_slices, self._v_slices):
-            out[:, sq, sv] = p.A(q[:, sq])
+        for a, sq, sv in zip(parts, self._q_slices, self._v_slices):
+            out[:, sq, sv] = a
         return out
 
 

@@ -36,20 +36,34 @@ class PlanarArm:
         self.point_names = tuple(
             [f"{prefix}elbow{i + 1}" for i in range(n - 1)] + [f"{prefix}tip"]
         )
-        # (n, n) lower-triangular ones: phi = q @ tri.T gives absolute link angles,
-        # and point k depends on joint j <= k only.
+        # phi = q @ tri.T are the absolute link angles (point k depends on joints j <= k).
         self._tri = np.tril(np.ones((n, n)))
+        # With c_i = l_i cos phi_i, s_i = l_i sin phi_i, every coordinate of every
+        # point and every entry of its Jacobian is a sum of c_i or s_i over an index
+        # band, so one matrix product gives them all:
+        #   x_k = sum_{i<=k} c_i,   d x_k / d theta_j = -sum_{j<=i<=k} s_i,
+        #   y_k = sum_{i<=k} s_i,   d y_k / d theta_j =  sum_{j<=i<=k} c_i   (eq. (2.2)).
+        band = np.zeros((n, n, n))                           # band[i, k, j] = 1 if j <= i <= k
+        for i in range(n):
+            band[i, i:, :i + 1] = 1.0
+        self._sums = np.concatenate([self._tri.T, band.reshape(n, n * n)], axis=1)  # (n, n + n^2)
+        self._n = n
+        self._I = np.eye(n)[None]
 
     def points(self, q):
-        phi = q @ self._tri.T                                        # (B, n) absolute link angles
-        seg = self.links * np.stack([np.cos(phi), np.sin(phi)], axis=1)  # (B, 2, n) link vectors
-        P = self.base[:, None] + np.cumsum(seg, axis=-1)              # (B, 2, n) elbows and tip
-        prev = np.concatenate([np.broadcast_to(self.base[:, None], P[..., :1].shape), P[..., :-1]], axis=-1)
-        # eq. (2.2): d p_k / d theta_j = (-(y_k - y_{j-1}), x_k - x_{j-1}) for j <= k,
-        # the velocity of point k when joint j turns at unit rate.
-        D = (P[..., :, None] - prev[..., None, :]) * self._tri       # (B, 2, k, j)
-        jac = np.stack([-D[:, 1], D[:, 0]], axis=2)                  # (B, k, 2, j)
-        return P.transpose(0, 2, 1), jac
+        B, n = q.shape[0], self._n
+        phi = q @ self._tri.T                                         # (B, n)
+        cs = np.empty((B, 2, n))
+        cs[:, 0] = self.links * np.cos(phi)
+        cs[:, 1] = self.links * np.sin(phi)
+        R = cs @ self._sums                                           # (B, 2, n + n^2)
+        pos = R[:, :, :n].transpose(0, 2, 1) + self.base              # (B, n, 2)
+        band = R[:, :, n:].reshape(B, 2, n, n)                        # (B, axis, k, j)
+        jac = np.empty((B, n, 2, n))
+        jac[:, :, 0] = -band[:, 1]
+        jac[:, :, 1] = band[:, 0]
+        return pos, jac
 
     def A(self, q):
-        return np.broadcast_to(np.eye(len(self.links)), (q.shape[0], len(self.links), len(self.links)))
+        # Constant: returned with a batch axis of 1, which broadcasts.
+        return self._I

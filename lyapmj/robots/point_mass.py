@@ -15,9 +15,12 @@ class PointMass:
         self.point_names = (name,)
 
     def points(self, q):
-        B = q.shape[0]
-        jac = np.broadcast_to(np.eye(2), (B, 1, 2, 2))
-        return q[:, None, :].copy(), jac.copy()
+        jac = np.zeros((q.shape[0], 1, 2, 2))
+        jac[:, 0, 0, 0] = jac[:, 0, 1, 1] = 1.0
+        return q[:, None, :].copy(), jac
 
     def A(self, q):
-        return np.broadcast_to(np.eye(2), (q.shape[0], 2, 2))
+        return _I2                 # constant, batch axis of 1 (broadcasts)
+
+
+_I2 = np.eye(2)[None]
