@@ -45,6 +45,8 @@ def _parser():
     r.add_argument("--out", default=None, help="output folder (default: results/SCENARIO)")
     v = sub.add_parser("validate", help="every built-in scenario with both engines")
     v.add_argument("--out", default="results", help="output folder (default: results)")
+    v.add_argument("--duration", type=_duration, default=None,
+                   help="override every scenario's duration (a quick check; verdicts then judge that span)")
     return p
 
 
@@ -80,7 +82,7 @@ def main(argv=None) -> int:
         if args.cmd == "validate":
             out = Path(args.out)
             _check_writable(out)
-            results = [experiment.run(name) for name in builtin_names()]
+            results = [experiment.run(name, duration=args.duration) for name in builtin_names()]
             all_m = []
             for res in results:
                 experiment.write_result(res, out / res.scenario.name)

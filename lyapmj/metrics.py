@@ -115,7 +115,7 @@ def evaluate(scenario, traj, scene, reference=None) -> dict:
 def deviation(scenario, traj, reference) -> dict:
     """Physics against the kinematic reference at the physics sample times, over
     the span both cover (the reference is interpolated linearly in q)."""
-    span = traj.t <= reference.t[-1]
+    span = traj.t <= reference.t[-1] + 1e-9          # d.time accumulates round-off
     t = traj.t[span]
     qk = np.stack([np.interp(t, reference.t, reference.q[:, i]) for i in range(reference.q.shape[1])], axis=1)
     pp = _point(scenario, traj.q[span], scenario.controlled_point)

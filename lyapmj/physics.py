@@ -5,8 +5,8 @@
 * ``simulate``: closed-loop physics. At every step the controller reads q, v
   from ``qpos``/``qvel`` and its acceleration u goes to a velocity servo as an
   acceleration command (``dyntype="integrator"``, ``actearly``: the servo's
-  reference velocity integrates u inside MuJoCo's step; MUJOCO notes give a
-  relative error ~1e-3 at kv = 1e6). The realised acceleration
+  reference velocity integrates u inside MuJoCo's step; the realised
+  acceleration falls short by about M / (kv dt), see mjcf/arm3/arm_defaults.xml). The realised acceleration
   (qvel' - qvel) / dt is recorded beside the commanded one.
 * ``clearance``: the signed distance of every judged geom pair along any
   trajectory (physics or kinematic), by setting qpos and asking MuJoCo, so

@@ -18,10 +18,12 @@
     </default>
     <!-- Acceleration command into a velocity servo: act' = ctrl = u,
          force = kv (act - qvel), applied in the same step (actearly).
-         kv = 1e6 against link inertias of order 1 to 10 kg m^2 keeps the servo lag
-         M/kv far below the time step. -->
+         Under implicitfast the realised acceleration falls short of u by about
+         M / (kv dt) of its change per step; with joint inertias M of order 10 to 40
+         kg m^2, kv = 1e8 makes that ~4e-4 (measured: rms 8e-4 of u on arm-wall;
+         1e-2 at kv = 1e7, 8e-2 at 1e6). Stable under implicitfast. -->
     <default class="accel">
-      <general dyntype="integrator" gainprm="1e6" biastype="affine" biasprm="0 0 -1e6" actearly="true"/>
+      <general dyntype="integrator" gainprm="1e8" biastype="affine" biasprm="0 0 -1e8" actearly="true"/>
     </default>
     <default class="obstacle">
       <geom type="box" rgba="0.55 0.55 0.5 1"/>

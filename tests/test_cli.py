@@ -1,0 +1,89 @@
+"""The command line: its outputs, and its errors as one line with nothing written."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from lyapmj import scenario
+
+REQUIRED = {"scenario", "variant", "engine", "duration", "target_reached", "final_error",
+            "convergence_time", "final_q", "V_monotone", "V_max_increase", "left_domain",
+            "min_margin", "min_clearance", "contact_free", "contacts", "peak_speed", "peak_accel"}
+PHYSICS_ONLY = {"accel_tracking_error", "max_deviation_from_kinematic"}
+
+
+def lyapmj(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "lyapmj.cli", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=600)
+
+
+def test_list_names_every_builtin_scenario():
+    r = lyapmj("list")
+    assert r.returncode == 0
+    lines = r.stdout.strip().splitlines()
+    assert [ln.split()[0] for ln in lines] == scenario.builtin_names()
+
+
+def test_run_writes_metrics_per_engine(tmp_path):
+    r = lyapmj("run", "arm-wall", "--duration", "0.2", "--out", str(tmp_path / "o"))
+    assert r.returncode == 0, r.stderr
+    for engine in ("kinematic", "physics"):
+        m = json.loads((tmp_path / "o" / engine / "metrics.json").read_text())
+        assert REQUIRED <= m.keys()
+        assert m["engine"] == engine and m["scenario"] == "arm-wall" and m["variant"] == "thesis"
+        assert m["duration"] == 0.2
+        assert (PHYSICS_ONLY <= m.keys()) == (engine == "physics")
+
+
+def test_run_one_engine_writes_only_that_engine(tmp_path):
+    r = lyapmj("run", "arm-wall", "--engine", "kinematic", "--duration", "0.1", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "kinematic" / "metrics.json").is_file()
+    assert not (tmp_path / "physics").exists()
+
+
+def test_a_run_that_leaves_D_V_still_exits_0_with_the_verdict(tmp_path):
+    r = lyapmj("run", "arm-rectangle", "--duration", "0.5", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "physics" / "metrics.json").read_text())
+    assert m["left_domain"]["term"] == "W17" and m["target_reached"] is False
+
+
+def test_validate_writes_the_report(tmp_path):
+    r = lyapmj("validate", "--duration", "0.1", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert {(m["scenario"], m["engine"]) for m in report} == {
+        (n, e) for n in scenario.builtin_names() for e in ("kinematic", "physics")}
+    md = (tmp_path / "report.md").read_text()
+    for n in scenario.builtin_names():
+        assert n in md
+
+
+@pytest.mark.parametrize("args, says", [
+    (["run", "no-such-scenario"], "unknown scenario 'no-such-scenario'"),
+    (["run", "arm-wall", "--engine", "warp"], "--engine"),
+    (["run", "arm-wall", "--duration", "-1"], "--duration"),
+    (["run", "arm-wall", "--duration", "nan"], "--duration"),
+    (["run", "missing.toml"], "not found"),
+    (["frobnicate"], "invalid choice"),
+])
+def test_errors_are_one_line_and_write_nothing(tmp_path, args, says):
+    out = tmp_path / "out"
+    r = lyapmj(*args, "--out", str(out)) if args[0] == "run" else lyapmj(*args)
+    assert r.returncode == 2
+    assert r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("lyapmj: error:") and says in lines[0], r.stderr
+    assert not out.exists()
+
+
+def test_unwritable_output_is_refused(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    r = lyapmj("run", "arm-wall", "--duration", "0.1", "--out", str(blocker / "sub"))
+    assert r.returncode == 2
+    assert len(r.stderr.strip().splitlines()) == 1 and "--out" in r.stderr
+    assert blocker.read_text() == "not a folder"

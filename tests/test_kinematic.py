@@ -1,0 +1,72 @@
+"""The kinematic reference: V never increases along it, it never integrates
+outside D(V), it agrees with an independent integrator, and reruns are
+bit-identical."""
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from lyapmj import kinematic, metrics, scenario
+
+SHORT = 2.0       # time units: enough to cross the fast transient of every scenario
+
+
+def test_V_never_increases_along_the_reference(scen):
+    tr = kinematic.integrate(scen.controller, scen.q0, scen.v0, SHORT)
+    rise = np.max(tr.V - np.minimum.accumulate(tr.V))
+    assert rise <= metrics.V_RISE_TOL * abs(tr.V[0]), rise
+    assert tr.V[-1] < tr.V[0]
+
+
+def test_every_recorded_state_is_inside_D_V(scen):
+    tr = kinematic.integrate(scen.controller, scen.q0, scen.v0, SHORT)
+    assert np.all(tr.W > 0)
+
+
+def test_agrees_with_scipy_dop853_on_a_smooth_run():
+    s = scenario.load("arm-moving-obstacle")
+    T = 1.0
+    tr = kinematic.integrate(s.controller, s.q0, s.v0, T)
+    nq = len(s.q0)
+
+    def f(t, y):
+        q, v = y[None, :nq], y[None, nq:]
+        return np.concatenate([v[0], s.controller.u(q, v)[0]])   # A = I here
+
+    ref = solve_ivp(f, (0, T), np.concatenate([s.q0, s.v0]), method="DOP853", rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(np.concatenate([tr.q[-1], tr.v[-1]]), ref.y[:, -1], rtol=1e-6, atol=1e-6)
+
+
+def test_reruns_are_bit_identical():
+    s = scenario.load("arm-wall")
+    a = kinematic.integrate(s.controller, s.q0, s.v0, 1.0)
+    b = kinematic.integrate(s.controller, s.q0, s.v0, 1.0)
+    for k in ("t", "q", "v", "u", "V", "W"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
+
+
+def test_initial_state_outside_D_V_is_a_verdict_not_a_run():
+    s = scenario.load("arm-rectangle")
+    q0 = s.q0.copy()
+    q0[1] = 0.0                       # theta2 = 0: the singular configuration W1 = |x4| = 0
+    tr = kinematic.integrate(s.controller, q0, s.v0, 1.0)
+    assert tr.left_domain["term"] == "W1"
+    assert tr.left_domain["time"] == 0.0
+    assert "initial state outside D(V)" in tr.left_domain["reason"]
+    assert len(tr.t) == 1
+
+
+def test_a_barrier_that_cannot_be_resolved_ends_in_a_verdict_naming_it():
+    """Table 2.2 as published drives the tip onto the circle (beta17 = 1e-6 acts
+    only within ~1e-8 of it): the reference stops there and names W17."""
+    s = scenario.load("arm-rectangle")
+    tr = kinematic.integrate(s.controller, s.q0, s.v0, 1.0)
+    assert tr.left_domain is not None and tr.left_domain["term"] == "W17"
+    assert 0 < tr.left_domain["time"] < 1.0
+    assert np.all(tr.W > 0) and np.all(np.isfinite(tr.V))
+
+
+def test_margin_drop_rule_forbids_jumping_a_barrier():
+    s = scenario.load("arm-rectangle")
+    tr = kinematic.integrate(s.controller, s.q0, s.v0, 1.0)
+    ratio = tr.W[1:] / tr.W[:-1]
+    assert np.all(ratio > 1 - kinematic.MARGIN_DROP)

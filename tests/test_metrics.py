@@ -1,0 +1,53 @@
+"""Verdicts from synthetic trajectories whose answers are known."""
+
+import numpy as np
+
+from lyapmj import metrics, physics, scenario
+from lyapmj.trajectory import Trajectory
+
+
+def _traj(s, t, q, V=None):
+    n = len(t)
+    W = s.potential.margins(q)[0]
+    V = np.linspace(1, 0, n) if V is None else V
+    return Trajectory("kinematic", t, q, np.zeros((n, 3)), np.zeros((n, 3)), V, W,
+                      extra={"method": "test", "rtol": 0, "atol": 0, "steps": n, "rejected": 0})
+
+
+def test_convergence_time_is_the_first_time_the_error_stays_below_tolerance():
+    s = scenario.load("arm-wall")
+    sc = physics.Scene(s)
+    t = np.linspace(0, 1, 11)
+    q = np.repeat(s.q0[None], 11, axis=0)
+    tr = _traj(s, t, q)
+    m = metrics.evaluate(s, tr, sc)
+    assert m["convergence_time"] is None and not m["target_reached"]   # never moved
+    # Pretend the target is where the arm rests from t = 0.6 on.
+    q[6:, 0] += 0.1
+    s.target = s.robot.points(q[-1:])[0][0, -1]
+    m = metrics.evaluate(s, _traj(s, t, q), sc)
+    assert m["convergence_time"] == t[6]
+    assert m["target_reached"] and m["final_error"] == 0.0
+
+
+def test_V_rise_is_measured_above_the_running_minimum():
+    s = scenario.load("arm-wall")
+    sc = physics.Scene(s)
+    t = np.linspace(0, 1, 5)
+    q = np.repeat(s.q0[None], 5, axis=0)
+    m = metrics.evaluate(s, _traj(s, t, q, V=np.array([5.0, 3.0, 3.5, 3.2, 1.0])), sc)
+    assert m["V_max_increase"] == 0.5 and not m["V_monotone"]
+    m = metrics.evaluate(s, _traj(s, t, q, V=np.array([5.0, 3.0, 3.0, 2.0, 1.0])), sc)
+    assert m["V_max_increase"] == 0.0 and m["V_monotone"]
+
+
+def test_contacts_are_reported_with_first_time_and_depth():
+    s = scenario.load("arm-rectangle")
+    sc = physics.Scene(s)
+    t = np.array([0.0, 1.0, 2.0])
+    q = np.array([s.q0, [np.pi / 3, -np.pi / 3, 2.534], s.q0])   # tip inside the circle at t = 1
+    m = metrics.evaluate(s, _traj(s, t, q), sc)
+    hits = [c for c in m["contacts"] if (c["geom1"], c["geom2"]) == ("link3", "circle")]
+    assert len(hits) == 1 and hits[0]["first_time"] == 1.0 and hits[0]["max_penetration"] > 0
+    assert not m["contact_free"]
+    assert m["min_clearance"]["link3|circle"] == -hits[0]["max_penetration"]

@@ -1,0 +1,55 @@
+"""MuJoCo physics under acceleration commands."""
+
+import numpy as np
+import pytest
+
+from lyapmj import experiment, physics, scenario
+
+
+def test_realised_acceleration_tracks_the_command():
+    s = scenario.load("arm-wall")
+    tr = physics.simulate(s, 0.5)
+    a, u = tr.extra["a_real"][:-1], tr.u[:-1]
+    rel = np.sqrt(np.mean((a - u) ** 2) / np.mean(u ** 2))
+    # M / (kv dt) ~ 4e-4 for kv = 1e8 (mjcf/arm3/arm_defaults.xml)
+    assert rel < 2e-3, rel
+
+
+def test_physics_follows_the_kinematic_reference_before_any_contact():
+    res = experiment.run("arm-wall", duration=0.5)
+    m = res.metrics["physics"]
+    assert m["max_deviation_from_kinematic"] < 1e-2
+    assert m["deviation_compared_until"] == pytest.approx(0.5)
+
+
+def test_reruns_are_bit_identical():
+    s = scenario.load("arm-moving-obstacle")
+    a = physics.simulate(s, 0.2)
+    b = physics.simulate(s, 0.2)
+    for k in ("t", "q", "v", "u", "V", "W"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
+    np.testing.assert_array_equal(a.extra["a_real"], b.extra["a_real"])
+
+
+def test_leaving_D_V_in_physics_is_a_verdict():
+    """Table 2.2 in physics: the tip crosses W17 = 0 within the first steps; the
+    run stops with the term and time, and every number before it is finite."""
+    s = scenario.load("arm-rectangle")
+    tr = physics.simulate(s, 1.0)
+    assert tr.left_domain["term"] == "W17"
+    assert tr.W[-1, s.potential.names.index("W17")] <= 0
+    assert np.all(tr.W[:-1] > 0)
+    assert np.all(np.isfinite(tr.q)) and np.all(np.isfinite(tr.V))
+
+
+def test_judged_pairs_cover_every_moving_geom_against_every_obstacle():
+    s = scenario.load("arm-moving-obstacle")
+    sc = physics.Scene(s)
+    names = set(sc.pair_names)
+    for link in ("link1", "link2", "link3"):
+        for obst in ("left_wall", "right_wall", "floor", "roof", "disc"):
+            assert f"{link}|{obst}" in names
+    for wall in ("left_wall", "right_wall", "floor", "roof"):
+        assert f"disc|{wall}" in names              # the moving circle is judged too
+    assert "link1|link2" not in names                # joined at their joint
+    assert "link1|link3" in names                     # self-collision is judged

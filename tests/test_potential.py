@@ -1,0 +1,110 @@
+"""The analytic value and gradient of every term of P, against central finite
+differences at random points of D(V)."""
+
+import numpy as np
+import pytest
+
+from conftest import random_states_in_domain
+from lyapmj.potential import Attraction, Bound, Circle, Potential
+from lyapmj.robots import PlanarArm
+
+H = 1e-6          # central-difference step: truncation ~H^2, round-off ~eps/H
+RTOL = 1e-6       # what those two errors allow on these O(1..1e3) quantities
+
+
+def fd_grad(fun, q):
+    """d fun / dq by central differences; fun maps (B, nq) to (B, ...)."""
+    cols = []
+    for i in range(q.shape[1]):
+        e = np.zeros(q.shape[1])
+        e[i] = H
+        cols.append((fun(q + e) - fun(q - e)) / (2 * H))
+    return np.stack(cols, axis=-1)
+
+
+def assert_close(a, b):
+    scale = max(1.0, float(np.max(np.abs(b))))
+    assert np.max(np.abs(a - b)) <= RTOL * scale, np.max(np.abs(a - b))
+
+
+def test_grad_P_matches_finite_differences(scen):
+    q = random_states_in_domain(scen, 8, np.random.default_rng(1))
+    P, gradP, W = scen.potential.evaluate(q)
+    assert np.all(W > 0)
+    assert_close(gradP, fd_grad(lambda x: scen.potential.evaluate(x)[0], q))
+
+
+def test_every_margin_gradient_matches_finite_differences(scen):
+    q = random_states_in_domain(scen, 8, np.random.default_rng(2))
+    W, dW = scen.potential.margins(q)
+    assert dW.shape == (len(q), len(scen.potential.names), len(scen.q0))
+    assert_close(dW, fd_grad(lambda x: scen.potential.margins(x)[0], q))
+
+
+def test_attraction_gradient_matches_finite_differences(scen):
+    q = random_states_in_domain(scen, 8, np.random.default_rng(3))
+    F, dF = scen.potential.attraction(q)
+    assert np.all(F >= 0)
+    assert_close(dF, fd_grad(lambda x: scen.potential.attraction(x)[0], q))
+
+
+def test_P_is_F_times_one_plus_sum_beta_over_W(scen):
+    q = random_states_in_domain(scen, 4, np.random.default_rng(4))
+    P, _, W = scen.potential.evaluate(q)
+    F, _ = scen.potential.attraction(q)
+    np.testing.assert_allclose(P, F * (1 + (scen.potential.beta / W).sum(axis=1)), rtol=1e-12)
+
+
+def test_batch_equals_one_at_a_time(scen):
+    """A batch gives each row what it gives alone (to round-off: BLAS may sum a
+    batched product in another order)."""
+    q = random_states_in_domain(scen, 5, np.random.default_rng(5))
+    P, g, W = scen.potential.evaluate(q)
+    for i in range(len(q)):
+        Pi, gi, Wi = scen.potential.evaluate(q[i:i + 1])
+        np.testing.assert_allclose(Pi[0], P[i], rtol=1e-13)
+        np.testing.assert_allclose(gi[0], g[i], rtol=1e-12, atol=1e-12 * np.abs(g[i]).max())
+        np.testing.assert_array_equal(Wi[0], W[i])
+
+
+def test_margin_values_are_the_thesis_formulas():
+    """Table 2.1 written out by hand for the Table 2.2 arm at one configuration."""
+    l1, l2, l3 = 3.0, 2.5, 2.0
+    arm = PlanarArm([l1, l2, l3])
+    terms = [Bound("W2", 1, "theta2", -1, np.pi, absolute=True),
+             Bound("W10", 1, "theta1", -1, np.pi / 2),
+             Bound("W13", 1, "elbow2.y", -1, 6.0),
+             Circle("W17", 1, "tip", (2.7, 3.5), 1.0)]
+    pot = Potential(arm, [Attraction("tip", (2.0, 5.0))], terms)
+    x3, x4, x5 = 0.7, -1.1, 0.9
+    W, _ = pot.margins(np.array([[x3, x4, x5]]))
+    x1 = l1 * np.cos(x3) + l2 * np.cos(x3 + x4) + l3 * np.cos(x3 + x4 + x5)
+    x2 = l1 * np.sin(x3) + l2 * np.sin(x3 + x4) + l3 * np.sin(x3 + x4 + x5)
+    expect = [np.pi - abs(x4), np.pi / 2 - x3, 6 - (l1 * np.sin(x3) + l2 * np.sin(x3 + x4)),
+              0.5 * ((x1 - 2.7) ** 2 + (x2 - 3.5) ** 2 - 1.0)]
+    np.testing.assert_allclose(W[0], expect, rtol=1e-13)
+
+
+def test_moving_circle_pushes_both_bodies():
+    """W17 of Table 3.1 depends on the tip and on the circle's centre (x9, x10)."""
+    from lyapmj.scenario import load
+    s = load("arm-moving-obstacle")
+    i = s.potential.names.index("W17")
+    _, dW = s.potential.margins(s.q0[None])
+    assert np.all(dW[0, i, 3:] != 0)      # d W17 / d(x9, x10) = -(tip - centre)
+    tip = s.robot.points(s.q0[None])[0][0, s.robot.point_names.index("tip")]
+    np.testing.assert_allclose(dW[0, i, 3:], -(tip - s.q0[3:]), rtol=1e-12)
+
+
+@pytest.mark.parametrize("bad, field", [
+    (dict(point="nope", circle=(0, 0), radius=1), "unknown point"),
+    (dict(feature="tip.z"), "neither a coordinate"),
+])
+def test_bad_terms_are_refused_with_the_field(bad, field):
+    arm = PlanarArm([1.0, 1.0])
+    if "circle" in bad:
+        term = Circle("Wx", 1.0, bad["point"], bad["circle"], bad["radius"])
+    else:
+        term = Bound("Wx", 1.0, bad["feature"], 1, 0.0)
+    with pytest.raises(ValueError, match=field):
+        Potential(arm, [Attraction("tip", (1.0, 1.0))], [term])

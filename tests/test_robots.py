@@ -1,0 +1,84 @@
+"""Robot geometry: analytic points against MuJoCo sites, Jacobians against
+finite differences, and the thesis's own state equations (2.3)."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from lyapmj import physics
+from lyapmj.robots import Composite, PlanarArm, PointMass
+from lyapmj.scenario import load
+
+from test_potential import fd_grad
+
+
+@pytest.mark.parametrize("name", ["arm-rectangle", "arm-wall", "arm-moving-obstacle"])
+def test_points_equal_mujoco_sites(name):
+    s = load(name)
+    scene = physics.Scene(s)
+    q = s.q0 + np.random.default_rng(0).uniform(-1.5, 1.5, size=(50, len(s.q0)))
+    mine = s.robot.points(q)[0]
+    theirs = physics.site_positions(scene, q)
+    has_site = scene.sites >= 0
+    assert has_site.all(), "every robot point has a site of its name"
+    np.testing.assert_allclose(mine, theirs, atol=1e-12)
+
+
+@pytest.mark.parametrize("robot", [PlanarArm([3, 2.5, 2]), PlanarArm([1.0, 0.5], base=(0.3, -0.2)),
+                                   Composite([PlanarArm([3, 2, 1]), PointMass("disc")])])
+def test_point_jacobians_match_finite_differences(robot):
+    q = np.random.default_rng(1).uniform(-3, 3, size=(6, len(robot.coords)))
+    pos, jac = robot.points(q)
+    fd = fd_grad(lambda x: robot.points(x)[0], q)
+    np.testing.assert_allclose(jac, fd, atol=1e-8)
+
+
+def test_thesis_state_equations_2_3_track_the_tip():
+    """Integrating (2.3) literally, with x1, x2 as states and dx1/dt, dx2/dt as
+    printed, keeps (x1, x2) on the tip computed from the angles: the thesis's
+    5-coordinate system and the 3-coordinate arm are the same dynamics."""
+    l1, l2, l3 = 3.0, 2.5, 2.0
+    arm = PlanarArm([l1, l2, l3])
+
+    def rates(t):   # any smooth joint rates
+        return np.array([0.3 * np.cos(t), -0.5 * np.sin(2 * t), 0.4])
+
+    def f(t, x):
+        x1, x2, x3, x4, _ = x
+        x6, x7, x8 = rates(t)
+        dx1 = -x6 * x2 - x7 * (x2 - l1 * np.sin(x3)) - x8 * (x2 - l1 * np.sin(x3) - l2 * np.sin(x3 + x4))
+        dx2 = x6 * x1 + x7 * (x1 - l1 * np.cos(x3)) + x8 * (x1 - l1 * np.cos(x3) - l2 * np.cos(x3 + x4))
+        return [dx1, dx2, x6, x7, x8]
+
+    th0 = np.array([np.pi / 3, -2 * np.pi / 3, 2 * np.pi / 3])
+    tip0 = arm.points(th0[None])[0][0, -1]
+    sol = solve_ivp(f, (0, 5), [*tip0, *th0], rtol=1e-11, atol=1e-12, dense_output=True)
+    t = np.linspace(0, 5, 40)
+    x = sol.sol(t).T
+    tip = arm.points(x[:, 2:])[0][:, -1]
+    np.testing.assert_allclose(x[:, :2], tip, atol=1e-8)
+
+
+def test_initial_tip_of_table_2_3_is_as_published():
+    s = load("arm-wall")
+    tip = s.robot.points(s.q0[None])[0][0, -1]
+    # Table 2.3 prints 4 and 5 decimals: agree to the printed precision.
+    np.testing.assert_allclose(tip, [4.29788, 2.6157], atol=5e-5)
+
+
+def test_initial_tip_of_table_2_2_is_not_the_published_3_3():
+    """NOTES item 1: the published angles put the tip at (3.75, 2.165)."""
+    s = load("arm-rectangle")
+    tip = s.robot.points(s.q0[None])[0][0, -1]
+    np.testing.assert_allclose(tip, [3.75, 2.5 * np.sqrt(3) / 2], atol=1e-12)
+
+
+def test_duplicate_names_are_refused():
+    with pytest.raises(ValueError, match="duplicate"):
+        Composite([PlanarArm([1, 1]), PlanarArm([1, 1])])
+
+
+@pytest.mark.parametrize("links", [[], [1, 0], [1, -2], [1, float("nan")]])
+def test_bad_links_are_refused(links):
+    with pytest.raises(ValueError, match="robot.links"):
+        PlanarArm(links)
