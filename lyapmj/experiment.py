@@ -50,6 +50,20 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     return Result(s, trajs, out)
 
 
+def reproduce(name: str, out: str | Path = "results") -> Result:
+    """Run one built-in scenario in both engines, write DIR/<name>/<engine>/ and
+    print its verdicts: what each script in experiments/ does."""
+    from .report import verdict_rows
+    res = run(name)
+    write_result(res, Path(out) / name)
+    print(f"{res.scenario.title}  [{res.scenario.source}]")
+    for engine, m in res.metrics.items():
+        print(f"  {engine}:")
+        for k, v in verdict_rows(m).items():
+            print(f"    {k:22s} {v}")
+    return res
+
+
 def jsonable(x):
     """Plain JSON: numpy scalars to Python, NaN and infinities to null."""
     if isinstance(x, dict):

@@ -41,11 +41,12 @@ class _Rhs:
         Y = np.atleast_2d(Y)
         q, v = Y[:, :self.nq], Y[:, self.nq:]
         ev = self.c.evaluate(q, v)
-        dq = np.matmul(ev["A"], v[:, :, None])[:, :, 0]
-        dy = np.concatenate([dq, ev["u"]], axis=1)
+        dy = np.empty_like(Y)
+        dy[:, :self.nq] = np.matmul(ev["A"], v[:, :, None])[:, :, 0]
+        dy[:, self.nq:] = ev["u"]
         W = ev["W"]
         in_domain = W.min(axis=1) > 0 if W.shape[1] else np.ones(len(Y), bool)
-        finite = np.all(np.isfinite(dy), axis=1) & np.isfinite(ev["V"])
+        finite = np.isfinite(dy.sum(axis=1) + ev["V"])     # a NaN or inf anywhere shows in the sum
         return dy, ev["u"], ev["V"], W, in_domain, finite
 
 
@@ -59,7 +60,7 @@ def _why(W, in_domain, finite, row=0):
 
 # ---------------------------------------------------------------- DOPRI5 ----
 # Dormand-Prince 5(4) tableau (Hairer, Norsett, Wanner I, Table 5.2).
-_DP_A = [
+_DP_A = [np.array(row) for row in (
     [],
     [1 / 5],
     [3 / 40, 9 / 40],
@@ -67,25 +68,24 @@ _DP_A = [
     [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729],
     [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
     [35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
-]
+)]
 _DP_B = np.array([35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0])
 _DP_E = _DP_B - np.array([5179 / 57600, 0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40])
 
 
 def _dopri_step(f, y, h, f0, err_norm):
     """One attempt. Returns (why_rejected or None, y_new, f(y_new) tuple, err)."""
-    K = [f0[0][0]]
+    K = np.empty((7, len(y)))
+    K[0] = f0[0][0]
     for s in range(1, 7):
-        ys = y + h * sum(a * K[j] for j, a in enumerate(_DP_A[s]) if a)
+        ys = y + h * (_DP_A[s] @ K[:s])
         fs = f(ys)
         why = _why(fs[3], fs[4], fs[5])
         if why:
             return why, None, None, np.inf
-        K.append(fs[0][0])
+        K[s] = fs[0][0]
     # FSAL: the 7th stage was evaluated at y_new.
-    y_new = ys
-    err = err_norm(h * sum(e * K[j] for j, e in enumerate(_DP_E) if e), y, y_new)
-    return None, y_new, fs, err
+    return None, ys, fs, err_norm(h * (_DP_E @ K), y, ys)
 
 
 # ------------------------------------------------------------ the driver ----

@@ -14,6 +14,10 @@ from .physics import clearance
 V_RISE_TOL = 1e-6
 # Convergence of the controllers u -> 0 is judged over the last tenth of a run.
 TAIL = 0.1
+# An intended contact counts as touching within this gap: MuJoCo's resting
+# contacts sit within ~1e-4 of zero, and the wall of Table 2.3 is placed to the
+# printed precision of x1 (5 decimals).
+TOUCH = 1e-3
 
 
 def _running_rise(V):
@@ -90,6 +94,12 @@ def evaluate(scenario, traj, scene, reference=None) -> dict:
         "min_clearance": {n: float(dist[:, j].min()) for j, n in enumerate(scene.pair_names)},
         "contact_free": not any(not c["intended"] for c in contacts),
         "contacts": contacts,
+        # For a contact the scenario intends (the tip on the wall of Table 2.3):
+        # how far the pair ever separates, and for what share of the run it touches.
+        "intended_contacts": {
+            n: {"max_gap": float(dist[:, j].max()),
+                "touching_fraction": float(np.mean(dist[:, j] <= TOUCH))}
+            for j, n in enumerate(scene.pair_names) if scene.intended[j]},
         "peak_speed": {n: float(np.max(np.abs(v[:, i]))) for i, n in enumerate(vel_names)},
         "peak_accel": {n: float(np.max(np.abs(accel[:, i]))) for i, n in enumerate(vel_names)},
         "u_tail_max": float(np.max(np.abs(traj.u[tail]))),

@@ -19,6 +19,8 @@ actuator ``coords[i]``.
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -100,7 +102,7 @@ def judged_pairs(m):
 
 
 def _warnings(d):
-    return sum(int(w.number) for w in d.warning)
+    return int(d.warning.number.sum())
 
 
 def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
@@ -124,18 +126,16 @@ def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
     for k in range(n + 1):
         qk, vk = d.qpos[scene.qadr], d.qvel[scene.vadr]
         t[k], q[k], v[k] = d.time, qk, vk
-        if not (np.all(np.isfinite(qk)) and np.all(np.isfinite(vk))):
-            diverged = {"time": float(d.time), "reason": "non-finite MuJoCo state"}
-            break
         ev = ctrl.evaluate(qk[None], vk[None])
         V[k], W[k], u[k] = ev["V"][0], ev["W"][0], ev["u"][0]
+        # A non-finite state makes V non-finite, so two scalar checks cover it.
+        if not (math.isfinite(V[k]) and math.isfinite(u[k].sum())):
+            diverged = {"time": float(d.time), "reason": "non-finite state, V or u"}
+            break
         if nm and W[k].min() <= 0:
             i = int(np.argmin(W[k]))
             left = {"term": names[i], "time": float(d.time),
                     "reason": f"the physics state left D(V): {names[i]} = {W[k, i]:.6g} <= 0"}
-            break
-        if not (np.all(np.isfinite(u[k])) and np.isfinite(V[k])):
-            diverged = {"time": float(d.time), "reason": "non-finite V or u"}
             break
         if k == n:
             break

@@ -209,13 +209,18 @@ class Potential:
         X, Jp = self.features(q)
         F, dFdX = self._attraction_X(X)
         W, gb, d = self._margins_X(X)
-        # Outside D(V) (some W_i <= 0) the numbers mean nothing; callers check W.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = self._beta_int / W                                # beta_i / W_i
-            S = 1.0 + ratio.sum(axis=1)
-            w = ratio / W                                             # beta_i / W_i^2
-            nb = self._nb
-            wc = w[:, nb:, None] * d
-            sum_dW = (w[:, :nb] * gb) @ self._b_sel + wc[..., 0] @ self._c_sel[0] + wc[..., 1] @ self._c_sel[1]
-            dPdX = dFdX * S[:, None] - F[:, None] * sum_dW
+        if W.size and W.min() <= 0:
+            # Outside D(V) the numbers mean nothing (callers check W); say so quietly.
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return self._combine(F, dFdX, W, gb, d, Jp)
+        return self._combine(F, dFdX, W, gb, d, Jp)
+
+    def _combine(self, F, dFdX, W, gb, d, Jp):
+        ratio = self._beta_int / W                                    # beta_i / W_i
+        S = 1.0 + ratio.sum(axis=1)
+        w = ratio / W                                                 # beta_i / W_i^2
+        nb = self._nb
+        wc = w[:, nb:, None] * d
+        sum_dW = (w[:, :nb] * gb) @ self._b_sel + wc[..., 0] @ self._c_sel[0] + wc[..., 1] @ self._c_sel[1]
+        dPdX = dFdX * S[:, None] - F[:, None] * sum_dW
         return F * S, self._to_q(dPdX, Jp), self._report(W)

@@ -63,6 +63,9 @@ def markdown(all_metrics: list[dict]) -> str:
                      f"V {_f(m['V_initial'], 4)} -> {_f(m['V_final'], 4)}")
         tight = sorted(m["min_margin"].items(), key=lambda kv: kv[1])[:3]
         lines.append("- smallest margins: " + ", ".join(f"{k} = {_f(v)}" for k, v in tight))
+        for pair, g in m.get("intended_contacts", {}).items():
+            lines.append(f"- intended contact {pair}: touching {100 * g['touching_fraction']:.0f} % "
+                         f"of the run, largest gap {_f(g['max_gap'])}")
         for c in m["contacts"]:
             kind = "intended" if c["intended"] else "COLLISION"
             lines.append(f"- {kind}: {c['geom1']} / {c['geom2']} from t = {_f(c['first_time'])}, "

@@ -1,0 +1,103 @@
+"""Speed of lyapmj, measured as ratios in one run (not a test).
+
+    python benchmarks/bench.py
+
+1. bare ``mj_step`` of the arm model, per step;
+2. closed-loop physics (controller + step), per step, and its ratio to 1;
+3. the controller alone for a batch of B states, per state;
+4. the kinematic reference against a naive baseline (scipy LSODA with a
+   central finite-difference gradient of P) at the same tolerance.
+"""
+
+from __future__ import annotations
+
+import time
+
+import mujoco
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from lyapmj import kinematic, physics, scenario
+
+
+def best_of(fn, repeat=3):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return min(times), out
+
+
+def bare_step(scene, n=20000):
+    m = scene.model
+    d = scene.data_at(scene.scenario.q0, scene.scenario.v0)
+    t, _ = best_of(lambda: [mujoco.mj_step(m, d) for _ in range(n)])
+    return t / n
+
+
+def closed_loop(s, scene, T):
+    t, tr = best_of(lambda: physics.simulate(s, T, scene))
+    return t / (len(tr.t) - 1), tr
+
+
+def naive_reference(s, T, rtol, atol):
+    """LSODA on dq/dt = v, dv/dt = -alpha v - grad P, grad P by central differences."""
+    pot, alpha, nq = s.potential, s.controller.alpha, len(s.q0)
+    h = 1e-7
+
+    def P(q):
+        return pot.evaluate(q[None])[0][0]
+
+    def f(t, y):
+        q, v = y[:nq], y[nq:]
+        g = np.empty(nq)
+        for i in range(nq):
+            e = np.zeros(nq)
+            e[i] = h
+            g[i] = (P(q + e) - P(q - e)) / (2 * h)
+        return np.concatenate([v, -alpha * v - g])      # A = I and quadratic K on these arms
+
+    return solve_ivp(f, (0, T), np.concatenate([s.q0, s.v0]), method="LSODA", rtol=rtol, atol=atol)
+
+
+def main():
+    print(f"mujoco {mujoco.__version__}, numpy {np.__version__}")
+    s = scenario.load("arm-wall")                  # the arm model; runs ~5 units in physics
+    scene = physics.Scene(s)
+    bare = bare_step(scene)
+    loop, tr = closed_loop(s, scene, 4.0)
+    print(f"bare mj_step (arm, {mujoco.mjtIntegrator(scene.model.opt.integrator).name}): {bare * 1e6:8.2f} us/step")
+    print(f"closed loop (controller + step):            {loop * 1e6:8.2f} us/step over {len(tr.t) - 1} steps")
+    print(f"ratio closed loop / bare mj_step:           {loop / bare:8.1f} x   (target <= 3)")
+
+    c = scenario.load("arm-rectangle").controller
+    rng = np.random.default_rng(0)
+    for B in (1, 64, 1024):
+        q = np.array([np.pi / 3, -2 * np.pi / 3, 2 * np.pi / 3]) + 0.05 * rng.standard_normal((B, 3))
+        v = 0.01 * rng.standard_normal((B, 3))
+        n = max(1, 2000 // B)
+        t, _ = best_of(lambda: [c.evaluate(q, v) for _ in range(n)])
+        print(f"controller, batch of {B:5d} states:           {t / n / B * 1e6:8.2f} us/state")
+
+    print()
+    rtol, atol = kinematic.RTOL, kinematic.ATOL
+    for name, T in (("arm-rectangle", 20.0), ("arm-moving-obstacle", 20.0), ("arm-wall", 20.0)):
+        s = scenario.load(name)
+        t_ref, ref = best_of(lambda: kinematic.integrate(s.controller, s.q0, s.v0, T), repeat=1)
+        end = ref.t[-1]
+        if name == "arm-wall":
+            print(f"{name}: the naive baseline needs a quadratic K; V1 of section 2.6.1 is not one -- skipped")
+            print(f"  reference {t_ref:.2f} s for {end:.4g} units, {ref.extra['steps']} steps")
+            continue
+        t_naive, nv = best_of(lambda: naive_reference(s, end, rtol, atol), repeat=1)
+        gap = np.max(np.abs(nv.y[:, -1] - np.concatenate([ref.q[-1], ref.v[-1]])))
+        note = f" (reference stopped: {ref.left_domain['term']} at t = {end:.4g})" if ref.left_domain else ""
+        print(f"{name}, {end:.4g} units{note}, rtol {rtol:g}:")
+        print(f"  reference {t_ref:7.2f} s ({ref.extra['steps']} steps), naive LSODA + FD grad P "
+              f"{t_naive:7.2f} s ({nv.nfev} RHS evaluations, {nv.nfev * 2 * len(s.q0)} P evaluations)")
+        print(f"  speed-up {t_naive / t_ref:6.2f} x   (target >= 50); final states differ by {gap:.2e}")
+
+
+if __name__ == "__main__":
+    main()
