@@ -61,6 +61,17 @@ def naive_reference(s, T, rtol, atol):
     return solve_ivp(f, (0, T), np.concatenate([s.q0, s.v0]), method="LSODA", rtol=rtol, atol=atol)
 
 
+def lsoda_analytic(s, T, rtol, atol):
+    """The same LSODA with the analytic right-hand side: separates what the
+    analytic gradient buys from what the integrator buys."""
+    nq, c = len(s.q0), s.controller
+
+    def f(t, y):
+        return np.concatenate([y[nq:], c.u(y[None, :nq], y[None, nq:])[0]])
+
+    return solve_ivp(f, (0, T), np.concatenate([s.q0, s.v0]), method="LSODA", rtol=rtol, atol=atol)
+
+
 def main():
     print(f"mujoco {mujoco.__version__}, numpy {np.__version__}")
     s = scenario.load("arm-wall")                  # the arm model; runs ~5 units in physics
@@ -97,6 +108,11 @@ def main():
         print(f"  reference {t_ref:7.2f} s ({ref.extra['steps']} steps), naive LSODA + FD grad P "
               f"{t_naive:7.2f} s ({nv.nfev} RHS evaluations, {nv.nfev * 2 * len(s.q0)} P evaluations)")
         print(f"  speed-up {t_naive / t_ref:6.2f} x   (target >= 50); final states differ by {gap:.2e}")
+        t_la, la = best_of(lambda: lsoda_analytic(s, end, rtol, atol), repeat=1)
+        print(f"  LSODA with the analytic gradient (not domain-aware): {t_la:7.2f} s "
+              f"({la.nfev} RHS evaluations): {t_naive / t_la:5.2f} x the naive baseline")
+        print(f"  cost per RHS evaluation: reference {t_ref / (6 * max(ref.extra['steps'] + ref.extra['rejected'], 1)) * 1e6:6.1f} us, "
+              f"naive {t_naive / nv.nfev * 1e6:6.1f} us")
 
 
 if __name__ == "__main__":

@@ -154,11 +154,10 @@ class Scenario:
         return self.controller.potential
 
 
-def _named_vector(t: _Table, key: str, names, field_name: str):
+def _named_vector(t: _Table, key: str, names, positive=False):
+    """One value per named coordinate, e.g. q = { theta1 = "pi/3", ... }."""
     tab = t.table(key)
-    vals = []
-    for n in names:
-        vals.append(tab.num(n))
+    vals = [tab.positive(n) if positive else tab.num(n) for n in names]
     tab.done()
     return np.array(vals)
 
@@ -228,8 +227,8 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
         raise ScenarioError(f"kinetic: {kinetic!r} is not one of {KINETIC}")
 
     scene_rel = t.get("scene", kind=str)
-    base = origin.parent if origin is not None else mjcf_dir()
-    scene = (base / scene_rel).resolve() if origin is not None else (mjcf_dir() / scene_rel)
+    # A user's file names its model relative to itself; a built-in, inside mjcf/.
+    scene = (origin.parent / scene_rel).resolve() if origin is not None else mjcf_dir() / scene_rel
     if not scene.is_file():
         raise ScenarioError(f"scene: model file {scene_rel!r} not found")
 
@@ -260,13 +259,13 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
         raise ScenarioError(str(e)) from None
 
     init = t.table("initial")
-    q0 = _named_vector(init, "q", robot.coords, "initial.q")
-    v0 = _named_vector(init, "v", robot.velocities, "initial.v")
+    q0 = _named_vector(init, "q", robot.coords)
+    v0 = _named_vector(init, "v", robot.velocities)
     init.get("source", "", str)
     init.done()
 
     gains = t.table("gains")
-    alpha = _named_vector(gains, "alpha", robot.velocities, "gains.alpha")
+    alpha = _named_vector(gains, "alpha", robot.velocities, positive=True)
     gains.get("source", "", str)
     gains.done()
 

@@ -1,0 +1,95 @@
+"""Scenario files: every built-in loads, numbers parse as the thesis prints
+them, and a bad value is refused with a message naming its field."""
+
+import math
+import shutil
+import tomllib
+from importlib import resources
+
+import pytest
+
+from lyapmj import scenario
+from lyapmj.scenario import ScenarioError, from_dict, number
+
+
+def builtin_dict(name):
+    return tomllib.loads((resources.files("lyapmj.scenarios") / f"{name}.toml").read_text())
+
+
+@pytest.mark.parametrize("text, value", [("pi/3", math.pi / 3), ("-2pi/3", -2 * math.pi / 3),
+                                         ("pi", math.pi), ("pi/180", math.pi / 180), (4.5, 4.5), (2, 2.0)])
+def test_numbers_as_the_thesis_prints_them(text, value):
+    assert number(text, "x") == pytest.approx(value, rel=1e-15)
+
+
+@pytest.mark.parametrize("text", ["pie", "3pi/", "1e400", True, "nan"])
+def test_bad_numbers_are_refused(text):
+    with pytest.raises(ScenarioError, match="^x:"):
+        number(text, "x")
+
+
+def test_every_builtin_loads_with_the_thesis_variant():
+    for name in scenario.builtin_names():
+        s = scenario.load(name)
+        assert s.name == name and s.variant == "thesis"
+        assert s.source.startswith("Ali (2006)")
+
+
+def test_the_published_end_effector_of_table_2_2_lies_inside_the_circle():
+    """NOTES item 1: the literal (x1, x2) = (3, 3) would start outside D(V)."""
+    s = scenario.load("arm-rectangle")
+    w17 = next(t for t in s.potential.terms if t.name == "W17")
+    x1, x2 = 3.0, 3.0
+    W17 = 0.5 * ((x1 - w17.center[0]) ** 2 + (x2 - w17.center[1]) ** 2 - w17.radius ** 2)
+    assert W17 == pytest.approx(-0.33)
+
+
+def mutate(path, value):
+    d = builtin_dict("arm-rectangle")
+    target = d
+    for key in path[:-1]:
+        target = target[key]
+    if value is KeyError:
+        del target[path[-1]]
+    else:
+        target[path[-1]] = value
+    return d
+
+
+@pytest.mark.parametrize("path, value, field", [
+    (("colour",), "red", "colour: unknown key"),
+    (("duration",), -1, "duration: must be > 0"),
+    (("duration",), "ten", "duration: expected a number"),
+    (("tolerance",), KeyError, "tolerance: missing"),
+    (("kinetic",), "cubic", "kinetic:"),
+    (("robot", 0, "links"), [3, 0, 2], "robot[0].links"),
+    (("robot", 0, "kind"), "hexapod", "robot[0].kind"),
+    (("initial", "q", "theta4"), 1.0, "initial.q.theta4: unknown key"),
+    (("initial", "v"), {"theta1_dot": 0}, "initial.v.theta2_dot: missing"),
+    (("gains", "alpha", "theta2_dot"), 0, "gains.alpha.theta2_dot: must be > 0"),
+    (("avoid", 3, "beta"), -0.01, "avoid[3].beta: must be > 0"),
+    (("avoid", 5, "point"), "knee", "unknown point 'knee'"),
+    (("avoid", 5, "axis"), "z", "avoid[5].axis"),
+    (("target", "position"), [1, 2, 3], "target.position: expected a list of 2 numbers"),
+    (("scene",), "arm3/nowhere.xml", "scene: model file"),
+    (("physics", "intended_contacts"), [["link3"]], "physics.intended_contacts"),
+])
+def test_a_bad_value_names_its_field(path, value, field):
+    with pytest.raises(ScenarioError) as e:
+        from_dict(mutate(path, value))
+    assert field in str(e.value)
+    assert "\n" not in str(e.value)
+
+
+def test_unknown_builtin_lists_the_known_ones():
+    with pytest.raises(ScenarioError, match="arm-rectangle"):
+        scenario.load("arm-rectangel")
+
+
+def test_a_user_file_resolves_its_scene_next_to_itself(tmp_path):
+    shutil.copytree(scenario.mjcf_dir() / "arm3", tmp_path / "models")
+    text = (resources.files("lyapmj.scenarios") / "arm-wall.toml").read_text()
+    text = text.replace('scene = "arm3/scene_wall.xml"', 'scene = "models/scene_wall.xml"')
+    (tmp_path / "mine.toml").write_text(text)
+    s = scenario.load(tmp_path / "mine.toml")
+    assert s.scene == (tmp_path / "models" / "scene_wall.xml").resolve()
