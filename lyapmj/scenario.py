@@ -73,24 +73,24 @@ class _Table:
     def _f(self, key):
         return f"{self.where}.{key}" if self.where else key
 
-    def get(self, key, default=..., kind=None):
+    def _lookup(self, key, default):
+        """(present, value); a key with no default must be present."""
         self.used.add(key)
-        if key not in self.data:
-            if default is ...:
-                raise ScenarioError(f"{self._f(key)}: missing")
-            return default
-        val = self.data[key]
-        if kind is not None and (not isinstance(val, kind) or (isinstance(val, bool) and kind is not bool)):
+        if key in self.data:
+            return True, self.data[key]
+        if default is ...:
+            raise ScenarioError(f"{self._f(key)}: missing")
+        return False, default
+
+    def get(self, key, default=..., kind=None):
+        present, val = self._lookup(key, default)
+        if present and kind is not None and (not isinstance(val, kind) or (isinstance(val, bool) and kind is not bool)):
             raise ScenarioError(f"{self._f(key)}: wrong type {type(val).__name__}")
         return val
 
     def num(self, key, default=...):
-        self.used.add(key)
-        if key not in self.data:
-            if default is ...:
-                raise ScenarioError(f"{self._f(key)}: missing")
-            return default
-        return number(self.data[key], self._f(key))
+        present, val = self._lookup(key, default)
+        return number(val, self._f(key)) if present else val
 
     def positive(self, key, default=...):
         val = self.num(key, default)
@@ -99,12 +99,9 @@ class _Table:
         return val
 
     def vector(self, key, n, default=...):
-        self.used.add(key)
-        if key not in self.data:
-            if default is ...:
-                raise ScenarioError(f"{self._f(key)}: missing")
-            return default
-        val = self.data[key]
+        present, val = self._lookup(key, default)
+        if not present:
+            return val
         if not isinstance(val, list) or len(val) != n:
             raise ScenarioError(f"{self._f(key)}: expected a list of {n} numbers")
         return tuple(number(x, f"{self._f(key)}[{i}]") for i, x in enumerate(val))
