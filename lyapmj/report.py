@@ -64,7 +64,7 @@ def markdown(all_metrics: list[dict]) -> str:
         tight = sorted(m["min_margin"].items(), key=lambda kv: kv[1])[:3]
         lines.append("- smallest margins: " + ", ".join(f"{k} = {_f(v)}" for k, v in tight))
         for pair, g in m.get("intended_contacts", {}).items():
-            lines.append(f"- intended contact {pair}: touching {100 * g["touching_fraction"]:.2g} % "
+            lines.append(f"- intended contact {pair}: touching {100 * g['touching_fraction']:.2g} % "
                          f"of the run, largest gap {_f(g['max_gap'])}")
         for c in m["contacts"]:
             kind = "intended" if c["intended"] else "COLLISION"
