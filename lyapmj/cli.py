@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -34,6 +35,16 @@ def _duration(text):
     return val
 
 
+def _jobs(text):
+    try:
+        val = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--jobs: expected a whole number, got {text!r}") from None
+    if val < 1:
+        raise argparse.ArgumentTypeError(f"--jobs: must be >= 1, got {text!r}")
+    return val
+
+
 def _parser():
     p = _Parser(prog="lyapmj", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
@@ -45,6 +56,8 @@ def _parser():
     r.add_argument("--out", default=None, help="output folder (default: results/SCENARIO)")
     v = sub.add_parser("validate", help="every built-in scenario with both engines")
     v.add_argument("--out", default="results", help="output folder (default: results)")
+    v.add_argument("--jobs", type=_jobs, default=min(len(builtin_names()), os.cpu_count() or 1),
+                   help="scenarios run in parallel processes (default: one per core)")
     v.add_argument("--duration", type=_duration, default=None,
                    help="override every scenario's duration (a quick check; verdicts then judge that span)")
     return p
@@ -82,7 +95,7 @@ def main(argv=None) -> int:
         if args.cmd == "validate":
             out = Path(args.out)
             _check_writable(out)
-            results = [experiment.run(name, duration=args.duration) for name in builtin_names()]
+            results = experiment.run_many(builtin_names(), duration=args.duration, jobs=args.jobs)
             all_m = []
             for res in results:
                 experiment.write_result(res, out / res.scenario.name)

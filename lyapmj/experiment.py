@@ -50,6 +50,20 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     return Result(s, trajs, out)
 
 
+def run_many(names, duration=None, jobs=1) -> list[Result]:
+    """Several scenarios, in ``jobs`` processes; results in the order of ``names``.
+    Each run is deterministic, so the order of execution changes nothing."""
+    if jobs <= 1 or len(names) <= 1:
+        return [run(n, duration=duration) for n in names]
+    from concurrent.futures import ProcessPoolExecutor
+    with ProcessPoolExecutor(max_workers=min(jobs, len(names))) as pool:
+        return list(pool.map(_run_named, names, [duration] * len(names)))
+
+
+def _run_named(name, duration):
+    return run(name, duration=duration)
+
+
 def reproduce(name: str, out: str | Path = "results") -> Result:
     """Run one built-in scenario in both engines, write DIR/<name>/<engine>/ and
     print its verdicts: what each script in experiments/ does."""

@@ -12,8 +12,10 @@ from .physics import clearance
 # step, so a rise above the running minimum of more than 1e-6 of V(0) is an
 # increase, not round-off.
 V_RISE_TOL = 1e-6
-# Convergence of the controllers u -> 0 is judged over the last tenth of a run.
+# Convergence of the controllers u -> 0 is judged over the last tenth of a run:
+# they have converged when |u| there stays under U_SETTLED of its peak.
 TAIL = 0.1
+U_SETTLED = 1e-3
 # An intended contact counts as touching within this gap: MuJoCo's resting
 # contacts sit within ~1e-4 of zero, and the wall of Table 2.3 is placed to the
 # printed precision of x1 (5 decimals).
@@ -103,6 +105,7 @@ def evaluate(scenario, traj, scene, reference=None) -> dict:
         "peak_speed": {n: float(np.max(np.abs(v[:, i]))) for i, n in enumerate(vel_names)},
         "peak_accel": {n: float(np.max(np.abs(accel[:, i]))) for i, n in enumerate(vel_names)},
         "u_tail_max": float(np.max(np.abs(traj.u[tail]))),
+        "u_converged": bool(completed and np.max(np.abs(traj.u[tail])) <= U_SETTLED * np.max(np.abs(traj.u))),
         "samples": int(len(t)),
     }
     if traj.engine == "kinematic":

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+# "Reaches the target in about N units of time" holds if it settles by 1.5 N.
+ABOUT = 1.5
+
 
 def _f(x, nd=3):
     if x is None:
@@ -29,11 +32,11 @@ def verdict_rows(m: dict) -> dict:
     return {
         "run": ended,
         "reaches target": f"{_yes(reached)} (error {_f(m['final_error'])}, tol {_f(m['tolerance'])})",
-        "time to target": (f"{_f(conv)} (claimed ~{_f(claimed)})" if conv is not None else
-                           f"never (claimed ~{_f(claimed)})"),
+        "time to target": (f"never (claimed ~{_f(claimed)})" if conv is None else
+                           f"{_yes(claimed is None or conv <= ABOUT * claimed)} ({_f(conv)}, claimed ~{_f(claimed)})"),
         "V non-increasing": f"{_yes(m['V_monotone'])} (max rise {_f(m['V_max_increase'])})",
         "contact-free": f"{_yes(m['contact_free'])} (min clearance {_f(worst[1])} at {worst[0]})",
-        "u -> 0": f"max |u| over last 10 %: {_f(m['u_tail_max'])}",
+        "u -> 0": f"{_yes(m['u_converged'])} (max |u| over the last 10 %: {_f(m['u_tail_max'])})",
         "drift from kinematic": (_f(m.get("max_deviation_from_kinematic"))
                                  if m["engine"] == "physics" else "—"),
         "accel tracking": (_f(m.get("accel_tracking_error")) if m["engine"] == "physics" else "—"),

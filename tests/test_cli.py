@@ -87,3 +87,10 @@ def test_unwritable_output_is_refused(tmp_path):
     assert r.returncode == 2
     assert len(r.stderr.strip().splitlines()) == 1 and "--out" in r.stderr
     assert blocker.read_text() == "not a folder"
+
+
+def test_validate_in_parallel_gives_the_same_report(tmp_path):
+    for jobs in ("1", "2"):
+        r = lyapmj("validate", "--duration", "0.05", "--jobs", jobs, "--out", str(tmp_path / jobs))
+        assert r.returncode == 0, r.stderr
+    assert (tmp_path / "1" / "report.json").read_text() == (tmp_path / "2" / "report.json").read_text()

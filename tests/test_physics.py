@@ -53,3 +53,9 @@ def test_judged_pairs_cover_every_moving_geom_against_every_obstacle():
         assert f"disc|{wall}" in names              # the moving circle is judged too
     assert "link1|link2" not in names                # joined at their joint
     assert "link1|link3" in names                     # self-collision is judged
+
+
+def test_metrics_of_a_rerun_are_identical():
+    a = experiment.run("arm-moving-obstacle", duration=0.3).metrics
+    b = experiment.run("arm-moving-obstacle", duration=0.3).metrics
+    assert a == b
