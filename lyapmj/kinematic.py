@@ -20,6 +20,8 @@ verdict naming the term (or the non-finite value), the time and the reason.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from .trajectory import Trajectory
@@ -31,8 +33,26 @@ RTOL, ATOL = 1e-8, 1e-10
 BARRIER_NEAR = 1e-3
 
 
+class _Eval(NamedTuple):
+    """f at a batch of states, and what the record and the domain check need."""
+    dy: np.ndarray          # (B, n) = (A(q) v, u)
+    u: np.ndarray           # (B, nv)
+    V: np.ndarray           # (B,)
+    W: np.ndarray           # (B, m)
+    in_domain: np.ndarray   # (B,) every W_i > 0
+    finite: np.ndarray      # (B,)
+
+    def why_not(self, row=0):
+        """None if row is usable, else ("domain", term index) or ("nonfinite", None)."""
+        if not self.in_domain[row]:
+            return ("domain", int(np.argmin(self.W[row])))
+        if not self.finite[row]:
+            return ("nonfinite", None)
+        return None
+
+
 class _Rhs:
-    """f(y) = (A(q) v, u(q, v)) for a batch of states, with what the record needs."""
+    """f(y) = (A(q) v, u(q, v)) for a batch of states."""
 
     def __init__(self, controller, nq):
         self.c, self.nq = controller, nq
@@ -47,15 +67,7 @@ class _Rhs:
         W = ev["W"]
         in_domain = W.min(axis=1) > 0 if W.shape[1] else np.ones(len(Y), bool)
         finite = np.isfinite(dy.sum(axis=1) + ev["V"])     # a NaN or inf anywhere shows in the sum
-        return dy, ev["u"], ev["V"], W, in_domain, finite
-
-
-def _why(W, in_domain, finite, row=0):
-    if not in_domain[row]:
-        return ("domain", int(np.argmin(W[row])))
-    if not finite[row]:
-        return ("nonfinite", None)
-    return None
+        return _Eval(dy, ev["u"], ev["V"], W, in_domain, finite)
 
 
 # ---------------------------------------------------------------- DOPRI5 ----
@@ -74,16 +86,16 @@ _DP_E = _DP_B - np.array([5179 / 57600, 0, 7571 / 16695, 393 / 640, -92097 / 339
 
 
 def _dopri_step(f, y, h, f0, err_norm):
-    """One attempt. Returns (why_rejected or None, y_new, f(y_new) tuple, err)."""
+    """One attempt. Returns (why_rejected or None, y_new, f(y_new), err)."""
     K = np.empty((7, len(y)))
-    K[0] = f0[0][0]
+    K[0] = f0.dy[0]
     for s in range(1, 7):
         ys = y + h * (_DP_A[s] @ K[:s])
         fs = f(ys)
-        why = _why(fs[3], fs[4], fs[5])
+        why = fs.why_not()
         if why:
             return why, None, None, np.inf
-        K[s] = fs[0][0]
+        K[s] = fs.dy[0]
     # FSAL: the 7th stage was evaluated at y_new.
     return None, ys, fs, err_norm(h * (_DP_E @ K), y, ys)
 
@@ -105,11 +117,11 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
 
     fy = f(y)
     t = 0.0
-    rec = {"t": [t], "y": [y], "u": [fy[1][0]], "V": [fy[2][0]], "W": [fy[3][0]]}
+    rec = {"t": [t], "y": [y], "u": [fy.u[0]], "V": [fy.V[0]], "W": [fy.W[0]]}
     left = diverged = None
-    why0 = _why(fy[3], fy[4], fy[5])
+    why0 = fy.why_not()
     if why0:
-        left, diverged = _verdict_initial(why0, names, fy[3][0])
+        left, diverged = _verdict_initial(why0, names, fy.W[0])
     h = min(h_max, 1e-3)
     last_fail = None
     steps = rejected = 0
@@ -117,7 +129,7 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
         h = min(h, duration - t)
         why, y_new, f_new, err = _dopri_step(f, y, h, fy, err_norm)
         if why is None and err <= 1.0:
-            W_old, W_new = fy[3][0], f_new[3][0]
+            W_old, W_new = fy.W[0], f_new.W[0]
             if W_old.size and not np.all(W_new > (1.0 - MARGIN_DROP) * W_old):
                 why = ("drop", int(np.argmin(W_new / W_old)))
         if why is None and err <= 1.0:
@@ -126,9 +138,9 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
             steps += 1
             rec["t"].append(t)
             rec["y"].append(y)
-            rec["u"].append(fy[1][0])
-            rec["V"].append(fy[2][0])
-            rec["W"].append(fy[3][0])
+            rec["u"].append(fy.u[0])
+            rec["V"].append(fy.V[0])
+            rec["W"].append(fy.W[0])
             factor = 5.0 if err == 0 else min(5.0, max(0.2, 0.9 * err ** -0.2))
             h = min(h_max, h * factor)
             last_fail = None
@@ -140,14 +152,15 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
         else:
             h *= max(0.2, 0.9 * err ** -0.2)
         if h < h_min:
-            left, diverged = _verdict_fail(last_fail, names, t, fy[3][0], rec["W"][0])
+            left, diverged = _verdict_fail(last_fail, names, t, fy.W[0], rec["W"][0])
     y_rec = np.array(rec["y"])
     return Trajectory(
         engine="kinematic", t=np.array(rec["t"]), q=y_rec[:, :nq], v=y_rec[:, nq:],
         u=np.array(rec["u"]), V=np.array(rec["V"]),
         W=np.array(rec["W"]).reshape(len(rec["t"]), len(names)),
         left_domain=left, diverged=diverged,
-        extra={"method": "Dormand-Prince 5(4), domain-aware", "rtol": rtol, "atol": atol, "steps": steps, "rejected": rejected})
+        extra={"method": "Dormand-Prince 5(4), domain-aware", "rtol": rtol, "atol": atol,
+               "steps": steps, "rejected": rejected})
 
 
 def _verdict_initial(why, names, W):

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 # "Reaches the target in about N units of time" holds if it settles by 1.5 N.
 ABOUT = 1.5
+# An intended contact (the tip on the wall of Table 2.3) is kept if it touches
+# for 99 % of the run.
+KEPT = 0.99
 
 
 def _f(x, nd=3):
@@ -16,6 +19,15 @@ def _f(x, nd=3):
 
 def _yes(b):
     return "yes" if b else "**no**"
+
+
+def _intended(m):
+    got = m.get("intended_contacts") or {}
+    if not got:
+        return "—"
+    return "; ".join(f"{_yes(g['touching_fraction'] >= KEPT)} ({pair}: touching "
+                     f"{100 * g['touching_fraction']:.2g} % of the run, gap up to {_f(g['max_gap'])})"
+                     for pair, g in got.items())
 
 
 def verdict_rows(m: dict) -> dict:
@@ -36,6 +48,7 @@ def verdict_rows(m: dict) -> dict:
                            f"{_yes(claimed is None or conv <= ABOUT * claimed)} ({_f(conv)}, claimed ~{_f(claimed)})"),
         "V non-increasing": f"{_yes(m['V_monotone'])} (max rise {_f(m['V_max_increase'])})",
         "contact-free": f"{_yes(m['contact_free'])} (min clearance {_f(worst[1])} at {worst[0]})",
+        "keeps intended contact": _intended(m),
         "u -> 0": f"{_yes(m['u_converged'])} (max |u| over the last 10 %: {_f(m['u_tail_max'])})",
         "drift from kinematic": (_f(m.get("max_deviation_from_kinematic"))
                                  if m["engine"] == "physics" else "—"),
@@ -52,8 +65,9 @@ def markdown(all_metrics: list[dict]) -> str:
     lines.append("|" + "---|" * (3 + len(cols)))
     for m in all_metrics:
         row = verdict_rows(m)
+        # a "|" inside a cell (geom pairs, |u|) must not split the Markdown table
         lines.append(f"| {m['scenario']} | {m['variant']} | {m['engine']} | "
-                     + " | ".join(row[c] for c in cols) + " |")
+                     + " | ".join(row[c].replace("|", "\\|") for c in cols) + " |")
     lines += ["", "## Details", ""]
     for m in all_metrics:
         lines.append(f"### {m['scenario']} ({m['variant']}, {m['engine']})")
@@ -66,9 +80,6 @@ def markdown(all_metrics: list[dict]) -> str:
                      f"V {_f(m['V_initial'], 4)} -> {_f(m['V_final'], 4)}")
         tight = sorted(m["min_margin"].items(), key=lambda kv: kv[1])[:3]
         lines.append("- smallest margins: " + ", ".join(f"{k} = {_f(v)}" for k, v in tight))
-        for pair, g in m.get("intended_contacts", {}).items():
-            lines.append(f"- intended contact {pair}: touching {100 * g['touching_fraction']:.2g} % "
-                         f"of the run, largest gap {_f(g['max_gap'])}")
         for c in m["contacts"]:
             kind = "intended" if c["intended"] else "COLLISION"
             lines.append(f"- {kind}: {c['geom1']} / {c['geom2']} from t = {_f(c['first_time'])}, "

@@ -1,6 +1,7 @@
 """The command line: its outputs, and its errors as one line with nothing written."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -60,6 +61,9 @@ def test_validate_writes_the_report(tmp_path):
     md = (tmp_path / "report.md").read_text()
     for n in scenario.builtin_names():
         assert n in md
+    rows = [ln for ln in md.splitlines() if ln.startswith("|")]
+    cells = {len(re.split(r"(?<!\\)\|", ln)) for ln in rows}
+    assert len(rows) == 2 + len(report) and len(cells) == 1      # every row as wide as the header
 
 
 @pytest.mark.parametrize("args, says", [
