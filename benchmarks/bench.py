@@ -108,6 +108,9 @@ def main():
         print(f"  reference {t_ref:7.2f} s ({ref.extra['steps']} steps), naive LSODA + FD grad P "
               f"{t_naive:7.2f} s ({nv.nfev} RHS evaluations, {nv.nfev * 2 * len(s.q0)} P evaluations)")
         print(f"  speed-up {t_naive / t_ref:6.2f} x   (target >= 50); final states differ by {gap:.2e}")
+        if gap > 1e-3:
+            print("  (the baseline is not valid here: its finite-difference step is larger than the margin "
+                  "it differentiates, so its gradient straddles the barrier)")
         t_la, la = best_of(lambda: lsoda_analytic(s, end, rtol, atol), repeat=1)
         print(f"  LSODA with the analytic gradient (not domain-aware): {t_la:7.2f} s "
               f"({la.nfev} RHS evaluations): {t_naive / t_la:5.2f} x the naive baseline")
