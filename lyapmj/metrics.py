@@ -117,6 +117,10 @@ def evaluate(scenario, traj, scene, reference=None) -> dict:
         den = float(np.sqrt(np.mean(u[ok] ** 2))) if ok.any() else float("nan")
         m["accel_tracking_error"] = num / den if den > 0 else num
         m["accel_tracking_rms"] = num
+        # per coordinate: a blocked body (the circle against the roof) shows apart
+        m["accel_tracking_error_per_coordinate"] = {
+            n: float(np.sqrt(np.mean((a[ok, i] - u[ok, i]) ** 2) / max(np.mean(u[ok, i] ** 2), 1e-300)))
+            for i, n in enumerate(vel_names)} if ok.any() else {}
         m["peak_accel_commanded"] = {n: float(np.max(np.abs(u[:, i]))) for i, n in enumerate(vel_names)}
         m["timestep"] = traj.extra["timestep"]
         m["integrator"] = traj.extra["integrator"]
