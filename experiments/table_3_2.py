@@ -1,6 +1,6 @@
 """Ali (2006), Table 3.2: the 3-link arm beside a moving circle (chapter 3).
 
-Reproduces the published run in the kinematic reference and in MuJoCo physics
+Reproduces the published run (every variant) in the kinematic reference and in MuJoCo physics
 and prints the verdicts:  python experiments/table_3_2.py [OUT]
 """
 

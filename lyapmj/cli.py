@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from . import experiment, report
-from .scenario import ScenarioError, builtin_names, load
+from .scenario import ScenarioError, builtin_names, load, variant_names
 
 
 class _Parser(argparse.ArgumentParser):
@@ -51,13 +51,14 @@ def _parser():
     sub.add_parser("list", help="the built-in scenarios, one line each")
     r = sub.add_parser("run", help="run one scenario")
     r.add_argument("scenario", help="a built-in name or a .toml file")
+    r.add_argument("--variant", default=None, help="one of the scenario's variants (default: its own, 'thesis')")
     r.add_argument("--engine", choices=["kinematic", "physics", "both"], default="both")
     r.add_argument("--duration", type=_duration, default=None, help="time units (default: the scenario's)")
-    r.add_argument("--out", default=None, help="output folder (default: results/SCENARIO)")
-    v = sub.add_parser("validate", help="every built-in scenario with both engines")
+    r.add_argument("--out", default=None, help="output folder (default: results/SCENARIO/VARIANT)")
+    v = sub.add_parser("validate", help="every built-in scenario, every variant, both engines")
     v.add_argument("--out", default="results", help="output folder (default: results)")
-    v.add_argument("--jobs", type=_jobs, default=min(len(builtin_names()), os.cpu_count() or 1),
-                   help="scenarios run in parallel processes (default: one per core)")
+    v.add_argument("--jobs", type=_jobs, default=os.cpu_count() or 1,
+                   help="runs in parallel processes (default: one per core)")
     v.add_argument("--duration", type=_duration, default=None,
                    help="override every scenario's duration (a quick check; verdicts then judge that span)")
     return p
@@ -79,26 +80,28 @@ def main(argv=None) -> int:
         if args.cmd == "list":
             for name in builtin_names():
                 s = load(name)
-                print(f"{name:22s} {s.title}  [{s.source}]")
+                variants = ", ".join(variant_names(name))
+                print(f"{name:22s} {s.title}  [{s.source}; variants: {variants}]")
             return 0
         if args.cmd == "run":
-            s = load(args.scenario)
-            out = Path(args.out or Path("results") / s.name)
+            s = load(args.scenario, args.variant)
+            out = Path(args.out or Path("results") / s.name / s.variant)
             _check_writable(out)
             engines = experiment.ENGINES if args.engine == "both" else (args.engine,)
             res = experiment.run(s, engines, args.duration)
             experiment.write_result(res, out)
             for e, m in res.metrics.items():
-                print(f"{s.name} [{e}] " + "; ".join(f"{k}: {v}" for k, v in report.verdict_rows(m).items()))
+                print(f"{s.name} ({s.variant}) [{e}] "
+                      + "; ".join(f"{k}: {v}" for k, v in report.verdict_rows(m).items()))
             print(f"wrote {out}")
             return 0
         if args.cmd == "validate":
             out = Path(args.out)
             _check_writable(out)
-            results = experiment.run_many(builtin_names(), duration=args.duration, jobs=args.jobs)
+            results = experiment.run_many(experiment.all_cases(), duration=args.duration, jobs=args.jobs)
             all_m = []
             for res in results:
-                experiment.write_result(res, out / res.scenario.name)
+                experiment.write_result(res, out / res.scenario.name / res.scenario.variant)
                 all_m += [res.metrics[e] for e in experiment.ENGINES]
             experiment.write_atomic(out / "report.json", json.dumps(experiment.jsonable(all_m), indent=2) + "\n")
             experiment.write_atomic(out / "report.md", report.markdown(all_m))

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from . import kinematic, metrics, physics
-from .scenario import Scenario, load
+from .scenario import Scenario, builtin_names, load, variant_names
 from .trajectory import Trajectory
 
 ENGINES = ("kinematic", "physics")
@@ -26,9 +26,10 @@ class Result:
     metrics: dict[str, dict]
 
 
-def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None) -> Result:
+def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None,
+        variant: str | None = None) -> Result:
     """Every physics run gets its kinematic reference beside it, for the drift."""
-    s = load(scenario) if isinstance(scenario, str) else scenario
+    s = load(scenario, variant) if isinstance(scenario, str) else scenario
     T = s.duration if duration is None else duration
     bad = [e for e in engines if e not in ENGINES]
     if bad:
@@ -50,32 +51,42 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     return Result(s, trajs, out)
 
 
-def run_many(names, duration=None, jobs=1) -> list[Result]:
-    """Several scenarios, in ``jobs`` processes; results in the order of ``names``.
-    Each run is deterministic, so the order of execution changes nothing."""
-    if jobs <= 1 or len(names) <= 1:
-        return [run(n, duration=duration) for n in names]
+def run_many(cases, duration=None, jobs=1) -> list[Result]:
+    """Several (scenario, variant) cases, in ``jobs`` processes; results in the
+    order given. Each run is deterministic, so the order of execution changes
+    nothing."""
+    cases = list(cases)
+    if jobs <= 1 or len(cases) <= 1:
+        return [_run_case(c, duration) for c in cases]
     from concurrent.futures import ProcessPoolExecutor
-    with ProcessPoolExecutor(max_workers=min(jobs, len(names))) as pool:
-        return list(pool.map(_run_named, names, [duration] * len(names)))
+    with ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool:
+        return list(pool.map(_run_case, cases, [duration] * len(cases)))
 
 
-def _run_named(name, duration):
-    return run(name, duration=duration)
+def _run_case(case, duration):
+    name, variant = case
+    return run(name, duration=duration, variant=variant)
 
 
-def reproduce(name: str, out: str | Path = "results") -> Result:
-    """Run one built-in scenario in both engines, write DIR/<name>/<engine>/ and
-    print its verdicts: what each script in experiments/ does."""
+def all_cases(names=None):
+    """Every built-in scenario in every variant it defines."""
+    return [(n, v) for n in (names or builtin_names()) for v in variant_names(n)]
+
+
+def reproduce(name: str, out: str | Path = "results") -> list[Result]:
+    """Run one built-in scenario in both engines and every variant, write
+    DIR/<name>/<variant>/<engine>/ and print the verdicts: what each script in
+    experiments/ does."""
     from .report import verdict_rows
-    res = run(name)
-    write_result(res, Path(out) / name)
-    print(f"{res.scenario.title}  [{res.scenario.source}]")
-    for engine, m in res.metrics.items():
-        print(f"  {engine}:")
-        for k, v in verdict_rows(m).items():
-            print(f"    {k:22s} {v}")
-    return res
+    results = run_many(all_cases([name]))
+    for res in results:
+        write_result(res, Path(out) / name / res.scenario.variant)
+        print(f"{res.scenario.title} -- variant {res.scenario.variant}  [{res.scenario.source}]")
+        for engine, m in res.metrics.items():
+            print(f"  {engine}:")
+            for k, v in verdict_rows(m).items():
+                print(f"    {k:22s} {v}")
+    return results
 
 
 def jsonable(x):

@@ -134,8 +134,9 @@ def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
             break
         if nm and W[k].min() <= 0:
             i = int(np.argmin(W[k]))
+            where = "initial state outside D(V)" if k == 0 else "the physics state left D(V)"
             left = {"term": names[i], "time": float(d.time),
-                    "reason": f"the physics state left D(V): {names[i]} = {W[k, i]:.6g} <= 0"}
+                    "reason": f"{where}: {names[i]} = {W[k, i]:.6g} <= 0"}
             break
         if k == n:
             break

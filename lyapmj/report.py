@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 # "Reaches the target in about N units of time" holds if it settles by 1.5 N.
 ABOUT = 1.5
 # An intended contact (the tip on the wall of Table 2.3) is kept if it touches
@@ -10,7 +12,7 @@ KEPT = 0.99
 
 
 def _f(x, nd=3):
-    if x is None:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "—"
     if isinstance(x, float):
         return f"{x:.{nd}g}"

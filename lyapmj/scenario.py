@@ -184,8 +184,9 @@ def _avoid_term(t: _Table) -> Bound | Circle:
     return Bound(name, beta, feat, +1 if sides[0] == "above" else -1, c, absolute=keys[0] == "abs")
 
 
-def load(path_or_name) -> Scenario:
-    """Load a built-in scenario by name or a TOML file by path."""
+def load(path_or_name, variant: str | None = None) -> Scenario:
+    """Load a built-in scenario by name or a TOML file by path, in one of its
+    variants (default: the file's own, ``thesis`` for the built-ins)."""
     p = Path(path_or_name)
     if p.suffix == ".toml":
         if not p.is_file():
@@ -197,11 +198,46 @@ def load(path_or_name) -> Scenario:
             raise ScenarioError(f"unknown scenario {path_or_name!r} (built-in: {', '.join(names)})")
         res = resources.files("lyapmj.scenarios") / f"{path_or_name}.toml"
         text, origin = res.read_text(), None
+    return from_dict(select_variant(_parse(text), variant), origin)
+
+
+def _parse(text):
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"scenario file is not valid TOML: {e}") from None
-    return from_dict(data, origin)
+
+
+def variant_names(path_or_name) -> list[str]:
+    """The variants a scenario file defines, its own first."""
+    p = Path(path_or_name)
+    text = p.read_text() if p.suffix == ".toml" else \
+        (resources.files("lyapmj.scenarios") / f"{path_or_name}.toml").read_text()
+    data = _parse(text)
+    return [data.get("variant", "thesis"), *data.get("variants", {})]
+
+
+def select_variant(data: dict, variant: str | None) -> dict:
+    """The file's own variant, or one of its ``[variants.NAME]`` tables merged
+    over it (tables merge key by key; any other value, arrays included, is
+    replaced)."""
+    variants = data.get("variants", {})
+    if not isinstance(variants, dict) or not all(isinstance(v, dict) for v in variants.values()):
+        raise ScenarioError("variants: expected tables [variants.NAME]")
+    base = {k: v for k, v in data.items() if k != "variants"}
+    own = base.get("variant", "thesis")
+    if variant is None or variant == own:
+        return base
+    if variant not in variants:
+        raise ScenarioError(f"variant: {variant!r} is not one of {[own, *variants]}")
+
+    def merge(a, b):
+        out = dict(a)
+        for k, v in b.items():
+            out[k] = merge(a[k], v) if isinstance(v, dict) and isinstance(a.get(k), dict) else v
+        return out
+
+    return merge(base, variants[variant]) | {"variant": variant}
 
 
 def builtin_names() -> list[str]:
@@ -210,7 +246,8 @@ def builtin_names() -> list[str]:
 
 
 def from_dict(data: dict, origin: Path | None = None) -> Scenario:
-    t = _Table(data, "")
+    """A Scenario from one parsed file; its ``[variants]``, if any, are not applied."""
+    t = _Table(select_variant(data, None), "")
     name = t.get("name", kind=str)
     title = t.get("title", kind=str)
     source = t.get("source", kind=str)
@@ -229,7 +266,7 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     if not scene.is_file():
         raise ScenarioError(f"scene: model file {scene_rel!r} not found")
 
-    parts = []
+    parts, effectors = [], {}
     robots = t.get("robot", kind=list)
     for i, r in enumerate(robots):
         rt = _Table(r, f"robot[{i}]")
@@ -242,6 +279,11 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
                 raise ScenarioError(f"robot[{i}].links: every link length must be > 0")
             base_xy = rt.vector("base", 2, (0.0, 0.0))
             prefix = rt.get("prefix", "", str)
+            # The thesis's (x1, x2) where it is not the tip: the point of the last
+            # link that is here at the initial configuration (NOTES item 1).
+            at = rt.vector("end_effector", 2, None)
+            if at is not None:
+                effectors[len(parts)] = at
             parts.append(PlanarArm(links, base_xy, prefix))
         elif kind == "point_mass":
             parts.append(PointMass(rt.get("name", kind=str)))
@@ -260,6 +302,15 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     v0 = _named_vector(init, "v", robot.velocities)
     init.get("source", "", str)
     init.done()
+    if effectors:
+        k = 0
+        for i, part in enumerate(parts):
+            qi = q0[k:k + len(part.coords)]
+            k += len(part.coords)
+            if i in effectors:
+                off = PlanarArm.effector_at(part.links, qi, effectors[i], part.base)
+                parts[i] = PlanarArm(part.links, part.base, part.prefix, effector=off)
+        robot = Composite(parts) if len(parts) > 1 else parts[0]
 
     gains = t.table("gains")
     alpha = _named_vector(gains, "alpha", robot.velocities, positive=True)

@@ -38,6 +38,13 @@ def test_run_writes_metrics_per_engine(tmp_path):
         assert (PHYSICS_ONLY <= m.keys()) == (engine == "physics")
 
 
+def test_run_a_variant(tmp_path):
+    r = lyapmj("run", "arm-rectangle", "--variant", "thesis-x1x2", "--duration", "0.1", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "physics" / "metrics.json").read_text())
+    assert m["variant"] == "thesis-x1x2" and m["left_domain"]["time"] == 0.0
+
+
 def test_run_one_engine_writes_only_that_engine(tmp_path):
     r = lyapmj("run", "arm-wall", "--engine", "kinematic", "--duration", "0.1", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
@@ -56,8 +63,11 @@ def test_validate_writes_the_report(tmp_path):
     r = lyapmj("validate", "--duration", "0.1", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     report = json.loads((tmp_path / "report.json").read_text())
-    assert {(m["scenario"], m["engine"]) for m in report} == {
-        (n, e) for n in scenario.builtin_names() for e in ("kinematic", "physics")}
+    assert [(m["scenario"], m["variant"], m["engine"]) for m in report] == [
+        (n, v, e) for n in scenario.builtin_names() for v in scenario.variant_names(n)
+        for e in ("kinematic", "physics")]
+    for m in report:
+        assert (tmp_path / m["scenario"] / m["variant"] / m["engine"] / "metrics.json").is_file()
     md = (tmp_path / "report.md").read_text()
     for n in scenario.builtin_names():
         assert n in md
@@ -73,6 +83,7 @@ def test_validate_writes_the_report(tmp_path):
     (["run", "arm-wall", "--duration", "nan"], "--duration"),
     (["run", "missing.toml"], "not found"),
     (["frobnicate"], "invalid choice"),
+    (["run", "arm-wall", "--variant", "wheeled"], "variant: 'wheeled'"),
 ])
 def test_errors_are_one_line_and_write_nothing(tmp_path, args, says):
     out = tmp_path / "out"

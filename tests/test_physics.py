@@ -59,3 +59,12 @@ def test_metrics_of_a_rerun_are_identical():
     a = experiment.run("arm-moving-obstacle", duration=0.3).metrics
     b = experiment.run("arm-moving-obstacle", duration=0.3).metrics
     assert a == b
+
+
+def test_the_literal_table_2_2_starts_outside_D_V_in_both_engines():
+    """x1, x2 = (3, 3) lies inside the circle: W17 = -0.33, a verdict at t = 0."""
+    res = experiment.run("arm-rectangle", variant="thesis-x1x2", duration=1.0)
+    for m in res.metrics.values():
+        assert m["left_domain"]["term"] == "W17" and m["left_domain"]["time"] == 0.0
+        assert "initial state outside D(V)" in m["left_domain"]["reason"]
+        assert m["min_margin"]["W17"] == pytest.approx(-0.33)

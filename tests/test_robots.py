@@ -25,6 +25,7 @@ def test_points_equal_mujoco_sites(name):
 
 
 @pytest.mark.parametrize("robot", [PlanarArm([3, 2.5, 2]), PlanarArm([1.0, 0.5], base=(0.3, -0.2)),
+                                   PlanarArm([3, 2.5, 2], effector=(2.35, 1.07)),
                                    Composite([PlanarArm([3, 2, 1]), PointMass("disc")])])
 def test_point_jacobians_match_finite_differences(robot):
     q = np.random.default_rng(1).uniform(-3, 3, size=(6, len(robot.coords)))
@@ -82,3 +83,19 @@ def test_duplicate_names_are_refused():
 def test_bad_links_are_refused(links):
     with pytest.raises(ValueError, match="robot.links"):
         PlanarArm(links)
+
+
+def test_end_effector_fixed_off_the_tip_moves_with_the_last_link():
+    """effector_at finds the point of link 3 at (3, 3) (Table 2.2's x1, x2); it
+    keeps its distance to the second elbow and its angle to link 3 as the arm moves."""
+    links, q0 = [3, 2.5, 2], np.array([np.pi / 3, -2 * np.pi / 3, 2 * np.pi / 3])
+    off = PlanarArm.effector_at(links, q0, (3.0, 3.0))
+    arm = PlanarArm(links, effector=off)
+    q = np.vstack([q0, np.random.default_rng(4).uniform(-2, 2, size=(5, 3))])
+    pos = arm.points(q)[0]
+    np.testing.assert_allclose(pos[0, 3], [3.0, 3.0], atol=1e-12)
+    rel = pos[:, 3] - pos[:, 1]                                  # from the second elbow
+    np.testing.assert_allclose(np.linalg.norm(rel, axis=1), np.hypot(*off))
+    link = pos[:, 2] - pos[:, 1]
+    cross = link[:, 0] * rel[:, 1] - link[:, 1] * rel[:, 0]
+    np.testing.assert_allclose(np.arctan2(cross, np.sum(link * rel, axis=1)), np.arctan2(off[1], off[0]))

@@ -6,6 +6,7 @@ import shutil
 import tomllib
 from importlib import resources
 
+import numpy as np
 import pytest
 
 from lyapmj import scenario
@@ -33,15 +34,6 @@ def test_every_builtin_loads_with_the_thesis_variant():
         s = scenario.load(name)
         assert s.name == name and s.variant == "thesis"
         assert s.source.startswith("Ali (2006)")
-
-
-def test_the_published_end_effector_of_table_2_2_lies_inside_the_circle():
-    """NOTES item 1: the literal (x1, x2) = (3, 3) would start outside D(V)."""
-    s = scenario.load("arm-rectangle")
-    w17 = next(t for t in s.potential.terms if t.name == "W17")
-    x1, x2 = 3.0, 3.0
-    W17 = 0.5 * ((x1 - w17.center[0]) ** 2 + (x2 - w17.center[1]) ** 2 - w17.radius ** 2)
-    assert W17 == pytest.approx(-0.33)
 
 
 def mutate(path, value):
@@ -93,3 +85,25 @@ def test_a_user_file_resolves_its_scene_next_to_itself(tmp_path):
     (tmp_path / "mine.toml").write_text(text)
     s = scenario.load(tmp_path / "mine.toml")
     assert s.scene == (tmp_path / "models" / "scene_wall.xml").resolve()
+
+
+def test_variants_of_a_builtin():
+    assert scenario.variant_names("arm-rectangle") == ["thesis", "thesis-x1x2"]
+    assert scenario.variant_names("arm-wall") == ["thesis"]
+
+
+def test_the_literal_variant_changes_only_the_end_effector():
+    a = scenario.load("arm-rectangle")
+    b = scenario.load("arm-rectangle", "thesis-x1x2")
+    assert b.variant == "thesis-x1x2"
+    pa, pb = a.robot.points(a.q0[None])[0][0], b.robot.points(b.q0[None])[0][0]
+    np.testing.assert_allclose(pb[-1], [3.0, 3.0], atol=1e-12)          # x1, x2 as printed
+    np.testing.assert_allclose(pa[:-1], pb[:-1])                         # elbows and tip unchanged
+    np.testing.assert_array_equal(a.q0, b.q0)
+    np.testing.assert_array_equal(a.potential.beta, b.potential.beta)
+    np.testing.assert_array_equal(a.controller.alpha, b.controller.alpha)
+
+
+def test_unknown_variant_names_the_known_ones():
+    with pytest.raises(ScenarioError, match=r"variant: 'cooperative' is not one of \['thesis', 'thesis-x1x2'\]"):
+        scenario.load("arm-rectangle", "cooperative")

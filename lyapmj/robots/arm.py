@@ -4,11 +4,12 @@ Coordinates ``theta1..thetan`` are the relative joint angles (the thesis's
 x3, x4, x5 for n = 3); velocities are their rates (x6, x7, x8), so A(q) = I.
 
 The thesis also carries the end-effector position (x1, x2) as two extra states
-with dx1/dt, dx2/dt from (2.2). Those two rows are exactly the Jacobian of a
-point fixed to the last link, so (x1, x2) here is the point ``tip`` computed
-from the angles: the same dynamics with two fewer states, and no drift between
-(x1, x2) and the arm (tests/test_robots.py integrates (2.3) literally and
-compares).
+with dx1/dt, dx2/dt from (2.2). Those two rows are exactly the velocity of a
+point fixed to the last link, so (x1, x2) here is the point ``end_effector``
+computed from the angles: the same dynamics with two fewer states and no drift
+(tests/test_robots.py integrates (2.3) literally and compares). It is the tip
+unless the initial (x1, x2) says otherwise (NOTES item 1): then it is the point
+of the last link that starts there.
 """
 
 from __future__ import annotations
@@ -19,47 +20,70 @@ import numpy as np
 class PlanarArm:
     """Planar arm with its base at ``base`` and link lengths ``links``.
 
-    Points: ``elbow1 .. elbow{n-1}`` (the thesis's First and Second elbows) and
-    ``tip``, each prefixed by ``prefix``.
+    Points, each prefixed by ``prefix``: ``elbow1 .. elbow{n-1}`` (the thesis's
+    First and Second elbows), ``tip`` and ``end_effector``, a point fixed to the
+    last link at ``effector = (a, b)`` in that link's frame from its joint
+    (default ``(l_n, 0)``: the tip).
     """
 
-    def __init__(self, links, base=(0.0, 0.0), prefix: str = ""):
+    def __init__(self, links, base=(0.0, 0.0), prefix: str = "", effector=None):
         self.links = np.asarray(links, dtype=float)
         if self.links.ndim != 1 or len(self.links) < 1:
             raise ValueError("robot.links: need a list of link lengths")
         if not np.all(np.isfinite(self.links)) or np.any(self.links <= 0):
             raise ValueError("robot.links: every link length must be finite and > 0")
         self.base = np.asarray(base, dtype=float)
+        self.prefix = prefix
         n = len(self.links)
+        self.effector = np.array((self.links[-1], 0.0) if effector is None else effector, dtype=float)
         self.coords = tuple(f"{prefix}theta{i + 1}" for i in range(n))
         self.velocities = tuple(f"{prefix}theta{i + 1}_dot" for i in range(n))
         self.point_names = tuple(
-            [f"{prefix}elbow{i + 1}" for i in range(n - 1)] + [f"{prefix}tip"]
-        )
-        # phi = q @ tri.T are the absolute link angles (point k depends on joints j <= k).
-        self._tri = np.tril(np.ones((n, n)))
-        # With c_i = l_i cos phi_i, s_i = l_i sin phi_i, every coordinate of every
-        # point and every entry of its Jacobian is a sum of c_i or s_i over an index
-        # band, so one matrix product gives them all:
-        #   x_k = sum_{i<=k} c_i,   d x_k / d theta_j = -sum_{j<=i<=k} s_i,
-        #   y_k = sum_{i<=k} s_i,   d y_k / d theta_j =  sum_{j<=i<=k} c_i   (eq. (2.2)).
-        band = np.zeros((n, n, n))                           # band[i, k, j] = 1 if j <= i <= k
-        for i in range(n):
-            band[i, i:, :i + 1] = 1.0
-        self._sums = np.concatenate([self._tri.T, band.reshape(n, n * n)], axis=1)  # (n, n + n^2)
+            [f"{prefix}elbow{i + 1}" for i in range(n - 1)] + [f"{prefix}tip", f"{prefix}end_effector"])
+        # Segments: the n links and the vector from the last joint to the end
+        # effector. Segment i has absolute angle phi_i = (T q)_i + delta_i and
+        # length L_i; with c_i = L_i cos phi_i, s_i = L_i sin phi_i, every point
+        # is a sum of segments and every Jacobian entry a sum over the segments
+        # that joint j turns (eq. (2.2)):
+        #   x_k = sum_{i in S_k} c_i,  d x_k / d theta_j = -sum_{i in S_k, T_ij = 1} s_i,
+        #   y_k = sum_{i in S_k} s_i,  d y_k / d theta_j =  sum_{i in S_k, T_ij = 1} c_i,
+        # so one matrix product gives them all.
+        tri = np.tril(np.ones((n, n)))
+        self._T = np.vstack([tri, tri[-1]])                               # (n + 1, n)
+        self._L = np.append(self.links, np.hypot(*self.effector))
+        self._delta = np.append(np.zeros(n), np.arctan2(self.effector[1], self.effector[0]))
+        S = np.zeros((n + 1, n + 1))                                      # S[i, k] = segment i in point k
+        for k in range(n):                                                # elbows and tip
+            S[:k + 1, k] = 1.0
+        S[:n - 1, n] = S[n, n] = 1.0                                      # end effector
+        dep = S[:, :, None] * self._T[:, None, :]                         # (segment, point, joint)
+        self._sums = np.concatenate([S, dep.reshape(n + 1, -1)], axis=1)
         self._n = n
         self._I = np.eye(n)[None]
 
+    @staticmethod
+    def effector_at(links, q0, point, base=(0.0, 0.0)):
+        """The offset (a, b) in the last link's frame of the point that is at
+        ``point`` (world) when the arm is at ``q0``."""
+        arm = PlanarArm(links, base)
+        pos, _ = arm.points(np.asarray(q0, float)[None])
+        joint = pos[0, -3] if len(links) > 1 else np.asarray(base, float)  # last joint: elbow n-1
+        phi = float(np.sum(q0))
+        c, s = np.cos(phi), np.sin(phi)
+        d = np.asarray(point, float) - joint
+        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+
     def points(self, q):
         B, n = q.shape[0], self._n
-        phi = q @ self._tri.T                                         # (B, n)
-        cs = np.empty((B, 2, n))
-        cs[:, 0] = self.links * np.cos(phi)
-        cs[:, 1] = self.links * np.sin(phi)
-        R = cs @ self._sums                                           # (B, 2, n + n^2)
-        pos = R[:, :, :n].transpose(0, 2, 1) + self.base              # (B, n, 2)
-        band = R[:, :, n:].reshape(B, 2, n, n)                        # (B, axis, k, j)
-        jac = np.empty((B, n, 2, n))
+        phi = q @ self._T.T + self._delta                                 # (B, n + 1)
+        cs = np.empty((B, 2, n + 1))
+        cs[:, 0] = self._L * np.cos(phi)
+        cs[:, 1] = self._L * np.sin(phi)
+        R = cs @ self._sums                                               # (B, 2, P + P n)
+        P = n + 1
+        pos = R[:, :, :P].transpose(0, 2, 1) + self.base                  # (B, P, 2)
+        band = R[:, :, P:].reshape(B, 2, P, n)                            # (B, axis, point, joint)
+        jac = np.empty((B, P, 2, n))
         jac[:, :, 0] = -band[:, 1]
         jac[:, :, 1] = band[:, 0]
         return pos, jac

@@ -18,6 +18,8 @@
             <site name="elbow2"/>
             <geom name="link3" fromto="0 0 0 1 0 0"/>
             <site name="tip" pos="1 0 0"/>
+            <!-- the thesis's (x1, x2): the tip, unless a scenario variant moves it -->
+            <site name="end_effector" pos="1 0 0"/>
           </body>
         </body>
       </body>
