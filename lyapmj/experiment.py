@@ -3,6 +3,7 @@ and the scripts in experiments/ call."""
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -41,13 +42,11 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     ref = kinematic.integrate(s.controller, s.q0, s.v0, T)
     if "kinematic" in engines:
         trajs["kinematic"] = ref
-        out["kinematic"] = metrics.evaluate(s, ref, scene)
+        out["kinematic"] = metrics.evaluate(s, ref, scene, duration=T)
     if "physics" in engines:
         ph = physics.simulate(s, T, scene)
         trajs["physics"] = ph
-        out["physics"] = metrics.evaluate(s, ph, scene, reference=ref)
-    for m in out.values():
-        m["duration"] = T
+        out["physics"] = metrics.evaluate(s, ph, scene, reference=ref, duration=T)
     return Result(s, trajs, out)
 
 
@@ -123,7 +122,6 @@ def write_result(res: Result, out: Path):
     for engine, m in res.metrics.items():
         write_atomic(out / engine / "metrics.json", json.dumps(jsonable(m), indent=2) + "\n")
         tr = res.trajectories[engine]
-        import io
         buf = io.BytesIO()
         np.savez_compressed(buf, t=tr.t, q=tr.q, v=tr.v, u=tr.u, V=tr.V, W=tr.W,
                             coords=np.array(res.scenario.robot.coords),

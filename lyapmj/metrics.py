@@ -45,9 +45,10 @@ def _contacts(names, intended, t, dist):
     return out
 
 
-def evaluate(scenario, traj, scene, reference=None) -> dict:
+def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
     """The metrics dict of one run (JSON-ready). ``reference`` is the kinematic
-    trajectory to compare a physics run against."""
+    trajectory to compare a physics run against; ``duration`` the span asked for
+    (default: the scenario's)."""
     s = scenario
     t = traj.t
     p = _point(s, traj.q, s.controlled_point)
@@ -74,7 +75,7 @@ def evaluate(scenario, traj, scene, reference=None) -> dict:
         "scenario": s.name,
         "variant": s.variant,
         "engine": traj.engine,
-        "duration": s.duration,
+        "duration": s.duration if duration is None else duration,
         "time_end": float(t[-1]),
         "completed": completed,
         "target": s.target.tolist(),

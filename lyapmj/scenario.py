@@ -184,21 +184,18 @@ def _avoid_term(t: _Table) -> Bound | Circle:
     return Bound(name, beta, feat, +1 if sides[0] == "above" else -1, c, absolute=keys[0] == "abs")
 
 
-def load(path_or_name, variant: str | None = None) -> Scenario:
-    """Load a built-in scenario by name or a TOML file by path, in one of its
-    variants (default: the file's own, ``thesis`` for the built-ins)."""
+def _read(path_or_name) -> tuple[str, Path | None]:
+    """The text of a scenario file by path, or of a built-in by name; and the
+    file's path (None for a built-in)."""
     p = Path(path_or_name)
     if p.suffix == ".toml":
         if not p.is_file():
             raise ScenarioError(f"scenario file {str(p)!r} not found")
-        text, origin = p.read_text(), p
-    else:
-        names = builtin_names()
-        if path_or_name not in names:
-            raise ScenarioError(f"unknown scenario {path_or_name!r} (built-in: {', '.join(names)})")
-        res = resources.files("lyapmj.scenarios") / f"{path_or_name}.toml"
-        text, origin = res.read_text(), None
-    return from_dict(select_variant(_parse(text), variant), origin)
+        return p.read_text(), p
+    names = builtin_names()
+    if str(path_or_name) not in names:
+        raise ScenarioError(f"unknown scenario {str(path_or_name)!r} (built-in: {', '.join(names)})")
+    return (resources.files("lyapmj.scenarios") / f"{path_or_name}.toml").read_text(), None
 
 
 def _parse(text):
@@ -208,12 +205,16 @@ def _parse(text):
         raise ScenarioError(f"scenario file is not valid TOML: {e}") from None
 
 
+def load(path_or_name, variant: str | None = None) -> Scenario:
+    """Load a built-in scenario by name or a TOML file by path, in one of its
+    variants (default: the file's own, ``thesis`` for the built-ins)."""
+    text, origin = _read(path_or_name)
+    return from_dict(select_variant(_parse(text), variant), origin)
+
+
 def variant_names(path_or_name) -> list[str]:
     """The variants a scenario file defines, its own first."""
-    p = Path(path_or_name)
-    text = p.read_text() if p.suffix == ".toml" else \
-        (resources.files("lyapmj.scenarios") / f"{path_or_name}.toml").read_text()
-    data = _parse(text)
+    data = _parse(_read(path_or_name)[0])
     return [data.get("variant", "thesis"), *data.get("variants", {})]
 
 
