@@ -41,6 +41,30 @@ def closed_loop(s, scene, T):
     return t / (len(tr.t) - 1), tr
 
 
+def batched_closed_loop(s, scene, N, nstep=500):
+    """N copies of the closed loop stepped together: one batched controller call
+    and one multi-threaded ``mujoco.rollout`` step per time step. What the batch
+    axis buys; not the judged single runs."""
+    from mujoco import rollout
+    m = scene.model
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    d0 = scene.data_at(s.q0, s.v0)
+    st = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d0, st, spec)
+    rng = np.random.default_rng(0)
+    S = np.tile(st, (N, 1))
+    S[:, 1 + scene.qadr] += 1e-3 * rng.standard_normal((N, len(scene.qadr)))  # distinct states
+    qcol, vcol = 1 + scene.qadr, 1 + m.nq + scene.vadr                    # [time, qpos, qvel, act]
+    U = np.zeros((N, 1, m.nu))
+    datas = [mujoco.MjData(m) for _ in range(2)]
+    with rollout.Rollout(nthread=2) as ro:
+        t0 = time.perf_counter()
+        for _ in range(nstep):
+            U[:, 0, scene.act] = s.controller.u(S[:, qcol], S[:, vcol])
+            S = ro.rollout(m, datas, S, U, nstep=1)[0][:, 0]
+        return (time.perf_counter() - t0) / (nstep * N)
+
+
 def naive_reference(s, T, rtol, atol):
     """LSODA on dq/dt = v, dv/dt = -alpha v - grad P, grad P by central differences."""
     pot, alpha, nq = s.potential, s.controller.alpha, len(s.q0)
@@ -81,6 +105,11 @@ def main():
     print(f"bare mj_step (arm, {mujoco.mjtIntegrator(scene.model.opt.integrator).name}): {bare * 1e6:8.2f} us/step")
     print(f"closed loop (controller + step):            {loop * 1e6:8.2f} us/step over {len(tr.t) - 1} steps")
     print(f"ratio closed loop / bare mj_step:           {loop / bare:8.1f} x   (target <= 3)")
+
+    for N in (64, 256, 1024):
+        per = batched_closed_loop(s, scene, N)
+        print(f"closed loop, {N:5d} states stepped together:  {per * 1e6:8.2f} us per state-step "
+              f"= {per / bare:5.2f} x bare mj_step")
 
     c = scenario.load("arm-rectangle").controller
     rng = np.random.default_rng(0)

@@ -4,6 +4,7 @@ import json
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -109,3 +110,11 @@ def test_validate_in_parallel_gives_the_same_report(tmp_path):
         r = lyapmj("validate", "--duration", "0.05", "--jobs", jobs, "--out", str(tmp_path / jobs))
         assert r.returncode == 0, r.stderr
     assert (tmp_path / "1" / "report.json").read_text() == (tmp_path / "2" / "report.json").read_text()
+
+
+def test_run_a_user_file(tmp_path):
+    control = str(Path(__file__).parent / "data" / "positive-control.toml")
+    r = lyapmj("run", control, "--duration", "0.2", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "kinematic" / "metrics.json").read_text())
+    assert m["scenario"] == "positive-control" and m["variant"] == "control"
