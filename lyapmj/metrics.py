@@ -74,6 +74,8 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
     m = {
         "scenario": s.name,
         "variant": s.variant,
+        "source": s.source,
+        "notes": " ".join(s.notes.split()),
         "engine": traj.engine,
         "duration": s.duration if duration is None else duration,
         "time_end": float(t[-1]),

@@ -71,8 +71,14 @@ def markdown(all_metrics: list[dict]) -> str:
         lines.append(f"| {m['scenario']} | {m['variant']} | {m['engine']} | "
                      + " | ".join(row[c].replace("|", "\\|") for c in cols) + " |")
     lines += ["", "## Details", ""]
+    seen = set()
     for m in all_metrics:
-        lines.append(f"### {m['scenario']} ({m['variant']}, {m['engine']})")
+        if (m["scenario"], m["variant"]) not in seen:
+            seen.add((m["scenario"], m["variant"]))
+            lines += [f"### {m['scenario']} ({m['variant']}): {m.get('source', '')}", ""]
+            if m.get("notes"):
+                lines += [m["notes"], ""]
+        lines.append(f"#### {m['engine']}")
         lines.append("")
         if m["left_domain"]:
             lines.append(f"- left D(V): {m['left_domain']['reason']}")
