@@ -65,13 +65,16 @@ def _parser():
 
 
 def _check_writable(out: Path):
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".lyapmj-write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as e:
-        raise UsageError(f"--out: cannot write to {str(out)!r}: {e.strerror or e}") from None
+    """Refuse an output folder that could not be written, before any run and
+    without creating anything: its nearest existing ancestor must be a
+    writable folder."""
+    p = out.absolute()
+    while not p.exists():
+        p = p.parent
+    if not p.is_dir():
+        raise UsageError(f"--out: cannot write to {str(out)!r}: {str(p)!r} is not a folder")
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise UsageError(f"--out: cannot write to {str(out)!r}: {str(p)!r} is not writable")
 
 
 def main(argv=None) -> int:
@@ -104,8 +107,9 @@ def main(argv=None) -> int:
                 experiment.write_result(res, out / res.scenario.name / res.scenario.variant)
                 all_m += [res.metrics[e] for e in experiment.ENGINES]
             experiment.write_atomic(out / "report.json", json.dumps(experiment.jsonable(all_m), indent=2) + "\n")
-            experiment.write_atomic(out / "report.md", report.markdown(all_m))
-            print(report.markdown(all_m).split("## Details")[0].rstrip())
+            md = report.markdown(all_m)
+            experiment.write_atomic(out / "report.md", md)
+            print(md.split("## Details")[0].rstrip())
             print(f"wrote {out / 'report.md'}")
             return 0
     except (UsageError, ScenarioError, ValueError, FileNotFoundError) as e:
