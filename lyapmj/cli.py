@@ -55,10 +55,14 @@ def _parser():
     r.add_argument("--engine", choices=["kinematic", "physics", "both"], default="both")
     r.add_argument("--duration", type=_duration, default=None, help="time units (default: the scenario's)")
     r.add_argument("--out", default=None, help="output folder (default: results/SCENARIO/VARIANT)")
+    r.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
+                   help="write the figures (PNG and SVG) of the run (default: yes)")
     v = sub.add_parser("validate", help="every built-in scenario, every variant, both engines")
     v.add_argument("--out", default="results", help="output folder (default: results)")
     v.add_argument("--jobs", type=_jobs, default=os.cpu_count() or 1,
                    help="runs in parallel processes (default: one per core)")
+    v.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
+                   help="write the figures of every run (default: yes)")
     v.add_argument("--duration", type=_duration, default=None,
                    help="override every scenario's duration (a quick check; verdicts then judge that span)")
     return p
@@ -92,7 +96,7 @@ def main(argv=None) -> int:
             _check_writable(out)
             engines = experiment.ENGINES if args.engine == "both" else (args.engine,)
             res = experiment.run(s, engines, args.duration)
-            experiment.write_result(res, out)
+            experiment.write_result(res, out, figures=args.figures)
             for e, m in res.metrics.items():
                 print(f"{s.name} ({s.variant}) [{e}] "
                       + "; ".join(f"{k}: {v}" for k, v in report.verdict_rows(m).items()))
@@ -102,13 +106,17 @@ def main(argv=None) -> int:
             out = Path(args.out)
             _check_writable(out)
             results = experiment.run_many(experiment.all_cases(), duration=args.duration, jobs=args.jobs)
-            all_m = []
+            all_m, assets = [], {}
             for res in results:
-                experiment.write_result(res, out / res.scenario.name / res.scenario.variant)
+                sub = out / res.scenario.name / res.scenario.variant
+                files = experiment.write_result(res, sub, figures=args.figures)
                 all_m += [res.metrics[e] for e in experiment.ENGINES]
+                assets[(res.scenario.name, res.scenario.variant)] = {
+                    "figures": [str(f.relative_to(out)) for f in files]}
             experiment.write_atomic(out / "report.json", json.dumps(experiment.jsonable(all_m), indent=2) + "\n")
-            md = report.markdown(all_m)
+            md = report.markdown(all_m, assets)
             experiment.write_atomic(out / "report.md", md)
+            experiment.write_atomic(out / "report.html", report.html(all_m, assets, out))
             print(md.split("## Details")[0].rstrip())
             print(f"wrote {out / 'report.md'}")
             return 0

@@ -42,11 +42,12 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     ref = kinematic.integrate(s.controller, s.q0, s.v0, T)
     if "kinematic" in engines:
         trajs["kinematic"] = ref
-        out["kinematic"] = metrics.evaluate(s, ref, scene, duration=T)
     if "physics" in engines:
-        ph = physics.simulate(s, T, scene)
-        trajs["physics"] = ph
-        out["physics"] = metrics.evaluate(s, ph, scene, reference=ref, duration=T)
+        trajs["physics"] = physics.simulate(s, T, scene)
+    for e, tr in trajs.items():
+        # both engines judged by one geometry: MuJoCo's signed distances
+        tr.extra["clearance"] = physics.clearance(scene, tr.q)
+        out[e] = metrics.evaluate(s, tr, scene, reference=ref if e == "physics" else None, duration=T)
     return Result(s, trajs, out)
 
 
@@ -117,8 +118,9 @@ def write_atomic(path: Path, data: bytes | str):
         raise
 
 
-def write_result(res: Result, out: Path):
-    """DIR/<engine>/metrics.json and DIR/<engine>/trajectory.npz per engine."""
+def write_result(res: Result, out: Path, figures: bool = True) -> list[Path]:
+    """DIR/<engine>/metrics.json and DIR/<engine>/trajectory.npz per engine, and
+    the figures in DIR/figures/. Returns the figure files."""
     for engine, m in res.metrics.items():
         write_atomic(out / engine / "metrics.json", json.dumps(jsonable(m), indent=2) + "\n")
         tr = res.trajectories[engine]
@@ -128,3 +130,7 @@ def write_result(res: Result, out: Path):
                             margins=np.array(res.scenario.potential.names),
                             **{k: v for k, v in tr.extra.items() if isinstance(v, np.ndarray)})
         write_atomic(out / engine / "trajectory.npz", buf.getvalue())
+    if not figures:
+        return []
+    from . import figures as fig                    # matplotlib only when drawing
+    return fig.write_all(res, physics.Scene(res.scenario), out / "figures")

@@ -63,7 +63,9 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
     final_errors = {a.point: float(np.linalg.norm(
         (_point(s, traj.q[-1], a.point)[0] - np.array(a.target))[list(a.axes)])) for a in s.attract}
 
-    dist = clearance(scene, traj.q)
+    dist = traj.extra.get("clearance")
+    if dist is None:
+        dist = clearance(scene, traj.q)
     contacts = _contacts(scene.pair_names, scene.intended, t, dist)
     finite_W = np.where(np.isfinite(traj.W), traj.W, np.inf)
     tail = t >= t[-1] - TAIL * (t[-1] - t[0]) if len(t) > 1 else np.ones(1, bool)

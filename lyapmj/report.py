@@ -1,8 +1,12 @@
-"""report.md: one row per scenario and engine, every verdict with its number."""
+"""report.md and report.html: one row per scenario, variant and engine, every
+verdict with its number, then the details, figures and videos of each run."""
 
 from __future__ import annotations
 
+import base64
+import html as _html
 import math
+from pathlib import Path
 
 # "Reaches the target in about N units of time" holds if it settles by 1.5 N.
 ABOUT = 1.5
@@ -58,10 +62,44 @@ def verdict_rows(m: dict) -> dict:
     }
 
 
-def markdown(all_metrics: list[dict]) -> str:
-    lines = ["# lyapmj validation report", "",
-             "Each thesis scenario run in the kinematic reference and in MuJoCo physics. "
-             "A verdict is what the numbers say, whatever the thesis claims.", ""]
+TITLE = "lyapmj validation report"
+INTRO = ("Each thesis scenario run in the kinematic reference and in MuJoCo physics. "
+         "A verdict is what the numbers say, whatever the thesis claims.")
+
+
+def detail_lines(m: dict) -> list[str]:
+    """The numbers behind one run's verdicts, one line each."""
+    lines = []
+    if m["left_domain"]:
+        lines.append(f"left D(V): {m['left_domain']['reason']}")
+    if m["diverged"]:
+        lines.append(f"diverged: {m['diverged']['reason']}")
+    lines.append(f"final error {_f(m['final_error'], 4)} at t = {_f(m['time_end'], 4)}; "
+                 f"V {_f(m['V_initial'], 4)} -> {_f(m['V_final'], 4)}")
+    tight = sorted(m["min_margin"].items(), key=lambda kv: kv[1])[:3]
+    lines.append("smallest margins: " + ", ".join(f"{k} = {_f(v)}" for k, v in tight))
+    for c in m["contacts"]:
+        kind = "intended" if c["intended"] else "COLLISION"
+        lines.append(f"{kind}: {c['geom1']} / {c['geom2']} from t = {_f(c['first_time'])}, "
+                     f"depth {_f(c['max_penetration'])}")
+    lines.append("peak speed: " + ", ".join(f"{k} {_f(v)}" for k, v in m["peak_speed"].items()))
+    lines.append("peak acceleration: " + ", ".join(f"{k} {_f(v)}" for k, v in m["peak_accel"].items()))
+    return lines
+
+
+def _groups(all_metrics):
+    """(scenario, variant) -> its metrics, in report order."""
+    out = {}
+    for m in all_metrics:
+        out.setdefault((m["scenario"], m["variant"]), []).append(m)
+    return out
+
+
+def markdown(all_metrics: list[dict], assets: dict | None = None) -> str:
+    """``assets``: (scenario, variant) -> {"figures": [...], "videos": [...]}, paths
+    relative to the report."""
+    assets = assets or {}
+    lines = [f"# {TITLE}", "", INTRO, ""]
     cols = list(verdict_rows(all_metrics[0]).keys()) if all_metrics else []
     lines.append("| scenario | variant | engine | " + " | ".join(cols) + " |")
     lines.append("|" + "---|" * (3 + len(cols)))
@@ -71,28 +109,57 @@ def markdown(all_metrics: list[dict]) -> str:
         lines.append(f"| {m['scenario']} | {m['variant']} | {m['engine']} | "
                      + " | ".join(row[c].replace("|", "\\|") for c in cols) + " |")
     lines += ["", "## Details", ""]
-    seen = set()
-    for m in all_metrics:
-        if (m["scenario"], m["variant"]) not in seen:
-            seen.add((m["scenario"], m["variant"]))
-            lines += [f"### {m['scenario']} ({m['variant']}): {m.get('source', '')}", ""]
-            if m.get("notes"):
-                lines += [m["notes"], ""]
-        lines.append(f"#### {m['engine']}")
-        lines.append("")
-        if m["left_domain"]:
-            lines.append(f"- left D(V): {m['left_domain']['reason']}")
-        if m["diverged"]:
-            lines.append(f"- diverged: {m['diverged']['reason']}")
-        lines.append(f"- final error {_f(m['final_error'], 4)} at t = {_f(m['time_end'], 4)}; "
-                     f"V {_f(m['V_initial'], 4)} -> {_f(m['V_final'], 4)}")
-        tight = sorted(m["min_margin"].items(), key=lambda kv: kv[1])[:3]
-        lines.append("- smallest margins: " + ", ".join(f"{k} = {_f(v)}" for k, v in tight))
-        for c in m["contacts"]:
-            kind = "intended" if c["intended"] else "COLLISION"
-            lines.append(f"- {kind}: {c['geom1']} / {c['geom2']} from t = {_f(c['first_time'])}, "
-                         f"depth {_f(c['max_penetration'])}")
-        lines.append("- peak speed: " + ", ".join(f"{k} {_f(v)}" for k, v in m["peak_speed"].items()))
-        lines.append("- peak acceleration: " + ", ".join(f"{k} {_f(v)}" for k, v in m["peak_accel"].items()))
+    for (name, variant), ms in _groups(all_metrics).items():
+        lines += [f"### {name} ({variant}): {ms[0].get('source', '')}", ""]
+        if ms[0].get("notes"):
+            lines += [ms[0]["notes"], ""]
+        for m in ms:
+            lines += [f"#### {m['engine']}", ""] + [f"- {ln}" for ln in detail_lines(m)] + [""]
+        got = assets.get((name, variant), {})
+        for v in got.get("videos", []):
+            lines += [f"- video: [{v}]({v})"]
+        for f in got.get("figures", []):
+            if f.endswith(".png"):
+                lines += [f"![{Path(f).stem}]({f})"]
         lines.append("")
     return "\n".join(lines) + "\n"
+
+
+def html(all_metrics: list[dict], assets: dict | None = None, root: Path | None = None) -> str:
+    """A standalone page: the same content, figures embedded (PNG as data URIs),
+    videos linked relative to the page in ``root``."""
+    assets = assets or {}
+    e = _html.escape
+    cols = list(verdict_rows(all_metrics[0]).keys()) if all_metrics else []
+    out = ["<!doctype html><html><head><meta charset='utf-8'>", f"<title>{e(TITLE)}</title>",
+           "<style>body{font-family:sans-serif;max-width:1200px;margin:auto;padding:1em}"
+           "table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;padding:3px 5px;"
+           "vertical-align:top}th{background:#eee}b{color:#b00}img{max-width:100%}"
+           ".figs{display:flex;flex-wrap:wrap;gap:8px}.figs img{width:48%}</style></head><body>",
+           f"<h1>{e(TITLE)}</h1><p>{e(INTRO)}</p><table><tr><th>scenario</th><th>variant</th><th>engine</th>"
+           + "".join(f"<th>{e(c)}</th>" for c in cols) + "</tr>"]
+    for m in all_metrics:
+        row = verdict_rows(m)
+        cells = [e(row[c]).replace("**no**", "<b>no</b>") for c in cols]
+        out.append(f"<tr><td>{e(m['scenario'])}</td><td>{e(m['variant'])}</td><td>{e(m['engine'])}</td>"
+                   + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+    out.append("</table>")
+    for (name, variant), ms in _groups(all_metrics).items():
+        out.append(f"<h2 id='{e(name)}-{e(variant)}'>{e(name)} ({e(variant)})</h2><p><i>{e(ms[0].get('source', ''))}</i></p>")
+        if ms[0].get("notes"):
+            out.append(f"<p>{e(ms[0]['notes'])}</p>")
+        for m in ms:
+            out.append(f"<h3>{e(m['engine'])}</h3><ul>" + "".join(f"<li>{e(ln)}</li>" for ln in detail_lines(m))
+                       + "</ul>")
+        got = assets.get((name, variant), {})
+        for v in got.get("videos", []):
+            out.append(f"<p>video: <a href='{e(v)}'>{e(v)}</a></p><video controls width='640' src='{e(v)}'></video>")
+        figs = [f for f in got.get("figures", []) if f.endswith(".png")]
+        if figs:
+            out.append("<div class='figs'>")
+            for f in figs:
+                data = base64.b64encode((root / f).read_bytes()).decode() if root else ""
+                out.append(f"<img alt='{e(Path(f).stem)}' title='{e(f)}' src='data:image/png;base64,{data}'>")
+            out.append("</div>")
+    out.append("</body></html>")
+    return "\n".join(out) + "\n"

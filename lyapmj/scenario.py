@@ -141,6 +141,7 @@ class Scenario:
     notes: str = ""
     path: Path | None = None
     attract: list = field(default_factory=list)
+    snapshot_every: float = 1.0
 
     @property
     def robot(self):
@@ -257,6 +258,8 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     duration = t.positive("duration")
     tolerance = t.positive("tolerance")
     claimed = t.positive("claimed_time", None)
+    # how often the snapshot figure draws the robot (the thesis's own figure cadence)
+    snapshot_every = t.positive("snapshot_every", duration / 20)
     kinetic = t.get("kinetic", "quadratic", str)
     if kinetic not in KINETIC:
         raise ScenarioError(f"kinetic: {kinetic!r} is not one of {KINETIC}")
@@ -364,4 +367,4 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
                     duration=duration, tolerance=tolerance, claimed_time=claimed,
                     controlled_point=controlled, target=target, q0=q0, v0=v0,
                     controller=controller, physics=physics, notes=notes, path=origin,
-                    attract=attract)
+                    attract=attract, snapshot_every=snapshot_every)

@@ -47,7 +47,7 @@ def test_run_a_variant(tmp_path):
 
 
 def test_run_one_engine_writes_only_that_engine(tmp_path):
-    r = lyapmj("run", "arm-wall", "--engine", "kinematic", "--duration", "0.1", "--out", str(tmp_path))
+    r = lyapmj("run", "arm-wall", "--engine", "kinematic", "--duration", "0.1", "--no-figures", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "kinematic" / "metrics.json").is_file()
     assert not (tmp_path / "physics").exists()
@@ -107,7 +107,7 @@ def test_unwritable_output_is_refused(tmp_path):
 
 def test_validate_in_parallel_gives_the_same_report(tmp_path):
     for jobs in ("1", "2"):
-        r = lyapmj("validate", "--duration", "0.05", "--jobs", jobs, "--out", str(tmp_path / jobs))
+        r = lyapmj("validate", "--duration", "0.05", "--jobs", jobs, "--no-figures", "--out", str(tmp_path / jobs))
         assert r.returncode == 0, r.stderr
     assert (tmp_path / "1" / "report.json").read_text() == (tmp_path / "2" / "report.json").read_text()
 
@@ -118,3 +118,22 @@ def test_run_a_user_file(tmp_path):
     assert r.returncode == 0, r.stderr
     m = json.loads((tmp_path / "kinematic" / "metrics.json").read_text())
     assert m["scenario"] == "positive-control" and m["variant"] == "control"
+
+
+def test_validate_writes_figures_and_a_standalone_html_whose_links_resolve(tmp_path):
+    r = lyapmj("validate", "--duration", "0.3", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    md = (tmp_path / "report.md").read_text()
+    links = re.findall(r"\]\(([^)]+)\)", md)
+    assert links and all((tmp_path / link).is_file() for link in links)
+    names = {"snapshots_kinematic", "snapshots_physics", "controls", "lyapunov", "margins", "path"}
+    for n in scenario.builtin_names():
+        for v in scenario.variant_names(n):
+            figs = tmp_path / n / v / "figures"
+            for stem in names:
+                for ext in ("png", "svg"):
+                    assert (figs / f"{stem}.{ext}").stat().st_size > 1000, (n, v, stem, ext)
+    page = (tmp_path / "report.html").read_text()
+    assert page.count("data:image/png;base64,") == len(names) * len(
+        [(n, v) for n in scenario.builtin_names() for v in scenario.variant_names(n)])
+    assert "href=" not in page or all((tmp_path / h).is_file() for h in re.findall(r"href='([^']+)'", page))

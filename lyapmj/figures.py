@@ -1,0 +1,197 @@
+"""Thesis-style figures of a run, drawn again from physics (Ali (2006)'s are lost):
+
+* ``snapshots_<engine>``: the robot at its first five configurations
+  ``snapshot_every`` time units apart and at the end, over the workspace and
+  its obstacles (Figures 2.2, 2.5, 3.1);
+* ``controls``: u_j(t) per engine (Figures 2.3, 2.6, 3.2, 3.3);
+* ``lyapunov``: V(t) on a log scale, increases marked;
+* ``margins``: every W_i(t) and every clearance, with the contact threshold;
+* ``path``: the end-effector in physics against the kinematic reference.
+
+Each is written as PNG and SVG. Matplotlib runs headless (Agg).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib import patches  # noqa: E402
+
+from . import physics  # noqa: E402
+from .metrics import V_RISE_TOL  # noqa: E402
+
+ENGINE_STYLE = {"kinematic": dict(ls="--", lw=1.2), "physics": dict(ls="-", lw=1.2)}
+
+
+def _save(fig, out: Path, name: str) -> list[Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / f"{name}.png", out / f"{name}.svg"]
+    fig.savefig(paths[0], dpi=110, bbox_inches="tight")
+    fig.savefig(paths[1], bbox_inches="tight")
+    plt.close(fig)
+    return paths
+
+
+def _draw(ax, shape, **style):
+    if shape["kind"] == "box":
+        (cx, cy), (hx, hy) = shape["center"], shape["half"]
+        ax.add_patch(patches.Rectangle((cx - hx, cy - hy), 2 * hx, 2 * hy,
+                                       angle=np.degrees(shape["angle"]), rotation_point="center", **style))
+    elif shape["kind"] == "circle":
+        ax.add_patch(patches.Circle(shape["center"], shape["radius"], **style))
+    else:
+        (x0, y0), (x1, y1) = shape["ends"]
+        ax.plot([x0, x1], [y0, y1], solid_capstyle="round", color=style.get("facecolor", "k"),
+                alpha=style.get("alpha", 1.0), lw=max(1.5, 2 * shape["radius"] * 72 / 2.0))
+
+
+def _workspace(ax, scene, q0, s):
+    for sh in physics.shapes_2d(scene, q0):
+        if sh["static"]:
+            _draw(ax, sh, facecolor="0.55" if sh["kind"] == "box" else "#d08a4a", edgecolor="none",
+                  alpha=0.9)
+    ax.plot(*s.target, marker="x", color="crimson", ms=10, mew=2, zorder=5, label="target")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+
+
+def _limits(ax, pts):
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    pad = 0.08 * max(hi - lo) + 0.3
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+
+
+def _ee(s, q):
+    return s.robot.points(q)[0][:, s.robot.point_names.index(s.controlled_point)]
+
+
+def snapshots(res, scene, engine, out, every):
+    s, tr = res.scenario, res.trajectories[engine]
+    fig, ax = plt.subplots(figsize=(6.4, 6.0))
+    _workspace(ax, scene, tr.q[0], s)
+    # As the thesis draws them: the first five configurations, `every` apart,
+    # and the last one.
+    times = np.append(tr.t[0] + every * np.arange(5), tr.t[-1])
+    idx = np.unique(np.searchsorted(tr.t, times[times <= tr.t[-1]]).clip(0, len(tr.t) - 1))
+    shades = np.linspace(0.25, 1.0, len(idx))
+    for a, i in zip(shades, idx):
+        for sh in physics.shapes_2d(scene, tr.q[i], moving_only=True):
+            if sh["kind"] == "capsule":
+                _draw(ax, sh, facecolor="#2b59a8", alpha=a)
+            else:
+                _draw(ax, sh, facecolor="none", edgecolor="#d08a4a", alpha=a, lw=1)
+    ee = _ee(s, tr.q)
+    ax.plot(ee[:, 0], ee[:, 1], color="k", lw=0.8, label="end-effector")
+    pts = [sh for sh in physics.shapes_2d(scene, tr.q[0]) if sh["static"] and sh["kind"] != "box"]
+    bound = np.vstack([ee, s.robot.points(tr.q)[0].reshape(-1, 2), [s.target],
+                       *[[p["center"]] for p in pts]])
+    _limits(ax, bound)
+    ax.set_title(f"{s.name} ({s.variant}), {engine}: t = 0, {every:g}, ... and {tr.t[-1]:.3g}")
+    ax.legend(loc="best", fontsize=8)
+    return _save(fig, out, f"snapshots_{engine}")
+
+
+def controls(res, out):
+    s = res.scenario
+    engines = list(res.trajectories)
+    fig, axes = plt.subplots(len(engines), 1, figsize=(7, 2.6 * len(engines)), sharex=True, squeeze=False)
+    for ax, e in zip(axes[:, 0], engines):
+        tr = res.trajectories[e]
+        for j, name in enumerate(s.robot.velocities):
+            ax.plot(tr.t, tr.u[:, j], lw=1, label=f"u{j + 1} ({name})")
+        ax.set_yscale("symlog", linthresh=1e-2)
+        ax.set_ylabel(f"u, {e}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=2, loc="upper right")
+    axes[-1, 0].set_xlabel("t")
+    axes[0, 0].set_title(f"{s.name} ({s.variant}): the controllers")
+    return _save(fig, out, "controls")
+
+
+def lyapunov(res, out):
+    s = res.scenario
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    for e, tr in res.trajectories.items():
+        ok = np.isfinite(tr.V) & (tr.V > 0)
+        ax.plot(tr.t[ok], tr.V[ok], label=e, **ENGINE_STYLE[e])
+        rise = tr.V - np.minimum.accumulate(np.where(np.isfinite(tr.V), tr.V, np.inf))
+        up = ok & (rise > V_RISE_TOL * max(abs(tr.V[0]), 1.0))
+        if up.any():
+            ax.plot(tr.t[up], tr.V[up], "o", ms=3, color="crimson",
+                    label=f"{e}: V above its running minimum")
+    ax.set_yscale("log")
+    ax.set_xlabel("t")
+    ax.set_ylabel("V")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title(f"{s.name} ({s.variant}): the Lyapunov function")
+    return _save(fig, out, "lyapunov")
+
+
+def margins(res, scene, out):
+    s = res.scenario
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 6.4), sharex=True)
+    names = s.potential.names
+    colors = plt.cm.tab20(np.linspace(0, 1, max(len(names), 1)))
+    for e, tr in res.trajectories.items():
+        for i, n in enumerate(names):
+            w = np.where(tr.W[:, i] > 0, tr.W[:, i], np.nan)
+            a1.plot(tr.t, w, color=colors[i], label=n if e == "physics" or len(res.trajectories) == 1 else None,
+                    **ENGINE_STYLE[e])
+            bad = tr.W[:, i] <= 0
+            if bad.any():
+                a1.plot(tr.t[bad], np.full(bad.sum(), np.nanmin(w) if np.isfinite(w).any() else 1e-12),
+                        "v", color="crimson", ms=5)
+        dist = tr.extra["clearance"]
+        for j, n in enumerate(scene.pair_names):
+            a2.plot(tr.t, dist[:, j], lw=0.9, label=n if e == "physics" or len(res.trajectories) == 1 else None,
+                    ls=ENGINE_STYLE[e]["ls"])
+    a1.set_yscale("log")
+    a1.set_ylabel("W_i (log; red: <= 0)")
+    a1.grid(alpha=0.3, which="both")
+    a1.legend(fontsize=6, ncol=6, loc="lower right")
+    a2.axhline(0.0, color="crimson", lw=1.2, label="contact")
+    a2.set_ylabel("signed distance")
+    a2.set_xlabel("t  (dashed: kinematic, solid: physics)")
+    a2.grid(alpha=0.3)
+    a2.legend(fontsize=6, ncol=4, loc="upper right")
+    a1.set_title(f"{s.name} ({s.variant}): avoidance margins and clearances")
+    return _save(fig, out, "margins")
+
+
+def path(res, scene, out):
+    s = res.scenario
+    fig, ax = plt.subplots(figsize=(6.4, 6.0))
+    first = next(iter(res.trajectories.values()))
+    _workspace(ax, scene, first.q[0], s)
+    allpts = [[s.target]]
+    for e, tr in res.trajectories.items():
+        ee = _ee(s, tr.q)
+        ax.plot(ee[:, 0], ee[:, 1], label=f"end-effector, {e}", **ENGINE_STYLE[e])
+        allpts.append(ee)
+    ax.plot(*_ee(s, first.q[:1])[0], "o", color="k", ms=4, label="start")
+    _limits(ax, np.vstack(allpts))
+    ax.legend(fontsize=8)
+    ax.set_title(f"{s.name} ({s.variant}): physics against the kinematic reference")
+    return _save(fig, out, "path")
+
+
+def write_all(res, scene, out: Path) -> list[Path]:
+    """Every figure of a run into ``out``; returns the paths written."""
+    every = res.scenario.snapshot_every
+    files = []
+    for e in res.trajectories:
+        files += snapshots(res, scene, e, out, every)
+    files += controls(res, out)
+    files += lyapunov(res, out)
+    files += margins(res, scene, out)
+    if "physics" in res.trajectories or len(res.trajectories) == 1:
+        files += path(res, scene, out)
+    return files
