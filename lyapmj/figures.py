@@ -28,6 +28,26 @@ from .metrics import V_RISE_TOL  # noqa: E402
 ENGINE_STYLE = {"kinematic": dict(ls="--", lw=1.2), "physics": dict(ls="-", lw=1.2)}
 
 
+MAX_POINTS = 2500      # per line: a 40 000-step physics run would make a 10 MB SVG
+
+
+def _thin(t, *series):
+    """Evenly spaced samples plus each series' minimum and maximum (a brief
+    contact must stay visible)."""
+    n = len(t)
+    if n <= MAX_POINTS:
+        return (t, *series)
+    keep = set(np.linspace(0, n - 1, MAX_POINTS).astype(int).tolist())
+    for y in series:
+        y2 = y.reshape(n, -1)
+        finite = np.where(np.isfinite(y2), y2, np.nan)
+        for col in range(y2.shape[1]):
+            if np.isfinite(finite[:, col]).any():
+                keep.update((int(np.nanargmin(finite[:, col])), int(np.nanargmax(finite[:, col]))))
+    idx = np.array(sorted(keep))
+    return (t[idx], *[y[idx] for y in series])
+
+
 def _save(fig, out: Path, name: str) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"{name}.png", out / f"{name}.svg"]
@@ -87,10 +107,10 @@ def snapshots(res, scene, engine, out, every):
                 _draw(ax, sh, facecolor="#2b59a8", alpha=a)
             else:
                 _draw(ax, sh, facecolor="none", edgecolor="#d08a4a", alpha=a, lw=1)
-    ee = _ee(s, tr.q)
+    ee = _ee(s, _thin(tr.t, tr.q)[1])
     ax.plot(ee[:, 0], ee[:, 1], color="k", lw=0.8, label="end-effector")
     pts = [sh for sh in physics.shapes_2d(scene, tr.q[0]) if sh["static"] and sh["kind"] != "box"]
-    bound = np.vstack([ee, s.robot.points(tr.q)[0].reshape(-1, 2), [s.target],
+    bound = np.vstack([ee, s.robot.points(tr.q[idx])[0].reshape(-1, 2), [s.target],
                        *[[p["center"]] for p in pts]])
     _limits(ax, bound)
     ax.set_title(f"{s.name} ({s.variant}), {engine}: t = 0, {every:g}, ... and {tr.t[-1]:.3g}")
@@ -103,9 +123,9 @@ def controls(res, out):
     engines = list(res.trajectories)
     fig, axes = plt.subplots(len(engines), 1, figsize=(7, 2.6 * len(engines)), sharex=True, squeeze=False)
     for ax, e in zip(axes[:, 0], engines):
-        tr = res.trajectories[e]
+        t, u = _thin(res.trajectories[e].t, res.trajectories[e].u)
         for j, name in enumerate(s.robot.velocities):
-            ax.plot(tr.t, tr.u[:, j], lw=1, label=f"u{j + 1} ({name})")
+            ax.plot(t, u[:, j], lw=1, label=f"u{j + 1} ({name})")
         ax.set_yscale("symlog", linthresh=1e-2)
         ax.set_ylabel(f"u, {e}")
         ax.grid(alpha=0.3)
@@ -119,13 +139,13 @@ def lyapunov(res, out):
     s = res.scenario
     fig, ax = plt.subplots(figsize=(7, 3.2))
     for e, tr in res.trajectories.items():
-        ok = np.isfinite(tr.V) & (tr.V > 0)
-        ax.plot(tr.t[ok], tr.V[ok], label=e, **ENGINE_STYLE[e])
         rise = tr.V - np.minimum.accumulate(np.where(np.isfinite(tr.V), tr.V, np.inf))
+        t, V, rise = _thin(tr.t, tr.V, rise)
+        ok = np.isfinite(V) & (V > 0)
+        ax.plot(t[ok], V[ok], label=e, **ENGINE_STYLE[e])
         up = ok & (rise > V_RISE_TOL * max(abs(tr.V[0]), 1.0))
         if up.any():
-            ax.plot(tr.t[up], tr.V[up], "o", ms=3, color="crimson",
-                    label=f"{e}: V above its running minimum")
+            ax.plot(t[up], V[up], "o", ms=3, color="crimson", label=f"{e}: V above its running minimum")
     ax.set_yscale("log")
     ax.set_xlabel("t")
     ax.set_ylabel("V")
@@ -141,18 +161,17 @@ def margins(res, scene, out):
     names = s.potential.names
     colors = plt.cm.tab20(np.linspace(0, 1, max(len(names), 1)))
     for e, tr in res.trajectories.items():
+        t, Wt, dist = _thin(tr.t, tr.W, tr.extra["clearance"])
+        label = e == "physics" or len(res.trajectories) == 1          # one legend entry per curve
         for i, n in enumerate(names):
-            w = np.where(tr.W[:, i] > 0, tr.W[:, i], np.nan)
-            a1.plot(tr.t, w, color=colors[i], label=n if e == "physics" or len(res.trajectories) == 1 else None,
-                    **ENGINE_STYLE[e])
-            bad = tr.W[:, i] <= 0
+            w = np.where(Wt[:, i] > 0, Wt[:, i], np.nan)
+            a1.plot(t, w, color=colors[i], label=n if label else None, **ENGINE_STYLE[e])
+            bad = Wt[:, i] <= 0
             if bad.any():
-                a1.plot(tr.t[bad], np.full(bad.sum(), np.nanmin(w) if np.isfinite(w).any() else 1e-12),
+                a1.plot(t[bad], np.full(bad.sum(), np.nanmin(w) if np.isfinite(w).any() else 1e-12),
                         "v", color="crimson", ms=5)
-        dist = tr.extra["clearance"]
         for j, n in enumerate(scene.pair_names):
-            a2.plot(tr.t, dist[:, j], lw=0.9, label=n if e == "physics" or len(res.trajectories) == 1 else None,
-                    ls=ENGINE_STYLE[e]["ls"])
+            a2.plot(t, dist[:, j], lw=0.9, label=n if label else None, ls=ENGINE_STYLE[e]["ls"])
     a1.set_yscale("log")
     a1.set_ylabel("W_i (log; red: <= 0)")
     a1.grid(alpha=0.3, which="both")
@@ -173,7 +192,7 @@ def path(res, scene, out):
     _workspace(ax, scene, first.q[0], s)
     allpts = [[s.target]]
     for e, tr in res.trajectories.items():
-        ee = _ee(s, tr.q)
+        ee = _ee(s, _thin(tr.t, tr.q)[1])
         ax.plot(ee[:, 0], ee[:, 1], label=f"end-effector, {e}", **ENGINE_STYLE[e])
         allpts.append(ee)
     ax.plot(*_ee(s, first.q[:1])[0], "o", color="k", ms=4, label="start")
