@@ -12,7 +12,6 @@ import os
 import sys
 from pathlib import Path
 
-from . import experiment, report
 from .scenario import ScenarioError, builtin_names, load, variant_names
 
 
@@ -45,6 +44,47 @@ def _jobs(text):
     return val
 
 
+def _positive(kind, name):
+    def parse(text):
+        try:
+            val = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected a number, got {text!r}") from None
+        if not (math.isfinite(val) and val > 0):
+            raise argparse.ArgumentTypeError(f"{name}: must be > 0, got {text!r}")
+        return val
+    return parse
+
+
+def _size(text):
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--video-size: expected WIDTHxHEIGHT, got {text!r}") from None
+    if not (16 <= w <= 4096 and 16 <= h <= 4096):
+        raise argparse.ArgumentTypeError(f"--video-size: each side from 16 to 4096, got {text!r}")
+    return w, h
+
+
+def _video_options(p):
+    p.add_argument("--video", action="store_true", help="render DIR/physics/video.mp4 off-screen")
+    p.add_argument("--video-size", type=_size, default=(640, 480), help="WIDTHxHEIGHT (default 640x480)")
+    p.add_argument("--fps", type=_positive(int, "--fps"), default=None, help="frames per second (default 15)")
+    p.add_argument("--speedup", type=_positive(float, "--speedup"), default=1.0,
+                   help="run time per video time (default 1: the run's own time scale)")
+
+
+def _video(args):
+    """The video options, after checking that a video can be made here at all
+    (so that a missing OpenGL or ffmpeg stops the command before it writes)."""
+    if not args.video:
+        return None
+    from .render import FPS, check
+    check()
+    w, h = args.video_size
+    return {"width": w, "height": h, "fps": args.fps or FPS, "speedup": args.speedup}
+
+
 def _parser():
     p = _Parser(prog="lyapmj", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
@@ -57,12 +97,14 @@ def _parser():
     r.add_argument("--out", default=None, help="output folder (default: results/SCENARIO/VARIANT)")
     r.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
                    help="write the figures (PNG and SVG) of the run (default: yes)")
+    _video_options(r)
     v = sub.add_parser("validate", help="every built-in scenario, every variant, both engines")
     v.add_argument("--out", default="results", help="output folder (default: results)")
     v.add_argument("--jobs", type=_jobs, default=os.cpu_count() or 1,
                    help="runs in parallel processes (default: one per core)")
     v.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
                    help="write the figures of every run (default: yes)")
+    _video_options(v)
     v.add_argument("--duration", type=_duration, default=None,
                    help="override every scenario's duration (a quick check; verdicts then judge that span)")
     return p
@@ -83,6 +125,15 @@ def _check_writable(out: Path):
 
 def main(argv=None) -> int:
     try:
+        # MuJoCo probes its OpenGL backend (MUJOCO_GL) when imported; a broken
+        # one fails there, and deserves one line, not a traceback.
+        from . import experiment, report
+        from .render import RenderError
+    except Exception as e:  # noqa: BLE001
+        print(f"lyapmj: error: cannot import MuJoCo (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}): "
+              f"{type(e).__name__}: {e}", file=sys.stderr)
+        return 2
+    try:
         args = _parser().parse_args(argv)
         if args.cmd == "list":
             for name in builtin_names():
@@ -94,9 +145,10 @@ def main(argv=None) -> int:
             s = load(args.scenario, args.variant)
             out = Path(args.out or Path("results") / s.name / s.variant)
             _check_writable(out)
+            video = _video(args)
             engines = experiment.ENGINES if args.engine == "both" else (args.engine,)
             res = experiment.run(s, engines, args.duration)
-            experiment.write_result(res, out, figures=args.figures)
+            experiment.write_result(res, out, figures=args.figures, video=video)
             for e, m in res.metrics.items():
                 print(f"{s.name} ({s.variant}) [{e}] "
                       + "; ".join(f"{k}: {v}" for k, v in report.verdict_rows(m).items()))
@@ -105,14 +157,17 @@ def main(argv=None) -> int:
         if args.cmd == "validate":
             out = Path(args.out)
             _check_writable(out)
+            video = _video(args)
             results = experiment.run_many(experiment.all_cases(), duration=args.duration, jobs=args.jobs)
             all_m, assets = [], {}
             for res in results:
                 sub = out / res.scenario.name / res.scenario.variant
-                files = experiment.write_result(res, sub, figures=args.figures)
+                files = experiment.write_result(res, sub, figures=args.figures, video=video)
                 all_m += [res.metrics[e] for e in experiment.ENGINES]
+                rel = [str(f.relative_to(out)) for f in files]
                 assets[(res.scenario.name, res.scenario.variant)] = {
-                    "figures": [str(f.relative_to(out)) for f in files]}
+                    "figures": [f for f in rel if not f.endswith(".mp4")],
+                    "videos": [f for f in rel if f.endswith(".mp4")]}
             experiment.write_atomic(out / "report.json", json.dumps(experiment.jsonable(all_m), indent=2) + "\n")
             md = report.markdown(all_m, assets)
             experiment.write_atomic(out / "report.md", md)
@@ -120,7 +175,7 @@ def main(argv=None) -> int:
             print(md.split("## Details")[0].rstrip())
             print(f"wrote {out / 'report.md'}")
             return 0
-    except (UsageError, ScenarioError, ValueError, FileNotFoundError) as e:
+    except (UsageError, ScenarioError, ValueError, FileNotFoundError, RenderError) as e:
         print(f"lyapmj: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -118,9 +118,10 @@ def write_atomic(path: Path, data: bytes | str):
         raise
 
 
-def write_result(res: Result, out: Path, figures: bool = True) -> list[Path]:
-    """DIR/<engine>/metrics.json and DIR/<engine>/trajectory.npz per engine, and
-    the figures in DIR/figures/. Returns the figure files."""
+def write_result(res: Result, out: Path, figures: bool = True, video: dict | None = None) -> list[Path]:
+    """DIR/<engine>/metrics.json and DIR/<engine>/trajectory.npz per engine, the
+    figures in DIR/figures/, and with ``video`` (the options of render.video)
+    DIR/physics/video.mp4. Returns the figure and video files."""
     for engine, m in res.metrics.items():
         write_atomic(out / engine / "metrics.json", json.dumps(jsonable(m), indent=2) + "\n")
         tr = res.trajectories[engine]
@@ -130,7 +131,11 @@ def write_result(res: Result, out: Path, figures: bool = True) -> list[Path]:
                             margins=np.array(res.scenario.potential.names),
                             **{k: v for k, v in tr.extra.items() if isinstance(v, np.ndarray)})
         write_atomic(out / engine / "trajectory.npz", buf.getvalue())
-    if not figures:
-        return []
-    from . import figures as fig                    # matplotlib only when drawing
-    return fig.write_all(res, physics.Scene(res.scenario), out / "figures")
+    files = []
+    if figures:
+        from . import figures as fig                # matplotlib only when drawing
+        files += fig.write_all(res, physics.Scene(res.scenario), out / "figures")
+    if video is not None and "physics" in res.trajectories:
+        from . import render                        # OpenGL only when rendering
+        files.append(Path(render.video(res, out / "physics" / "video.mp4", **video)["path"]))
+    return files

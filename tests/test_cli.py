@@ -121,7 +121,7 @@ def test_run_a_user_file(tmp_path):
 
 
 def test_validate_writes_figures_and_a_standalone_html_whose_links_resolve(tmp_path):
-    r = lyapmj("validate", "--duration", "0.3", "--out", str(tmp_path))
+    r = lyapmj("validate", "--duration", "0.3", "--video", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     md = (tmp_path / "report.md").read_text()
     links = re.findall(r"\]\(([^)]+)\)", md)
@@ -136,4 +136,8 @@ def test_validate_writes_figures_and_a_standalone_html_whose_links_resolve(tmp_p
     page = (tmp_path / "report.html").read_text()
     assert page.count("data:image/png;base64,") == len(names) * len(
         [(n, v) for n in scenario.builtin_names() for v in scenario.variant_names(n)])
-    assert "href=" not in page or all((tmp_path / h).is_file() for h in re.findall(r"href='([^']+)'", page))
+    hrefs = re.findall(r"href='([^']+)'", page)
+    assert len(hrefs) == len(report := json.loads((tmp_path / "report.json").read_text())) // 2
+    assert all((tmp_path / h).is_file() and h.endswith("physics/video.mp4") for h in hrefs)
+    assert all((tmp_path / m["scenario"] / m["variant"] / "physics" / "video.mp4").stat().st_size > 0
+               for m in report)

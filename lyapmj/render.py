@@ -1,0 +1,197 @@
+"""Off-screen video of a physics run, with its kinematic reference as a ghost.
+
+The frame is MuJoCo's own rendering of the scene (walls, obstacles, the arm)
+seen from above, framed from the scene's bounds, plus: the target (a red
+marker), the end-effector's trace so far, and the kinematic reference's bodies
+drawn translucent beside the physics ones, so that a deviation shows.
+
+OpenGL comes from EGL (default without a display; Mesa renders it on a CPU),
+else OSMesa; with neither, ``RenderError`` says what is missing. The ffmpeg
+binary comes from the imageio-ffmpeg package.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import os
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from . import physics
+
+GHOST_ALPHA = 0.3
+_EYE = np.eye(3).ravel()
+TRACE_POINTS = 200          # the trace is drawn as at most this many segments
+
+
+class RenderError(RuntimeError):
+    """Off-screen rendering or video writing is not possible here."""
+
+
+def _backend(name):
+    """MuJoCo's GLContext class of one backend (imported on demand: each needs
+    its own system library)."""
+    return importlib.import_module(f"mujoco.{name}").GLContext
+
+
+def gl_context(width, height):
+    """An off-screen OpenGL context: MUJOCO_GL if set, else EGL, then OSMesa."""
+    wanted = os.environ.get("MUJOCO_GL", "").lower()
+    order = [b for b in (wanted, "egl", "osmesa") if b in ("egl", "osmesa")]
+    errors = []
+    for backend in dict.fromkeys(order):
+        try:
+            ctx = _backend(backend)(width, height)
+            ctx.make_current()
+            return ctx, backend
+        except Exception as e:  # noqa: BLE001 -- any failure means: try the next backend
+            errors.append(f"{backend}: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}")
+    raise RenderError("no off-screen OpenGL (" + "; ".join(errors)
+                      + "); install Mesa's EGL (libegl1) or OSMesa (libosmesa6)")
+
+
+def check():
+    """Raise RenderError unless an off-screen context and ffmpeg are available."""
+    _ffmpeg()
+    ctx, _ = gl_context(16, 16)
+    ctx.free()
+
+
+def _ffmpeg():
+    try:
+        import imageio_ffmpeg
+        import mediapy
+    except ImportError as e:
+        raise RenderError(f"video needs mediapy and imageio-ffmpeg: {e}") from None
+    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+    return mediapy
+
+
+def _camera(m, scene, q0, width, height):
+    """A top-down free camera that frames every static geom and the arm's reach."""
+    shapes = physics.shapes_2d(scene, q0)
+    pts = []
+    for s in shapes:
+        if s["kind"] == "box":
+            pts += [s["center"] - s["half"], s["center"] + s["half"]]
+        elif s["kind"] == "circle":
+            pts += [s["center"] - s["radius"], s["center"] + s["radius"]]
+        else:
+            pts += list(s["ends"])
+    reach = scene.scenario.robot.points(np.asarray(q0)[None])[0][0]
+    pts = np.vstack([np.array(pts), reach])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = [*(lo + hi) / 2, 0.0]
+    cam.azimuth, cam.elevation = 90.0, -90.0
+    half_h = math.radians(m.vis.global_.fovy) / 2
+    extent = max((hi[1] - lo[1]) / 2, (hi[0] - lo[0]) / 2 * height / width)
+    cam.distance = 1.08 * extent / math.tan(half_h)
+    return cam
+
+
+def _add_geom(scn, kind, size, pos, rgba, mat=None):
+    if scn.ngeom >= scn.maxgeom:
+        return
+    g = scn.geoms[scn.ngeom]
+    mujoco.mjv_initGeom(g, kind, np.asarray(size, float), np.asarray(pos, float),
+                        np.eye(3).ravel() if mat is None else mat, np.asarray(rgba, np.float32))
+    scn.ngeom += 1
+    return g
+
+
+def _segment(scn, a, b, width, rgba):
+    if scn.ngeom >= scn.maxgeom:
+        return
+    g = scn.geoms[scn.ngeom]
+    mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), _EYE, np.asarray(rgba, np.float32))
+    # a line, not a capsule: hundreds of tessellated capsules cost more than the scene
+    mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width, np.asarray(a, float), np.asarray(b, float))
+    scn.ngeom += 1
+
+
+# 15 frames a second keeps a default video under twice the cost of the physics
+# run it shows on a 2-core CPU (benchmarks/bench.py); --fps 30 for smoother motion.
+FPS = 15
+
+
+def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dict:
+    """Write the physics run of ``res`` to ``out`` (an .mp4). Returns counts and
+    timings. The kinematic reference, when present, is the ghost."""
+    if not (width > 0 and height > 0 and fps > 0 and speedup > 0):
+        raise ValueError("video: width, height, fps and speed-up must be > 0")
+    s = res.scenario
+    ph = res.trajectories.get("physics")
+    if ph is None:
+        raise ValueError("video: the run has no physics trajectory")
+    ref = res.trajectories.get("kinematic")
+    mediapy = _ffmpeg()
+    scene = physics.Scene(s)
+    m = scene.model
+    m.vis.global_.offwidth, m.vis.global_.offheight = max(width, m.vis.global_.offwidth), \
+        max(height, m.vis.global_.offheight)
+    # No multisampling, coarser tessellation: on a CPU (Mesa llvmpipe) these
+    # multiply the cost of a frame and do not change what it shows from above.
+    m.vis.quality.offsamples = 0
+    m.vis.quality.numslices, m.vis.quality.numstacks = 16, 4
+    ctx, backend = gl_context(width, height)
+    try:
+        con = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_100)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, con)
+        scn = mujoco.MjvScene(m, maxgeom=2 * m.ngeom + TRACE_POINTS + 16)
+        # The picture needs no shadows, reflections or skybox; each costs more
+        # than the rest of the frame.
+        for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
+                     mujoco.mjtRndFlag.mjRND_SKYBOX):
+            scn.flags[flag] = 0
+        opt, pert = mujoco.MjvOption(), mujoco.MjvPerturb()
+        cam = _camera(m, scene, ph.q[0], width, height)
+        viewport = mujoco.MjrRect(0, 0, width, height)
+        rgb = np.empty((height, width, 3), np.uint8)
+        d, dg = mujoco.MjData(m), mujoco.MjData(m)
+
+        # Only the frames written are rendered: one per 1/fps of video, which is
+        # speedup/fps of run time.
+        times = np.arange(ph.t[0], ph.t[-1] + 1e-12, speedup / fps)
+        k_phys = np.searchsorted(ph.t, times).clip(0, len(ph.t) - 1)
+        ee = s.robot.point_names.index(s.controlled_point)
+        ee_path = s.robot.points(ph.q)[0][:, ee]
+        ghost = None if ref is None else np.stack(
+            [np.interp(times, ref.t, ref.q[:, i]) for i in range(ref.q.shape[1])], axis=1)
+        trace_idx = np.unique(np.linspace(0, len(ph.t) - 1, TRACE_POINTS).astype(int))
+        z = 0.31                                        # just above the 0.3-high obstacles
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")
+        frames = []
+        with mediapy.VideoWriter(tmp, shape=(height, width), fps=fps) as writer:
+            for f, k in enumerate(k_phys):
+                d.qpos[scene.qadr] = ph.q[k]
+                mujoco.mj_kinematics(m, d)
+                mujoco.mjv_updateScene(m, d, opt, pert, cam, mujoco.mjtCatBit.mjCAT_ALL, scn)
+                if ghost is not None:
+                    n0 = scn.ngeom
+                    dg.qpos[scene.qadr] = ghost[f]
+                    mujoco.mj_kinematics(m, dg)
+                    mujoco.mjv_addGeoms(m, dg, opt, pert, mujoco.mjtCatBit.mjCAT_DYNAMIC, scn)
+                    for g in scn.geoms[n0:scn.ngeom]:
+                        g.rgba[:3] = 0.2, 0.8, 0.3
+                        g.rgba[3] = GHOST_ALPHA
+                _add_geom(scn, mujoco.mjtGeom.mjGEOM_SPHERE, [0.08, 0, 0], [*s.target, z], [0.9, 0.1, 0.1, 1])
+                past = trace_idx[trace_idx <= k]
+                pts = np.vstack([ee_path[past], ee_path[k:k + 1]])
+                for a, b in zip(pts[:-1], pts[1:]):
+                    if np.any(a != b):
+                        _segment(scn, [*a, z], [*b, z], 2.0, [0.05, 0.05, 0.05, 1])
+                mujoco.mjr_render(viewport, scn, con)
+                mujoco.mjr_readPixels(rgb, None, viewport, con)
+                writer.add_image(np.flipud(rgb))
+                frames.append(int(k))
+        os.replace(tmp, out)
+        return {"path": str(out), "frames": len(frames), "width": width, "height": height,
+                "fps": fps, "speedup": speedup, "backend": backend}
+    finally:
+        ctx.free()
