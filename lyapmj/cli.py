@@ -105,6 +105,7 @@ def _parser():
     v.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
                    help="write the figures of every run (default: yes)")
     _video_options(v)
+    v.add_argument("--quiet", action="store_true", help="no progress bar")
     v.add_argument("--duration", type=_duration, default=None,
                    help="override every scenario's duration (a quick check; verdicts then judge that span)")
     return p
@@ -158,7 +159,8 @@ def main(argv=None) -> int:
             out = Path(args.out)
             _check_writable(out)
             video = _video(args)
-            results = experiment.run_many(experiment.all_cases(), duration=args.duration, jobs=args.jobs)
+            results = experiment.run_many(experiment.all_cases(), duration=args.duration, jobs=args.jobs,
+                                          progress=not args.quiet and sys.stderr.isatty())
             all_m, assets = [], {}
             for res in results:
                 sub = out / res.scenario.name / res.scenario.variant

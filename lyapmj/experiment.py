@@ -7,6 +7,7 @@ import io
 import json
 import math
 import os
+import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,16 +52,31 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     return Result(s, trajs, out)
 
 
-def run_many(cases, duration=None, jobs=1) -> list[Result]:
+def run_many(cases, duration=None, jobs=1, progress=False) -> list[Result]:
     """Several (scenario, variant) cases, in ``jobs`` processes; results in the
     order given. Each run is deterministic, so the order of execution changes
-    nothing."""
+    nothing. ``progress`` shows a bar on stderr."""
     cases = list(cases)
-    if jobs <= 1 or len(cases) <= 1:
-        return [_run_case(c, duration) for c in cases]
-    from concurrent.futures import ProcessPoolExecutor
-    with ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool:
-        return list(pool.map(_run_case, cases, [duration] * len(cases)))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(cases), desc="runs", unit="run", file=sys.stderr)
+    try:
+        if jobs <= 1 or len(cases) <= 1:
+            out = []
+            for c in cases:
+                out.append(_run_case(c, duration))
+                bar and bar.update()
+            return out
+        from concurrent.futures import ProcessPoolExecutor
+        with ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool:
+            futures = [pool.submit(_run_case, c, duration) for c in cases]
+            for f in futures:
+                f.add_done_callback(lambda _: bar and bar.update())
+            return [f.result() for f in futures]
+    finally:
+        if bar:
+            bar.close()
 
 
 def _run_case(case, duration):
