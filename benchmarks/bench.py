@@ -96,6 +96,23 @@ def lsoda_analytic(s, T, rtol, atol):
     return solve_ivp(f, (0, T), np.concatenate([s.q0, s.v0]), method="LSODA", rtol=rtol, atol=atol)
 
 
+def render_cost(name="arm-wall"):
+    """A default video (640x480, 15 fps, the run's time scale) against the
+    physics run it shows."""
+    import tempfile
+    from pathlib import Path
+
+    from lyapmj import experiment, render
+    s = scenario.load(name)
+    scene = physics.Scene(s)
+    t_phys, ph = best_of(lambda: physics.simulate(s, s.duration, scene), repeat=1)
+    res = experiment.Result(s, {"physics": ph, "kinematic": kinematic.integrate(s.controller, s.q0, s.v0,
+                                                                               s.duration)}, {})
+    with tempfile.TemporaryDirectory() as tmp:
+        t_vid, info = best_of(lambda: render.video(res, Path(tmp) / "v.mp4"), repeat=1)
+    return t_phys, t_vid, info
+
+
 def main():
     print(f"mujoco {mujoco.__version__}, numpy {np.__version__}")
     s = scenario.load("arm-wall")                  # the arm model; runs ~5 units in physics
@@ -119,6 +136,11 @@ def main():
         n = max(1, 2000 // B)
         t, _ = best_of(lambda: [c.evaluate(q, v) for _ in range(n)])
         print(f"controller, batch of {B:5d} states:           {t / n / B * 1e6:8.2f} us/state")
+
+    t_phys, t_vid, info = render_cost()
+    print(f"video of arm-wall ({info['frames']} frames, {info['width']}x{info['height']}, {info['fps']} fps, "
+          f"{info['backend']}): {t_vid:.2f} s against its physics run {t_phys:.2f} s = "
+          f"{t_vid / t_phys:.2f} x   (target <= 2)")
 
     print()
     rtol, atol = kinematic.RTOL, kinematic.ATOL

@@ -85,6 +85,28 @@ def _video(args):
     return {"width": w, "height": h, "fps": args.fps or FPS, "speedup": args.speedup}
 
 
+class _Steps:
+    """A coarse progress bar over the phases of one run (tqdm, on stderr)."""
+
+    def __init__(self, show, total):
+        self.bar = None
+        if show:
+            from tqdm import tqdm
+            self.bar = tqdm(total=total, desc="running", file=sys.stderr)
+
+    def step(self, next_phase):
+        if self.bar:
+            self.bar.update()
+            self.bar.set_description(next_phase)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar:
+            self.bar.close()
+
+
 def _parser():
     p = _Parser(prog="lyapmj", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
@@ -98,6 +120,7 @@ def _parser():
     r.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
                    help="write the figures (PNG and SVG) of the run (default: yes)")
     _video_options(r)
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
     v = sub.add_parser("validate", help="every built-in scenario, every variant, both engines")
     v.add_argument("--out", default="results", help="output folder (default: results)")
     v.add_argument("--jobs", type=_jobs, default=os.cpu_count() or 1,
@@ -148,8 +171,11 @@ def main(argv=None) -> int:
             _check_writable(out)
             video = _video(args)
             engines = experiment.ENGINES if args.engine == "both" else (args.engine,)
-            res = experiment.run(s, engines, args.duration)
-            experiment.write_result(res, out, figures=args.figures, video=video)
+            with _Steps(not args.quiet and sys.stderr.isatty(), 2) as bar:
+                res = experiment.run(s, engines, args.duration)
+                bar.step("writing" + (", figures" if args.figures else "") + (", video" if video else ""))
+                experiment.write_result(res, out, figures=args.figures, video=video)
+                bar.step("done")
             for e, m in res.metrics.items():
                 print(f"{s.name} ({s.variant}) [{e}] "
                       + "; ".join(f"{k}: {v}" for k, v in report.verdict_rows(m).items()))
