@@ -24,27 +24,8 @@ class UsageError(Exception):
     pass
 
 
-def _duration(text):
-    try:
-        val = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--duration: expected a number, got {text!r}") from None
-    if not (math.isfinite(val) and val > 0):
-        raise argparse.ArgumentTypeError(f"--duration: must be finite and > 0, got {text!r}")
-    return val
-
-
-def _jobs(text):
-    try:
-        val = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--jobs: expected a whole number, got {text!r}") from None
-    if val < 1:
-        raise argparse.ArgumentTypeError(f"--jobs: must be >= 1, got {text!r}")
-    return val
-
-
 def _positive(kind, name):
+    """An argparse type: a finite number of ``kind`` > 0, errors naming ``name``."""
     def parse(text):
         try:
             val = kind(text)
@@ -54,6 +35,10 @@ def _positive(kind, name):
             raise argparse.ArgumentTypeError(f"{name}: must be > 0, got {text!r}")
         return val
     return parse
+
+
+_duration = _positive(float, "--duration")
+_jobs = _positive(int, "--jobs")
 
 
 def _size(text):
