@@ -73,17 +73,29 @@ def _draw(ax, shape, **style):
 def _workspace(ax, scene, q0, s):
     for sh in physics.shapes_2d(scene, q0):
         if sh["static"]:
-            _draw(ax, sh, facecolor="0.55" if sh["kind"] == "box" else "#d08a4a", edgecolor="none",
-                  alpha=0.9)
+            # walls grey, obstacles orange, the arm's non-colliding mount light grey
+            color = "0.55" if sh["kind"] == "box" else "#d08a4a" if sh["collides"] else "0.75"
+            _draw(ax, sh, facecolor=color, edgecolor="none", alpha=0.9)
     ax.plot(*s.target, marker="x", color="crimson", ms=10, mew=2, zorder=5, label="target")
     ax.set_aspect("equal")
     ax.set_xlabel("x")
     ax.set_ylabel("y")
 
 
+def _static_extent(scene, q0):
+    """Corner points of every static shape: the walls frame the picture."""
+    pts = []
+    for sh in physics.shapes_2d(scene, q0):
+        if sh["static"] and sh["collides"]:
+            r = sh["half"] if sh["kind"] == "box" else np.full(2, sh.get("radius", 0.0))
+            c = sh["center"] if "center" in sh else sh["ends"].mean(axis=0)
+            pts += [c - r, c + r]
+    return np.array(pts).reshape(-1, 2)
+
+
 def _limits(ax, pts):
     lo, hi = pts.min(axis=0), pts.max(axis=0)
-    pad = 0.08 * max(hi - lo) + 0.3
+    pad = 0.03 * max(hi - lo) + 0.1
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
     ax.set_ylim(lo[1] - pad, hi[1] + pad)
 
@@ -109,10 +121,8 @@ def snapshots(res, scene, engine, out, every):
                 _draw(ax, sh, facecolor="none", edgecolor="#d08a4a", alpha=a, lw=1)
     ee = _ee(s, _thin(tr.t, tr.q)[1])
     ax.plot(ee[:, 0], ee[:, 1], color="k", lw=0.8, label="end-effector")
-    pts = [sh for sh in physics.shapes_2d(scene, tr.q[0]) if sh["static"] and sh["kind"] != "box"]
-    bound = np.vstack([ee, s.robot.points(tr.q[idx])[0].reshape(-1, 2), [s.target],
-                       *[[p["center"]] for p in pts]])
-    _limits(ax, bound)
+    _limits(ax, np.vstack([ee, s.robot.points(tr.q[idx])[0].reshape(-1, 2), [s.target],
+                           _static_extent(scene, tr.q[0])]))
     ax.set_title(f"{s.name} ({s.variant}), {engine}: t = 0, {every:g}, ... and {tr.t[-1]:.3g}")
     ax.legend(loc="best", fontsize=8)
     return _save(fig, out, f"snapshots_{engine}")
@@ -196,7 +206,7 @@ def path(res, scene, out):
         ax.plot(ee[:, 0], ee[:, 1], label=f"end-effector, {e}", **ENGINE_STYLE[e])
         allpts.append(ee)
     ax.plot(*_ee(s, first.q[:1])[0], "o", color="k", ms=4, label="start")
-    _limits(ax, np.vstack(allpts))
+    _limits(ax, np.vstack(allpts + [_static_extent(scene, first.q[0])]))
     ax.legend(fontsize=8)
     ax.set_title(f"{s.name} ({s.variant}): physics against the kinematic reference")
     return _save(fig, out, "path")
