@@ -284,7 +284,8 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
             base_xy = rt.vector("base", 2, (0.0, 0.0))
             prefix = rt.get("prefix", "", str)
             # The thesis's (x1, x2) where it is not the tip: the point of the last
-            # link that is here at the initial configuration (NOTES item 1).
+            # link that is here at the initial configuration (Tables 2.2 and 3.2 print
+            # an x1, x2 that the printed angles do not give).
             at = rt.vector("end_effector", 2, None)
             if at is not None:
                 effectors[len(parts)] = at

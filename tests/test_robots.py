@@ -68,7 +68,7 @@ def test_initial_tip_of_table_2_3_is_as_published():
 
 
 def test_initial_tip_of_table_2_2_is_not_the_published_3_3():
-    """NOTES item 1: the published angles put the tip at (3.75, 2.165)."""
+    """The published angles put the tip at (3.75, 2.165), not at the printed x1, x2 = (3, 3)."""
     s = load("arm-rectangle")
     tip = s.robot.points(s.q0[None])[0][0, -1]
     np.testing.assert_allclose(tip, [3.75, 2.5 * np.sqrt(3) / 2], atol=1e-12)

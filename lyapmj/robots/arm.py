@@ -8,7 +8,8 @@ with dx1/dt, dx2/dt from (2.2). Those two rows are exactly the velocity of a
 point fixed to the last link, so (x1, x2) here is the point ``end_effector``
 computed from the angles: the same dynamics with two fewer states and no drift
 (tests/test_robots.py integrates (2.3) literally and compares). It is the tip
-unless the initial (x1, x2) says otherwise (NOTES item 1): then it is the point
+unless the initial (x1, x2) says otherwise (Tables 2.2 and 3.2 print an x1, x2
+that their angles do not give): then it is the point
 of the last link that starts there.
 """
 
