@@ -47,7 +47,7 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
         trajs["physics"] = physics.simulate(s, T, scene)
     for e, tr in trajs.items():
         # both engines judged by one geometry: MuJoCo's signed distances
-        tr.extra["clearance"] = physics.clearance(scene, tr.q)
+        tr.extra["clearance"] = physics.clearance(scene, scene.qpos_along(tr))
         out[e] = metrics.evaluate(s, tr, scene, reference=ref if e == "physics" else None, duration=T)
     return Result(s, trajs, out)
 

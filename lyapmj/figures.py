@@ -70,8 +70,8 @@ def _draw(ax, shape, **style):
                 alpha=style.get("alpha", 1.0), lw=max(1.5, 2 * shape["radius"] * 72 / 2.0))
 
 
-def _workspace(ax, scene, q0, s):
-    for sh in physics.shapes_2d(scene, q0):
+def _workspace(ax, scene, qpos0, s):
+    for sh in physics.shapes_2d(scene, qpos0):
         if sh["static"]:
             # walls grey, obstacles orange, the arm's non-colliding mount light grey
             color = "0.55" if sh["kind"] == "box" else "#d08a4a" if sh["collides"] else "0.75"
@@ -82,10 +82,10 @@ def _workspace(ax, scene, q0, s):
     ax.set_ylabel("y")
 
 
-def _static_extent(scene, q0):
+def _static_extent(scene, qpos0):
     """Corner points of every static shape: the walls frame the picture."""
     pts = []
-    for sh in physics.shapes_2d(scene, q0):
+    for sh in physics.shapes_2d(scene, qpos0):
         if sh["static"] and sh["collides"]:
             r = sh["half"] if sh["kind"] == "box" else np.full(2, sh.get("radius", 0.0))
             c = sh["center"] if "center" in sh else sh["ends"].mean(axis=0)
@@ -106,15 +106,16 @@ def _ee(s, q):
 
 def snapshots(res, scene, engine, out, every):
     s, tr = res.scenario, res.trajectories[engine]
+    qpos = scene.qpos_along(tr)
     fig, ax = plt.subplots(figsize=(6.4, 6.0))
-    _workspace(ax, scene, tr.q[0], s)
+    _workspace(ax, scene, qpos[0], s)
     # As the thesis draws them: the first five configurations, `every` apart,
     # and the last one.
     times = np.append(tr.t[0] + every * np.arange(5), tr.t[-1])
     idx = np.unique(np.searchsorted(tr.t, times[times <= tr.t[-1]]).clip(0, len(tr.t) - 1))
     shades = np.linspace(0.25, 1.0, len(idx))
     for a, i in zip(shades, idx):
-        for sh in physics.shapes_2d(scene, tr.q[i], moving_only=True):
+        for sh in physics.shapes_2d(scene, qpos[i], moving_only=True):
             if sh["kind"] == "capsule":
                 _draw(ax, sh, facecolor="#2b59a8", alpha=a)
             else:
@@ -122,7 +123,7 @@ def snapshots(res, scene, engine, out, every):
     ee = _ee(s, _thin(tr.t, tr.q)[1])
     ax.plot(ee[:, 0], ee[:, 1], color="k", lw=0.8, label="end-effector")
     _limits(ax, np.vstack([ee, s.robot.points(tr.q[idx])[0].reshape(-1, 2), [s.target],
-                           _static_extent(scene, tr.q[0])]))
+                           _static_extent(scene, qpos[0])]))
     ax.set_title(f"{s.name} ({s.variant}), {engine}: t = 0, {every:g}, ... and {tr.t[-1]:.3g}")
     ax.legend(loc="best", fontsize=8)
     return _save(fig, out, f"snapshots_{engine}")
@@ -199,14 +200,15 @@ def path(res, scene, out):
     s = res.scenario
     fig, ax = plt.subplots(figsize=(6.4, 6.0))
     first = next(iter(res.trajectories.values()))
-    _workspace(ax, scene, first.q[0], s)
+    qpos0 = scene.qpos_of(first.q[0])[0]
+    _workspace(ax, scene, qpos0, s)
     allpts = [[s.target]]
     for e, tr in res.trajectories.items():
         ee = _ee(s, _thin(tr.t, tr.q)[1])
         ax.plot(ee[:, 0], ee[:, 1], label=f"end-effector, {e}", **ENGINE_STYLE[e])
         allpts.append(ee)
     ax.plot(*_ee(s, first.q[:1])[0], "o", color="k", ms=4, label="start")
-    _limits(ax, np.vstack(allpts + [_static_extent(scene, first.q[0])]))
+    _limits(ax, np.vstack(allpts + [_static_extent(scene, qpos0)]))
     ax.legend(fontsize=8)
     ax.set_title(f"{s.name} ({s.variant}): physics against the kinematic reference")
     return _save(fig, out, "path")

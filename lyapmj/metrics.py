@@ -60,12 +60,20 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
         last_above = np.flatnonzero(~below)
         conv = float(t[last_above[-1] + 1]) if len(last_above) else float(t[0])
     completed = traj.left_domain is None and traj.diverged is None
-    final_errors = {a.point: float(np.linalg.norm(
-        (_point(s, traj.q[-1], a.point)[0] - np.array(a.target))[list(a.axes)])) for a in s.attract}
+    # per attracted point: its distance to its target over every attracted axis
+    axes, targets = {}, {}
+    for a in s.attract:
+        axes.setdefault(a.point, set()).update(a.axes)
+        targets.setdefault(a.point, np.array(a.target))
+    final_errors = {n: float(np.linalg.norm((_point(s, traj.q[-1], n)[0] - targets[n])[sorted(axes[n])]))
+                    for n in axes}
+    # points whose targets are claimed but not attracted (arm 2 of chapter 4)
+    others = {n: float(np.linalg.norm(_point(s, traj.q[-1], n)[0] - p)) for n, p in s.other_targets.items()}
+    final_errors.update(others)
 
     dist = traj.extra.get("clearance")
     if dist is None:
-        dist = clearance(scene, traj.q)
+        dist = clearance(scene, scene.qpos_along(traj))
     contacts = _contacts(scene.pair_names, scene.intended, t, dist)
     finite_W = np.where(np.isfinite(traj.W), traj.W, np.inf)
     tail = t >= t[-1] - TAIL * (t[-1] - t[0]) if len(t) > 1 else np.ones(1, bool)
@@ -85,7 +93,7 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
         "target": s.target.tolist(),
         "controlled_point": s.controlled_point,
         "tolerance": s.tolerance,
-        "target_reached": bool(completed and below[-1]),
+        "target_reached": bool(completed and below[-1] and all(e <= s.tolerance for e in others.values())),
         "final_error": float(err[-1]),
         "final_errors": final_errors,
         "convergence_time": conv,
@@ -113,6 +121,8 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
         "u_converged": bool(completed and np.max(np.abs(traj.u[tail])) <= U_SETTLED * np.max(np.abs(traj.u))),
         "samples": int(len(t)),
     }
+    for h in s.holds:
+        m.update(hold_metrics(s, traj, h))
     if traj.engine == "kinematic":
         m["integrator"] = {k: traj.extra[k] for k in ("method", "rtol", "atol", "steps", "rejected")}
     if traj.engine == "physics":
@@ -128,10 +138,43 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
             for i, n in enumerate(vel_names)} if ok.any() else {}
         m["peak_accel_commanded"] = {n: float(np.max(np.abs(u[:, i]))) for i, n in enumerate(vel_names)}
         m["timestep"] = traj.extra["timestep"]
+        m["constraint_force_max"] = float(np.max(traj.extra["equality_force"]))
+        m["equality_violation_max"] = float(np.max(traj.extra["equality_violation"]))
+        m.update(actuator_power(s, traj))
         m["integrator"] = traj.extra["integrator"]
         if reference is not None:
             m.update(deviation(s, traj, reference))
     return m
+
+
+def hold_metrics(s, traj, h) -> dict:
+    """How far the two points leave the rigid object they hold: the residual
+    |p2 - p1 - offset|, the length error and the tilt of p1 -> p2 against the
+    offset's direction (rad)."""
+    p1, p2 = _point(s, traj.q, h.points[0]), _point(s, traj.q, h.points[1])
+    off = np.asarray(h.offset)
+    rel = p2 - p1
+    tilt = np.angle(np.exp(1j * (np.arctan2(rel[:, 1], rel[:, 0]) - np.arctan2(off[1], off[0]))))
+    return {f"{h.name}_residual_max": float(np.max(np.linalg.norm(rel - off, axis=1))),
+            f"{h.name}_length_error_max": float(np.max(np.abs(np.linalg.norm(rel, axis=1) - np.linalg.norm(off)))),
+            f"{h.name}_tilt_max": float(np.max(np.abs(tilt))),
+            f"{h.name}_residual_final": float(np.linalg.norm(rel[-1] - off))}
+
+
+def actuator_power(s, traj) -> dict:
+    """Mechanical power tau . v of each robot part's actuators; parts that push
+    against each other show as one doing positive work while the other does
+    negative work on the same motion."""
+    tau, v, dt = traj.extra["actuator_force"], traj.v, traj.extra["timestep"]
+    parts = getattr(s.robot, "velocity_parts", [(getattr(s.robot, "label", "robot"), slice(None))])
+    power = {label: (tau[:, sl] * v[:, sl]).sum(axis=1) for label, sl in parts}
+    out = {"actuator_work": {k: float(p.sum() * dt) for k, p in power.items()},
+           "actuator_peak_power": {k: float(np.max(np.abs(p))) for k, p in power.items()}}
+    if len(power) == 2:
+        a, b = power.values()
+        big = (np.abs(a) > 1e-3 * max(np.abs(a).max(), 1e-300)) & (np.abs(b) > 1e-3 * max(np.abs(b).max(), 1e-300))
+        out["actuators_opposed_fraction"] = float(np.mean(big & (np.sign(a) != np.sign(b))))
+    return out
 
 
 def deviation(scenario, traj, reference) -> dict:

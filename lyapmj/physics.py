@@ -57,6 +57,43 @@ class Scene:
                 if g not in geoms:
                     raise ValueError(f"physics.intended_contacts: no geom {g!r} in {scenario.scene.name}")
         self.intended = np.array([tuple(sorted(n.split("|"))) in names for n in self.pair_names], dtype=bool)
+        # Bodies the robot holds (the bar of chapter 4): their planar joints, so
+        # that a kinematic trajectory can carry them where the thesis assumes.
+        self.holds = []
+        for h in scenario.holds:
+            try:
+                b = m.body(h.body).id
+            except KeyError:
+                raise ValueError(f"hold.body: no body {h.body!r} in {scenario.scene.name}") from None
+            j0, nj = m.body_jntadr[b], m.body_jntnum[b]
+            kinds = [int(m.jnt_type[j]) for j in range(j0, j0 + nj)]
+            if kinds != [int(mujoco.mjtJoint.mjJNT_SLIDE)] * 2 + [int(mujoco.mjtJoint.mjJNT_HINGE)]:
+                raise ValueError(f"hold.body: {h.body!r} needs joints slide x, slide y, hinge z")
+            self.holds.append((h, m.jnt_qposadr[j0:j0 + 3].copy(), m.body_pos[b, :2].copy()))
+
+    def qpos_of(self, q):
+        """Full MuJoCo qpos (N, nq) for robot coordinates q (N, ncoords): held
+        bodies placed as the thesis assumes (rigidly at the first point plus half
+        the offset, unrotated relative to the offset's direction)."""
+        q = np.atleast_2d(q)
+        out = np.tile(self.model.qpos0, (len(q), 1))
+        out[:, self.qadr] = q
+        if self.holds:
+            pts = self.scenario.robot.points(q)[0]
+            names = self.scenario.robot.point_names
+            for h, adr, rest in self.holds:
+                off = np.asarray(h.offset)
+                centre = pts[:, names.index(h.points[0])] + off / 2
+                out[:, adr[0]] = centre[:, 0] - rest[0]
+                out[:, adr[1]] = centre[:, 1] - rest[1]
+                # the body's own x axis runs from the first point to the second
+                out[:, adr[2]] = np.arctan2(off[1], off[0])
+        return out
+
+    def qpos_along(self, traj):
+        """Full qpos of every sample of a trajectory: recorded by physics, built
+        by ``qpos_of`` for the kinematic reference."""
+        return traj.extra["qpos"] if "qpos" in traj.extra else self.qpos_of(traj.q)
 
     def data_at(self, q, v=None):
         d = mujoco.MjData(self.model)
@@ -117,6 +154,11 @@ def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
     v = np.empty((n + 1, nv))
     u = np.zeros((n + 1, nv))
     a_real = np.full((n + 1, nv), np.nan)
+    qpos = np.empty((n + 1, m.nq))
+    eq_viol = np.zeros(n + 1)          # largest |violation| of an equality row (closed chains)
+    eq_force = np.zeros(n + 1)         # norm of the equality constraint forces
+    act_force = np.zeros((n + 1, len(scene.act)))
+    EQ = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
     V = np.empty(n + 1)
     W = np.empty((n + 1, nm))
     left, diverged = None, None
@@ -125,7 +167,7 @@ def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
     k = 0
     for k in range(n + 1):
         qk, vk = d.qpos[scene.qadr], d.qvel[scene.vadr]
-        t[k], q[k], v[k] = d.time, qk, vk
+        t[k], q[k], v[k], qpos[k] = d.time, qk, vk, d.qpos
         ev = ctrl.evaluate(qk[None], vk[None])
         V[k], W[k], u[k] = ev["V"][0], ev["W"][0], ev["u"][0]
         # A non-finite state makes V non-finite, so two scalar checks cover it.
@@ -143,27 +185,35 @@ def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
         d.ctrl[scene.act] = u[k]
         mujoco.mj_step(m, d)
         a_real[k] = (d.qvel[scene.vadr] - vk) / dt
+        act_force[k] = d.actuator_force[scene.act]
+        if m.neq:
+            rows = d.efc_type[:d.nefc] == EQ
+            if rows.any():
+                eq_viol[k] = np.abs(d.efc_pos[:d.nefc][rows]).max()
+                eq_force[k] = np.linalg.norm(d.efc_force[:d.nefc][rows])
         if _warnings(d) != warn0:
             kinds = [mujoco.mjtWarning(i).name for i, w in enumerate(d.warning) if w.number]
             diverged = {"time": float(d.time), "reason": f"MuJoCo warning {', '.join(kinds)}"}
             k += 1
-            t[k], q[k], v[k] = d.time, d.qpos[scene.qadr], d.qvel[scene.vadr]
+            t[k], q[k], v[k], qpos[k] = d.time, d.qpos[scene.qadr], d.qvel[scene.vadr], d.qpos
             V[k], W[k] = np.nan, np.nan
             break
     end = k + 1
     return Trajectory(
         engine="physics", t=t[:end], q=q[:end], v=v[:end], u=u[:end], V=V[:end], W=W[:end],
         left_domain=left, diverged=diverged,
-        extra={"a_real": a_real[:end], "timestep": dt, "integrator": mujoco.mjtIntegrator(m.opt.integrator).name})
+        extra={"a_real": a_real[:end], "qpos": qpos[:end], "actuator_force": act_force[:end],
+               "equality_violation": eq_viol[:end], "equality_force": eq_force[:end],
+               "timestep": dt, "integrator": mujoco.mjtIntegrator(m.opt.integrator).name})
 
 
-def clearance(scene: Scene, q_traj) -> np.ndarray:
-    """Signed distance (N, n_pairs) of every judged pair at each configuration."""
+def clearance(scene: Scene, qpos) -> np.ndarray:
+    """Signed distance (N, n_pairs) of every judged pair at each full qpos (N, nq)."""
     m = scene.model
     d = mujoco.MjData(m)
-    out = np.empty((len(q_traj), len(scene.pairs)))
-    for i, qi in enumerate(q_traj):
-        d.qpos[scene.qadr] = qi
+    out = np.empty((len(qpos), len(scene.pairs)))
+    for i, qi in enumerate(qpos):
+        d.qpos[:] = qi
         mujoco.mj_kinematics(m, d)
         for j, (g1, g2) in enumerate(scene.pairs):
             out[i, j] = mujoco.mj_geomDistance(m, d, g1, g2, DISTMAX, None)
@@ -182,14 +232,14 @@ def site_positions(scene: Scene, q):
     return out
 
 
-def shapes_2d(scene: Scene, q, moving_only=False):
-    """The scene's geoms in the x-y plane at configuration q, for drawing:
+def shapes_2d(scene: Scene, qpos, moving_only=False):
+    """The scene's geoms in the x-y plane at a full qpos, for drawing:
     dicts with ``name``, ``kind`` ("box", "circle", "capsule"), ``static``,
     ``collides`` and the geometry (``center``, ``half``, ``angle`` for a box;
     ``center``, ``radius`` for a circle; ``ends``, ``radius`` for a capsule)."""
     m = scene.model
     d = mujoco.MjData(m)
-    d.qpos[scene.qadr] = q
+    d.qpos[:] = qpos
     mujoco.mj_kinematics(m, d)
     out = []
     for g in range(m.ngeom):

@@ -17,7 +17,9 @@ Thesis symbols and code names:
     g = identity or |.|, s = +1 ("above c") or -1 ("below c"). W1..W16 of
     Table 2.1 and W5 of section 2.6.1 are of this form.
   - ``Circle``: W = 1/2 (|p - o|^2 - r^2), the centre o fixed (W17, Table 2.1)
-    or itself a moving point (W17, Table 3.1).
+    or itself a moving point (W17, Table 3.1); with ``inside``,
+    W = 1/2 (r^2 - |p - o - offset|^2) keeps p within r of a point held at an
+    offset from o (the bar of the cooperative dual-arm variant).
 
 Everything is evaluated for a batch of configurations: ``q`` has shape
 ``(B, nq)`` and every returned array has that leading batch axis. Terms of one
@@ -48,13 +50,16 @@ class Bound:
 
 @dataclass(frozen=True)
 class Circle:
-    """W = 1/2 (|p - o|^2 - r^2) for point p; o is a fixed (x, y) or a point name."""
+    """W = 1/2 (|p - o|^2 - r^2) for point p; o is a fixed (x, y) or a point name.
+    ``inside``: W = 1/2 (r^2 - |p - o - offset|^2)."""
 
     name: str
     beta: float
     point: str
     center: tuple[float, float] | str
     radius: float
+    inside: bool = False
+    offset: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -126,14 +131,15 @@ class Potential:
         self._c_pidx = (2 * p_idx[:, None] + np.arange(2)).reshape(-1, 2)
         self._c_oidx = (2 * o_idx[:, None] + np.arange(2)).reshape(-1, 2)
         self._c_movf = moving.astype(float)[:, None]
-        self._c_fixed = np.array([(0.0, 0.0) if isinstance(t.center, str) else t.center
+        self._c_fixed = np.array([np.add((0.0, 0.0) if isinstance(t.center, str) else t.center, t.offset)
                                   for t in circles], dtype=float).reshape(-1, 2)
+        self._c_side = np.array([-1.0 if t.inside else 1.0 for t in circles])   # W's sign
         self._c_r2 = np.array([t.radius ** 2 for t in circles])
         # dW_c / dX = d_x * sel[0] + d_y * sel[1], with d = p - o: +1 on p, -1 on a moving o.
         self._c_sel = np.zeros((2, len(circles), nf))
         for a in (0, 1):
-            self._c_sel[a, np.arange(len(circles)), self._c_pidx[:, a]] += 1.0
-            self._c_sel[a, np.arange(len(circles)), self._c_oidx[:, a]] -= moving
+            self._c_sel[a, np.arange(len(circles)), self._c_pidx[:, a]] += self._c_side
+            self._c_sel[a, np.arange(len(circles)), self._c_oidx[:, a]] -= moving * self._c_side
         self.beta = np.array([t.beta for t in self.terms])
         self._beta_int = self.beta if self._inv is None else self.beta[self._inv]
 
@@ -176,7 +182,7 @@ class Potential:
         gb = self._b_s * dg
         Wb = gb * f - self._b_s * self._b_c                           # s (g(f) - c), g(f) = dg * f
         d = X[:, self._c_pidx] - (X[:, self._c_oidx] * self._c_movf + self._c_fixed)
-        Wc = 0.5 * ((d * d).sum(axis=-1) - self._c_r2)
+        Wc = 0.5 * self._c_side * ((d * d).sum(axis=-1) - self._c_r2)
         return np.concatenate([Wb, Wc], axis=1), gb, d
 
     def _attraction_X(self, X):

@@ -72,7 +72,7 @@ def _ffmpeg():
 
 def _camera(m, scene, q0, width, height):
     """A top-down free camera that frames every static geom and the arm's reach."""
-    shapes = physics.shapes_2d(scene, q0)
+    shapes = physics.shapes_2d(scene, scene.qpos_of(q0)[0])
     pts = []
     for s in shapes:
         if s["kind"] == "box":
@@ -160,8 +160,9 @@ def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dic
         k_phys = np.searchsorted(ph.t, times).clip(0, len(ph.t) - 1)
         ee = s.robot.point_names.index(s.controlled_point)
         ee_path = s.robot.points(ph.q)[0][:, ee]
-        ghost = None if ref is None else np.stack(
-            [np.interp(times, ref.t, ref.q[:, i]) for i in range(ref.q.shape[1])], axis=1)
+        ghost = None if ref is None else scene.qpos_of(np.stack(
+            [np.interp(times, ref.t, ref.q[:, i]) for i in range(ref.q.shape[1])], axis=1))
+        qpos = scene.qpos_along(ph)
         trace_idx = np.unique(np.linspace(0, len(ph.t) - 1, TRACE_POINTS).astype(int))
         z = 0.31                                        # just above the 0.3-high obstacles
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -169,12 +170,12 @@ def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dic
         frames = []
         with mediapy.VideoWriter(tmp, shape=(height, width), fps=fps) as writer:
             for f, k in enumerate(k_phys):
-                d.qpos[scene.qadr] = ph.q[k]
+                d.qpos[:] = qpos[k]
                 mujoco.mj_kinematics(m, d)
                 mujoco.mjv_updateScene(m, d, opt, pert, cam, mujoco.mjtCatBit.mjCAT_ALL, scn)
                 if ghost is not None:
                     n0 = scn.ngeom
-                    dg.qpos[scene.qadr] = ghost[f]
+                    dg.qpos[:] = ghost[f]
                     mujoco.mj_kinematics(m, dg)
                     mujoco.mjv_addGeoms(m, dg, opt, pert, mujoco.mjtCatBit.mjCAT_DYNAMIC, scn)
                     for g in scn.geoms[n0:scn.ngeom]:

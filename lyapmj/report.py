@@ -82,6 +82,18 @@ def detail_lines(m: dict) -> list[str]:
         kind = "intended" if c["intended"] else "COLLISION"
         lines.append(f"{kind}: {c['geom1']} / {c['geom2']} from t = {_f(c['first_time'])}, "
                      f"depth {_f(c['max_penetration'])}")
+    for k in sorted(m):
+        if k.endswith("_residual_max"):
+            h = k[:-len("_residual_max")]
+            lines.append(f"{h}: residual up to {_f(m[k])} (final {_f(m[h + '_residual_final'])}), "
+                         f"length error up to {_f(m[h + '_length_error_max'])}, "
+                         f"tilt up to {_f(m[h + '_tilt_max'])} rad")
+    if m.get("equality_violation_max"):
+        lines.append(f"closed chain in MuJoCo: equality violation up to {_f(m['equality_violation_max'])}, "
+                     f"constraint force up to {_f(m['constraint_force_max'])}")
+    if "actuators_opposed_fraction" in m:
+        work = ", ".join(f"{k} {_f(v)}" for k, v in m["actuator_work"].items())
+        lines.append(f"actuator work: {work}; opposed power {100 * m['actuators_opposed_fraction']:.2g} % of the run")
     lines.append("peak speed: " + ", ".join(f"{k} {_f(v)}" for k, v in m["peak_speed"].items()))
     lines.append("peak acceleration: " + ", ".join(f"{k} {_f(v)}" for k, v in m["peak_accel"].items()))
     return lines

@@ -122,6 +122,18 @@ class PhysicsSettings:
     intended_contacts: tuple[tuple[str, str], ...] = ()
 
 
+@dataclass(frozen=True)
+class Hold:
+    """A rigid object two points hold: ``points[1]`` is meant to stay at
+    ``points[0] + offset`` (the bar of chapter 4: x3 = x1 + l, x4 = x2). ``body``
+    is the MuJoCo body it is (planar joints: slide x, slide y, hinge z)."""
+
+    name: str
+    points: tuple[str, str]
+    offset: tuple[float, float]
+    body: str
+
+
 @dataclass
 class Scenario:
     name: str
@@ -142,6 +154,8 @@ class Scenario:
     path: Path | None = None
     attract: list = field(default_factory=list)
     snapshot_every: float = 1.0
+    holds: tuple = ()
+    other_targets: dict = field(default_factory=dict)   # point -> (2,) judged, not attracted
 
     @property
     def robot(self):
@@ -168,7 +182,8 @@ def _avoid_term(t: _Table) -> Bound | Circle:
         t.used.add("circle")
         c = t.data["circle"]
         center = c if isinstance(c, str) else t.vector("circle", 2)
-        return Circle(name, beta, t.get("point", kind=str), center, t.positive("radius"))
+        return Circle(name, beta, t.get("point", kind=str), center, t.positive("radius"),
+                      inside=t.get("inside", False, bool), offset=t.vector("offset", 2, (0.0, 0.0)))
     keys = [k for k in ("coord", "abs", "point") if k in t.data]
     if len(keys) != 1:
         raise ScenarioError(f"{t.where}: give exactly one of coord, abs, point (with axis) or circle")
@@ -346,9 +361,28 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     controlled = target_t.get("point", kind=str)
     target = np.array(target_t.vector("position", 2))
     target_t.get("source", "", str)
+    # Further points whose targets the thesis claims are reached (the second arm
+    # of chapter 4), judged although V may not attract them.
+    others = {}
+    for i, o in enumerate(target_t.get("others", [], list)):
+        ot = _Table(o, f"target.others[{i}]")
+        others[ot.get("point", kind=str)] = np.array(ot.vector("position", 2))
+        ot.get("source", "", str)
+        ot.done()
     target_t.done()
-    if controlled not in robot.point_names:
-        raise ScenarioError(f"target.point: unknown point {controlled!r} (robot has {list(robot.point_names)})")
+    for n in (controlled, *others):
+        if n not in robot.point_names:
+            raise ScenarioError(f"target: unknown point {n!r} (robot has {list(robot.point_names)})")
+
+    holds = []
+    for i, h in enumerate(t.get("hold", [], list)):
+        ht = _Table(h, f"hold[{i}]")
+        pts = ht.get("points", kind=list)
+        if len(pts) != 2 or any(not isinstance(p, str) or p not in robot.point_names for p in pts):
+            raise ScenarioError(f"hold[{i}].points: two point names of the robot {list(robot.point_names)}")
+        holds.append(Hold(ht.get("name", kind=str), tuple(pts), ht.vector("offset", 2), ht.get("body", kind=str)))
+        ht.get("source", "", str)
+        ht.done()
 
     ph = t.table("physics")
     contacts = ph.get("intended_contacts", [], list)
@@ -368,4 +402,5 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
                     duration=duration, tolerance=tolerance, claimed_time=claimed,
                     controlled_point=controlled, target=target, q0=q0, v0=v0,
                     controller=controller, physics=physics, notes=notes, path=origin,
-                    attract=attract, snapshot_every=snapshot_every)
+                    attract=attract, snapshot_every=snapshot_every, holds=tuple(holds),
+                    other_targets=others)

@@ -76,7 +76,7 @@ def test_moving_disc_has_the_radius_of_W17_and_starts_where_the_table_says():
 def test_the_tip_touches_the_wall_at_t0_in_arm_wall():
     s = scenario.load("arm-wall")
     sc = physics.Scene(s)
-    dist = physics.clearance(sc, s.q0[None])[0]
+    dist = physics.clearance(sc, sc.qpos_of(s.q0))[0]
     j = sc.pair_names.index("link3|wall")
     # Table 2.3 prints x1 = 4.29788; the wall is placed at that precision.
     assert abs(dist[j]) < 1e-5
@@ -96,6 +96,6 @@ def test_clearance_is_the_signed_distance():
     ys = pts[:, 1:, 1]
     # shallower than the wall's half thickness, and beside the box (y in [-1, 7])
     keep = (gap > -0.3) & np.all((ys > -0.9) & (ys < 6.9), axis=1)
-    dist = physics.clearance(sc, q[keep])[:, j]
+    dist = physics.clearance(sc, sc.qpos_of(q[keep]))[:, j]
     assert (gap[keep] < 0).any() and (gap[keep] > 0).any()
     np.testing.assert_allclose(dist, np.minimum(gap[keep], physics.DISTMAX), atol=1e-6)

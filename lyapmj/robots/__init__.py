@@ -58,6 +58,11 @@ class Composite:
             i += len(p.coords)
             j += len(p.velocities)
 
+    @property
+    def velocity_parts(self):
+        """(label, slice of v) of each part: which velocities each robot owns."""
+        return [(p.label, sv) for p, sv in zip(self.parts, self._v_slices)]
+
     def points(self, q):
         B, nq = q.shape
         pos = np.empty((B, len(self.point_names), 2))

@@ -35,6 +35,7 @@ class PlanarArm:
             raise ValueError("robot.links: every link length must be finite and > 0")
         self.base = np.asarray(base, dtype=float)
         self.prefix = prefix
+        self.label = prefix.rstrip("_") or "arm"
         n = len(self.links)
         self.effector = np.array((self.links[-1], 0.0) if effector is None else effector, dtype=float)
         self.coords = tuple(f"{prefix}theta{i + 1}" for i in range(n))

@@ -10,6 +10,7 @@ import numpy as np
 class PointMass:
     def __init__(self, name: str):
         self.name = name
+        self.label = name
         self.coords = (f"{name}_x", f"{name}_y")
         self.velocities = (f"{name}_x_dot", f"{name}_y_dot")
         self.point_names = (name,)

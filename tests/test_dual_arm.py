@@ -1,0 +1,66 @@
+"""Chapter 4: the reconstruction puts both tips on the bar's ends, the bar
+closes the chain in MuJoCo, and what it costs is measured, never assumed."""
+
+import numpy as np
+import pytest
+
+from lyapmj import experiment, physics, scenario
+from test_potential import fd_grad
+
+BAR_ENDS = np.array([[2.0, 5.196], [4.6, 5.196]])       # Table 4.1's x1, x2 and x3, x4
+
+
+def test_reconstructed_angles_and_d_put_the_tips_on_the_bar_ends():
+    s = scenario.load("dual-arm-bar")
+    pts = s.robot.points(s.q0[None])[0][0]
+    names = s.robot.point_names
+    tips = pts[[names.index("arm1_tip"), names.index("arm2_tip")]]
+    # Table 4.1 prints 5.196 for 3 sqrt(3): agree to its three decimals
+    np.testing.assert_allclose(tips, BAR_ENDS, atol=5e-4)
+    assert tips[1, 0] - tips[0, 0] == pytest.approx(2.6)      # l of Table 4.1
+
+
+def test_mujoco_puts_the_bar_ends_on_the_tips_at_t0():
+    s = scenario.load("dual-arm-bar")
+    sc = physics.Scene(s)
+    d = sc.data_at(s.q0)
+    for end, tip in (("bar_end1", "arm1_tip"), ("bar_end2", "arm2_tip")):
+        np.testing.assert_allclose(d.site(end).xpos, d.site(tip).xpos, atol=1e-12)
+    # the kinematic placement of the bar (the thesis's assumption) agrees at t = 0
+    np.testing.assert_allclose(sc.qpos_of(s.q0)[0], d.qpos, atol=1e-12)
+
+
+def test_the_bar_margin_gradient_matches_finite_differences():
+    s = scenario.load("dual-arm-bar", "cooperative")
+    rng = np.random.default_rng(0)
+    q = s.q0 + 0.002 * rng.standard_normal((6, len(s.q0)))    # stay inside the 0.05 tube
+    W, dW = s.potential.margins(q)
+    assert np.all(W > 0)
+    np.testing.assert_allclose(dW, fd_grad(lambda x: s.potential.margins(x)[0], q), atol=1e-7)
+    _, g, _ = s.potential.evaluate(q)
+    fd = fd_grad(lambda x: s.potential.evaluate(x)[0], q)
+    np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+
+
+@pytest.fixture(scope="module")
+def both():
+    return {v: experiment.run("dual-arm-bar", variant=v, duration=2.0).metrics
+            for v in ("thesis", "cooperative")}
+
+
+def test_the_thesis_scheme_does_not_keep_the_bar(both):
+    k, p = both["thesis"]["kinematic"], both["thesis"]["physics"]
+    assert k["bar_residual_max"] > 0.1                         # arm 2 is not driven along
+    assert p["equality_violation_max"] > 0.01                  # measured, not assumed zero
+    assert p["constraint_force_max"] > 0
+    assert 0 <= p["actuators_opposed_fraction"] <= 1          # reported (over 20 units: 0.88)
+
+
+def test_the_cooperative_variant_keeps_it_with_less_force(both):
+    t, c = both["thesis"], both["cooperative"]
+    for engine in ("kinematic", "physics"):
+        assert c[engine]["bar_residual_max"] < 0.05             # the margin's radius
+        assert c[engine]["bar_residual_max"] < t[engine]["bar_residual_max"] / 10
+    assert c["physics"]["constraint_force_max"] < t["physics"]["constraint_force_max"]
+    assert c["physics"]["equality_violation_max"] < t["physics"]["equality_violation_max"] / 10
+    assert c["physics"]["bar_tilt_max"] < 0.01
