@@ -123,6 +123,11 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
     }
     for h in s.holds:
         m.update(hold_metrics(s, traj, h))
+    if "qpos" in traj.extra:
+        # the held body itself, as MuJoCo moved it: its yaw against the offset's direction
+        for h, adr, _ in scene.holds:
+            yaw = traj.extra["qpos"][:, adr[2]] - np.arctan2(h.offset[1], h.offset[0])
+            m[f"{h.name}_body_tilt_max"] = float(np.max(np.abs(np.angle(np.exp(1j * yaw)))))
     if traj.engine == "kinematic":
         m["integrator"] = {k: traj.extra[k] for k in ("method", "rtol", "atol", "steps", "rejected")}
     if traj.engine == "physics":

@@ -63,4 +63,4 @@ def test_the_cooperative_variant_keeps_it_with_less_force(both):
         assert c[engine]["bar_residual_max"] < t[engine]["bar_residual_max"] / 10
     assert c["physics"]["constraint_force_max"] < t["physics"]["constraint_force_max"]
     assert c["physics"]["equality_violation_max"] < t["physics"]["equality_violation_max"] / 10
-    assert c["physics"]["bar_tilt_max"] < 0.01
+    assert c["physics"]["bar_tilt_max"] < 0.01 and c["physics"]["bar_body_tilt_max"] < 0.01
