@@ -1,13 +1,16 @@
 """The one place that touches MuJoCo.
 
 * ``Scene``: the compiled MJCF of a scenario, the map from the robot's named
-  coordinates to joints and actuators, and the geom pairs to judge.
+  coordinates to joints and actuators, the geom pairs to judge, and the bodies
+  the robot holds (placed as the thesis assumes for a kinematic trajectory).
 * ``simulate``: closed-loop physics. At every step the controller reads q, v
   from ``qpos``/``qvel`` and its acceleration u goes to a velocity servo as an
   acceleration command (``dyntype="integrator"``, ``actearly``: the servo's
   reference velocity integrates u inside MuJoCo's step; the realised
-  acceleration falls short by about M / (kv dt), see mjcf/arm3/arm_defaults.xml). The realised acceleration
-  (qvel' - qvel) / dt is recorded beside the commanded one.
+  acceleration falls short by about M / (kv dt), see mjcf/arm3/arm_defaults.xml).
+  Recorded beside the command: the realised acceleration (qvel' - qvel) / dt,
+  the full qpos, actuator forces, and the violation and force of equality
+  constraints (closed chains).
 * ``clearance``: the signed distance of every judged geom pair along any
   trajectory (physics or kinematic), by setting qpos and asking MuJoCo, so
   both engines are judged by one geometry.
