@@ -151,7 +151,6 @@ class Scenario:
     controller: LyapunovController
     physics: PhysicsSettings
     notes: str = ""
-    path: Path | None = None
     attract: list = field(default_factory=list)
     snapshot_every: float = 1.0
     holds: tuple = ()
@@ -401,6 +400,6 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     return Scenario(name=name, title=title, source=source, variant=variant, scene=scene,
                     duration=duration, tolerance=tolerance, claimed_time=claimed,
                     controlled_point=controlled, target=target, q0=q0, v0=v0,
-                    controller=controller, physics=physics, notes=notes, path=origin,
+                    controller=controller, physics=physics, notes=notes,
                     attract=attract, snapshot_every=snapshot_every, holds=tuple(holds),
                     other_targets=others)

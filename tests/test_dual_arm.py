@@ -53,7 +53,9 @@ def test_the_thesis_scheme_does_not_keep_the_bar(both):
     assert k["bar_residual_max"] > 0.1                         # arm 2 is not driven along
     assert p["equality_violation_max"] > 0.01                  # measured, not assumed zero
     assert p["constraint_force_max"] > 0
-    assert 0 <= p["actuators_opposed_fraction"] <= 1          # reported (over 20 units: 0.88)
+    # reported for the two arms; it discriminates only over the full run (0.88 at
+    # 20 units), not over these 2, so the force above is what this test judges
+    assert "actuators_opposed_fraction" in p and set(p["actuator_work"]) == {"arm1", "arm2"}
 
 
 def test_the_cooperative_variant_keeps_it_with_less_force(both):
