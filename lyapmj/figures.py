@@ -204,9 +204,16 @@ def path(res, scene, out):
     _workspace(ax, scene, qpos0, s)
     allpts = [[s.target]]
     for e, tr in res.trajectories.items():
-        ee = _ee(s, _thin(tr.t, tr.q)[1])
+        q = _thin(tr.t, tr.q)[1]
+        ee = _ee(s, q)
         ax.plot(ee[:, 0], ee[:, 1], label=f"end-effector, {e}", **ENGINE_STYLE[e])
         allpts.append(ee)
+        # further points the thesis draws (the platform's front point, Figures 5.3, 6.3)
+        for name in s.trace:
+            p = s.robot.points(q)[0][:, s.robot.point_names.index(name)]
+            ax.plot(p[:, 0], p[:, 1], label=f"{name}, {e}", **{**ENGINE_STYLE[e], "lw": 0.8,
+                                                              "ls": ":" if e == "physics" else "-."})
+            allpts.append(p)
     ax.plot(*_ee(s, first.q[:1])[0], "o", color="k", ms=4, label="start")
     _limits(ax, np.vstack(allpts + [_static_extent(scene, qpos0)]))
     ax.legend(fontsize=8)

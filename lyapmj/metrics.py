@@ -20,6 +20,10 @@ U_SETTLED = 1e-3
 # contacts sit within ~1e-4 of zero, and the wall of Table 2.3 is placed to the
 # printed precision of x1 (5 decimals).
 TOUCH = 1e-3
+# A rigid chassis on a flat floor tilts by its contacts' penetration over its
+# track while its wheels are down (~1e-3 rad); past 0.5 rad (29 degrees) a
+# wheel is far off the floor and the platform is going over.
+TIPPED = 0.5
 
 
 def _running_rise(V):
@@ -80,7 +84,8 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
 
     vel_names, v = s.robot.velocities, traj.v
     accel = traj.extra.get("a_real", traj.u)
-    accel = np.where(np.isfinite(accel), accel, 0.0)
+    # where there is no realised value (the last sample, an internal velocity) the command stands
+    accel = np.where(np.isfinite(accel), accel, traj.u)
     m = {
         "scenario": s.name,
         "variant": s.variant,
@@ -123,6 +128,8 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
     }
     for h in s.holds:
         m.update(hold_metrics(s, traj, h))
+    if getattr(s.robot, "platform", None):
+        m.update(platform_metrics(s, traj, scene))
     if "qpos" in traj.extra:
         # the held body itself, as MuJoCo moved it: its yaw against the offset's direction
         for h, adr, _ in scene.holds:
@@ -131,8 +138,12 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
     if traj.engine == "kinematic":
         m["integrator"] = {k: traj.extra[k] for k in ("method", "rtol", "atol", "steps", "rejected")}
     if traj.engine == "physics":
-        a, u = traj.extra["a_real"], traj.u
-        ok = np.all(np.isfinite(a), axis=1)
+        # Velocities kept inside the controller (the planar base's) have no
+        # realised acceleration: tracking is judged on the measured ones.
+        cols = np.isfinite(traj.extra["a_real"]).any(axis=0)
+        vel_names = [n for n, c in zip(vel_names, cols) if c]
+        a, u = traj.extra["a_real"][:, cols], traj.u[:, cols]
+        ok = np.all(np.isfinite(a), axis=1) & cols.any()
         num = float(np.sqrt(np.mean((a[ok] - u[ok]) ** 2))) if ok.any() else float("nan")
         den = float(np.sqrt(np.mean(u[ok] ** 2))) if ok.any() else float("nan")
         m["accel_tracking_error"] = num / den if den > 0 else num
@@ -141,7 +152,7 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
         m["accel_tracking_error_per_coordinate"] = {
             n: float(np.sqrt(np.mean((a[ok, i] - u[ok, i]) ** 2) / max(np.mean(u[ok, i] ** 2), 1e-300)))
             for i, n in enumerate(vel_names)} if ok.any() else {}
-        m["peak_accel_commanded"] = {n: float(np.max(np.abs(u[:, i]))) for i, n in enumerate(vel_names)}
+        m["peak_accel_commanded"] = {n: float(np.max(np.abs(traj.u[:, i]))) for i, n in enumerate(s.robot.velocities)}
         m["timestep"] = traj.extra["timestep"]
         m["constraint_force_max"] = float(np.max(traj.extra["equality_force"]))
         m["equality_violation_max"] = float(np.max(traj.extra["equality_violation"]))
@@ -150,6 +161,46 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
         if reference is not None:
             m.update(deviation(s, traj, reference))
     return m
+
+
+def platform_metrics(s, traj, scene) -> dict:
+    """How a wheeled platform moves against its kinematic model: the velocity of
+    its reference point G in its own frame, as the engine moved it, against
+    what the velocity coordinates say through A(q) (which has no lateral part):
+
+    * lateral slip: G's velocity across the heading (the no-side-slip
+      constraint (5.1), (6.1) says 0);
+    * longitudinal slip: G's velocity along the heading minus the one its
+      wheel speeds give (wheels spinning or skidding);
+    * turning slip: the heading rate minus the one the model gives;
+    * tilt: the chassis's z axis from the vertical (0 where the model has no
+      tilting joint: the planar base, the kinematic reference).
+
+    The kinematic reference moves exactly by A(q) v, so its slips are 0 up to
+    round-off; physics shows what the servos, wheels and floor make of it."""
+    ix, iy, ith = (s.robot.coords.index(c) for c in s.robot.platform)
+    implied = np.matmul(s.robot.A(traj.q), traj.v[:, :, None])[:, :, 0]
+    actual = traj.extra.get("qdot", implied)
+    c, sn = np.cos(traj.q[:, ith]), np.sin(traj.q[:, ith])
+    lateral = -actual[:, ix] * sn + actual[:, iy] * c
+    longitudinal = (actual[:, ix] - implied[:, ix]) * c + (actual[:, iy] - implied[:, iy]) * sn
+    turning = actual[:, ith] - implied[:, ith]
+    tilt = traj.extra.get("platform_tilt", np.zeros(1))
+    step = np.linalg.norm(np.diff(traj.q[:, [ix, iy]], axis=0), axis=1)
+
+    def peak(x):
+        x = x[np.isfinite(x)]
+        return float(np.max(np.abs(x))) if len(x) else 0.0
+
+    out = {"lateral_slip_max": peak(lateral), "longitudinal_slip_max": peak(longitudinal),
+           "turning_slip_max": peak(turning), "platform_tilt_max": peak(tilt),
+           "platform_can_tilt": bool(traj.engine == "physics" and scene.free),
+           "platform_tipped": bool(peak(tilt) > TIPPED),
+           "platform_speed_max": peak(np.hypot(actual[:, ix], actual[:, iy])),
+           "platform_travel": float(step.sum())}
+    if out["platform_tipped"]:
+        out["platform_tipped_time"] = float(traj.t[np.argmax(tilt > TIPPED)])
+    return out
 
 
 def hold_metrics(s, traj, h) -> dict:

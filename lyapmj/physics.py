@@ -15,9 +15,12 @@
   trajectory (physics or kinematic), by setting qpos and asking MuJoCo, so
   both engines are judged by one geometry.
 
-The robot's velocity coordinates are the joint rates here (A(q) = I for every
-robot that has a MuJoCo model so far); coordinate i is joint ``coords[i]`` and
-actuator ``coords[i]``.
+How the robot's coordinates meet the model is data (``scenario.physics``):
+by default coordinate i is joint ``coords[i]`` and velocity i its rate with
+actuator ``coords[i]`` (the arms, A(q) = I). A wheeled platform reads its pose
+from a free joint and its velocities from wheel joints or a differential
+tendon (v = r * wheel rate); the thesis's planar base keeps its velocities
+internal and moves its joints through velocity servos at A(q) v.
 """
 
 from __future__ import annotations
@@ -39,17 +42,95 @@ class Scene:
             self.model = mujoco.MjModel.from_xml_path(str(scenario.scene))
         except ValueError as e:
             raise ValueError(f"scene: {scenario.scene.name} does not compile: {e}") from None
-        m = self.model
-        coords = scenario.robot.coords
-        try:
-            jids = [m.joint(c).id for c in coords]
-            self.act = np.array([m.actuator(c).id for c in coords])
-        except KeyError as e:
-            raise ValueError(f"scene: {scenario.scene.name} lacks a joint or actuator named after "
-                             f"every coordinate {list(coords)}: {e}") from None
-        self.qadr = np.array([m.jnt_qposadr[j] for j in jids])
-        self.vadr = np.array([m.jnt_dofadr[j] for j in jids])
-        self.actadr = np.array([m.actuator_actadr[a] for a in self.act])
+        m, robot, ph = self.model, scenario.robot, scenario.physics
+        where = scenario.scene.name
+
+        def joint(name, field):
+            try:
+                return m.joint(name).id
+            except KeyError:
+                raise ValueError(f"{field}: no joint {name!r} in {where}") from None
+
+        def actuator(name, field, integrator):
+            try:
+                a = m.actuator(name).id
+            except KeyError:
+                raise ValueError(f"{field}: no actuator {name!r} in {where}") from None
+            if (int(m.actuator_dyntype[a]) == int(mujoco.mjtDyn.mjDYN_INTEGRATOR)) != integrator:
+                kind = "an acceleration command (dyntype integrator)" if integrator else "a velocity servo"
+                raise ValueError(f"{field}: actuator {name!r} in {where} must be {kind}")
+            return a
+
+        # --- positions: q_i is a hinge/slide joint, or x, y, yaw of a free joint.
+        FREE = int(mujoco.mjtJoint.mjJNT_FREE)
+        self.q_joint, self.q_comp = [], []
+        for c in robot.coords:
+            name, comp = ph.q.get(c, (c, ""))
+            j = joint(name, f"physics.q.{c}")
+            if (int(m.jnt_type[j]) == FREE) != bool(comp):
+                raise ValueError(f"physics.q.{c}: joint {name!r} needs "
+                                 f"{'a component :x, :y or :yaw' if comp == '' else 'to be a free joint'}")
+            self.q_joint.append(j)
+            self.q_comp.append(comp)
+        # qpos / qvel addresses of each coordinate (a free joint's yaw is handled apart)
+        off = {"": 0, "x": 0, "y": 1, "yaw": 0}
+        self.qadr = np.array([m.jnt_qposadr[j] + off[cp] for j, cp in zip(self.q_joint, self.q_comp)])
+        self.vadr = np.array([m.jnt_dofadr[j] + {"": 0, "x": 0, "y": 1, "yaw": 5}[cp]
+                              for j, cp in zip(self.q_joint, self.q_comp)])
+        self.yaw = np.array([i for i, cp in enumerate(self.q_comp) if cp == "yaw"], dtype=int)
+        self.free = sorted({int(m.jnt_qposadr[j]) for j, cp in zip(self.q_joint, self.q_comp) if cp})
+
+        # --- velocities: measured v = C qvel (scale times a joint's or tendon's rate),
+        # its actuator takes u / scale; or internal.
+        nv = len(robot.velocities)
+        vmap = ph.v or {c: ("joint", robot.coords[i] if i < len(robot.coords) else c, 1.0)
+                        for i, c in enumerate(robot.velocities)}
+        self.C = np.zeros((nv, m.nv))
+        self.measured = np.zeros(nv, bool)
+        self.act = np.full(nv, -1)
+        self.scale = np.ones(nv)
+        driven = set()                                  # dofs a measured velocity owns
+        for i, c in enumerate(robot.velocities):
+            spec = vmap[c]
+            if spec[0] == "internal":
+                continue
+            kind, name, scale = spec
+            field = f"physics.v.{c}" if ph.v else f"physics.v.{c} (default: joint {name!r})"
+            if kind == "joint":
+                self.C[i, m.jnt_dofadr[joint(name, field)]] = scale
+            else:
+                try:
+                    t = m.tendon(name).id
+                except KeyError:
+                    raise ValueError(f"{field}: no tendon {name!r} in {where}") from None
+                for w in range(m.tendon_adr[t], m.tendon_adr[t] + m.tendon_num[t]):
+                    if int(m.wrap_type[w]) != int(mujoco.mjtWrap.mjWRAP_JOINT):
+                        raise ValueError(f"{field}: tendon {name!r} must be a fixed tendon")
+                    self.C[i, m.jnt_dofadr[m.wrap_objid[w]]] += scale * m.wrap_prm[w]
+            self.measured[i], self.scale[i] = True, scale
+            self.act[i] = actuator(name, field, integrator=True)
+            driven |= set(np.flatnonzero(self.C[i]))
+        self.act_meas = self.act[self.measured]
+        self.actadr = np.array([m.actuator_actadr[a] for a in self.act_meas], dtype=int)
+        self.C_meas = self.C[self.measured]
+        # Coordinates whose joint no measured velocity drives, and which have a
+        # velocity servo of the joint's name: they follow A(q) v (the planar base).
+        self.servo, self.servo_act = [], []
+        for i, (j, cp) in enumerate(zip(self.q_joint, self.q_comp)):
+            if cp or m.jnt_dofadr[j] in driven:
+                continue
+            name = m.joint(j).name
+            if _has(m.actuator, name):
+                self.servo.append(i)
+                self.servo_act.append(actuator(name, f"physics.q.{robot.coords[i]}", integrator=False))
+        self.servo, self.servo_act = np.array(self.servo, int), np.array(self.servo_act, int)
+        if (~self.measured).any() and not len(self.servo):
+            raise ValueError(f"physics.v: internal velocities need coordinates driven by velocity "
+                             f"servos (actuators named like their joints) in {where}")
+        mapped = set(self.q_joint) | {int(m.dof_jntid[d]) for d in driven}
+        self.passive = [j for j in range(m.njnt) if j not in mapped
+                        and int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE)]
+
         self.sites = np.array([m.site(p).id if _has(m.site, p) else -1
                                for p in scenario.robot.point_names])
         self.pairs, self.pair_names = judged_pairs(m)
@@ -58,7 +139,7 @@ class Scene:
         for c in scenario.physics.intended_contacts:
             for g in c:
                 if g not in geoms:
-                    raise ValueError(f"physics.intended_contacts: no geom {g!r} in {scenario.scene.name}")
+                    raise ValueError(f"physics.intended_contacts: no geom {g!r} in {where}")
         self.intended = np.array([tuple(sorted(n.split("|"))) in names for n in self.pair_names], dtype=bool)
         # Bodies the robot holds (the bar of chapter 4): their planar joints, so
         # that a kinematic trajectory can carry them where the thesis assumes.
@@ -67,20 +148,46 @@ class Scene:
             try:
                 b = m.body(h.body).id
             except KeyError:
-                raise ValueError(f"hold.body: no body {h.body!r} in {scenario.scene.name}") from None
+                raise ValueError(f"hold.body: no body {h.body!r} in {where}") from None
             j0, nj = m.body_jntadr[b], m.body_jntnum[b]
             kinds = [int(m.jnt_type[j]) for j in range(j0, j0 + nj)]
             if kinds != [int(mujoco.mjtJoint.mjJNT_SLIDE)] * 2 + [int(mujoco.mjtJoint.mjJNT_HINGE)]:
                 raise ValueError(f"hold.body: {h.body!r} needs joints slide x, slide y, hinge z")
             self.holds.append((h, m.jnt_qposadr[j0:j0 + 3].copy(), m.body_pos[b, :2].copy()))
 
+    def q_from(self, qpos, prev=None):
+        """Robot coordinates from one full qpos; a free joint's yaw is taken on the
+        branch nearest ``prev`` (so a heading can wind past pi)."""
+        q = qpos[self.qadr]
+        for i in self.yaw:
+            w, x, y, z = qpos[self.qadr[i] + 3:self.qadr[i] + 7]
+            q[i] = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+            if prev is not None:
+                q[i] = prev[i] + math.remainder(q[i] - prev[i], 2 * math.pi)
+        return q
+
+    def tilt(self, qpos):
+        """The largest tilt (rad) of a free-joint body's z axis from the vertical."""
+        out = 0.0
+        for a in self.free:
+            x, y = qpos[a + 4], qpos[a + 5]
+            out = max(out, math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
+        return out
+
     def qpos_of(self, q):
         """Full MuJoCo qpos (N, nq) for robot coordinates q (N, ncoords): held
         bodies placed as the thesis assumes (rigidly at the first point plus half
-        the offset, unrotated relative to the offset's direction)."""
+        the offset, unrotated relative to the offset's direction); a free joint
+        keeps its model height, level at the coordinates' yaw."""
         q = np.atleast_2d(q)
         out = np.tile(self.model.qpos0, (len(q), 1))
-        out[:, self.qadr] = q
+        flat = np.array([cp != "yaw" for cp in self.q_comp])
+        out[:, self.qadr[flat]] = q[:, flat]
+        for i in self.yaw:                                # a level body turned by yaw about z
+            a = self.qadr[i] + 3
+            out[:, a:a + 4] = 0.0
+            out[:, a] = np.cos(q[:, i] / 2)
+            out[:, a + 3] = np.sin(q[:, i] / 2)
         if self.holds:
             pts = self.scenario.robot.points(q)[0]
             names = self.scenario.robot.point_names
@@ -99,13 +206,41 @@ class Scene:
         return traj.extra["qpos"] if "qpos" in traj.extra else self.qpos_of(traj.q)
 
     def data_at(self, q, v=None):
-        d = mujoco.MjData(self.model)
-        d.qpos[self.qadr] = q
+        """MjData at (q, v): every coordinate's joint moving at its rate A(q) v,
+        measured velocities set on their joints, servos' references at the current
+        rates, and passive hinges touching the ground rolling without slip."""
+        m = self.model
+        d = mujoco.MjData(m)
+        d.qpos[:] = self.qpos_of(q)[0]
         if v is not None:
-            d.qvel[self.vadr] = v
-            d.act[self.actadr] = v       # the servo's reference starts at the current rate
-        mujoco.mj_forward(self.model, d)
+            v = np.asarray(v, float)
+            rates = (self.scenario.robot.A(np.asarray(q, float)[None]) @ v)[0]
+            d.qvel[self.vadr] = rates
+            for Ci, vi in zip(self.C_meas, v[self.measured]):
+                # least-norm change of qvel that gives C_i qvel = v_i
+                d.qvel[:] += Ci * (vi - Ci @ d.qvel) / (Ci @ Ci)
+            d.act[self.actadr] = (self.C_meas @ d.qvel) / self.scale[self.measured]
+            mujoco.mj_forward(m, d)
+            self._roll(d)
+        mujoco.mj_forward(m, d)
         return d
+
+    def _roll(self, d):
+        """Passive hinges whose geoms touch a static geom (free wheels on the
+        floor) get the rate that best removes the contact point's slip."""
+        m = self.model
+        jacp = np.zeros((3, m.nv))
+        for j in self.passive:
+            b, dof = m.jnt_bodyid[j], m.jnt_dofadr[j]
+            for c in d.contact[:d.ncon]:
+                b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+                other = b2 if b1 == b else b1 if b2 == b else None
+                if other is None or m.body_weldid[other] != 0:
+                    continue
+                mujoco.mj_jac(m, d, jacp, None, c.pos, b)
+                col = jacp[:, dof]
+                if col @ col > 0:
+                    d.qvel[dof] -= col @ (jacp @ d.qvel) / (col @ col)
 
 
 def _has(accessor, name):
@@ -147,7 +282,7 @@ def _warnings(d):
 
 def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
     scene = scene or Scene(scenario)
-    m, ctrl = scene.model, scenario.controller
+    m, ctrl, robot = scene.model, scenario.controller, scenario.robot
     d = scene.data_at(scenario.q0, scenario.v0)
     dt = m.opt.timestep
     n = int(round(duration / dt))
@@ -156,21 +291,35 @@ def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
     q = np.empty((n + 1, nq))
     v = np.empty((n + 1, nv))
     u = np.zeros((n + 1, nv))
-    a_real = np.full((n + 1, nv), np.nan)
+    a_real = np.full((n + 1, nv), np.nan)          # internal velocities have none
+    qdot = np.empty((n + 1, nq))                   # the coordinates' rates as MuJoCo moves them
     qpos = np.empty((n + 1, m.nq))
+    tilt = np.zeros(n + 1)
     eq_viol = np.zeros(n + 1)          # largest |violation| of an equality row (closed chains)
     eq_force = np.zeros(n + 1)         # norm of the equality constraint forces
-    act_force = np.zeros((n + 1, len(scene.act)))
+    act_force = np.zeros((n + 1, nv))
     EQ = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
     V = np.empty(n + 1)
     W = np.empty((n + 1, nm))
     left, diverged = None, None
     warn0 = _warnings(d)
     names = scenario.potential.names
+    meas, servo = scene.measured, scene.servo
+    v_int = np.asarray(scenario.v0, float).copy()   # the internal velocities' own state
+    has_free = bool(scene.free)
+    qk = None
+
+    def record(k, qk, vk):
+        t[k], q[k], v[k], qpos[k], qdot[k] = d.time, qk, vk, d.qpos, d.qvel[scene.vadr]
+        if has_free:
+            tilt[k] = scene.tilt(d.qpos)
+
     k = 0
     for k in range(n + 1):
-        qk, vk = d.qpos[scene.qadr], d.qvel[scene.vadr]
-        t[k], q[k], v[k], qpos[k] = d.time, qk, vk, d.qpos
+        qk = scene.q_from(d.qpos, qk)
+        vk = v_int.copy()
+        vk[meas] = scene.C_meas @ d.qvel
+        record(k, qk, vk)
         ev = ctrl.evaluate(qk[None], vk[None])
         V[k], W[k], u[k] = ev["V"][0], ev["W"][0], ev["u"][0]
         # A non-finite state makes V non-finite, so two scalar checks cover it.
@@ -185,27 +334,35 @@ def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
             break
         if k == n:
             break
-        d.ctrl[scene.act] = u[k]
+        d.ctrl[scene.act_meas] = u[k, meas] / scene.scale[meas]
+        if len(servo):
+            # The servos realise the rates the kinematic model gives at the end of
+            # this step (the velocity that implicit integration moves them with).
+            v_next = vk + dt * u[k]
+            q_next = qk + dt * (ev["A"][0] @ vk)
+            d.ctrl[scene.servo_act] = (robot.A(q_next[None])[0] @ v_next)[servo]
+        v_int += dt * u[k]
         mujoco.mj_step(m, d)
-        a_real[k] = (d.qvel[scene.vadr] - vk) / dt
-        act_force[k] = d.actuator_force[scene.act]
+        if _warnings(d) != warn0:
+            # MuJoCo has reset the state it found unstable: the run ends at the
+            # last good sample, and the verdict says when and why.
+            kinds = [mujoco.mjtWarning(i).name for i, w in enumerate(d.warning) if w.number]
+            diverged = {"time": float(t[k] + dt), "reason": f"MuJoCo warning {', '.join(kinds)}"}
+            break
+        a_real[k, meas] = (scene.C_meas @ d.qvel - vk[meas]) / dt
+        # in v's units (force conjugate to v: power = act_force . v)
+        act_force[k, meas] = d.actuator_force[scene.act_meas] / scene.scale[meas]
         if m.neq:
             rows = d.efc_type[:d.nefc] == EQ
             if rows.any():
                 eq_viol[k] = np.abs(d.efc_pos[:d.nefc][rows]).max()
                 eq_force[k] = np.linalg.norm(d.efc_force[:d.nefc][rows])
-        if _warnings(d) != warn0:
-            kinds = [mujoco.mjtWarning(i).name for i, w in enumerate(d.warning) if w.number]
-            diverged = {"time": float(d.time), "reason": f"MuJoCo warning {', '.join(kinds)}"}
-            k += 1
-            t[k], q[k], v[k], qpos[k] = d.time, d.qpos[scene.qadr], d.qvel[scene.vadr], d.qpos
-            V[k], W[k] = np.nan, np.nan
-            break
     end = k + 1
     return Trajectory(
         engine="physics", t=t[:end], q=q[:end], v=v[:end], u=u[:end], V=V[:end], W=W[:end],
         left_domain=left, diverged=diverged,
-        extra={"a_real": a_real[:end], "qpos": qpos[:end], "actuator_force": act_force[:end],
+        extra={"a_real": a_real[:end], "qpos": qpos[:end], "qdot": qdot[:end],
+               "platform_tilt": tilt[:end], "actuator_force": act_force[:end],
                "equality_violation": eq_viol[:end], "equality_force": eq_force[:end],
                "timestep": dt, "integrator": mujoco.mjtIntegrator(m.opt.integrator).name})
 
@@ -227,8 +384,8 @@ def site_positions(scene: Scene, q):
     """MuJoCo's (x, y) of every robot point that has a site of its name, (N, n_points, 2)."""
     d = mujoco.MjData(scene.model)
     out = np.full((len(q), len(scene.sites), 2), np.nan)
-    for i, qi in enumerate(q):
-        d.qpos[scene.qadr] = qi
+    for i, qi in enumerate(scene.qpos_of(q)):
+        d.qpos[:] = qi
         mujoco.mj_kinematics(scene.model, d)
         ok = scene.sites >= 0
         out[i, ok] = d.site_xpos[scene.sites[ok], :2]
@@ -253,6 +410,16 @@ def shapes_2d(scene: Scene, qpos, moving_only=False):
         s = {"name": m.geom(g).name, "static": bool(static),
              "collides": bool(m.geom_contype[g] or m.geom_conaffinity[g])}
         if kind == mujoco.mjtGeom.mjGEOM_BOX:
+            s.update(kind="box", center=c[:2].copy(), half=m.geom_size[g, :2].copy(),
+                     angle=float(np.arctan2(R[1, 0], R[0, 0])))
+        elif kind == mujoco.mjtGeom.mjGEOM_CYLINDER and abs(R[2, 2]) < 0.5:
+            # a wheel (axis horizontal) seen from above: a rectangle along its rolling direction
+            axis = R[:2, 2] / max(np.linalg.norm(R[:2, 2]), 1e-12)
+            s.update(kind="box", center=c[:2].copy(),
+                     half=np.array([m.geom_size[g, 0], m.geom_size[g, 1]]),
+                     angle=float(np.arctan2(axis[1], axis[0]) + np.pi / 2))
+        elif kind == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+            # a wheel: its outline from above, as a rectangle of its x and y radii
             s.update(kind="box", center=c[:2].copy(), half=m.geom_size[g, :2].copy(),
                      angle=float(np.arctan2(R[1, 0], R[0, 0])))
         elif kind in (int(mujoco.mjtGeom.mjGEOM_CYLINDER), int(mujoco.mjtGeom.mjGEOM_SPHERE)):

@@ -150,6 +150,11 @@ def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dic
             scn.flags[flag] = 0
         opt, pert = mujoco.MjvOption(), mujoco.MjvPerturb()
         cam = _camera(m, scene, ph.q[0], width, height)
+        # On an open floor (no static obstacle to frame: the wheeled platforms)
+        # the camera follows the robot, centred on its points.
+        follow = not any(sh["static"] and sh["collides"]
+                         for sh in physics.shapes_2d(scene, scene.qpos_of(ph.q[0])[0]))
+        centre = s.robot.points(ph.q)[0].mean(axis=1) if follow else None
         viewport = mujoco.MjrRect(0, 0, width, height)
         rgb = np.empty((height, width, 3), np.uint8)
         d, dg = mujoco.MjData(m), mujoco.MjData(m)
@@ -172,6 +177,8 @@ def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dic
             for f, k in enumerate(k_phys):
                 d.qpos[:] = qpos[k]
                 mujoco.mj_kinematics(m, d)
+                if follow:
+                    cam.lookat[:2] = centre[k]
                 mujoco.mjv_updateScene(m, d, opt, pert, cam, mujoco.mjtCatBit.mjCAT_ALL, scn)
                 if ghost is not None:
                     n0 = scn.ngeom

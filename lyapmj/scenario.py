@@ -23,9 +23,9 @@ import numpy as np
 
 from .controller import KINETIC, LyapunovController
 from .potential import AXES, Attraction, Bound, Circle, Potential
-from .robots import Composite, PlanarArm, PointMass
+from .robots import Composite, MobileManipulator, PlanarArm, PointMass
 
-ROBOT_KINDS = {"planar_arm": PlanarArm, "point_mass": PointMass}
+ROBOT_KINDS = {"planar_arm": PlanarArm, "point_mass": PointMass, "mobile_manipulator": MobileManipulator}
 
 
 class ScenarioError(ValueError):
@@ -117,9 +117,24 @@ class _Table:
 
 @dataclass(frozen=True)
 class PhysicsSettings:
-    # The time step, integrator and servo gains live in the MJCF (one source of
-    # truth); the scenario says only which contacts are meant to happen.
+    """What the scenario says about its MuJoCo model. The time step, integrator
+    and servo gains live in the MJCF (one source of truth).
+
+    * ``intended_contacts``: geom pairs meant to touch (reported apart).
+    * ``q``: coordinate -> joint, ``"name"`` for a hinge or slide, or
+      ``"name:x"``, ``"name:y"``, ``"name:yaw"`` for a component of a free
+      joint. Default: the joint named like the coordinate.
+    * ``v``: velocity -> how physics measures and drives it: ``("joint", name,
+      scale)`` or ``("tendon", name, scale)`` (v = scale * the joint's or
+      tendon's rate; its actuator, named alike, takes u / scale), or
+      ``("internal",)``: kept by the controller, v += u dt, and realised through
+      the velocity servos of the coordinates' joints (the planar base). Default:
+      the joint named like the coordinate of the same index, scale 1.
+    """
+
     intended_contacts: tuple[tuple[str, str], ...] = ()
+    q: dict = field(default_factory=dict)
+    v: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -155,6 +170,7 @@ class Scenario:
     snapshot_every: float = 1.0
     holds: tuple = ()
     other_targets: dict = field(default_factory=dict)   # point -> (2,) judged, not attracted
+    trace: tuple = ()                                   # further points whose paths are drawn
 
     @property
     def robot(self):
@@ -165,10 +181,14 @@ class Scenario:
         return self.controller.potential
 
 
-def _named_vector(t: _Table, key: str, names, positive=False):
-    """One value per named coordinate, e.g. q = { theta1 = "pi/3", ... }."""
+def _named_vector(t: _Table, key: str, names, positive=False, placed=()):
+    """One value per named coordinate, e.g. q = { theta1 = "pi/3", ... }.
+    ``placed`` coordinates are computed elsewhere and must not be given."""
     tab = t.table(key)
-    vals = [tab.positive(n) if positive else tab.num(n) for n in names]
+    for n in placed:
+        if n in tab.data:
+            raise ScenarioError(f"{tab._f(n)}: follows from the robot's end_effector; do not give it")
+    vals = [0.0 if n in placed else tab.positive(n) if positive else tab.num(n) for n in names]
     tab.done()
     return np.array(vals)
 
@@ -235,8 +255,8 @@ def variant_names(path_or_name) -> list[str]:
 
 def select_variant(data: dict, variant: str | None) -> dict:
     """The file's own variant, or one of its ``[variants.NAME]`` tables merged
-    over it (tables merge key by key; any other value, arrays included, is
-    replaced)."""
+    over it (a top-level table merges key by key; any other value, arrays and
+    tables inside tables included, is replaced)."""
     variants = data.get("variants", {})
     if not isinstance(variants, dict) or not all(isinstance(v, dict) for v in variants.values()):
         raise ScenarioError("variants: expected tables [variants.NAME]")
@@ -247,13 +267,13 @@ def select_variant(data: dict, variant: str | None) -> dict:
     if variant not in variants:
         raise ScenarioError(f"variant: {variant!r} is not one of {[own, *variants]}")
 
-    def merge(a, b):
-        out = dict(a)
-        for k, v in b.items():
-            out[k] = merge(a[k], v) if isinstance(v, dict) and isinstance(a.get(k), dict) else v
-        return out
-
-    return merge(base, variants[variant]) | {"variant": variant}
+    # One level deep: [variants.X.gains] changes keys of [gains], but a table
+    # inside it (alpha = {...}, physics.v = {...}) is replaced whole, since its
+    # keys name the coordinates and a variant may change those.
+    out = dict(base)
+    for k, v in variants[variant].items():
+        out[k] = base[k] | v if isinstance(v, dict) and isinstance(base.get(k), dict) else v
+    return out | {"variant": variant}
 
 
 def builtin_names() -> list[str]:
@@ -306,6 +326,23 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
             parts.append(PlanarArm(links, base_xy, prefix))
         elif kind == "point_mass":
             parts.append(PointMass(rt.get("name", kind=str)))
+        elif kind == "mobile_manipulator":
+            links = rt.get("links", kind=list)
+            links = [number(x, f"robot[{i}].links[{j}]") for j, x in enumerate(links)]
+            if len(links) != 2 or any(x <= 0 for x in links):
+                raise ScenarioError(f"robot[{i}].links: two link lengths > 0")
+            try:
+                part = MobileManipulator(links, rt.get("drive", kind=str), rt.get("turning", kind=str),
+                                         rt.num("mount"), rt.positive("axle", None),
+                                         rt.positive("wheelbase", None))
+            except ValueError as e:
+                raise ScenarioError(str(e).replace("robot.", f"robot[{i}].")) from None
+            # The thesis gives the end-effector (x1, x2), not the platform: the
+            # platform stands where the angles put that end-effector.
+            at = rt.vector("end_effector", 2, None)
+            if at is not None:
+                effectors[len(parts)] = at
+            parts.append(part)
         else:
             raise ScenarioError(f"robot[{i}].kind: {kind!r} is not one of {sorted(ROBOT_KINDS)}")
         rt.done()
@@ -317,7 +354,9 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
         raise ScenarioError(str(e)) from None
 
     init = t.table("initial")
-    q0 = _named_vector(init, "q", robot.coords)
+    placed = {c for i, p in enumerate(parts) if i in effectors and isinstance(p, MobileManipulator)
+              for c in p.coords[:2]}
+    q0 = _named_vector(init, "q", robot.coords, placed=placed)
     v0 = _named_vector(init, "v", robot.velocities)
     init.get("source", "", str)
     init.done()
@@ -326,7 +365,10 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
         for i, part in enumerate(parts):
             qi = q0[k:k + len(part.coords)]
             k += len(part.coords)
-            if i in effectors:
+            if i in effectors and isinstance(part, MobileManipulator):
+                q0[k - len(part.coords):k - len(part.coords) + 2] = \
+                    np.asarray(effectors[i]) - part.tip_offset(qi)
+            elif i in effectors:
                 off = PlanarArm.effector_at(part.links, qi, effectors[i], part.base)
                 parts[i] = PlanarArm(part.links, part.base, part.prefix, effector=off)
         robot = Composite(parts) if len(parts) > 1 else parts[0]
@@ -372,6 +414,11 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     for n in (controlled, *others):
         if n not in robot.point_names:
             raise ScenarioError(f"target: unknown point {n!r} (robot has {list(robot.point_names)})")
+    # the thesis's "front point of the platform" of Figures 5.3 and 6.3
+    trace = t.get("trace", [], list)
+    for n in trace:
+        if not isinstance(n, str) or n not in robot.point_names:
+            raise ScenarioError(f"trace: unknown point {n!r} (robot has {list(robot.point_names)})")
 
     holds = []
     for i, h in enumerate(t.get("hold", [], list)):
@@ -387,7 +434,35 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     contacts = ph.get("intended_contacts", [], list)
     if any(not (isinstance(c, list) and len(c) == 2 and all(isinstance(g, str) for g in c)) for c in contacts):
         raise ScenarioError("physics.intended_contacts: a list of [geom, geom] name pairs")
-    physics = PhysicsSettings(intended_contacts=tuple(tuple(c) for c in contacts))
+    qmap = {}
+    if "q" in ph.data:
+        qt = ph.table("q")
+        for c in robot.coords:
+            j = qt.get(c, c, str)
+            joint, _, comp = j.partition(":")
+            if not joint or comp not in ("", "x", "y", "yaw"):
+                raise ScenarioError(f"physics.q.{c}: a joint name, or 'name:x', 'name:y', 'name:yaw' "
+                                    f"of a free joint, got {j!r}")
+            qmap[c] = (joint, comp)
+        qt.done()
+    vmap = {}
+    if "v" in ph.data:
+        vt = ph.table("v")
+        for c in robot.velocities:
+            if c not in vt.data:
+                raise ScenarioError(f"physics.v.{c}: missing")
+            if vt.data[c] == "internal":
+                vt.used.add(c)
+                vmap[c] = ("internal",)
+                continue
+            e = vt.table(c)
+            kinds = [k for k in ("joint", "tendon") if k in e.data]
+            if len(kinds) != 1:
+                raise ScenarioError(f"physics.v.{c}: 'internal' or a table with one of joint, tendon")
+            vmap[c] = (kinds[0], e.get(kinds[0], kind=str), e.positive("scale", 1.0))
+            e.done()
+        vt.done()
+    physics = PhysicsSettings(intended_contacts=tuple(tuple(c) for c in contacts), q=qmap, v=vmap)
     ph.get("source", "", str)
     ph.done()
     t.done()
@@ -402,4 +477,4 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
                     controlled_point=controlled, target=target, q0=q0, v0=v0,
                     controller=controller, physics=physics, notes=notes,
                     attract=attract, snapshot_every=snapshot_every, holds=tuple(holds),
-                    other_targets=others)
+                    other_targets=others, trace=tuple(trace))

@@ -12,9 +12,10 @@ from lyapmj.scenario import load
 from test_potential import fd_grad
 
 
-@pytest.mark.parametrize("name", ["arm-rectangle", "arm-wall", "arm-moving-obstacle"])
-def test_points_equal_mujoco_sites(name):
-    s = load(name)
+@pytest.mark.parametrize("name,variant", [("arm-rectangle", None), ("arm-wall", None), ("arm-moving-obstacle", None),
+                                          *[(n, v) for n in ("diffdrive-1", "carlike-1") for v in ("thesis", "wheeled")]])
+def test_points_equal_mujoco_sites(name, variant):
+    s = load(name, variant)
     scene = physics.Scene(s)
     q = s.q0 + np.random.default_rng(0).uniform(-1.5, 1.5, size=(50, len(s.q0)))
     mine = s.robot.points(q)[0]

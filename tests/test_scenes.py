@@ -8,11 +8,13 @@ import pytest
 from lyapmj import physics, scenario
 from lyapmj.scenario import mjcf_dir
 
+from conftest import CASES
+
 SCENES = sorted(mjcf_dir().glob("*/scene_*.xml"))
 
 
 def test_every_scene_has_a_scenario():
-    used = {scenario.load(n).scene.resolve() for n in scenario.builtin_names()}
+    used = {scenario.load(n, v).scene.resolve() for n, v in CASES}
     assert {p.resolve() for p in SCENES} == used
 
 
@@ -31,8 +33,13 @@ def test_scene_compiles_names_everything_and_steps_without_warnings(path):
     assert all(w.number == 0 for w in d.warning), [w.number for w in d.warning]
 
 
-def test_closed_loop_physics_steps_without_warnings(scen):
-    tr = physics.simulate(scen, 0.3)
+@pytest.mark.parametrize("name", scenario.builtin_names())
+def test_closed_loop_physics_steps_without_warnings(name):
+    """Every scenario as published (its own variant). The wheeled variants start
+    at the published wheel speeds too, which real wheels cannot follow (they
+    end in a verdict, tests/test_mobile.py); their scenes are shown sound from
+    a state wheels can follow in tests/test_mobile.py."""
+    tr = physics.simulate(scenario.load(name), 0.3)
     assert tr.diverged is None
 
 

@@ -21,6 +21,7 @@ from typing import Protocol
 import numpy as np
 
 from .arm import PlanarArm
+from .mobile import MobileManipulator
 from .point_mass import PointMass
 
 
@@ -85,4 +86,4 @@ class Composite:
         return out
 
 
-__all__ = ["Robot", "Composite", "PlanarArm", "PointMass"]
+__all__ = ["Robot", "Composite", "MobileManipulator", "PlanarArm", "PointMass"]

@@ -1,0 +1,12 @@
+"""Ali (2006), Table 6.1: chapter 6, Scenario 1: the 2-link arm on a car-like platform.
+
+Reproduces the published run (every variant: thesis and wheeled) in the kinematic reference and in
+MuJoCo physics and prints the verdicts:  python experiments/table_6_1.py [OUT]
+"""
+
+import sys
+
+from lyapmj.experiment import reproduce
+
+if __name__ == "__main__":
+    reproduce("carlike-1", sys.argv[1] if len(sys.argv) > 1 else "results")
