@@ -155,6 +155,8 @@ def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dic
         follow = not any(sh["static"] and sh["collides"]
                          for sh in physics.shapes_2d(scene, scene.qpos_of(ph.q[0])[0]))
         centre = s.robot.points(ph.q)[0].mean(axis=1) if follow else None
+        if follow:
+            cam.distance *= 2.5          # the floor around the robot shows how it moves
         viewport = mujoco.MjrRect(0, 0, width, height)
         rgb = np.empty((height, width, 3), np.uint8)
         d, dg = mujoco.MjData(m), mujoco.MjData(m)

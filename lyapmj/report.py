@@ -13,6 +13,9 @@ ABOUT = 1.5
 # An intended contact (the tip on the wall of Table 2.3) is kept if it touches
 # for 99 % of the run.
 KEPT = 0.99
+# The no-side-slip constraint (5.1), (6.1) is kept if the platform's sideways
+# velocity stays within 1 % of its peak speed.
+SLIP = 0.01
 
 
 def _f(x, nd=3):
@@ -32,7 +35,7 @@ def _intended(m):
     if not got:
         return "—"
     return "; ".join(f"{_yes(g['touching_fraction'] >= KEPT)} ({pair}: touching "
-                     f"{100 * g['touching_fraction']:.2g} % of the run, gap up to {_f(g['max_gap'])})"
+                     f"{100 * g['touching_fraction']:.3g} % of the run, gap up to {_f(g['max_gap'])})"
                      for pair, g in got.items())
 
 
@@ -59,6 +62,12 @@ def verdict_rows(m: dict) -> dict:
         "drift from kinematic": (_f(m.get("max_deviation_from_kinematic"))
                                  if m["engine"] == "physics" else "—"),
         "accel tracking": (_f(m.get("accel_tracking_error")) if m["engine"] == "physics" else "—"),
+        "no side slip": (f"{_yes(m['lateral_slip_max'] <= SLIP * max(m['platform_speed_max'], 1e-300))} "
+                         f"(lateral {_f(m['lateral_slip_max'])} at peak speed {_f(m['platform_speed_max'])})"
+                         if "lateral_slip_max" in m else "—"),
+        "stays upright": ((f"{_yes(not m['platform_tipped'])} (tilt up to {_f(m['platform_tilt_max'])} rad"
+                           + (f", over at t = {_f(m['platform_tipped_time'])})" if m["platform_tipped"] else ")"))
+                          if m.get("platform_can_tilt") else "—"),
     }
 
 
@@ -94,6 +103,14 @@ def detail_lines(m: dict) -> list[str]:
     if "actuators_opposed_fraction" in m:
         work = ", ".join(f"{k} {_f(v)}" for k, v in m["actuator_work"].items())
         lines.append(f"actuator work: {work}; opposed power {100 * m['actuators_opposed_fraction']:.2g} % of the run")
+    if "lateral_slip_max" in m:
+        tilt = (f"tilt up to {_f(m['platform_tilt_max'])} rad"
+                + (f", over ({_f(m['platform_tipped_time'])})" if m["platform_tipped"] else "")
+                if m["platform_can_tilt"] else "no tilting joint")
+        lines.append(f"platform: slip up to {_f(m['lateral_slip_max'])} sideways, "
+                     f"{_f(m['longitudinal_slip_max'])} along the heading, {_f(m['turning_slip_max'])} in "
+                     f"heading rate; {tilt}; travelled {_f(m['platform_travel'])} at up to "
+                     f"{_f(m['platform_speed_max'])}")
     lines.append("peak speed: " + ", ".join(f"{k} {_f(v)}" for k, v in m["peak_speed"].items()))
     lines.append("peak acceleration: " + ", ".join(f"{k} {_f(v)}" for k, v in m["peak_accel"].items()))
     return lines

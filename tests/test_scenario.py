@@ -107,3 +107,51 @@ def test_the_literal_variant_changes_only_the_end_effector():
 def test_unknown_variant_names_the_known_ones():
     with pytest.raises(ScenarioError, match=r"variant: 'cooperative' is not one of \['thesis', 'thesis-x1x2'\]"):
         scenario.load("arm-rectangle", "cooperative")
+
+
+def mutate_mobile(path, value, variant=None):
+    d = scenario.select_variant(builtin_dict("diffdrive-1"), variant)
+    target = d
+    for key in path[:-1]:
+        target = target[key]
+    if value is KeyError:
+        del target[path[-1]]
+    else:
+        target[path[-1]] = value
+    return d
+
+
+@pytest.mark.parametrize("path, value, variant, field", [
+    (("robot", 0, "turning"), "sideways", None, "robot[0].turning"),
+    (("robot", 0, "drive"), "hover", None, "robot[0].drive"),
+    (("robot", 0, "turning"), "steering", None, "robot[0].turning: 'steering' with drive 'differential'"),
+    (("robot", 0, "mount"), -1, None, "robot[0].mount"),
+    (("robot", 0, "links"), [2, 2, 2], None, "robot[0].links"),
+    (("robot", 0, "axle"), KeyError, "wheeled", "robot[0].axle"),
+    (("robot", 0, "axle"), 0, "wheeled", "robot[0].axle: must be > 0"),
+    (("initial", "q", "x_G"), 1.0, None, "initial.q.x_G: follows from the robot's end_effector"),
+    (("trace",), ["nose"], None, "trace: unknown point 'nose'"),
+    (("physics", "q", "x_G"), "base_x:z", None, "physics.q.x_G"),
+    (("physics", "v", "v_R"), {"spring": "x"}, None, "physics.v.v_R"),
+    (("physics", "v", "omega"), KeyError, None, "physics.v.omega: missing"),
+    (("physics", "v", "v_R"), {"joint": "wheel_right", "scale": -0.5}, "wheeled", "physics.v.v_R.scale: must be > 0"),
+])
+def test_mobile_mistakes_name_their_field(path, value, variant, field):
+    with pytest.raises(ScenarioError) as e:
+        from_dict(mutate_mobile(path, value, variant))
+    assert str(e.value).startswith(field), str(e.value)
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("path, value, field", [
+    (("physics", "v", "v_R"), {"joint": "wheel_rigth", "scale": 0.5}, "physics.v.v_R: no joint 'wheel_rigth'"),
+    (("physics", "q", "x_G"), "chassis", "physics.q.x_G: joint 'chassis' needs a component"),
+    (("physics", "q", "theta1"), "theta1:yaw", "physics.q.theta1: joint 'theta1' needs to be a free joint"),
+])
+def test_a_map_that_does_not_fit_the_model_is_refused_naming_the_field(path, value, field):
+    from lyapmj import physics
+    d = mutate_mobile(path, value, "wheeled")
+    d["scene"] = str(scenario.mjcf_dir() / d["scene"])
+    with pytest.raises(ValueError) as e:
+        physics.Scene(from_dict(d, None))
+    assert str(e.value).startswith(field), str(e.value)

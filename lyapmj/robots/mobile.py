@@ -50,6 +50,8 @@ class MobileManipulator:
         self.links = np.asarray(links, dtype=float)
         if self.links.shape != (2,) or not np.all(np.isfinite(self.links)) or np.any(self.links <= 0):
             raise ValueError("robot.links: need two finite link lengths > 0")
+        if drive not in {d for d, _ in MODELS}:
+            raise ValueError(f"robot.drive: {drive!r} is not 'differential' or 'car'")
         if (drive, turning) not in MODELS:
             raise ValueError(f"robot.turning: {turning!r} with drive {drive!r} is not one of "
                              f"{sorted(MODELS)}")
