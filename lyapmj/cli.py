@@ -1,4 +1,4 @@
-"""lyapmj list | run SCENARIO | validate.
+"""lyapmj list | show SCENARIO | run SCENARIO | validate.
 
 Exit status 0 when the runs completed, whatever the verdicts; otherwise one
 line on stderr and status 2, with nothing half-written."""
@@ -12,7 +12,7 @@ import os
 import sys
 from pathlib import Path
 
-from .scenario import ScenarioError, builtin_names, load, variant_names
+from .scenario import ScenarioError, builtin_names, load, show, variant_names
 
 
 class _Parser(argparse.ArgumentParser):
@@ -96,6 +96,8 @@ def _parser():
     p = _Parser(prog="lyapmj", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
     sub.add_parser("list", help="the built-in scenarios, one line each")
+    sh = sub.add_parser("show", help="print a built-in scenario as a file to start from")
+    sh.add_argument("scenario", help="a built-in name (see lyapmj list)")
     r = sub.add_parser("run", help="run one scenario")
     r.add_argument("scenario", help="a built-in name or a .toml file")
     r.add_argument("--variant", default=None, help="one of the scenario's variants (default: its own, 'thesis')")
@@ -149,6 +151,9 @@ def main(argv=None) -> int:
                 s = load(name)
                 variants = ", ".join(variant_names(name))
                 print(f"{name:22s} {s.title}  [{s.source}; variants: {variants}]")
+            return 0
+        if args.cmd == "show":
+            print(show(args.scenario), end="")
             return 0
         if args.cmd == "run":
             s = load(args.scenario, args.variant)

@@ -28,6 +28,9 @@ from .trajectory import Trajectory
 
 MARGIN_DROP = 0.9     # a step may consume at most 90 % of any margin W_i
 RTOL, ATOL = 1e-8, 1e-10
+# The built-in scenarios take at most ~20 000 accepted steps; a file whose
+# gains make the reference 10 times stiffer than that ends in a verdict.
+MAX_STEPS = 200_000
 # A margin this small relative to its start means the step size collapsed
 # against that barrier, not somewhere in the open domain.
 BARRIER_NEAR = 1e-3
@@ -102,10 +105,13 @@ def _dopri_step(f, y, h, f0, err_norm):
 
 # ------------------------------------------------------------ the driver ----
 
-def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01, h_min=1e-10):
+def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01, h_min=1e-10,
+              max_steps=MAX_STEPS):
     """Integrate from (q0, v0) for ``duration``; returns a Trajectory.
 
-    ``h_max`` also bounds the spacing of the recorded samples.
+    ``h_max`` also bounds the spacing of the recorded samples. More than
+    ``max_steps`` accepted steps end the run with a verdict (the system is too
+    stiff for an explicit reference), not with hours of computing.
     """
     nq = len(q0)
     names = controller.potential.names
@@ -126,6 +132,10 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
     last_fail = None
     steps = rejected = 0
     while left is None and diverged is None and t < duration - 1e-12:
+        if steps >= max_steps:
+            diverged = {"time": float(t), "reason": f"the reference needed more than {max_steps} steps "
+                                                    f"(step {h:.3g}): too stiff for an explicit integrator"}
+            break
         h = min(h, duration - t)
         why, y_new, f_new, err = _dopri_step(f, y, h, fy, err_norm)
         if why is None and err <= 1.0:

@@ -54,6 +54,8 @@ def number(x, field_name: str) -> float:
         sign = -1.0 if m.group(1) == "-" else 1.0
         k = float(m.group(2)) if m.group(2) not in ("", ".") else 1.0
         den = float(m.group(3)) if m.group(3) else 1.0
+        if den == 0:
+            raise ScenarioError(f"{field_name}: division by zero in {x!r}")
         val = sign * k * math.pi / den
     else:
         raise ScenarioError(f"{field_name}: expected a number or a multiple of pi like 'pi/3', got {x!r}")
@@ -219,6 +221,50 @@ def _avoid_term(t: _Table) -> Bound | Circle:
     return Bound(name, beta, feat, +1 if sides[0] == "above" else -1, c, absolute=keys[0] == "abs")
 
 
+def _bound_at(t: Bound, xy) -> float:
+    g = xy[AXES[t.feature.rsplit(".", 1)[1]]]
+    return t.side * ((abs(g) if t.absolute else g) - t.c)
+
+
+def _check_geometry(parts, terms, controlled, target):
+    """What can be refused before a run: a target outside D(V) (a margin of the
+    controlled point alone, evaluated at the target) or out of an arm's reach,
+    and an obstacle over an arm's base."""
+    for k, t in enumerate(terms):
+        if isinstance(t, Bound) and t.feature.rsplit(".", 1)[0] == controlled:
+            W = _bound_at(t, target)
+        elif isinstance(t, Circle) and t.point == controlled and not isinstance(t.center, str):
+            d2 = float(np.sum((target - np.asarray(t.center) - (np.asarray(t.offset) if t.inside else 0)) ** 2))
+            W = 0.5 * ((t.radius ** 2 - d2) if t.inside else (d2 - t.radius ** 2))
+        else:
+            continue
+        if W <= 0:
+            raise ScenarioError(f"target.position: outside D(V): {t.name} (avoid[{k}]) = {W:.6g} <= 0 at the target")
+    for i, p in enumerate(parts):
+        if not isinstance(p, PlanarArm):
+            continue
+        for k, t in enumerate(terms):
+            if isinstance(t, Circle) and not t.inside and not isinstance(t.center, str) \
+                    and t.point in p.point_names and np.linalg.norm(p.base - t.center) <= t.radius:
+                raise ScenarioError(f"avoid[{k}]: {t.name}'s circle covers the base of robot[{i}] at "
+                                    f"({p.base[0]:g}, {p.base[1]:g})")
+            # A wall the first elbow must keep clear of, with the base beyond it: the
+            # first link crosses it. (Through the base is allowed: the thesis's arm
+            # stands in a corner. A bound on a farther point is a region for that
+            # point, such as the strip of arm-wall's end-effector, not an obstacle.)
+            if isinstance(t, Bound) and t.feature.rsplit(".", 1)[0] == p.point_names[0] \
+                    and len(p.links) > 1 and _bound_at(t, p.base) < 0:
+                raise ScenarioError(f"avoid[{k}]: {t.name}'s wall lies over the base of robot[{i}] at "
+                                    f"({p.base[0]:g}, {p.base[1]:g})")
+        if controlled in p.point_names[-2:]:
+            segs = np.append(p.links[:-1], np.hypot(*p.effector)) if controlled.endswith("end_effector") else p.links
+            far, near = segs.sum(), max(0.0, 2 * segs.max() - segs.sum())
+            dist = float(np.linalg.norm(target - p.base))
+            if not near <= dist <= far:
+                raise ScenarioError(f"target.position: out of reach of robot[{i}]: {dist:.6g} from its base, "
+                                    f"reach {near:.6g} to {far:.6g}")
+
+
 def _read(path_or_name) -> tuple[str, Path | None]:
     """The text of a scenario file by path, or of a built-in by name; and the
     file's path (None for a built-in)."""
@@ -276,6 +322,22 @@ def select_variant(data: dict, variant: str | None) -> dict:
     return out | {"variant": variant}
 
 
+SHIPPED = "lyapmj:"       # a model path inside the models shipped with lyapmj
+
+
+def show(name: str) -> str:
+    """A built-in scenario as a file to start from: its text, with every model
+    path marked as one shipped with lyapmj, so that the copy runs from anywhere."""
+    text, _ = _read(name)
+    if _ is not None:
+        raise ScenarioError(f"show: {name!r} is a file, not a built-in scenario")
+    body = re.sub(r'^(\s*scene\s*=\s*")(?!{0})([^"]+)"'.format(SHIPPED), rf'\g<1>{SHIPPED}\g<2>"',
+                  text, flags=re.M)
+    return (f"# The built-in scenario {name!r}, printed by `lyapmj show {name}`: copy it, change it,\n"
+            f"# and run it with `lyapmj run FILE.toml`. A model path is relative to this file;\n"
+            f"# '{SHIPPED}...' names a model shipped with lyapmj.\n\n" + body)
+
+
 def builtin_names() -> list[str]:
     return sorted(r.name[:-5] for r in resources.files("lyapmj.scenarios").iterdir()
                   if r.name.endswith(".toml"))
@@ -299,8 +361,14 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
         raise ScenarioError(f"kinetic: {kinetic!r} is not one of {KINETIC}")
 
     scene_rel = t.get("scene", kind=str)
-    # A user's file names its model relative to itself; a built-in, inside mjcf/.
-    scene = (origin.parent / scene_rel).resolve() if origin is not None else mjcf_dir() / scene_rel
+    # A user's file names its model relative to itself; a built-in, and any
+    # path written "lyapmj:...", inside the models shipped with lyapmj (mjcf/).
+    if scene_rel.startswith(SHIPPED):
+        scene = mjcf_dir() / scene_rel[len(SHIPPED):]
+    elif origin is not None:
+        scene = (origin.parent / scene_rel).resolve()
+    else:
+        scene = mjcf_dir() / scene_rel
     if not scene.is_file():
         raise ScenarioError(f"scene: model file {scene_rel!r} not found")
 
@@ -359,6 +427,9 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     q0 = _named_vector(init, "q", robot.coords, placed=placed)
     v0 = _named_vector(init, "v", robot.velocities)
     init.get("source", "", str)
+    # A thesis table may start outside D(V) (Table 2.2 taken literally); a file
+    # says so to have that judged rather than refused.
+    outside_ok = init.get("outside_domain", False, bool)
     init.done()
     if effectors:
         k = 0
@@ -472,6 +543,12 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
         controller = LyapunovController(potential, alpha, kinetic)
     except ValueError as e:
         raise ScenarioError(str(e)) from None
+    _check_geometry(parts, terms, controlled, target)
+    W0 = potential.margins(q0[None])[0][0]
+    if len(W0) and W0.min() <= 0 and not outside_ok:
+        i = int(np.argmin(W0))
+        raise ScenarioError(f"initial: the initial state is outside D(V): {potential.names[i]} = {W0[i]:.6g} <= 0 "
+                            f"(set initial.outside_domain = true to have that judged)")
     return Scenario(name=name, title=title, source=source, variant=variant, scene=scene,
                     duration=duration, tolerance=tolerance, claimed_time=claimed,
                     controlled_point=controlled, target=target, q0=q0, v0=v0,

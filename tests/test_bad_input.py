@@ -1,0 +1,178 @@
+"""Bad input: every mistake in a scenario file is one line on stderr naming the
+field and the reason, status 2, nothing written; random mutations of valid
+files either load or give such a line, never a traceback."""
+
+import copy
+import math
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from lyapmj import physics, scenario
+from lyapmj.scenario import ScenarioError, from_dict
+
+DATA = Path(__file__).parent / "data"
+CONTROL = (DATA / "positive-control.toml").read_text()
+
+
+def lyapmj(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "lyapmj.cli", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=600)
+
+
+def edited(old, new):
+    assert old in CONTROL, old
+    return CONTROL.replace(old, new, 1)
+
+
+CASES = [
+    ("unknown key", edited('tolerance = 0.05', 'tolerance = 0.05\ncolour = "red"'), "colour: unknown key"),
+    ("wrong type", edited('duration = 20.0', 'duration = "long"'), "duration: expected a number"),
+    ("wrong vector length", edited('position = [3.0, 1.8]', 'position = [3.0, 1.8, 0.0]'),
+     "target.position: expected a list of 2 numbers"),
+    ("non-finite number", edited('duration = 20.0', 'duration = inf'), "duration: must be finite"),
+    ("alpha <= 0", edited('theta1_dot = 5, theta2_dot = 5', 'theta1_dot = 0, theta2_dot = 5'),
+     "gains.alpha.theta1_dot: must be > 0"),
+    ("beta <= 0", edited('above = 0,    beta = 0.01 },\n  { name = "W2"', 'above = 0,    beta = -1 },\n  { name = "W2"'),
+     "avoid[0].beta: must be > 0"),
+    ("link length <= 0", edited('links = [3, 2.5, 2]', 'links = [3, 0, 2]'), "robot[0].links"),
+    ("missing model file", edited('scene = "../../mjcf/arm3/scene_rectangle.xml"', 'scene = "nowhere.xml"'),
+     "scene: model file 'nowhere.xml' not found"),
+    ("initial state outside D(V)", edited('theta2 = "-2pi/3"', 'theta2 = 0'),
+     "initial: the initial state is outside D(V): W1 = 0 <= 0"),
+    ("target outside D(V)", edited('position = [3.0, 1.8]', 'position = [5.0, 1.8]'),
+     "target.position: outside D(V): W6 (avoid[4]) = -0.5 <= 0 at the target"),
+    ("target out of reach", edited('position = [3.0, 1.8]\n', 'position = [3.0, 1.8]\n').replace(
+        'below = 4.5', 'below = 9.5').replace('position = [3.0, 1.8]', 'position = [9.0, 1.8]', 1),
+     "target.position: out of reach of robot[0]: 9.17824 from its base, reach 0 to 7.5"),
+    ("obstacle over the base", edited('{ name = "W6"', '{ name = "W17", point = "tip", circle = [0.2, 0.1], radius = 0.5, beta = 1 },\n  { name = "W6"'),
+     "avoid[4]: W17's circle covers the base of robot[0] at (0, 0)"),
+    ("a joint the model lacks", edited('[physics]', '[physics]\nq = { theta1 = "shoulder" }'),
+     "physics.q.theta1: no joint 'shoulder'"),
+    ("not TOML", "name = ", "scenario file is not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("what, text, says", CASES, ids=[c[0] for c in CASES])
+def test_each_mistake_is_one_line_naming_the_field(tmp_path, what, text, says):
+    f = DATA / f".bad-{what.replace(' ', '-')}.toml"       # beside the model paths it names
+    out = tmp_path / "out"
+    try:
+        f.write_text(text)
+        r = lyapmj("run", str(f), "--out", str(out))
+    finally:
+        f.unlink(missing_ok=True)
+    assert r.returncode == 2 and r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("lyapmj: error: "), r.stderr
+    assert says in lines[0], lines[0]
+    assert not out.exists()
+
+
+def test_a_published_state_outside_D_V_is_judged_when_the_file_says_so():
+    s = scenario.load("arm-rectangle", "thesis-x1x2")
+    assert s.potential.margins(s.q0[None])[0].min() < 0
+
+
+# ------------------------------------------------------------ properties ----
+def _bases():
+    arm = tomllib.loads(CONTROL)
+    arm["scene"] = str((DATA / arm["scene"]).resolve())
+    mobile = scenario.select_variant(tomllib.loads(scenario.show("diffdrive-1").split("\n", 3)[3]), "wheeled")
+    return [arm, mobile]
+
+
+BASES = _bases()
+
+
+def _paths(d, prefix=()):
+    """Every key path of a parsed file, into tables and lists."""
+    out = []
+    items = d.items() if isinstance(d, dict) else enumerate(d) if isinstance(d, list) else []
+    for k, v in items:
+        out.append(prefix + (k,))
+        out += _paths(v, prefix + (k,))
+    return out
+
+
+VALUES = st.one_of(
+    st.integers(-10, 10), st.floats(allow_nan=True, allow_infinity=True), st.booleans(),
+    st.sampled_from(["pi/3", "-2pi/3", "", "pi/0", "theta1", "x", "internal", "chassis:yaw", "lyapmj:none.xml"]),
+    st.lists(st.floats(-5, 5), max_size=4), st.dictionaries(st.sampled_from(["a", "joint", "scale"]), st.integers(), max_size=2),
+    st.just(KeyError),
+)
+
+
+@st.composite
+def mutation(draw):
+    base = copy.deepcopy(draw(st.sampled_from(BASES)))
+    for _ in range(draw(st.integers(1, 3))):
+        paths = _paths(base)
+        path = draw(st.sampled_from(paths))
+        target = base
+        for k in path[:-1]:
+            target = target[k]
+        value = draw(VALUES)
+        if value is KeyError:
+            if isinstance(target, dict):
+                del target[path[-1]]
+            elif len(target) > 1:
+                target.pop(path[-1])
+        else:
+            target[path[-1]] = value
+    return base
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutation())
+def test_a_mutated_file_loads_or_is_refused_in_one_line(data):
+    try:
+        s = from_dict(data, DATA / "mutant.toml")
+        physics.Scene(s)
+    except ValueError as e:                  # ScenarioError is one; so are the model-map errors
+        msg = str(e)
+        assert msg and "\n" not in msg and ":" in msg, msg
+        return
+    assert math.isfinite(s.duration)
+
+
+# ----------------------------------------------------- runs that go wrong ----
+def test_a_run_that_blows_up_ends_in_a_verdict_with_complete_metrics(tmp_path):
+    """Gains far beyond what a 1 ms step can hold (alpha dt = 3: the sampled loop is unstable): the physics
+    run diverges; it ends with `diverged` and its time, and metrics.json is
+    complete (every key of a healthy run) and valid JSON."""
+    import json
+    bad = edited("theta1_dot = 5, theta2_dot = 5, theta3_dot = 5", "theta1_dot = 3000, theta2_dot = 3000, theta3_dot = 3000")
+    f = DATA / ".blows-up.toml"
+    try:
+        f.write_text(bad)
+        r = lyapmj("run", str(f), "--engine", "physics", "--duration", "1", "--no-figures", "--out", str(tmp_path / "bad"))
+        good = lyapmj("run", str(DATA / "positive-control.toml"), "--engine", "physics", "--duration", "0.05",
+                      "--no-figures", "--out", str(tmp_path / "good"))
+    finally:
+        f.unlink(missing_ok=True)
+    assert r.returncode == 0 and good.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "bad" / "physics" / "metrics.json").read_text())
+    ok = json.loads((tmp_path / "good" / "physics" / "metrics.json").read_text())
+    assert m["diverged"] and 0 < m["diverged"]["time"] < 1 and not m["completed"]
+    assert "MuJoCo warning" in m["diverged"]["reason"] or "non-finite" in m["diverged"]["reason"]
+    assert set(m) == set(ok)
+    assert "diverged at t =" in r.stdout
+
+
+def test_an_interrupted_write_leaves_no_file_that_looks_finished(tmp_path, monkeypatch):
+    import os
+    from lyapmj import experiment
+    target = tmp_path / "metrics.json"
+
+    def boom(src, dst):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(os, "replace", boom)
+    with pytest.raises(KeyboardInterrupt):
+        experiment.write_atomic(target, "{}")
+    assert list(tmp_path.iterdir()) == []
