@@ -1,4 +1,4 @@
-"""lyapmj list | show SCENARIO | run SCENARIO | validate.
+"""lyapmj list | show SCENARIO | run SCENARIO | validate | view SCENARIO.
 
 Exit status 0 when the runs completed, whatever the verdicts; otherwise one
 line on stderr and status 2, with nothing half-written."""
@@ -116,6 +116,9 @@ def _parser():
                    help="write the figures of every run (default: yes)")
     _video_options(v)
     v.add_argument("--quiet", action="store_true", help="no progress bar")
+    w = sub.add_parser("view", help="dm_control's interactive viewer with the controller running (needs a display)")
+    w.add_argument("scenario", help="a built-in name or a .toml file")
+    w.add_argument("--variant", default=None, help="one of the scenario's variants")
     v.add_argument("--duration", type=_duration, default=None,
                    help="override every scenario's duration (a quick check; verdicts then judge that span)")
     return p
@@ -151,6 +154,14 @@ def main(argv=None) -> int:
                 s = load(name)
                 variants = ", ".join(variant_names(name))
                 print(f"{name:22s} {s.title}  [{s.source}; variants: {variants}]")
+            return 0
+        if args.cmd == "view":
+            s = load(args.scenario, args.variant)      # a bad file is refused before any window
+            try:
+                from . import env
+                env.view(s)
+            except (ImportError, RuntimeError) as e:
+                raise UsageError(str(e).splitlines()[0]) from None
             return 0
         if args.cmd == "show":
             print(show(args.scenario), end="")

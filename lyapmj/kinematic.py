@@ -28,7 +28,7 @@ from .trajectory import Trajectory
 
 MARGIN_DROP = 0.9     # a step may consume at most 90 % of any margin W_i
 RTOL, ATOL = 1e-8, 1e-10
-# The built-in scenarios take at most ~20 000 accepted steps; a file whose
+# The built-in scenarios take at most ~24 000 accepted steps; a file whose
 # gains make the reference 10 times stiffer than that ends in a verdict.
 MAX_STEPS = 200_000
 # A margin this small relative to its start means the step size collapsed

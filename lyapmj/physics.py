@@ -280,10 +280,47 @@ def _warnings(d):
     return int(d.warning.number.sum())
 
 
+class Loop:
+    """A closed loop's interface to one MjData: ``read`` gives the (q, v) the
+    controller sees; ``apply`` sends its u (acceleration commands to the
+    measured velocities' servos, the internal velocities' own integration, the
+    planar base's servo references). ``simulate`` and the dm_control
+    environment (lyapmj.env) both step through it."""
+
+    def __init__(self, scene: Scene, v0):
+        self.scene, self.robot = scene, scene.scenario.robot
+        self.dt = scene.model.opt.timestep
+        self.v_int = np.asarray(v0, float).copy()    # the internal velocities' own state
+        self.q = None
+        self.last = None
+
+    def read(self, d):
+        """(q, v) at d's state; call once per step (a free joint's yaw is
+        unwrapped against the previous reading)."""
+        sc = self.scene
+        self.q = sc.q_from(d.qpos, self.q)
+        v = self.v_int.copy()
+        v[sc.measured] = sc.C_meas @ d.qvel
+        self.last = (self.q, v)
+        return self.q, v
+
+    def apply(self, d, q, v, u, A=None):
+        sc, meas, dt = self.scene, self.scene.measured, self.dt
+        d.ctrl[sc.act_meas] = u[meas] / sc.scale[meas]
+        if len(sc.servo):
+            # The servos realise the rates the kinematic model gives at the end of
+            # this step (the velocity that implicit integration moves them with).
+            A = self.robot.A(q[None])[0] if A is None else A
+            q_next = q + dt * (A @ v)
+            d.ctrl[sc.servo_act] = (self.robot.A(q_next[None])[0] @ (v + dt * u))[sc.servo]
+        self.v_int += dt * u
+
+
 def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
     scene = scene or Scene(scenario)
-    m, ctrl, robot = scene.model, scenario.controller, scenario.robot
+    m, ctrl = scene.model, scenario.controller
     d = scene.data_at(scenario.q0, scenario.v0)
+    loop = Loop(scene, scenario.v0)
     dt = m.opt.timestep
     n = int(round(duration / dt))
     nq, nv, nm = len(scenario.q0), len(scenario.v0), len(scenario.potential.names)
@@ -304,22 +341,14 @@ def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
     left, diverged = None, None
     warn0 = _warnings(d)
     names = scenario.potential.names
-    meas, servo = scene.measured, scene.servo
-    v_int = np.asarray(scenario.v0, float).copy()   # the internal velocities' own state
+    meas = scene.measured
     has_free = bool(scene.free)
-    qk = None
-
-    def record(k, qk, vk):
+    k = 0
+    for k in range(n + 1):
+        qk, vk = loop.read(d)
         t[k], q[k], v[k], qpos[k], qdot[k] = d.time, qk, vk, d.qpos, d.qvel[scene.vadr]
         if has_free:
             tilt[k] = scene.tilt(d.qpos)
-
-    k = 0
-    for k in range(n + 1):
-        qk = scene.q_from(d.qpos, qk)
-        vk = v_int.copy()
-        vk[meas] = scene.C_meas @ d.qvel
-        record(k, qk, vk)
         ev = ctrl.evaluate(qk[None], vk[None])
         V[k], W[k], u[k] = ev["V"][0], ev["W"][0], ev["u"][0]
         # A non-finite state makes V non-finite, so two scalar checks cover it.
@@ -334,14 +363,7 @@ def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
             break
         if k == n:
             break
-        d.ctrl[scene.act_meas] = u[k, meas] / scene.scale[meas]
-        if len(servo):
-            # The servos realise the rates the kinematic model gives at the end of
-            # this step (the velocity that implicit integration moves them with).
-            v_next = vk + dt * u[k]
-            q_next = qk + dt * (ev["A"][0] @ vk)
-            d.ctrl[scene.servo_act] = (robot.A(q_next[None])[0] @ v_next)[servo]
-        v_int += dt * u[k]
+        loop.apply(d, qk, vk, u[k], ev["A"][0])
         mujoco.mj_step(m, d)
         if _warnings(d) != warn0:
             # MuJoCo has reset the state it found unstable: the run ends at the

@@ -141,3 +141,27 @@ def test_validate_writes_figures_and_a_standalone_html_whose_links_resolve(tmp_p
     assert all((tmp_path / h).is_file() and h.endswith("physics/video.mp4") for h in hrefs)
     assert all((tmp_path / m["scenario"] / m["variant"] / "physics" / "video.mp4").stat().st_size > 0
                for m in report)
+
+
+def test_show_prints_a_file_that_a_user_can_change_and_run(tmp_path):
+    r = lyapmj("show", "arm-wall")
+    assert r.returncode == 0 and 'scene = "lyapmj:arm3/scene_wall.xml"' in r.stdout
+    mine = tmp_path / "elsewhere" / "mine.toml"
+    mine.parent.mkdir()
+    mine.write_text(r.stdout.replace('name = "arm-wall"', 'name = "my-arm"')
+                    .replace("alpha = { theta1_dot = 80, theta2_dot = 80, theta3_dot = 80 }",
+                             "alpha = { theta1_dot = 40, theta2_dot = 40, theta3_dot = 40 }"))
+    r = lyapmj("run", str(mine), "--duration", "0.2", "--no-figures", "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "out" / "physics" / "metrics.json").read_text())
+    assert m["scenario"] == "my-arm" and m["completed"]
+
+
+def test_view_without_a_display_is_one_line(tmp_path):
+    import os
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    r = subprocess.run([sys.executable, "-m", "lyapmj.cli", "view", "arm-wall"], capture_output=True,
+                       text=True, timeout=600, env=env)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "needs a display" in lines[0], r.stderr

@@ -1,0 +1,131 @@
+"""A dm_control environment for any scenario, and the Lyapunov controller as
+its policy.
+
+    env = lyapmj.env.load("arm-wall")           # or a .toml file, or a Scenario
+    policy = lyapmj.policy("arm-wall")
+    ts = env.reset()
+    while not ts.last():
+        ts = env.step(policy(ts))
+
+The physics is the scenario's MJCF, started where ``lyapmj run`` starts it and
+stepped through the same loop (physics.Loop), one MuJoCo step per control
+step, so a rollout with the policy is the physics run of ``lyapmj run``.
+
+* Observation (a dict): ``q`` and ``v`` (the robot's coordinates and velocity
+  coordinates, in ``coords`` / ``velocities`` order), ``tip`` (the controlled
+  point, the thesis's (x1, x2)) and ``margins`` (every W_i, in
+  ``scenario.potential.names`` order).
+* Action: the accelerations u = dv/dt, one per velocity coordinate, unbounded.
+* Reward: 1 - min(1, e / e0) where e is the controlled point's distance to its
+  target and e0 that distance at the start: 0 at the start or worse, 1 at the
+  target; 0 whenever the state is outside D(V) (some W_i <= 0).
+* Termination: the episode ends (discount 0) when the state leaves D(V) or
+  becomes non-finite, and after the scenario's duration (discount 1).
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+
+import numpy as np
+
+# dm_control picks its OpenGL backend when imported; with no display, ask for
+# EGL (off-screen) instead of failing over GLFW.
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
+
+from dm_control import mujoco as dm_mujoco  # noqa: E402
+from dm_control.mujoco import wrapper  # noqa: E402
+from dm_control.rl import control  # noqa: E402
+from dm_env import specs  # noqa: E402
+
+from . import physics as lyphysics  # noqa: E402
+from .scenario import Scenario, load as load_scenario  # noqa: E402
+
+
+def _scenario(scenario, variant=None) -> Scenario:
+    return load_scenario(scenario, variant) if not isinstance(scenario, Scenario) else scenario
+
+
+class Task(control.Task):
+    def __init__(self, scenario: Scenario, scene: lyphysics.Scene):
+        super().__init__()
+        self.scenario, self.scene = scenario, scene
+        self.loop = None
+        self._point = scenario.robot.point_names.index(scenario.controlled_point)
+        p0 = scenario.robot.points(scenario.q0[None])[0][0, self._point]
+        self.e0 = max(float(np.linalg.norm(p0 - scenario.target)), 1e-12)
+
+    def initialize_episode(self, physics):
+        d0 = self.scene.data_at(self.scenario.q0, self.scenario.v0)
+        d = physics.data.ptr
+        d.qpos[:], d.qvel[:], d.act[:] = d0.qpos, d0.qvel, d0.act
+        self.loop = lyphysics.Loop(self.scene, self.scenario.v0)
+        self.loop.read(d)
+
+    def after_step(self, physics):
+        # read once per step, before reward, observation and termination look
+        self.loop.read(physics.data.ptr)
+
+    def action_spec(self, physics):
+        return specs.Array(shape=(len(self.scenario.robot.velocities),), dtype=float, name="u")
+
+    def before_step(self, action, physics):
+        q, v = self.loop.last
+        self.loop.apply(physics.data.ptr, q, v, np.asarray(action, float))
+
+    def get_observation(self, physics):
+        q, v = self.loop.last
+        pos = self.scenario.robot.points(q[None])[0][0, self._point]
+        W = self.scenario.potential.margins(q[None])[0][0]
+        return collections.OrderedDict(q=q.copy(), v=v.copy(), tip=pos.copy(), margins=W.copy())
+
+    def _margins(self):
+        q, _ = self.loop.last
+        return self.scenario.potential.margins(q[None])[0][0]
+
+    def get_reward(self, physics):
+        q, v = self.loop.last
+        W = self._margins()
+        if W.size and W.min() <= 0:
+            return 0.0
+        pos = self.scenario.robot.points(q[None])[0][0, self._point]
+        e = float(np.linalg.norm(pos - self.scenario.target))
+        return 1.0 - min(1.0, e / self.e0)
+
+    def get_termination(self, physics):
+        q, v = self.loop.last
+        W = self._margins()
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))) or (W.size and W.min() <= 0):
+            return 0.0
+        return None
+
+
+def load(scenario, variant: str | None = None, duration: float | None = None) -> control.Environment:
+    """A dm_control ``control.Environment`` for a built-in name, a .toml file or
+    a Scenario; ``duration`` defaults to the scenario's."""
+    s = _scenario(scenario, variant)
+    scene = lyphysics.Scene(s)
+    phys = dm_mujoco.Physics.from_model(wrapper.MjModel(scene.model))
+    return control.Environment(phys, Task(s, scene), time_limit=s.duration if duration is None else duration,
+                               n_sub_steps=1, legacy_step=False)
+
+
+def view(scenario, variant: str | None = None):
+    """dm_control's interactive viewer with the controller running (needs a display)."""
+    if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+        raise RuntimeError("view: needs a display (DISPLAY is not set); use lyapmj run --video off-screen")
+    from dm_control import viewer
+    s = _scenario(scenario, variant)
+    viewer.launch(lambda: load(s), policy=policy(s))
+
+
+def policy(scenario, variant: str | None = None):
+    """The scenario's Lyapunov controller as a policy: time_step -> u(q, v)."""
+    s = _scenario(scenario, variant)
+
+    def act(time_step):
+        o = time_step.observation
+        return s.controller.u(o["q"][None], o["v"][None])[0]
+    return act

@@ -1,0 +1,75 @@
+"""The dm_control environment: a rollout with the Lyapunov policy is the
+physics run of `lyapmj run`, state for state, and so are its verdicts."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import lyapmj
+import lyapmj.env
+from lyapmj import metrics, physics, report, scenario
+from lyapmj.trajectory import Trajectory
+
+CONTROL = Path(__file__).parent / "data" / "positive-control.toml"
+
+
+def rollout(s, duration):
+    env = lyapmj.env.load(s, duration=duration)
+    pol = lyapmj.policy(s)
+    ts = env.reset()
+    obs, acts, rewards = [ts.observation], [], []
+    while not ts.last():
+        acts.append(pol(ts))
+        ts = env.step(acts[-1])
+        obs.append(ts.observation)
+        rewards.append(ts.reward)
+    return env, obs, np.array(acts), np.array(rewards), ts
+
+
+@pytest.mark.parametrize("name, variant, T", [(str(CONTROL), None, 4.0), ("diffdrive-1", "thesis", 0.3),
+                                               ("carlike-1", "wheeled", 0.3)])
+def test_a_policy_rollout_is_the_physics_run_and_has_its_verdicts(name, variant, T):
+    s = scenario.load(name, variant)
+    env, obs, acts, rewards, last = rollout(s, T)
+    ref = physics.simulate(s, T)
+    q = np.array([o["q"] for o in obs])
+    v = np.array([o["v"] for o in obs])
+    np.testing.assert_array_equal(q, ref.q)            # bit-identical: one loop, one MuJoCo step per control step
+    np.testing.assert_array_equal(v, ref.v)
+    np.testing.assert_array_equal(acts, ref.u[:-1])
+    np.testing.assert_array_equal(np.array([o["margins"] for o in obs]), ref.W)
+    # the verdicts of lyapmj run (the rows that need no physics-only series)
+    t = np.arange(len(q)) * env.physics.timestep()
+    V = s.controller.V(q, v)
+    u = np.vstack([acts, s.controller.u(q[-1:], v[-1:])])
+    mine = Trajectory("physics", t, q, v, u, V, np.array([o["margins"] for o in obs]))
+    scene = physics.Scene(s)
+    ref.extra = {}                                        # judge both from the same fields
+    a = report.verdict_rows(metrics.evaluate(s, _as_plain(mine), scene))
+    b = report.verdict_rows(metrics.evaluate(s, _as_plain(ref), scene))
+    assert a == b
+
+
+def _as_plain(tr):
+    tr.engine = "dm_control"                              # no physics-only series to judge
+    return tr
+
+
+def test_observation_action_and_reward_are_as_documented():
+    s = scenario.load(str(CONTROL))
+    env, obs, acts, rewards, last = rollout(s, 4.0)
+    spec = env.action_spec()
+    assert spec.shape == (3,)
+    assert set(obs[0]) == {"q", "v", "tip", "margins"}
+    np.testing.assert_allclose(obs[-1]["tip"], s.robot.points(obs[-1]["q"][None])[0][0, -1])
+    assert obs[-1]["margins"].shape == (len(s.potential.names),)
+    assert np.all((rewards >= 0) & (rewards <= 1)) and rewards[-1] > 0.9    # 94 % of the way by t = 4
+    assert last.discount == 1.0                           # ran to its time limit
+
+
+def test_leaving_D_V_ends_the_episode_with_reward_0():
+    s = scenario.load("arm-rectangle")                    # its physics leaves D(V) at t = 0.012
+    env, obs, acts, rewards, last = rollout(s, 0.1)
+    assert last.discount == 0.0 and rewards[-1] == 0.0
+    assert obs[-1]["margins"].min() <= 0
