@@ -51,7 +51,13 @@ class Bound:
 @dataclass(frozen=True)
 class Circle:
     """W = 1/2 (|p - o|^2 - r^2) for point p; o is a fixed (x, y) or a point name.
-    ``inside``: W = 1/2 (r^2 - |p - o - offset|^2)."""
+    ``inside``: W = 1/2 (r^2 - |p - o - offset|^2).
+
+    With ``to``, p is the point of the segment from ``point`` to ``to`` (a link)
+    closest to o: the minimum distance technique. Its gradient needs no
+    derivative of the closest point's parameter s (at an interior minimum
+    d|p - o|^2/ds = 0; at an end s is constant), so dW/d(point) = (1 - s) d,
+    dW/d(to) = s d with d = p - o, continuous as s passes an end."""
 
     name: str
     beta: float
@@ -60,6 +66,7 @@ class Circle:
     radius: float
     inside: bool = False
     offset: tuple[float, float] = (0.0, 0.0)
+    to: str | None = None
 
 
 @dataclass(frozen=True)
@@ -125,21 +132,30 @@ class Potential:
         self._b_sel = np.zeros((len(bounds), nf))                    # dW_b / dX = (dW_b/df) * sel
         self._b_sel[np.arange(len(bounds)), self._b_idx] = 1.0
         p_idx = np.array([point_index(t.point, f"avoid.{t.name}") for t in circles], dtype=int)
+        e_idx = np.array([point_index(t.to, f"avoid.{t.name}.to") if t.to else point_index(t.point, "")
+                          for t in circles], dtype=int)
+        for t in circles:
+            if t.to and t.inside:
+                raise ValueError(f"avoid.{t.name}: a link (to) can only be kept outside a circle")
         moving = np.array([isinstance(t.center, str) for t in circles], dtype=bool)
         o_idx = np.array([point_index(t.center, f"avoid.{t.name}") if isinstance(t.center, str) else 0
                           for t in circles], dtype=int)
         self._c_pidx = (2 * p_idx[:, None] + np.arange(2)).reshape(-1, 2)
+        self._c_eidx = (2 * e_idx[:, None] + np.arange(2)).reshape(-1, 2)   # the link's far end (= p for a point)
         self._c_oidx = (2 * o_idx[:, None] + np.arange(2)).reshape(-1, 2)
         self._c_movf = moving.astype(float)[:, None]
         self._c_fixed = np.array([np.add((0.0, 0.0) if isinstance(t.center, str) else t.center, t.offset)
                                   for t in circles], dtype=float).reshape(-1, 2)
         self._c_side = np.array([-1.0 if t.inside else 1.0 for t in circles])   # W's sign
         self._c_r2 = np.array([t.radius ** 2 for t in circles])
-        # dW_c / dX = d_x * sel[0] + d_y * sel[1], with d = p - o: +1 on p, -1 on a moving o.
-        self._c_sel = np.zeros((2, len(circles), nf))
+        # dW_c / dX = sum_axis d_axis ((1 - s) selA + s selB - selO), d = p - o,
+        # scaled by W's sign: A the link's first point, B its far end, O a moving centre.
+        n = np.arange(len(circles))
+        self._c_selA, self._c_selB, self._c_selO = (np.zeros((2, len(circles), nf)) for _ in range(3))
         for a in (0, 1):
-            self._c_sel[a, np.arange(len(circles)), self._c_pidx[:, a]] += self._c_side
-            self._c_sel[a, np.arange(len(circles)), self._c_oidx[:, a]] -= moving * self._c_side
+            self._c_selA[a, n, self._c_pidx[:, a]] = self._c_side
+            self._c_selB[a, n, self._c_eidx[:, a]] = self._c_side
+            self._c_selO[a, n, self._c_oidx[:, a]] = moving * self._c_side
         self.beta = np.array([t.beta for t in self.terms])
         self._beta_int = self.beta if self._inv is None else self.beta[self._inv]
 
@@ -181,9 +197,26 @@ class Potential:
         dg = self._b_absf * np.sign(f) + self._b_linf                # sign(f) for |f|, else 1
         gb = self._b_s * dg
         Wb = gb * f - self._b_s * self._b_c                           # s (g(f) - c), g(f) = dg * f
-        d = X[:, self._c_pidx] - (X[:, self._c_oidx] * self._c_movf + self._c_fixed)
+        a, b = X[:, self._c_pidx], X[:, self._c_eidx]
+        o = X[:, self._c_oidx] * self._c_movf + self._c_fixed
+        ab = b - a
+        L2 = (ab * ab).sum(axis=-1)
+        # the closest point's parameter on the link, 0 for a point (b = a)
+        s = np.clip(((o - a) * ab).sum(axis=-1) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
+        d = a + s[..., None] * ab - o
         Wc = 0.5 * self._c_side * ((d * d).sum(axis=-1) - self._c_r2)
-        return np.concatenate([Wb, Wc], axis=1), gb, d
+        return np.concatenate([Wb, Wc], axis=1), gb, (d, s)
+
+    def _circle_dX(self, d, s, w=None):
+        """sum over the circle terms' dW/dX, weighted by w (B, mc), or each term's (w None)."""
+        c = d if w is None else w[..., None] * d
+        u, v = (1.0 - s)[..., None], s[..., None]
+        out = 0.0
+        for ax in (0, 1):
+            k = c[..., ax, None]
+            term = k * (u * self._c_selA[ax] + v * self._c_selB[ax] - self._c_selO[ax])
+            out = out + (term if w is None else term.sum(axis=1))
+        return out
 
     def _attraction_X(self, X):
         e = X[:, self._f_idx] - self._f_t
@@ -197,9 +230,9 @@ class Potential:
     def margins(self, q):
         """W (B, m) and grad W (B, m, nq), in the order of ``names``."""
         X, Jp = self.features(q)
-        W, gb, d = self._margins_X(X)
-        dWdX = np.concatenate([gb[..., None] * self._b_sel,
-                               d[..., 0, None] * self._c_sel[0] + d[..., 1, None] * self._c_sel[1]], axis=1)
+        W, gb, (d, s) = self._margins_X(X)
+        dWdX = np.concatenate([np.broadcast_to(gb[..., None] * self._b_sel, (len(X), self._nb, X.shape[1])),
+                               self._circle_dX(d, s)], axis=1)
         return self._report(W), self._report(self._to_q(dWdX, Jp).transpose(0, 2, 1)).transpose(0, 2, 1)
 
     def attraction(self, q):
@@ -226,7 +259,9 @@ class Potential:
         S = 1.0 + ratio.sum(axis=1)
         w = ratio / W                                                 # beta_i / W_i^2
         nb = self._nb
-        wc = w[:, nb:, None] * d
-        sum_dW = (w[:, :nb] * gb) @ self._b_sel + wc[..., 0] @ self._c_sel[0] + wc[..., 1] @ self._c_sel[1]
+        d, s = d
+        sum_dW = (w[:, :nb] * gb) @ self._b_sel
+        if d.shape[1]:
+            sum_dW = sum_dW + self._circle_dX(d, s, w[:, nb:])
         dPdX = dFdX * S[:, None] - F[:, None] * sum_dW
         return F * S, self._to_q(dPdX, Jp), self._report(W)

@@ -203,8 +203,10 @@ def _avoid_term(t: _Table) -> Bound | Circle:
         t.used.add("circle")
         c = t.data["circle"]
         center = c if isinstance(c, str) else t.vector("circle", 2)
+        # with "to", the margin is the whole link from point to "to" (its closest point)
         return Circle(name, beta, t.get("point", kind=str), center, t.positive("radius"),
-                      inside=t.get("inside", False, bool), offset=t.vector("offset", 2, (0.0, 0.0)))
+                      inside=t.get("inside", False, bool), offset=t.vector("offset", 2, (0.0, 0.0)),
+                      to=t.get("to", None, str))
     keys = [k for k in ("coord", "abs", "point") if k in t.data]
     if len(keys) != 1:
         raise ScenarioError(f"{t.where}: give exactly one of coord, abs, point (with axis) or circle")

@@ -108,3 +108,61 @@ def test_bad_terms_are_refused_with_the_field(bad, field):
         term = Bound("Wx", 1.0, bad["feature"], 1, 0.0)
     with pytest.raises(ValueError, match=field):
         Potential(arm, [Attraction("tip", (1.0, 1.0))], [term])
+
+
+# ---- links against circles: the minimum distance technique -----------------
+def _link_potential(center="disc", radius=0.4):
+    from lyapmj.robots import Composite, PointMass
+    robot = Composite([PlanarArm([3, 2.5, 2]), PointMass("disc")])
+    terms = [Circle("L3", 0.5, "elbow2", center, radius, to="tip"),
+             Circle("L2", 0.5, "elbow1", (2.7, 3.5), 1.0, to="elbow2")]
+    return Potential(robot, [Attraction("tip", (3.0, 1.8))], terms)
+
+
+def _brute_distance(a, b, o):
+    s = np.linspace(0, 1, 200001)[:, None]
+    return np.min(np.linalg.norm(a + s * (b - a) - o, axis=1))
+
+
+def test_a_link_margin_is_half_the_squared_distance_of_the_segment_minus_r_squared():
+    pot = _link_potential()
+    rng = np.random.default_rng(11)
+    q = np.column_stack([rng.uniform(-2, 2, (20, 3)), rng.uniform(-3, 8, (20, 2))])
+    W, _ = pot.margins(q)
+    pts = pot.robot.points(q)[0]
+    names = pot.robot.point_names
+    for i in range(len(q)):
+        a, b, o = pts[i, names.index("elbow2")], pts[i, names.index("tip")], q[i, 3:]
+        assert W[i, 0] == pytest.approx(0.5 * (_brute_distance(a, b, o) ** 2 - 0.16), abs=1e-8)
+
+
+def test_link_margin_gradients_match_finite_differences_also_where_the_closest_point_switches():
+    """Random states, and states placed so that the disc's closest point is at
+    an end of link 3 (s = 0 or 1) or just inside it."""
+    pot = _link_potential()
+    rng = np.random.default_rng(12)
+    q = np.column_stack([rng.uniform(-2, 2, (12, 3)), rng.uniform(-3, 8, (12, 2))])
+    # put the disc on the perpendicular through an end (+-1e-4 along the link)
+    arm = pot.robot.parts[0]
+    for frac in (-1e-4, 1e-4, 1 - 1e-4, 1 + 1e-4, 0.5):
+        qa = rng.uniform(-2, 2, 3)
+        p = arm.points(qa[None])[0][0]
+        a, b = p[1], p[2]
+        t = b - a
+        n = np.array([-t[1], t[0]]) / np.linalg.norm(t)
+        q = np.vstack([q, np.append(qa, a + frac * t + 1.3 * n)])
+    W, dW = pot.margins(q)
+    fd = fd_grad(lambda x: pot.margins(x)[0], q)
+    np.testing.assert_allclose(dW, fd, atol=1e-6 * max(1.0, np.abs(fd).max()))
+    P, gP, _ = pot.evaluate(q)
+    np.testing.assert_allclose(gP, fd_grad(lambda x: pot.evaluate(x)[0], q), rtol=1e-6, atol=1e-6)
+
+
+def test_a_point_circle_is_the_link_circle_of_a_zero_length_link():
+    from lyapmj.robots import Composite, PointMass
+    robot = Composite([PlanarArm([3, 2.5, 2]), PointMass("disc")])
+    a = Potential(robot, [Attraction("tip", (3, 1.8))], [Circle("W", 1.0, "tip", "disc", 0.5)])
+    b = Potential(robot, [Attraction("tip", (3, 1.8))], [Circle("W", 1.0, "tip", "disc", 0.5, to="tip")])
+    q = np.random.default_rng(13).uniform(-2, 5, (6, 5))
+    for x, y in zip(a.evaluate(q), b.evaluate(q)):
+        np.testing.assert_allclose(x, y, rtol=1e-14)
