@@ -231,7 +231,7 @@ def _bound_at(t: Bound, xy) -> float:
 def _check_geometry(parts, terms, controlled, target):
     """What can be refused before a run: a target outside D(V) (a margin of the
     controlled point alone, evaluated at the target) or out of an arm's reach,
-    and an obstacle over an arm's base."""
+    and a circular obstacle over an arm's base."""
     for k, t in enumerate(terms):
         if isinstance(t, Bound) and t.feature.rsplit(".", 1)[0] == controlled:
             W = _bound_at(t, target)
@@ -250,14 +250,9 @@ def _check_geometry(parts, terms, controlled, target):
                     and t.point in p.point_names and np.linalg.norm(p.base - t.center) <= t.radius:
                 raise ScenarioError(f"avoid[{k}]: {t.name}'s circle covers the base of robot[{i}] at "
                                     f"({p.base[0]:g}, {p.base[1]:g})")
-            # A wall the first elbow must keep clear of, with the base beyond it: the
-            # first link crosses it. (Through the base is allowed: the thesis's arm
-            # stands in a corner. A bound on a farther point is a region for that
-            # point, such as the strip of arm-wall's end-effector, not an obstacle.)
-            if isinstance(t, Bound) and t.feature.rsplit(".", 1)[0] == p.point_names[0] \
-                    and len(p.links) > 1 and _bound_at(t, p.base) < 0:
-                raise ScenarioError(f"avoid[{k}]: {t.name}'s wall lies over the base of robot[{i}] at "
-                                    f"({p.base[0]:g}, {p.base[1]:g})")
+            # Walls are bounds on points, and the base may stand on or behind one
+            # (the thesis's arm stands in the corner, a whole-body variant offsets
+            # the walls by the capsule radius): only circles are judged here.
         if controlled in p.point_names[-2:]:
             segs = np.append(p.links[:-1], np.hypot(*p.effector)) if controlled.endswith("end_effector") else p.links
             far, near = segs.sum(), max(0.0, 2 * segs.max() - segs.sum())

@@ -88,7 +88,7 @@ def test_a_user_file_resolves_its_scene_next_to_itself(tmp_path):
 
 
 def test_variants_of_a_builtin():
-    assert scenario.variant_names("arm-rectangle") == ["thesis", "thesis-x1x2"]
+    assert scenario.variant_names("arm-rectangle") == ["thesis", "thesis-x1x2", "whole-body"]
     assert scenario.variant_names("arm-wall") == ["thesis"]
 
 
@@ -105,7 +105,7 @@ def test_the_literal_variant_changes_only_the_end_effector():
 
 
 def test_unknown_variant_names_the_known_ones():
-    with pytest.raises(ScenarioError, match=r"variant: 'cooperative' is not one of \['thesis', 'thesis-x1x2'\]"):
+    with pytest.raises(ScenarioError, match=r"variant: 'cooperative' is not one of \['thesis', 'thesis-x1x2', 'whole-body'\]"):
         scenario.load("arm-rectangle", "cooperative")
 
 
