@@ -253,7 +253,7 @@ def _check_geometry(parts, terms, controlled, target):
             # Walls are bounds on points, and the base may stand on or behind one
             # (the thesis's arm stands in the corner, a whole-body variant offsets
             # the walls by the capsule radius): only circles are judged here.
-        if controlled in p.point_names[-2:]:
+        if controlled in (f"{p.prefix}tip", f"{p.prefix}end_effector"):
             segs = np.append(p.links[:-1], np.hypot(*p.effector)) if controlled.endswith("end_effector") else p.links
             far, near = segs.sum(), max(0.0, 2 * segs.max() - segs.sum())
             dist = float(np.linalg.norm(target - p.base))

@@ -62,7 +62,7 @@ def test_observation_action_and_reward_are_as_documented():
     spec = env.action_spec()
     assert spec.shape == (3,)
     assert set(obs[0]) == {"q", "v", "tip", "margins"}
-    np.testing.assert_allclose(obs[-1]["tip"], s.robot.points(obs[-1]["q"][None])[0][0, -1])
+    np.testing.assert_allclose(obs[-1]["tip"], s.robot.points(obs[-1]["q"][None])[0][0, s.robot.point_names.index("end_effector")])
     assert obs[-1]["margins"].shape == (len(s.potential.names),)
     assert np.all((rewards >= 0) & (rewards <= 1)) and rewards[-1] > 0.9    # 94 % of the way by t = 4
     assert last.discount == 1.0                           # ran to its time limit

@@ -24,7 +24,7 @@ def test_convergence_time_is_the_first_time_the_error_stays_below_tolerance():
     assert m["convergence_time"] is None and not m["target_reached"]   # never moved
     # Pretend the target is where the arm rests from t = 0.6 on.
     q[6:, 0] += 0.1
-    s.target = s.robot.points(q[-1:])[0][0, -1]
+    s.target = s.robot.points(q[-1:])[0][0, s.robot.point_names.index("end_effector")]
     m = metrics.evaluate(s, _traj(s, t, q), sc)
     assert m["convergence_time"] == t[6]
     assert m["target_reached"] and m["final_error"] == 0.0

@@ -53,17 +53,17 @@ def test_thesis_state_equations_2_3_track_the_tip():
         return [dx1, dx2, x6, x7, x8]
 
     th0 = np.array([np.pi / 3, -2 * np.pi / 3, 2 * np.pi / 3])
-    tip0 = arm.points(th0[None])[0][0, -1]
+    tip0 = arm.points(th0[None])[0][0, arm.point_names.index("end_effector")]
     sol = solve_ivp(f, (0, 5), [*tip0, *th0], rtol=1e-11, atol=1e-12, dense_output=True)
     t = np.linspace(0, 5, 40)
     x = sol.sol(t).T
-    tip = arm.points(x[:, 2:])[0][:, -1]
+    tip = arm.points(x[:, 2:])[0][:, arm.point_names.index("end_effector")]
     np.testing.assert_allclose(x[:, :2], tip, atol=1e-8)
 
 
 def test_initial_tip_of_table_2_3_is_as_published():
     s = load("arm-wall")
-    tip = s.robot.points(s.q0[None])[0][0, -1]
+    tip = s.robot.points(s.q0[None])[0][0, s.robot.point_names.index("end_effector")]
     # Table 2.3 prints 4 and 5 decimals: agree to the printed precision.
     np.testing.assert_allclose(tip, [4.29788, 2.6157], atol=5e-5)
 
@@ -71,7 +71,7 @@ def test_initial_tip_of_table_2_3_is_as_published():
 def test_initial_tip_of_table_2_2_is_not_the_published_3_3():
     """The published angles put the tip at (3.75, 2.165), not at the printed x1, x2 = (3, 3)."""
     s = load("arm-rectangle")
-    tip = s.robot.points(s.q0[None])[0][0, -1]
+    tip = s.robot.points(s.q0[None])[0][0, s.robot.point_names.index("end_effector")]
     np.testing.assert_allclose(tip, [3.75, 2.5 * np.sqrt(3) / 2], atol=1e-12)
 
 

@@ -97,8 +97,10 @@ def test_the_literal_variant_changes_only_the_end_effector():
     b = scenario.load("arm-rectangle", "thesis-x1x2")
     assert b.variant == "thesis-x1x2"
     pa, pb = a.robot.points(a.q0[None])[0][0], b.robot.points(b.q0[None])[0][0]
-    np.testing.assert_allclose(pb[-1], [3.0, 3.0], atol=1e-12)          # x1, x2 as printed
-    np.testing.assert_allclose(pa[:-1], pb[:-1])                         # elbows and tip unchanged
+    ee = a.robot.point_names.index("end_effector")
+    np.testing.assert_allclose(pb[ee], [3.0, 3.0], atol=1e-12)          # x1, x2 as printed
+    others = [i for i in range(len(pa)) if i != ee]
+    np.testing.assert_allclose(pa[others], pb[others])                   # elbows, tip and base unchanged
     np.testing.assert_array_equal(a.q0, b.q0)
     np.testing.assert_array_equal(a.potential.beta, b.potential.beta)
     np.testing.assert_array_equal(a.controller.alpha, b.controller.alpha)

@@ -22,9 +22,9 @@ class PlanarArm:
     """Planar arm with its base at ``base`` and link lengths ``links``.
 
     Points, each prefixed by ``prefix``: ``elbow1 .. elbow{n-1}`` (the thesis's
-    First and Second elbows), ``tip`` and ``end_effector``, a point fixed to the
-    last link at ``effector = (a, b)`` in that link's frame from its joint
-    (default ``(l_n, 0)``: the tip).
+    First and Second elbows), ``tip``, ``end_effector`` (a point fixed to the
+    last link at ``effector = (a, b)`` in that link's frame from its joint;
+    default ``(l_n, 0)``: the tip) and ``base``.
     """
 
     def __init__(self, links, base=(0.0, 0.0), prefix: str = "", effector=None):
@@ -40,8 +40,11 @@ class PlanarArm:
         self.effector = np.array((self.links[-1], 0.0) if effector is None else effector, dtype=float)
         self.coords = tuple(f"{prefix}theta{i + 1}" for i in range(n))
         self.velocities = tuple(f"{prefix}theta{i + 1}_dot" for i in range(n))
+        # The base last: a fixed point (zero Jacobian), so that link 1 can carry
+        # a margin from the base to elbow 1 like every other link.
         self.point_names = tuple(
-            [f"{prefix}elbow{i + 1}" for i in range(n - 1)] + [f"{prefix}tip", f"{prefix}end_effector"])
+            [f"{prefix}elbow{i + 1}" for i in range(n - 1)] + [f"{prefix}tip", f"{prefix}end_effector",
+                                                               f"{prefix}base"])
         # Segments: the n links and the vector from the last joint to the end
         # effector. Segment i has absolute angle phi_i = (T q)_i + delta_i and
         # length L_i; with c_i = L_i cos phi_i, s_i = L_i sin phi_i, every point
@@ -69,7 +72,7 @@ class PlanarArm:
         ``point`` (world) when the arm is at ``q0``."""
         arm = PlanarArm(links, base)
         pos, _ = arm.points(np.asarray(q0, float)[None])
-        joint = pos[0, -3] if len(links) > 1 else np.asarray(base, float)  # last joint: elbow n-1
+        joint = pos[0, len(links) - 2] if len(links) > 1 else np.asarray(base, float)  # last joint: elbow n-1
         phi = float(np.sum(q0))
         c, s = np.cos(phi), np.sin(phi)
         d = np.asarray(point, float) - joint
@@ -83,11 +86,13 @@ class PlanarArm:
         cs[:, 1] = self._L * np.sin(phi)
         R = cs @ self._sums                                               # (B, 2, P + P n)
         P = n + 1
-        pos = R[:, :, :P].transpose(0, 2, 1) + self.base                  # (B, P, 2)
+        pos = np.empty((B, P + 1, 2))
+        pos[:, :P] = R[:, :, :P].transpose(0, 2, 1) + self.base          # (B, P, 2)
+        pos[:, P] = self.base
         band = R[:, :, P:].reshape(B, 2, P, n)                            # (B, axis, point, joint)
-        jac = np.empty((B, P, 2, n))
-        jac[:, :, 0] = -band[:, 1]
-        jac[:, :, 1] = band[:, 0]
+        jac = np.zeros((B, P + 1, 2, n))
+        jac[:, :P, 0] = -band[:, 1]
+        jac[:, :P, 1] = band[:, 0]
         return pos, jac
 
     def A(self, q):

@@ -5,6 +5,7 @@
   <worldbody>
     <body name="base" childclass="arm">
       <geom name="mount" class="visual" type="cylinder" size="0.25 0.06"/>
+      <site name="base"/>
       <body name="link1">
         <joint name="theta1"/>
         <geom name="link1_mount" class="visual" fromto="0 0 0 0.25 0 0"/>

@@ -14,6 +14,7 @@
     <light name="top" pos="3.3 3 12" dir="0 0 -1" directional="true"/>
     <body name="arm1_base" childclass="arm">
       <geom name="arm1_mount" class="visual" type="cylinder" size="0.25 0.06"/>
+      <site name="arm1_base"/>
       <body name="arm1_link1">
         <joint name="arm1_theta1"/>
         <geom name="arm1_link1" fromto="0 0 0 3 0 0"/>
@@ -33,6 +34,7 @@
     </body>
     <body name="arm2_base" pos="6.6 0 0" childclass="arm">
       <geom name="arm2_mount" class="visual" type="cylinder" size="0.25 0.06"/>
+      <site name="arm2_base"/>
       <body name="arm2_link1">
         <joint name="arm2_theta1"/>
         <geom name="arm2_link1" fromto="0 0 0 3 0 0"/>
