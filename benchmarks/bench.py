@@ -47,6 +47,8 @@ def batched_closed_loop(s, scene, N, nstep=500):
     axis buys; not the judged single runs."""
     from mujoco import rollout
     m = scene.model
+    # the batched loop reads v straight from qvel: an arm, whose v are its joint rates
+    assert scene.measured.all() and np.all(scene.scale == 1), "the batched benchmark drives an arm"
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     d0 = scene.data_at(s.q0, s.v0)
     st = np.empty(mujoco.mj_stateSize(m, spec))
@@ -60,7 +62,7 @@ def batched_closed_loop(s, scene, N, nstep=500):
     with rollout.Rollout(nthread=2) as ro:
         t0 = time.perf_counter()
         for _ in range(nstep):
-            U[:, 0, scene.act] = s.controller.u(S[:, qcol], S[:, vcol])
+            U[:, 0, scene.act_meas] = s.controller.u(S[:, qcol], S[:, vcol])
             S = ro.rollout(m, datas, S, U, nstep=1)[0][:, 0]
         return (time.perf_counter() - t0) / (nstep * N)
 

@@ -87,7 +87,7 @@ class Scene:
                         for i, c in enumerate(robot.velocities)}
         self.C = np.zeros((nv, m.nv))
         self.measured = np.zeros(nv, bool)
-        self.act = np.full(nv, -1)
+        act = np.full(nv, -1)
         self.scale = np.ones(nv)
         driven = set()                                  # dofs a measured velocity owns
         for i, c in enumerate(robot.velocities):
@@ -108,9 +108,9 @@ class Scene:
                         raise ValueError(f"{field}: tendon {name!r} must be a fixed tendon")
                     self.C[i, m.jnt_dofadr[m.wrap_objid[w]]] += scale * m.wrap_prm[w]
             self.measured[i], self.scale[i] = True, scale
-            self.act[i] = actuator(name, field, integrator=True)
+            act[i] = actuator(name, field, integrator=True)
             driven |= set(np.flatnonzero(self.C[i]))
-        self.act_meas = self.act[self.measured]
+        self.act_meas = act[self.measured]                # the measured velocities' actuators
         self.actadr = np.array([m.actuator_actadr[a] for a in self.act_meas], dtype=int)
         self.C_meas = self.C[self.measured]
         # Coordinates whose joint no measured velocity drives, and which have a
