@@ -187,79 +187,29 @@ def test_the_published_wheel_speeds_are_far_beyond_what_the_floor_can_take():
     assert np.isfinite(m["time_end"]) and m["samples"] >= 1
 
 
-CONTROL = """
-name = "wheeled-control"
-title = "positive control: a wheeled platform from rest to a nearby target"
-source = "tests/test_mobile.py"
-scene = "{scene}"
-duration = 8.0
-tolerance = 0.05
-avoid = [
-  {{ name = "W1", abs = "theta2", above = 0, beta = 0.01 }},
-  {{ name = "W2", abs = "theta2", below = "pi", beta = 0.01 }},
-]
-[[robot]]
-kind = "mobile_manipulator"
-{robot}
-links = [2, 2]
-end_effector = [{x}, {y}]
-[initial]
-q = {q}
-v = {v}
-[gains]
-alpha = {alpha}
-[target]
-point = "end_effector"
-position = [{px}, {py}]
-[[attract]]
-point = "end_effector"
-target = [{px}, {py}]
-[physics]
-{physics}
-"""
+def _control(name):
+    """A state wheels can follow: the wheeled variant of a built-in at rest, a
+    target 0.8 ahead, gains that ask for accelerations well inside mu g."""
+    from importlib import resources
+    import tomllib
+    text = (resources.files("lyapmj.scenarios") / f"{name}.toml").read_text()
+    d = scenario.select_variant(tomllib.loads(text), "wheeled")
+    s = scenario.load(name, "wheeled")
+    th = s.q0[2]
+    target = (s.robot.points(s.q0[None])[0][0, 3] + 0.8 * np.array([np.cos(th), np.sin(th)])).tolist()
+    d.update(name="wheeled-control", duration=8.0,
+             avoid=[{**a, "beta": 0.01} for a in d["avoid"]],
+             target={"point": "end_effector", "position": target},
+             attract=[{"point": "end_effector", "target": target}])
+    d["initial"]["q"] = {**d["initial"]["q"], **({"phi": 0} if "phi" in s.robot.coords else {})}
+    d["initial"]["v"] = {n: 0 for n in s.robot.velocities}
+    d["gains"]["alpha"] = {n: 3 for n in s.robot.velocities}
+    return experiment.run(scenario.from_dict(d))
 
 
-def _control(kind, tmp_path):
-    """A state wheels can follow: at rest, a target 0.8 ahead, gains that ask
-    for accelerations well inside mu g."""
-    import math
-    base = scenario.load({"diff": "diffdrive-1", "car": "carlike-1"}[kind], "wheeled")
-    x, y = base.robot.points(base.q0[None])[0][0, 3]
-    th = math.pi / 6
-    px, py = x + 0.8 * math.cos(th), y + 0.8 * math.sin(th)
-    mjcf = scenario.mjcf_dir()
-    if kind == "diff":
-        text = CONTROL.format(
-            scene=mjcf / "mobile/scene_diffdrive_wheeled.xml", x=x, y=y, px=px, py=py,
-            robot='drive = "differential"\nturning = "wheels"\nmount = 1.0\naxle = 2.0',
-            q='{ theta0 = "pi/6", theta1 = "pi/3", theta2 = "-2pi/3" }',
-            v="{ v_R = 0, v_L = 0, theta1_dot = 0, theta2_dot = 0 }",
-            alpha="{ v_R = 3, v_L = 3, theta1_dot = 3, theta2_dot = 3 }",
-            physics='q = { x_G = "chassis:x", y_G = "chassis:y", theta0 = "chassis:yaw" }\n'
-                    'v = { v_R = { joint = "wheel_right", scale = 0.5 }, v_L = { joint = "wheel_left", scale = 0.5 }, '
-                    'theta1_dot = { joint = "theta1" }, theta2_dot = { joint = "theta2" } }\n'
-                    'intended_contacts = [["wheel_right", "floor"], ["wheel_left", "floor"], '
-                    '["caster_front", "floor"], ["caster_rear", "floor"]]')
-    else:
-        text = CONTROL.format(
-            scene=mjcf / "mobile/scene_car_wheeled.xml", x=x, y=y, px=px, py=py,
-            robot='drive = "car"\nturning = "steering"\nmount = 3.5\nwheelbase = 3.5',
-            q='{ theta0 = "pi/6", phi = 0, theta1 = "pi/3", theta2 = "-2pi/3" }',
-            v="{ v = 0, phi_dot = 0, theta1_dot = 0, theta2_dot = 0 }",
-            alpha="{ v = 3, phi_dot = 3, theta1_dot = 3, theta2_dot = 3 }",
-            physics='q = { x_G = "chassis:x", y_G = "chassis:y", theta0 = "chassis:yaw" }\n'
-                    'v = { v = { tendon = "drive", scale = 0.5 }, phi_dot = { joint = "phi" }, '
-                    'theta1_dot = { joint = "theta1" }, theta2_dot = { joint = "theta2" } }\n'
-                    'intended_contacts = [["wheel_rear_right", "floor"], ["wheel_rear_left", "floor"], '
-                    '["wheel_front", "floor"]]')
-    path = tmp_path / f"{kind}.toml"
-    path.write_text(text)
-    return experiment.run(str(path))
-
-
-@pytest.mark.parametrize("kind", ["diff", "car"])
-def test_wheeled_scenes_follow_the_kinematic_model_from_a_state_wheels_can_follow(kind, tmp_path):
-    res = _control(kind, tmp_path)
+@pytest.mark.parametrize("name", ["diffdrive-1", "carlike-1"])
+def test_wheeled_scenes_follow_the_kinematic_model_from_a_state_wheels_can_follow(name):
+    res = _control(name)
     k, p = res.metrics["kinematic"], res.metrics["physics"]
     for m in (k, p):
         assert m["completed"] and m["target_reached"] and m["contact_free"], m["final_error"]

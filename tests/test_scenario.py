@@ -36,8 +36,10 @@ def test_every_builtin_loads_with_the_thesis_variant():
         assert s.source.startswith("Ali (2006)")
 
 
-def mutate(path, value):
-    d = builtin_dict("arm-rectangle")
+def mutate(path, value, name="arm-rectangle", variant=None):
+    """A built-in's parsed file (in one of its variants) with one value changed
+    (KeyError: removed)."""
+    d = scenario.select_variant(builtin_dict(name), variant)
     target = d
     for key in path[:-1]:
         target = target[key]
@@ -112,15 +114,7 @@ def test_unknown_variant_names_the_known_ones():
 
 
 def mutate_mobile(path, value, variant=None):
-    d = scenario.select_variant(builtin_dict("diffdrive-1"), variant)
-    target = d
-    for key in path[:-1]:
-        target = target[key]
-    if value is KeyError:
-        del target[path[-1]]
-    else:
-        target[path[-1]] = value
-    return d
+    return mutate(path, value, "diffdrive-1", variant)
 
 
 @pytest.mark.parametrize("path, value, variant, field", [
