@@ -54,10 +54,18 @@ class Circle:
     ``inside``: W = 1/2 (r^2 - |p - o - offset|^2).
 
     With ``to``, p is the point of the segment from ``point`` to ``to`` (a link)
-    closest to o: the minimum distance technique. Its gradient needs no
-    derivative of the closest point's parameter s (at an interior minimum
-    d|p - o|^2/ds = 0; at an end s is constant), so dW/d(point) = (1 - s) d,
-    dW/d(to) = s d with d = p - o, continuous as s passes an end."""
+    closest to o: the minimum distance technique. With ``center_to`` as well, o
+    is itself the closest point of the segment from ``center`` to ``center_to``
+    (another link, the bar): two capsules, ``radius`` the sum of their radii.
+    With p = a + s (b - a) and o = c + t (e - c) the closest pair, the gradient
+    needs no derivative of s or t (at an interior minimum d|p - o|^2/ds = 0, at
+    an end s is constant; likewise t), so with d = p - o
+
+        dW/da = (1 - s) d,  dW/db = s d,  dW/dc = -(1 - t) d,  dW/de = -t d,
+
+    continuous as s or t passes an end. Where the closest pair is not unique
+    (parallel links) this is one element of the subdifferential. Crossing
+    segments have distance 0 (W = -r^2 / 2 < 0): outside D(V)."""
 
     name: str
     beta: float
@@ -67,6 +75,7 @@ class Circle:
     inside: bool = False
     offset: tuple[float, float] = (0.0, 0.0)
     to: str | None = None
+    center_to: str | None = None
 
 
 @dataclass(frozen=True)
@@ -80,6 +89,33 @@ class Attraction:
     target: tuple[float, float]
     axes: tuple[int, ...] = (0, 1)
     norm: str = "quadratic"
+
+
+def _param(p, a, ab, L2):
+    """The parameter in [0, 1] of the point of segment a + s ab closest to p (0 if ab = 0)."""
+    return np.clip(((p - a) * ab).sum(axis=-1) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
+
+
+def _cross(u, v):
+    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+
+def _closest(a, b, c, e):
+    """d = p - o for the closest pair p = a + s (b - a), o = c + t (e - c) of two
+    segments (B, m, 2) each, and s, t (B, m). In the plane, segments that do not
+    cross are closest at an end of one of them, so the pair is the best of four
+    end-to-segment projections; crossing segments get d = 0."""
+    ab, ce = b - a, e - c
+    Lab, Lce = (ab * ab).sum(axis=-1), (ce * ce).sum(axis=-1)
+    zero, one = np.zeros_like(Lab), np.ones_like(Lab)
+    S = np.stack([zero, one, _param(c, a, ab, Lab), _param(e, a, ab, Lab)], axis=-1)
+    T = np.stack([_param(a, c, ce, Lce), _param(b, c, ce, Lce), zero, one], axis=-1)
+    D = (a[..., None, :] + S[..., None] * ab[..., None, :]) - (c[..., None, :] + T[..., None] * ce[..., None, :])
+    k = np.argmin((D * D).sum(axis=-1), axis=-1)[..., None]
+    s, t = np.take_along_axis(S, k, -1)[..., 0], np.take_along_axis(T, k, -1)[..., 0]
+    d = np.take_along_axis(D, k[..., None], -2)[..., 0, :]
+    crossing = ((_cross(ab, c - a) * _cross(ab, e - a) < 0) & (_cross(ce, a - c) * _cross(ce, b - c) < 0))
+    return np.where(crossing[..., None], 0.0, d), s, t
 
 
 # d|s|/ds is taken as sign(s) with sign(0) = 0 (np.sign): the subgradient that
@@ -135,27 +171,34 @@ class Potential:
         e_idx = np.array([point_index(t.to, f"avoid.{t.name}.to") if t.to else point_index(t.point, "")
                           for t in circles], dtype=int)
         for t in circles:
-            if t.to and t.inside:
+            if (t.to or t.center_to) and t.inside:
                 raise ValueError(f"avoid.{t.name}: a link (to) can only be kept outside a circle")
+            if t.center_to and not isinstance(t.center, str):
+                raise ValueError(f"avoid.{t.name}: a segment obstacle runs between two points")
         moving = np.array([isinstance(t.center, str) for t in circles], dtype=bool)
         o_idx = np.array([point_index(t.center, f"avoid.{t.name}") if isinstance(t.center, str) else 0
                           for t in circles], dtype=int)
         self._c_pidx = (2 * p_idx[:, None] + np.arange(2)).reshape(-1, 2)
         self._c_eidx = (2 * e_idx[:, None] + np.arange(2)).reshape(-1, 2)   # the link's far end (= p for a point)
+        f_idx = np.array([point_index(t.center_to, f"avoid.{t.name}.segment") if t.center_to else o_idx[i]
+                          for i, t in enumerate(circles)], dtype=int)
         self._c_oidx = (2 * o_idx[:, None] + np.arange(2)).reshape(-1, 2)
+        self._c_fidx = (2 * f_idx[:, None] + np.arange(2)).reshape(-1, 2)  # the obstacle's far end (= o)
         self._c_movf = moving.astype(float)[:, None]
         self._c_fixed = np.array([np.add((0.0, 0.0) if isinstance(t.center, str) else t.center, t.offset)
                                   for t in circles], dtype=float).reshape(-1, 2)
         self._c_side = np.array([-1.0 if t.inside else 1.0 for t in circles])   # W's sign
         self._c_r2 = np.array([t.radius ** 2 for t in circles])
-        # dW_c / dX = sum_axis d_axis ((1 - s) selA + s selB - selO), d = p - o,
-        # scaled by W's sign: A the link's first point, B its far end, O a moving centre.
+        # dW_c / dX = sum_axis d_axis ((1 - s) selA + s selB - (1 - t) selC - t selE),
+        # d = p - o, scaled by W's sign: A the link's first point, B its far end,
+        # C, E the ends of a moving obstacle (C = E for a moving centre).
         n = np.arange(len(circles))
-        self._c_selA, self._c_selB, self._c_selO = (np.zeros((2, len(circles), nf)) for _ in range(3))
+        self._c_selA, self._c_selB, self._c_selC, self._c_selE = (np.zeros((2, len(circles), nf)) for _ in range(4))
         for a in (0, 1):
             self._c_selA[a, n, self._c_pidx[:, a]] = self._c_side
             self._c_selB[a, n, self._c_eidx[:, a]] = self._c_side
-            self._c_selO[a, n, self._c_oidx[:, a]] = moving * self._c_side
+            self._c_selC[a, n, self._c_oidx[:, a]] = moving * self._c_side
+            self._c_selE[a, n, self._c_fidx[:, a]] += moving * self._c_side
         self.beta = np.array([t.beta for t in self.terms])
         self._beta_int = self.beta if self._inv is None else self.beta[self._inv]
 
@@ -197,24 +240,21 @@ class Potential:
         dg = self._b_absf * np.sign(f) + self._b_linf                # sign(f) for |f|, else 1
         gb = self._b_s * dg
         Wb = gb * f - self._b_s * self._b_c                           # s (g(f) - c), g(f) = dg * f
-        a, b = X[:, self._c_pidx], X[:, self._c_eidx]
-        o = X[:, self._c_oidx] * self._c_movf + self._c_fixed
-        ab = b - a
-        L2 = (ab * ab).sum(axis=-1)
-        # the closest point's parameter on the link, 0 for a point (b = a)
-        s = np.clip(((o - a) * ab).sum(axis=-1) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
-        d = a + s[..., None] * ab - o
+        d, s, t = _closest(X[:, self._c_pidx], X[:, self._c_eidx],
+                           X[:, self._c_oidx] * self._c_movf + self._c_fixed,
+                           X[:, self._c_fidx] * self._c_movf + self._c_fixed)
         Wc = 0.5 * self._c_side * ((d * d).sum(axis=-1) - self._c_r2)
-        return np.concatenate([Wb, Wc], axis=1), gb, (d, s)
+        return np.concatenate([Wb, Wc], axis=1), gb, (d, s, t)
 
-    def _circle_dX(self, d, s, w=None):
+    def _circle_dX(self, d, s, t, w=None):
         """sum over the circle terms' dW/dX, weighted by w (B, mc), or each term's (w None)."""
         c = d if w is None else w[..., None] * d
         u, v = (1.0 - s)[..., None], s[..., None]
+        y, z = (1.0 - t)[..., None], t[..., None]
         out = 0.0
         for ax in (0, 1):
             k = c[..., ax, None]
-            term = k * (u * self._c_selA[ax] + v * self._c_selB[ax] - self._c_selO[ax])
+            term = k * (u * self._c_selA[ax] + v * self._c_selB[ax] - y * self._c_selC[ax] - z * self._c_selE[ax])
             out = out + (term if w is None else term.sum(axis=1))
         return out
 
@@ -230,9 +270,9 @@ class Potential:
     def margins(self, q):
         """W (B, m) and grad W (B, m, nq), in the order of ``names``."""
         X, Jp = self.features(q)
-        W, gb, (d, s) = self._margins_X(X)
+        W, gb, (d, s, t) = self._margins_X(X)
         dWdX = np.concatenate([np.broadcast_to(gb[..., None] * self._b_sel, (len(X), self._nb, X.shape[1])),
-                               self._circle_dX(d, s)], axis=1)
+                               self._circle_dX(d, s, t)], axis=1)
         return self._report(W), self._report(self._to_q(dWdX, Jp).transpose(0, 2, 1)).transpose(0, 2, 1)
 
     def attraction(self, q):
@@ -259,9 +299,9 @@ class Potential:
         S = 1.0 + ratio.sum(axis=1)
         w = ratio / W                                                 # beta_i / W_i^2
         nb = self._nb
-        d, s = d
+        d, s, t = d
         sum_dW = (w[:, :nb] * gb) @ self._b_sel
         if d.shape[1]:
-            sum_dW = sum_dW + self._circle_dX(d, s, w[:, nb:])
+            sum_dW = sum_dW + self._circle_dX(d, s, t, w[:, nb:])
         dPdX = dFdX * S[:, None] - F[:, None] * sum_dW
         return F * S, self._to_q(dPdX, Jp), self._report(W)

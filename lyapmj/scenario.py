@@ -199,6 +199,8 @@ def _avoid_term(t: _Table) -> Bound | Circle:
     name = t.get("name", kind=str)
     beta = t.positive("beta")
     t.get("source", "", str)
+    if "circle" in t.data and "segment" in t.data:
+        raise ScenarioError(f"{t.where}: give either circle or segment")
     if "circle" in t.data:
         t.used.add("circle")
         c = t.data["circle"]
@@ -207,9 +209,17 @@ def _avoid_term(t: _Table) -> Bound | Circle:
         return Circle(name, beta, t.get("point", kind=str), center, t.positive("radius"),
                       inside=t.get("inside", False, bool), offset=t.vector("offset", 2, (0.0, 0.0)),
                       to=t.get("to", None, str))
+    if "segment" in t.data:
+        # two capsules: the link from point to "to" and the segment between two
+        # other points (another arm's link, the bar); radius = the sum of their radii
+        seg = t.get("segment", kind=list)
+        if len(seg) != 2 or not all(isinstance(x, str) for x in seg):
+            raise ScenarioError(f"{t._f('segment')}: expected two point names")
+        return Circle(name, beta, t.get("point", kind=str), seg[0], t.positive("radius"),
+                      to=t.get("to", None, str), center_to=seg[1])
     keys = [k for k in ("coord", "abs", "point") if k in t.data]
     if len(keys) != 1:
-        raise ScenarioError(f"{t.where}: give exactly one of coord, abs, point (with axis) or circle")
+        raise ScenarioError(f"{t.where}: give exactly one of coord, abs, point (with axis), circle or segment")
     feat = t.get(keys[0], kind=str)
     if keys[0] == "point":
         axis = t.get("axis", kind=str)

@@ -166,3 +166,93 @@ def test_a_point_circle_is_the_link_circle_of_a_zero_length_link():
     q = np.random.default_rng(13).uniform(-2, 5, (6, 5))
     for x, y in zip(a.evaluate(q), b.evaluate(q)):
         np.testing.assert_allclose(x, y, rtol=1e-14)
+
+
+# ---- links against links: two capsules ---------------------------------------
+def _two_arm_potential():
+    from lyapmj.robots import Composite
+    robot = Composite([PlanarArm([3, 2.5, 2], prefix="a_"), PlanarArm([3, 2.5, 2], base=(4.0, 0.5), prefix="b_")])
+    terms = [Circle("L33", 0.5, "a_elbow2", "b_elbow2", 0.1, to="a_tip", center_to="b_tip"),
+             Circle("L23", 0.5, "a_elbow1", "b_elbow2", 0.1, to="a_elbow2", center_to="b_tip"),
+             Circle("P3", 0.5, "a_tip", "b_elbow2", 0.1, center_to="b_tip")]   # a point against a link
+    return Potential(robot, [Attraction("a_tip", (3.0, 1.8))], terms)
+
+
+def _brute_segments(a, b, c, e):
+    """Distance of two segments: exact point-to-segment distances from 200 001 points of the first."""
+    p = a + np.linspace(0, 1, 200001)[:, None] * (b - a)
+    ce = e - c
+    t = np.clip((p - c) @ ce / max(ce @ ce, 1e-300), 0, 1)[:, None]
+    return np.min(np.linalg.norm(p - c - t * ce, axis=1))
+
+
+def test_a_link_link_margin_is_half_the_squared_segment_distance_minus_r_squared_crossing_or_not():
+    pot = _two_arm_potential()
+    rng = np.random.default_rng(21)
+    q = rng.uniform(-3, 3, (40, 6))
+    W, _ = pot.margins(q)
+    pts, names = pot.robot.points(q)[0], pot.robot.point_names
+    P = lambda i, n: pts[i, names.index(n)]
+    crossed = 0
+    for i in range(len(q)):
+        for j, (a, b, c, e) in enumerate([("a_elbow2", "a_tip", "b_elbow2", "b_tip"),
+                                          ("a_elbow1", "a_elbow2", "b_elbow2", "b_tip"),
+                                          ("a_tip", "a_tip", "b_elbow2", "b_tip")]):
+            d = _brute_segments(P(i, a), P(i, b), P(i, c), P(i, e))
+            crossed += d < 1e-4
+            assert W[i, j] == pytest.approx(0.5 * (d ** 2 - 0.01), abs=1e-8)
+    assert crossed > 0          # the sample includes crossing links (W = -r^2 / 2)
+
+
+def test_link_link_gradients_match_finite_differences_also_where_the_closest_pair_switches():
+    """Random states that keep the links apart, and states built so that the
+    closest pair is an end of one link against the other's interior or an end
+    to an end, and 1e-4 either side of that."""
+    pot = _two_arm_potential()
+    rng = np.random.default_rng(22)
+    q = rng.uniform(-3, 3, (400, 6))
+    q = q[(pot.margins(q)[0] > 1e-3).all(axis=1)][:20]
+    arm_b, built = pot.robot.parts[1], 0
+    # arm a fixed; arm b's link 3 placed so that its far end (tip) sits on the
+    # perpendicular of a's link 3 at fraction f, offset 0.8; f near 0, 1 moves
+    # the closest pair from the interior of a's link to its end.
+    for f in (-1e-4, 1e-4, 0.5, 1 - 1e-4, 1 + 1e-4, 1.3):
+        for _ in range(200):
+            qa = rng.uniform(-1.5, 1.5, 3)
+            pa = pot.robot.parts[0].points(qa[None])[0][0]
+            a, b = pa[1], pa[2]
+            t = (b - a) / np.linalg.norm(b - a)
+            n = np.array([-t[1], t[0]])
+            goal = a + f * (b - a) + 0.8 * n
+            # arm b: elbow2 2 further along n, so its link 3 comes down to the goal
+            d = goal + 2.0 * n - arm_b.base
+            r = np.linalg.norm(d)
+            if not 0.5 < r < 5.5:
+                continue
+            th2 = np.arccos(np.clip((r ** 2 - 3 ** 2 - 2.5 ** 2) / (2 * 3 * 2.5), -1, 1))
+            th1 = np.arctan2(d[1], d[0]) - np.arctan2(2.5 * np.sin(th2), 3 + 2.5 * np.cos(th2))
+            th3 = np.arctan2(-n[1], -n[0]) - th1 - th2
+            x = np.append(qa, [th1, th2, th3])[None]
+            tip_b = pot.robot.points(x)[0][0, pot.robot.point_names.index("b_tip")]
+            if np.allclose(tip_b, goal, atol=1e-9) and (pot.margins(x)[0] > 1e-3).all():
+                q = np.vstack([q, x])
+                built += 1
+                break
+    assert built == 6
+    W, dW = pot.margins(q)
+    assert (W > 0).all()
+    fd = fd_grad(lambda x: pot.margins(x)[0], q)
+    np.testing.assert_allclose(dW, fd, atol=1e-6 * max(1.0, np.abs(fd).max()))
+    P, gP, _ = pot.evaluate(q)
+    np.testing.assert_allclose(gP, fd_grad(lambda x: pot.evaluate(x)[0], q), rtol=1e-6, atol=1e-6)
+
+
+def test_a_zero_length_segment_obstacle_is_the_moving_point_circle():
+    from lyapmj.robots import Composite, PointMass
+    robot = Composite([PlanarArm([3, 2.5, 2]), PointMass("disc")])
+    a = Potential(robot, [Attraction("tip", (3, 1.8))], [Circle("W", 1.0, "elbow2", "disc", 0.5, to="tip")])
+    b = Potential(robot, [Attraction("tip", (3, 1.8))],
+                  [Circle("W", 1.0, "elbow2", "disc", 0.5, to="tip", center_to="disc")])
+    q = np.random.default_rng(23).uniform(-2, 5, (6, 5))
+    for x, y in zip(a.evaluate(q), b.evaluate(q)):
+        np.testing.assert_allclose(x, y, rtol=1e-14)
