@@ -107,14 +107,19 @@ def _parser():
     r.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
                    help="write the figures (PNG and SVG) of the run (default: yes)")
     _video_options(r)
+    r.add_argument("--search", action=argparse.BooleanOptionalAction, default=True,
+                   help="if the target is not reached, search for a motion that reaches it (default: yes)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     v = sub.add_parser("validate", help="every built-in scenario, every variant, both engines")
+    v.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="built-in names (default: all of them)")
     v.add_argument("--out", default="results", help="output folder (default: results)")
     v.add_argument("--jobs", type=_jobs, default=os.cpu_count() or 1,
                    help="runs in parallel processes (default: one per core)")
     v.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
                    help="write the figures of every run (default: yes)")
     _video_options(v)
+    v.add_argument("--search", action=argparse.BooleanOptionalAction, default=True,
+                   help="where a target is not reached, search for a motion that reaches it (default: yes)")
     v.add_argument("--quiet", action="store_true", help="no progress bar")
     w = sub.add_parser("view", help="dm_control's interactive viewer with the controller running (needs a display)")
     w.add_argument("scenario", help="a built-in name or a .toml file")
@@ -173,7 +178,7 @@ def main(argv=None) -> int:
             video = _video(args)
             engines = experiment.ENGINES if args.engine == "both" else (args.engine,)
             with _Steps(not args.quiet and sys.stderr.isatty(), 2) as bar:
-                res = experiment.run(s, engines, args.duration)
+                res = experiment.run(s, engines, args.duration, search=args.search)
                 bar.step("writing" + (", figures" if args.figures else "") + (", video" if video else ""))
                 experiment.write_result(res, out, figures=args.figures, video=video)
                 bar.step("done")
@@ -186,7 +191,12 @@ def main(argv=None) -> int:
             out = Path(args.out)
             _check_writable(out)
             video = _video(args)
-            results = experiment.run_many(experiment.all_cases(), duration=args.duration, jobs=args.jobs,
+            known = builtin_names()
+            for n in args.scenarios:
+                if n not in known:
+                    raise UsageError(f"validate: unknown scenario {n!r} (built-in: {', '.join(known)})")
+            results = experiment.run_many(experiment.all_cases(args.scenarios or None), duration=args.duration,
+                                          jobs=args.jobs, search=args.search,
                                           progress=not args.quiet and sys.stderr.isatty())
             all_m, assets = [], {}
             for res in results:

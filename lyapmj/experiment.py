@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import kinematic, metrics, physics
+from . import feasibility, kinematic, metrics, physics
 from .scenario import Scenario, builtin_names, load, variant_names
 from .trajectory import Trajectory
 
@@ -29,8 +29,10 @@ class Result:
 
 
 def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None,
-        variant: str | None = None) -> Result:
-    """Every physics run gets its kinematic reference beside it, for the drift."""
+        variant: str | None = None, search: bool = True) -> Result:
+    """Every physics run gets its kinematic reference beside it, for the drift.
+    ``search``: where the target is not reached, look for a motion that reaches
+    it (lyapmj.feasibility; seconds per scenario)."""
     s = load(scenario, variant) if isinstance(scenario, str) else scenario
     T = s.duration if duration is None else duration
     bad = [e for e in engines if e not in ENGINES]
@@ -49,10 +51,15 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
         # both engines judged by one geometry: MuJoCo's signed distances
         tr.extra["clearance"] = physics.clearance(scene, scene.qpos_along(tr))
         out[e] = metrics.evaluate(s, tr, scene, reference=ref if e == "physics" else None, duration=T)
+    # whether anything could reach the target: a fact of the scenario, not of an engine
+    feas = feasibility.judge(s, scene, reached=any(m["target_reached"] for m in out.values()),
+                             search_path=search)
+    for m in out.values():
+        m["feasibility"] = feas
     return Result(s, trajs, out)
 
 
-def run_many(cases, duration=None, jobs=1, progress=False) -> list[Result]:
+def run_many(cases, duration=None, jobs=1, progress=False, search=True) -> list[Result]:
     """Several (scenario, variant) cases, in ``jobs`` processes; results in the
     order given. Each run is deterministic, so the order of execution changes
     nothing. ``progress`` shows a bar on stderr."""
@@ -65,12 +72,12 @@ def run_many(cases, duration=None, jobs=1, progress=False) -> list[Result]:
         if jobs <= 1 or len(cases) <= 1:
             out = []
             for c in cases:
-                out.append(_run_case(c, duration))
+                out.append(_run_case(c, duration, search))
                 bar and bar.update()
             return out
         from concurrent.futures import ProcessPoolExecutor
         with ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool:
-            futures = [pool.submit(_run_case, c, duration) for c in cases]
+            futures = [pool.submit(_run_case, c, duration, search) for c in cases]
             for f in futures:
                 f.add_done_callback(lambda _: bar and bar.update())
             return [f.result() for f in futures]
@@ -79,9 +86,9 @@ def run_many(cases, duration=None, jobs=1, progress=False) -> list[Result]:
             bar.close()
 
 
-def _run_case(case, duration):
+def _run_case(case, duration, search=True):
     name, variant = case
-    return run(name, duration=duration, variant=variant)
+    return run(name, duration=duration, variant=variant, search=search)
 
 
 def all_cases(names=None):

@@ -49,6 +49,26 @@ def _contacts(names, intended, t, dist):
     return out
 
 
+def _headroom(traj, names):
+    """How near a fixed-step run came to jumping across a barrier: the least
+    W_i(t_k) / (W_i(t_k) - W_i(t_k+1)) over the steps that decrease a margin,
+    the number of such steps a margin had left. Above 1 no step crossed; a
+    barrier thinner than one step's decrease could be jumped. Physics only
+    (uniform steps); None where no margin ever decreased."""
+    if traj.engine != "physics" or len(traj.W) < 2 or not traj.W.shape[1]:
+        return None
+    W = traj.W
+    drop = W[:-1] - W[1:]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(drop > 0, W[:-1] / drop, np.inf)
+    r[~np.isfinite(W[:-1])] = np.inf
+    k, i = np.unravel_index(np.argmin(r), r.shape)
+    if not np.isfinite(r[k, i]):
+        return None
+    return {"steps": float(r[k, i]), "term": names[i], "time": float(traj.t[k]),
+            "step_decrease": float(drop[k, i])}
+
+
 def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
     """The metrics dict of one run (JSON-ready). ``reference`` is the kinematic
     trajectory to compare a physics run against; ``duration`` the span asked for
@@ -111,6 +131,7 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
         "left_domain": traj.left_domain,
         "diverged": traj.diverged,
         "min_margin": {n: float(finite_W[:, i].min()) for i, n in enumerate(s.potential.names)},
+        "margin_headroom": _headroom(traj, s.potential.names),
         "min_clearance": {n: float(dist[:, j].min()) for j, n in enumerate(scene.pair_names)},
         "contact_free": not any(not c["intended"] for c in contacts),
         "contacts": contacts,

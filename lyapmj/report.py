@@ -87,6 +87,10 @@ def detail_lines(m: dict) -> list[str]:
                  f"V {_f(m['V_initial'], 4)} -> {_f(m['V_final'], 4)}")
     tight = sorted(m["min_margin"].items(), key=lambda kv: kv[1])[:3]
     lines.append("smallest margins: " + ", ".join(f"{k} = {_f(v)}" for k, v in tight))
+    h = m.get("margin_headroom")
+    if h:
+        lines.append(f"fixed-step headroom: {_f(h['steps'])} steps ({h['term']} fell by {_f(h['step_decrease'])} "
+                     f"in one step at t = {_f(h['time'])}; below 1 a step can jump a barrier)")
     for c in m["contacts"]:
         kind = "intended" if c["intended"] else "COLLISION"
         lines.append(f"{kind}: {c['geom1']} / {c['geom2']} from t = {_f(c['first_time'])}, "
@@ -116,6 +120,70 @@ def detail_lines(m: dict) -> list[str]:
     return lines
 
 
+def feasibility_lines(m: dict) -> list[str]:
+    """Whether anything could reach the target (lyapmj.feasibility)."""
+    f = m.get("feasibility")
+    if not f:
+        return []
+    out = []
+    eq = f["equilibrium"]
+    if eq is not None:
+        out.append(f"equilibrium (every attracted point on its target) {'inside' if eq['bound'] > 0 else 'OUTSIDE'} "
+                   f"D(V): {eq['term']} <= {_f(eq['bound'])} there")
+    p = f["path"]
+    if not p["searched"]:
+        out.append(f"path search: not run ({p['why']})")
+    elif p["found"]:
+        out.append(f"a motion to the target inside D(V) exists: {len(p['waypoints'])} waypoints, length "
+                   f"{_f(p['length'])}; along it min margin {_f(p['min_margin'])}, MuJoCo min clearance "
+                   f"{_f(p['min_clearance'])} ({p['min_clearance_pair']}): "
+                   + ("contact-free" if p["contact_free"] else "NOT contact-free"))
+    else:
+        out.append(f"no motion to the target inside D(V) found ({p['valid_nodes']} roadmap nodes in D(V), "
+                   f"{p['box']}): {p['why']}")
+    return out
+
+
+def comparison(all_metrics: list[dict]) -> list[tuple[str, list[str], list[list[str]]]]:
+    """Per scenario with a whole-body variant: (title, header, rows), every
+    variant and engine side by side, one row per verdict and per judged pair."""
+    by = {}
+    for m in all_metrics:
+        by.setdefault(m["scenario"], []).append(m)
+    out = []
+    for name, ms in by.items():
+        if not any(m["variant"] == "whole-body" for m in ms):
+            continue
+        header = ["", *(f"{m['variant']} {m['engine']}" for m in ms)]
+        rows = []
+        for key in ("reaches target", "contact-free", "run"):
+            rows.append([key, *(verdict_rows(m)[key] for m in ms)])
+        rows.append(["equilibrium in D(V)", *("—" if m["feasibility"]["equilibrium"] is None else
+                                              f"{_yes(m['feasibility']['equilibrium']['bound'] > 0)} "
+                                              f"({m['feasibility']['equilibrium']['term']} <= "
+                                              f"{_f(m['feasibility']['equilibrium']['bound'])})" for m in ms)])
+        rows.append(["fixed-step headroom (min W / its decrease in one step)",
+                     *("—" if not m.get("margin_headroom") else
+                       f"{_f(m['margin_headroom']['steps'])} steps ({m['margin_headroom']['term']}, "
+                       f"t = {_f(m['margin_headroom']['time'])})" for m in ms)])
+        rows.append(["motion to target in D(V)", *(_path_cell(m["feasibility"]["path"]) for m in ms)])
+        pairs = sorted({p for m in ms for p in m["min_clearance"]},
+                       key=lambda p: min(m["min_clearance"].get(p, math.inf) for m in ms))
+        for p in pairs:
+            rows.append([f"min clearance {p}", *(_f(m["min_clearance"].get(p)) for m in ms)])
+        out.append((name, header, rows))
+    return out
+
+
+def _path_cell(p):
+    if not p["searched"]:
+        return "not searched (reached)" if p["why"] == "the target was reached" else "not searched"
+    if p["found"]:
+        return (f"{'yes, contact-free' if p['contact_free'] else 'in D(V), but **not** contact-free'} "
+                f"(witness, clearance {_f(p['min_clearance'])})")
+    return "none found"
+
+
 def _groups(all_metrics):
     """(scenario, variant) -> its metrics, in report order."""
     out = {}
@@ -137,6 +205,12 @@ def markdown(all_metrics: list[dict], assets: dict | None = None) -> str:
         # a "|" inside a cell (geom pairs, |u|) must not split the Markdown table
         lines.append(f"| {m['scenario']} | {m['variant']} | {m['engine']} | "
                      + " | ".join(row[c].replace("|", "\\|") for c in cols) + " |")
+    for name, header, rows in comparison(all_metrics):
+        lines += ["", f"## {name}: the thesis and whole-body variants side by side", "",
+                  "Minimum clearance (MuJoCo signed distance) of every judged pair over the run; "
+                  "intended contacts (a tip holding the bar) are negative by design.", "",
+                  "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        lines += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows]
     lines += ["", "## Details", ""]
     for (name, variant), ms in _groups(all_metrics).items():
         lines += [f"### {name} ({variant}): {ms[0].get('source', '')}", ""]
@@ -144,6 +218,7 @@ def markdown(all_metrics: list[dict], assets: dict | None = None) -> str:
             lines += [ms[0]["notes"], ""]
         for m in ms:
             lines += [f"#### {m['engine']}", ""] + [f"- {ln}" for ln in detail_lines(m)] + [""]
+        lines += [f"- {ln}" for ln in feasibility_lines(ms[0])] + [""]
         got = assets.get((name, variant), {})
         for v in got.get("videos", []):
             lines += [f"- video: [{v}]({v})"]
@@ -173,6 +248,11 @@ def html(all_metrics: list[dict], assets: dict | None = None, root: Path | None 
         out.append(f"<tr><td>{e(m['scenario'])}</td><td>{e(m['variant'])}</td><td>{e(m['engine'])}</td>"
                    + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
     out.append("</table>")
+    for name, header, rows in comparison(all_metrics):
+        out.append(f"<h2>{e(name)}: the thesis and whole-body variants side by side</h2><table><tr>"
+                   + "".join(f"<th>{e(h)}</th>" for h in header) + "</tr>"
+                   + "".join("<tr>" + "".join(f"<td>{e(c).replace('**no**', '<b>no</b>')}</td>" for c in r) + "</tr>"
+                             for r in rows) + "</table>")
     for (name, variant), ms in _groups(all_metrics).items():
         out.append(f"<h2 id='{e(name)}-{e(variant)}'>{e(name)} ({e(variant)})</h2><p><i>{e(ms[0].get('source', ''))}</i></p>")
         if ms[0].get("notes"):
@@ -180,6 +260,7 @@ def html(all_metrics: list[dict], assets: dict | None = None, root: Path | None 
         for m in ms:
             out.append(f"<h3>{e(m['engine'])}</h3><ul>" + "".join(f"<li>{e(ln)}</li>" for ln in detail_lines(m))
                        + "</ul>")
+        out.append("<ul>" + "".join(f"<li>{e(ln)}</li>" for ln in feasibility_lines(ms[0])) + "</ul>")
         got = assets.get((name, variant), {})
         for v in got.get("videos", []):
             out.append(f"<p>video: <a href='{e(v)}'>{e(v)}</a></p><video controls width='640' src='{e(v)}'></video>")

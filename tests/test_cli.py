@@ -61,7 +61,7 @@ def test_a_run_that_leaves_D_V_still_exits_0_with_the_verdict(tmp_path):
 
 
 def test_validate_writes_the_report(tmp_path):
-    r = lyapmj("validate", "--duration", "0.1", "--out", str(tmp_path))
+    r = lyapmj("validate", "--duration", "0.1", "--no-search", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     report = json.loads((tmp_path / "report.json").read_text())
     assert [(m["scenario"], m["variant"], m["engine"]) for m in report] == [
@@ -72,7 +72,7 @@ def test_validate_writes_the_report(tmp_path):
     md = (tmp_path / "report.md").read_text()
     for n in scenario.builtin_names():
         assert n in md
-    rows = [ln for ln in md.splitlines() if ln.startswith("|")]
+    rows = [ln for ln in md.split("\n## ")[0].splitlines() if ln.startswith("|")]    # the verdict table
     cells = {len(re.split(r"(?<!\\)\|", ln)) for ln in rows}
     assert len(rows) == 2 + len(report) and len(cells) == 1      # every row as wide as the header
 
@@ -107,9 +107,28 @@ def test_unwritable_output_is_refused(tmp_path):
 
 def test_validate_in_parallel_gives_the_same_report(tmp_path):
     for jobs in ("1", "2"):
-        r = lyapmj("validate", "--duration", "0.05", "--jobs", jobs, "--no-figures", "--out", str(tmp_path / jobs))
+        r = lyapmj("validate", "--duration", "0.05", "--jobs", jobs, "--no-figures", "--no-search", "--out", str(tmp_path / jobs))
         assert r.returncode == 0, r.stderr
     assert (tmp_path / "1" / "report.json").read_text() == (tmp_path / "2" / "report.json").read_text()
+
+
+def test_validate_named_scenarios_puts_their_variants_side_by_side(tmp_path):
+    r = lyapmj("validate", "arm-moving-obstacle", "--duration", "0.2", "--no-figures", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert {m["scenario"] for m in report} == {"arm-moving-obstacle"}
+    md = (tmp_path / "report.md").read_text()
+    side = md.split("## arm-moving-obstacle: the thesis and whole-body variants side by side")[1].split("\n## ")[0]
+    rows = [ln for ln in side.splitlines() if ln.startswith("|")]
+    assert rows[0].count("whole-body") == 2 and rows[0].count("thesis ") == 2
+    assert any(ln.startswith("| equilibrium in D(V) | **no** (W17 <= -0.13") for ln in rows), rows
+    path = next(ln for ln in rows if ln.startswith("| motion to target in D(V) |"))
+    # the thesis's D(V) lets the circle and link 1 into the walls; the whole-body D(V) does not
+    assert path.count("**not** contact-free (witness") == 4 and path.count("yes, contact-free (witness") == 2
+    pairs = [ln for ln in rows if ln.startswith("| min clearance ")]
+    assert "link3\\|disc" in " ".join(pairs) and len(pairs) == len(report[0]["min_clearance"])
+    bad = lyapmj("validate", "nowhere", "--out", str(tmp_path / "x"))
+    assert bad.returncode == 2 and "unknown scenario 'nowhere'" in bad.stderr and not (tmp_path / "x").exists()
 
 
 def test_run_a_user_file(tmp_path):
@@ -121,7 +140,7 @@ def test_run_a_user_file(tmp_path):
 
 
 def test_validate_writes_figures_and_a_standalone_html_whose_links_resolve(tmp_path):
-    r = lyapmj("validate", "--duration", "0.3", "--video", "--out", str(tmp_path))
+    r = lyapmj("validate", "--duration", "0.3", "--video", "--no-search", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     md = (tmp_path / "report.md").read_text()
     links = re.findall(r"\]\(([^)]+)\)", md)

@@ -1,0 +1,195 @@
+"""Can anything reach the target? Where a run stalls, the verdict needs to
+know whether the scheme failed or the task is impossible.
+
+* ``equilibrium``: the scheme's equilibrium puts every attracted point on its
+  target (F = 0). A margin of a point, or of a link with an end, against a
+  fixed or attracted centre is bounded above by its value at those targets
+  (the link is at least as close as its end), so a bound <= 0 proves the
+  equilibrium lies outside D(V): V has no minimum at the target, whatever the
+  gains.
+* ``search``: a witness of a motion to the judged target that stays in D(V),
+  by a probabilistic roadmap over the coordinates (samples within pi of the
+  start; straight edges checked every ``STEP``), verified afterwards against
+  MuJoCo's own geometry along the whole path. A straight line in q is a
+  motion only where dq/dt = A(q) v can point anywhere, so the search runs
+  only for robots with A(q) = I. Finding no path is not a proof that none
+  exists; the result says how hard it looked.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .potential import Bound, Circle
+
+STEP = 0.01          # edge check resolution, max-norm in q (rad); links <= 3 long move <= 0.075
+SAMPLES = 2000       # roadmap nodes in D(V)
+NEIGHBOURS = 12      # edges tried from each node
+MAX_DRAWS = 400_000  # samples drawn at most while looking for SAMPLES nodes in D(V)
+
+
+def equilibrium(s) -> dict | None:
+    """The largest possible value of each margin decidable at the targets;
+    ``{"term", "bound"}`` of the smallest, or None if none is decidable."""
+    targets = {a.point: np.asarray(a.target, float) for a in s.attract
+               if a.axes == (0, 1) and a.norm == "quadratic"}
+    best = None
+    for t in s.potential.terms:
+        if isinstance(t, Bound):
+            point, _, axis = t.feature.rpartition(".")
+            if point not in targets:
+                continue
+            g = targets[point][0 if axis == "x" else 1]
+            W = t.side * ((abs(g) if t.absolute else g) - t.c)
+        elif isinstance(t, Circle) and not t.inside and t.center_to is None:
+            o = np.asarray(t.center, float) if not isinstance(t.center, str) else targets.get(t.center)
+            ends = [p for p in (t.point, t.to) if p in targets]
+            if o is None or not ends:
+                continue
+            W = min(0.5 * (np.sum((targets[p] - o - np.asarray(t.offset)) ** 2) - t.radius ** 2) for p in ends)
+        else:
+            continue
+        if best is None or W < best["bound"]:
+            best = {"term": t.name, "bound": float(W)}
+    return best
+
+
+def _residual(s, q):
+    """Judged target errors (B, k) and their Jacobian (B, k, nq)."""
+    pos, jac = s.robot.points(q)
+    names = s.robot.point_names
+    goals = {s.controlled_point: s.target, **s.other_targets}
+    idx = [names.index(p) for p in goals]
+    e = pos[:, idx] - np.array(list(goals.values()))
+    return e.reshape(len(q), -1), jac[:, idx].reshape(len(q), -1, q.shape[1])
+
+
+def _valid(s, q):
+    W, _ = s.potential.margins(q)
+    return np.isfinite(W).all(axis=1) & (W > 0).all(axis=1)
+
+
+def _edges_valid(s, a, b):
+    """Whether the straight segments a[i] -> b[i] stay in D(V), checked every STEP."""
+    n = np.maximum(1, np.ceil(np.abs(b - a).max(axis=1) / STEP).astype(int))
+    ok = np.ones(len(a), dtype=bool)
+    for lo in range(0, len(a), 512):            # chunks keep the batch small
+        sl = slice(lo, lo + 512)
+        k = n[sl]
+        rows = np.repeat(np.arange(len(k)), k + 1)
+        frac = np.concatenate([np.linspace(0, 1, m + 1) for m in k])[:, None]
+        q = a[sl][rows] + frac * (b[sl][rows] - a[sl][rows])
+        good = _valid(s, q)
+        ok[sl] = np.logical_and.reduceat(good, np.r_[0, np.cumsum(k + 1)[:-1]])
+    return ok
+
+
+def _project(s, g, iters=30):
+    """Gauss-Newton onto the judged target (minimum-norm steps)."""
+    for _ in range(iters):
+        e, J = _residual(s, g)
+        g = g - np.einsum("bqk,bk->bq", np.linalg.pinv(J), e)
+    return g
+
+
+def _goals(s, g, iters=100, step=0.02):
+    """Configurations on the target inside D(V): each start projected onto the
+    target, then moved along the target's null space up the gradient of its
+    smallest margin (a redundant arm can slide its elbows while the tip stays)."""
+    g = _project(s, g)
+    nq = g.shape[1]
+    for _ in range(iters):
+        W, dW = s.potential.margins(g)
+        grad = dW[np.arange(len(g)), np.argmin(W, axis=1)]
+        _, J = _residual(s, g)
+        N = np.eye(nq) - np.einsum("bqk,bkr->bqr", np.linalg.pinv(J), J)
+        d = np.einsum("bqr,br->bq", N, grad)
+        n = np.linalg.norm(d, axis=1, keepdims=True)
+        g = _project(s, g + step * d / np.where(n > 0, n, 1.0), iters=3)
+    e, _ = _residual(s, g)
+    return g[(np.abs(e).max(axis=1) < 1e-9) & _valid(s, g)]
+
+
+def search(s, scene, seed: int = 0) -> dict:
+    """A witness path (waypoints in q) from the initial state to a configuration
+    on the judged target, inside D(V); its minimum MuJoCo clearance over the
+    judged pairs that are not intended contacts, sampled every STEP."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+    from scipy.spatial import cKDTree
+
+    from .physics import clearance
+
+    q0 = np.asarray(s.q0, float)
+    nq = len(q0)
+    A = s.robot.A(q0[None])[0]
+    if A.shape != (nq, nq) or not np.allclose(A, np.eye(nq)):
+        return {"searched": False, "why": "dq/dt = A(q) v is constrained: a straight path in q is not a motion"}
+    rng = np.random.default_rng(seed)
+    box = (q0 - np.pi, q0 + np.pi)
+    # D(V) may be a small part of the box: sample in batches until SAMPLES nodes
+    nodes, drawn = [], 0
+    while sum(map(len, nodes)) < SAMPLES and drawn < MAX_DRAWS:
+        x = rng.uniform(*box, (50_000, nq))
+        drawn += len(x)
+        nodes.append(x[_valid(s, x)])
+    nodes = np.vstack(nodes)[:SAMPLES]
+    goals = _goals(s, nodes.copy())
+    # |f| > 0 margins (the singular configurations of (2.4), (2.6)) fix the sign
+    # of f throughout a connected part of D(V): goals of another sign cannot be reached
+    fixed = [s.robot.coords.index(t.feature) for t in s.potential.terms if isinstance(t, Bound)
+             and t.absolute and t.side > 0 and t.c == 0 and t.feature in s.robot.coords]
+    same = (np.sign(goals[:, fixed]) == np.sign(q0[fixed])).all(axis=1)
+    out = {"searched": True, "drawn": drawn, "valid_nodes": int(len(nodes)), "goal_nodes": int(len(goals)),
+           "goal_nodes_start_signs": int(same.sum()),
+           "sign_fixed": [s.robot.coords[i] for i in fixed],
+           "found": False, "box": "within pi of the initial coordinates"}
+    if not same.any():
+        out["why"] = (f"no configuration on the target in the start's part of D(V) "
+                      f"(signs of {', '.join(out['sign_fixed']) or '-'} as at the start) among {len(nodes)} attempts; "
+                      f"{len(goals)} of another sign")
+        return out
+    pts = np.vstack([q0[None], goals, nodes])
+    tree = cKDTree(pts)
+    _, nb = tree.query(pts, k=min(NEIGHBOURS + 1, len(pts)))
+    i = np.repeat(np.arange(len(pts)), nb.shape[1] - 1)
+    j = nb[:, 1:].ravel()
+    keep = i < j
+    i, j = i[keep], j[keep]
+    ok = _edges_valid(s, pts[i], pts[j])
+    i, j = i[ok], j[ok]
+    w = np.linalg.norm(pts[i] - pts[j], axis=1)
+    G = coo_matrix((w, (i, j)), shape=(len(pts),) * 2).tocsr()
+    dist, pred = dijkstra(G, directed=False, indices=0, return_predecessors=True)
+    gi = 1 + np.arange(len(goals))
+    reach = gi[np.isfinite(dist[gi])]
+    out["edges"] = int(len(i))
+    if not len(reach):
+        out["why"] = (f"the start and the {len(goals)} goal configurations are not connected "
+                      f"by {len(i)} valid edges among {len(nodes)} valid nodes")
+        return out
+    k = reach[np.argmin(dist[reach])]
+    path = [k]
+    while path[-1] != 0:
+        path.append(pred[path[-1]])
+    way = pts[path[::-1]]
+    # verify with MuJoCo's geometry, not the margins that built the path
+    dense = np.vstack([np.linspace(a, b, max(2, int(np.ceil(np.abs(b - a).max() / STEP)) + 1))
+                       for a, b in zip(way[:-1], way[1:])])
+    free = ~scene.intended
+    dmin = clearance(scene, scene.qpos_of(dense))[:, free] if free.any() else np.zeros((len(dense), 0))
+    worst = int(np.argmin(dmin.min(axis=0))) if dmin.size else None
+    out.update(found=True, waypoints=way.tolist(), length=float(dist[k]),
+               min_margin=float(s.potential.margins(dense)[0].min()),
+               min_clearance=float(dmin.min()) if dmin.size else None,
+               min_clearance_pair=np.array(scene.pair_names)[free][worst] if worst is not None else None)
+    out["contact_free"] = bool(out["min_clearance"] is None or out["min_clearance"] > 0)
+    return out
+
+
+def judge(s, scene, reached: bool, search_path: bool = True) -> dict:
+    """Both answers for one scenario; the search only where the scheme's own
+    reference did not reach the target."""
+    path = ({"searched": False, "why": "the target was reached"} if reached else
+            search(s, scene) if search_path else {"searched": False, "why": "not asked for (--no-search)"})
+    return {"equilibrium": equilibrium(s), "path": path}
