@@ -207,10 +207,17 @@ def main(argv=None) -> int:
                 assets[(res.scenario.name, res.scenario.variant)] = {
                     "figures": [f for f in rel if not f.endswith(".mp4")],
                     "videos": [f for f in rel if f.endswith(".mp4")]}
+            compare = {}
+            if args.figures:
+                from . import figures
+                for name, _, _ in report.comparison(all_m):
+                    runs = [r for r in results if r.scenario.name == name]
+                    compare[name] = [str(f.relative_to(out)) for f in
+                                     figures.clearance_variants(runs, out / name / "figures")]
             experiment.write_atomic(out / "report.json", json.dumps(experiment.jsonable(all_m), indent=2) + "\n")
-            md = report.markdown(all_m, assets)
+            md = report.markdown(all_m, assets, compare)
             experiment.write_atomic(out / "report.md", md)
-            experiment.write_atomic(out / "report.html", report.html(all_m, assets, out))
+            experiment.write_atomic(out / "report.html", report.html(all_m, assets, out, compare))
             print(md.split("## Details")[0].rstrip())
             print(f"wrote {out / 'report.md'}")
             return 0

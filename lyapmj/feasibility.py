@@ -125,6 +125,8 @@ def search(s, scene, seed: int = 0) -> dict:
     A = s.robot.A(q0[None])[0]
     if A.shape != (nq, nq) or not np.allclose(A, np.eye(nq)):
         return {"searched": False, "why": "dq/dt = A(q) v is constrained: a straight path in q is not a motion"}
+    if not _valid(s, q0[None])[0]:
+        return {"searched": False, "why": "the initial state is outside D(V)"}
     rng = np.random.default_rng(seed)
     box = (q0 - np.pi, q0 + np.pi)
     # D(V) may be a small part of the box: sample in batches until SAMPLES nodes

@@ -6,7 +6,10 @@
 * ``controls``: u_j(t) per engine (Figures 2.3, 2.6, 3.2, 3.3);
 * ``lyapunov``: V(t) on a log scale, increases marked;
 * ``margins``: every W_i(t) and every clearance, with the contact threshold;
-* ``path``: the end-effector in physics against the kinematic reference.
+* ``path``: the end-effector in physics against the kinematic reference;
+* ``clearance_variants``: per scenario, the least clearance of the pairs that
+  are not intended contacts over time, every variant and engine on one axis
+  (the thesis and whole-body variants side by side).
 
 Each is written as PNG and SVG. Matplotlib runs headless (Agg).
 """
@@ -233,3 +236,28 @@ def write_all(res, scene, out: Path) -> list[Path]:
     if "physics" in res.trajectories or len(res.trajectories) == 1:
         files += path(res, scene, out)
     return files
+
+
+def clearance_variants(results, out: Path) -> list[Path]:
+    """One scenario's runs (every variant): the least clearance over the judged
+    pairs that are not intended contacts, against time, one line per variant
+    and engine; below 0 is a collision."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    colors = plt.cm.tab10(np.arange(len(results)) % 10)
+    for res, c in zip(results, colors):
+        free = ~physics.Scene(res.scenario).intended
+        for e, tr in res.trajectories.items():
+            d = tr.extra["clearance"][:, free].min(axis=1) if free.any() else np.full(len(tr.t), np.nan)
+            t, d = _thin(tr.t, d)
+            ax.plot(t, d, color=c, label=f"{res.scenario.variant}, {e}", **ENGINE_STYLE[e])
+            ax.plot(t[-1:], d[-1:], "x" if e == "physics" else "+", color=c, ms=7)   # where the run ended
+    ax.axhline(0.0, color="crimson", lw=1.2, label="contact")
+    # a run that leaves D(V) within milliseconds must stay visible beside a 40-unit one
+    ax.set_xscale("symlog", linthresh=0.01, linscale=0.5)
+    ax.set_xlim(left=0.0)
+    ax.set_xlabel("t, linear below 0.01, logarithmic above  (dashed: kinematic, solid: physics; x, +: end)")
+    ax.set_ylabel("least clearance over the pairs")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(f"{results[0].scenario.name}: least clearance, variants side by side")
+    return _save(fig, out, "clearance_variants")

@@ -192,10 +192,10 @@ def _groups(all_metrics):
     return out
 
 
-def markdown(all_metrics: list[dict], assets: dict | None = None) -> str:
+def markdown(all_metrics: list[dict], assets: dict | None = None, compare: dict | None = None) -> str:
     """``assets``: (scenario, variant) -> {"figures": [...], "videos": [...]}, paths
-    relative to the report."""
-    assets = assets or {}
+    relative to the report; ``compare``: scenario -> figures of its variants side by side."""
+    assets, compare = assets or {}, compare or {}
     lines = [f"# {TITLE}", "", INTRO, ""]
     cols = list(verdict_rows(all_metrics[0]).keys()) if all_metrics else []
     lines.append("| scenario | variant | engine | " + " | ".join(cols) + " |")
@@ -211,6 +211,10 @@ def markdown(all_metrics: list[dict], assets: dict | None = None) -> str:
                   "intended contacts (a tip holding the bar) are negative by design.", "",
                   "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         lines += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows]
+        lines += [""] + [f"![{Path(f).stem}]({f})" for f in compare.get(name, []) if f.endswith(".png")]
+        for (n, v), got in assets.items():
+            if n == name:
+                lines += [f"- video, {v}: [{x}]({x})" for x in got.get("videos", [])]
     lines += ["", "## Details", ""]
     for (name, variant), ms in _groups(all_metrics).items():
         lines += [f"### {name} ({variant}): {ms[0].get('source', '')}", ""]
@@ -229,10 +233,11 @@ def markdown(all_metrics: list[dict], assets: dict | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def html(all_metrics: list[dict], assets: dict | None = None, root: Path | None = None) -> str:
+def html(all_metrics: list[dict], assets: dict | None = None, root: Path | None = None,
+         compare: dict | None = None) -> str:
     """A standalone page: the same content, figures embedded (PNG as data URIs),
     videos linked relative to the page in ``root``."""
-    assets = assets or {}
+    assets, compare = assets or {}, compare or {}
     e = _html.escape
     cols = list(verdict_rows(all_metrics[0]).keys()) if all_metrics else []
     out = ["<!doctype html><html><head><meta charset='utf-8'>", f"<title>{e(TITLE)}</title>",
@@ -253,6 +258,13 @@ def html(all_metrics: list[dict], assets: dict | None = None, root: Path | None 
                    + "".join(f"<th>{e(h)}</th>" for h in header) + "</tr>"
                    + "".join("<tr>" + "".join(f"<td>{e(c).replace('**no**', '<b>no</b>')}</td>" for c in r) + "</tr>"
                              for r in rows) + "</table>")
+        for f in compare.get(name, []):
+            if f.endswith(".png"):
+                data = base64.b64encode((root / f).read_bytes()).decode() if root else ""
+                out.append(f"<img alt='{e(Path(f).stem)}' title='{e(f)}' src='data:image/png;base64,{data}'>")
+        for (n, v), got in assets.items():
+            if n == name:
+                out += [f"<p>video, {e(v)}: <a href='{e(x)}'>{e(x)}</a></p>" for x in got.get("videos", [])]
     for (name, variant), ms in _groups(all_metrics).items():
         out.append(f"<h2 id='{e(name)}-{e(variant)}'>{e(name)} ({e(variant)})</h2><p><i>{e(ms[0].get('source', ''))}</i></p>")
         if ms[0].get("notes"):

@@ -153,10 +153,16 @@ def test_validate_writes_figures_and_a_standalone_html_whose_links_resolve(tmp_p
                 for ext in ("png", "svg"):
                     assert (figs / f"{stem}.{ext}").stat().st_size > 1000, (n, v, stem, ext)
     page = (tmp_path / "report.html").read_text()
+    # every run's figures, and one side-by-side clearance figure per scenario with a whole-body variant
+    side = [n for n in scenario.builtin_names() if "whole-body" in scenario.variant_names(n)]
+    for n in side:
+        assert (tmp_path / n / "figures" / "clearance_variants.png").stat().st_size > 1000
     assert page.count("data:image/png;base64,") == len(names) * len(
-        [(n, v) for n in scenario.builtin_names() for v in scenario.variant_names(n)])
+        [(n, v) for n in scenario.builtin_names() for v in scenario.variant_names(n)]) + len(side)
     hrefs = re.findall(r"href='([^']+)'", page)
-    assert len(hrefs) == len(report := json.loads((tmp_path / "report.json").read_text())) // 2
+    report = json.loads((tmp_path / "report.json").read_text())
+    # each run's video once in its details, and again beside its variants for the side-by-side scenarios
+    assert len(hrefs) == len(report) // 2 + sum(len(scenario.variant_names(n)) for n in side)
     assert all((tmp_path / h).is_file() and h.endswith("physics/video.mp4") for h in hrefs)
     assert all((tmp_path / m["scenario"] / m["variant"] / "physics" / "video.mp4").stat().st_size > 0
                for m in report)
