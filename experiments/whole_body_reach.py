@@ -46,9 +46,11 @@ def main(samples: int):
     names = list(s.potential.names)
     same = (q[:, 1] < 0) & (q[:, 2] > 0)
     links = W[same][:, [names.index("L2"), names.index("L3")]].min(axis=1)
+    inside = (W > 0).all(axis=1)
+    other = (q[inside, 1] > 0) & (q[inside, 2] < 0)
     print(f"1. {len(q)} configurations on the target; {same.sum()} with the start's signs, "
           f"largest min(L2, L3) among them {links.max():.4g} (< 0: a link in the circle); "
-          f"{int((W > 0).all(axis=1).sum())} in D(V), all with theta2 > 0 > theta3")
+          f"{int(inside.sum())} in D(V), {int(other.sum())} of them with theta2 > 0 > theta3")
 
     import tomllib
     from importlib import resources

@@ -10,7 +10,7 @@ know whether the scheme failed or the task is impossible.
 * ``search``: a witness of a motion to the judged target that stays in D(V),
   by a probabilistic roadmap over the coordinates (samples within pi of the
   start; straight edges checked every ``STEP``), verified afterwards against
-  MuJoCo's own geometry along the whole path. A straight line in q is a
+  MuJoCo's own geometry along the whole path, ten times as finely. A straight line in q is a
   motion only where dq/dt = A(q) v can point anywhere, so the search runs
   only for robots with A(q) = I. Finding no path is not a proof that none
   exists; the result says how hard it looked.
@@ -22,7 +22,7 @@ import numpy as np
 
 from .potential import Bound, Circle
 
-STEP = 0.01          # edge check resolution, max-norm in q (rad); links <= 3 long move <= 0.075
+STEP = 0.01          # edge check resolution, max-norm in q (rad); a witness is verified at STEP / 10
 SAMPLES = 2000       # roadmap nodes in D(V)
 NEIGHBOURS = 12      # edges tried from each node
 MAX_DRAWS = 400_000  # samples drawn at most while looking for SAMPLES nodes in D(V)
@@ -113,7 +113,7 @@ def _goals(s, g, iters=100, step=0.02):
 def search(s, scene, seed: int = 0) -> dict:
     """A witness path (waypoints in q) from the initial state to a configuration
     on the judged target, inside D(V); its minimum MuJoCo clearance over the
-    judged pairs that are not intended contacts, sampled every STEP."""
+    judged pairs that are not intended contacts, sampled every STEP / 10."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import dijkstra
     from scipy.spatial import cKDTree
@@ -176,7 +176,7 @@ def search(s, scene, seed: int = 0) -> dict:
         path.append(pred[path[-1]])
     way = pts[path[::-1]]
     # verify with MuJoCo's geometry, not the margins that built the path
-    dense = np.vstack([np.linspace(a, b, max(2, int(np.ceil(np.abs(b - a).max() / STEP)) + 1))
+    dense = np.vstack([np.linspace(a, b, max(2, int(np.ceil(np.abs(b - a).max() / (STEP / 10))) + 1))
                        for a, b in zip(way[:-1], way[1:])])
     free = ~scene.intended
     dmin = clearance(scene, scene.qpos_of(dense))[:, free] if free.any() else np.zeros((len(dense), 0))
@@ -184,7 +184,7 @@ def search(s, scene, seed: int = 0) -> dict:
     out.update(found=True, waypoints=way.tolist(), length=float(dist[k]),
                min_margin=float(s.potential.margins(dense)[0].min()),
                min_clearance=float(dmin.min()) if dmin.size else None,
-               min_clearance_pair=np.array(scene.pair_names)[free][worst] if worst is not None else None)
+               min_clearance_pair=str(np.array(scene.pair_names)[free][worst]) if worst is not None else None)
     out["contact_free"] = bool(out["min_clearance"] is None or out["min_clearance"] > 0)
     return out
 

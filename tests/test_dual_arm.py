@@ -44,7 +44,7 @@ def test_the_bar_margin_gradient_matches_finite_differences():
 
 @pytest.fixture(scope="module")
 def both():
-    return {v: experiment.run("dual-arm-bar", variant=v, duration=2.0).metrics
+    return {v: experiment.run("dual-arm-bar", variant=v, duration=2.0, search=False).metrics
             for v in ("thesis", "cooperative")}
 
 

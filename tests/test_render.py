@@ -11,7 +11,7 @@ from lyapmj import cli, experiment, render
 
 @pytest.fixture(scope="module")
 def clip(tmp_path_factory):
-    res = experiment.run("arm-moving-obstacle", duration=0.5)
+    res = experiment.run("arm-moving-obstacle", duration=0.5, search=False)
     out = tmp_path_factory.mktemp("video") / "video.mp4"
     info = render.video(res, out, width=320, height=240, fps=20)
     mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
