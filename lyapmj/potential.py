@@ -96,25 +96,29 @@ def _param(p, a, ab, L2):
     return np.clip(((p - a) * ab).sum(axis=-1) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
 
 
-def _cross(u, v):
-    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
-
-
 def _closest(a, b, c, e):
     """d = p - o for the closest pair p = a + s (b - a), o = c + t (e - c) of two
     segments (B, m, 2) each, and s, t (B, m). In the plane, segments that do not
     cross are closest at an end of one of them, so the pair is the best of four
-    end-to-segment projections; crossing segments get d = 0."""
+    end-to-segment projections (a, b onto [c, e]; c, e onto [a, b]); crossing
+    segments get d = 0."""
     ab, ce = b - a, e - c
-    Lab, Lce = (ab * ab).sum(axis=-1), (ce * ce).sum(axis=-1)
-    zero, one = np.zeros_like(Lab), np.ones_like(Lab)
-    S = np.stack([zero, one, _param(c, a, ab, Lab), _param(e, a, ab, Lab)], axis=-1)
-    T = np.stack([_param(a, c, ce, Lce), _param(b, c, ce, Lce), zero, one], axis=-1)
-    D = (a[..., None, :] + S[..., None] * ab[..., None, :]) - (c[..., None, :] + T[..., None] * ce[..., None, :])
-    k = np.argmin((D * D).sum(axis=-1), axis=-1)[..., None]
-    s, t = np.take_along_axis(S, k, -1)[..., 0], np.take_along_axis(T, k, -1)[..., 0]
-    d = np.take_along_axis(D, k[..., None], -2)[..., 0, :]
-    crossing = ((_cross(ab, c - a) * _cross(ab, e - a) < 0) & (_cross(ce, a - c) * _cross(ce, b - c) < 0))
+    P = np.stack([a, b, c, e], axis=-2)                   # (B, m, 4, 2) the ends
+    O = np.stack([c, c, a, a], axis=-2)                   # the segment each is projected onto
+    U = np.stack([ce, ce, ab, ab], axis=-2)
+    R = P - O
+    L = (U * U).sum(axis=-1)
+    par = np.clip((R * U).sum(axis=-1) / np.where(L > 0, L, 1.0), 0.0, 1.0)
+    D = R - par[..., None] * U                            # each end minus its projection
+    k = np.argmin((D * D).sum(axis=-1), axis=-1)
+    one = np.arange(4) == k[..., None]                    # (B, m, 4): the best of the four
+    pk = (par * one).sum(axis=-1)
+    # d is p - o: the ends of [c, e] (k = 2, 3) give o - p
+    d = (D * one[..., None]).sum(axis=-2) * np.where(k >= 2, -1.0, 1.0)[..., None]
+    s = np.where(k == 0, 0.0, np.where(k == 1, 1.0, pk))
+    t = np.where(k == 2, 0.0, np.where(k == 3, 1.0, pk))
+    side = U[..., 0] * R[..., 1] - U[..., 1] * R[..., 0]  # which side of the other segment each end lies
+    crossing = (side[..., 0] * side[..., 1] < 0) & (side[..., 2] * side[..., 3] < 0)
     return np.where(crossing[..., None], 0.0, d), s, t
 
 
@@ -184,6 +188,7 @@ class Potential:
                           for i, t in enumerate(circles)], dtype=int)
         self._c_oidx = (2 * o_idx[:, None] + np.arange(2)).reshape(-1, 2)
         self._c_fidx = (2 * f_idx[:, None] + np.arange(2)).reshape(-1, 2)  # the obstacle's far end (= o)
+        self._c_segments = any(t.center_to for t in circles)
         self._c_movf = moving.astype(float)[:, None]
         self._c_fixed = np.array([np.add((0.0, 0.0) if isinstance(t.center, str) else t.center, t.offset)
                                   for t in circles], dtype=float).reshape(-1, 2)
@@ -240,22 +245,35 @@ class Potential:
         dg = self._b_absf * np.sign(f) + self._b_linf                # sign(f) for |f|, else 1
         gb = self._b_s * dg
         Wb = gb * f - self._b_s * self._b_c                           # s (g(f) - c), g(f) = dg * f
-        d, s, t = _closest(X[:, self._c_pidx], X[:, self._c_eidx],
-                           X[:, self._c_oidx] * self._c_movf + self._c_fixed,
-                           X[:, self._c_fidx] * self._c_movf + self._c_fixed)
+        a, b = X[:, self._c_pidx], X[:, self._c_eidx]
+        o = X[:, self._c_oidx] * self._c_movf + self._c_fixed
+        if self._c_segments:
+            d, s, t = _closest(a, b, o, X[:, self._c_fidx] * self._c_movf + self._c_fixed)
+        else:
+            # every obstacle a point: the closest point of each link (t unused)
+            ab = b - a
+            s = _param(o, a, ab, (ab * ab).sum(axis=-1))
+            d, t = a + s[..., None] * ab - o, np.zeros_like(s)
         Wc = 0.5 * self._c_side * ((d * d).sum(axis=-1) - self._c_r2)
         return np.concatenate([Wb, Wc], axis=1), gb, (d, s, t)
 
     def _circle_dX(self, d, s, t, w=None):
         """sum over the circle terms' dW/dX, weighted by w (B, mc), or each term's (w None)."""
-        c = d if w is None else w[..., None] * d
+        if w is not None:
+            # the weighted sum as products with the selections, (B, mc) @ (mc, nf):
+            # no (B, mc, nf) intermediate on the controller's path
+            out = 0.0
+            for ax in (0, 1):
+                k = w * d[..., ax]
+                out = out + (k * (1.0 - s)) @ self._c_selA[ax] + (k * s) @ self._c_selB[ax] \
+                    - (k * (1.0 - t)) @ self._c_selC[ax] - (k * t) @ self._c_selE[ax]
+            return out
         u, v = (1.0 - s)[..., None], s[..., None]
         y, z = (1.0 - t)[..., None], t[..., None]
         out = 0.0
         for ax in (0, 1):
-            k = c[..., ax, None]
-            term = k * (u * self._c_selA[ax] + v * self._c_selB[ax] - y * self._c_selC[ax] - z * self._c_selE[ax])
-            out = out + (term if w is None else term.sum(axis=1))
+            k = d[..., ax, None]
+            out = out + k * (u * self._c_selA[ax] + v * self._c_selB[ax] - y * self._c_selC[ax] - z * self._c_selE[ax])
         return out
 
     def _attraction_X(self, X):

@@ -75,6 +75,25 @@ def test_a_bad_value_names_its_field(path, value, field):
     assert "\n" not in str(e.value)
 
 
+@pytest.mark.parametrize("path, value, field", [
+    (("avoid", 20, "segment"), ["elbow2"], "avoid[20].segment: expected two point names"),
+    (("avoid", 20, "segment"), "elbow2", "avoid[20].segment: wrong type"),
+    (("avoid", 20, "segment"), ["elbow2", "knee"], "unknown point 'knee'"),
+    (("avoid", 20, "circle"), [1, 1], "avoid[20]: give either circle or segment"),
+    (("avoid", 18, "to"), "knee", "unknown point 'knee'"),
+    (("avoid", 18, "inside"), True, "a link (to) can only be kept outside a circle"),
+])
+def test_a_bad_link_margin_names_its_field(path, value, field):
+    """The whole-body variant's link terms: 18 is link 2 against the circle,
+    20 link 1 against link 3."""
+    good = scenario.select_variant(builtin_dict("arm-rectangle"), "whole-body")
+    assert good["avoid"][18]["name"] == "L2" and good["avoid"][20]["name"] == "S13"
+    with pytest.raises(ScenarioError) as e:
+        from_dict(mutate(path, value, variant="whole-body"))
+    assert field in str(e.value)
+    assert "\n" not in str(e.value)
+
+
 def test_unknown_builtin_lists_the_known_ones():
     with pytest.raises(ScenarioError, match="arm-rectangle"):
         scenario.load("arm-rectangel")

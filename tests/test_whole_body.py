@@ -118,3 +118,32 @@ def test_no_search_where_a_straight_line_in_q_is_not_a_motion():
     s = scenario.load("diffdrive-2", "thesis")
     got = feasibility.search(s, physics.Scene(s))
     assert not got["searched"] and "A(q)" in got["why"]
+
+
+@pytest.mark.parametrize("name", WHOLE_BODY)
+def test_physics_keeps_every_margin_positive_with_steps_to_spare(name):
+    """At the common 1 ms step with the control updated every step, the
+    whole-body barriers (beta 0.01) are never jumped: every margin stays
+    positive, every pair apart, and no step took more than a fraction of the
+    margin it had left (headroom > 10 steps)."""
+    from lyapmj import experiment
+    res = experiment.run(name, variant="whole-body", engines=("physics",), duration=2.0, search=False)
+    m = res.metrics["physics"]
+    assert m["completed"] and not m["left_domain"] and not m["diverged"]
+    assert min(m["min_margin"].values()) > 0
+    assert m["contact_free"]
+    scene = physics.Scene(res.scenario)
+    free = [p for p, i in zip(scene.pair_names, scene.intended) if not i]
+    assert min(m["min_clearance"][p] for p in free) > 0
+    assert m["margin_headroom"]["steps"] > 10
+
+
+def test_a_barrier_thinner_than_a_step_is_jumped_and_the_headroom_says_so():
+    """arm-rectangle as published: beta17 = 1e-6 repels only within ~1e-8 of
+    the circle, and the tip crosses it in one physics step (headroom < 1)."""
+    from lyapmj import experiment
+    m = experiment.run("arm-rectangle", engines=("physics",), duration=0.05, search=False).metrics["physics"]
+    assert m["left_domain"]["term"] == "W17"
+    h = m["margin_headroom"]
+    assert h["term"] == "W17" and h["steps"] < 1
+    assert h["time"] == pytest.approx(m["left_domain"]["time"] - 1e-3, abs=1e-9)
