@@ -151,6 +151,7 @@ def search(s, scene, seed: int = 0) -> dict:
                       f"(signs of {', '.join(out['sign_fixed']) or '-'} as at the start) among {len(nodes)} attempts; "
                       f"{len(goals)} of another sign")
         return out
+    goals = goals[same]
     pts = np.vstack([q0[None], goals, nodes])
     tree = cKDTree(pts)
     _, nb = tree.query(pts, k=min(NEIGHBOURS + 1, len(pts)))
@@ -158,7 +159,9 @@ def search(s, scene, seed: int = 0) -> dict:
     j = nb[:, 1:].ravel()
     keep = i < j
     i, j = i[keep], j[keep]
-    ok = _edges_valid(s, pts[i], pts[j])
+    # an edge may not change the sign of a sign-fixed coordinate between two checks
+    ok = (np.sign(pts[i][:, fixed]) == np.sign(pts[j][:, fixed])).all(axis=1)
+    ok[ok] = _edges_valid(s, pts[i][ok], pts[j][ok])
     i, j = i[ok], j[ok]
     w = np.linalg.norm(pts[i] - pts[j], axis=1)
     G = coo_matrix((w, (i, j)), shape=(len(pts),) * 2).tocsr()
@@ -167,7 +170,7 @@ def search(s, scene, seed: int = 0) -> dict:
     reach = gi[np.isfinite(dist[gi])]
     out["edges"] = int(len(i))
     if not len(reach):
-        out["why"] = (f"the start and the {len(goals)} goal configurations are not connected "
+        out["why"] = (f"the start and the {len(goals)} goal configurations with its signs are not connected "
                       f"by {len(i)} valid edges among {len(nodes)} valid nodes")
         return out
     k = reach[np.argmin(dist[reach])]
@@ -181,8 +184,11 @@ def search(s, scene, seed: int = 0) -> dict:
     free = ~scene.intended
     dmin = clearance(scene, scene.qpos_of(dense))[:, free] if free.any() else np.zeros((len(dense), 0))
     worst = int(np.argmin(dmin.min(axis=0))) if dmin.size else None
-    out.update(found=True, waypoints=way.tolist(), length=float(dist[k]),
-               min_margin=float(s.potential.margins(dense)[0].min()),
+    min_margin = float(s.potential.margins(dense)[0].min())
+    if not min_margin > 0:
+        out["why"] = f"the roadmap's path leaves D(V) between its checks (min margin {min_margin:.3g})"
+        return out
+    out.update(found=True, waypoints=way.tolist(), length=float(dist[k]), min_margin=min_margin,
                min_clearance=float(dmin.min()) if dmin.size else None,
                min_clearance_pair=str(np.array(scene.pair_names)[free][worst]) if worst is not None else None)
     out["contact_free"] = bool(out["min_clearance"] is None or out["min_clearance"] > 0)
