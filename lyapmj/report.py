@@ -46,7 +46,9 @@ def verdict_rows(m: dict) -> dict:
     claimed = m.get("claimed_time")
     ld = m["left_domain"]
     dv = m["diverged"]
-    worst = min(m["min_clearance"].items(), key=lambda kv: kv[1]) if m["min_clearance"] else ("—", None)
+    # intended contacts (a tip holding the bar) are judged in their own column
+    judged = {p: d for p, d in m["min_clearance"].items() if p not in (m.get("intended_contacts") or {})}
+    worst = min(judged.items(), key=lambda kv: kv[1]) if judged else ("—", None)
     ended = ("completed" if m["completed"] else
              f"left D(V) at t = {_f(ld['time'])} ({ld['term']})" if ld else
              f"diverged at t = {_f(dv['time'])}")
@@ -181,7 +183,9 @@ def _path_cell(p):
     if p["found"]:
         return (f"{'yes, contact-free' if p['contact_free'] else 'in D(V), but **not** contact-free'} "
                 f"(witness, clearance {_f(p['min_clearance'])})")
-    return "none found"
+    if p["searched"] and p.get("goal_nodes_start_signs") == 0:
+        return "none: no configuration on the target in the start's part of D(V)"
+    return "none found (the start and the target's configurations not connected)"
 
 
 def _groups(all_metrics):

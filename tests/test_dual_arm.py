@@ -66,3 +66,16 @@ def test_the_cooperative_variant_keeps_it_with_less_force(both):
     assert c["physics"]["constraint_force_max"] < t["physics"]["constraint_force_max"]
     assert c["physics"]["equality_violation_max"] < t["physics"]["equality_violation_max"] / 10
     assert c["physics"]["bar_tilt_max"] < 0.01 and c["physics"]["bar_body_tilt_max"] < 0.01
+
+
+def test_the_contact_free_verdict_names_the_closest_pair_that_is_not_held(both):
+    """The tips hold the bar (negative distance by design): the verdict's
+    number is the least clearance of every other pair."""
+    from lyapmj.report import verdict_rows
+    for m in both["thesis"].values():
+        held = set(m["intended_contacts"])
+        assert held == {"arm1_link3|bar", "arm2_link3|bar"}
+        free = {p: d for p, d in m["min_clearance"].items() if p not in held}
+        pair, d = min(free.items(), key=lambda kv: kv[1])
+        cell = verdict_rows(m)["contact-free"]
+        assert cell.startswith("yes") and pair in cell and f"{d:.3g}" in cell
