@@ -139,6 +139,24 @@ def main():
         t, _ = best_of(lambda: [c.evaluate(q, v) for _ in range(n)])
         print(f"controller, batch of {B:5d} states:           {t / n / B * 1e6:8.2f} us/state")
 
+    # whole-body avoidance: the cost of margins on every link, same run, same machine
+    for name, base in (("arm-rectangle", "thesis"), ("dual-arm-bar", "cooperative")):
+        cs = {v: scenario.load(name, v) for v in (base, "whole-body")}
+        for B in (1, 1024):
+            per = {}
+            for v, sv in cs.items():
+                q, v0 = np.tile(sv.q0, (B, 1)), np.tile(sv.v0, (B, 1))
+                n = max(1, 2000 // B)
+                t, _ = best_of(lambda: [sv.controller.evaluate(q, v0) for _ in range(n)])
+                per[v] = t / n / B
+            print(f"controller, {name} whole-body ({len(cs['whole-body'].potential.names)} margins) against "
+                  f"{base} ({len(cs[base].potential.names)}), batch {B:4d}: {per['whole-body'] * 1e6:7.2f} against "
+                  f"{per[base] * 1e6:7.2f} us/state = {per['whole-body'] / per[base]:4.2f} x")
+    cs = {v: scenario.load("dual-arm-bar", v) for v in ("cooperative", "whole-body")}
+    loops = {v: closed_loop(sv, physics.Scene(sv), 2.0)[0] for v, sv in cs.items()}
+    print(f"closed loop, dual-arm-bar whole-body against cooperative: {loops['whole-body'] * 1e6:7.1f} against "
+          f"{loops['cooperative'] * 1e6:7.1f} us/step = {loops['whole-body'] / loops['cooperative']:4.2f} x")
+
     t_phys, t_vid, info = render_cost()
     print(f"video of arm-wall ({info['frames']} frames, {info['width']}x{info['height']}, {info['fps']} fps, "
           f"{info['backend']}): {t_vid:.2f} s against its physics run {t_phys:.2f} s = "

@@ -96,16 +96,17 @@ def _param(p, a, ab, L2):
     return np.clip(((p - a) * ab).sum(axis=-1) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
 
 
-def _closest(a, b, c, e):
+_ONTO, _FAR = [2, 2, 0, 0], [3, 3, 1, 1]     # each end's other segment: its start and far end
+
+
+def _closest(P):
     """d = p - o for the closest pair p = a + s (b - a), o = c + t (e - c) of two
-    segments (B, m, 2) each, and s, t (B, m). In the plane, segments that do not
-    cross are closest at an end of one of them, so the pair is the best of four
-    end-to-segment projections (a, b onto [c, e]; c, e onto [a, b]); crossing
-    segments get d = 0."""
-    ab, ce = b - a, e - c
-    P = np.stack([a, b, c, e], axis=-2)                   # (B, m, 4, 2) the ends
-    O = np.stack([c, c, a, a], axis=-2)                   # the segment each is projected onto
-    U = np.stack([ce, ce, ab, ab], axis=-2)
+    segments, their ends P = [a, b, c, e] of shape (B, m, 4, 2), and s, t (B, m).
+    In the plane, segments that do not cross are closest at an end of one of
+    them, so the pair is the best of four end-to-segment projections (a, b onto
+    [c, e]; c, e onto [a, b]); crossing segments get d = 0."""
+    O = P[..., _ONTO, :]                                  # the segment each end is projected onto
+    U = P[..., _FAR, :] - O
     R = P - O
     L = (U * U).sum(axis=-1)
     par = np.clip((R * U).sum(axis=-1) / np.where(L > 0, L, 1.0), 0.0, 1.0)
@@ -192,6 +193,12 @@ class Potential:
         self._c_movf = moving.astype(float)[:, None]
         self._c_fixed = np.array([np.add((0.0, 0.0) if isinstance(t.center, str) else t.center, t.offset)
                                   for t in circles], dtype=float).reshape(-1, 2)
+        # the four ends [a, b, c, e] of each term in one gather: X[:, ends] * mov + fix
+        self._c_ends = np.stack([self._c_pidx, self._c_eidx, self._c_oidx, self._c_fidx], axis=1)
+        self._c_endmov = np.stack([np.ones_like(self._c_movf), np.ones_like(self._c_movf),
+                                   self._c_movf, self._c_movf], axis=1)
+        self._c_endfix = np.stack([np.zeros_like(self._c_fixed), np.zeros_like(self._c_fixed),
+                                   self._c_fixed, self._c_fixed], axis=1)
         self._c_side = np.array([-1.0 if t.inside else 1.0 for t in circles])   # W's sign
         self._c_r2 = np.array([t.radius ** 2 for t in circles])
         # dW_c / dX = sum_axis d_axis ((1 - s) selA + s selB - (1 - t) selC - t selE),
@@ -245,11 +252,11 @@ class Potential:
         dg = self._b_absf * np.sign(f) + self._b_linf                # sign(f) for |f|, else 1
         gb = self._b_s * dg
         Wb = gb * f - self._b_s * self._b_c                           # s (g(f) - c), g(f) = dg * f
-        a, b = X[:, self._c_pidx], X[:, self._c_eidx]
-        o = X[:, self._c_oidx] * self._c_movf + self._c_fixed
+        ends = X[:, self._c_ends] * self._c_endmov + self._c_endfix     # (B, mc, 4, 2): a, b, c, e
         if self._c_segments:
-            d, s, t = _closest(a, b, o, X[:, self._c_fidx] * self._c_movf + self._c_fixed)
+            d, s, t = _closest(ends)
         else:
+            a, b, o = ends[:, :, 0], ends[:, :, 1], ends[:, :, 2]
             # every obstacle a point: the closest point of each link (t unused)
             ab = b - a
             s = _param(o, a, ab, (ab * ab).sum(axis=-1))
