@@ -84,7 +84,9 @@ def _bases():
     arm = tomllib.loads(CONTROL)
     arm["scene"] = str((DATA / arm["scene"]).resolve())
     mobile = scenario.select_variant(tomllib.loads(scenario.show("diffdrive-1").split("\n", 3)[3]), "wheeled")
-    return [arm, mobile]
+    # link-against-link and link-against-bar margins, a held bar, an inside circle
+    dual = scenario.select_variant(tomllib.loads(scenario.show("dual-arm-bar").split("\n", 3)[3]), "whole-body")
+    return [arm, mobile, dual]
 
 
 BASES = _bases()
@@ -102,8 +104,10 @@ def _paths(d, prefix=()):
 
 VALUES = st.one_of(
     st.integers(-10, 10), st.floats(allow_nan=True, allow_infinity=True), st.booleans(),
-    st.sampled_from(["pi/3", "-2pi/3", "", "pi/0", "theta1", "x", "internal", "chassis:yaw", "lyapmj:none.xml"]),
-    st.lists(st.floats(-5, 5), max_size=4), st.dictionaries(st.sampled_from(["a", "joint", "scale"]), st.integers(), max_size=2),
+    st.sampled_from(["pi/3", "-2pi/3", "", "pi/0", "theta1", "x", "internal", "chassis:yaw", "lyapmj:none.xml",
+                     "arm2_tip"]),
+    st.lists(st.floats(-5, 5), max_size=4), st.lists(st.sampled_from(["arm1_tip", "elbow1", "knee"]), max_size=3),
+    st.dictionaries(st.sampled_from(["a", "joint", "scale"]), st.integers(), max_size=2),
     st.just(KeyError),
 )
 
