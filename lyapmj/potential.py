@@ -20,6 +20,9 @@ Thesis symbols and code names:
     or itself a moving point (W17, Table 3.1); with ``inside``,
     W = 1/2 (r^2 - |p - o - offset|^2) keeps p within r of a point held at an
     offset from o (the bar of the cooperative dual-arm variant).
+    Beyond the thesis (the whole-body variants), p may be the closest point of
+    a whole link and o that of another link or the bar: the minimum distance
+    between two capsules.
 
 Everything is evaluated for a batch of configurations: ``q`` has shape
 ``(B, nq)`` and every returned array has that leading batch axis. Terms of one
@@ -210,7 +213,7 @@ class Potential:
             self._c_selA[a, n, self._c_pidx[:, a]] = self._c_side
             self._c_selB[a, n, self._c_eidx[:, a]] = self._c_side
             self._c_selC[a, n, self._c_oidx[:, a]] = moving * self._c_side
-            self._c_selE[a, n, self._c_fidx[:, a]] += moving * self._c_side
+            self._c_selE[a, n, self._c_fidx[:, a]] = moving * self._c_side
         self.beta = np.array([t.beta for t in self.terms])
         self._beta_int = self.beta if self._inv is None else self.beta[self._inv]
 
