@@ -160,10 +160,7 @@ def comparison(all_metrics: list[dict]) -> list[tuple[str, list[str], list[list[
         rows = []
         for key in ("reaches target", "contact-free", "run"):
             rows.append([key, *(verdict_rows(m)[key] for m in ms)])
-        rows.append(["equilibrium in D(V)", *("—" if m["feasibility"]["equilibrium"] is None else
-                                              f"{_yes(m['feasibility']['equilibrium']['bound'] > 0)} "
-                                              f"({m['feasibility']['equilibrium']['term']} <= "
-                                              f"{_f(m['feasibility']['equilibrium']['bound'])})" for m in ms)])
+        rows.append(["equilibrium in D(V)", *(_equilibrium_cell(m["feasibility"]["equilibrium"]) for m in ms)])
         rows.append(["fixed-step headroom (min W / its decrease in one step)",
                      *("—" if not m.get("margin_headroom") else
                        f"{_f(m['margin_headroom']['steps'])} steps ({m['margin_headroom']['term']}, "
@@ -177,13 +174,17 @@ def comparison(all_metrics: list[dict]) -> list[tuple[str, list[str], list[list[
     return out
 
 
+def _equilibrium_cell(eq):
+    return "—" if eq is None else f"{_yes(eq['bound'] > 0)} ({eq['term']} <= {_f(eq['bound'])})"
+
+
 def _path_cell(p):
     if not p["searched"]:
-        return "not searched (reached)" if p["why"] == "the target was reached" else "not searched"
+        return f"not searched ({p['why']})"
     if p["found"]:
         return (f"{'yes, contact-free' if p['contact_free'] else 'in D(V), but **not** contact-free'} "
                 f"(witness, clearance {_f(p['min_clearance'])})")
-    if p["searched"] and p.get("goal_nodes_start_signs") == 0:
+    if p.get("goal_nodes_start_signs") == 0:
         return "none: no configuration on the target in the start's part of D(V)"
     return "none found (the start and the target's configurations not connected)"
 
