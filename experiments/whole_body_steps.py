@@ -26,7 +26,7 @@ def main(T: float):
             tr = physics.simulate(s, T, scene)
             free = ~scene.intended
             d = physics.clearance(scene, scene.qpos_along(tr))[:, free].min()
-            h = metrics._headroom(tr, s.potential.names)
+            h = metrics.margin_headroom(tr, s.potential.names)
             end = ("completed" if not (tr.left_domain or tr.diverged) else
                    (tr.left_domain or tr.diverged)["reason"])
             print(f"  dt {dt:5.3f}: least margin {np.nanmin(tr.W):9.3g}, least clearance {d:8.3g}, headroom "

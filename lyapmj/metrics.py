@@ -49,7 +49,7 @@ def _contacts(names, intended, t, dist):
     return out
 
 
-def _headroom(traj, names):
+def margin_headroom(traj, names):
     """How near a fixed-step run came to jumping across a barrier: the least
     W_i(t_k) / (W_i(t_k) - W_i(t_k+1)) over the steps that decrease a margin,
     the number of such steps a margin had left. Above 1 no step crossed; a
@@ -131,7 +131,7 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
         "left_domain": traj.left_domain,
         "diverged": traj.diverged,
         "min_margin": {n: float(finite_W[:, i].min()) for i, n in enumerate(s.potential.names)},
-        "margin_headroom": _headroom(traj, s.potential.names),
+        "margin_headroom": margin_headroom(traj, s.potential.names),
         "min_clearance": {n: float(dist[:, j].min()) for j, n in enumerate(scene.pair_names)},
         "contact_free": not any(not c["intended"] for c in contacts),
         "contacts": contacts,

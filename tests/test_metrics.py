@@ -58,15 +58,15 @@ def test_fixed_step_headroom_is_the_least_margin_over_its_one_step_decrease():
     """W1 falls 0.1 per step from 1 (headroom 10 steps at its first sample,
     1 at its last), W2 falls 0.3 from 0.3 to 0 in one step (it jumped its
     barrier: headroom 1); a kinematic run has none."""
-    from lyapmj.metrics import _headroom
+    from lyapmj.metrics import margin_headroom
     t = np.arange(5) * 1e-3
     W = np.column_stack([1.0 - 0.1 * np.arange(5), [0.9, 0.9, 0.9, 0.3, 0.0]])
     z = np.zeros((5, 1))
-    h = _headroom(Trajectory("physics", t, z, z, z, np.zeros(5), W), ("W1", "W2"))
+    h = margin_headroom(Trajectory("physics", t, z, z, z, np.zeros(5), W), ("W1", "W2"))
     assert h == {"steps": 1.0, "term": "W2", "time": t[3], "step_decrease": pytest.approx(0.3)}
     W[4, 1] = 0.2                  # now W2's worst step is 0.9 -> 0.3: 1.5 steps of headroom
-    h = _headroom(Trajectory("physics", t, z, z, z, np.zeros(5), W), ("W1", "W2"))
+    h = margin_headroom(Trajectory("physics", t, z, z, z, np.zeros(5), W), ("W1", "W2"))
     assert h["term"] == "W2" and h["steps"] == pytest.approx(1.5) and h["time"] == t[2]
     rising = np.column_stack([np.arange(5.0) + 1])
-    assert _headroom(Trajectory("physics", t, z, z, z, np.zeros(5), rising), ("W1",)) is None
-    assert _headroom(Trajectory("kinematic", t, z, z, z, np.zeros(5), W), ("W1", "W2")) is None
+    assert margin_headroom(Trajectory("physics", t, z, z, z, np.zeros(5), rising), ("W1",)) is None
+    assert margin_headroom(Trajectory("kinematic", t, z, z, z, np.zeros(5), W), ("W1", "W2")) is None
