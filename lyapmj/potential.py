@@ -102,28 +102,36 @@ def _param(p, a, ab, L2):
 _ONTO, _FAR = [2, 2, 0, 0], [3, 3, 1, 1]     # each end's other segment: its start and far end
 
 
-def _closest(P):
+def _closest(Px, Py):
     """d = p - o for the closest pair p = a + s (b - a), o = c + t (e - c) of two
-    segments, their ends P = [a, b, c, e] of shape (B, m, 4, 2), and s, t (B, m).
-    In the plane, segments that do not cross are closest at an end of one of
-    them, so the pair is the best of four end-to-segment projections (a, b onto
-    [c, e]; c, e onto [a, b]); crossing segments get d = 0."""
-    O = P[..., _ONTO, :]                                  # the segment each end is projected onto
-    U = P[..., _FAR, :] - O
-    R = P - O
-    L = (U * U).sum(axis=-1)
-    par = np.clip((R * U).sum(axis=-1) / np.where(L > 0, L, 1.0), 0.0, 1.0)
-    D = R - par[..., None] * U                            # each end minus its projection
-    k = np.argmin((D * D).sum(axis=-1), axis=-1)
-    one = np.arange(4) == k[..., None]                    # (B, m, 4): the best of the four
-    pk = (par * one).sum(axis=-1)
+    segments, from the x and y of their ends [a, b, c, e] (B, m, 4) each; d as
+    (B, m, 2), s and t (B, m). In the plane, segments that do not cross are
+    closest at an end of one of them, so the pair is the best of four
+    end-to-segment projections (a, b onto [c, e]; c, e onto [a, b]); crossing
+    segments get d = 0. Components are kept apart: sums over an axis of
+    length 2 are slow in numpy."""
+    Ox, Oy = Px[..., _ONTO], Py[..., _ONTO]                # the segment each end is projected onto
+    Ux, Uy = Px[..., _FAR] - Ox, Py[..., _FAR] - Oy
+    Rx, Ry = Px - Ox, Py - Oy
+    L = Ux * Ux + Uy * Uy
+    par = np.clip((Rx * Ux + Ry * Uy) / np.where(L > 0, L, 1.0), 0.0, 1.0)
+    Dx, Dy = Rx - par * Ux, Ry - par * Uy                  # each end minus its projection
+    k = np.argmin(Dx * Dx + Dy * Dy, axis=-1)
+    flat = k.ravel() + 4 * np.arange(k.size)             # the best of the four, as flat indices
+
+    def pick(A):
+        return A.ravel()[flat].reshape(k.shape)
+
+    pk = pick(par)
     # d is p - o: the ends of [c, e] (k = 2, 3) give o - p
-    d = (D * one[..., None]).sum(axis=-2) * np.where(k >= 2, -1.0, 1.0)[..., None]
+    sign = np.where(k >= 2, -1.0, 1.0)
+    side = Ux * Ry - Uy * Rx                               # which side of the other segment each end lies
+    crossing = (side[..., 0] * side[..., 1] < 0) & (side[..., 2] * side[..., 3] < 0)
+    sign = np.where(crossing, 0.0, sign)
+    d = np.stack([sign * pick(Dx), sign * pick(Dy)], axis=-1)
     s = np.where(k == 0, 0.0, np.where(k == 1, 1.0, pk))
     t = np.where(k == 2, 0.0, np.where(k == 3, 1.0, pk))
-    side = U[..., 0] * R[..., 1] - U[..., 1] * R[..., 0]  # which side of the other segment each end lies
-    crossing = (side[..., 0] * side[..., 1] < 0) & (side[..., 2] * side[..., 3] < 0)
-    return np.where(crossing[..., None], 0.0, d), s, t
+    return d, s, t
 
 
 # d|s|/ds is taken as sign(s) with sign(0) = 0 (np.sign): the subgradient that
@@ -255,10 +263,14 @@ class Potential:
         dg = self._b_absf * np.sign(f) + self._b_linf                # sign(f) for |f|, else 1
         gb = self._b_s * dg
         Wb = gb * f - self._b_s * self._b_c                           # s (g(f) - c), g(f) = dg * f
-        ends = X[:, self._c_ends] * self._c_endmov + self._c_endfix     # (B, mc, 4, 2): a, b, c, e
+        # x and y of the four ends a, b, c, e of each term, (B, mc, 4) each
+        # (np.take keeps them C-ordered; X[:, idx] with a 2-D idx would not)
+        ex = np.take(X, self._c_ends[..., 0], axis=1) * self._c_endmov[..., 0] + self._c_endfix[..., 0]
+        ey = np.take(X, self._c_ends[..., 1], axis=1) * self._c_endmov[..., 0] + self._c_endfix[..., 1]
         if self._c_segments:
-            d, s, t = _closest(ends)
+            d, s, t = _closest(ex, ey)
         else:
+            ends = np.stack([ex, ey], axis=-1)
             a, b, o = ends[:, :, 0], ends[:, :, 1], ends[:, :, 2]
             # every obstacle a point: the closest point of each link (t unused)
             ab = b - a
