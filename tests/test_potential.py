@@ -110,6 +110,15 @@ def test_bad_terms_are_refused_with_the_field(bad, field):
         Potential(arm, [Attraction("tip", (1.0, 1.0))], [term])
 
 
+def _assert_gradients(pot, q):
+    """Every margin's gradient and grad P against central differences at q."""
+    _, dW = pot.margins(q)
+    fd = fd_grad(lambda x: pot.margins(x)[0], q)
+    np.testing.assert_allclose(dW, fd, atol=1e-6 * max(1.0, np.abs(fd).max()))
+    _, gP, _ = pot.evaluate(q)
+    np.testing.assert_allclose(gP, fd_grad(lambda x: pot.evaluate(x)[0], q), rtol=1e-6, atol=1e-6)
+
+
 # ---- links against circles: the minimum distance technique -----------------
 def _link_potential(center="disc", radius=0.4):
     from lyapmj.robots import Composite, PointMass
@@ -151,11 +160,7 @@ def test_link_margin_gradients_match_finite_differences_also_where_the_closest_p
         t = b - a
         n = np.array([-t[1], t[0]]) / np.linalg.norm(t)
         q = np.vstack([q, np.append(qa, a + frac * t + 1.3 * n)])
-    W, dW = pot.margins(q)
-    fd = fd_grad(lambda x: pot.margins(x)[0], q)
-    np.testing.assert_allclose(dW, fd, atol=1e-6 * max(1.0, np.abs(fd).max()))
-    P, gP, _ = pot.evaluate(q)
-    np.testing.assert_allclose(gP, fd_grad(lambda x: pot.evaluate(x)[0], q), rtol=1e-6, atol=1e-6)
+    _assert_gradients(pot, q)
 
 
 def test_a_point_circle_is_the_link_circle_of_a_zero_length_link():
@@ -239,12 +244,8 @@ def test_link_link_gradients_match_finite_differences_also_where_the_closest_pai
                 built += 1
                 break
     assert built == 6
-    W, dW = pot.margins(q)
-    assert (W > 0).all()
-    fd = fd_grad(lambda x: pot.margins(x)[0], q)
-    np.testing.assert_allclose(dW, fd, atol=1e-6 * max(1.0, np.abs(fd).max()))
-    P, gP, _ = pot.evaluate(q)
-    np.testing.assert_allclose(gP, fd_grad(lambda x: pot.evaluate(x)[0], q), rtol=1e-6, atol=1e-6)
+    assert (pot.margins(q)[0] > 0).all()
+    _assert_gradients(pot, q)
 
 
 def test_a_zero_length_segment_obstacle_is_the_moving_point_circle():
