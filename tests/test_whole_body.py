@@ -15,6 +15,17 @@ def test_the_chapters_with_obstacles_have_a_whole_body_variant():
     assert {"arm-rectangle", "arm-moving-obstacle", "dual-arm-bar"} <= set(WHOLE_BODY)
 
 
+def _reach_experiment():
+    """experiments/whole_body_reach.py, whose scan this file tests."""
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "experiments" / "whole_body_reach.py"
+    spec = importlib.util.spec_from_file_location("whole_body_reach", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def _in_domain(s, n, rng, spread):
     """n states of D(V) drawn uniformly within ``spread`` of the start; the
     spread halves while D(V) is too thin a part of the box to find them."""
@@ -59,17 +70,7 @@ def test_arm_rectangle_target_lies_outside_the_starts_part_of_D_of_V():
     Configurations in D(V) exist only with the other signs."""
     s = scenario.load("arm-rectangle", "whole-body")
     T = np.array([2.0, 5.0])
-    rows = []
-    for th1 in np.linspace(0, np.pi / 2, 4001):
-        d = T - 3 * np.array([np.cos(th1), np.sin(th1)])
-        c = (d @ d - 2.5 ** 2 - 2 ** 2) / (2 * 2.5 * 2)
-        if abs(c) > 1:
-            continue
-        for sign in (1, -1):
-            th3 = sign * np.arccos(c)
-            th2 = np.arctan2(d[1], d[0]) - np.arctan2(2 * np.sin(th3), 2.5 + 2 * np.cos(th3)) - th1
-            rows.append((th1, np.remainder(th2 + np.pi, 2 * np.pi) - np.pi, th3))
-    q = np.array(rows)
+    q = _reach_experiment().target_curve(T, n=4001)     # the scan the report's claim rests on
     np.testing.assert_allclose(s.robot.points(q)[0][:, s.robot.point_names.index("tip")], np.tile(T, (len(q), 1)),
                                atol=1e-9)
     W, _ = s.potential.margins(q)
