@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import core
+
 KINETIC = ("quadratic", "abs")
 
 
@@ -36,23 +38,24 @@ class LyapunovController:
         if kinetic not in KINETIC:
             raise ValueError(f"kinetic: {kinetic!r} is not one of {KINETIC}")
         self.kinetic = kinetic
+        # the compiled core's tables: robot, terms, gains
+        self.tables = self.robot.tables(**potential.parts, alpha=self.alpha, kinetic=kinetic)
 
     def K(self, v):
         return 0.5 * (v * v).sum(axis=1) if self.kinetic == "quadratic" else np.abs(v).sum(axis=1)
 
     def evaluate(self, q, v):
         """For q (B, nq), v (B, nv): dict of V (B,), u (B, nv), G (B, nv), W (B, m),
-        P (B,) and A ((B or 1), nq, nv)."""
-        P, gradP, W = self.potential.evaluate(q)
-        A = self.robot.A(q)
-        G = np.matmul(gradP[:, None, :], A)[:, 0]                  # A^T grad P, A may broadcast
-        u = -self.alpha * v - G
-        if self.kinetic == "abs":
-            u = u * np.abs(v)
-        return {"V": self.K(v) + P, "u": u, "G": G, "W": W, "A": A, "P": P}
+        P (B,) and A (B, nq, nv)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return core.control_batch(self.tables, q, v)
 
     def u(self, q, v):
         return self.evaluate(q, v)["u"]
+
+    def u_one(self, q, v):
+        """u (nv,) for one state (q (nq,), v (nv,)): the fast path of a policy."""
+        return core.u_one(self.tables, q, v)
 
     def V(self, q, v):
         return self.evaluate(q, v)["V"]

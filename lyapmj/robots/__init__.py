@@ -21,6 +21,7 @@ from typing import Protocol
 import numpy as np
 
 from .arm import PlanarArm
+from .chain import Chain, ChainGeometry
 from .mobile import MobileManipulator
 from .point_mass import PointMass
 
@@ -35,7 +36,7 @@ class Robot(Protocol):
     def A(self, q: np.ndarray) -> np.ndarray: ...
 
 
-class Composite:
+class Composite(ChainGeometry):
     """Several independent robots side by side (an arm and a driven obstacle).
 
     Coordinates, velocities and points are concatenated in the order given;
@@ -64,26 +65,26 @@ class Composite:
         """(label, slice of v) of each part: which velocities each robot owns."""
         return [(p.label, sv) for p, sv in zip(self.parts, self._v_slices)]
 
-    def points(self, q):
-        B, nq = q.shape
-        pos = np.empty((B, len(self.point_names), 2))
-        jac = np.zeros((B, len(self.point_names), 2, nq))
-        k = 0
-        for p, sq in zip(self.parts, self._q_slices):
-            pp, pj = p.points(q[:, sq])
-            n = pp.shape[1]
-            pos[:, k:k + n] = pp
-            jac[:, k:k + n, :, sq] = pj
-            k += n
-        return pos, jac
+    def chain(self):
+        nq = len(self.coords)
+        chains = [p.chain() for p in self.parts]
+        T = np.zeros((sum(len(c.L) for c in chains), nq))
+        S = np.zeros((len(self.point_names), len(T)))
+        lin = np.zeros((len(self.point_names), 2, nq))
+        i = k = 0
+        for c, sq in zip(chains, self._q_slices):
+            ns, npt = len(c.L), len(c.base)
+            T[i:i + ns, sq] = c.T
+            S[k:k + npt, i:i + ns] = c.S
+            lin[k:k + npt, :, sq] = c.lin
+            i, k = i + ns, k + npt
+        return Chain(T, np.concatenate([c.delta for c in chains]), np.concatenate([c.L for c in chains]),
+                     S, lin, np.concatenate([c.base for c in chains]))
 
-    def A(self, q):
-        parts = [p.A(q[:, sq]) for p, sq in zip(self.parts, self._q_slices)]
-        B = max(a.shape[0] for a in parts)
-        out = np.zeros((B, len(self.coords), len(self.velocities)))
-        for a, sq, sv in zip(parts, self._q_slices, self._v_slices):
-            out[:, sq, sv] = a
-        return out
+    def a_entries(self):
+        return [(r + sq.start, c + sv.start, g, a + sq.start, k)
+                for p, sq, sv in zip(self.parts, self._q_slices, self._v_slices)
+                for r, c, g, a, k in p.a_entries()]
 
 
-__all__ = ["Robot", "Composite", "MobileManipulator", "PlanarArm", "PointMass"]
+__all__ = ["Robot", "Chain", "ChainGeometry", "Composite", "MobileManipulator", "PlanarArm", "PointMass"]

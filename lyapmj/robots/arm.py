@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .chain import A_CONST, Chain, ChainGeometry
 
-class PlanarArm:
+
+class PlanarArm(ChainGeometry):
     """Planar arm with its base at ``base`` and link lengths ``links``.
 
     Points, each prefixed by ``prefix``: ``elbow1 .. elbow{n-1}`` (the thesis's
@@ -47,24 +49,23 @@ class PlanarArm:
                                                                f"{prefix}base"])
         # Segments: the n links and the vector from the last joint to the end
         # effector. Segment i has absolute angle phi_i = (T q)_i + delta_i and
-        # length L_i; with c_i = L_i cos phi_i, s_i = L_i sin phi_i, every point
-        # is a sum of segments and every Jacobian entry a sum over the segments
-        # that joint j turns (eq. (2.2)):
-        #   x_k = sum_{i in S_k} c_i,  d x_k / d theta_j = -sum_{i in S_k, T_ij = 1} s_i,
-        #   y_k = sum_{i in S_k} s_i,  d y_k / d theta_j =  sum_{i in S_k, T_ij = 1} c_i,
-        # so one matrix product gives them all.
+        # length L_i; every point is a sum of segments (eq. (2.2)).
         tri = np.tril(np.ones((n, n)))
-        self._T = np.vstack([tri, tri[-1]])                               # (n + 1, n)
-        self._L = np.append(self.links, np.hypot(*self.effector))
-        self._delta = np.append(np.zeros(n), np.arctan2(self.effector[1], self.effector[0]))
-        S = np.zeros((n + 1, n + 1))                                      # S[i, k] = segment i in point k
+        T = np.vstack([tri, tri[-1]])                                     # (n + 1, n)
+        L = np.append(self.links, np.hypot(*self.effector))
+        delta = np.append(np.zeros(n), np.arctan2(self.effector[1], self.effector[0]))
+        S = np.zeros((n + 2, n + 1))                                      # S[k, i] = segment i in point k
         for k in range(n):                                                # elbows and tip
-            S[:k + 1, k] = 1.0
-        S[:n - 1, n] = S[n, n] = 1.0                                      # end effector
-        dep = S[:, :, None] * self._T[:, None, :]                         # (segment, point, joint)
-        self._sums = np.concatenate([S, dep.reshape(n + 1, -1)], axis=1)
+            S[k, :k + 1] = 1.0
+        S[n, :n - 1] = S[n, n] = 1.0                                      # end effector; the base sums none
+        self._chain = Chain(T, delta, L, S, np.zeros((n + 2, 2, n)), np.tile(self.base, (n + 2, 1)))
         self._n = n
-        self._I = np.eye(n)[None]
+
+    def chain(self):
+        return self._chain
+
+    def a_entries(self):
+        return [(j, j, A_CONST, 0, 1.0) for j in range(self._n)]      # A = I
 
     @staticmethod
     def effector_at(links, q0, point, base=(0.0, 0.0)):
@@ -77,24 +78,3 @@ class PlanarArm:
         c, s = np.cos(phi), np.sin(phi)
         d = np.asarray(point, float) - joint
         return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
-
-    def points(self, q):
-        B, n = q.shape[0], self._n
-        phi = q @ self._T.T + self._delta                                 # (B, n + 1)
-        cs = np.empty((B, 2, n + 1))
-        cs[:, 0] = self._L * np.cos(phi)
-        cs[:, 1] = self._L * np.sin(phi)
-        R = cs @ self._sums                                               # (B, 2, P + P n)
-        P = n + 1
-        pos = np.empty((B, P + 1, 2))
-        pos[:, :P] = R[:, :, :P].transpose(0, 2, 1) + self.base          # (B, P, 2)
-        pos[:, P] = self.base
-        band = R[:, :, P:].reshape(B, 2, P, n)                            # (B, axis, point, joint)
-        jac = np.zeros((B, P + 1, 2, n))
-        jac[:, :P, 0] = -band[:, 1]
-        jac[:, :P, 1] = band[:, 0]
-        return pos, jac
-
-    def A(self, q):
-        # Constant: returned with a batch axis of 1, which broadcasts.
-        return self._I

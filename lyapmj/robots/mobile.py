@@ -40,11 +40,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from .chain import A_CONST, A_COS, A_SIN, A_TAN, Chain, ChainGeometry
+
 MODELS = {("differential", "independent"), ("differential", "wheels"),
           ("car", "independent"), ("car", "steering")}
 
 
-class MobileManipulator:
+class MobileManipulator(ChainGeometry):
     def __init__(self, links, drive: str, turning: str, mount: float,
                  axle: float | None = None, wheelbase: float | None = None):
         self.links = np.asarray(links, dtype=float)
@@ -87,50 +89,35 @@ class MobileManipulator:
         q[0, :2] = 0.0
         return self.points(q)[0][0, 3]
 
-    def points(self, q):
-        B = q.shape[0]
-        th0, th1, th2 = q[:, 2], q[:, self._a1], q[:, self._a1 + 1]
+    def chain(self):
         # Segments from the reference point: the mount along the heading, then
         # the two links at absolute angles th0 + th1 and th0 + th1 + th2.
-        ang = np.stack([th0, th0 + th1, th0 + th1 + th2], axis=1)          # (B, 3)
+        nq = self._nq
+        T = np.zeros((3, nq))
+        T[:, 2] = 1.0
+        T[1:, self._a1] = 1.0
+        T[2, self._a1 + 1] = 1.0
         L = np.array([self.mount, *self.links])
-        seg = L * np.stack([np.cos(ang), np.sin(ang)], axis=2).transpose(2, 0, 1)  # (2, B, 3)
-        cum = np.cumsum(seg, axis=2)                                      # F, elbow1, tip
-        pos = np.empty((B, 4, 2))
-        pos[:, :3, 0] = cum[0] + q[:, :1]
-        pos[:, :3, 1] = cum[1] + q[:, 1:2]
-        pos[:, 3] = pos[:, 2]
-        jac = np.zeros((B, 4, 2, self._nq))
-        jac[:, :, 0, 0] = 1.0
-        jac[:, :, 1, 1] = 1.0
-        # d/d(angle j) of a point = the perpendicular of every segment that angle turns;
-        # theta0 turns all three, theta1 the two links, theta2 the last.
-        for k in range(3):                          # point index: F, elbow1, tip
-            for j, col in enumerate((2, self._a1, self._a1 + 1)):
-                if j > k:
-                    continue
-                jac[:, k, 0, col] = -seg[1, :, j:k + 1].sum(axis=1)
-                jac[:, k, 1, col] = seg[0, :, j:k + 1].sum(axis=1)
-        jac[:, 3] = jac[:, 2]
-        return pos, jac
+        S = np.array([[1, 0, 0], [1, 1, 0], [1, 1, 1], [1, 1, 1]], dtype=float)   # F, elbow1, tip, end_effector
+        lin = np.zeros((4, 2, nq))
+        lin[:, 0, 0] = lin[:, 1, 1] = 1.0              # every point moves with (x_G, y_G)
+        return Chain(T, np.zeros(3), L, S, lin, np.zeros((4, 2)))
 
-    def A(self, q):
-        B = q.shape[0]
-        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
-        A = np.zeros((B, self._nq, self._nv))
+    def a_entries(self):
+        e = []
         if self.drive == "differential":
-            A[:, 0, 0] = A[:, 0, 1] = c / 2          # (5.1): (v_R + v_L) / 2 along the heading
-            A[:, 1, 0] = A[:, 1, 1] = s / 2
+            # (5.1): (v_R + v_L) / 2 along the heading
+            e += [(0, 0, A_COS, 2, 0.5), (0, 1, A_COS, 2, 0.5), (1, 0, A_SIN, 2, 0.5), (1, 1, A_SIN, 2, 0.5)]
             if self.turning == "independent":
-                A[:, 2, 2] = 1.0                     # (5.6): dx3/dt = x8
+                e.append((2, 2, A_CONST, 0, 1.0))                      # (5.6): dx3/dt = x8
             else:
-                A[:, 2, 0], A[:, 2, 1] = 1 / self.axle, -1 / self.axle   # (v_R - v_L) / L
+                e += [(2, 0, A_CONST, 0, 1 / self.axle), (2, 1, A_CONST, 0, -1 / self.axle)]  # (v_R - v_L) / L
         else:
-            A[:, 0, 0], A[:, 1, 0] = c, s           # (6.1): v along the heading
+            e += [(0, 0, A_COS, 2, 1.0), (1, 0, A_SIN, 2, 1.0)]        # (6.1): v along the heading
             if self.turning == "independent":
-                A[:, 2, 1] = 1.0                     # (6.7): dx3/dt = x7
+                e.append((2, 1, A_CONST, 0, 1.0))                      # (6.7): dx3/dt = x7
             else:
-                A[:, 2, 0] = np.tan(q[:, 3]) / self.wheelbase            # v tan(phi) / b
-                A[:, 3, 1] = 1.0                     # dphi/dt = phi_dot
-        A[:, self._a1, self._b1] = A[:, self._a1 + 1, self._b1 + 1] = 1.0
-        return A
+                e += [(2, 0, A_TAN, 3, 1 / self.wheelbase),           # v tan(phi) / b
+                      (3, 1, A_CONST, 0, 1.0)]                         # dphi/dt = phi_dot
+        e += [(self._a1, self._b1, A_CONST, 0, 1.0), (self._a1 + 1, self._b1 + 1, A_CONST, 0, 1.0)]
+        return e

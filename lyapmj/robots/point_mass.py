@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .chain import A_CONST, Chain, ChainGeometry
 
-class PointMass:
+
+class PointMass(ChainGeometry):
     def __init__(self, name: str):
         self.name = name
         self.label = name
@@ -15,13 +17,9 @@ class PointMass:
         self.velocities = (f"{name}_x_dot", f"{name}_y_dot")
         self.point_names = (name,)
 
-    def points(self, q):
-        jac = np.zeros((q.shape[0], 1, 2, 2))
-        jac[:, 0, 0, 0] = jac[:, 0, 1, 1] = 1.0
-        return q[:, None, :].copy(), jac
+    def chain(self):
+        lin = np.eye(2)[None]                   # the point is its coordinates
+        return Chain(np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros((1, 0)), lin, np.zeros((1, 2)))
 
-    def A(self, q):
-        return _I2                 # constant, batch axis of 1 (broadcasts)
-
-
-_I2 = np.eye(2)[None]
+    def a_entries(self):
+        return [(0, 0, A_CONST, 0, 1.0), (1, 1, A_CONST, 0, 1.0)]
