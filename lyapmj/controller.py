@@ -40,6 +40,7 @@ class LyapunovController:
         self.kinetic = kinetic
         # the compiled core's tables: robot, terms, gains
         self.tables = self.robot.tables(**potential.parts, alpha=self.alpha, kinetic=kinetic)
+        self._one = core.OneState(self.tables)
 
     def K(self, v):
         return 0.5 * (v * v).sum(axis=1) if self.kinetic == "quadratic" else np.abs(v).sum(axis=1)
@@ -55,7 +56,7 @@ class LyapunovController:
 
     def u_one(self, q, v):
         """u (nv,) for one state (q (nq,), v (nv,)): the fast path of a policy."""
-        return core.u_one(self.tables, q, v)
+        return self._one.u(q, v)
 
     def V(self, q, v):
         return self.evaluate(q, v)["V"]

@@ -28,6 +28,11 @@ the features X = [p0.x, p0.y, p1.x, ..., q0, q1, ...]:
 The controller, section 2.4.1: G = A(q)^T grad P, u = s(v) (-alpha v - G),
 s(v) = 1 for K = 1/2 |v|^2 and |v| for K = sum |v_j| (section 2.6.1).
 
+The kernels read the tables through ``Tab``, a tuple of sizes and offsets
+into the two arrays (integers only): handing a tuple of arrays from function
+to function costs a reference count per array and call, several times the
+arithmetic of a margin.
+
 Derivatives are analytic: grad P for the controller, and the Hessian of P
 for the Jacobian of the reference's right-hand side (implicit steps near a
 barrier). tests/test_core.py checks both against finite differences.
@@ -40,192 +45,199 @@ from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
 # g of an entry of A(q): A_rc += coef * g(q_arg)
 A_CONST, A_COS, A_SIN, A_TAN = 0, 1, 2, 3
 KINETIC_CODE = {"quadratic": 0, "abs": 1}
 
 # ---------------------------------------------------------------- packing ----
-# The sections of the two flat arrays, in order. Each float section is a
-# C-ordered block; its shape is written in the integer header.
+# The sections of the two flat arrays, in order; each is a C-ordered block.
 _FLOAT = ("segT", "segd", "segL", "ptS", "ptLin", "ptB", "acoef",
           "b_s", "b_c", "b_abs", "b_beta", "c_mov", "c_fix", "c_side", "c_r2", "c_beta",
           "f_t", "f_abs", "alpha")
 _INT = ("aent", "b_idx", "b_out", "c_pts", "c_out", "f_idx")
-_SIZES = ("nq", "nv", "npts", "nseg", "nb", "nc", "m", "kinetic")
-_NHEAD = len(_SIZES) + 4 * (len(_FLOAT) + len(_INT))
+_SIZES = ("nq", "nv", "npts", "nseg", "nb", "nc", "m", "na", "ne", "kinetic")
 
+# sizes, then the offset of every section (floats into F, ints into I)
 Tab = namedtuple("Tab", _SIZES + _FLOAT + _INT)
+_NHEAD = len(Tab._fields)
 
 
 class Tables:
-    """The packed tables of one controller: ``F`` (floats) and ``I`` (ints)."""
+    """The packed tables of one controller: ``F`` (floats) and ``I`` (ints,
+    the header first: sizes and offsets)."""
 
     def __init__(self, *, chain, a_entries, nv, bounds, circles, attraction, alpha, kinetic):
         T, delta, L, S, lin, base = chain
         nq, npts, nseg = T.shape[1], S.shape[0], T.shape[0]
-        ae = np.array([e[:4] for e in a_entries], dtype=np.int64).reshape(-1, 4)
-        ac = np.array([e[4] for e in a_entries], dtype=float)
-        b = bounds
-        c = circles
-        f = attraction
+        b, c, f = bounds, circles, attraction
         blocks = {
-            "segT": T, "segd": delta, "segL": L, "ptS": S, "ptLin": lin, "ptB": base, "acoef": ac,
+            "segT": T, "segd": delta, "segL": L, "ptS": S, "ptLin": lin, "ptB": base,
+            "acoef": [e[4] for e in a_entries],
             "b_s": b["s"], "b_c": b["c"], "b_abs": b["abs"], "b_beta": b["beta"],
             "c_mov": c["mov"], "c_fix": c["fix"], "c_side": c["side"], "c_r2": c["r2"], "c_beta": c["beta"],
             "f_t": f["t"], "f_abs": f["abs"], "alpha": alpha,
-            "aent": ae, "b_idx": b["idx"], "b_out": b["out"], "c_pts": c["pts"], "c_out": c["out"],
-            "f_idx": f["idx"],
+            "aent": [e[:4] for e in a_entries], "b_idx": b["idx"], "b_out": b["out"], "c_pts": c["pts"],
+            "c_out": c["out"], "f_idx": f["idx"],
         }
-        sizes = dict(nq=nq, nv=nv, npts=npts, nseg=nseg, nb=len(b["s"]), nc=len(c["side"]),
-                     m=len(b["s"]) + len(c["side"]), kinetic=KINETIC_CODE[kinetic])
+        nb, nc = len(b["s"]), len(c["side"])
+        sizes = dict(nq=nq, nv=nv, npts=npts, nseg=nseg, nb=nb, nc=nc, m=nb + nc, na=len(f["t"]),
+                     ne=len(a_entries), kinetic=KINETIC_CODE[kinetic])
         head = [sizes[k] for k in _SIZES]
         fl, it = [], []
-        fo = io = 0
+        fo, io = 0, _NHEAD
         for name in _FLOAT + _INT:
-            a = np.ascontiguousarray(blocks[name], dtype=float if name in _FLOAT else np.int64)
-            shape = (list(a.shape) + [1, 1, 1])[:3] if a.ndim else [1, 1, 1]
-            off = fo if name in _FLOAT else io
-            head += [off, *shape]
+            a = np.ravel(np.asarray(blocks[name], dtype=float if name in _FLOAT else np.int64))
             if name in _FLOAT:
-                fl.append(a.ravel())
+                head.append(fo)
+                fl.append(a)
                 fo += a.size
             else:
-                it.append(a.ravel())
+                head.append(io)
+                it.append(a)
                 io += a.size
-        self.F = np.concatenate(fl) if fo else np.zeros(0)
-        ints = np.concatenate(it) if io else np.zeros(0, np.int64)
-        self.I = np.concatenate([np.array(head, dtype=np.int64), ints]).astype(np.int64)
-        self.nq, self.nv, self.npts, self.m = nq, nv, npts, sizes["m"]
+        self.F = np.concatenate(fl + [np.zeros(1)])
+        self.I = np.concatenate([np.array(head, dtype=np.int64)] + it).astype(np.int64)
+        self.nq, self.nv, self.npts, self.nseg, self.m = nq, nv, npts, nseg, sizes["m"]
 
 
 @njit(cache=True)
-def _block(I, k):
-    return I[len(_SIZES) + 4 * k], I[len(_SIZES) + 4 * k + 1], I[len(_SIZES) + 4 * k + 2], \
-        I[len(_SIZES) + 4 * k + 3]
-
-
-@njit(cache=True)
-def unpack(F, I):
-    """The named views of the packed tables (no copies)."""
-    ints = I[_NHEAD:]
-    nF = len(_FLOAT)
-
-    def f1(k):
-        off, a, b, c = _block(I, k)
-        return F[off:off + a]
-
-    def f2(k):
-        off, a, b, c = _block(I, k)
-        return F[off:off + a * b].reshape((a, b))
-
-    def f3(k):
-        off, a, b, c = _block(I, k)
-        return F[off:off + a * b * c].reshape((a, b, c))
-
-    def i1(k):
-        off, a, b, c = _block(I, nF + k)
-        return ints[off:off + a]
-
-    def i2(k):
-        off, a, b, c = _block(I, nF + k)
-        return ints[off:off + a * b].reshape((a, b))
-
-    return Tab(I[0], I[1], I[2], I[3], I[4], I[5], I[6], I[7],
-               f2(0), f1(1), f1(2), f2(3), f3(4), f2(5), f1(6),
-               f1(7), f1(8), f1(9), f1(10), f2(11), f3(12), f1(13), f1(14), f1(15),
-               f1(16), f1(17), f1(18),
-               i2(0), i1(1), i1(2), i2(3), i1(4), i1(5))
+def unpack(I):
+    """The sizes and offsets of the packed tables."""
+    return Tab(*to_fixed_tuple(I[:_NHEAD], _NHEAD))
 
 
 # --------------------------------------------------------------- geometry ----
 
-@njit(cache=True)
-def points(t, q, pos, jac):
-    """pos (npts, 2) and jac = d pos / d q (npts, 2, nq) at one q."""
-    nq = t.nq
-    cs = np.empty((t.nseg, 2))
-    for i in range(t.nseg):
-        phi = t.segd[i]
+@njit(cache=True, inline="always")
+def points(F, I, t, q, pos, jac, cs):
+    """pos (npts, 2) and jac = d pos / d q (npts, 2, nq) at one q; cs (nseg, 2)
+    gets L_i (cos phi_i, sin phi_i)."""
+    nq, ns = t.nq, t.nseg
+    for i in range(ns):
+        phi = F[t.segd + i]
         for j in range(nq):
-            phi += t.segT[i, j] * q[j]
-        cs[i, 0] = t.segL[i] * math.cos(phi)
-        cs[i, 1] = t.segL[i] * math.sin(phi)
+            phi += F[t.segT + i * nq + j] * q[j]
+        cs[i, 0] = F[t.segL + i] * math.cos(phi)
+        cs[i, 1] = F[t.segL + i] * math.sin(phi)
     for k in range(t.npts):
         for a in range(2):
-            s = t.ptB[k, a]
+            s = F[t.ptB + 2 * k + a]
             for j in range(nq):
-                s += t.ptLin[k, a, j] * q[j]
-                jac[k, a, j] = t.ptLin[k, a, j]
+                lin = F[t.ptLin + (2 * k + a) * nq + j]
+                s += lin * q[j]
+                jac[k, a, j] = lin
             pos[k, a] = s
-        for i in range(t.nseg):
-            if t.ptS[k, i] != 0.0:
+        for i in range(ns):
+            if F[t.ptS + k * ns + i] != 0.0:
                 pos[k, 0] += cs[i, 0]
                 pos[k, 1] += cs[i, 1]
                 for j in range(nq):
-                    Tij = t.segT[i, j]
+                    Tij = F[t.segT + i * nq + j]
                     if Tij != 0.0:
                         jac[k, 0, j] -= Tij * cs[i, 1]
                         jac[k, 1, j] += Tij * cs[i, 0]
-    return cs
 
 
 @njit(cache=True)
-def point_hessian(t, cs, k, a, H):
-    """H (nq, nq) += d^2 p_k[a] / dq^2 (cs from ``points``)."""
-    for i in range(t.nseg):
-        if t.ptS[k, i] != 0.0:
-            e = cs[i, a]                     # L_i cos (a = 0) or L_i sin (a = 1)
-            for j in range(t.nq):
-                if t.segT[i, j] != 0.0:
-                    for l in range(t.nq):
-                        H[j, l] -= e * t.segT[i, j] * t.segT[i, l]
+def point_hessian(F, I, t, cs, k, a, H, w):
+    """H (nq, nq) += w * d^2 p_k[a] / dq^2 (cs from ``points``)."""
+    nq, ns = t.nq, t.nseg
+    for i in range(ns):
+        if F[t.ptS + k * ns + i] != 0.0:
+            e = w * cs[i, a]                 # L_i cos (a = 0) or L_i sin (a = 1)
+            for j in range(nq):
+                Tij = F[t.segT + i * nq + j]
+                if Tij != 0.0:
+                    for l in range(nq):
+                        H[j, l] -= e * Tij * F[t.segT + i * nq + l]
 
 
-@njit(cache=True)
-def A_of(t, q, A):
+@njit(cache=True, inline="always")
+def _g(kind, x):
+    return 1.0 if kind == A_CONST else math.cos(x) if kind == A_COS else math.sin(x) if kind == A_SIN \
+        else math.tan(x)
+
+
+@njit(cache=True, inline="always")
+def A_of(F, I, t, q, A):
     """A (nq, nv) at one q."""
     A[:] = 0.0
-    for e in range(len(t.acoef)):
-        r, c, g, x = t.aent[e, 0], t.aent[e, 1], t.aent[e, 2], t.aent[e, 3]
-        val = 1.0 if g == A_CONST else math.cos(q[x]) if g == A_COS else math.sin(q[x]) if g == A_SIN \
-            else math.tan(q[x])
-        A[r, c] += t.acoef[e] * val
+    for e in range(t.ne):
+        r, c, g, x = I[t.aent + 4 * e], I[t.aent + 4 * e + 1], I[t.aent + 4 * e + 2], I[t.aent + 4 * e + 3]
+        A[r, c] += F[t.acoef + e] * _g(g, q[x])
 
 
 @njit(cache=True)
-def dA_times(t, q, v, g, out):
-    """out (nq, nq) += d(A(q) v)/dq, and with g (nq) given, returns (nv, nq)
-    d(A^T g)/dq for fixed g."""
-    dATg = np.zeros((t.nv, t.nq))
-    for e in range(len(t.acoef)):
-        r, c, kind, x = t.aent[e, 0], t.aent[e, 1], t.aent[e, 2], t.aent[e, 3]
+def dA_terms(F, I, t, q, v, g, dAv, dATg):
+    """dAv (nq, nq) += d(A(q) v)/dq and dATg (nv, nq) += d(A(q)^T g)/dq, v and g fixed."""
+    for e in range(t.ne):
+        r, c, kind, x = I[t.aent + 4 * e], I[t.aent + 4 * e + 1], I[t.aent + 4 * e + 2], I[t.aent + 4 * e + 3]
         if kind == A_CONST:
             continue
         d = -math.sin(q[x]) if kind == A_COS else math.cos(q[x]) if kind == A_SIN \
             else 1.0 / math.cos(q[x]) ** 2
-        d *= t.acoef[e]
-        out[r, x] += d * v[c]
+        d *= F[t.acoef + e]
+        dAv[r, x] += d * v[c]
         dATg[c, x] += d * g[r]
-    return dATg
 
 
 # ------------------------------------------------------------- the margins ----
 
-@njit(cache=True)
-def _ends(t, j, pos, E):
-    """The four ends [a, b, c, e] of distance term j, (4, 2)."""
+@njit(cache=True, inline="always")
+def _X(t, f, pos, q):
+    """Feature f: a point's axis or a coordinate."""
+    n2 = 2 * t.npts
+    return q[f - n2] if f >= n2 else pos[f // 2, f % 2]
+
+
+@njit(cache=True, inline="always")
+def _feature_grad(t, f, jac, g, w):
+    """g (nq) += w * d X_f / dq."""
+    n2 = 2 * t.npts
+    if f >= n2:
+        g[f - n2] += w
+    else:
+        k, a = f // 2, f % 2
+        for j in range(t.nq):
+            g[j] += w * jac[k, a, j]
+
+
+@njit(cache=True, inline="always")
+def _bound(F, I, t, j, pos, q):
+    """(W, dW/dX_f) of bound j: W = s (g(X_f) - c)."""
+    x = _X(t, I[t.b_idx + j], pos, q)
+    s = F[t.b_s + j]
+    if F[t.b_abs + j] != 0.0:
+        return s * (abs(x) - F[t.b_c + j]), s * (1.0 if x > 0 else -1.0 if x < 0 else 0.0)
+    return s * (x - F[t.b_c + j]), s
+# d|x|/dx is taken as sign(x) with sign(0) = 0: the subgradient that leaves a
+# state resting exactly on the kink without a push either way.
+
+
+@njit(cache=True, inline="always")
+def _ends(F, I, t, j, pos, E):
+    """The four ends [a, b, c, e] of distance term j into E (4, 2): a robot
+    point times its moving flag plus a fixed position."""
     for n in range(4):
-        p = t.c_pts[j, n]
+        p = I[t.c_pts + 4 * j + n]
+        mv = F[t.c_mov + 4 * j + n]
         for a in range(2):
-            E[n, a] = t.c_mov[j, n] * pos[p, a] + t.c_fix[j, n, a]
+            E[n, a] = mv * pos[p, a] + F[t.c_fix + 8 * j + 2 * n + a]
 
 
-_ONTO = (2, 2, 0, 0)       # each end's other segment: its start ...
-_FAR = (3, 3, 1, 1)        # ... and its far end
+@njit(cache=True, inline="always")
+def _onto(k):
+    return 2 if k < 2 else 0        # the start of the other segment of end k
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _far(k):
+    return 3 if k < 2 else 1        # ... and its far end
+
+
+@njit(cache=True, inline="always")
 def closest(E):
     """The closest pair p = a + s (b - a), o = c + t (e - c) of the segments
     [a, b] and [c, e] (E = [a, b, c, e]); returns (dx, dy, s, t, k, par, crossing)
@@ -233,28 +245,32 @@ def closest(E):
     end of one of them: the best of four end-to-segment projections (k = which
     end, par its parameter on the other segment). Crossing segments: d = 0."""
     best, kb = np.inf, 0
-    Dx = np.empty(4)
-    Dy = np.empty(4)
-    par = np.empty(4)
-    side = np.empty(4)
+    bx = by = bp = 0.0
+    sides0 = sides1 = sides2 = sides3 = 0.0
     for k in range(4):
-        o, f = _ONTO[k], _FAR[k]
+        o, f = _onto(k), _far(k)
         ux, uy = E[f, 0] - E[o, 0], E[f, 1] - E[o, 1]
         rx, ry = E[k, 0] - E[o, 0], E[k, 1] - E[o, 1]
         L = ux * ux + uy * uy
-        p = (rx * ux + ry * uy) / (L if L > 0 else 1.0)
-        p = min(1.0, max(0.0, p))
-        par[k] = p
-        Dx[k], Dy[k] = rx - p * ux, ry - p * uy
-        side[k] = ux * ry - uy * rx
-        d2 = Dx[k] * Dx[k] + Dy[k] * Dy[k]
+        p = min(1.0, max(0.0, (rx * ux + ry * uy) / (L if L > 0 else 1.0)))
+        dx, dy = rx - p * ux, ry - p * uy
+        side = ux * ry - uy * rx
+        if k == 0:
+            sides0 = side
+        elif k == 1:
+            sides1 = side
+        elif k == 2:
+            sides2 = side
+        else:
+            sides3 = side
+        d2 = dx * dx + dy * dy
         if d2 < best:
-            best, kb = d2, k
-    crossing = side[0] * side[1] < 0 and side[2] * side[3] < 0
+            best, kb, bx, by, bp = d2, k, dx, dy, p
+    crossing = sides0 * sides1 < 0 and sides2 * sides3 < 0
     sign = 0.0 if crossing else (-1.0 if kb >= 2 else 1.0)
-    s = 0.0 if kb == 0 else 1.0 if kb == 1 else par[kb]
-    tt = 0.0 if kb == 2 else 1.0 if kb == 3 else par[kb]
-    return sign * Dx[kb], sign * Dy[kb], s, tt, kb, par[kb], crossing
+    s = 0.0 if kb == 0 else 1.0 if kb == 1 else bp
+    tt = 0.0 if kb == 2 else 1.0 if kb == 3 else bp
+    return sign * bx, sign * by, s, tt, kb, bp, crossing
 
 
 @njit(cache=True)
@@ -264,7 +280,7 @@ def _distance_hessian(E, k, par, crossing, H):
     H[:] = 0.0
     if crossing:
         return
-    o, f = _ONTO[k], _FAR[k]
+    o, f = _onto(k), _far(k)
     ux, uy = E[f, 0] - E[o, 0], E[f, 1] - E[o, 1]
     L = ux * ux + uy * uy
     if L <= 0.0 or par <= 0.0 or par >= 1.0:
@@ -276,7 +292,7 @@ def _distance_hessian(E, k, par, crossing, H):
             H[2 * k + a, 2 * q + a] -= 1.0
             H[2 * q + a, 2 * k + a] -= 1.0
         return
-    # the end against the segment's interior: 1/2 |d|^2 = z^2 / (2 L),
+    # the end against the other segment's interior: 1/2 |d|^2 = z^2 / (2 L),
     # z = R x U, R = end - o, U = f - o
     rx, ry = E[k, 0] - E[o, 0], E[k, 1] - E[o, 1]
     z = rx * uy - ry * ux
@@ -303,129 +319,97 @@ def _distance_hessian(E, k, par, crossing, H):
     H[:] = M.T @ HRU @ M
 
 
-@njit(cache=True)
-def _X(t, f, pos, q):
-    """Feature f: a point's axis or a coordinate."""
-    n2 = 2 * t.npts
-    return q[f - n2] if f >= n2 else pos[f // 2, f % 2]
-
-
-@njit(cache=True)
-def _feature_grad(t, f, jac, g, w):
-    """g (nq) += w * d X_f / dq."""
-    n2 = 2 * t.npts
-    if f >= n2:
-        g[f - n2] += w
-    else:
-        k, a = f // 2, f % 2
-        for j in range(t.nq):
-            g[j] += w * jac[k, a, j]
-
-
-@njit(cache=True)
-def _feature_hess(t, cs, f, H, w):
-    """H (nq, nq) += w * d^2 X_f / dq^2 (a coordinate's is 0)."""
-    if f < 2 * t.npts and w != 0.0:
-        Hk = np.zeros((t.nq, t.nq))
-        point_hessian(t, cs, f // 2, f % 2, Hk)
-        H += w * Hk
-
-
-@njit(cache=True)
-def _bound(t, j, pos, q):
-    """(W, dW/dX_f) of bound j."""
-    x = _X(t, t.b_idx[j], pos, q)
-    if t.b_abs[j] != 0.0:
-        return t.b_s[j] * (abs(x) - t.b_c[j]), t.b_s[j] * (1.0 if x > 0 else -1.0 if x < 0 else 0.0)
-    return t.b_s[j] * (x - t.b_c[j]), t.b_s[j]
-# d|x|/dx is taken as sign(x) with sign(0) = 0: the subgradient that leaves a
-# state resting exactly on the kink without a push either way.
-
-
-@njit(cache=True)
-def _distance_grad(t, j, jac, dx, dy, s, tt, w, g):
+@njit(cache=True, inline="always")
+def _distance_grad(F, I, t, j, jac, dx, dy, s, tt, w, g):
     """g (nq) += w * grad (1/2 |d|^2): by the envelope argument d/da = (1 - s) d,
     d/db = s d, d/dc = -(1 - t) d, d/de = -t d, no derivative of s or t (at an
     interior minimum the derivative along s vanishes, at an end s is constant),
     continuous as s or t passes an end. Where the closest pair is not unique
     (parallel links) this is one element of the subdifferential."""
-    wts = ((1.0 - s), s, -(1.0 - tt), -tt)
     for n in range(4):
-        m = t.c_mov[j, n]
+        m = F[t.c_mov + 4 * j + n]
         if m == 0.0:
             continue
-        p = t.c_pts[j, n]
-        cw = w * m * wts[n]
+        wt = (1.0 - s) if n == 0 else s if n == 1 else -(1.0 - tt) if n == 2 else -tt
+        p = I[t.c_pts + 4 * j + n]
+        cw = w * m * wt
         for i in range(t.nq):
             g[i] += cw * (dx * jac[p, 0, i] + dy * jac[p, 1, i])
 
 
+@njit(cache=True, inline="always")
+def _distance(F, I, t, j, pos, E):
+    """W of distance term j, and its closest pair."""
+    _ends(F, I, t, j, pos, E)
+    dx, dy, s, tt, k, par, crossing = closest(E)
+    return 0.5 * F[t.c_side + j] * (dx * dx + dy * dy - F[t.c_r2 + j]), dx, dy, s, tt, k, par, crossing
+
+
 @njit(cache=True)
-def margins(t, q, pos, jac, W, dW, with_grad):
+def margins(F, I, t, q, pos, jac, W, dW, with_grad):
     """W (m) in report order and, ``with_grad``, grad W into dW (m, nq)."""
     E = np.empty((4, 2))
     for j in range(t.nb):
-        i = t.b_out[j]
-        W[i], gb = _bound(t, j, pos, q)
+        i = I[t.b_out + j]
+        W[i], gb = _bound(F, I, t, j, pos, q)
         if with_grad:
             dW[i, :] = 0.0
-            _feature_grad(t, t.b_idx[j], jac, dW[i], gb)
+            _feature_grad(t, I[t.b_idx + j], jac, dW[i], gb)
     for j in range(t.nc):
-        _ends(t, j, pos, E)
-        dx, dy, s, tt, k, par, crossing = closest(E)
-        i = t.c_out[j]
-        W[i] = 0.5 * t.c_side[j] * (dx * dx + dy * dy - t.c_r2[j])
+        i = I[t.c_out + j]
+        W[i], dx, dy, s, tt, k, par, crossing = _distance(F, I, t, j, pos, E)
         if with_grad:
             dW[i, :] = 0.0
-            _distance_grad(t, j, jac, dx, dy, s, tt, t.c_side[j], dW[i])
+            _distance_grad(F, I, t, j, jac, dx, dy, s, tt, F[t.c_side + j], dW[i])
 
 
-@njit(cache=True)
-def attraction(t, q, pos, jac, gF):
+@njit(cache=True, inline="always")
+def attraction(F, I, t, q, pos, jac, gF):
     """F and grad F into gF (nq)."""
     Fv = 0.0
     gF[:] = 0.0
-    for j in range(len(t.f_idx)):
-        e = _X(t, t.f_idx[j], pos, q) - t.f_t[j]
-        if t.f_abs[j] != 0.0:
+    for j in range(t.na):
+        f = I[t.f_idx + j]
+        e = _X(t, f, pos, q) - F[t.f_t + j]
+        if F[t.f_abs + j] != 0.0:
             Fv += abs(e)
             w = 1.0 if e > 0 else -1.0 if e < 0 else 0.0
         else:
             Fv += 0.5 * e * e
             w = e
-        _feature_grad(t, t.f_idx[j], jac, gF, w)
+        _feature_grad(t, f, jac, gF, w)
     return Fv
 
 
-@njit(cache=True)
-def potential(t, q, pos, jac, W, gP):
-    """P; grad P into gP (nq), W into W (m):
+@njit(cache=True, inline="always")
+def potential(F, I, t, q, pos, jac, cs, W, gP, gS):
+    """P; grad P into gP (nq), W into W (m); gS (nq) is scratch:
     grad P = grad F (1 + sum beta/W) - F sum beta grad W / W^2.
     Meaningful only where every W > 0 (callers check W)."""
-    points(t, q, pos, jac)
-    Fv = attraction(t, q, pos, jac, gP)
+    points(F, I, t, q, pos, jac, cs)
+    Fv = attraction(F, I, t, q, pos, jac, gP)
     S = 1.0
-    gS = np.zeros(t.nq)                          # sum beta_i grad W_i / W_i^2
-    E = np.empty((4, 2))
+    gS[:] = 0.0                                  # sum beta_i grad W_i / W_i^2
     for j in range(t.nb):
-        w, gb = _bound(t, j, pos, q)
-        W[t.b_out[j]] = w
-        S += t.b_beta[j] / w
-        _feature_grad(t, t.b_idx[j], jac, gS, t.b_beta[j] / (w * w) * gb)
+        w, gb = _bound(F, I, t, j, pos, q)
+        W[I[t.b_out + j]] = w
+        beta = F[t.b_beta + j]
+        S += beta / w
+        _feature_grad(t, I[t.b_idx + j], jac, gS, beta / (w * w) * gb)
+    E = np.empty((4, 2))
     for j in range(t.nc):
-        _ends(t, j, pos, E)
-        dx, dy, s, tt, k, par, crossing = closest(E)
-        w = 0.5 * t.c_side[j] * (dx * dx + dy * dy - t.c_r2[j])
-        W[t.c_out[j]] = w
-        S += t.c_beta[j] / w
-        _distance_grad(t, j, jac, dx, dy, s, tt, t.c_side[j] * t.c_beta[j] / (w * w), gS)
+        w, dx, dy, s, tt, k, par, crossing = _distance(F, I, t, j, pos, E)
+        W[I[t.c_out + j]] = w
+        beta = F[t.c_beta + j]
+        S += beta / w
+        _distance_grad(F, I, t, j, jac, dx, dy, s, tt, F[t.c_side + j] * beta / (w * w), gS)
     for i in range(t.nq):
         gP[i] = gP[i] * S - Fv * gS[i]
     return Fv * S
 
 
 @njit(cache=True)
-def potential_hessian(t, q):
+def potential_hessian(F, I, t, q):
     """P, grad P (nq), Hess P (nq, nq), W (m):
     Hess P = S Hess F + grad F grad S^T + grad S grad F^T + F Hess S,
     S = 1 + sum beta/W, grad S = -sum beta grad W / W^2,
@@ -433,16 +417,18 @@ def potential_hessian(t, q):
     nq = t.nq
     pos = np.empty((t.npts, 2))
     jac = np.empty((t.npts, 2, nq))
-    cs = points(t, q, pos, jac)
+    cs = np.empty((t.nseg, 2))
+    points(F, I, t, q, pos, jac, cs)
+    n2 = 2 * t.npts
     gF = np.zeros(nq)
     HF = np.zeros((nq, nq))
     Fv = 0.0
-    for j in range(len(t.f_idx)):
-        f = t.f_idx[j]
-        e = _X(t, f, pos, q) - t.f_t[j]
+    for j in range(t.na):
+        f = I[t.f_idx + j]
+        e = _X(t, f, pos, q) - F[t.f_t + j]
         gx = np.zeros(nq)
         _feature_grad(t, f, jac, gx, 1.0)
-        if t.f_abs[j] != 0.0:
+        if F[t.f_abs + j] != 0.0:
             Fv += abs(e)
             w = 1.0 if e > 0 else -1.0 if e < 0 else 0.0
         else:
@@ -450,7 +436,8 @@ def potential_hessian(t, q):
             w = e
             HF += np.outer(gx, gx)
         gF += w * gx
-        _feature_hess(t, cs, f, HF, w)
+        if f < n2:
+            point_hessian(F, I, t, cs, f // 2, f % 2, HF, w)
     S = 1.0
     gS = np.zeros(nq)
     HS = np.zeros((nq, nq))
@@ -458,34 +445,37 @@ def potential_hessian(t, q):
     E = np.empty((4, 2))
     H8 = np.empty((8, 8))
     Jn = np.zeros((8, nq))                      # d E / d q of the four ends
+    gW = np.empty(nq)
+    HW = np.empty((nq, nq))
     for j in range(t.nb + t.nc):
-        gW = np.zeros(nq)
-        HW = np.zeros((nq, nq))
+        gW[:] = 0.0
+        HW[:] = 0.0
         if j < t.nb:
-            w, gb = _bound(t, j, pos, q)
-            W[t.b_out[j]] = w
-            beta = t.b_beta[j]
-            _feature_grad(t, t.b_idx[j], jac, gW, gb)
-            _feature_hess(t, cs, t.b_idx[j], HW, gb)
+            w, gb = _bound(F, I, t, j, pos, q)
+            W[I[t.b_out + j]] = w
+            beta = F[t.b_beta + j]
+            f = I[t.b_idx + j]
+            _feature_grad(t, f, jac, gW, gb)
+            if f < n2:
+                point_hessian(F, I, t, cs, f // 2, f % 2, HW, gb)
         else:
             c = j - t.nb
-            _ends(t, c, pos, E)
-            dx, dy, s, tt, k, par, crossing = closest(E)
-            side = t.c_side[c]
-            w = 0.5 * side * (dx * dx + dy * dy - t.c_r2[c])
-            W[t.c_out[c]] = w
-            beta = t.c_beta[c]
-            _distance_grad(t, c, jac, dx, dy, s, tt, side, gW)
+            w, dx, dy, s, tt, k, par, crossing = _distance(F, I, t, c, pos, E)
+            side = F[t.c_side + c]
+            W[I[t.c_out + c]] = w
+            beta = F[t.c_beta + c]
+            _distance_grad(F, I, t, c, jac, dx, dy, s, tt, side, gW)
             _distance_hessian(E, k, par, crossing, H8)
-            wts = ((1.0 - s), s, -(1.0 - tt), -tt)
             Jn[:] = 0.0
             for n in range(4):
-                mv = t.c_mov[c, n]
-                p = t.c_pts[c, n]
+                mv = F[t.c_mov + 4 * c + n]
+                if mv == 0.0:
+                    continue
+                p = I[t.c_pts + 4 * c + n]
+                wt = (1.0 - s) if n == 0 else s if n == 1 else -(1.0 - tt) if n == 2 else -tt
                 for a in range(2):
                     Jn[2 * n + a] = mv * jac[p, a]
-                    if mv != 0.0:
-                        _feature_hess(t, cs, 2 * p + a, HW, side * mv * wts[n] * (dx if a == 0 else dy))
+                    point_hessian(F, I, t, cs, p, a, HW, side * mv * wt * (dx if a == 0 else dy))
             HW += side * (Jn.T @ H8 @ Jn)
         S += beta / w
         gS -= beta / (w * w) * gW
@@ -498,17 +488,28 @@ def potential_hessian(t, q):
 # ------------------------------------------------------------ the control ----
 
 @njit(cache=True)
-def control(t, q, v, pos, jac, W, gP, A, u):
-    """u into u (nv), A into A (nq, nv); returns (V, P).
-    u = s(v) (-alpha v - A^T grad P), V = K(v) + P."""
-    P = potential(t, q, pos, jac, W, gP)
-    A_of(t, q, A)
+def scratch_size(nq, npts, nseg):
+    """Floats of scratch that ``control`` needs: pos, jac, cs, gS."""
+    return 2 * npts + 2 * npts * nq + 2 * nseg + nq
+
+
+@njit(cache=True)
+def control(F, I, t, q, v, W, gP, A, u, S):
+    """u into u (nv), W, grad P, A (nq, nv); returns (V, P). S: scratch of
+    ``scratch_size`` floats. u = s(v) (-alpha v - A^T grad P), V = K(v) + P."""
+    nq, npts = t.nq, t.npts
+    o1, o2, o3 = 2 * npts, 2 * npts + 2 * npts * nq, 2 * npts + 2 * npts * nq + 2 * t.nseg
+    pos = S[:o1].reshape((npts, 2))
+    jac = S[o1:o2].reshape((npts, 2, nq))
+    cs = S[o2:o3].reshape((t.nseg, 2))
+    P = potential(F, I, t, q, pos, jac, cs, W, gP, S[o3:o3 + nq])
+    A_of(F, I, t, q, A)
     K = 0.0
     for c in range(t.nv):
         G = 0.0
-        for r in range(t.nq):
+        for r in range(nq):
             G += A[r, c] * gP[r]
-        u[c] = -t.alpha[c] * v[c] - G
+        u[c] = -F[t.alpha + c] * v[c] - G
         if t.kinetic == 1:
             u[c] *= abs(v[c])
             K += abs(v[c])
@@ -517,34 +518,32 @@ def control(t, q, v, pos, jac, W, gP, A, u):
     return K + P, P
 
 
+@njit(cache=True)
+def _control_one(F, I, t, Q, Vl, P, V, W, U, G, A, gP, S, b):
+    V[b], P[b] = control(F, I, t, Q[b], Vl[b], W[b], gP, A[b], U[b], S)
+    for c in range(t.nv):
+        s = 0.0
+        for r in range(t.nq):
+            s += A[b, r, c] * gP[r]
+        G[b, c] = s
+
+
 @njit(cache=True, parallel=True)
 def _control_par(F, I, Q, Vl, P, V, W, U, G, A):
-    t = unpack(F, I)
+    t = unpack(I)
     for b in prange(Q.shape[0]):
-        pos = np.empty((t.npts, 2))
-        jac = np.empty((t.npts, 2, t.nq))
         gP = np.empty(t.nq)
-        V[b], P[b] = control(t, Q[b], Vl[b], pos, jac, W[b], gP, A[b], U[b])
-        for c in range(t.nv):
-            s = 0.0
-            for r in range(t.nq):
-                s += A[b, r, c] * gP[r]
-            G[b, c] = s
+        S = np.empty(scratch_size(t.nq, t.npts, t.nseg))
+        _control_one(F, I, t, Q, Vl, P, V, W, U, G, A, gP, S, b)
 
 
 @njit(cache=True)
 def _control_seq(F, I, Q, Vl, P, V, W, U, G, A):
-    t = unpack(F, I)
-    pos = np.empty((t.npts, 2))
-    jac = np.empty((t.npts, 2, t.nq))
+    t = unpack(I)
     gP = np.empty(t.nq)
+    S = np.empty(scratch_size(t.nq, t.npts, t.nseg))
     for b in range(Q.shape[0]):
-        V[b], P[b] = control(t, Q[b], Vl[b], pos, jac, W[b], gP, A[b], U[b])
-        for c in range(t.nv):
-            s = 0.0
-            for r in range(t.nq):
-                s += A[b, r, c] * gP[r]
-            G[b, c] = s
+        _control_one(F, I, t, Q, Vl, P, V, W, U, G, A, gP, S, b)
 
 
 PARALLEL_FROM = 256      # batches this large are spread over the cores
@@ -552,8 +551,8 @@ PARALLEL_FROM = 256      # batches this large are spread over the cores
 
 def control_batch(tab: Tables, Q, Vl):
     """V, u, G, W, P, A for a batch (B, nq), (B, nv)."""
-    Q = np.ascontiguousarray(Q, dtype=float)
-    Vl = np.ascontiguousarray(Vl, dtype=float)
+    Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
+    Vl = np.ascontiguousarray(np.atleast_2d(Vl), dtype=float)
     B = Q.shape[0]
     P, V = np.empty(B), np.empty(B)
     W, U = np.empty((B, tab.m)), np.empty((B, tab.nv))
@@ -563,31 +562,34 @@ def control_batch(tab: Tables, Q, Vl):
 
 
 @njit(cache=True)
-def _u_one(F, I, q, v, u):
-    t = unpack(F, I)
-    pos = np.empty((t.npts, 2))
-    jac = np.empty((t.npts, 2, t.nq))
-    W = np.empty(t.m)
-    gP = np.empty(t.nq)
-    A = np.empty((t.nq, t.nv))
-    return control(t, q, v, pos, jac, W, gP, A, u)[0]
+def _u_one(F, I, q, v, u, W, gP, A, S):
+    return control(F, I, unpack(I), q, v, W, gP, A, u, S)[0]
 
 
-def u_one(tab: Tables, q, v):
-    """u (nv,) at one state: the policy's call (about a microsecond)."""
-    u = np.empty(tab.nv)
-    _u_one(tab.F, tab.I, np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(v, dtype=float), u)
-    return u
+class OneState:
+    """u at one state with every buffer allocated once: the policy's call."""
+
+    def __init__(self, tab: Tables):
+        self.tab = tab
+        self.W, self.gP = np.empty(tab.m), np.empty(tab.nq)
+        self.A = np.empty((tab.nq, tab.nv))
+        self.S = np.empty(scratch_size(tab.nq, tab.npts, tab.nseg))
+
+    def u(self, q, v):
+        u = np.empty(self.tab.nv)
+        _u_one(self.tab.F, self.tab.I, q, v, u, self.W, self.gP, self.A, self.S)
+        return u
 
 
 @njit(cache=True)
 def _geometry(F, I, Q, pos, jac, A, W, dW, with_margins):
-    t = unpack(F, I)
+    t = unpack(I)
+    cs = np.empty((t.nseg, 2))
     for b in range(Q.shape[0]):
-        points(t, Q[b], pos[b], jac[b])
-        A_of(t, Q[b], A[b])
+        points(F, I, t, Q[b], pos[b], jac[b], cs)
+        A_of(F, I, t, Q[b], A[b])
         if with_margins:
-            margins(t, Q[b], pos[b], jac[b], W[b], dW[b], True)
+            margins(F, I, t, Q[b], pos[b], jac[b], W[b], dW[b], True)
 
 
 def geometry(tab: Tables, Q, with_margins=False):
@@ -605,12 +607,13 @@ def geometry(tab: Tables, Q, with_margins=False):
 
 @njit(cache=True)
 def _attraction_batch(F, I, Q, Fv, gF):
-    t = unpack(F, I)
+    t = unpack(I)
     pos = np.empty((t.npts, 2))
     jac = np.empty((t.npts, 2, t.nq))
+    cs = np.empty((t.nseg, 2))
     for b in range(Q.shape[0]):
-        points(t, Q[b], pos, jac)
-        Fv[b] = attraction(t, Q[b], pos, jac, gF[b])
+        points(F, I, t, Q[b], pos, jac, cs)
+        Fv[b] = attraction(F, I, t, Q[b], pos, jac, gF[b])
 
 
 def attraction_batch(tab: Tables, Q):
@@ -621,10 +624,30 @@ def attraction_batch(tab: Tables, Q):
 
 
 @njit(cache=True)
-def _hessian_batch(F, I, Q, P, gP, HP):
-    t = unpack(F, I)
+def _potential_batch(F, I, Q, P, gP, W):
+    t = unpack(I)
+    pos = np.empty((t.npts, 2))
+    jac = np.empty((t.npts, 2, t.nq))
+    cs = np.empty((t.nseg, 2))
+    gS = np.empty(t.nq)
     for b in range(Q.shape[0]):
-        P[b], gP[b], HP[b], _ = potential_hessian(t, Q[b])
+        P[b] = potential(F, I, t, Q[b], pos, jac, cs, W[b], gP[b], gS)
+
+
+def potential_batch(tab: Tables, Q):
+    """P (B,), grad P (B, nq), W (B, m)."""
+    Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
+    B = len(Q)
+    P, gP, W = np.empty(B), np.empty((B, tab.nq)), np.empty((B, tab.m))
+    _potential_batch(tab.F, tab.I, Q, P, gP, W)
+    return P, gP, W
+
+
+@njit(cache=True)
+def _hessian_batch(F, I, Q, P, gP, HP):
+    t = unpack(I)
+    for b in range(Q.shape[0]):
+        P[b], gP[b], HP[b], _ = potential_hessian(F, I, t, Q[b])
 
 
 def hessian_batch(tab: Tables, Q):
@@ -643,7 +666,7 @@ def hessian_batch(tab: Tables, Q):
 # In those coordinates dw_j/dt = u_j / v_j = -alpha_j exp(w_j) - s_j G_j:
 # no step can change a sign that the exact flow keeps.
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def velocity(mode, w, v):
     for j in range(len(w)):
         m = mode[j]
@@ -651,17 +674,25 @@ def velocity(mode, w, v):
 
 
 @njit(cache=True)
-def rhs(t, mode, z, dz, u, W):
-    """dz/dt into dz, u and W; returns (V, finite, in_domain)."""
+def rhs_scratch_size(t):
+    """The scratch ``rhs`` needs: v (nv), grad P (nq), A (nq * nv), then ``control``'s."""
+    return t.nv + t.nq + t.nq * t.nv + scratch_size(t.nq, t.npts, t.nseg)
+
+
+def rhs_scratch(tab: Tables):
+    return np.empty(rhs_scratch_size(unpack(tab.I)))
+
+
+@njit(cache=True)
+def rhs(F, I, t, mode, z, dz, u, W, S):
+    """dz/dt into dz, u and W (S: ``rhs_scratch``); returns (V, finite, in_domain)."""
     nq, nv = t.nq, t.nv
     q = z[:nq]
-    v = np.empty(nv)
+    v = S[:nv]
+    gP = S[nv:nv + nq]
+    A = S[nv + nq:nv + nq + nq * nv].reshape((nq, nv))
     velocity(mode, z[nq:], v)
-    pos = np.empty((t.npts, 2))
-    jac = np.empty((t.npts, 2, nq))
-    gP = np.empty(nq)
-    A = np.empty((nq, nv))
-    V, P = control(t, q, v, pos, jac, W, gP, A, u)
+    V, P = control(F, I, t, q, v, W, gP, A, u, S[nv + nq + nq * nv:])
     for r in range(nq):
         s = 0.0
         for c in range(nv):
@@ -677,7 +708,7 @@ def rhs(t, mode, z, dz, u, W):
             G = 0.0
             for r in range(nq):
                 G += A[r, c] * gP[r]
-            dz[nq + c] = -t.alpha[c] * abs(v[c]) - m * G
+            dz[nq + c] = -F[t.alpha + c] * abs(v[c]) - m * G
     ok = math.isfinite(V)
     for i in range(nq + nv):
         ok = ok and math.isfinite(dz[i])
@@ -688,54 +719,39 @@ def rhs(t, mode, z, dz, u, W):
 
 
 @njit(cache=True)
-def rhs_jacobian(t, mode, z, J):
+def rhs_jacobian(F, I, t, mode, z, J):
     """d(dz/dt)/dz into J (n, n), from the analytic Hessian of P."""
     nq, nv = t.nq, t.nv
     q = z[:nq]
     v = np.empty(nv)
     velocity(mode, z[nq:], v)
-    P, gP, HP, W = potential_hessian(t, q)
+    P, gP, HP, W = potential_hessian(F, I, t, q)
     A = np.empty((nq, nv))
-    A_of(t, q, A)
+    A_of(F, I, t, q, A)
     J[:] = 0.0
-    dATg = dA_times(t, q, v, gP, J[:nq, :nq])
-    dG = dATg + A.T @ HP                          # dG/dq (nv, nq)
+    dAv = np.zeros((nq, nq))
+    dG = np.zeros((nv, nq))                       # dG/dq = d(A^T)/dq grad P + A^T Hess P
+    dA_terms(F, I, t, q, v, gP, dAv, dG)
+    dG += A.T @ HP
+    J[:nq, :nq] = dAv
     for c in range(nv):
         m = mode[c]
+        a = F[t.alpha + c]
         dv = 1.0 if m == 0 else 0.0 if m == 2 else v[c]     # dv_c / dw_c
         for r in range(nq):
             J[r, nq + c] = A[r, c] * dv
         if m == 0 and t.kinetic == 0:           # u = -alpha v - G
             for r in range(nq):
                 J[nq + c, r] = -dG[c, r]
-            J[nq + c, nq + c] = -t.alpha[c]
+            J[nq + c, nq + c] = -a
         elif m == 0:                            # u = (-alpha v - G) |v|
             G = 0.0
             for r in range(nq):
                 G += A[r, c] * gP[r]
                 J[nq + c, r] = -abs(v[c]) * dG[c, r]
             sg = 1.0 if v[c] > 0 else -1.0 if v[c] < 0 else 0.0
-            J[nq + c, nq + c] = -t.alpha[c] * abs(v[c]) + (-t.alpha[c] * v[c] - G) * sg
-        elif m != 2:
+            J[nq + c, nq + c] = -a * abs(v[c]) + (-a * v[c] - G) * sg
+        elif m != 2:                            # dw/dt = -alpha |v| - s G
             for r in range(nq):
                 J[nq + c, r] = -m * dG[c, r]
-            J[nq + c, nq + c] = -t.alpha[c] * abs(v[c])
-
-
-@njit(cache=True)
-def _potential_batch(F, I, Q, P, gP, W):
-    t = unpack(F, I)
-    pos = np.empty((t.npts, 2))
-    jac = np.empty((t.npts, 2, t.nq))
-    for b in range(Q.shape[0]):
-        P[b] = potential(t, Q[b], pos, jac, W[b], gP[b])
-
-
-def potential_batch(tab: Tables, Q):
-    """P (B,), grad P (B, nq), W (B, m)."""
-    Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
-    B = len(Q)
-    P, gP, W = np.empty(B), np.empty((B, tab.nq)), np.empty((B, tab.m))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        _potential_batch(tab.F, tab.I, Q, P, gP, W)
-    return P, gP, W
+            J[nq + c, nq + c] = -a * abs(v[c])

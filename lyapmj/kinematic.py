@@ -1,29 +1,45 @@
 """The kinematic reference: dq/dt = A(q) v, dv/dt = u(q, v), integrated the
-way the thesis checked its controllers, but never outside D(V).
+way the thesis checked its controllers, but never outside D(V), and keeping
+what the exact flow keeps.
 
-The method is the embedded Dormand-Prince 5(4) pair with step-size control
-(the method of scipy's RK45), written out here because scipy's solvers accept
-a step before anyone can look at it. (A stiff Rosenbrock-W method, ROS34PW2,
-was tried: at the reference tolerance the runs are accuracy-limited, not
-stiffness-limited, and it took 1.5 to 3 times as many steps.)
+Two methods, both compiled with the right-hand side (lyapmj.core):
 
-A step is accepted only if
+* the embedded Dormand-Prince 5(4) pair (the method of scipy's RK45), where
+  the flow is not stiff;
+* the 3-stage Radau IIA collocation method (order 5, L-stable, Hairer and
+  Wanner II, IV.8) with simplified Newton iterations on the analytic
+  Jacobian (the Hessian of P), where it is: close to a thin barrier
+  (beta / W^2 of a small beta) the flow has a time scale far below the
+  explicit method's stability limit.
+
+The run starts explicit. When an explicit step would have to be shorter than
+``SWITCH_H`` the run goes on implicitly, and tries the explicit method again
+after ``SPELL`` implicit steps (as LSODA switches between Adams and BDF).
+
+A step of either method is accepted only if
 
 * its error estimate is within tolerance,
 * every stage and the end point lie in D(V) (every W_i > 0) with finite u, and
 * no margin loses more than ``MARGIN_DROP`` of its value in one step, so a
   step cannot jump across a thin barrier between two positive samples.
 
-When no step of at least ``h_min`` can be accepted, the run ends with a
-verdict naming the term (or the non-finite value), the time and the reason.
+With K = sum |v_j| (section 2.6.1) every rate keeps its sign in the exact
+flow (u_j vanishes with v_j); the reference integrates v_j = s_j exp(w_j)
+there, so no step can change one (lyapmj.core.rhs).
+
+When no step of at least ``h_min`` can be accepted by either method, the run
+ends with a verdict naming the term (or the non-finite value), the time and
+the reason.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import math
 
 import numpy as np
+from numba import njit
 
+from . import core
 from .trajectory import Trajectory
 
 MARGIN_DROP = 0.9     # a step may consume at most 90 % of any margin W_i
@@ -34,161 +50,446 @@ MAX_STEPS = 200_000
 # A margin this small relative to its start means the step size collapsed
 # against that barrier, not somewhere in the open domain.
 BARRIER_NEAR = 1e-3
+# Steps far shorter than the scenarios' times: an impact on a barrier of beta ~ 1e-6
+# lasts ~1e-8 (W bottoms out near F beta / K); t + h stays exact for t < 100.
+H_MIN = 1e-13
+SWITCH_H = 1e-6       # an explicit step this short: go on with the implicit method
+SPELL = 50            # implicit steps before the explicit method is tried again
+METHODS = ("Dormand-Prince 5(4)", "Radau IIA (order 5)")
+CHUNK = 4096          # samples handed back per call of the compiled driver
 
-
-class _Eval(NamedTuple):
-    """f at a batch of states, and what the record and the domain check need."""
-    dy: np.ndarray          # (B, n) = (A(q) v, u)
-    u: np.ndarray           # (B, nv)
-    V: np.ndarray           # (B,)
-    W: np.ndarray           # (B, m)
-    in_domain: np.ndarray   # (B,) every W_i > 0
-    finite: np.ndarray      # (B,)
-
-    def why_not(self, row=0):
-        """None if row is usable, else ("domain", term index) or ("nonfinite", None)."""
-        if not self.in_domain[row]:
-            return ("domain", int(np.argmin(self.W[row])))
-        if not self.finite[row]:
-            return ("nonfinite", None)
-        return None
-
-
-class _Rhs:
-    """f(y) = (A(q) v, u(q, v)) for a batch of states."""
-
-    def __init__(self, controller, nq):
-        self.c, self.nq = controller, nq
-
-    def __call__(self, Y):
-        Y = np.atleast_2d(Y)
-        q, v = Y[:, :self.nq], Y[:, self.nq:]
-        ev = self.c.evaluate(q, v)
-        dy = np.empty_like(Y)
-        dy[:, :self.nq] = np.matmul(ev["A"], v[:, :, None])[:, :, 0]
-        dy[:, self.nq:] = ev["u"]
-        W = ev["W"]
-        in_domain = W.min(axis=1) > 0 if W.shape[1] else np.ones(len(Y), bool)
-        finite = np.isfinite(dy.sum(axis=1) + ev["V"])     # a NaN or inf anywhere shows in the sum
-        return _Eval(dy, ev["u"], ev["V"], W, in_domain, finite)
-
+# why a step was refused
+OK, DOMAIN, NONFINITE, DROP, ERROR, NEWTON = 0, 1, 2, 3, 4, 5
+# how the compiled driver stopped
+RUNNING, DONE, FULL, FAILED, TOO_MANY = 0, 1, 2, 3, 4
 
 # ---------------------------------------------------------------- DOPRI5 ----
 # Dormand-Prince 5(4) tableau (Hairer, Norsett, Wanner I, Table 5.2).
-_DP_A = [np.array(row) for row in (
-    [],
-    [1 / 5],
-    [3 / 40, 9 / 40],
-    [44 / 45, -56 / 15, 32 / 9],
-    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729],
-    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
+_DP_A = np.array([
+    [0, 0, 0, 0, 0, 0],
+    [1 / 5, 0, 0, 0, 0, 0],
+    [3 / 40, 9 / 40, 0, 0, 0, 0],
+    [44 / 45, -56 / 15, 32 / 9, 0, 0, 0],
+    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0, 0],
+    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0],
     [35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
-)]
+])
 _DP_B = np.array([35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0])
 _DP_E = _DP_B - np.array([5179 / 57600, 0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40])
 
+# ---------------------------------------------------------------- Radau5 ----
+_S6 = 6 ** 0.5
+_RA = np.array([
+    [(88 - 7 * _S6) / 360, (296 - 169 * _S6) / 1800, (-2 + 3 * _S6) / 225],
+    [(296 + 169 * _S6) / 1800, (88 + 7 * _S6) / 360, (-2 - 3 * _S6) / 225],
+    [(16 - _S6) / 36, (16 + _S6) / 36, 1 / 9],
+])
+# the error estimate of RADAU5 (Hairer and Wanner II, IV.8, (8.19)-(8.20))
+_R_GAMMA = 3 + 3 ** (2 / 3) - 3 ** (1 / 3)
+_R_E = np.array([-13 - 7 * _S6, -13 + 7 * _S6, -1]) / 3
+_NEWTON_MAXITER = 8
+_BACKTRACK = 30       # halvings of a Newton update at most
 
-def _dopri_step(f, y, h, f0, err_norm):
-    """One attempt. Returns (why_rejected or None, y_new, f(y_new), err)."""
-    K = np.empty((7, len(y)))
-    K[0] = f0.dy[0]
+
+@njit(cache=True)
+def _lu(M):
+    """LU factors of M with partial pivoting, in place; returns the pivots
+    (or None-like -1 in piv[0] when singular)."""
+    n = M.shape[0]
+    piv = np.arange(n)
+    for k in range(n):
+        p = k
+        best = abs(M[k, k])
+        for i in range(k + 1, n):
+            if abs(M[i, k]) > best:
+                best, p = abs(M[i, k]), i
+        if best == 0.0 or not math.isfinite(best):
+            piv[0] = -1
+            return piv
+        if p != k:
+            for j in range(n):
+                M[k, j], M[p, j] = M[p, j], M[k, j]
+            piv[k], piv[p] = piv[p], piv[k]
+        for i in range(k + 1, n):
+            M[i, k] /= M[k, k]
+            f = M[i, k]
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    M[i, j] -= f * M[k, j]
+    return piv
+
+
+@njit(cache=True)
+def _solve(LU, piv, b):
+    n = LU.shape[0]
+    x = np.empty(n)
+    for i in range(n):
+        x[i] = b[piv[i]]
+    for i in range(n):
+        for j in range(i):
+            x[i] -= LU[i, j] * x[j]
+    for i in range(n - 1, -1, -1):
+        for j in range(i + 1, n):
+            x[i] -= LU[i, j] * x[j]
+        x[i] /= LU[i, i]
+    return x
+
+
+@njit(cache=True, inline="always")
+def _norm(e, y0, y1, rtol, atol):
+    s = 0.0
+    for i in range(len(e)):
+        sc = atol + rtol * max(abs(y0[i]), abs(y1[i]))
+        s += (e[i] / sc) ** 2
+    return math.sqrt(s / len(e))
+
+
+@njit(cache=True, inline="always")
+def _eval(F, I, t, mode, z, dz, u, W, S):
+    """f at z; returns (V, why) with why OK, DOMAIN or NONFINITE."""
+    V, finite, inside = core.rhs(F, I, t, mode, z, dz, u, W, S)
+    if not inside:
+        return V, DOMAIN
+    if not finite:
+        return V, NONFINITE
+    return V, OK
+
+
+@njit(cache=True)
+def _dopri(F, I, t, S, mode, y, h, f0, rtol, atol, y_new, f_new, u_new, W_new, K, ys, e):
+    """One explicit attempt; returns (why, err, V_new). K (7, n), ys, e (n): scratch."""
+    n = len(y)
+    K[0] = f0
+    V = 0.0
     for s in range(1, 7):
-        ys = y + h * (_DP_A[s] @ K[:s])
-        fs = f(ys)
-        why = fs.why_not()
-        if why:
-            return why, None, None, np.inf
-        K[s] = fs.dy[0]
-    # FSAL: the 7th stage was evaluated at y_new.
-    return None, ys, fs, err_norm(h * (_DP_E @ K), y, ys)
+        for i in range(n):
+            acc = 0.0
+            for j in range(s):
+                acc += _DP_A[s, j] * K[j, i]
+            ys[i] = y[i] + h * acc
+        V, why = _eval(F, I, t, mode, ys, K[s], u_new, W_new, S)
+        if why != OK:
+            return why, np.inf, V
+    y_new[:] = ys                       # FSAL: the 7th stage is at y_new
+    f_new[:] = K[6]
+    e[:] = 0.0
+    for j in range(7):
+        for i in range(n):
+            e[i] += h * _DP_E[j] * K[j, i]
+    return OK, _norm(e, y, y_new, rtol, atol), V
+
+
+@njit(cache=True)
+def _radau(F, I, t, S, mode, y, h, f0, J, rtol, atol, y_new, f_new, u_new, W_new, retry):
+    """One implicit attempt; returns (why, err, V_new, newton iterations)."""
+    n = len(y)
+    M = np.empty((3 * n, 3 * n))
+    for a in range(3):
+        for b in range(3):
+            for i in range(n):
+                for j in range(n):
+                    M[a * n + i, b * n + j] = -h * _RA[a, b] * J[i, j]
+            if a == b:
+                for i in range(n):
+                    M[a * n + i, a * n + i] += 1.0
+    piv = _lu(M)
+    if piv[0] < 0:
+        return NEWTON, np.inf, 0.0, 0
+    scale = np.empty(n)
+    for i in range(n):
+        scale[i] = atol + rtol * abs(y[i])
+    tol = max(10 * 2.220446049250313e-16 / rtol, min(0.03, rtol ** 0.5))
+    Z = np.zeros(3 * n)
+    Zt = np.empty(3 * n)
+    Fz = np.empty((3, n))
+    for a in range(3):
+        Fz[a] = f0                        # Z = 0: every stage at y
+    r = np.empty(3 * n)
+    norm_old = -1.0
+    converged = False
+    it = 0
+    V = 0.0
+    for it in range(1, _NEWTON_MAXITER + 1):
+        # residual of Z = h (A x I) F(Z)
+        for a in range(3):
+            for i in range(n):
+                acc = 0.0
+                for b in range(3):
+                    acc += _RA[a, b] * Fz[b, i]
+                r[a * n + i] = h * acc - Z[a * n + i]
+        dZ = _solve(M, piv, r)
+        nrm = 0.0
+        for a in range(3):
+            for i in range(n):
+                nrm += (dZ[a * n + i] / scale[i]) ** 2
+        nrm = math.sqrt(nrm / (3 * n))
+        rate = -1.0
+        if norm_old > 0:
+            rate = nrm / norm_old
+            if rate >= 1 or rate ** (_NEWTON_MAXITER - it + 1) / (1 - rate) * nrm > tol:
+                break
+        # Newton's linearisation can overshoot into a barrier that the solution
+        # stays clear of: halve the update until every stage lies in D(V)
+        lam = 1.0
+        why = DOMAIN
+        for _ in range(_BACKTRACK):
+            for i in range(3 * n):
+                Zt[i] = Z[i] + lam * dZ[i]
+            for a in range(3):
+                for i in range(n):
+                    y_new[i] = y[i] + Zt[a * n + i]
+                # the last stage is the end point: its u and W stay in u_new, W_new
+                V, why = _eval(F, I, t, mode, y_new, Fz[a], u_new, W_new, S)
+                if why != OK:
+                    break
+            if why == OK:
+                break
+            lam *= 0.5
+        if why != OK:
+            return why, np.inf, V, it
+        Z[:] = Zt
+        if lam == 1.0 and (nrm == 0.0 or (rate >= 0 and rate / (1 - rate) * nrm < tol)):
+            converged = True
+            break
+        norm_old = nrm if lam == 1.0 else -1.0     # a damped update says nothing of the rate
+    if not converged:
+        return NEWTON, np.inf, V, it
+    f_new[:] = Fz[2]                    # y_new = y + Z_3 (c = 1), evaluated last
+    # error estimate: (gamma / h - J)^-1 (f0 + sum_a E_a Z_a / h)
+    Me = -J.copy()
+    for i in range(n):
+        Me[i, i] += _R_GAMMA / h
+    pe = _lu(Me)
+    if pe[0] < 0:
+        return NEWTON, np.inf, V, it
+    ze = np.empty(n)
+    for i in range(n):
+        ze[i] = f0[i] + (_R_E[0] * Z[i] + _R_E[1] * Z[n + i] + _R_E[2] * Z[2 * n + i]) / h
+    err = _solve(Me, pe, ze)
+    nrm = _norm(err, y, y_new, rtol, atol)
+    if retry and nrm > 1:
+        # after a rejection, one more solve damps the stiff components of the
+        # estimate (Hairer and Wanner II, IV.8, (8.21))
+        fe = np.empty(n)
+        ue = np.empty(len(u_new))
+        We = np.empty(len(W_new))
+        _, why = _eval(F, I, t, mode, y + err, fe, ue, We, S)
+        if why == OK:
+            for i in range(n):
+                ze[i] = fe[i] + (ze[i] - f0[i])
+            nrm = _norm(_solve(Me, pe, ze), y, y_new, rtol, atol)
+    return OK, nrm, V, it
+
+
+@njit(cache=True)
+def _drive(F, I, mode, state, y, fy, duration, rtol, atol, h_max, h_min, max_steps,
+           T_out, Y_out, U_out, V_out, W_out, stats):
+    """Integrate from the carried ``state`` = [t, h, method, spell, last_fail,
+    last_term, switches, started] until the end, a failure, or full buffers;
+    returns (status, samples written). ``stats``: accepted and rejected steps
+    per method, f evaluations, Jacobians."""
+    t = core.unpack(I)
+    n = len(y)
+    nv, m = t.nv, t.m
+    S = np.empty(core.rhs_scratch_size(t))
+    time, h, method, spell = state[0], state[1], int(state[2]), int(state[3])
+    last_fail, last_term = int(state[4]), int(state[5])
+    y_new = np.empty(n)
+    f_new = np.empty(n)
+    u_new = np.empty(nv)
+    W_new = np.empty(m)
+    u0 = np.empty(nv)
+    W0 = np.empty(m)
+    J = np.empty((n, n))
+    K = np.empty((7, n))
+    ys, e = np.empty(n), np.empty(n)
+    have_J = False
+    retry = False
+    k = 0
+    # the margins at y (for the drop rule)
+    _eval(F, I, t, mode, y, fy, u0, W0, S)
+    status = RUNNING
+    while True:
+        if time >= duration - 1e-12:
+            status = DONE
+            break
+        if k >= len(T_out):
+            status = FULL
+            break
+        if stats[0] + stats[2] >= max_steps:
+            status = TOO_MANY
+            break
+        h = min(h, duration - time)
+        used = method
+        if method == 0:
+            why, err, V = _dopri(F, I, t, S, mode, y, h, fy, rtol, atol, y_new, f_new, u_new, W_new, K, ys, e)
+            stats[4] += 6
+        else:
+            if not have_J:
+                core.rhs_jacobian(F, I, t, mode, y, J)
+                stats[5] += 1
+                have_J = True
+            why, err, V, its = _radau(F, I, t, S, mode, y, h, fy, J, rtol, atol, y_new, f_new, u_new, W_new,
+                                      retry)
+            stats[4] += 3 * its + 3
+            if (why != OK or err > 1.0) and h < SWITCH_H:
+                # a short implicit step that fails (Newton lost in an impact on
+                # a barrier, faster than any linearisation): the explicit
+                # method tries the same step before it is shortened
+                stats[3] += 1
+                used = 0
+                why, err, V = _dopri(F, I, t, S, mode, y, h, fy, rtol, atol, y_new, f_new, u_new, W_new, K, ys, e)
+                stats[4] += 6
+        if why == OK and err <= 1.0:
+            for i in range(m):
+                if not W_new[i] > (1.0 - MARGIN_DROP) * W0[i]:
+                    why = DROP
+                    last_term = i
+                    break
+        elif why == DOMAIN:
+            last_term = 0
+            for i in range(m):
+                if W_new[i] < W_new[last_term]:
+                    last_term = i
+        if why == OK and err <= 1.0:
+            time += h
+            y[:] = y_new
+            fy[:] = f_new
+            W0[:] = W_new
+            stats[2 * used] += 1
+            T_out[k] = time
+            Y_out[k] = y
+            U_out[k] = u_new
+            V_out[k] = V
+            W_out[k] = W_new
+            k += 1
+            have_J = False
+            retry = False
+            if used == 0:
+                factor = 5.0 if err == 0 else min(5.0, max(0.2, 0.9 * err ** -0.2))
+            else:
+                factor = 10.0 if err == 0 else min(10.0, max(0.2, 0.9 * err ** -0.25))
+            h = min(h_max, h * factor)
+            last_fail = OK
+            if method == 1:
+                spell += 1
+                if spell >= SPELL:
+                    method, spell = 0, 0
+                    state[6] += 1
+            continue
+        stats[2 * used + 1] += 1
+        retry = True
+        if why != OK:
+            last_fail = why
+            h *= 0.25 if why != NEWTON else 0.5
+        else:
+            h *= max(0.2, 0.9 * err ** (-0.2 if used == 0 else -0.25))
+        if method == 0 and h < SWITCH_H:
+            # too short for the explicit method: the flow is stiff here
+            method, spell = 1, 0
+            state[6] += 1
+            h = max(h, SWITCH_H)
+            have_J = False
+            continue
+        if h < h_min:
+            status = FAILED
+            break
+    state[0], state[1], state[2], state[3] = time, h, method, spell
+    state[4], state[5] = last_fail, last_term
+    return status, k
+
+
+def sign_modes(controller, v0):
+    """How each velocity is integrated: 0 as v; with K = sum |v_j|, +1 or -1 as
+    v_j = s_j exp(w_j), or 2 when it starts at 0 and stays there."""
+    if controller.kinetic != "abs":
+        return np.zeros(len(v0), np.int64)
+    return np.where(v0 > 0, 1, np.where(v0 < 0, -1, 2)).astype(np.int64)
+
+
+def to_state(mode, v):
+    """w from v (the integrated coordinates)."""
+    with np.errstate(divide="ignore"):
+        return np.where(mode == 0, v, np.where(mode == 2, 0.0, np.log(np.abs(v))))
+
+
+def to_velocity(mode, w):
+    return np.where(mode == 0, w, np.where(mode == 2, 0.0, mode * np.exp(np.where(mode == 0, 0.0, w))))
 
 
 # ------------------------------------------------------------ the driver ----
 
-def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01, h_min=1e-10,
+def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01, h_min=H_MIN,
               max_steps=MAX_STEPS):
     """Integrate from (q0, v0) for ``duration``; returns a Trajectory.
 
     ``h_max`` also bounds the spacing of the recorded samples. More than
     ``max_steps`` accepted steps end the run with a verdict (the system is too
-    stiff for an explicit reference), not with hours of computing.
+    stiff to integrate in reasonable time), not with hours of computing.
     """
-    nq = len(q0)
+    q0, v0 = np.asarray(q0, float), np.asarray(v0, float)
+    nq, nv = len(q0), len(v0)
+    tab = controller.tables
     names = controller.potential.names
-    f = _Rhs(controller, nq)
-    y = np.concatenate([np.asarray(q0, float), np.asarray(v0, float)])
-
-    def err_norm(e, y0, y1):
-        return float(np.sqrt(np.mean((e / (atol + rtol * np.maximum(np.abs(y0), np.abs(y1)))) ** 2)))
-
-    fy = f(y)
-    t = 0.0
-    rec = {"t": [t], "y": [y], "u": [fy.u[0]], "V": [fy.V[0]], "W": [fy.W[0]]}
+    mode = sign_modes(controller, v0)
+    y = np.concatenate([q0, to_state(mode, v0)])
+    n, m = len(y), len(names)
+    fy = np.empty(n)
+    u0, W0 = np.empty(nv), np.empty(m)
+    with np.errstate(all="ignore"):
+        V0, finite, inside = core.rhs(tab.F, tab.I, core.unpack(tab.I), mode, y, fy, u0, W0, core.rhs_scratch(tab))
+    rec_t, rec_y, rec_u, rec_V, rec_W = [np.array([0.0])], [y[None].copy()], [u0[None]], [np.array([V0])], \
+        [W0[None]]
     left = diverged = None
-    why0 = fy.why_not()
-    if why0:
-        left, diverged = _verdict_initial(why0, names, fy.W[0])
-    h = min(h_max, 1e-3)
-    last_fail = None
-    steps = rejected = 0
-    while left is None and diverged is None and t < duration - 1e-12:
-        if steps >= max_steps:
-            diverged = {"time": float(t), "reason": f"the reference needed more than {max_steps} steps "
-                                                    f"(step {h:.3g}): too stiff for an explicit integrator"}
-            break
-        h = min(h, duration - t)
-        why, y_new, f_new, err = _dopri_step(f, y, h, fy, err_norm)
-        if why is None and err <= 1.0:
-            W_old, W_new = fy.W[0], f_new.W[0]
-            if W_old.size and not np.all(W_new > (1.0 - MARGIN_DROP) * W_old):
-                why = ("drop", int(np.argmin(W_new / W_old)))
-        if why is None and err <= 1.0:
-            t += h
-            y, fy = y_new, f_new
-            steps += 1
-            rec["t"].append(t)
-            rec["y"].append(y)
-            rec["u"].append(fy.u[0])
-            rec["V"].append(fy.V[0])
-            rec["W"].append(fy.W[0])
-            factor = 5.0 if err == 0 else min(5.0, max(0.2, 0.9 * err ** -0.2))
-            h = min(h_max, h * factor)
-            last_fail = None
-            continue
-        rejected += 1
-        if why is not None:
-            last_fail = why
-            h *= 0.25
-        else:
-            h *= max(0.2, 0.9 * err ** -0.2)
-        if h < h_min:
-            left, diverged = _verdict_fail(last_fail, names, t, fy.W[0], rec["W"][0])
-    y_rec = np.array(rec["y"])
+    stats = np.zeros(6, np.int64)
+    state = np.array([0.0, min(h_max, 1e-3), 0, 0, OK, 0, 0, 0])
+    status = RUNNING
+    if not inside:
+        i = int(np.argmin(W0))
+        left = {"term": names[i], "time": 0.0,
+                "reason": f"initial state outside D(V): {names[i]} = {W0[i]:.6g} <= 0"}
+    elif not finite:
+        diverged = {"time": 0.0, "reason": "non-finite V or u at the initial state"}
+    else:
+        while True:
+            bufs = (np.empty(CHUNK), np.empty((CHUNK, n)), np.empty((CHUNK, nv)), np.empty(CHUNK),
+                    np.empty((CHUNK, m)))
+            with np.errstate(all="ignore"):
+                status, k = _drive(tab.F, tab.I, mode, state, y, fy, float(duration), rtol, atol, h_max, h_min,
+                                   max_steps, *bufs, stats)
+            for lst, b in zip((rec_t, rec_y, rec_u, rec_V, rec_W), bufs):
+                lst.append(b[:k])
+            if status != FULL:
+                break
+        t_end = float(state[0])
+        if status == TOO_MANY:
+            diverged = {"time": t_end, "reason": f"the reference needed more than {max_steps} steps "
+                                                 f"(step {state[1]:.3g}): too stiff to integrate"}
+        elif status == FAILED:
+            left, diverged = _verdict_fail(int(state[4]), int(state[5]), names, t_end,
+                                           rec_W[-1][-1] if len(rec_W[-1]) else W0, W0)
+    t = np.concatenate(rec_t)
+    Y = np.concatenate(rec_y)
+    extra = {"method": "Dormand-Prince 5(4) and Radau IIA 5, domain-aware" if state[6] else
+             "Dormand-Prince 5(4), domain-aware",
+             "rtol": rtol, "atol": atol, "steps": int(stats[0] + stats[2]), "rejected": int(stats[1] + stats[3]),
+             "methods": {METHODS[0]: {"accepted": int(stats[0]), "rejected": int(stats[1])},
+                         METHODS[1]: {"accepted": int(stats[2]), "rejected": int(stats[3])}},
+             "switches": int(state[6]), "rhs_evaluations": int(stats[4]), "jacobians": int(stats[5]),
+             "coordinates": "v" if not mode.any() else "v_j = s_j exp(w_j): every rate keeps its sign"}
     return Trajectory(
-        engine="kinematic", t=np.array(rec["t"]), q=y_rec[:, :nq], v=y_rec[:, nq:],
-        u=np.array(rec["u"]), V=np.array(rec["V"]),
-        W=np.array(rec["W"]).reshape(len(rec["t"]), len(names)),
-        left_domain=left, diverged=diverged,
-        extra={"method": "Dormand-Prince 5(4), domain-aware", "rtol": rtol, "atol": atol,
-               "steps": steps, "rejected": rejected})
+        engine="kinematic", t=t, q=Y[:, :nq], v=to_velocity(mode, Y[:, nq:]),
+        u=np.concatenate(rec_u), V=np.concatenate(rec_V), W=np.concatenate(rec_W).reshape(len(t), m),
+        left_domain=left, diverged=diverged, extra=extra)
 
 
-def _verdict_initial(why, names, W):
-    kind, i = why
-    if kind == "domain":
-        return ({"term": names[i], "time": 0.0,
-                 "reason": f"initial state outside D(V): {names[i]} = {W[i]:.6g} <= 0"}, None)
-    return None, {"time": 0.0, "reason": "non-finite V or u at the initial state"}
-
-
-def _verdict_fail(why, names, t, W, W0):
-    kind, i = why if why else ("error", None)
-    if kind == "domain":
-        return ({"term": names[i], "time": t,
-                 "reason": f"no step of the integrator stays inside D(V): {names[i]} would reach 0"}, None)
-    if kind == "drop":
-        return ({"term": names[i], "time": t,
-                 "reason": f"{names[i]} collapses faster than any step can follow (barrier reached)"}, None)
+def _verdict_fail(why, term, names, t, W, W0):
+    if why == DOMAIN:
+        return ({"term": names[term], "time": t,
+                 "reason": f"no step of either integrator stays inside D(V): {names[term]} would reach 0"}, None)
+    if why == DROP:
+        return ({"term": names[term], "time": t,
+                 "reason": f"{names[term]} collapses faster than any step can follow (barrier reached)"}, None)
     if W.size:
         rel = W / np.maximum(np.abs(W0), 1e-300)
         i = int(np.argmin(rel))
