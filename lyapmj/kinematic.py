@@ -498,3 +498,96 @@ def _verdict_fail(why, term, names, t, W, W0):
                      "reason": f"the step size collapsed at the barrier {names[i]} = {W[i]:.3g}: "
                                "the integration cannot continue inside D(V)"}, None)
     return None, {"time": t, "reason": "step size underflow: the right-hand side is non-finite or too stiff"}
+
+
+# ------------------------------------------------------- a second opinion ----
+# Where a verdict hangs on the reference (it ends early, a margin all but
+# vanishes, the final error lies at the tolerance), an independent method
+# integrates the same flow again: scipy's LSODA (Adams / BDF with automatic
+# switching, ODEPACK) on the compiled right-hand side and analytic Jacobian,
+# in the same sign-keeping coordinates and tolerances, D(V) checked on its
+# dense output.
+
+CHECK_MARGIN = 1e-3    # a margin below this fraction of its start
+CHECK_NEAR = 0.2       # a final error within 20 % of the tolerance
+GRID = 1e-3            # D(V) checked on the dense output at least this often
+
+
+def needs_check(traj, duration, final_error, tolerance) -> list[str]:
+    """Why a reference run needs a second opinion (empty: it does not)."""
+    why = []
+    if traj.t[-1] < duration - 1e-9:
+        why.append("ended before its duration")
+    if traj.W.size and np.any(traj.W.min(axis=0) < CHECK_MARGIN * np.abs(traj.W[0])):
+        why.append(f"a margin fell below {CHECK_MARGIN:g} of its start")
+    if final_error is not None and abs(final_error - tolerance) <= CHECK_NEAR * tolerance:
+        why.append(f"final error within {CHECK_NEAR:.0%} of the tolerance")
+    return why
+
+
+@njit(cache=True)
+def _rhs_one(F, I, mode, z, dz, u, W, S):
+    t = core.unpack(I)
+    V, finite, inside = core.rhs(F, I, t, mode, z, dz, u, W, S)
+    return V
+
+
+@njit(cache=True)
+def _jac_one(F, I, mode, z, J):
+    core.rhs_jacobian(F, I, core.unpack(I), mode, z, J)
+
+
+def second_opinion(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, times=None) -> dict:
+    """The same flow by LSODA (scipy's odeint: ODEPACK's loop, the compiled
+    right-hand side and analytic Jacobian): end time, final state, smallest
+    margins, and where it left D(V) if it did. D(V) is checked on LSODA's own
+    interpolant at ``times`` (the reference's samples) and every ``GRID``."""
+    from scipy.integrate import odeint
+    tab = controller.tables
+    q0, v0 = np.asarray(q0, float), np.asarray(v0, float)
+    nq, nv, m = len(q0), len(v0), tab.m
+    names = controller.potential.names
+    mode = sign_modes(controller, v0)
+    S = core.rhs_scratch(tab)
+    u, W = np.empty(nv), np.empty(m)
+    n = nq + nv
+
+    def f(t, z):
+        dz = np.empty(n)
+        _rhs_one(tab.F, tab.I, mode, z, dz, u, W, S)
+        return dz
+
+    def jac(t, z):
+        J = np.empty((n, n))
+        _jac_one(tab.F, tab.I, mode, z, J)
+        return J
+
+    grid = np.arange(0.0, duration, GRID)
+    t_all = np.unique(np.concatenate([grid, [duration], [] if times is None else np.asarray(times, float)]))
+    t_all = t_all[(t_all >= 0) & (t_all <= duration)]
+    z0 = np.concatenate([q0, to_state(mode, v0)])
+    with np.errstate(all="ignore"):
+        Z, info = odeint(f, z0, t_all, Dfun=jac, rtol=rtol, atol=atol, tfirst=True, full_output=True,
+                         mxstep=MAX_STEPS, printmessg=False)
+    ok = info["message"] == "Integration successful."
+    Wd = core.potential_batch(tab, Z[:, :nq])[2]
+    out = ((Wd <= 0).any(axis=1) | ~np.isfinite(Wd).all(axis=1)) if m else np.zeros(len(Z), bool)
+    out |= ~np.isfinite(Z).all(axis=1)
+    if not ok:
+        # odeint fills the times it did not reach with its last state: find them
+        reached = np.flatnonzero(info["tcur"] >= t_all[1:] - 1e-12) if len(t_all) > 1 else np.zeros(0, int)
+        out[(reached[-1] + 2 if len(reached) else 1):] = True
+    end = int(np.argmax(out)) - 1 if out.any() else len(Z) - 1
+    left = None
+    if out.any() and m and np.isfinite(Wd[end + 1]).all() and (Wd[end + 1] <= 0).any():
+        i = int(np.argmin(Wd[end + 1]))
+        left = {"term": names[i], "time": float(t_all[end + 1]), "reason": "LSODA's solution leaves D(V)"}
+    end = max(end, 0)
+    zf = Z[end]
+    return {"method": "LSODA (ODEPACK, via scipy's odeint), analytic Jacobian", "rtol": rtol, "atol": atol,
+            "status": "completed" if not out.any() else "left D(V)" if left else
+                      f"failed: {info['message']}",
+            "end_time": float(t_all[end]),
+            "final_q": zf[:nq].tolist(), "final_v": to_velocity(mode, zf[nq:]).tolist(),
+            "min_margin": {nm: float(Wd[:end + 1, i].min()) for i, nm in enumerate(names)},
+            "left_domain": left, "steps": int(info["nst"][-1]), "rhs_evaluations": int(info["nfe"][-1])}

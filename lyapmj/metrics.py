@@ -157,7 +157,8 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
             yaw = traj.extra["qpos"][:, adr[2]] - np.arctan2(h.offset[1], h.offset[0])
             m[f"{h.name}_body_tilt_max"] = float(np.max(np.abs(np.angle(np.exp(1j * yaw)))))
     if traj.engine == "kinematic":
-        m["integrator"] = {k: traj.extra[k] for k in ("method", "rtol", "atol", "steps", "rejected")}
+        m["integrator"] = {k: traj.extra[k] for k in ("method", "rtol", "atol", "steps", "rejected", "methods",
+                                                      "switches", "rhs_evaluations", "jacobians", "coordinates")}
     if traj.engine == "physics":
         # Velocities kept inside the controller (the planar base's) have no
         # realised acceleration: tracking is judged on the measured ones.
@@ -270,3 +271,29 @@ def deviation(scenario, traj, reference) -> dict:
                                     map(float, np.max(np.abs(traj.q[span] - qk), axis=0)))),
         "deviation_compared_until": float(t[-1]),
     }
+
+
+def reference_check(s, traj, m, other: dict, why: list[str]) -> dict:
+    """Whether a second, independent integration of the same flow
+    (kinematic.second_opinion) tells the same story as the reference: the
+    same end (both complete, or both leave D(V) by the same term within 1 % of
+    the duration), the same side of the tolerance, and final controlled points
+    within a tenth of the tolerance of each other."""
+    q = np.asarray(other["final_q"])[None]
+    p_other = _point(s, q, s.controlled_point)[0]
+    p_ref = _point(s, traj.q[-1:], s.controlled_point)[0]
+    err_other = float(np.linalg.norm(p_other - s.target))
+    ld, lo = traj.left_domain, other["left_domain"]
+    T = m["duration"]
+    same_end = ((m["completed"] and other["status"] == "completed")
+                or (ld is not None and lo is not None and ld["term"] == lo["term"]
+                    and abs(ld["time"] - lo["time"]) <= 0.01 * T))
+    same_side = (m["final_error"] <= s.tolerance) == (err_other <= s.tolerance)
+    gap = float(np.linalg.norm(p_other - p_ref))
+    agree = bool(same_end and same_side and gap <= 0.1 * s.tolerance)
+    return {"why": why, "agree": agree, "method": other["method"], "status": other["status"],
+            "end_time": other["end_time"], "final_error": err_other, "final_point_gap": gap,
+            "final_q": dict(zip(s.robot.coords, other["final_q"])),
+            "final_v": dict(zip(s.robot.velocities, other["final_v"])),
+            "min_margin": other["min_margin"], "left_domain": lo,
+            "steps": other["steps"], "rhs_evaluations": other["rhs_evaluations"]}

@@ -52,7 +52,7 @@ def verdict_rows(m: dict) -> dict:
     ended = ("completed" if m["completed"] else
              f"left D(V) at t = {_f(ld['time'])} ({ld['term']})" if ld else
              f"diverged at t = {_f(dv['time'])}")
-    return {
+    rows = {
         "run": ended,
         "reaches target": f"{_yes(reached)} (error {_f(m['final_error'])}, tol {_f(m['tolerance'])})",
         "time to target": (f"never (claimed ~{_f(claimed)})" if conv is None else
@@ -71,6 +71,14 @@ def verdict_rows(m: dict) -> dict:
                            + (f", over at t = {_f(m['platform_tipped_time'])})" if m["platform_tipped"] else ")"))
                           if m.get("platform_can_tilt") else "—"),
     }
+    chk = m.get("reference_check")
+    if chk and not chk["agree"]:
+        # two integrators of one flow disagree: the numbers are the methods', not the scheme's
+        other = (f"{chk['method']}: {chk['status']} at t = {_f(chk['end_time'])}, "
+                 f"error {_f(chk['final_error'])}")
+        for k in ("run", "reaches target", "time to target", "V non-increasing", "contact-free", "u -> 0"):
+            rows[k] = f"undecided: the integrators disagree (reference: {rows[k]}; {other})"
+    return rows
 
 
 TITLE = "lyapmj validation report"
@@ -87,6 +95,17 @@ def detail_lines(m: dict) -> list[str]:
         lines.append(f"diverged: {m['diverged']['reason']}")
     lines.append(f"final error {_f(m['final_error'], 4)} at t = {_f(m['time_end'], 4)}; "
                  f"V {_f(m['V_initial'], 4)} -> {_f(m['V_final'], 4)}")
+    chk = m.get("reference_check")
+    if chk:
+        lines.append(f"second opinion ({'; '.join(chk['why'])}): {chk['method']} "
+                     f"{'agrees' if chk['agree'] else 'DISAGREES'}: {chk['status']} at t = {_f(chk['end_time'])}, "
+                     f"final error {_f(chk['final_error'], 4)}, end points {_f(chk['final_point_gap'])} apart, "
+                     f"smallest margin {_f(min(chk['min_margin'].values(), default=None))}")
+    integ = m.get("integrator")
+    if isinstance(integ, dict) and "methods" in integ:
+        lines.append("reference: " + ", ".join(f"{k} {v['accepted']} steps ({v['rejected']} rejected)"
+                                               for k, v in integ["methods"].items() if v["accepted"] + v["rejected"])
+                     + f", {integ['switches']} switches; coordinates {integ['coordinates']}")
     tight = sorted(m["min_margin"].items(), key=lambda kv: kv[1])[:3]
     lines.append("smallest margins: " + ", ".join(f"{k} = {_f(v)}" for k, v in tight))
     h = m.get("margin_headroom")
