@@ -528,13 +528,19 @@ def _control_one(F, I, t, Q, Vl, P, V, W, U, G, A, gP, S, b):
         G[b, c] = s
 
 
+@njit(cache=True)
+def _control_row(F, I, Q, Vl, P, V, W, U, G, A, b):
+    t = unpack(I)
+    gP = np.empty(t.nq)
+    S = np.empty(scratch_size(t.nq, t.npts, t.nseg))
+    _control_one(F, I, t, Q, Vl, P, V, W, U, G, A, gP, S, b)
+
+
 @njit(cache=True, parallel=True)
 def _control_par(F, I, Q, Vl, P, V, W, U, G, A):
-    t = unpack(I)
+    # (the tables' tuple type cannot cross into a parallel loop's body)
     for b in prange(Q.shape[0]):
-        gP = np.empty(t.nq)
-        S = np.empty(scratch_size(t.nq, t.npts, t.nseg))
-        _control_one(F, I, t, Q, Vl, P, V, W, U, G, A, gP, S, b)
+        _control_row(F, I, Q, Vl, P, V, W, U, G, A, b)
 
 
 @njit(cache=True)

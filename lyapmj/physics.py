@@ -25,11 +25,16 @@ internal and moves its joints through velocity servos at A(q) v.
 
 from __future__ import annotations
 
+import ctypes
 import math
+from pathlib import Path
 
+import llvmlite.binding as _llvm
 import mujoco
 import numpy as np
+from numba import njit, types
 
+from . import core
 from .trajectory import Trajectory
 
 DISTMAX = 100.0       # distances are capped here; far larger than any scene
@@ -78,7 +83,9 @@ class Scene:
         self.vadr = np.array([m.jnt_dofadr[j] + {"": 0, "x": 0, "y": 1, "yaw": 5}[cp]
                               for j, cp in zip(self.q_joint, self.q_comp)])
         self.yaw = np.array([i for i, cp in enumerate(self.q_comp) if cp == "yaw"], dtype=int)
+        self.yaw_flag = np.array([cp == "yaw" for cp in self.q_comp], dtype=np.bool_)
         self.free = sorted({int(m.jnt_qposadr[j]) for j, cp in zip(self.q_joint, self.q_comp) if cp})
+        self.free_adr = np.array(self.free, dtype=np.int64)
 
         # --- velocities: measured v = C qvel (scale times a joint's or tendon's rate),
         # its actuator takes u / scale; or internal.
@@ -111,6 +118,7 @@ class Scene:
             act[i] = actuator(name, field, integrator=True)
             driven |= set(np.flatnonzero(self.C[i]))
         self.act_meas = act[self.measured]                # the measured velocities' actuators
+        self.meas_idx = np.flatnonzero(self.measured).astype(np.int64)
         self.actadr = np.array([m.actuator_actadr[a] for a in self.act_meas], dtype=int)
         self.C_meas = self.C[self.measured]
         # Coordinates whose joint no measured velocity drives, and which have a
@@ -123,7 +131,7 @@ class Scene:
             if _has(m.actuator, name):
                 self.servo.append(i)
                 self.servo_act.append(actuator(name, f"physics.q.{robot.coords[i]}", integrator=False))
-        self.servo, self.servo_act = np.array(self.servo, int), np.array(self.servo_act, int)
+        self.servo, self.servo_act = np.array(self.servo, np.int64), np.array(self.servo_act, np.int64)
         if (~self.measured).any() and not len(self.servo):
             raise ValueError(f"physics.v: internal velocities need coordinates driven by velocity "
                              f"servos (actuators named like their joints) in {where}")
@@ -280,12 +288,147 @@ def _warnings(d):
     return int(d.warning.number.sum())
 
 
+# ------------------------------------------------------- the closed loop ----
+# The loop runs compiled: numba calls MuJoCo's own mj_step (the C function of
+# the library the Python bindings loaded, by its symbol), so a step of the
+# closed loop costs the physics, the controller and a few array copies, with
+# no Python in between. ``Loop`` (the dm_control environment's path) calls
+# the same compiled read and apply, so both are the same loop, state for state.
+
+def _mujoco_library():
+    here = Path(mujoco.__file__).parent
+    for pattern in ("libmujoco.so*", "libmujoco*.dylib", "mujoco*.dll"):
+        found = sorted(here.glob(pattern))
+        if found:
+            return ctypes.CDLL(str(found[-1]))
+    raise ImportError(f"the MuJoCo library is not beside {mujoco.__file__}")
+
+
+_llvm.add_symbol("mj_step", ctypes.cast(_mujoco_library().mj_step, ctypes.c_void_p).value)
+_mj_step = types.ExternalFunction("mj_step", types.void(types.intp, types.intp))
+
+
+@njit(cache=True)
+def _read(qpos, qvel, qadr, yaw, meas, Cm, v_int, prev, have_prev, q, v):
+    """(q, v) the controller sees: coordinates from qpos (a free joint's yaw
+    from its quaternion, on the branch nearest ``prev``), measured velocities
+    C qvel, the others the loop's own."""
+    for i in range(len(qadr)):
+        if yaw[i]:
+            a = qadr[i] + 3
+            w, x, y, z = qpos[a], qpos[a + 1], qpos[a + 2], qpos[a + 3]
+            qi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+            if have_prev:
+                d = qi - prev[i]
+                qi = prev[i] + (d - 2 * math.pi * round(d / (2 * math.pi)))
+            q[i] = qi
+        else:
+            q[i] = qpos[qadr[i]]
+    v[:] = v_int
+    for r in range(len(meas)):
+        acc = 0.0
+        for j in range(len(qvel)):
+            acc += Cm[r, j] * qvel[j]
+        v[meas[r]] = acc
+
+
+@njit(cache=True)
+def _apply(F, I, t, q, v, u, dt, ctrl, meas, act, scale, servo, servo_act, v_int, A, An, qn):
+    """u to the actuators: acceleration commands to the measured velocities'
+    servos; the planar base's servos get the rates the kinematic model gives at
+    the end of this step (the velocity implicit integration moves them with);
+    the internal velocities integrate u."""
+    for r in range(len(meas)):
+        ctrl[act[r]] = u[meas[r]] / scale[meas[r]]
+    if len(servo):
+        core.A_of(F, I, t, q, A)
+        for i in range(t.nq):
+            acc = 0.0
+            for c in range(t.nv):
+                acc += A[i, c] * v[c]
+            qn[i] = q[i] + dt * acc
+        core.A_of(F, I, t, qn, An)
+        for r in range(len(servo)):
+            acc = 0.0
+            for c in range(t.nv):
+                acc += An[servo[r], c] * (v[c] + dt * u[c])
+            ctrl[servo_act[r]] = acc
+    for c in range(t.nv):
+        v_int[c] += dt * u[c]
+
+
+# how the compiled loop stopped
+STEPPED, DONE, NONFINITE, LEFT, WARNED = 0, 1, 2, 3, 4
+
+
+@njit(cache=True)
+def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
+         qadr, yaw, meas, Cm, act, scale, servo, servo_act, free, vadr,
+         v_int, prev, k0, k1, n,
+         T, Q, Vl, U, Vv, W, QP, QD, tilt, a_real, f_act):
+    """Samples k0 .. k1 - 1 of the closed loop, each read, judged and (but the
+    last, k = n) stepped; returns (k, status, time)."""
+    t = core.unpack(I)
+    nv, nq = t.nv, t.nq
+    S = np.empty(core.scratch_size(nq, t.npts, t.nseg))
+    gP = np.empty(nq)
+    A = np.empty((nq, nv))
+    An = np.empty((nq, nv))
+    qn = np.empty(nq)
+    for k in range(k0, k1):
+        q, v = Q[k], Vl[k]
+        _read(qpos, qvel, qadr, yaw, meas, Cm, v_int, prev, k > 0, q, v)
+        prev[:] = q
+        T[k] = time
+        QP[k] = qpos
+        for i in range(nq):
+            QD[k, i] = qvel[vadr[i]]
+        tl = 0.0
+        for a in free:
+            x, y = qpos[a + 4], qpos[a + 5]
+            tl = max(tl, math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
+        tilt[k] = tl
+        Vv[k], _ = core.control(F, I, t, q, v, W[k], gP, A, U[k], S)
+        # a non-finite state makes V non-finite, so two checks cover it
+        usum = 0.0
+        for c in range(nv):
+            usum += U[k, c]
+        if not (math.isfinite(Vv[k]) and math.isfinite(usum)):
+            return k, NONFINITE, time
+        for i in range(t.m):
+            if W[k, i] <= 0:
+                return k, LEFT, time
+        if k == n:
+            return k, DONE, time
+        _apply(F, I, t, q, v, U[k], dt, ctrl, meas, act, scale, servo, servo_act, v_int, A, An, qn)
+        _mj_step(maddr, daddr)
+        time += dt
+        w = 0
+        for i in range(len(warn)):
+            w += warn[i]
+        if w != warn0:
+            # MuJoCo has reset the state it found unstable: the run ends at
+            # the last good sample
+            return k, WARNED, time
+        for r in range(len(meas)):
+            acc = 0.0
+            for j in range(len(qvel)):
+                acc += Cm[r, j] * qvel[j]
+            a_real[k, meas[r]] = (acc - v[meas[r]]) / dt
+            f_act[k, meas[r]] = act_force[act[r]] / scale[meas[r]]
+    return k1 - 1, STEPPED, time
+
+
+def _warnings(d):
+    return int(d.warning.number.sum())
+
+
 class Loop:
     """A closed loop's interface to one MjData: ``read`` gives the (q, v) the
     controller sees; ``apply`` sends its u (acceleration commands to the
     measured velocities' servos, the internal velocities' own integration, the
-    planar base's servo references). ``simulate`` and the dm_control
-    environment (lyapmj.env) both step through it."""
+    planar base's servo references). The dm_control environment (lyapmj.env)
+    steps through it; ``simulate`` runs the same compiled read and apply."""
 
     def __init__(self, scene: Scene, v0):
         self.scene, self.robot = scene, scene.scenario.robot
@@ -293,34 +436,33 @@ class Loop:
         self.v_int = np.asarray(v0, float).copy()    # the internal velocities' own state
         self.q = None
         self.last = None
+        tab = scene.scenario.controller.tables
+        self._tab, self._t = tab, core.unpack(tab.I)
+        self._A, self._An, self._qn = np.empty((tab.nq, tab.nv)), np.empty((tab.nq, tab.nv)), np.empty(tab.nq)
 
     def read(self, d):
         """(q, v) at d's state; call once per step (a free joint's yaw is
         unwrapped against the previous reading)."""
         sc = self.scene
-        self.q = sc.q_from(d.qpos, self.q)
-        v = self.v_int.copy()
-        v[sc.measured] = sc.C_meas @ d.qvel
-        self.last = (self.q, v)
-        return self.q, v
+        q, v = np.empty(len(sc.qadr)), np.empty(len(self.v_int))
+        prev = self.q if self.q is not None else q
+        _read(d.qpos, d.qvel, sc.qadr, sc.yaw_flag, sc.meas_idx, sc.C_meas, self.v_int, prev,
+              self.q is not None, q, v)
+        self.q = q
+        self.last = (q, v)
+        return q, v
 
     def apply(self, d, q, v, u, A=None):
-        sc, meas, dt = self.scene, self.scene.measured, self.dt
-        d.ctrl[sc.act_meas] = u[meas] / sc.scale[meas]
-        if len(sc.servo):
-            # The servos realise the rates the kinematic model gives at the end of
-            # this step (the velocity that implicit integration moves them with).
-            A = self.robot.A(q[None])[0] if A is None else A
-            q_next = q + dt * (A @ v)
-            d.ctrl[sc.servo_act] = (self.robot.A(q_next[None])[0] @ (v + dt * u))[sc.servo]
-        self.v_int += dt * u
+        sc = self.scene
+        _apply(self._tab.F, self._tab.I, self._t, np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
+               np.ascontiguousarray(u, float), self.dt, d.ctrl, sc.meas_idx, sc.act_meas, sc.scale, sc.servo,
+               sc.servo_act, self.v_int, self._A, self._An, self._qn)
 
 
 def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
     scene = scene or Scene(scenario)
-    m, ctrl = scene.model, scenario.controller
+    m, tab = scene.model, scenario.controller.tables
     d = scene.data_at(scenario.q0, scenario.v0)
-    loop = Loop(scene, scenario.v0)
     dt = m.opt.timestep
     n = int(round(duration / dt))
     nq, nv, nm = len(scenario.q0), len(scenario.v0), len(scenario.potential.names)
@@ -335,50 +477,45 @@ def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
     eq_viol = np.zeros(n + 1)          # largest |violation| of an equality row (closed chains)
     eq_force = np.zeros(n + 1)         # norm of the equality constraint forces
     act_force = np.zeros((n + 1, nv))
-    EQ = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
     V = np.empty(n + 1)
     W = np.empty((n + 1, nm))
-    left, diverged = None, None
+    v_int = np.asarray(scenario.v0, float).copy()
+    prev = np.zeros(nq)
+    warn = d.warning.number
     warn0 = _warnings(d)
     names = scenario.potential.names
-    meas = scene.measured
-    has_free = bool(scene.free)
-    k = 0
-    for k in range(n + 1):
-        qk, vk = loop.read(d)
-        t[k], q[k], v[k], qpos[k], qdot[k] = d.time, qk, vk, d.qpos, d.qvel[scene.vadr]
-        if has_free:
-            tilt[k] = scene.tilt(d.qpos)
-        ev = ctrl.evaluate(qk[None], vk[None])
-        V[k], W[k], u[k] = ev["V"][0], ev["W"][0], ev["u"][0]
-        # A non-finite state makes V non-finite, so two scalar checks cover it.
-        if not (math.isfinite(V[k]) and math.isfinite(u[k].sum())):
-            diverged = {"time": float(d.time), "reason": "non-finite state, V or u"}
-            break
-        if nm and W[k].min() <= 0:
-            i = int(np.argmin(W[k]))
-            where = "initial state outside D(V)" if k == 0 else "the physics state left D(V)"
-            left = {"term": names[i], "time": float(d.time),
-                    "reason": f"{where}: {names[i]} = {W[k, i]:.6g} <= 0"}
-            break
-        if k == n:
-            break
-        loop.apply(d, qk, vk, u[k], ev["A"][0])
-        mujoco.mj_step(m, d)
-        if _warnings(d) != warn0:
-            # MuJoCo has reset the state it found unstable: the run ends at the
-            # last good sample, and the verdict says when and why.
-            kinds = [mujoco.mjtWarning(i).name for i, w in enumerate(d.warning) if w.number]
-            diverged = {"time": float(t[k] + dt), "reason": f"MuJoCo warning {', '.join(kinds)}"}
-            break
-        a_real[k, meas] = (scene.C_meas @ d.qvel - vk[meas]) / dt
-        # in v's units (force conjugate to v: power = act_force . v)
-        act_force[k, meas] = d.actuator_force[scene.act_meas] / scene.scale[meas]
-        if m.neq:
+    time = float(d.time)
+
+    def run(k0, k1, time):
+        return _run(tab.F, tab.I, m._address, d._address, d.qpos, d.qvel, d.ctrl, d.actuator_force, warn, warn0,
+                    dt, time, scene.qadr, scene.yaw_flag, scene.meas_idx, scene.C_meas, scene.act_meas,
+                    scene.scale, scene.servo, scene.servo_act, scene.free_adr, scene.vadr, v_int, prev,
+                    k0, k1, n, t, q, v, u, V, W, qpos, qdot, tilt, a_real, act_force)
+
+    if m.neq:
+        # closed chains: the equality rows' violation and force are read after
+        # each step (they live in MuJoCo's per-step arena)
+        EQ = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+        for k in range(n + 1):
+            k, status, time = run(k, k + 1, time)
+            if status != STEPPED:
+                break
             rows = d.efc_type[:d.nefc] == EQ
             if rows.any():
                 eq_viol[k] = np.abs(d.efc_pos[:d.nefc][rows]).max()
                 eq_force[k] = np.linalg.norm(d.efc_force[:d.nefc][rows])
+    else:
+        k, status, time = run(0, n + 1, time)
+    left = diverged = None
+    if status == NONFINITE:
+        diverged = {"time": float(t[k]), "reason": "non-finite state, V or u"}
+    elif status == LEFT:
+        i = int(np.argmin(W[k]))
+        where = "initial state outside D(V)" if k == 0 else "the physics state left D(V)"
+        left = {"term": names[i], "time": float(t[k]), "reason": f"{where}: {names[i]} = {W[k, i]:.6g} <= 0"}
+    elif status == WARNED:
+        kinds = [mujoco.mjtWarning(i).name for i, w in enumerate(d.warning) if w.number]
+        diverged = {"time": float(t[k] + dt), "reason": f"MuJoCo warning {', '.join(kinds)}"}
     end = k + 1
     return Trajectory(
         engine="physics", t=t[:end], q=q[:end], v=v[:end], u=u[:end], V=V[:end], W=W[:end],

@@ -172,6 +172,20 @@ class Potential:
         self.beta = np.array([t.beta for t in self.terms])
         self.tables = robot.tables(**self.parts)
 
+    @property
+    def kink_features(self):
+        """The features inside an |.| (absolute bounds and attractions), where
+        a derivative is one-sided."""
+        b, f = self.parts["bounds"], self.parts["attraction"]
+        return np.concatenate([b["idx"][b["abs"] > 0], f["idx"][f["abs"] > 0]]).astype(int)
+
+    def features(self, q):
+        """X = [p0.x, p0.y, p1.x, ..., q0, q1, ...] (B, nf) and the point Jacobians (B, 2 n_points, nq)."""
+        q = np.atleast_2d(q)
+        pos, jac, _, _, _ = core.geometry(self.tables, q)
+        B = len(q)
+        return np.concatenate([pos.reshape(B, -1), q], axis=1), jac.reshape(B, -1, self.nq)
+
     def margins(self, q):
         """W (B, m) and grad W (B, m, nq), in the order of ``names``."""
         _, _, _, W, dW = core.geometry(self.tables, q, with_margins=True)

@@ -33,7 +33,7 @@ def random_states_in_domain(s, n, rng, spread=0.3):
     W0 = s.potential.margins(s.q0[None])[0][0]
     pot = s.potential
     # the features inside an |.| (abs margins, abs attraction): their kinks are avoided
-    kinks = np.concatenate([pot._b_idx[pot._b_absf > 0], pot._f_idx[pot._f_absf > 0]]).astype(int)
+    kinks = pot.kink_features
     floor = np.minimum(1e-2, 0.5 * W0)
     while len(out) < n:
         q = s.q0 + spread * rng.standard_normal(len(s.q0))
