@@ -1,17 +1,29 @@
 """Speed of lyapmj, measured as ratios in one run (not a test).
 
-    python benchmarks/bench.py
+    python benchmarks/bench.py [--validate]
 
-1. bare ``mj_step`` of the arm model, per step;
-2. closed-loop physics (controller + step), per step, and its ratio to 1;
-3. the controller alone for a batch of B states, per state;
-4. the kinematic reference against a naive baseline (scipy LSODA with a
-   central finite-difference gradient of P) at the same tolerance.
+1. closed-loop physics (controller + step) against a bare ``mj_step`` of the
+   same model from the same state, per step, on every kind of built-in scene;
+2. the controller u for one state on every built-in, and per state for a
+   batch of 1024;
+3. the kinematic reference against a naive baseline written here in plain
+   numpy, independent of lyapmj's classes: P of Table 3.2 as one function of
+   (q, c), its gradient by central differences, scipy's LSODA at the
+   reference's tolerances, on arm-moving-obstacle over 20 units;
+4. the cost of a default video against the physics run it shows;
+5. with ``--validate``: ``lyapmj validate`` (every scenario and variant, both
+   engines, figures and searches, no video), first with an empty compilation
+   cache, then with the cache the first run left.
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -29,7 +41,7 @@ def best_of(fn, repeat=3):
     return min(times), out
 
 
-def bare_step(scene, n=20000):
+def bare_step(scene, n):
     m = scene.model
     d = scene.data_at(scene.scenario.q0, scene.scenario.v0)
     t, _ = best_of(lambda: [mujoco.mj_step(m, d) for _ in range(n)])
@@ -41,69 +53,41 @@ def closed_loop(s, scene, T):
     return t / (len(tr.t) - 1), tr
 
 
-def batched_closed_loop(s, scene, N, nstep=500):
-    """N copies of the closed loop stepped together: one batched controller call
-    and one multi-threaded ``mujoco.rollout`` step per time step. What the batch
-    axis buys; not the judged single runs."""
-    from mujoco import rollout
-    m = scene.model
-    # the batched loop reads v straight from qvel: an arm, whose v are its joint rates
-    assert scene.measured.all() and np.all(scene.scale == 1), "the batched benchmark drives an arm"
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    d0 = scene.data_at(s.q0, s.v0)
-    st = np.empty(mujoco.mj_stateSize(m, spec))
-    mujoco.mj_getState(m, d0, st, spec)
-    rng = np.random.default_rng(0)
-    S = np.tile(st, (N, 1))
-    S[:, 1 + scene.qadr] += 1e-3 * rng.standard_normal((N, len(scene.qadr)))  # distinct states
-    qcol, vcol = 1 + scene.qadr, 1 + m.nq + scene.vadr                    # [time, qpos, qvel, act]
-    U = np.zeros((N, 1, m.nu))
-    datas = [mujoco.MjData(m) for _ in range(2)]
-    with rollout.Rollout(nthread=2) as ro:
-        t0 = time.perf_counter()
-        for _ in range(nstep):
-            U[:, 0, scene.act_meas] = s.controller.u(S[:, qcol], S[:, vcol])
-            S = ro.rollout(m, datas, S, U, nstep=1)[0][:, 0]
-        return (time.perf_counter() - t0) / (nstep * N)
+# --------------------------------------------------- the naive baseline ----
+# Table 3.2 written out by hand: links 3, 2.5, 2; walls a = 4.5, b = 6; the
+# circle of radius 1 at (c1, c2) driven to (2, 4.3); the tip to (2.5, 5).
+_BETA = np.array([0.01, 0.01, 0.01, 0.01, 0.1, 10, 10, 1, 1, 1, 0.5, 0.05, 1, 0.01, 2, 0.01, 1e-5])
+_ALPHA = np.array([100.0, 200, 300, 30, 300])
 
 
-def naive_reference(s, T, rtol, atol):
-    """LSODA on dq/dt = v, dv/dt = -alpha v - grad P, grad P by central differences."""
-    pot, alpha, nq = s.potential, s.controller.alpha, len(s.q0)
-    h = 1e-7
+def naive_P(y):
+    th1, th2, th3, c1, c2 = y
+    e1 = np.array([3 * np.cos(th1), 3 * np.sin(th1)])
+    e2 = e1 + 2.5 * np.array([np.cos(th1 + th2), np.sin(th1 + th2)])
+    x = e2 + 2 * np.array([np.cos(th1 + th2 + th3), np.sin(th1 + th2 + th3)])
+    F = 0.5 * ((x[0] - 2.5) ** 2 + (x[1] - 5) ** 2 + (c1 - 2) ** 2 + (c2 - 4.3) ** 2)
+    W = np.array([abs(th2), np.pi - abs(th2), abs(th3), np.pi - abs(th3), x[0], 4.5 - x[0], x[1], 6 - x[1],
+                  th1, np.pi / 2 - th1, 6 - e1[1], 4.5 - e1[0], 6 - e2[1], 4.5 - e2[0], e2[1], e2[0],
+                  0.5 * ((x[0] - c1) ** 2 + (x[1] - c2) ** 2 - 1)])
+    return F * (1 + np.sum(_BETA / W))
 
-    def P(q):
-        return pot.evaluate(q[None])[0][0]
 
+def naive_reference(y0, T, rtol, atol, h=1e-6):
     def f(t, y):
-        q, v = y[:nq], y[nq:]
-        g = np.empty(nq)
-        for i in range(nq):
-            e = np.zeros(nq)
+        q, v = y[:5], y[5:]
+        g = np.empty(5)
+        for i in range(5):
+            e = np.zeros(5)
             e[i] = h
-            g[i] = (P(q + e) - P(q - e)) / (2 * h)
-        return np.concatenate([v, -alpha * v - g])      # A = I and quadratic K on these arms
+            g[i] = (naive_P(q + e) - naive_P(q - e)) / (2 * h)
+        return np.concatenate([v, -_ALPHA * v - g])
 
-    return solve_ivp(f, (0, T), np.concatenate([s.q0, s.v0]), method="LSODA", rtol=rtol, atol=atol)
-
-
-def lsoda_analytic(s, T, rtol, atol):
-    """The same LSODA with the analytic right-hand side: separates what the
-    analytic gradient buys from what the integrator buys."""
-    nq, c = len(s.q0), s.controller
-
-    def f(t, y):
-        return np.concatenate([y[nq:], c.u(y[None, :nq], y[None, nq:])[0]])
-
-    return solve_ivp(f, (0, T), np.concatenate([s.q0, s.v0]), method="LSODA", rtol=rtol, atol=atol)
+    return solve_ivp(f, (0, T), y0, method="LSODA", rtol=rtol, atol=atol)
 
 
 def render_cost(name="arm-wall"):
     """A default video (640x480, 15 fps, the run's time scale) against the
     physics run it shows."""
-    import tempfile
-    from pathlib import Path
-
     from lyapmj import experiment, render
     s = scenario.load(name)
     scene = physics.Scene(s)
@@ -115,78 +99,70 @@ def render_cost(name="arm-wall"):
     return t_phys, t_vid, info
 
 
+def validate_times():
+    """``lyapmj validate`` twice in a fresh process: with an empty compilation
+    cache (compilation included), then with the cache it left."""
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "cache"))
+        for _ in range(2):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "lyapmj.cli", "validate", "--out", str(Path(tmp) / "out"),
+                            "--quiet"], env=env, check=True, stdout=subprocess.DEVNULL)
+            out.append(time.perf_counter() - t0)
+    return out
+
+
 def main():
     print(f"mujoco {mujoco.__version__}, numpy {np.__version__}")
-    s = scenario.load("arm-wall")                  # the arm model; runs ~5 units in physics
-    scene = physics.Scene(s)
-    bare = bare_step(scene)
-    loop, tr = closed_loop(s, scene, 4.0)
-    print(f"bare mj_step (arm, {mujoco.mjtIntegrator(scene.model.opt.integrator).name}): {bare * 1e6:8.2f} us/step")
-    print(f"closed loop (controller + step):            {loop * 1e6:8.2f} us/step over {len(tr.t) - 1} steps")
-    print(f"ratio closed loop / bare mj_step:           {loop / bare:8.1f} x   (target <= 3)")
+    print("\nclosed-loop physics against a bare mj_step of the same model, per step (target <= 3 x):")
+    for name, variant, T in (("arm-wall", None, 4.0), ("arm-rectangle", "whole-body", 4.0),
+                             ("dual-arm-bar", "whole-body", 2.0), ("diffdrive-1", None, 4.0),
+                             ("carlike-1", "wheeled", 4.0)):
+        s = scenario.load(name, variant)
+        scene = physics.Scene(s)
+        loop, tr = closed_loop(s, scene, T)
+        bare = bare_step(scene, len(tr.t) - 1)
+        kind = f"{name}/{s.variant}"
+        print(f"  {kind:26s} bare {bare * 1e6:7.2f} us, closed loop {loop * 1e6:7.2f} us "
+              f"({len(tr.t) - 1} steps): {loop / bare:5.2f} x")
 
-    for N in (64, 256, 1024):
-        per = batched_closed_loop(s, scene, N)
-        print(f"closed loop, {N:5d} states stepped together:  {per * 1e6:8.2f} us per state-step "
-              f"= {per / bare:5.2f} x bare mj_step")
-
-    c = scenario.load("arm-rectangle").controller
+    print("\nthe controller u (targets: <= 3 us for one state, <= 0.3 us per state at 1024):")
     rng = np.random.default_rng(0)
-    for B in (1, 64, 1024):
-        q = np.array([np.pi / 3, -2 * np.pi / 3, 2 * np.pi / 3]) + 0.05 * rng.standard_normal((B, 3))
-        v = 0.01 * rng.standard_normal((B, 3))
-        n = max(1, 2000 // B)
-        t, _ = best_of(lambda: [c.evaluate(q, v) for _ in range(n)])
-        print(f"controller, batch of {B:5d} states:           {t / n / B * 1e6:8.2f} us/state")
+    for name in scenario.builtin_names():
+        for variant in scenario.variant_names(name):
+            s = scenario.load(name, variant)
+            c = s.controller
+            n = 20000
+            t1, _ = best_of(lambda: [c.u_one(s.q0, s.v0) for _ in range(n)])
+            B = 1024
+            q = s.q0 + 1e-3 * rng.standard_normal((B, len(s.q0)))
+            v = s.v0 + 1e-3 * rng.standard_normal((B, len(s.v0)))
+            tb, _ = best_of(lambda: [c.u(q, v) for _ in range(20)])
+            print(f"  {name + '/' + variant:32s} {len(s.potential.names):3d} margins: one state "
+                  f"{t1 / n * 1e6:6.2f} us, batch of {B} {tb / 20 / B * 1e6:6.3f} us/state")
 
-    # whole-body avoidance: the cost of margins on every link, same run, same machine
-    for name, base in (("arm-rectangle", "thesis"), ("dual-arm-bar", "cooperative")):
-        cs = {v: scenario.load(name, v) for v in (base, "whole-body")}
-        for B in (1, 1024):
-            per = {}
-            for v, sv in cs.items():
-                q, v0 = np.tile(sv.q0, (B, 1)), np.tile(sv.v0, (B, 1))
-                n = max(1, 2000 // B)
-                t, _ = best_of(lambda: [sv.controller.evaluate(q, v0) for _ in range(n)])
-                per[v] = t / n / B
-            print(f"controller, {name} whole-body ({len(cs['whole-body'].potential.names)} margins) against "
-                  f"{base} ({len(cs[base].potential.names)}), batch {B:4d}: {per['whole-body'] * 1e6:7.2f} against "
-                  f"{per[base] * 1e6:7.2f} us/state = {per['whole-body'] / per[base]:4.2f} x")
-    cs = {v: scenario.load("dual-arm-bar", v) for v in ("cooperative", "whole-body")}
-    loops = {v: closed_loop(sv, physics.Scene(sv), 2.0)[0] for v, sv in cs.items()}
-    print(f"closed loop, dual-arm-bar whole-body against cooperative: {loops['whole-body'] * 1e6:7.1f} against "
-          f"{loops['cooperative'] * 1e6:7.1f} us/step = {loops['whole-body'] / loops['cooperative']:4.2f} x")
+    print("\nthe kinematic reference against the naive baseline (plain numpy P of Table 3.2, central "
+          "differences, LSODA):")
+    s = scenario.load("arm-moving-obstacle")
+    T, rtol, atol = 20.0, kinematic.RTOL, kinematic.ATOL
+    kinematic.integrate(s.controller, s.q0, s.v0, 0.01)
+    t_ref, ref = best_of(lambda: kinematic.integrate(s.controller, s.q0, s.v0, T))
+    y0 = np.concatenate([s.q0, s.v0])
+    t_naive, nv = best_of(lambda: naive_reference(y0, T, rtol, atol), repeat=1)
+    gap = np.max(np.abs(nv.y[:, -1] - np.concatenate([ref.q[-1], ref.v[-1]])))
+    print(f"  arm-moving-obstacle, {T:g} units, rtol {rtol:g}, atol {atol:g}: reference {t_ref:.3f} s "
+          f"({ref.extra['steps']} steps, {ref.extra['rhs_evaluations']} evaluations), naive {t_naive:.2f} s "
+          f"({nv.nfev} evaluations): {t_naive / t_ref:6.1f} x (target >= 50); final states differ by {gap:.1e}")
 
     t_phys, t_vid, info = render_cost()
-    print(f"video of arm-wall ({info['frames']} frames, {info['width']}x{info['height']}, {info['fps']} fps, "
-          f"{info['backend']}): {t_vid:.2f} s against its physics run {t_phys:.2f} s = "
-          f"{t_vid / t_phys:.2f} x   (target <= 2)")
+    print(f"\nvideo of arm-wall ({info['frames']} frames, {info['width']}x{info['height']}, {info['fps']} fps, "
+          f"{info['backend']}): {t_vid:.2f} s against its physics run {t_phys:.2f} s = {t_vid / t_phys:.2f} x")
 
-    print()
-    rtol, atol = kinematic.RTOL, kinematic.ATOL
-    for name, T in (("arm-rectangle", 20.0), ("arm-moving-obstacle", 20.0), ("arm-wall", 20.0)):
-        s = scenario.load(name)
-        t_ref, ref = best_of(lambda: kinematic.integrate(s.controller, s.q0, s.v0, T), repeat=1)
-        end = ref.t[-1]
-        if name == "arm-wall":
-            print(f"{name}: the naive baseline needs a quadratic K; V1 of section 2.6.1 is not one -- skipped")
-            print(f"  reference {t_ref:.2f} s for {end:.4g} units, {ref.extra['steps']} steps")
-            continue
-        t_naive, nv = best_of(lambda: naive_reference(s, end, rtol, atol), repeat=1)
-        gap = np.max(np.abs(nv.y[:, -1] - np.concatenate([ref.q[-1], ref.v[-1]])))
-        note = f" (reference stopped: {ref.left_domain['term']} at t = {end:.4g})" if ref.left_domain else ""
-        print(f"{name}, {end:.4g} units{note}, rtol {rtol:g}:")
-        print(f"  reference {t_ref:7.2f} s ({ref.extra['steps']} steps), naive LSODA + FD grad P "
-              f"{t_naive:7.2f} s ({nv.nfev} RHS evaluations, {nv.nfev * 2 * len(s.q0)} P evaluations)")
-        print(f"  speed-up {t_naive / t_ref:6.2f} x   (target >= 50); final states differ by {gap:.2e}")
-        if gap > 1e-3:
-            print("  (the baseline is not valid here: its finite-difference step is larger than the margin "
-                  "it differentiates, so its gradient straddles the barrier)")
-        t_la, la = best_of(lambda: lsoda_analytic(s, end, rtol, atol), repeat=1)
-        print(f"  LSODA with the analytic gradient (not domain-aware): {t_la:7.2f} s "
-              f"({la.nfev} RHS evaluations): {t_naive / t_la:5.2f} x the naive baseline")
-        print(f"  cost per RHS evaluation: reference {t_ref / (6 * max(ref.extra['steps'] + ref.extra['rejected'], 1)) * 1e6:6.1f} us, "
-              f"naive {t_naive / nv.nfev * 1e6:6.1f} us")
+    if "--validate" in sys.argv:
+        first, second = validate_times()
+        print(f"\nlyapmj validate: {first:.1f} s with an empty compilation cache, {second:.1f} s with it "
+              f"(target <= 30 s)")
 
 
 if __name__ == "__main__":

@@ -102,7 +102,7 @@ class Tables:
         self.nq, self.nv, self.npts, self.nseg, self.m = nq, nv, npts, nseg, sizes["m"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def unpack(I):
     """The sizes and offsets of the packed tables."""
     return Tab(*to_fixed_tuple(I[:_NHEAD], _NHEAD))
@@ -110,7 +110,7 @@ def unpack(I):
 
 # --------------------------------------------------------------- geometry ----
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def points(F, I, t, q, pos, jac, cs):
     """pos (npts, 2) and jac = d pos / d q (npts, 2, nq) at one q; cs (nseg, 2)
     gets L_i (cos phi_i, sin phi_i)."""
@@ -140,7 +140,7 @@ def points(F, I, t, q, pos, jac, cs):
                         jac[k, 1, j] += Tij * cs[i, 0]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def point_hessian(F, I, t, cs, k, a, H, w):
     """H (nq, nq) += w * d^2 p_k[a] / dq^2 (cs from ``points``)."""
     nq, ns = t.nq, t.nseg
@@ -154,13 +154,13 @@ def point_hessian(F, I, t, cs, k, a, H, w):
                         H[j, l] -= e * Tij * F[t.segT + i * nq + l]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _g(kind, x):
     return 1.0 if kind == A_CONST else math.cos(x) if kind == A_COS else math.sin(x) if kind == A_SIN \
         else math.tan(x)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def A_of(F, I, t, q, A):
     """A (nq, nv) at one q."""
     A[:] = 0.0
@@ -169,7 +169,7 @@ def A_of(F, I, t, q, A):
         A[r, c] += F[t.acoef + e] * _g(g, q[x])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def dA_terms(F, I, t, q, v, g, dAv, dATg):
     """dAv (nq, nq) += d(A(q) v)/dq and dATg (nv, nq) += d(A(q)^T g)/dq, v and g fixed."""
     for e in range(t.ne):
@@ -185,14 +185,14 @@ def dA_terms(F, I, t, q, v, g, dAv, dATg):
 
 # ------------------------------------------------------------- the margins ----
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _X(t, f, pos, q):
     """Feature f: a point's axis or a coordinate."""
     n2 = 2 * t.npts
     return q[f - n2] if f >= n2 else pos[f // 2, f % 2]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _feature_grad(t, f, jac, g, w):
     """g (nq) += w * d X_f / dq."""
     n2 = 2 * t.npts
@@ -204,7 +204,7 @@ def _feature_grad(t, f, jac, g, w):
             g[j] += w * jac[k, a, j]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _bound(F, I, t, j, pos, q):
     """(W, dW/dX_f) of bound j: W = s (g(X_f) - c)."""
     x = _X(t, I[t.b_idx + j], pos, q)
@@ -216,7 +216,7 @@ def _bound(F, I, t, j, pos, q):
 # state resting exactly on the kink without a push either way.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _ends(F, I, t, j, pos, E):
     """The four ends [a, b, c, e] of distance term j into E (4, 2): a robot
     point times its moving flag plus a fixed position."""
@@ -227,17 +227,17 @@ def _ends(F, I, t, j, pos, E):
             E[n, a] = mv * pos[p, a] + F[t.c_fix + 8 * j + 2 * n + a]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _onto(k):
     return 2 if k < 2 else 0        # the start of the other segment of end k
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _far(k):
     return 3 if k < 2 else 1        # ... and its far end
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def closest(E):
     """The closest pair p = a + s (b - a), o = c + t (e - c) of the segments
     [a, b] and [c, e] (E = [a, b, c, e]); returns (dx, dy, s, t, k, par, crossing)
@@ -273,7 +273,7 @@ def closest(E):
     return sign * bx, sign * by, s, tt, kb, bp, crossing
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _distance_hessian(E, k, par, crossing, H):
     """H (8, 8) = d^2 (1/2 |d|^2) / dE^2 over the ends' coordinates
     [a.x, a.y, b.x, ..., e.y], for the configuration ``closest`` chose."""
@@ -319,7 +319,7 @@ def _distance_hessian(E, k, par, crossing, H):
     H[:] = M.T @ HRU @ M
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _distance_grad(F, I, t, j, jac, dx, dy, s, tt, w, g):
     """g (nq) += w * grad (1/2 |d|^2): by the envelope argument d/da = (1 - s) d,
     d/db = s d, d/dc = -(1 - t) d, d/de = -t d, no derivative of s or t (at an
@@ -337,7 +337,7 @@ def _distance_grad(F, I, t, j, jac, dx, dy, s, tt, w, g):
             g[i] += cw * (dx * jac[p, 0, i] + dy * jac[p, 1, i])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _distance(F, I, t, j, pos, E):
     """W of distance term j, and its closest pair."""
     _ends(F, I, t, j, pos, E)
@@ -345,7 +345,7 @@ def _distance(F, I, t, j, pos, E):
     return 0.5 * F[t.c_side + j] * (dx * dx + dy * dy - F[t.c_r2 + j]), dx, dy, s, tt, k, par, crossing
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def margins(F, I, t, q, pos, jac, W, dW, with_grad):
     """W (m) in report order and, ``with_grad``, grad W into dW (m, nq)."""
     E = np.empty((4, 2))
@@ -363,7 +363,7 @@ def margins(F, I, t, q, pos, jac, W, dW, with_grad):
             _distance_grad(F, I, t, j, jac, dx, dy, s, tt, F[t.c_side + j], dW[i])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def attraction(F, I, t, q, pos, jac, gF):
     """F and grad F into gF (nq)."""
     Fv = 0.0
@@ -381,7 +381,7 @@ def attraction(F, I, t, q, pos, jac, gF):
     return Fv
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def potential(F, I, t, q, pos, jac, cs, W, gP, gS):
     """P; grad P into gP (nq), W into W (m); gS (nq) is scratch:
     grad P = grad F (1 + sum beta/W) - F sum beta grad W / W^2.
@@ -408,7 +408,7 @@ def potential(F, I, t, q, pos, jac, cs, W, gP, gS):
     return Fv * S
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def potential_hessian(F, I, t, q):
     """P, grad P (nq), Hess P (nq, nq), W (m):
     Hess P = S Hess F + grad F grad S^T + grad S grad F^T + F Hess S,
@@ -487,13 +487,13 @@ def potential_hessian(F, I, t, q):
 
 # ------------------------------------------------------------ the control ----
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def scratch_size(nq, npts, nseg):
     """Floats of scratch that ``control`` needs: pos, jac, cs, gS."""
     return 2 * npts + 2 * npts * nq + 2 * nseg + nq
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def control(F, I, t, q, v, W, gP, A, u, S):
     """u into u (nv), W, grad P, A (nq, nv); returns (V, P). S: scratch of
     ``scratch_size`` floats. u = s(v) (-alpha v - A^T grad P), V = K(v) + P."""
@@ -518,7 +518,7 @@ def control(F, I, t, q, v, W, gP, A, u, S):
     return K + P, P
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _control_one(F, I, t, Q, Vl, P, V, W, U, G, A, gP, S, b):
     V[b], P[b] = control(F, I, t, Q[b], Vl[b], W[b], gP, A[b], U[b], S)
     for c in range(t.nv):
@@ -528,7 +528,7 @@ def _control_one(F, I, t, Q, Vl, P, V, W, U, G, A, gP, S, b):
         G[b, c] = s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _control_row(F, I, Q, Vl, P, V, W, U, G, A, b):
     t = unpack(I)
     gP = np.empty(t.nq)
@@ -536,14 +536,14 @@ def _control_row(F, I, Q, Vl, P, V, W, U, G, A, b):
     _control_one(F, I, t, Q, Vl, P, V, W, U, G, A, gP, S, b)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def _control_par(F, I, Q, Vl, P, V, W, U, G, A):
     # (the tables' tuple type cannot cross into a parallel loop's body)
     for b in prange(Q.shape[0]):
         _control_row(F, I, Q, Vl, P, V, W, U, G, A, b)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _control_seq(F, I, Q, Vl, P, V, W, U, G, A):
     t = unpack(I)
     gP = np.empty(t.nq)
@@ -567,7 +567,7 @@ def control_batch(tab: Tables, Q, Vl):
     return {"V": V, "u": U, "G": G, "W": W, "P": P, "A": A}
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _u_one(F, I, q, v, u, W, gP, A, S):
     return control(F, I, unpack(I), q, v, W, gP, A, u, S)[0]
 
@@ -587,7 +587,7 @@ class OneState:
         return u
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _geometry(F, I, Q, pos, jac, A, W, dW, with_margins):
     t = unpack(I)
     cs = np.empty((t.nseg, 2))
@@ -611,7 +611,32 @@ def geometry(tab: Tables, Q, with_margins=False):
     return pos, jac, A, W, dW
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def _margin_row(F, I, Q, W, b):
+    t = unpack(I)
+    pos = np.empty((t.npts, 2))
+    jac = np.empty((t.npts, 2, t.nq))
+    cs = np.empty((t.nseg, 2))
+    dW = np.empty((0, t.nq))
+    points(F, I, t, Q[b], pos, jac, cs)
+    margins(F, I, t, Q[b], pos, jac, W[b], dW, False)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def _margin_values(F, I, Q, W):
+    for b in prange(Q.shape[0]):
+        _margin_row(F, I, Q, W, b)
+
+
+def margin_values(tab: Tables, Q):
+    """W (B, m) alone, spread over the cores: the roadmap's validity checks."""
+    Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
+    W = np.empty((len(Q), tab.m))
+    _margin_values(tab.F, tab.I, Q, W)
+    return W
+
+
+@njit(cache=True, error_model="numpy")
 def _attraction_batch(F, I, Q, Fv, gF):
     t = unpack(I)
     pos = np.empty((t.npts, 2))
@@ -629,7 +654,7 @@ def attraction_batch(tab: Tables, Q):
     return Fv, gF
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _potential_batch(F, I, Q, P, gP, W):
     t = unpack(I)
     pos = np.empty((t.npts, 2))
@@ -649,7 +674,7 @@ def potential_batch(tab: Tables, Q):
     return P, gP, W
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _hessian_batch(F, I, Q, P, gP, HP):
     t = unpack(I)
     for b in range(Q.shape[0]):
@@ -672,14 +697,14 @@ def hessian_batch(tab: Tables, Q):
 # In those coordinates dw_j/dt = u_j / v_j = -alpha_j exp(w_j) - s_j G_j:
 # no step can change a sign that the exact flow keeps.
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def velocity(mode, w, v):
     for j in range(len(w)):
         m = mode[j]
         v[j] = w[j] if m == 0 else 0.0 if m == 2 else m * math.exp(w[j])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs_scratch_size(t):
     """The scratch ``rhs`` needs: v (nv), grad P (nq), A (nq * nv), then ``control``'s."""
     return t.nv + t.nq + t.nq * t.nv + scratch_size(t.nq, t.npts, t.nseg)
@@ -689,7 +714,7 @@ def rhs_scratch(tab: Tables):
     return np.empty(rhs_scratch_size(unpack(tab.I)))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs(F, I, t, mode, z, dz, u, W, S):
     """dz/dt into dz, u and W (S: ``rhs_scratch``); returns (V, finite, in_domain)."""
     nq, nv = t.nq, t.nv
@@ -724,7 +749,7 @@ def rhs(F, I, t, mode, z, dz, u, W, S):
     return V, ok, inside
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs_jacobian(F, I, t, mode, z, J):
     """d(dz/dt)/dz into J (n, n), from the analytic Hessian of P."""
     nq, nv = t.nq, t.nv

@@ -65,7 +65,7 @@ def _residual(s, q):
 
 
 def _valid(s, q):
-    W, _ = s.potential.margins(q)
+    W = s.potential.values(q)
     return np.isfinite(W).all(axis=1) & (W > 0).all(axis=1)
 
 
@@ -84,11 +84,28 @@ def _edges_valid(s, a, b):
     return ok
 
 
+def _pinv(J):
+    """The pseudo-inverse of a batch of wide Jacobians (B, k, nq): J^T (J J^T)^-1
+    where J has full row rank (well conditioned), numpy's SVD where it has not."""
+    JJt = J @ J.transpose(0, 2, 1)
+    k = JJt.shape[1]
+    # J J^T is symmetric positive semi-definite: its determinant against the
+    # k-th power of its mean eigenvalue (the trace / k) says how far from singular
+    scale = (np.trace(JJt, axis1=1, axis2=2) / k) ** k
+    ok = np.linalg.det(JJt) > 1e-10 * scale
+    out = np.empty(J.transpose(0, 2, 1).shape)
+    if ok.any():
+        out[ok] = J[ok].transpose(0, 2, 1) @ np.linalg.inv(JJt[ok])
+    if (~ok).any():
+        out[~ok] = np.linalg.pinv(J[~ok])
+    return out
+
+
 def _project(s, g, iters=30):
     """Gauss-Newton onto the judged target (minimum-norm steps)."""
     for _ in range(iters):
         e, J = _residual(s, g)
-        g = g - np.einsum("bqk,bk->bq", np.linalg.pinv(J), e)
+        g = g - np.einsum("bqk,bk->bq", _pinv(J), e)
     return g
 
 
@@ -102,7 +119,7 @@ def _goals(s, g, iters=100, step=0.02):
         W, dW = s.potential.margins(g)
         grad = dW[np.arange(len(g)), np.argmin(W, axis=1)]
         _, J = _residual(s, g)
-        N = np.eye(nq) - np.einsum("bqk,bkr->bqr", np.linalg.pinv(J), J)
+        N = np.eye(nq) - np.einsum("bqk,bkr->bqr", _pinv(J), J)
         d = np.einsum("bqr,br->bq", N, grad)
         n = np.linalg.norm(d, axis=1, keepdims=True)
         g = _project(s, g + step * d / np.where(n > 0, n, 1.0), iters=3)

@@ -91,7 +91,7 @@ _NEWTON_MAXITER = 8
 _BACKTRACK = 30       # halvings of a Newton update at most
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _lu(M):
     """LU factors of M with partial pivoting, in place; returns the pivots
     (or None-like -1 in piv[0] when singular)."""
@@ -119,7 +119,7 @@ def _lu(M):
     return piv
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _solve(LU, piv, b):
     n = LU.shape[0]
     x = np.empty(n)
@@ -135,7 +135,7 @@ def _solve(LU, piv, b):
     return x
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _norm(e, y0, y1, rtol, atol):
     s = 0.0
     for i in range(len(e)):
@@ -144,7 +144,7 @@ def _norm(e, y0, y1, rtol, atol):
     return math.sqrt(s / len(e))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _eval(F, I, t, mode, z, dz, u, W, S):
     """f at z; returns (V, why) with why OK, DOMAIN or NONFINITE."""
     V, finite, inside = core.rhs(F, I, t, mode, z, dz, u, W, S)
@@ -155,7 +155,7 @@ def _eval(F, I, t, mode, z, dz, u, W, S):
     return V, OK
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _dopri(F, I, t, S, mode, y, h, f0, rtol, atol, y_new, f_new, u_new, W_new, K, ys, e):
     """One explicit attempt; returns (why, err, V_new). K (7, n), ys, e (n): scratch."""
     n = len(y)
@@ -179,7 +179,7 @@ def _dopri(F, I, t, S, mode, y, h, f0, rtol, atol, y_new, f_new, u_new, W_new, K
     return OK, _norm(e, y, y_new, rtol, atol), V
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _radau(F, I, t, S, mode, y, h, f0, J, rtol, atol, y_new, f_new, u_new, W_new, retry):
     """One implicit attempt; returns (why, err, V_new, newton iterations)."""
     n = len(y)
@@ -281,7 +281,7 @@ def _radau(F, I, t, S, mode, y, h, f0, J, rtol, atol, y_new, f_new, u_new, W_new
     return OK, nrm, V, it
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _drive(F, I, mode, state, y, fy, duration, rtol, atol, h_max, h_min, max_steps,
            T_out, Y_out, U_out, V_out, W_out, stats):
     """Integrate from the carried ``state`` = [t, h, method, spell, last_fail,
@@ -525,14 +525,14 @@ def needs_check(traj, duration, final_error, tolerance) -> list[str]:
     return why
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rhs_one(F, I, mode, z, dz, u, W, S):
     t = core.unpack(I)
     V, finite, inside = core.rhs(F, I, t, mode, z, dz, u, W, S)
     return V
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _jac_one(F, I, mode, z, J):
     core.rhs_jacobian(F, I, core.unpack(I), mode, z, J)
 

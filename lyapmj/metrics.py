@@ -158,7 +158,8 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
             m[f"{h.name}_body_tilt_max"] = float(np.max(np.abs(np.angle(np.exp(1j * yaw)))))
     if traj.engine == "kinematic":
         m["integrator"] = {k: traj.extra[k] for k in ("method", "rtol", "atol", "steps", "rejected", "methods",
-                                                      "switches", "rhs_evaluations", "jacobians", "coordinates")}
+                                                      "switches", "rhs_evaluations", "jacobians", "coordinates")
+                           if k in traj.extra}
     if traj.engine == "physics":
         # Velocities kept inside the controller (the planar base's) have no
         # realised acceleration: tracking is judged on the measured ones.

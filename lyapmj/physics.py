@@ -304,11 +304,17 @@ def _mujoco_library():
     raise ImportError(f"the MuJoCo library is not beside {mujoco.__file__}")
 
 
-_llvm.add_symbol("mj_step", ctypes.cast(_mujoco_library().mj_step, ctypes.c_void_p).value)
+_LIB = _mujoco_library()
+for _name in ("mj_step", "mj_kinematics", "mj_geomDistance"):
+    _llvm.add_symbol(_name, ctypes.cast(getattr(_LIB, _name), ctypes.c_void_p).value)
+# pointers travel as integers (the addresses the bindings give)
 _mj_step = types.ExternalFunction("mj_step", types.void(types.intp, types.intp))
+_mj_kinematics = types.ExternalFunction("mj_kinematics", types.void(types.intp, types.intp))
+_mj_geomDistance = types.ExternalFunction(
+    "mj_geomDistance", types.float64(types.intp, types.intp, types.int32, types.int32, types.float64, types.intp))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _read(qpos, qvel, qadr, yaw, meas, Cm, v_int, prev, have_prev, q, v):
     """(q, v) the controller sees: coordinates from qpos (a free joint's yaw
     from its quaternion, on the branch nearest ``prev``), measured velocities
@@ -332,7 +338,7 @@ def _read(qpos, qvel, qadr, yaw, meas, Cm, v_int, prev, have_prev, q, v):
         v[meas[r]] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _apply(F, I, t, q, v, u, dt, ctrl, meas, act, scale, servo, servo_act, v_int, A, An, qn):
     """u to the actuators: acceleration commands to the measured velocities'
     servos; the planar base's servos get the rates the kinematic model gives at
@@ -361,7 +367,7 @@ def _apply(F, I, t, q, v, u, dt, ctrl, meas, act, scale, servo, servo_act, v_int
 STEPPED, DONE, NONFINITE, LEFT, WARNED = 0, 1, 2, 3, 4
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
          qadr, yaw, meas, Cm, act, scale, servo, servo_act, free, vadr,
          v_int, prev, k0, k1, n,
@@ -526,16 +532,22 @@ def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
                "timestep": dt, "integrator": mujoco.mjtIntegrator(m.opt.integrator).name})
 
 
+@njit(cache=True, error_model="numpy")
+def _clearance(maddr, daddr, dqpos, qpos, pairs, out):
+    for i in range(qpos.shape[0]):
+        dqpos[:] = qpos[i]
+        _mj_kinematics(maddr, daddr)
+        for j in range(pairs.shape[0]):
+            out[i, j] = _mj_geomDistance(maddr, daddr, pairs[j, 0], pairs[j, 1], DISTMAX, 0)
+
+
 def clearance(scene: Scene, qpos) -> np.ndarray:
     """Signed distance (N, n_pairs) of every judged pair at each full qpos (N, nq)."""
     m = scene.model
     d = mujoco.MjData(m)
+    qpos = np.ascontiguousarray(qpos, dtype=float)
     out = np.empty((len(qpos), len(scene.pairs)))
-    for i, qi in enumerate(qpos):
-        d.qpos[:] = qi
-        mujoco.mj_kinematics(m, d)
-        for j, (g1, g2) in enumerate(scene.pairs):
-            out[i, j] = mujoco.mj_geomDistance(m, d, g1, g2, DISTMAX, None)
+    _clearance(m._address, d._address, d.qpos, qpos, scene.pairs.astype(np.int32), out)
     return out
 
 

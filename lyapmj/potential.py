@@ -191,6 +191,10 @@ class Potential:
         _, _, _, W, dW = core.geometry(self.tables, q, with_margins=True)
         return W, dW
 
+    def values(self, q):
+        """W (B, m) alone (no gradients), for many states at once."""
+        return core.margin_values(self.tables, q)
+
     def attraction(self, q):
         """F (B,) and grad F (B, nq)."""
         return core.attraction_batch(self.tables, q)

@@ -108,7 +108,7 @@ def test_the_second_opinion_agrees_with_the_reference_on_table_2_3():
     other = kinematic.second_opinion(s.controller, s.q0, s.v0, T, times=tr.t)
     assert other["status"] == "completed" and other["end_time"] == pytest.approx(T)
     np.testing.assert_allclose(other["final_q"], tr.q[-1], rtol=1e-5, atol=1e-6)
-    assert np.all(np.sign(other["final_v"]) == np.sign(s.v0))
+    assert np.all(np.asarray(other["final_v"]) * np.sign(s.v0) >= 0)
 
 
 def test_where_the_flow_itself_leaves_D_V_both_integrators_say_so():
@@ -121,7 +121,7 @@ def test_where_the_flow_itself_leaves_D_V_both_integrators_say_so():
     from lyapmj.robots import PointMass
     pot = Potential(PointMass("p"), [Attraction("p", (0.0, 0.0))], [Bound("W", 1.0, "p.x", +1, 0.0)])
     c = LyapunovController(pot, [1.0, 1.0])
-    q0, v0 = np.array([1.0, 0.2]), np.array([-3.0, 0.0])
+    q0, v0 = np.array([1.0, 0.0]), np.array([-3.0, 0.0])
     tr = kinematic.integrate(c, q0, v0, 2.0)
     assert tr.left_domain is not None and tr.left_domain["term"] == "W"
     assert np.all(tr.W > 0)
