@@ -21,6 +21,8 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
+# SVG text as text, not one path per glyph: smaller files, written in half the time
+matplotlib.rcParams["svg.fonttype"] = "none"
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import patches  # noqa: E402
@@ -54,8 +56,11 @@ def _thin(t, *series):
 def _save(fig, out: Path, name: str) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"{name}.png", out / f"{name}.svg"]
-    fig.savefig(paths[0], dpi=110, bbox_inches="tight")
-    fig.savefig(paths[1], bbox_inches="tight")
+    # the tight bounding box once (a draw), then both files inside it: asking
+    # each savefig for a tight box draws every figure twice more
+    box = fig.get_tightbbox(fig.canvas.get_renderer()).padded(0.1)
+    fig.savefig(paths[0], dpi=110, bbox_inches=box)
+    fig.savefig(paths[1], bbox_inches=box)
     plt.close(fig)
     return paths
 

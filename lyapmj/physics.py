@@ -32,7 +32,8 @@ from pathlib import Path
 import llvmlite.binding as _llvm
 import mujoco
 import numpy as np
-from numba import njit, types
+from numba import carray, njit, types
+from numba.extending import intrinsic
 
 from . import core
 from .trajectory import Trajectory
@@ -163,6 +164,9 @@ class Scene:
                 raise ValueError(f"hold.body: {h.body!r} needs joints slide x, slide y, hinge z")
             self.holds.append((h, m.jnt_qposadr[j0:j0 + 3].copy(), m.body_pos[b, :2].copy()))
 
+        # equality rows (closed chains) read by the compiled loop after every step
+        self.eq_rows, self.efc_offsets = _equality_rows(m, scenario, self)
+
     def q_from(self, qpos, prev=None):
         """Robot coordinates from one full qpos; a free joint's yaw is taken on the
         branch nearest ``prev`` (so a heading can wind past pi)."""
@@ -249,6 +253,67 @@ class Scene:
                 col = jacp[:, dof]
                 if col @ col > 0:
                     d.qvel[dof] -= col @ (jacp @ d.qvel) / (col @ col)
+
+
+def _equality_rows(m, scenario, scene):
+    """How many constraint rows the model's equalities make (MuJoCo puts them
+    first among the constraint rows), and where mjData keeps the pointers to
+    the per-step constraint arrays efc_pos and efc_force (they move within the
+    arena as contacts come and go), so that the compiled loop can read the
+    equality rows' violation and force after every step. Found by looking for
+    the arrays' current addresses among mjData's words, and checked after a
+    step; (0, None) where the model has no equality."""
+    if not m.neq:
+        return 0, None
+    d = scene.data_at(scenario.q0, scenario.v0)
+    EQ = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+    rows = int(np.sum(d.efc_type[:d.nefc] == EQ))
+    if not rows or not np.all(d.efc_type[:rows] == EQ):
+        raise ValueError("scene: the equality constraints' rows are not the first constraint rows")
+    want = {"efc_pos": d.efc_pos.ctypes.data, "efc_force": d.efc_force.ctypes.data}
+    found = {}
+    for off in range(0, 1 << 21, 8):          # mjData is ~200 kB; its pointers come last
+        w = ctypes.c_uint64.from_address(d._address + off).value
+        for k, a in want.items():
+            if w == a and k not in found:
+                found[k] = off
+        if len(found) == 2:
+            break
+    else:
+        raise ValueError("scene: the constraint arrays' pointers were not found in mjData")
+    offsets = np.array([found["efc_pos"], found["efc_force"]], dtype=np.int64)
+    mujoco.mj_step(m, d)
+    for k, off in zip(("efc_pos", "efc_force"), offsets):
+        if ctypes.c_uint64.from_address(d._address + int(off)).value != getattr(d, k).ctypes.data:
+            raise ValueError(f"scene: mjData's {k} pointer is not where it was found")
+    return rows, offsets
+
+
+@intrinsic
+def _f64_at(typingctx, addr):
+    """The float64 array MuJoCo keeps at an address (an integer)."""
+    def codegen(context, builder, sig, args):
+        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
+    return types.CPointer(types.float64)(types.intp), codegen
+
+
+@intrinsic
+def _i64_at(typingctx, addr):
+    def codegen(context, builder, sig, args):
+        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.int64)))
+    return types.CPointer(types.int64)(types.intp), codegen
+
+
+@njit(cache=True, error_model="numpy")
+def _equality(daddr, offsets, rows):
+    """(largest |violation|, norm of the force) of the first ``rows`` constraint rows."""
+    pos = carray(_f64_at(carray(_i64_at(daddr + offsets[0]), 1)[0]), rows)
+    frc = carray(_f64_at(carray(_i64_at(daddr + offsets[1]), 1)[0]), rows)
+    viol, f2 = 0.0, 0.0
+    for i in range(rows):
+        viol = max(viol, abs(pos[i]))
+        f2 += frc[i] * frc[i]
+    return viol, math.sqrt(f2)
 
 
 def _has(accessor, name):
@@ -370,8 +435,8 @@ STEPPED, DONE, NONFINITE, LEFT, WARNED = 0, 1, 2, 3, 4
 @njit(cache=True, error_model="numpy")
 def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
          qadr, yaw, meas, Cm, act, scale, servo, servo_act, free, vadr,
-         v_int, prev, k0, k1, n,
-         T, Q, Vl, U, Vv, W, QP, QD, tilt, a_real, f_act):
+         v_int, prev, k0, k1, n, eq_rows, efc_offsets,
+         T, Q, Vl, U, Vv, W, QP, QD, tilt, a_real, f_act, eq_viol, eq_force):
     """Samples k0 .. k1 - 1 of the closed loop, each read, judged and (but the
     last, k = n) stepped; returns (k, status, time)."""
     t = core.unpack(I)
@@ -422,6 +487,8 @@ def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
                 acc += Cm[r, j] * qvel[j]
             a_real[k, meas[r]] = (acc - v[meas[r]]) / dt
             f_act[k, meas[r]] = act_force[act[r]] / scale[meas[r]]
+        if eq_rows:
+            eq_viol[k], eq_force[k] = _equality(daddr, efc_offsets, eq_rows)
     return k1 - 1, STEPPED, time
 
 
@@ -492,26 +559,12 @@ def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
     names = scenario.potential.names
     time = float(d.time)
 
-    def run(k0, k1, time):
-        return _run(tab.F, tab.I, m._address, d._address, d.qpos, d.qvel, d.ctrl, d.actuator_force, warn, warn0,
-                    dt, time, scene.qadr, scene.yaw_flag, scene.meas_idx, scene.C_meas, scene.act_meas,
-                    scene.scale, scene.servo, scene.servo_act, scene.free_adr, scene.vadr, v_int, prev,
-                    k0, k1, n, t, q, v, u, V, W, qpos, qdot, tilt, a_real, act_force)
-
-    if m.neq:
-        # closed chains: the equality rows' violation and force are read after
-        # each step (they live in MuJoCo's per-step arena)
-        EQ = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
-        for k in range(n + 1):
-            k, status, time = run(k, k + 1, time)
-            if status != STEPPED:
-                break
-            rows = d.efc_type[:d.nefc] == EQ
-            if rows.any():
-                eq_viol[k] = np.abs(d.efc_pos[:d.nefc][rows]).max()
-                eq_force[k] = np.linalg.norm(d.efc_force[:d.nefc][rows])
-    else:
-        k, status, time = run(0, n + 1, time)
+    offsets = scene.efc_offsets if scene.eq_rows else np.zeros(2, np.int64)
+    k, status, time = _run(tab.F, tab.I, m._address, d._address, d.qpos, d.qvel, d.ctrl, d.actuator_force, warn,
+                           warn0, dt, time, scene.qadr, scene.yaw_flag, scene.meas_idx, scene.C_meas,
+                           scene.act_meas, scene.scale, scene.servo, scene.servo_act, scene.free_adr, scene.vadr,
+                           v_int, prev, 0, n + 1, n, scene.eq_rows, offsets,
+                           t, q, v, u, V, W, qpos, qdot, tilt, a_real, act_force, eq_viol, eq_force)
     left = diverged = None
     if status == NONFINITE:
         diverged = {"time": float(t[k]), "reason": "non-finite state, V or u"}
