@@ -195,13 +195,19 @@ def main(argv=None) -> int:
             for n in args.scenarios:
                 if n not in known:
                     raise UsageError(f"validate: unknown scenario {n!r} (built-in: {', '.join(known)})")
+            # each process writes its own runs' files and figures; videos are
+            # rendered here, one renderer in one process
             results = experiment.run_many(experiment.all_cases(args.scenarios or None), duration=args.duration,
                                           jobs=args.jobs, search=args.search,
-                                          progress=not args.quiet and sys.stderr.isatty())
+                                          progress=not args.quiet and sys.stderr.isatty(),
+                                          out=out, figures=args.figures)
             all_m, assets = [], {}
             for res in results:
                 sub = out / res.scenario.name / res.scenario.variant
-                files = experiment.write_result(res, sub, figures=args.figures, video=video)
+                files = list(res.files)
+                if video is not None:
+                    from . import render
+                    files.append(Path(render.video(res, sub / "physics" / "video.mp4", **video)["path"]))
                 all_m += [res.metrics[e] for e in experiment.ENGINES]
                 rel = [str(f.relative_to(out)) for f in files]
                 assets[(res.scenario.name, res.scenario.variant)] = {

@@ -637,6 +637,154 @@ def margin_values(tab: Tables, Q):
 
 
 @njit(cache=True, error_model="numpy")
+def _segment_row(F, I, A, B, step, ok, i):
+    t = unpack(I)
+    pos = np.empty((t.npts, 2))
+    jac = np.empty((t.npts, 2, t.nq))
+    cs = np.empty((t.nseg, 2))
+    dW = np.empty((0, t.nq))
+    W = np.empty(t.m)
+    q = np.empty(t.nq)
+    span = 0.0
+    for j in range(t.nq):
+        span = max(span, abs(B[i, j] - A[i, j]))
+    n = max(1, int(math.ceil(span / step)))
+    ok[i] = True
+    for k in range(n + 1):
+        f = k / n
+        for j in range(t.nq):
+            q[j] = A[i, j] + f * (B[i, j] - A[i, j])
+        points(F, I, t, q, pos, jac, cs)
+        margins(F, I, t, q, pos, jac, W, dW, False)
+        for j in range(t.m):
+            if not W[j] > 0:             # NaN included
+                ok[i] = False
+                return
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def _segments_inside(F, I, A, B, step, ok):
+    for i in prange(A.shape[0]):
+        _segment_row(F, I, A, B, step, ok, i)
+
+
+def segments_inside(tab: Tables, A, B, step):
+    """Whether each straight segment A[i] -> B[i] in q stays in D(V), checked
+    at n + 1 evenly spaced points, n = ceil(max |B - A| / step); each check
+    stops at the first point outside."""
+    A = np.ascontiguousarray(np.atleast_2d(A), dtype=float)
+    B = np.ascontiguousarray(np.atleast_2d(B), dtype=float)
+    ok = np.empty(len(A), dtype=np.bool_)
+    _segments_inside(tab.F, tab.I, A, B, float(step), ok)
+    return ok
+
+
+@njit(cache=True, error_model="numpy")
+def _gauss_newton(F, I, t, q, pts, tgt, iters, pos, jac, cs, d):
+    """q moved onto the targets: minimum-norm Gauss-Newton steps
+    dq = -J^T (J J^T + mu)^-1 e, mu a 1e-12 of J J^T's mean eigenvalue (the
+    pseudo-inverse where J has full row rank, still defined where it has not)."""
+    k = 2 * len(pts)
+    J = np.empty((k, t.nq))
+    e = np.empty(k)
+    for _ in range(iters):
+        points(F, I, t, q, pos, jac, cs)
+        for r in range(len(pts)):
+            for a in range(2):
+                e[2 * r + a] = pos[pts[r], a] - tgt[r, a]
+                J[2 * r + a] = jac[pts[r], a]
+        _min_norm(J, e, d)
+        for j in range(t.nq):
+            q[j] -= d[j]
+
+
+@njit(cache=True, error_model="numpy")
+def _min_norm(J, e, d):
+    """d = J^T (J J^T + mu I)^-1 e, by Gaussian elimination on the small
+    symmetric positive definite k x k system (k = 2 per target point)."""
+    k, nq = J.shape
+    M = np.empty((k, k + 1))
+    tr = 0.0
+    for i in range(k):
+        for j in range(k):
+            acc = 0.0
+            for c in range(nq):
+                acc += J[i, c] * J[j, c]
+            M[i, j] = acc
+        tr += M[i, i]
+        M[i, k] = e[i]
+    for i in range(k):
+        M[i, i] += 1e-12 * tr / k
+    for i in range(k):                      # no pivoting needed: positive definite
+        for r in range(i + 1, k):
+            f = M[r, i] / M[i, i]
+            for c in range(i, k + 1):
+                M[r, c] -= f * M[i, c]
+    y = np.empty(k)
+    for i in range(k - 1, -1, -1):
+        acc = M[i, k]
+        for c in range(i + 1, k):
+            acc -= M[i, c] * y[c]
+        y[i] = acc / M[i, i]
+    for c in range(nq):
+        acc = 0.0
+        for i in range(k):
+            acc += J[i, c] * y[i]
+        d[c] = acc
+
+
+@njit(cache=True, error_model="numpy")
+def _goal_row(F, I, G, pts, tgt, iters, step, b):
+    t = unpack(I)
+    pos = np.empty((t.npts, 2))
+    jac = np.empty((t.npts, 2, t.nq))
+    cs = np.empty((t.nseg, 2))
+    W = np.empty(t.m)
+    dW = np.empty((t.m, t.nq))
+    d = np.empty(t.nq)
+    k = 2 * len(pts)
+    J = np.empty((k, t.nq))
+    q = G[b]
+    _gauss_newton(F, I, t, q, pts, tgt, 30, pos, jac, cs, d)
+    for _ in range(iters):
+        points(F, I, t, q, pos, jac, cs)
+        margins(F, I, t, q, pos, jac, W, dW, True)
+        g = dW[np.argmin(W)].copy()
+        for r in range(len(pts)):
+            for a in range(2):
+                J[2 * r + a] = jac[pts[r], a]
+        Jg = np.zeros(k)
+        for i in range(k):
+            for j in range(t.nq):
+                Jg[i] += J[i, j] * g[j]
+        _min_norm(J, Jg, d)                 # the part of g that moves the targets
+        n2 = 0.0
+        for j in range(t.nq):
+            g[j] -= d[j]
+            n2 += g[j] * g[j]
+        nrm = math.sqrt(n2)
+        if nrm > 0:
+            for j in range(t.nq):
+                q[j] += step * g[j] / nrm
+        _gauss_newton(F, I, t, q, pts, tgt, 3, pos, jac, cs, d)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def _goals(F, I, G, pts, tgt, iters, step):
+    for b in prange(G.shape[0]):
+        _goal_row(F, I, G, pts, tgt, iters, step, b)
+
+
+def goals(tab: Tables, G, pts, tgt, iters, step):
+    """Each row of G projected onto the targets (points ``pts`` at ``tgt``),
+    then moved ``iters`` times by ``step`` along the targets' null space up
+    the gradient of its smallest margin, and projected again; in place."""
+    _goals(tab.F, tab.I, G, np.asarray(pts, np.int64), np.ascontiguousarray(tgt, dtype=float), int(iters),
+           float(step))
+    return G
+
+
+@njit(cache=True, error_model="numpy")
 def _attraction_batch(F, I, Q, Fv, gF):
     t = unpack(I)
     pos = np.empty((t.npts, 2))

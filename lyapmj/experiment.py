@@ -9,7 +9,8 @@ import math
 import os
 import sys
 import tempfile
-from dataclasses import dataclass
+import zipfile
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,7 @@ class Result:
     scenario: Scenario
     trajectories: dict[str, Trajectory]
     metrics: dict[str, dict]
+    files: list = field(default_factory=list)     # what write_result wrote, where run_many wrote it
 
 
 def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None,
@@ -66,25 +68,28 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     return Result(s, trajs, out)
 
 
-def run_many(cases, duration=None, jobs=1, progress=False, search=True) -> list[Result]:
+def run_many(cases, duration=None, jobs=1, progress=False, search=True, out=None, figures=True) -> list[Result]:
     """Several (scenario, variant) cases, in ``jobs`` processes; results in the
     order given. Each run is deterministic, so the order of execution changes
-    nothing. ``progress`` shows a bar on stderr."""
+    nothing. With ``out``, each process also writes its runs' files (and
+    figures) under ``out/<scenario>/<variant>/`` (``Result.files``).
+    ``progress`` shows a bar on stderr."""
     cases = list(cases)
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=len(cases), desc="runs", unit="run", file=sys.stderr)
+    args = (duration, search, out, figures)
     try:
         if jobs <= 1 or len(cases) <= 1:
-            out = []
+            res = []
             for c in cases:
-                out.append(_run_case(c, duration, search))
+                res.append(_run_case(c, *args))
                 bar and bar.update()
-            return out
+            return res
         from concurrent.futures import ProcessPoolExecutor
         with ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool:
-            futures = [pool.submit(_run_case, c, duration, search) for c in cases]
+            futures = [pool.submit(_run_case, c, *args) for c in cases]
             for f in futures:
                 f.add_done_callback(lambda _: bar and bar.update())
             return [f.result() for f in futures]
@@ -93,9 +98,12 @@ def run_many(cases, duration=None, jobs=1, progress=False, search=True) -> list[
             bar.close()
 
 
-def _run_case(case, duration, search=True):
+def _run_case(case, duration, search=True, out=None, figures=True):
     name, variant = case
-    return run(name, duration=duration, variant=variant, search=search)
+    res = run(name, duration=duration, variant=variant, search=search)
+    if out is not None:
+        res.files = write_result(res, Path(out) / name / res.scenario.variant, figures=figures)
+    return res
 
 
 def all_cases(names=None):
@@ -148,6 +156,17 @@ def write_atomic(path: Path, data: bytes | str):
         raise
 
 
+def _npz(arrays: dict) -> bytes:
+    """An .npz (numpy.load reads it) deflated at level 1: nearly as small as
+    numpy's savez_compressed (level 6) for these series, in a fraction of the time."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as z:
+        for k, a in arrays.items():
+            with z.open(f"{k}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(a), allow_pickle=False)
+    return buf.getvalue()
+
+
 def write_result(res: Result, out: Path, figures: bool = True, video: dict | None = None) -> list[Path]:
     """DIR/<engine>/metrics.json and DIR/<engine>/trajectory.npz per engine, the
     figures in DIR/figures/, and with ``video`` (the options of render.video)
@@ -155,12 +174,10 @@ def write_result(res: Result, out: Path, figures: bool = True, video: dict | Non
     for engine, m in res.metrics.items():
         write_atomic(out / engine / "metrics.json", json.dumps(jsonable(m), indent=2) + "\n")
         tr = res.trajectories[engine]
-        buf = io.BytesIO()
-        np.savez_compressed(buf, t=tr.t, q=tr.q, v=tr.v, u=tr.u, V=tr.V, W=tr.W,
-                            coords=np.array(res.scenario.robot.coords),
-                            margins=np.array(res.scenario.potential.names),
-                            **{k: v for k, v in tr.extra.items() if isinstance(v, np.ndarray)})
-        write_atomic(out / engine / "trajectory.npz", buf.getvalue())
+        arrays = dict(t=tr.t, q=tr.q, v=tr.v, u=tr.u, V=tr.V, W=tr.W, coords=np.array(res.scenario.robot.coords),
+                      margins=np.array(res.scenario.potential.names),
+                      **{k: v for k, v in tr.extra.items() if isinstance(v, np.ndarray)})
+        write_atomic(out / engine / "trajectory.npz", _npz(arrays))
     files = []
     if figures:
         from . import figures as fig                # matplotlib only when drawing

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import core
 from .potential import Bound, Circle
 
 STEP = 0.01          # edge check resolution, max-norm in q (rad); a witness is verified at STEP / 10
@@ -71,58 +72,18 @@ def _valid(s, q):
 
 def _edges_valid(s, a, b):
     """Whether the straight segments a[i] -> b[i] stay in D(V), checked every STEP."""
-    n = np.maximum(1, np.ceil(np.abs(b - a).max(axis=1) / STEP).astype(int))
-    ok = np.ones(len(a), dtype=bool)
-    for lo in range(0, len(a), 512):            # chunks keep the batch small
-        sl = slice(lo, lo + 512)
-        k = n[sl]
-        rows = np.repeat(np.arange(len(k)), k + 1)
-        frac = np.concatenate([np.linspace(0, 1, m + 1) for m in k])[:, None]
-        q = a[sl][rows] + frac * (b[sl][rows] - a[sl][rows])
-        good = _valid(s, q)
-        ok[sl] = np.logical_and.reduceat(good, np.r_[0, np.cumsum(k + 1)[:-1]])
-    return ok
-
-
-def _pinv(J):
-    """The pseudo-inverse of a batch of wide Jacobians (B, k, nq): J^T (J J^T)^-1
-    where J has full row rank (well conditioned), numpy's SVD where it has not."""
-    JJt = J @ J.transpose(0, 2, 1)
-    k = JJt.shape[1]
-    # J J^T is symmetric positive semi-definite: its determinant against the
-    # k-th power of its mean eigenvalue (the trace / k) says how far from singular
-    scale = (np.trace(JJt, axis1=1, axis2=2) / k) ** k
-    ok = np.linalg.det(JJt) > 1e-10 * scale
-    out = np.empty(J.transpose(0, 2, 1).shape)
-    if ok.any():
-        out[ok] = J[ok].transpose(0, 2, 1) @ np.linalg.inv(JJt[ok])
-    if (~ok).any():
-        out[~ok] = np.linalg.pinv(J[~ok])
-    return out
-
-
-def _project(s, g, iters=30):
-    """Gauss-Newton onto the judged target (minimum-norm steps)."""
-    for _ in range(iters):
-        e, J = _residual(s, g)
-        g = g - np.einsum("bqk,bk->bq", _pinv(J), e)
-    return g
+    return core.segments_inside(s.potential.tables, a, b, STEP)
 
 
 def _goals(s, g, iters=100, step=0.02):
     """Configurations on the target inside D(V): each start projected onto the
-    target, then moved along the target's null space up the gradient of its
-    smallest margin (a redundant arm can slide its elbows while the tip stays)."""
-    g = _project(s, g)
-    nq = g.shape[1]
-    for _ in range(iters):
-        W, dW = s.potential.margins(g)
-        grad = dW[np.arange(len(g)), np.argmin(W, axis=1)]
-        _, J = _residual(s, g)
-        N = np.eye(nq) - np.einsum("bqk,bkr->bqr", _pinv(J), J)
-        d = np.einsum("bqr,br->bq", N, grad)
-        n = np.linalg.norm(d, axis=1, keepdims=True)
-        g = _project(s, g + step * d / np.where(n > 0, n, 1.0), iters=3)
+    target (Gauss-Newton, minimum-norm steps), then moved along the target's
+    null space up the gradient of its smallest margin (a redundant arm can
+    slide its elbows while the tip stays); compiled, row by row."""
+    names = s.robot.point_names
+    goals = {s.controlled_point: s.target, **s.other_targets}
+    g = core.goals(s.potential.tables, np.ascontiguousarray(g, dtype=float), [names.index(p) for p in goals],
+                   np.array(list(goals.values()), dtype=float), iters, step)
     e, _ = _residual(s, g)
     return g[(np.abs(e).max(axis=1) < 1e-9) & _valid(s, g)]
 

@@ -33,7 +33,7 @@ from .metrics import V_RISE_TOL  # noqa: E402
 ENGINE_STYLE = {"kinematic": dict(ls="--", lw=1.2), "physics": dict(ls="-", lw=1.2)}
 
 
-MAX_POINTS = 2500      # per line: a 40 000-step physics run would make a 10 MB SVG
+MAX_POINTS = 1000      # per line (about a point per pixel): a 40 000-step physics run would make a 10 MB SVG
 
 
 def _thin(t, *series):

@@ -35,6 +35,7 @@ the reason.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 from numba import njit
@@ -562,11 +563,20 @@ def second_opinion(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, times=
         _jac_one(tab.F, tab.I, mode, z, J)
         return J
 
+    W0 = core.potential_batch(tab, q0[None])[2][0]
+    if m and not np.all(W0 > 0):
+        i = int(np.argmin(W0))
+        return {"method": "LSODA (ODEPACK, via scipy's odeint), analytic Jacobian", "rtol": rtol, "atol": atol,
+                "status": "left D(V)", "end_time": 0.0, "final_q": q0.tolist(), "final_v": v0.tolist(),
+                "min_margin": {nm: float(W0[j]) for j, nm in enumerate(names)},
+                "left_domain": {"term": names[i], "time": 0.0, "reason": "the initial state is outside D(V)"},
+                "steps": 0, "rhs_evaluations": 0}
     grid = np.arange(0.0, duration, GRID)
     t_all = np.unique(np.concatenate([grid, [duration], [] if times is None else np.asarray(times, float)]))
     t_all = t_all[(t_all >= 0) & (t_all <= duration)]
     z0 = np.concatenate([q0, to_state(mode, v0)])
-    with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")           # a failure is reported with its message below
         Z, info = odeint(f, z0, t_all, Dfun=jac, rtol=rtol, atol=atol, tfirst=True, full_output=True,
                          mxstep=MAX_STEPS, printmessg=False)
     ok = info["message"] == "Integration successful."

@@ -167,25 +167,6 @@ class Scene:
         # equality rows (closed chains) read by the compiled loop after every step
         self.eq_rows, self.efc_offsets = _equality_rows(m, scenario, self)
 
-    def q_from(self, qpos, prev=None):
-        """Robot coordinates from one full qpos; a free joint's yaw is taken on the
-        branch nearest ``prev`` (so a heading can wind past pi)."""
-        q = qpos[self.qadr]
-        for i in self.yaw:
-            w, x, y, z = qpos[self.qadr[i] + 3:self.qadr[i] + 7]
-            q[i] = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-            if prev is not None:
-                q[i] = prev[i] + math.remainder(q[i] - prev[i], 2 * math.pi)
-        return q
-
-    def tilt(self, qpos):
-        """The largest tilt (rad) of a free-joint body's z axis from the vertical."""
-        out = 0.0
-        for a in self.free:
-            x, y = qpos[a + 4], qpos[a + 5]
-            out = max(out, math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
-        return out
-
     def qpos_of(self, q):
         """Full MuJoCo qpos (N, nq) for robot coordinates q (N, ncoords): held
         bodies placed as the thesis assumes (rigidly at the first point plus half

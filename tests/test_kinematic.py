@@ -57,10 +57,10 @@ def test_initial_state_outside_D_V_is_a_verdict_not_a_run():
 
 def test_a_barrier_that_cannot_be_resolved_ends_in_a_verdict_naming_it():
     """Table 2.2 as published drives the tip onto the circle (beta17 = 1e-6 acts
-    only within ~1e-8 of it). With steps no shorter than 1e-3 neither method
+    only within ~1e-8 of it). With steps no shorter than 1e-5 neither method
     can follow the impact: the reference stops there and names W17."""
     s = scenario.load("arm-rectangle")
-    tr = kinematic.integrate(s.controller, s.q0, s.v0, 1.0, h_min=1e-3)
+    tr = kinematic.integrate(s.controller, s.q0, s.v0, 1.0, h_min=1e-5)
     assert tr.left_domain is not None and tr.left_domain["term"] == "W17"
     assert 0 < tr.left_domain["time"] < 1.0
     assert np.all(tr.W > 0) and np.all(np.isfinite(tr.V))

@@ -68,3 +68,30 @@ def test_the_literal_table_2_2_starts_outside_D_V_in_both_engines():
         assert m["left_domain"]["term"] == "W17" and m["left_domain"]["time"] == 0.0
         assert "initial state outside D(V)" in m["left_domain"]["reason"]
         assert m["min_margin"]["W17"] == pytest.approx(-0.33)
+
+
+def test_the_compiled_loop_is_the_python_loop_step_for_step():
+    """simulate runs MuJoCo's mj_step from compiled code; stepped from Python
+    through the same Loop (the dm_control path), with the closed chain's
+    equality rows read from MuJoCo's own arrays, every state and reading is
+    the same, bit for bit."""
+    import mujoco
+    s = scenario.load("dual-arm-bar")
+    sc = physics.Scene(s)
+    n = 50
+    tr = physics.simulate(s, n * sc.model.opt.timestep, sc)
+    d = sc.data_at(s.q0, s.v0)
+    loop = physics.Loop(sc, s.v0)
+    EQ = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+    for k in range(n):
+        q, v = loop.read(d)
+        np.testing.assert_array_equal(d.qpos, tr.extra["qpos"][k])
+        np.testing.assert_array_equal(v, tr.v[k])
+        u = s.controller.u(q[None], v[None])[0]
+        np.testing.assert_array_equal(u, tr.u[k])
+        loop.apply(d, q, v, u)
+        mujoco.mj_step(sc.model, d)
+        rows = d.efc_type[:d.nefc] == EQ
+        assert tr.extra["equality_violation"][k] == np.abs(d.efc_pos[:d.nefc][rows]).max()
+        assert tr.extra["equality_force"][k] == pytest.approx(np.linalg.norm(d.efc_force[:d.nefc][rows]), rel=1e-14)
+    assert tr.extra["equality_violation"][:n].max() > 0
