@@ -127,5 +127,5 @@ def policy(scenario, variant: str | None = None):
 
     def act(time_step):
         o = time_step.observation
-        return s.controller.u(o["q"][None], o["v"][None])[0]
+        return s.controller.u_one(np.asarray(o["q"], float), np.asarray(o["v"], float))
     return act

@@ -61,7 +61,7 @@ def test_a_run_that_leaves_D_V_still_exits_0_with_the_verdict(tmp_path):
 
 
 def test_validate_writes_the_report(tmp_path):
-    r = lyapmj("validate", "--duration", "0.1", "--no-search", "--out", str(tmp_path))
+    r = lyapmj("validate", "--duration", "0.1", "--no-search", "--no-figures", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     report = json.loads((tmp_path / "report.json").read_text())
     assert [(m["scenario"], m["variant"], m["engine"]) for m in report] == [
