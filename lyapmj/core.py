@@ -186,45 +186,45 @@ def dA_terms(F, I, t, q, v, g, dAv, dATg):
 # ------------------------------------------------------------- the margins ----
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _X(t, f, pos, q):
-    """Feature f: a point's axis or a coordinate."""
-    n2 = 2 * t.npts
-    return q[f - n2] if f >= n2 else pos[f // 2, f % 2]
+def _X(f, n2, pos, q):
+    """Feature f: a point's axis or a coordinate (n2 = 2 * the number of points)."""
+    return q[f - n2] if f >= n2 else pos[f >> 1, f & 1]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _feature_grad(t, f, jac, g, w):
+def _feature_grad(f, n2, nq, jac, g, w):
     """g (nq) += w * d X_f / dq."""
-    n2 = 2 * t.npts
     if f >= n2:
         g[f - n2] += w
     else:
-        k, a = f // 2, f % 2
-        for j in range(t.nq):
+        k, a = f >> 1, f & 1
+        for j in range(nq):
             g[j] += w * jac[k, a, j]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _bound(F, I, t, j, pos, q):
-    """(W, dW/dX_f) of bound j: W = s (g(X_f) - c)."""
-    x = _X(t, I[t.b_idx + j], pos, q)
-    s = F[t.b_s + j]
-    if F[t.b_abs + j] != 0.0:
-        return s * (abs(x) - F[t.b_c + j]), s * (1.0 if x > 0 else -1.0 if x < 0 else 0.0)
-    return s * (x - F[t.b_c + j]), s
+def _bound(F, I, j, bi, bs, bc, ba, n2, pos, q):
+    """(W, dW/dX_f) of bound j: W = s (g(X_f) - c) (bi .. ba: the sections' offsets).
+    Helpers take offsets as scalars: a tuple of the tables' 35 offsets handed
+    to a function per term costs more than the term's arithmetic."""
+    x = _X(I[bi + j], n2, pos, q)
+    s = F[bs + j]
+    if F[ba + j] != 0.0:
+        return s * (abs(x) - F[bc + j]), s * (1.0 if x > 0 else -1.0 if x < 0 else 0.0)
+    return s * (x - F[bc + j]), s
 # d|x|/dx is taken as sign(x) with sign(0) = 0: the subgradient that leaves a
 # state resting exactly on the kink without a push either way.
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _ends(F, I, t, j, pos, E):
+def _ends(F, I, j, cp, cm, cf, pos, E):
     """The four ends [a, b, c, e] of distance term j into E (4, 2): a robot
     point times its moving flag plus a fixed position."""
     for n in range(4):
-        p = I[t.c_pts + 4 * j + n]
-        mv = F[t.c_mov + 4 * j + n]
+        p = I[cp + 4 * j + n]
+        mv = F[cm + 4 * j + n]
         for a in range(2):
-            E[n, a] = mv * pos[p, a] + F[t.c_fix + 8 * j + 2 * n + a]
+            E[n, a] = mv * pos[p, a] + F[cf + 8 * j + 2 * n + a]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -320,65 +320,134 @@ def _distance_hessian(E, k, par, crossing, H):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _distance_grad(F, I, t, j, jac, dx, dy, s, tt, w, g):
+def _distance_grad(F, I, j, cp, cm, nq, jac, dx, dy, s, tt, w, g):
     """g (nq) += w * grad (1/2 |d|^2): by the envelope argument d/da = (1 - s) d,
     d/db = s d, d/dc = -(1 - t) d, d/de = -t d, no derivative of s or t (at an
     interior minimum the derivative along s vanishes, at an end s is constant),
     continuous as s or t passes an end. Where the closest pair is not unique
     (parallel links) this is one element of the subdifferential."""
     for n in range(4):
-        m = F[t.c_mov + 4 * j + n]
+        m = F[cm + 4 * j + n]
         if m == 0.0:
             continue
         wt = (1.0 - s) if n == 0 else s if n == 1 else -(1.0 - tt) if n == 2 else -tt
-        p = I[t.c_pts + 4 * j + n]
+        p = I[cp + 4 * j + n]
         cw = w * m * wt
-        for i in range(t.nq):
+        for i in range(nq):
             g[i] += cw * (dx * jac[p, 0, i] + dy * jac[p, 1, i])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _distance(F, I, t, j, pos, E):
+def _distance(F, I, j, cp, cm, cf, cside, cr2, pos, E):
     """W of distance term j, and its closest pair."""
-    _ends(F, I, t, j, pos, E)
+    _ends(F, I, j, cp, cm, cf, pos, E)
     dx, dy, s, tt, k, par, crossing = closest(E)
-    return 0.5 * F[t.c_side + j] * (dx * dx + dy * dy - F[t.c_r2 + j]), dx, dy, s, tt, k, par, crossing
+    return 0.5 * F[cside + j] * (dx * dx + dy * dy - F[cr2 + j]), dx, dy, s, tt, k, par, crossing
 
 
 @njit(cache=True, error_model="numpy")
 def margins(F, I, t, q, pos, jac, W, dW, with_grad):
     """W (m) in report order and, ``with_grad``, grad W into dW (m, nq)."""
+    if not with_grad:
+        _terms(F, I, t, q, pos, jac, W, W, False)
+        return
+    n2, nq = 2 * t.npts, t.nq
+    bi, bs, bc, ba = t.b_idx, t.b_s, t.b_c, t.b_abs
+    cp, cm, cf, cside, cr2 = t.c_pts, t.c_mov, t.c_fix, t.c_side, t.c_r2
     E = np.empty((4, 2))
     for j in range(t.nb):
         i = I[t.b_out + j]
-        W[i], gb = _bound(F, I, t, j, pos, q)
-        if with_grad:
-            dW[i, :] = 0.0
-            _feature_grad(t, I[t.b_idx + j], jac, dW[i], gb)
+        W[i], gb = _bound(F, I, j, bi, bs, bc, ba, n2, pos, q)
+        dW[i, :] = 0.0
+        _feature_grad(I[bi + j], n2, nq, jac, dW[i], gb)
     for j in range(t.nc):
         i = I[t.c_out + j]
-        W[i], dx, dy, s, tt, k, par, crossing = _distance(F, I, t, j, pos, E)
-        if with_grad:
-            dW[i, :] = 0.0
-            _distance_grad(F, I, t, j, jac, dx, dy, s, tt, F[t.c_side + j], dW[i])
+        W[i], dx, dy, s, tt, k, par, crossing = _distance(F, I, j, cp, cm, cf, cside, cr2, pos, E)
+        dW[i, :] = 0.0
+        _distance_grad(F, I, j, cp, cm, nq, jac, dx, dy, s, tt, F[t.c_side + j], dW[i])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def attraction(F, I, t, q, pos, jac, gF):
     """F and grad F into gF (nq)."""
+    n2, nq = 2 * t.npts, t.nq
+    bi, bs, bc, ba = t.b_idx, t.b_s, t.b_c, t.b_abs
+    cp, cm, cf, cside, cr2 = t.c_pts, t.c_mov, t.c_fix, t.c_side, t.c_r2
     Fv = 0.0
     gF[:] = 0.0
     for j in range(t.na):
         f = I[t.f_idx + j]
-        e = _X(t, f, pos, q) - F[t.f_t + j]
+        e = _X(f, n2, pos, q) - F[t.f_t + j]
         if F[t.f_abs + j] != 0.0:
             Fv += abs(e)
             w = 1.0 if e > 0 else -1.0 if e < 0 else 0.0
         else:
             Fv += 0.5 * e * e
             w = e
-        _feature_grad(t, f, jac, gF, w)
+        _feature_grad(f, n2, nq, jac, gF, w)
     return Fv
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _terms(F, I, t, q, pos, jac, W, gS, accumulate):
+    """Every margin W_i into W (report order) from the points; with
+    ``accumulate``, returns S = 1 + sum beta_i / W_i and puts
+    sum beta_i grad W_i / W_i^2 into gS (nq).
+
+    The controller's path: written out without helpers (each call that hands
+    on arrays costs reference counts, several times a term's arithmetic);
+    ``margins`` gives every gradient of the same terms through them."""
+    n2, nq = 2 * t.npts, t.nq
+    S = 1.0
+    if accumulate:
+        gS[:] = 0.0
+    for j in range(t.nb):
+        f = I[t.b_idx + j]
+        x = q[f - n2] if f >= n2 else pos[f >> 1, f & 1]
+        sg = F[t.b_s + j]
+        if F[t.b_abs + j] != 0.0:
+            w = sg * (abs(x) - F[t.b_c + j])
+            gb = sg * (1.0 if x > 0 else -1.0 if x < 0 else 0.0)
+        else:
+            w = sg * (x - F[t.b_c + j])
+            gb = sg
+        W[I[t.b_out + j]] = w
+        if not accumulate:
+            continue
+        beta = F[t.b_beta + j]
+        S += beta / w
+        cw = beta / (w * w) * gb
+        if f >= n2:
+            gS[f - n2] += cw
+        else:
+            for i in range(nq):
+                gS[i] += cw * jac[f >> 1, f & 1, i]
+    E = np.empty((4, 2))
+    for j in range(t.nc):
+        for n in range(4):
+            p = I[t.c_pts + 4 * j + n]
+            mv = F[t.c_mov + 4 * j + n]
+            E[n, 0] = mv * pos[p, 0] + F[t.c_fix + 8 * j + 2 * n]
+            E[n, 1] = mv * pos[p, 1] + F[t.c_fix + 8 * j + 2 * n + 1]
+        dx, dy, sp, tp, k, par, crossing = closest(E)
+        side = F[t.c_side + j]
+        w = 0.5 * side * (dx * dx + dy * dy - F[t.c_r2 + j])
+        W[I[t.c_out + j]] = w
+        if not accumulate:
+            continue
+        beta = F[t.c_beta + j]
+        S += beta / w
+        cw = side * beta / (w * w)
+        for n in range(4):                       # the envelope gradient, see _distance_grad
+            mv = F[t.c_mov + 4 * j + n]
+            if mv == 0.0:
+                continue
+            wt = (1.0 - sp) if n == 0 else sp if n == 1 else -(1.0 - tp) if n == 2 else -tp
+            p = I[t.c_pts + 4 * j + n]
+            c2 = cw * mv * wt
+            for i in range(nq):
+                gS[i] += c2 * (dx * jac[p, 0, i] + dy * jac[p, 1, i])
+    return S
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -387,23 +456,25 @@ def potential(F, I, t, q, pos, jac, cs, W, gP, gS):
     grad P = grad F (1 + sum beta/W) - F sum beta grad W / W^2.
     Meaningful only where every W > 0 (callers check W)."""
     points(F, I, t, q, pos, jac, cs)
-    Fv = attraction(F, I, t, q, pos, jac, gP)
-    S = 1.0
-    gS[:] = 0.0                                  # sum beta_i grad W_i / W_i^2
-    for j in range(t.nb):
-        w, gb = _bound(F, I, t, j, pos, q)
-        W[I[t.b_out + j]] = w
-        beta = F[t.b_beta + j]
-        S += beta / w
-        _feature_grad(t, I[t.b_idx + j], jac, gS, beta / (w * w) * gb)
-    E = np.empty((4, 2))
-    for j in range(t.nc):
-        w, dx, dy, s, tt, k, par, crossing = _distance(F, I, t, j, pos, E)
-        W[I[t.c_out + j]] = w
-        beta = F[t.c_beta + j]
-        S += beta / w
-        _distance_grad(F, I, t, j, jac, dx, dy, s, tt, F[t.c_side + j] * beta / (w * w), gS)
-    for i in range(t.nq):
+    n2, nq = 2 * t.npts, t.nq
+    Fv = 0.0
+    gP[:] = 0.0
+    for j in range(t.na):
+        f = I[t.f_idx + j]
+        e = (q[f - n2] if f >= n2 else pos[f >> 1, f & 1]) - F[t.f_t + j]
+        if F[t.f_abs + j] != 0.0:
+            Fv += abs(e)
+            w = 1.0 if e > 0 else -1.0 if e < 0 else 0.0
+        else:
+            Fv += 0.5 * e * e
+            w = e
+        if f >= n2:
+            gP[f - n2] += w
+        else:
+            for i in range(nq):
+                gP[i] += w * jac[f >> 1, f & 1, i]
+    S = _terms(F, I, t, q, pos, jac, W, gS, True)
+    for i in range(nq):
         gP[i] = gP[i] * S - Fv * gS[i]
     return Fv * S
 
@@ -414,7 +485,9 @@ def potential_hessian(F, I, t, q):
     Hess P = S Hess F + grad F grad S^T + grad S grad F^T + F Hess S,
     S = 1 + sum beta/W, grad S = -sum beta grad W / W^2,
     Hess S = sum beta (2 grad W grad W^T / W^3 - Hess W / W^2)."""
-    nq = t.nq
+    n2, nq = 2 * t.npts, t.nq
+    bi, bs, bc, ba = t.b_idx, t.b_s, t.b_c, t.b_abs
+    cp, cm, cf, cside, cr2 = t.c_pts, t.c_mov, t.c_fix, t.c_side, t.c_r2
     pos = np.empty((t.npts, 2))
     jac = np.empty((t.npts, 2, nq))
     cs = np.empty((t.nseg, 2))
@@ -425,9 +498,9 @@ def potential_hessian(F, I, t, q):
     Fv = 0.0
     for j in range(t.na):
         f = I[t.f_idx + j]
-        e = _X(t, f, pos, q) - F[t.f_t + j]
+        e = _X(f, n2, pos, q) - F[t.f_t + j]
         gx = np.zeros(nq)
-        _feature_grad(t, f, jac, gx, 1.0)
+        _feature_grad(f, n2, nq, jac, gx, 1.0)
         if F[t.f_abs + j] != 0.0:
             Fv += abs(e)
             w = 1.0 if e > 0 else -1.0 if e < 0 else 0.0
@@ -451,20 +524,20 @@ def potential_hessian(F, I, t, q):
         gW[:] = 0.0
         HW[:] = 0.0
         if j < t.nb:
-            w, gb = _bound(F, I, t, j, pos, q)
+            w, gb = _bound(F, I, j, bi, bs, bc, ba, n2, pos, q)
             W[I[t.b_out + j]] = w
             beta = F[t.b_beta + j]
             f = I[t.b_idx + j]
-            _feature_grad(t, f, jac, gW, gb)
+            _feature_grad(f, n2, nq, jac, gW, gb)
             if f < n2:
                 point_hessian(F, I, t, cs, f // 2, f % 2, HW, gb)
         else:
             c = j - t.nb
-            w, dx, dy, s, tt, k, par, crossing = _distance(F, I, t, c, pos, E)
+            w, dx, dy, s, tt, k, par, crossing = _distance(F, I, c, cp, cm, cf, cside, cr2, pos, E)
             side = F[t.c_side + c]
             W[I[t.c_out + c]] = w
             beta = F[t.c_beta + c]
-            _distance_grad(F, I, t, c, jac, dx, dy, s, tt, side, gW)
+            _distance_grad(F, I, c, cp, cm, nq, jac, dx, dy, s, tt, side, gW)
             _distance_hessian(E, k, par, crossing, H8)
             Jn[:] = 0.0
             for n in range(4):
@@ -568,22 +641,27 @@ def control_batch(tab: Tables, Q, Vl):
 
 
 @njit(cache=True, error_model="numpy")
-def _u_one(F, I, q, v, u, W, gP, A, S):
-    return control(F, I, unpack(I), q, v, W, gP, A, u, S)[0]
+def _u_one(F, I, q, v, u, S):
+    """u at one state; S holds W, grad P, A and ``control``'s scratch (one
+    array: every array handed to a compiled function costs its unboxing)."""
+    t = unpack(I)
+    m, nq, nv = t.m, t.nq, t.nv
+    W = S[:m]
+    gP = S[m:m + nq]
+    A = S[m + nq:m + nq + nq * nv].reshape((nq, nv))
+    return control(F, I, t, q, v, W, gP, A, u, S[m + nq + nq * nv:])[0]
 
 
 class OneState:
-    """u at one state with every buffer allocated once: the policy's call."""
+    """u at one state with its scratch allocated once: the policy's call."""
 
     def __init__(self, tab: Tables):
         self.tab = tab
-        self.W, self.gP = np.empty(tab.m), np.empty(tab.nq)
-        self.A = np.empty((tab.nq, tab.nv))
-        self.S = np.empty(scratch_size(tab.nq, tab.npts, tab.nseg))
+        self.S = np.empty(tab.m + tab.nq + tab.nq * tab.nv + scratch_size(tab.nq, tab.npts, tab.nseg))
 
     def u(self, q, v):
         u = np.empty(self.tab.nv)
-        _u_one(self.tab.F, self.tab.I, q, v, u, self.W, self.gP, self.A, self.S)
+        _u_one(self.tab.F, self.tab.I, q, v, u, self.S)
         return u
 
 
