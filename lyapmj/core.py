@@ -273,6 +273,28 @@ def closest(E):
     return sign * bx, sign * by, s, tt, kb, bp, crossing
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _outer_add(H, a, b, w):
+    """H += w a b^T."""
+    for i in range(len(a)):
+        for j in range(len(b)):
+            H[i, j] += w * a[i] * b[j]
+
+
+@njit(cache=True, error_model="numpy")
+def _congruence(M, Hm, H, w):
+    """H += w M^T Hm M."""
+    r, c = M.shape
+    for i in range(c):
+        for j in range(c):
+            acc = 0.0
+            for a in range(r):
+                if M[a, i] != 0.0:
+                    for b in range(r):
+                        acc += M[a, i] * Hm[a, b] * M[b, j]
+            H[i, j] += w * acc
+
+
 @njit(cache=True, error_model="numpy")
 def _distance_hessian(E, k, par, crossing, H):
     """H (8, 8) = d^2 (1/2 |d|^2) / dE^2 over the ends' coordinates
@@ -316,7 +338,7 @@ def _distance_hessian(E, k, par, crossing, H):
         M[a, 2 * o + a] -= 1.0
         M[2 + a, 2 * f + a] += 1.0
         M[2 + a, 2 * o + a] -= 1.0
-    H[:] = M.T @ HRU @ M
+    _congruence(M, HRU, H, 1.0)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -371,8 +393,6 @@ def margins(F, I, t, q, pos, jac, W, dW, with_grad):
 def attraction(F, I, t, q, pos, jac, gF):
     """F and grad F into gF (nq)."""
     n2, nq = 2 * t.npts, t.nq
-    bi, bs, bc, ba = t.b_idx, t.b_s, t.b_c, t.b_abs
-    cp, cm, cf, cside, cr2 = t.c_pts, t.c_mov, t.c_fix, t.c_side, t.c_r2
     Fv = 0.0
     gF[:] = 0.0
     for j in range(t.na):
@@ -450,31 +470,15 @@ def _terms(F, I, t, q, pos, jac, W, gS, accumulate):
     return S
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def potential(F, I, t, q, pos, jac, cs, W, gP, gS):
     """P; grad P into gP (nq), W into W (m); gS (nq) is scratch:
     grad P = grad F (1 + sum beta/W) - F sum beta grad W / W^2.
     Meaningful only where every W > 0 (callers check W)."""
     points(F, I, t, q, pos, jac, cs)
-    n2, nq = 2 * t.npts, t.nq
-    Fv = 0.0
-    gP[:] = 0.0
-    for j in range(t.na):
-        f = I[t.f_idx + j]
-        e = (q[f - n2] if f >= n2 else pos[f >> 1, f & 1]) - F[t.f_t + j]
-        if F[t.f_abs + j] != 0.0:
-            Fv += abs(e)
-            w = 1.0 if e > 0 else -1.0 if e < 0 else 0.0
-        else:
-            Fv += 0.5 * e * e
-            w = e
-        if f >= n2:
-            gP[f - n2] += w
-        else:
-            for i in range(nq):
-                gP[i] += w * jac[f >> 1, f & 1, i]
+    Fv = attraction(F, I, t, q, pos, jac, gP)
     S = _terms(F, I, t, q, pos, jac, W, gS, True)
-    for i in range(nq):
+    for i in range(t.nq):
         gP[i] = gP[i] * S - Fv * gS[i]
     return Fv * S
 
@@ -507,7 +511,7 @@ def potential_hessian(F, I, t, q):
         else:
             Fv += 0.5 * e * e
             w = e
-            HF += np.outer(gx, gx)
+            _outer_add(HF, gx, gx, 1.0)
         gF += w * gx
         if f < n2:
             point_hessian(F, I, t, cs, f // 2, f % 2, HF, w)
@@ -549,12 +553,15 @@ def potential_hessian(F, I, t, q):
                 for a in range(2):
                     Jn[2 * n + a] = mv * jac[p, a]
                     point_hessian(F, I, t, cs, p, a, HW, side * mv * wt * (dx if a == 0 else dy))
-            HW += side * (Jn.T @ H8 @ Jn)
+            _congruence(Jn, H8, HW, side)
         S += beta / w
         gS -= beta / (w * w) * gW
-        HS += beta * (2.0 / (w * w * w) * np.outer(gW, gW) - HW / (w * w))
+        _outer_add(HS, gW, gW, 2.0 * beta / (w * w * w))
+        HS -= beta / (w * w) * HW
     gP = gF * S + Fv * gS
-    HP = S * HF + np.outer(gF, gS) + np.outer(gS, gF) + Fv * HS
+    HP = S * HF + Fv * HS
+    _outer_add(HP, gF, gS, 1.0)
+    _outer_add(HP, gS, gF, 1.0)
     return Fv * S, gP, HP, W
 
 
@@ -700,14 +707,15 @@ def _margin_row(F, I, Q, W, b):
     margins(F, I, t, Q[b], pos, jac, W[b], dW, False)
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
+@njit(cache=True, error_model="numpy")
 def _margin_values(F, I, Q, W):
-    for b in prange(Q.shape[0]):
+    for b in range(Q.shape[0]):
         _margin_row(F, I, Q, W, b)
 
 
 def margin_values(tab: Tables, Q):
-    """W (B, m) alone, spread over the cores: the roadmap's validity checks."""
+    """W (B, m) alone: the roadmap's validity checks. (Sequential: validate
+    already runs one process per core, and a parallel loop costs seconds to compile.)"""
     Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
     W = np.empty((len(Q), tab.m))
     _margin_values(tab.F, tab.I, Q, W)
@@ -740,9 +748,9 @@ def _segment_row(F, I, A, B, step, ok, i):
                 return
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
+@njit(cache=True, error_model="numpy")
 def _segments_inside(F, I, A, B, step, ok):
-    for i in prange(A.shape[0]):
+    for i in range(A.shape[0]):
         _segment_row(F, I, A, B, step, ok, i)
 
 
@@ -847,9 +855,9 @@ def _goal_row(F, I, G, pts, tgt, iters, step, b):
         _gauss_newton(F, I, t, q, pts, tgt, 3, pos, jac, cs, d)
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
+@njit(cache=True, error_model="numpy")
 def _goals(F, I, G, pts, tgt, iters, step):
-    for b in prange(G.shape[0]):
+    for b in range(G.shape[0]):
         _goal_row(F, I, G, pts, tgt, iters, step, b)
 
 
@@ -989,7 +997,12 @@ def rhs_jacobian(F, I, t, mode, z, J):
     dAv = np.zeros((nq, nq))
     dG = np.zeros((nv, nq))                       # dG/dq = d(A^T)/dq grad P + A^T Hess P
     dA_terms(F, I, t, q, v, gP, dAv, dG)
-    dG += A.T @ HP
+    for c in range(nv):
+        for r in range(nq):
+            a = A[r, c]
+            if a != 0.0:
+                for l in range(nq):
+                    dG[c, l] += a * HP[r, l]
     J[:nq, :nq] = dAv
     for c in range(nv):
         m = mode[c]
