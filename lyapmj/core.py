@@ -609,18 +609,23 @@ def _control_one(F, I, t, Q, Vl, P, V, W, U, G, A, gP, S, b):
 
 
 @njit(cache=True, error_model="numpy")
-def _control_row(F, I, Q, Vl, P, V, W, U, G, A, b):
+def _control_rows(F, I, Q, Vl, P, V, W, U, G, A, lo, hi):
     t = unpack(I)
     gP = np.empty(t.nq)
     S = np.empty(scratch_size(t.nq, t.npts, t.nseg))
-    _control_one(F, I, t, Q, Vl, P, V, W, U, G, A, gP, S, b)
+    for b in range(lo, hi):
+        _control_one(F, I, t, Q, Vl, P, V, W, U, G, A, gP, S, b)
+
+
+CHUNK = 64           # rows per task of the parallel batch: scratch allocated once per task
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def _control_par(F, I, Q, Vl, P, V, W, U, G, A):
     # (the tables' tuple type cannot cross into a parallel loop's body)
-    for b in prange(Q.shape[0]):
-        _control_row(F, I, Q, Vl, P, V, W, U, G, A, b)
+    n = Q.shape[0]
+    for c in prange((n + CHUNK - 1) // CHUNK):
+        _control_rows(F, I, Q, Vl, P, V, W, U, G, A, c * CHUNK, min(n, (c + 1) * CHUNK))
 
 
 @njit(cache=True, error_model="numpy")
