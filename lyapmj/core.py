@@ -395,16 +395,20 @@ def attraction(F, I, t, q, pos, jac, gF):
     n2, nq = 2 * t.npts, t.nq
     Fv = 0.0
     gF[:] = 0.0
-    for j in range(t.na):
+    for j in range(t.na):                       # written out: see _terms
         f = I[t.f_idx + j]
-        e = _X(f, n2, pos, q) - F[t.f_t + j]
+        e = (q[f - n2] if f >= n2 else pos[f >> 1, f & 1]) - F[t.f_t + j]
         if F[t.f_abs + j] != 0.0:
             Fv += abs(e)
             w = 1.0 if e > 0 else -1.0 if e < 0 else 0.0
         else:
             Fv += 0.5 * e * e
             w = e
-        _feature_grad(f, n2, nq, jac, gF, w)
+        if f >= n2:
+            gF[f - n2] += w
+        else:
+            for i in range(nq):
+                gF[i] += w * jac[f >> 1, f & 1, i]
     return Fv
 
 
