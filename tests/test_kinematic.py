@@ -71,3 +71,28 @@ def test_margin_drop_rule_forbids_jumping_a_barrier():
     tr = kinematic.integrate(s.controller, s.q0, s.v0, 1.0)
     ratio = tr.W[1:] / tr.W[:-1]
     assert np.all(ratio > 1 - kinematic.MARGIN_DROP)
+
+
+def test_a_verdict_that_hangs_on_the_reference_gets_a_second_opinion_that_agrees():
+    """Table 2.2: W17 falls to ~3e-8 of its start, so LSODA integrates the same
+    flow again; both follow the tip round the circle to the same place."""
+    from lyapmj import experiment
+    res = experiment.run("arm-rectangle", engines=("kinematic",), duration=1.5, search=False)
+    chk = res.metrics["kinematic"]["reference_check"]
+    assert chk is not None and "a margin fell below 0.001 of its start" in chk["why"]
+    assert chk["agree"] and chk["status"] == "completed" and chk["end_time"] == 1.5
+    assert chk["final_point_gap"] < 1e-4
+    assert chk["min_margin"]["W17"] > 0
+
+
+def test_where_the_integrators_disagree_the_report_decides_nothing():
+    from lyapmj import experiment, report
+    res = experiment.run("arm-wall", engines=("kinematic",), duration=1.0, search=False)
+    m = res.metrics["kinematic"]
+    m["reference_check"] = dict(m["reference_check"] or {}, agree=False, method="LSODA", status="left D(V)",
+                                end_time=0.5, final_error=1.0, why=["test"], final_point_gap=1.0,
+                                min_margin={"W5": -1.0})
+    rows = report.verdict_rows(m)
+    for k in ("run", "reaches target", "V non-increasing", "contact-free", "u -> 0"):
+        assert rows[k].startswith("undecided: the integrators disagree"), rows[k]
+    assert any("DISAGREES" in line for line in report.detail_lines(m))
