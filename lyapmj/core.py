@@ -140,6 +140,12 @@ def points(F, I, t, q, pos, jac, cs):
                         jac[k, 1, j] += Tij * cs[i, 0]
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _buffers(t):
+    """pos, jac and cs for ``points``."""
+    return np.empty((t.npts, 2)), np.empty((t.npts, 2, t.nq)), np.empty((t.nseg, 2))
+
+
 @njit(cache=True, error_model="numpy")
 def point_hessian(F, I, t, cs, k, a, H, w):
     """H (nq, nq) += w * d^2 p_k[a] / dq^2 (cs from ``points``)."""
@@ -390,6 +396,14 @@ def margins(F, I, t, q, pos, jac, W, dW, with_grad):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _share(e, absolute):
+    """One attracted axis's share of F and its slope: (|e|, sign e) or (e^2 / 2, e)."""
+    if absolute:
+        return abs(e), (1.0 if e > 0 else -1.0 if e < 0 else 0.0)
+    return 0.5 * e * e, e
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def attraction(F, I, t, q, pos, jac, gF):
     """F and grad F into gF (nq)."""
     n2, nq = 2 * t.npts, t.nq
@@ -398,12 +412,8 @@ def attraction(F, I, t, q, pos, jac, gF):
     for j in range(t.na):                       # written out: see _terms
         f = I[t.f_idx + j]
         e = (q[f - n2] if f >= n2 else pos[f >> 1, f & 1]) - F[t.f_t + j]
-        if F[t.f_abs + j] != 0.0:
-            Fv += abs(e)
-            w = 1.0 if e > 0 else -1.0 if e < 0 else 0.0
-        else:
-            Fv += 0.5 * e * e
-            w = e
+        val, w = _share(e, F[t.f_abs + j] != 0.0)
+        Fv += val
         if f >= n2:
             gF[f - n2] += w
         else:
@@ -509,13 +519,10 @@ def potential_hessian(F, I, t, q):
         e = _X(f, n2, pos, q) - F[t.f_t + j]
         gx = np.zeros(nq)
         _feature_grad(f, n2, nq, jac, gx, 1.0)
-        if F[t.f_abs + j] != 0.0:
-            Fv += abs(e)
-            w = 1.0 if e > 0 else -1.0 if e < 0 else 0.0
-        else:
-            Fv += 0.5 * e * e
-            w = e
-            _outer_add(HF, gx, gx, 1.0)
+        val, w = _share(e, F[t.f_abs + j] != 0.0)
+        Fv += val
+        if F[t.f_abs + j] == 0.0:
+            _outer_add(HF, gx, gx, 1.0)             # d^2 (e^2 / 2) = grad e grad e^T + e Hess e
         gF += w * gx
         if f < n2:
             point_hessian(F, I, t, cs, f // 2, f % 2, HF, w)
@@ -708,9 +715,7 @@ def geometry(tab: Tables, Q, with_margins=False):
 @njit(cache=True, error_model="numpy")
 def _margin_row(F, I, Q, W, b):
     t = unpack(I)
-    pos = np.empty((t.npts, 2))
-    jac = np.empty((t.npts, 2, t.nq))
-    cs = np.empty((t.nseg, 2))
+    pos, jac, cs = _buffers(t)
     dW = np.empty((0, t.nq))
     points(F, I, t, Q[b], pos, jac, cs)
     margins(F, I, t, Q[b], pos, jac, W[b], dW, False)
@@ -734,9 +739,7 @@ def margin_values(tab: Tables, Q):
 @njit(cache=True, error_model="numpy")
 def _segment_row(F, I, A, B, step, ok, i):
     t = unpack(I)
-    pos = np.empty((t.npts, 2))
-    jac = np.empty((t.npts, 2, t.nq))
-    cs = np.empty((t.nseg, 2))
+    pos, jac, cs = _buffers(t)
     dW = np.empty((0, t.nq))
     W = np.empty(t.m)
     q = np.empty(t.nq)
@@ -831,9 +834,7 @@ def _min_norm(J, e, d):
 @njit(cache=True, error_model="numpy")
 def _goal_row(F, I, G, pts, tgt, iters, step, b):
     t = unpack(I)
-    pos = np.empty((t.npts, 2))
-    jac = np.empty((t.npts, 2, t.nq))
-    cs = np.empty((t.nseg, 2))
+    pos, jac, cs = _buffers(t)
     W = np.empty(t.m)
     dW = np.empty((t.m, t.nq))
     d = np.empty(t.nq)
@@ -882,9 +883,7 @@ def goals(tab: Tables, G, pts, tgt, iters, step):
 @njit(cache=True, error_model="numpy")
 def _attraction_batch(F, I, Q, Fv, gF):
     t = unpack(I)
-    pos = np.empty((t.npts, 2))
-    jac = np.empty((t.npts, 2, t.nq))
-    cs = np.empty((t.nseg, 2))
+    pos, jac, cs = _buffers(t)
     for b in range(Q.shape[0]):
         points(F, I, t, Q[b], pos, jac, cs)
         Fv[b] = attraction(F, I, t, Q[b], pos, jac, gF[b])
@@ -900,9 +899,7 @@ def attraction_batch(tab: Tables, Q):
 @njit(cache=True, error_model="numpy")
 def _potential_batch(F, I, Q, P, gP, W):
     t = unpack(I)
-    pos = np.empty((t.npts, 2))
-    jac = np.empty((t.npts, 2, t.nq))
-    cs = np.empty((t.nseg, 2))
+    pos, jac, cs = _buffers(t)
     gS = np.empty(t.nq)
     for b in range(Q.shape[0]):
         P[b] = potential(F, I, t, Q[b], pos, jac, cs, W[b], gP[b], gS)
