@@ -10,7 +10,8 @@
   acceleration falls short by about M / (kv dt), see mjcf/arm3/arm_defaults.xml).
   Recorded beside the command: the realised acceleration (qvel' - qvel) / dt,
   the full qpos, actuator forces, and the violation and force of equality
-  constraints (closed chains).
+  constraints (closed chains). The loop is compiled (numba calls MuJoCo's
+  ``mj_step``); ``Loop`` gives the dm_control environment its read and apply.
 * ``clearance``: the signed distance of every judged geom pair along any
   trajectory (physics or kinematic), by setting qpos and asking MuJoCo, so
   both engines are judged by one geometry.
@@ -471,10 +472,6 @@ def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
         if eq_rows:
             eq_viol[k], eq_force[k] = _equality(daddr, efc_offsets, eq_rows)
     return k1 - 1, STEPPED, time
-
-
-def _warnings(d):
-    return int(d.warning.number.sum())
 
 
 class Loop:
