@@ -192,34 +192,24 @@ def dA_terms(F, I, t, q, v, g, dAv, dATg):
 # ------------------------------------------------------------- the margins ----
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _X(f, n2, pos, q):
-    """Feature f: a point's axis or a coordinate (n2 = 2 * the number of points)."""
-    return q[f - n2] if f >= n2 else pos[f >> 1, f & 1]
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _feature_grad(f, n2, nq, jac, g, w):
-    """g (nq) += w * d X_f / dq."""
-    if f >= n2:
-        g[f - n2] += w
-    else:
-        k, a = f >> 1, f & 1
-        for j in range(nq):
-            g[j] += w * jac[k, a, j]
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _bound(F, I, j, bi, bs, bc, ba, n2, pos, q):
-    """(W, dW/dX_f) of bound j: W = s (g(X_f) - c) (bi .. ba: the sections' offsets).
-    Helpers take offsets as scalars: a tuple of the tables' 35 offsets handed
-    to a function per term costs more than the term's arithmetic."""
-    x = _X(I[bi + j], n2, pos, q)
-    s = F[bs + j]
-    if F[ba + j] != 0.0:
-        return s * (abs(x) - F[bc + j]), s * (1.0 if x > 0 else -1.0 if x < 0 else 0.0)
-    return s * (x - F[bc + j]), s
+def _bound_value(x, s, c, absolute):
+    """(W, dW/dx) of a bound W = s (g(x) - c), g the identity or |.|."""
+    if absolute:
+        return s * (abs(x) - c), s * (1.0 if x > 0 else -1.0 if x < 0 else 0.0)
+    return s * (x - c), s
 # d|x|/dx is taken as sign(x) with sign(0) = 0: the subgradient that leaves a
 # state resting exactly on the kink without a push either way.
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _weight(n, s, t):
+    """The envelope weight of end n of the closest pair p = a + s (b - a),
+    o = c + t (e - c): d(1/2 |p - o|^2)/d(end n) = weight * (p - o), with no
+    derivative of s or t (at an interior minimum the derivative along s
+    vanishes, at an end s is constant), continuous as s or t passes an end.
+    Where the closest pair is not unique (parallel links) this is one element
+    of the subdifferential."""
+    return (1.0 - s) if n == 0 else s if n == 1 else -(1.0 - t) if n == 2 else -t
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -347,52 +337,10 @@ def _distance_hessian(E, k, par, crossing, H):
     _congruence(M, HRU, H, 1.0)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _distance_grad(F, I, j, cp, cm, nq, jac, dx, dy, s, tt, w, g):
-    """g (nq) += w * grad (1/2 |d|^2): by the envelope argument d/da = (1 - s) d,
-    d/db = s d, d/dc = -(1 - t) d, d/de = -t d, no derivative of s or t (at an
-    interior minimum the derivative along s vanishes, at an end s is constant),
-    continuous as s or t passes an end. Where the closest pair is not unique
-    (parallel links) this is one element of the subdifferential."""
-    for n in range(4):
-        m = F[cm + 4 * j + n]
-        if m == 0.0:
-            continue
-        wt = (1.0 - s) if n == 0 else s if n == 1 else -(1.0 - tt) if n == 2 else -tt
-        p = I[cp + 4 * j + n]
-        cw = w * m * wt
-        for i in range(nq):
-            g[i] += cw * (dx * jac[p, 0, i] + dy * jac[p, 1, i])
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _distance(F, I, j, cp, cm, cf, cside, cr2, pos, E):
-    """W of distance term j, and its closest pair."""
-    _ends(F, I, j, cp, cm, cf, pos, E)
-    dx, dy, s, tt, k, par, crossing = closest(E)
-    return 0.5 * F[cside + j] * (dx * dx + dy * dy - F[cr2 + j]), dx, dy, s, tt, k, par, crossing
-
-
 @njit(cache=True, error_model="numpy")
 def margins(F, I, t, q, pos, jac, W, dW, with_grad):
     """W (m) in report order and, ``with_grad``, grad W into dW (m, nq)."""
-    if not with_grad:
-        _terms(F, I, t, q, pos, jac, W, W, False)
-        return
-    n2, nq = 2 * t.npts, t.nq
-    bi, bs, bc, ba = t.b_idx, t.b_s, t.b_c, t.b_abs
-    cp, cm, cf, cside, cr2 = t.c_pts, t.c_mov, t.c_fix, t.c_side, t.c_r2
-    E = np.empty((4, 2))
-    for j in range(t.nb):
-        i = I[t.b_out + j]
-        W[i], gb = _bound(F, I, j, bi, bs, bc, ba, n2, pos, q)
-        dW[i, :] = 0.0
-        _feature_grad(I[bi + j], n2, nq, jac, dW[i], gb)
-    for j in range(t.nc):
-        i = I[t.c_out + j]
-        W[i], dx, dy, s, tt, k, par, crossing = _distance(F, I, j, cp, cm, cf, cside, cr2, pos, E)
-        dW[i, :] = 0.0
-        _distance_grad(F, I, j, cp, cm, nq, jac, dx, dy, s, tt, F[t.c_side + j], dW[i])
+    _terms(F, I, t, q, pos, jac, W, W, dW, ROWS if with_grad else VALUES)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -422,40 +370,45 @@ def attraction(F, I, t, q, pos, jac, gF):
     return Fv
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _terms(F, I, t, q, pos, jac, W, gS, accumulate):
-    """Every margin W_i into W (report order) from the points; with
-    ``accumulate``, returns S = 1 + sum beta_i / W_i and puts
-    sum beta_i grad W_i / W_i^2 into gS (nq).
+VALUES, SUM, ROWS = 0, 1, 2      # what _terms gives besides the margins
 
-    The controller's path: written out without helpers (each call that hands
-    on arrays costs reference counts, several times a term's arithmetic);
-    ``margins`` gives every gradient of the same terms through them."""
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _terms(F, I, t, q, pos, jac, W, gS, dW, mode):
+    """Every margin W_i into W (report order), from the points; then by
+    ``mode``: VALUES nothing more; SUM returns S = 1 + sum beta_i / W_i and puts
+    sum beta_i grad W_i / W_i^2 into gS (nq); ROWS puts each grad W_i into
+    dW (m, nq).
+
+    One loop for every use, written out without helpers that take arrays:
+    each call that hands on arrays costs reference counts, several times a
+    term's arithmetic."""
     n2, nq = 2 * t.npts, t.nq
     S = 1.0
-    if accumulate:
+    if mode == SUM:
         gS[:] = 0.0
     for j in range(t.nb):
         f = I[t.b_idx + j]
         x = q[f - n2] if f >= n2 else pos[f >> 1, f & 1]
-        sg = F[t.b_s + j]
-        if F[t.b_abs + j] != 0.0:
-            w = sg * (abs(x) - F[t.b_c + j])
-            gb = sg * (1.0 if x > 0 else -1.0 if x < 0 else 0.0)
-        else:
-            w = sg * (x - F[t.b_c + j])
-            gb = sg
-        W[I[t.b_out + j]] = w
-        if not accumulate:
+        w, gb = _bound_value(x, F[t.b_s + j], F[t.b_c + j], F[t.b_abs + j] != 0.0)
+        i = I[t.b_out + j]
+        W[i] = w
+        if mode == VALUES:
             continue
-        beta = F[t.b_beta + j]
-        S += beta / w
-        cw = beta / (w * w) * gb
-        if f >= n2:
-            gS[f - n2] += cw
+        if mode == SUM:
+            beta = F[t.b_beta + j]
+            S += beta / w
+            cw = beta / (w * w) * gb
+            g = gS
         else:
-            for i in range(nq):
-                gS[i] += cw * jac[f >> 1, f & 1, i]
+            cw = gb
+            g = dW[i]
+            g[:] = 0.0
+        if f >= n2:
+            g[f - n2] += cw
+        else:
+            for r in range(nq):
+                g[r] += cw * jac[f >> 1, f & 1, r]
     E = np.empty((4, 2))
     for j in range(t.nc):
         for n in range(4):
@@ -466,21 +419,27 @@ def _terms(F, I, t, q, pos, jac, W, gS, accumulate):
         dx, dy, sp, tp, k, par, crossing = closest(E)
         side = F[t.c_side + j]
         w = 0.5 * side * (dx * dx + dy * dy - F[t.c_r2 + j])
-        W[I[t.c_out + j]] = w
-        if not accumulate:
+        i = I[t.c_out + j]
+        W[i] = w
+        if mode == VALUES:
             continue
-        beta = F[t.c_beta + j]
-        S += beta / w
-        cw = side * beta / (w * w)
-        for n in range(4):                       # the envelope gradient, see _distance_grad
+        if mode == SUM:
+            beta = F[t.c_beta + j]
+            S += beta / w
+            cw = side * beta / (w * w)
+            g = gS
+        else:
+            cw = side
+            g = dW[i]
+            g[:] = 0.0
+        for n in range(4):
             mv = F[t.c_mov + 4 * j + n]
             if mv == 0.0:
                 continue
-            wt = (1.0 - sp) if n == 0 else sp if n == 1 else -(1.0 - tp) if n == 2 else -tp
             p = I[t.c_pts + 4 * j + n]
-            c2 = cw * mv * wt
-            for i in range(nq):
-                gS[i] += c2 * (dx * jac[p, 0, i] + dy * jac[p, 1, i])
+            c2 = cw * mv * _weight(n, sp, tp)
+            for r in range(nq):
+                g[r] += c2 * (dx * jac[p, 0, r] + dy * jac[p, 1, r])
     return S
 
 
@@ -491,7 +450,7 @@ def potential(F, I, t, q, pos, jac, cs, W, gP, gS):
     Meaningful only where every W > 0 (callers check W)."""
     points(F, I, t, q, pos, jac, cs)
     Fv = attraction(F, I, t, q, pos, jac, gP)
-    S = _terms(F, I, t, q, pos, jac, W, gS, True)
+    S = _terms(F, I, t, q, pos, jac, W, gS, jac[0], SUM)       # (no rows of grad W wanted)
     for i in range(t.nq):
         gP[i] = gP[i] * S - Fv * gS[i]
     return Fv * S
@@ -502,57 +461,55 @@ def potential_hessian(F, I, t, q):
     """P, grad P (nq), Hess P (nq, nq), W (m):
     Hess P = S Hess F + grad F grad S^T + grad S grad F^T + F Hess S,
     S = 1 + sum beta/W, grad S = -sum beta grad W / W^2,
-    Hess S = sum beta (2 grad W grad W^T / W^3 - Hess W / W^2)."""
+    Hess S = sum beta (2 grad W grad W^T / W^3 - Hess W / W^2).
+    W and grad W come from ``_terms``; Hess W from the chain's second
+    derivatives and, for a distance, the closest pair's (``_distance_hessian``)."""
     n2, nq = 2 * t.npts, t.nq
-    bi, bs, bc, ba = t.b_idx, t.b_s, t.b_c, t.b_abs
-    cp, cm, cf, cside, cr2 = t.c_pts, t.c_mov, t.c_fix, t.c_side, t.c_r2
-    pos = np.empty((t.npts, 2))
-    jac = np.empty((t.npts, 2, nq))
-    cs = np.empty((t.nseg, 2))
+    pos, jac, cs = _buffers(t)
     points(F, I, t, q, pos, jac, cs)
-    n2 = 2 * t.npts
     gF = np.zeros(nq)
     HF = np.zeros((nq, nq))
     Fv = 0.0
+    gx = np.empty(nq)
     for j in range(t.na):
         f = I[t.f_idx + j]
-        e = _X(f, n2, pos, q) - F[t.f_t + j]
-        gx = np.zeros(nq)
-        _feature_grad(f, n2, nq, jac, gx, 1.0)
-        val, w = _share(e, F[t.f_abs + j] != 0.0)
+        val, w = _share((q[f - n2] if f >= n2 else pos[f >> 1, f & 1]) - F[t.f_t + j], F[t.f_abs + j] != 0.0)
         Fv += val
+        gx[:] = 0.0                                  # grad X_f
+        if f >= n2:
+            gx[f - n2] = 1.0
+        else:
+            gx[:] = jac[f >> 1, f & 1]
+            point_hessian(F, I, t, cs, f >> 1, f & 1, HF, w)
         if F[t.f_abs + j] == 0.0:
             _outer_add(HF, gx, gx, 1.0)             # d^2 (e^2 / 2) = grad e grad e^T + e Hess e
         gF += w * gx
-        if f < n2:
-            point_hessian(F, I, t, cs, f // 2, f % 2, HF, w)
+    W = np.empty(t.m)
+    dW = np.empty((t.m, nq))
     S = 1.0
     gS = np.zeros(nq)
+    _terms(F, I, t, q, pos, jac, W, gS, dW, ROWS)
     HS = np.zeros((nq, nq))
-    W = np.empty(t.m)
     E = np.empty((4, 2))
     H8 = np.empty((8, 8))
     Jn = np.zeros((8, nq))                      # d E / d q of the four ends
-    gW = np.empty(nq)
     HW = np.empty((nq, nq))
     for j in range(t.nb + t.nc):
-        gW[:] = 0.0
         HW[:] = 0.0
         if j < t.nb:
-            w, gb = _bound(F, I, j, bi, bs, bc, ba, n2, pos, q)
-            W[I[t.b_out + j]] = w
+            i = I[t.b_out + j]
             beta = F[t.b_beta + j]
             f = I[t.b_idx + j]
-            _feature_grad(f, n2, nq, jac, gW, gb)
-            if f < n2:
-                point_hessian(F, I, t, cs, f // 2, f % 2, HW, gb)
+            if f < n2:                               # a coordinate's second derivative is 0
+                _, gb = _bound_value(pos[f >> 1, f & 1], F[t.b_s + j], F[t.b_c + j], F[t.b_abs + j] != 0.0)
+                point_hessian(F, I, t, cs, f >> 1, f & 1, HW, gb)
         else:
             c = j - t.nb
-            w, dx, dy, s, tt, k, par, crossing = _distance(F, I, c, cp, cm, cf, cside, cr2, pos, E)
-            side = F[t.c_side + c]
-            W[I[t.c_out + c]] = w
+            i = I[t.c_out + c]
             beta = F[t.c_beta + c]
-            _distance_grad(F, I, c, cp, cm, nq, jac, dx, dy, s, tt, side, gW)
+            _ends(F, I, c, t.c_pts, t.c_mov, t.c_fix, pos, E)
+            dx, dy, s, tt, k, par, crossing = closest(E)
+            side = F[t.c_side + c]
             _distance_hessian(E, k, par, crossing, H8)
             Jn[:] = 0.0
             for n in range(4):
@@ -560,11 +517,12 @@ def potential_hessian(F, I, t, q):
                 if mv == 0.0:
                     continue
                 p = I[t.c_pts + 4 * c + n]
-                wt = (1.0 - s) if n == 0 else s if n == 1 else -(1.0 - tt) if n == 2 else -tt
+                wt = side * mv * _weight(n, s, tt)
                 for a in range(2):
                     Jn[2 * n + a] = mv * jac[p, a]
-                    point_hessian(F, I, t, cs, p, a, HW, side * mv * wt * (dx if a == 0 else dy))
+                    point_hessian(F, I, t, cs, p, a, HW, wt * (dx if a == 0 else dy))
             _congruence(Jn, H8, HW, side)
+        w, gW = W[i], dW[i]
         S += beta / w
         gS -= beta / (w * w) * gW
         _outer_add(HS, gW, gW, 2.0 * beta / (w * w * w))
@@ -942,6 +900,20 @@ def velocity(mode, w, v):
     for j in range(len(w)):
         m = mode[j]
         v[j] = w[j] if m == 0 else 0.0 if m == 2 else m * math.exp(w[j])
+
+
+@njit(cache=True, error_model="numpy")
+def _velocities(mode, Z, out):
+    for k in range(Z.shape[0]):
+        velocity(mode, Z[k], out[k])
+
+
+def velocities(mode, w):
+    """v (N, nv) from the integrated coordinates w (N, nv)."""
+    w = np.ascontiguousarray(np.atleast_2d(w), dtype=float)
+    out = np.empty_like(w)
+    _velocities(mode, w, out)
+    return out
 
 
 @njit(cache=True, error_model="numpy")

@@ -60,7 +60,7 @@ METHODS = ("Dormand-Prince 5(4)", "Radau IIA (order 5)")
 CHUNK = 4096          # samples handed back per call of the compiled driver
 
 # why a step was refused
-OK, DOMAIN, NONFINITE, DROP, ERROR, NEWTON = 0, 1, 2, 3, 4, 5
+OK, DOMAIN, NONFINITE, DROP, NEWTON = 0, 1, 2, 3, 4
 # how the compiled driver stopped
 RUNNING, DONE, FULL, FAILED, TOO_MANY = 0, 1, 2, 3, 4
 
@@ -158,7 +158,8 @@ def _eval(F, I, t, mode, z, dz, u, W, S):
 
 @njit(cache=True, error_model="numpy")
 def _dopri(F, I, t, S, mode, y, h, f0, rtol, atol, y_new, f_new, u_new, W_new, K, ys, e):
-    """One explicit attempt; returns (why, err, V_new). K (7, n), ys, e (n): scratch."""
+    """One explicit attempt; returns (why, err, V_new, evaluations). K (7, n),
+    ys, e (n): scratch."""
     n = len(y)
     K[0] = f0
     V = 0.0
@@ -170,19 +171,19 @@ def _dopri(F, I, t, S, mode, y, h, f0, rtol, atol, y_new, f_new, u_new, W_new, K
             ys[i] = y[i] + h * acc
         V, why = _eval(F, I, t, mode, ys, K[s], u_new, W_new, S)
         if why != OK:
-            return why, np.inf, V
+            return why, np.inf, V, s
     y_new[:] = ys                       # FSAL: the 7th stage is at y_new
     f_new[:] = K[6]
     e[:] = 0.0
     for j in range(7):
         for i in range(n):
             e[i] += h * _DP_E[j] * K[j, i]
-    return OK, _norm(e, y, y_new, rtol, atol), V
+    return OK, _norm(e, y, y_new, rtol, atol), V, 6
 
 
 @njit(cache=True, error_model="numpy")
 def _radau(F, I, t, S, mode, y, h, f0, J, rtol, atol, y_new, f_new, u_new, W_new, retry):
-    """One implicit attempt; returns (why, err, V_new, newton iterations)."""
+    """One implicit attempt; returns (why, err, V_new, evaluations)."""
     n = len(y)
     M = np.empty((3 * n, 3 * n))
     for a in range(3):
@@ -208,8 +209,8 @@ def _radau(F, I, t, S, mode, y, h, f0, J, rtol, atol, y_new, f_new, u_new, W_new
     r = np.empty(3 * n)
     norm_old = -1.0
     converged = False
-    it = 0
     V = 0.0
+    nev = 0
     for it in range(1, _NEWTON_MAXITER + 1):
         # residual of Z = h (A x I) F(Z)
         for a in range(3):
@@ -241,20 +242,21 @@ def _radau(F, I, t, S, mode, y, h, f0, J, rtol, atol, y_new, f_new, u_new, W_new
                     y_new[i] = y[i] + Zt[a * n + i]
                 # the last stage is the end point: its u and W stay in u_new, W_new
                 V, why = _eval(F, I, t, mode, y_new, Fz[a], u_new, W_new, S)
+                nev += 1
                 if why != OK:
                     break
             if why == OK:
                 break
             lam *= 0.5
         if why != OK:
-            return why, np.inf, V, it
+            return why, np.inf, V, nev
         Z[:] = Zt
         if lam == 1.0 and (nrm == 0.0 or (rate >= 0 and rate / (1 - rate) * nrm < tol)):
             converged = True
             break
         norm_old = nrm if lam == 1.0 else -1.0     # a damped update says nothing of the rate
     if not converged:
-        return NEWTON, np.inf, V, it
+        return NEWTON, np.inf, V, nev
     f_new[:] = Fz[2]                    # y_new = y + Z_3 (c = 1), evaluated last
     # error estimate: (gamma / h - J)^-1 (f0 + sum_a E_a Z_a / h)
     Me = -J.copy()
@@ -262,7 +264,7 @@ def _radau(F, I, t, S, mode, y, h, f0, J, rtol, atol, y_new, f_new, u_new, W_new
         Me[i, i] += _R_GAMMA / h
     pe = _lu(Me)
     if pe[0] < 0:
-        return NEWTON, np.inf, V, it
+        return NEWTON, np.inf, V, nev
     ze = np.empty(n)
     for i in range(n):
         ze[i] = f0[i] + (_R_E[0] * Z[i] + _R_E[1] * Z[n + i] + _R_E[2] * Z[2 * n + i]) / h
@@ -275,18 +277,19 @@ def _radau(F, I, t, S, mode, y, h, f0, J, rtol, atol, y_new, f_new, u_new, W_new
         ue = np.empty(len(u_new))
         We = np.empty(len(W_new))
         _, why = _eval(F, I, t, mode, y + err, fe, ue, We, S)
+        nev += 1
         if why == OK:
             for i in range(n):
                 ze[i] = fe[i] + (ze[i] - f0[i])
             nrm = _norm(_solve(Me, pe, ze), y, y_new, rtol, atol)
-    return OK, nrm, V, it
+    return OK, nrm, V, nev
 
 
 @njit(cache=True, error_model="numpy")
 def _drive(F, I, mode, state, y, fy, duration, rtol, atol, h_max, h_min, max_steps,
            T_out, Y_out, U_out, V_out, W_out, stats):
     """Integrate from the carried ``state`` = [t, h, method, spell, last_fail,
-    last_term, switches, started] until the end, a failure, or full buffers;
+    last_term, switches] until the end, a failure, or full buffers;
     returns (status, samples written). ``stats``: accepted and rejected steps
     per method, f evaluations, Jacobians."""
     t = core.unpack(I)
@@ -309,6 +312,7 @@ def _drive(F, I, mode, state, y, fy, duration, rtol, atol, h_max, h_min, max_ste
     k = 0
     # the margins at y (for the drop rule)
     _eval(F, I, t, mode, y, fy, u0, W0, S)
+    stats[4] += 1
     status = RUNNING
     while True:
         if time >= duration - 1e-12:
@@ -323,24 +327,25 @@ def _drive(F, I, mode, state, y, fy, duration, rtol, atol, h_max, h_min, max_ste
         h = min(h, duration - time)
         used = method
         if method == 0:
-            why, err, V = _dopri(F, I, t, S, mode, y, h, fy, rtol, atol, y_new, f_new, u_new, W_new, K, ys, e)
-            stats[4] += 6
+            why, err, V, nev = _dopri(F, I, t, S, mode, y, h, fy, rtol, atol, y_new, f_new, u_new, W_new, K, ys, e)
+            stats[4] += nev
         else:
             if not have_J:
                 core.rhs_jacobian(F, I, t, mode, y, J)
                 stats[5] += 1
                 have_J = True
-            why, err, V, its = _radau(F, I, t, S, mode, y, h, fy, J, rtol, atol, y_new, f_new, u_new, W_new,
+            why, err, V, nev = _radau(F, I, t, S, mode, y, h, fy, J, rtol, atol, y_new, f_new, u_new, W_new,
                                       retry)
-            stats[4] += 3 * its + 3
+            stats[4] += nev
             if (why != OK or err > 1.0) and h < SWITCH_H:
                 # a short implicit step that fails (Newton lost in an impact on
                 # a barrier, faster than any linearisation): the explicit
                 # method tries the same step before it is shortened
                 stats[3] += 1
                 used = 0
-                why, err, V = _dopri(F, I, t, S, mode, y, h, fy, rtol, atol, y_new, f_new, u_new, W_new, K, ys, e)
-                stats[4] += 6
+                why, err, V, nev = _dopri(F, I, t, S, mode, y, h, fy, rtol, atol, y_new, f_new, u_new, W_new, K,
+                                          ys, e)
+                stats[4] += nev
         if why == OK and err <= 1.0:
             for i in range(m):
                 if not W_new[i] > (1.0 - MARGIN_DROP) * W0[i]:
@@ -414,10 +419,6 @@ def to_state(mode, v):
         return np.where(mode == 0, v, np.where(mode == 2, 0.0, np.log(np.abs(v))))
 
 
-def to_velocity(mode, w):
-    return np.where(mode == 0, w, np.where(mode == 2, 0.0, mode * np.exp(np.where(mode == 0, 0.0, w))))
-
-
 # ------------------------------------------------------------ the driver ----
 
 def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01, h_min=H_MIN,
@@ -443,7 +444,7 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
         [W0[None]]
     left = diverged = None
     stats = np.zeros(6, np.int64)
-    state = np.array([0.0, min(h_max, 1e-3), 0, 0, OK, 0, 0, 0])
+    state = np.array([0.0, min(h_max, 1e-3), 0, 0, OK, 0, 0])
     status = RUNNING
     if not inside:
         i = int(np.argmin(W0))
@@ -466,11 +467,11 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
         if status == TOO_MANY:
             diverged = {"time": t_end, "reason": f"the reference needed more than {max_steps} steps "
                                                  f"(step {state[1]:.3g}): too stiff to integrate"}
-        elif status == FAILED:
-            left, diverged = _verdict_fail(int(state[4]), int(state[5]), names, t_end,
-                                           rec_W[-1][-1] if len(rec_W[-1]) else W0, W0)
     t = np.concatenate(rec_t)
     Y = np.concatenate(rec_y)
+    Wr = np.concatenate(rec_W).reshape(len(t), m)
+    if status == FAILED:
+        left, diverged = _verdict_fail(int(state[4]), int(state[5]), names, t[-1], Wr[-1], Wr[0])
     extra = {"method": "Dormand-Prince 5(4) and Radau IIA 5, domain-aware" if state[6] else
              "Dormand-Prince 5(4), domain-aware",
              "rtol": rtol, "atol": atol, "steps": int(stats[0] + stats[2]), "rejected": int(stats[1] + stats[3]),
@@ -479,8 +480,8 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
              "switches": int(state[6]), "rhs_evaluations": int(stats[4]), "jacobians": int(stats[5]),
              "coordinates": "v" if not mode.any() else "v_j = s_j exp(w_j): every rate keeps its sign"}
     return Trajectory(
-        engine="kinematic", t=t, q=Y[:, :nq], v=to_velocity(mode, Y[:, nq:]),
-        u=np.concatenate(rec_u), V=np.concatenate(rec_V), W=np.concatenate(rec_W).reshape(len(t), m),
+        engine="kinematic", t=t, q=Y[:, :nq], v=core.velocities(mode, Y[:, nq:]),
+        u=np.concatenate(rec_u), V=np.concatenate(rec_V), W=Wr,
         left_domain=left, diverged=diverged, extra=extra)
 
 
@@ -512,6 +513,7 @@ def _verdict_fail(why, term, names, t, W, W0):
 CHECK_MARGIN = 1e-3    # a margin below this fraction of its start
 CHECK_NEAR = 0.2       # a final error within 20 % of the tolerance
 GRID = 1e-3            # D(V) checked on the dense output at least this often
+SECOND = "LSODA (ODEPACK, via scipy's odeint), analytic Jacobian"
 
 
 def needs_check(traj, duration, final_error, tolerance) -> list[str]:
@@ -566,7 +568,7 @@ def second_opinion(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, times=
     W0 = core.potential_batch(tab, q0[None])[2][0]
     if m and not np.all(W0 > 0):
         i = int(np.argmin(W0))
-        return {"method": "LSODA (ODEPACK, via scipy's odeint), analytic Jacobian", "rtol": rtol, "atol": atol,
+        return {"method": SECOND, "rtol": rtol, "atol": atol,
                 "status": "left D(V)", "end_time": 0.0, "final_q": q0.tolist(), "final_v": v0.tolist(),
                 "min_margin": {nm: float(W0[j]) for j, nm in enumerate(names)},
                 "left_domain": {"term": names[i], "time": 0.0, "reason": "the initial state is outside D(V)"},
@@ -594,10 +596,10 @@ def second_opinion(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, times=
         left = {"term": names[i], "time": float(t_all[end + 1]), "reason": "LSODA's solution leaves D(V)"}
     end = max(end, 0)
     zf = Z[end]
-    return {"method": "LSODA (ODEPACK, via scipy's odeint), analytic Jacobian", "rtol": rtol, "atol": atol,
+    return {"method": SECOND, "rtol": rtol, "atol": atol,
             "status": "completed" if not out.any() else "left D(V)" if left else
                       f"failed: {info['message']}",
             "end_time": float(t_all[end]),
-            "final_q": zf[:nq].tolist(), "final_v": to_velocity(mode, zf[nq:]).tolist(),
+            "final_q": zf[:nq].tolist(), "final_v": core.velocities(mode, zf[nq:])[0].tolist(),
             "min_margin": {nm: float(Wd[:end + 1, i].min()) for i, nm in enumerate(names)},
             "left_domain": left, "steps": int(info["nst"][-1]), "rhs_evaluations": int(info["nfe"][-1])}

@@ -411,16 +411,16 @@ def _apply(F, I, t, q, v, u, dt, ctrl, meas, act, scale, servo, servo_act, v_int
 
 
 # how the compiled loop stopped
-STEPPED, DONE, NONFINITE, LEFT, WARNED = 0, 1, 2, 3, 4
+DONE, NONFINITE, LEFT, WARNED = 1, 2, 3, 4
 
 
 @njit(cache=True, error_model="numpy")
 def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
          qadr, yaw, meas, Cm, act, scale, servo, servo_act, free, vadr,
-         v_int, prev, k0, k1, n, eq_rows, efc_offsets,
+         v_int, prev, n, eq_rows, efc_offsets,
          T, Q, Vl, U, Vv, W, QP, QD, tilt, a_real, f_act, eq_viol, eq_force):
-    """Samples k0 .. k1 - 1 of the closed loop, each read, judged and (but the
-    last, k = n) stepped; returns (k, status, time)."""
+    """The closed loop's samples 0 .. n, each read, judged and (but the last)
+    stepped; returns (k, status, time) with k the last sample."""
     t = core.unpack(I)
     nv, nq = t.nv, t.nq
     S = np.empty(core.scratch_size(nq, t.npts, t.nseg))
@@ -428,7 +428,7 @@ def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
     A = np.empty((nq, nv))
     An = np.empty((nq, nv))
     qn = np.empty(nq)
-    for k in range(k0, k1):
+    for k in range(n + 1):
         q, v = Q[k], Vl[k]
         _read(qpos, qvel, qadr, yaw, meas, Cm, v_int, prev, k > 0, q, v)
         prev[:] = q
@@ -471,7 +471,7 @@ def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
             f_act[k, meas[r]] = act_force[act[r]] / scale[meas[r]]
         if eq_rows:
             eq_viol[k], eq_force[k] = _equality(daddr, efc_offsets, eq_rows)
-    return k1 - 1, STEPPED, time
+    return n, DONE, time
 
 
 class Loop:
@@ -503,7 +503,7 @@ class Loop:
         self.last = (q, v)
         return q, v
 
-    def apply(self, d, q, v, u, A=None):
+    def apply(self, d, q, v, u):
         sc = self.scene
         _apply(self._tab.F, self._tab.I, self._t, np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
                np.ascontiguousarray(u, float), self.dt, d.ctrl, sc.meas_idx, sc.act_meas, sc.scale, sc.servo,
@@ -541,7 +541,7 @@ def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
     k, status, time = _run(tab.F, tab.I, m._address, d._address, d.qpos, d.qvel, d.ctrl, d.actuator_force, warn,
                            warn0, dt, time, scene.qadr, scene.yaw_flag, scene.meas_idx, scene.C_meas,
                            scene.act_meas, scene.scale, scene.servo, scene.servo_act, scene.free_adr, scene.vadr,
-                           v_int, prev, 0, n + 1, n, scene.eq_rows, offsets,
+                           v_int, prev, n, scene.eq_rows, offsets,
                            t, q, v, u, V, W, qpos, qdot, tilt, a_real, act_force, eq_viol, eq_force)
     left = diverged = None
     if status == NONFINITE:
