@@ -44,6 +44,7 @@ import math
 from collections import namedtuple
 
 import numpy as np
+import numba
 from numba import njit, prange
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
@@ -142,8 +143,8 @@ def points(F, I, t, q, pos, jac, cs):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _buffers(t):
-    """pos, jac and cs for ``points``."""
-    return np.empty((t.npts, 2)), np.empty((t.npts, 2, t.nq)), np.empty((t.nseg, 2))
+    """pos, jac and cs for ``points``, E (4, 2) for the ends of a closest pair."""
+    return np.empty((t.npts, 2)), np.empty((t.npts, 2, t.nq)), np.empty((t.nseg, 2)), np.empty((4, 2))
 
 
 @njit(cache=True, error_model="numpy")
@@ -338,9 +339,9 @@ def _distance_hessian(E, k, par, crossing, H):
 
 
 @njit(cache=True, error_model="numpy")
-def margins(F, I, t, q, pos, jac, W, dW, with_grad):
-    """W (m) in report order and, ``with_grad``, grad W into dW (m, nq)."""
-    _terms(F, I, t, q, pos, jac, W, W, dW, ROWS if with_grad else VALUES)
+def margins(F, I, t, q, pos, jac, E, W, dW, with_grad):
+    """W (m) in report order and, ``with_grad``, grad W into dW (m, nq); E (4, 2) scratch."""
+    _terms(F, I, t, q, pos, jac, E, W, W, dW, ROWS if with_grad else VALUES)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -374,7 +375,7 @@ VALUES, SUM, ROWS = 0, 1, 2      # what _terms gives besides the margins
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _terms(F, I, t, q, pos, jac, W, gS, dW, mode):
+def _terms(F, I, t, q, pos, jac, E, W, gS, dW, mode):
     """Every margin W_i into W (report order), from the points; then by
     ``mode``: VALUES nothing more; SUM returns S = 1 + sum beta_i / W_i and puts
     sum beta_i grad W_i / W_i^2 into gS (nq); ROWS puts each grad W_i into
@@ -382,7 +383,8 @@ def _terms(F, I, t, q, pos, jac, W, gS, dW, mode):
 
     One loop for every use, written out without helpers that take arrays:
     each call that hands on arrays costs reference counts, several times a
-    term's arithmetic."""
+    term's arithmetic. E (4, 2) is scratch for a closest pair's ends: an
+    allocation per call would cost as much as the bounds."""
     n2, nq = 2 * t.npts, t.nq
     S = 1.0
     if mode == SUM:
@@ -409,7 +411,6 @@ def _terms(F, I, t, q, pos, jac, W, gS, dW, mode):
         else:
             for r in range(nq):
                 g[r] += cw * jac[f >> 1, f & 1, r]
-    E = np.empty((4, 2))
     for j in range(t.nc):
         for n in range(4):
             p = I[t.c_pts + 4 * j + n]
@@ -444,13 +445,13 @@ def _terms(F, I, t, q, pos, jac, W, gS, dW, mode):
 
 
 @njit(cache=True, error_model="numpy")
-def potential(F, I, t, q, pos, jac, cs, W, gP, gS):
-    """P; grad P into gP (nq), W into W (m); gS (nq) is scratch:
+def potential(F, I, t, q, pos, jac, cs, E, W, gP, gS):
+    """P; grad P into gP (nq), W into W (m); E and gS (nq) are scratch:
     grad P = grad F (1 + sum beta/W) - F sum beta grad W / W^2.
     Meaningful only where every W > 0 (callers check W)."""
     points(F, I, t, q, pos, jac, cs)
     Fv = attraction(F, I, t, q, pos, jac, gP)
-    S = _terms(F, I, t, q, pos, jac, W, gS, jac[0], SUM)       # (no rows of grad W wanted)
+    S = _terms(F, I, t, q, pos, jac, E, W, gS, jac[0], SUM)       # (no rows of grad W wanted)
     for i in range(t.nq):
         gP[i] = gP[i] * S - Fv * gS[i]
     return Fv * S
@@ -465,7 +466,7 @@ def potential_hessian(F, I, t, q):
     W and grad W come from ``_terms``; Hess W from the chain's second
     derivatives and, for a distance, the closest pair's (``_distance_hessian``)."""
     n2, nq = 2 * t.npts, t.nq
-    pos, jac, cs = _buffers(t)
+    pos, jac, cs, E = _buffers(t)
     points(F, I, t, q, pos, jac, cs)
     gF = np.zeros(nq)
     HF = np.zeros((nq, nq))
@@ -488,9 +489,8 @@ def potential_hessian(F, I, t, q):
     dW = np.empty((t.m, nq))
     S = 1.0
     gS = np.zeros(nq)
-    _terms(F, I, t, q, pos, jac, W, gS, dW, ROWS)
+    _terms(F, I, t, q, pos, jac, E, W, gS, dW, ROWS)
     HS = np.zeros((nq, nq))
-    E = np.empty((4, 2))
     H8 = np.empty((8, 8))
     Jn = np.zeros((8, nq))                      # d E / d q of the four ends
     HW = np.empty((nq, nq))
@@ -536,74 +536,63 @@ def potential_hessian(F, I, t, q):
 
 # ------------------------------------------------------------ the control ----
 
-@njit(cache=True, error_model="numpy")
-def scratch_size(nq, npts, nseg):
-    """Floats of scratch that ``control`` needs: pos, jac, cs, gS."""
-    return 2 * npts + 2 * npts * nq + 2 * nseg + nq
+@njit(cache=True, error_model="numpy", inline="always")
+def work(t):
+    """Scratch for ``control`` and ``rhs``, allocated once per loop, never
+    per state: v (nv), grad P (nq), A (nq, nv), pos, jac, cs, E (``points``
+    and the closest pairs), gS (nq). (Views cut from one flat array would
+    cost a reshape, 60 ns, each per call.)"""
+    pos, jac, cs, E = _buffers(t)
+    return np.empty(t.nv), np.empty(t.nq), np.empty((t.nq, t.nv)), pos, jac, cs, E, np.empty(t.nq)
 
 
 @njit(cache=True, error_model="numpy")
-def control(F, I, t, q, v, W, gP, A, u, S):
-    """u into u (nv), W, grad P, A (nq, nv); returns (V, P). S: scratch of
-    ``scratch_size`` floats. u = s(v) (-alpha v - A^T grad P), V = K(v) + P."""
-    nq, npts = t.nq, t.npts
-    o1, o2, o3 = 2 * npts, 2 * npts + 2 * npts * nq, 2 * npts + 2 * npts * nq + 2 * t.nseg
-    pos = S[:o1].reshape((npts, 2))
-    jac = S[o1:o2].reshape((npts, 2, nq))
-    cs = S[o2:o3].reshape((t.nseg, 2))
-    P = potential(F, I, t, q, pos, jac, cs, W, gP, S[o3:o3 + nq])
+def control(F, I, t, q, v, u, W, gP, A, pos, jac, cs, E, gS):
+    """u into u (nv), W, grad P, A (nq, nv); returns (V, P); the rest is
+    ``work``'s scratch. u = s(v) (-alpha v - A^T grad P), V = K(v) + P.
+    The one control of the batch, the one-state call, the reference's
+    right-hand side and the physics loop."""
+    nq = t.nq
+    P = potential(F, I, t, q, pos, jac, cs, E, W, gP, gS)
     A_of(F, I, t, q, A)
     K = 0.0
+    absolute = t.kinetic == 1
     for c in range(t.nv):
         G = 0.0
         for r in range(nq):
             G += A[r, c] * gP[r]
-        u[c] = -F[t.alpha + c] * v[c] - G
-        if t.kinetic == 1:
-            u[c] *= abs(v[c])
-            K += abs(v[c])
+        vc = v[c]
+        uc = -F[t.alpha + c] * vc - G
+        if absolute:
+            uc *= abs(vc)
+            K += abs(vc)
         else:
-            K += 0.5 * v[c] * v[c]
+            K += 0.5 * vc * vc
+        u[c] = uc
     return K + P, P
-
-
-@njit(cache=True, error_model="numpy")
-def _control_one(F, I, t, Q, Vl, P, V, W, U, G, A, gP, S, b):
-    V[b], P[b] = control(F, I, t, Q[b], Vl[b], W[b], gP, A[b], U[b], S)
-    for c in range(t.nv):
-        s = 0.0
-        for r in range(t.nq):
-            s += A[b, r, c] * gP[r]
-        G[b, c] = s
 
 
 @njit(cache=True, error_model="numpy")
 def _control_rows(F, I, Q, Vl, P, V, W, U, G, A, lo, hi):
     t = unpack(I)
-    gP = np.empty(t.nq)
-    S = np.empty(scratch_size(t.nq, t.npts, t.nseg))
+    _, gP, _, pos, jac, cs, E, gS = work(t)
     for b in range(lo, hi):
-        _control_one(F, I, t, Q, Vl, P, V, W, U, G, A, gP, S, b)
-
-
-CHUNK = 64           # rows per task of the parallel batch: scratch allocated once per task
+        Ab = A[b]
+        V[b], P[b] = control(F, I, t, Q[b], Vl[b], U[b], W[b], gP, Ab, pos, jac, cs, E, gS)
+        for c in range(t.nv):
+            s = 0.0
+            for r in range(t.nq):
+                s += Ab[r, c] * gP[r]
+            G[b, c] = s
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def _control_par(F, I, Q, Vl, P, V, W, U, G, A):
-    # (the tables' tuple type cannot cross into a parallel loop's body)
+def _control_par(F, I, Q, Vl, P, V, W, U, G, A, chunk):
+    # one block of rows per thread: the scratch is allocated once per block.
+    # (The tables' tuple type cannot cross into a parallel loop's body.)
     n = Q.shape[0]
-    for c in prange((n + CHUNK - 1) // CHUNK):
-        _control_rows(F, I, Q, Vl, P, V, W, U, G, A, c * CHUNK, min(n, (c + 1) * CHUNK))
-
-
-@njit(cache=True, error_model="numpy")
-def _control_seq(F, I, Q, Vl, P, V, W, U, G, A):
-    t = unpack(I)
-    gP = np.empty(t.nq)
-    S = np.empty(scratch_size(t.nq, t.npts, t.nseg))
-    for b in range(Q.shape[0]):
-        _control_one(F, I, t, Q, Vl, P, V, W, U, G, A, gP, S, b)
+    for c in prange((n + chunk - 1) // chunk):
+        _control_rows(F, I, Q, Vl, P, V, W, U, G, A, c * chunk, min(n, (c + 1) * chunk))
 
 
 PARALLEL_FROM = 256      # batches this large are spread over the cores
@@ -617,20 +606,50 @@ def control_batch(tab: Tables, Q, Vl):
     P, V = np.empty(B), np.empty(B)
     W, U = np.empty((B, tab.m)), np.empty((B, tab.nv))
     G, A = np.empty((B, tab.nv)), np.empty((B, tab.nq, tab.nv))
-    (_control_par if B >= PARALLEL_FROM else _control_seq)(tab.F, tab.I, Q, Vl, P, V, W, U, G, A)
+    if B >= PARALLEL_FROM:
+        _control_par(tab.F, tab.I, Q, Vl, P, V, W, U, G, A, -(-B // numba.get_num_threads()))
+    else:
+        _control_rows(tab.F, tab.I, Q, Vl, P, V, W, U, G, A, 0, B)
     return {"V": V, "u": U, "G": G, "W": W, "P": P, "A": A}
 
 
 @njit(cache=True, error_model="numpy")
 def _u_one(F, I, q, v, u, S):
-    """u at one state; S holds W, grad P, A and ``control``'s scratch (one
-    array: every array handed to a compiled function costs its unboxing)."""
+    """u at one state; S (``flat_size`` floats) holds ``work``'s scratch, cut
+    into views here: every array handed to a compiled function from Python
+    costs its unboxing, more than the reshapes."""
     t = unpack(I)
-    m, nq, nv = t.m, t.nq, t.nv
-    W = S[:m]
-    gP = S[m:m + nq]
-    A = S[m + nq:m + nq + nq * nv].reshape((nq, nv))
-    return control(F, I, t, q, v, W, gP, A, u, S[m + nq + nq * nv:])[0]
+    _, gP, A, pos, jac, cs, E, gS = flat_work(t, S)
+    return control(F, I, t, q, v, u, S[:t.m], gP, A, pos, jac, cs, E, gS)[0]
+
+
+@njit(cache=True, error_model="numpy")
+def flat_size(t):
+    """Floats of one flat scratch array for ``flat_work``, W (m) at its head."""
+    return t.m + t.nv + 2 * t.nq + t.nq * t.nv + 2 * t.npts * (1 + t.nq) + 2 * t.nseg + 8
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def flat_work(t, S):
+    """``work`` as views into the flat S (after its first m floats): for the
+    calls from Python, which hand over one array rather than eight."""
+    nq, nv, npts, nseg = t.nq, t.nv, t.npts, t.nseg
+    o = t.m
+    v = S[o:o + nv]
+    o += nv
+    gP = S[o:o + nq]
+    o += nq
+    A = S[o:o + nq * nv].reshape((nq, nv))
+    o += nq * nv
+    pos = S[o:o + 2 * npts].reshape((npts, 2))
+    o += 2 * npts
+    jac = S[o:o + 2 * npts * nq].reshape((npts, 2, nq))
+    o += 2 * npts * nq
+    cs = S[o:o + 2 * nseg].reshape((nseg, 2))
+    o += 2 * nseg
+    E = S[o:o + 8].reshape((4, 2))
+    o += 8
+    return v, gP, A, pos, jac, cs, E, S[o:o + nq]
 
 
 class OneState:
@@ -638,7 +657,7 @@ class OneState:
 
     def __init__(self, tab: Tables):
         self.tab = tab
-        self.S = np.empty(tab.m + tab.nq + tab.nq * tab.nv + scratch_size(tab.nq, tab.npts, tab.nseg))
+        self.S = np.empty(flat_size(unpack(tab.I)))
 
     def u(self, q, v):
         u = np.empty(self.tab.nv)
@@ -649,12 +668,12 @@ class OneState:
 @njit(cache=True, error_model="numpy")
 def _geometry(F, I, Q, pos, jac, A, W, dW, with_margins):
     t = unpack(I)
-    cs = np.empty((t.nseg, 2))
+    cs, E = np.empty((t.nseg, 2)), np.empty((4, 2))
     for b in range(Q.shape[0]):
         points(F, I, t, Q[b], pos[b], jac[b], cs)
         A_of(F, I, t, Q[b], A[b])
         if with_margins:
-            margins(F, I, t, Q[b], pos[b], jac[b], W[b], dW[b], True)
+            margins(F, I, t, Q[b], pos[b], jac[b], E, W[b], dW[b], True)
 
 
 def geometry(tab: Tables, Q, with_margins=False):
@@ -673,10 +692,10 @@ def geometry(tab: Tables, Q, with_margins=False):
 @njit(cache=True, error_model="numpy")
 def _margin_row(F, I, Q, W, b):
     t = unpack(I)
-    pos, jac, cs = _buffers(t)
+    pos, jac, cs, E = _buffers(t)
     dW = np.empty((0, t.nq))
     points(F, I, t, Q[b], pos, jac, cs)
-    margins(F, I, t, Q[b], pos, jac, W[b], dW, False)
+    margins(F, I, t, Q[b], pos, jac, E, W[b], dW, False)
 
 
 @njit(cache=True, error_model="numpy")
@@ -697,7 +716,7 @@ def margin_values(tab: Tables, Q):
 @njit(cache=True, error_model="numpy")
 def _segment_row(F, I, A, B, step, ok, i):
     t = unpack(I)
-    pos, jac, cs = _buffers(t)
+    pos, jac, cs, E = _buffers(t)
     dW = np.empty((0, t.nq))
     W = np.empty(t.m)
     q = np.empty(t.nq)
@@ -711,7 +730,7 @@ def _segment_row(F, I, A, B, step, ok, i):
         for j in range(t.nq):
             q[j] = A[i, j] + f * (B[i, j] - A[i, j])
         points(F, I, t, q, pos, jac, cs)
-        margins(F, I, t, q, pos, jac, W, dW, False)
+        margins(F, I, t, q, pos, jac, E, W, dW, False)
         for j in range(t.m):
             if not W[j] > 0:             # NaN included
                 ok[i] = False
@@ -792,7 +811,7 @@ def _min_norm(J, e, d):
 @njit(cache=True, error_model="numpy")
 def _goal_row(F, I, G, pts, tgt, iters, step, b):
     t = unpack(I)
-    pos, jac, cs = _buffers(t)
+    pos, jac, cs, E = _buffers(t)
     W = np.empty(t.m)
     dW = np.empty((t.m, t.nq))
     d = np.empty(t.nq)
@@ -802,7 +821,7 @@ def _goal_row(F, I, G, pts, tgt, iters, step, b):
     _gauss_newton(F, I, t, q, pts, tgt, 30, pos, jac, cs, d)
     for _ in range(iters):
         points(F, I, t, q, pos, jac, cs)
-        margins(F, I, t, q, pos, jac, W, dW, True)
+        margins(F, I, t, q, pos, jac, E, W, dW, True)
         g = dW[np.argmin(W)].copy()
         for r in range(len(pts)):
             for a in range(2):
@@ -841,7 +860,7 @@ def goals(tab: Tables, G, pts, tgt, iters, step):
 @njit(cache=True, error_model="numpy")
 def _attraction_batch(F, I, Q, Fv, gF):
     t = unpack(I)
-    pos, jac, cs = _buffers(t)
+    pos, jac, cs, _ = _buffers(t)
     for b in range(Q.shape[0]):
         points(F, I, t, Q[b], pos, jac, cs)
         Fv[b] = attraction(F, I, t, Q[b], pos, jac, gF[b])
@@ -857,10 +876,10 @@ def attraction_batch(tab: Tables, Q):
 @njit(cache=True, error_model="numpy")
 def _potential_batch(F, I, Q, P, gP, W):
     t = unpack(I)
-    pos, jac, cs = _buffers(t)
+    pos, jac, cs, E = _buffers(t)
     gS = np.empty(t.nq)
     for b in range(Q.shape[0]):
-        P[b] = potential(F, I, t, Q[b], pos, jac, cs, W[b], gP[b], gS)
+        P[b] = potential(F, I, t, Q[b], pos, jac, cs, E, W[b], gP[b], gS)
 
 
 def potential_batch(tab: Tables, Q):
@@ -916,26 +935,26 @@ def velocities(mode, w):
     return out
 
 
-@njit(cache=True, error_model="numpy")
-def rhs_scratch_size(t):
-    """The scratch ``rhs`` needs: v (nv), grad P (nq), A (nq * nv), then ``control``'s."""
-    return t.nv + t.nq + t.nq * t.nv + scratch_size(t.nq, t.npts, t.nseg)
-
-
 def rhs_scratch(tab: Tables):
-    return np.empty(rhs_scratch_size(unpack(tab.I)))
+    """The flat scratch of ``rhs_one``."""
+    return np.empty(flat_size(unpack(tab.I)))
 
 
 @njit(cache=True, error_model="numpy")
-def rhs(F, I, t, mode, z, dz, u, W, S):
-    """dz/dt into dz, u and W (S: ``rhs_scratch``); returns (V, finite, in_domain)."""
+def rhs_one(F, I, mode, z, dz, u, W, S):
+    """``rhs`` called from Python (S: ``rhs_scratch``)."""
+    t = unpack(I)
+    return rhs(F, I, t, mode, z, dz, u, W, flat_work(t, S))
+
+
+@njit(cache=True, error_model="numpy")
+def rhs(F, I, t, mode, z, dz, u, W, wk):
+    """dz/dt into dz, u and W (wk: ``work``); returns (V, finite, in_domain)."""
     nq, nv = t.nq, t.nv
     q = z[:nq]
-    v = S[:nv]
-    gP = S[nv:nv + nq]
-    A = S[nv + nq:nv + nq + nq * nv].reshape((nq, nv))
+    v, gP, A, pos, jac, cs, E, gS = wk
     velocity(mode, z[nq:], v)
-    V, P = control(F, I, t, q, v, W, gP, A, u, S[nv + nq + nq * nv:])
+    V, P = control(F, I, t, q, v, u, W, gP, A, pos, jac, cs, E, gS)
     for r in range(nq):
         s = 0.0
         for c in range(nv):

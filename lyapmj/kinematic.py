@@ -146,9 +146,9 @@ def _norm(e, y0, y1, rtol, atol):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _eval(F, I, t, mode, z, dz, u, W, S):
+def _eval(F, I, t, mode, z, dz, u, W, wk):
     """f at z; returns (V, why) with why OK, DOMAIN or NONFINITE."""
-    V, finite, inside = core.rhs(F, I, t, mode, z, dz, u, W, S)
+    V, finite, inside = core.rhs(F, I, t, mode, z, dz, u, W, wk)
     if not inside:
         return V, DOMAIN
     if not finite:
@@ -157,7 +157,7 @@ def _eval(F, I, t, mode, z, dz, u, W, S):
 
 
 @njit(cache=True, error_model="numpy")
-def _dopri(F, I, t, S, mode, y, h, f0, rtol, atol, y_new, f_new, u_new, W_new, K, ys, e):
+def _dopri(F, I, t, wk, mode, y, h, f0, rtol, atol, y_new, f_new, u_new, W_new, K, ys, e):
     """One explicit attempt; returns (why, err, V_new, evaluations). K (7, n),
     ys, e (n): scratch."""
     n = len(y)
@@ -169,7 +169,7 @@ def _dopri(F, I, t, S, mode, y, h, f0, rtol, atol, y_new, f_new, u_new, W_new, K
             for j in range(s):
                 acc += _DP_A[s, j] * K[j, i]
             ys[i] = y[i] + h * acc
-        V, why = _eval(F, I, t, mode, ys, K[s], u_new, W_new, S)
+        V, why = _eval(F, I, t, mode, ys, K[s], u_new, W_new, wk)
         if why != OK:
             return why, np.inf, V, s
     y_new[:] = ys                       # FSAL: the 7th stage is at y_new
@@ -182,7 +182,7 @@ def _dopri(F, I, t, S, mode, y, h, f0, rtol, atol, y_new, f_new, u_new, W_new, K
 
 
 @njit(cache=True, error_model="numpy")
-def _radau(F, I, t, S, mode, y, h, f0, J, rtol, atol, y_new, f_new, u_new, W_new, retry):
+def _radau(F, I, t, wk, mode, y, h, f0, J, rtol, atol, y_new, f_new, u_new, W_new, retry):
     """One implicit attempt; returns (why, err, V_new, evaluations)."""
     n = len(y)
     M = np.empty((3 * n, 3 * n))
@@ -241,7 +241,7 @@ def _radau(F, I, t, S, mode, y, h, f0, J, rtol, atol, y_new, f_new, u_new, W_new
                 for i in range(n):
                     y_new[i] = y[i] + Zt[a * n + i]
                 # the last stage is the end point: its u and W stay in u_new, W_new
-                V, why = _eval(F, I, t, mode, y_new, Fz[a], u_new, W_new, S)
+                V, why = _eval(F, I, t, mode, y_new, Fz[a], u_new, W_new, wk)
                 nev += 1
                 if why != OK:
                     break
@@ -276,7 +276,7 @@ def _radau(F, I, t, S, mode, y, h, f0, J, rtol, atol, y_new, f_new, u_new, W_new
         fe = np.empty(n)
         ue = np.empty(len(u_new))
         We = np.empty(len(W_new))
-        _, why = _eval(F, I, t, mode, y + err, fe, ue, We, S)
+        _, why = _eval(F, I, t, mode, y + err, fe, ue, We, wk)
         nev += 1
         if why == OK:
             for i in range(n):
@@ -295,7 +295,7 @@ def _drive(F, I, mode, state, y, fy, duration, rtol, atol, h_max, h_min, max_ste
     t = core.unpack(I)
     n = len(y)
     nv, m = t.nv, t.m
-    S = np.empty(core.rhs_scratch_size(t))
+    wk = core.work(t)
     time, h, method, spell = state[0], state[1], int(state[2]), int(state[3])
     last_fail, last_term = int(state[4]), int(state[5])
     y_new = np.empty(n)
@@ -311,7 +311,7 @@ def _drive(F, I, mode, state, y, fy, duration, rtol, atol, h_max, h_min, max_ste
     retry = False
     k = 0
     # the margins at y (for the drop rule)
-    _eval(F, I, t, mode, y, fy, u0, W0, S)
+    _eval(F, I, t, mode, y, fy, u0, W0, wk)
     stats[4] += 1
     status = RUNNING
     while True:
@@ -327,14 +327,14 @@ def _drive(F, I, mode, state, y, fy, duration, rtol, atol, h_max, h_min, max_ste
         h = min(h, duration - time)
         used = method
         if method == 0:
-            why, err, V, nev = _dopri(F, I, t, S, mode, y, h, fy, rtol, atol, y_new, f_new, u_new, W_new, K, ys, e)
+            why, err, V, nev = _dopri(F, I, t, wk, mode, y, h, fy, rtol, atol, y_new, f_new, u_new, W_new, K, ys, e)
             stats[4] += nev
         else:
             if not have_J:
                 core.rhs_jacobian(F, I, t, mode, y, J)
                 stats[5] += 1
                 have_J = True
-            why, err, V, nev = _radau(F, I, t, S, mode, y, h, fy, J, rtol, atol, y_new, f_new, u_new, W_new,
+            why, err, V, nev = _radau(F, I, t, wk, mode, y, h, fy, J, rtol, atol, y_new, f_new, u_new, W_new,
                                       retry)
             stats[4] += nev
             if (why != OK or err > 1.0) and h < SWITCH_H:
@@ -343,7 +343,7 @@ def _drive(F, I, mode, state, y, fy, duration, rtol, atol, h_max, h_min, max_ste
                 # method tries the same step before it is shortened
                 stats[3] += 1
                 used = 0
-                why, err, V, nev = _dopri(F, I, t, S, mode, y, h, fy, rtol, atol, y_new, f_new, u_new, W_new, K,
+                why, err, V, nev = _dopri(F, I, t, wk, mode, y, h, fy, rtol, atol, y_new, f_new, u_new, W_new, K,
                                           ys, e)
                 stats[4] += nev
         if why == OK and err <= 1.0:
@@ -439,7 +439,7 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
     fy = np.empty(n)
     u0, W0 = np.empty(nv), np.empty(m)
     with np.errstate(all="ignore"):
-        V0, finite, inside = core.rhs(tab.F, tab.I, core.unpack(tab.I), mode, y, fy, u0, W0, core.rhs_scratch(tab))
+        V0, finite, inside = core.rhs_one(tab.F, tab.I, mode, y, fy, u0, W0, core.rhs_scratch(tab))
     rec_t, rec_y, rec_u, rec_V, rec_W = [np.array([0.0])], [y[None].copy()], [u0[None]], [np.array([V0])], \
         [W0[None]]
     left = diverged = None
@@ -529,13 +529,6 @@ def needs_check(traj, duration, final_error, tolerance) -> list[str]:
 
 
 @njit(cache=True, error_model="numpy")
-def _rhs_one(F, I, mode, z, dz, u, W, S):
-    t = core.unpack(I)
-    V, finite, inside = core.rhs(F, I, t, mode, z, dz, u, W, S)
-    return V
-
-
-@njit(cache=True, error_model="numpy")
 def _jac_one(F, I, mode, z, J):
     core.rhs_jacobian(F, I, core.unpack(I), mode, z, J)
 
@@ -557,7 +550,7 @@ def second_opinion(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, times=
 
     def f(t, z):
         dz = np.empty(n)
-        _rhs_one(tab.F, tab.I, mode, z, dz, u, W, S)
+        core.rhs_one(tab.F, tab.I, mode, z, dz, u, W, S)
         return dz
 
     def jac(t, z):

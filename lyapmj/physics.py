@@ -423,9 +423,7 @@ def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
     stepped; returns (k, status, time) with k the last sample."""
     t = core.unpack(I)
     nv, nq = t.nv, t.nq
-    S = np.empty(core.scratch_size(nq, t.npts, t.nseg))
-    gP = np.empty(nq)
-    A = np.empty((nq, nv))
+    _, gP, A, pos, jac, cs, E, gS = core.work(t)
     An = np.empty((nq, nv))
     qn = np.empty(nq)
     for k in range(n + 1):
@@ -441,7 +439,7 @@ def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
             x, y = qpos[a + 4], qpos[a + 5]
             tl = max(tl, math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
         tilt[k] = tl
-        Vv[k], _ = core.control(F, I, t, q, v, W[k], gP, A, U[k], S)
+        Vv[k], _ = core.control(F, I, t, q, v, U[k], W[k], gP, A, pos, jac, cs, E, gS)
         # a non-finite state makes V non-finite, so two checks cover it
         usum = 0.0
         for c in range(nv):

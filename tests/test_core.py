@@ -38,7 +38,7 @@ def test_hessian_of_P_matches_finite_differences_of_its_gradient(scen):
 def _rhs(c, mode, z):
     tab = c.tables
     dz, u, W = np.empty(len(z)), np.empty(tab.nv), np.empty(tab.m)
-    core.rhs(tab.F, tab.I, core.unpack(tab.I), mode, z, dz, u, W, core.rhs_scratch(tab))
+    core.rhs_one(tab.F, tab.I, mode, z, dz, u, W, core.rhs_scratch(tab))
     return dz
 
 
