@@ -20,7 +20,7 @@ import sys
 import numpy as np
 
 from lyapmj import feasibility, physics, scenario
-from lyapmj.scenario import from_dict, select_variant
+from lyapmj.scenario import from_dict, read_dict
 
 
 def target_curve(T=(2.0, 5.0), links=(3.0, 2.5, 2.0), n=4001):
@@ -52,10 +52,7 @@ def main(samples: int):
           f"largest min(L2, L3) among them {links.max():.4g} (< 0: a link in the circle); "
           f"{int(inside.sum())} in D(V), {int(other.sum())} of them with theta2 > 0 > theta3")
 
-    import tomllib
-    from importlib import resources
-    data = select_variant(tomllib.loads((resources.files("lyapmj.scenarios") / "arm-rectangle.toml").read_text()),
-                          "whole-body")
+    data = read_dict("arm-rectangle", "whole-body")
     free = dict(data, avoid=[a for a in data["avoid"] if a["name"] not in ("W1", "W2", "W3", "W4")])
     feasibility.SAMPLES, feasibility.MAX_DRAWS = samples, 300 * samples
     for label, sc in (("in D(V)", s), ("without W1-W4 (singular elbows allowed)", from_dict(free))):

@@ -1,6 +1,9 @@
 """lyapmj: the Lyapunov-based controllers of Ali (2006) put to the test in MuJoCo."""
 
+from .errors import ArgumentError, LyapmjError, ModelMapError, RenderError, ScenarioError
+
 __version__ = "0.1.0"
+__all__ = ["ArgumentError", "LyapmjError", "ModelMapError", "RenderError", "ScenarioError", "policy"]
 
 
 def policy(scenario, variant=None):

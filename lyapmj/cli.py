@@ -12,7 +12,8 @@ import os
 import sys
 from pathlib import Path
 
-from .scenario import ScenarioError, builtin_names, load, show, variant_names
+from .errors import LyapmjError
+from .scenario import builtin_names, load, show, variant_names
 
 
 class _Parser(argparse.ArgumentParser):
@@ -147,7 +148,6 @@ def main(argv=None) -> int:
         # MuJoCo probes its OpenGL backend (MUJOCO_GL) when imported; a broken
         # one fails there, and deserves one line, not a traceback.
         from . import experiment, report
-        from .render import RenderError
     except Exception as e:  # noqa: BLE001
         print(f"lyapmj: error: cannot import MuJoCo (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}): "
               f"{type(e).__name__}: {e}", file=sys.stderr)
@@ -164,9 +164,9 @@ def main(argv=None) -> int:
             s = load(args.scenario, args.variant)      # a bad file is refused before any window
             try:
                 from . import env
-                env.view(s)
-            except (ImportError, RuntimeError) as e:
-                raise UsageError(str(e).splitlines()[0]) from None
+            except ImportError as e:
+                raise UsageError(f"view: {str(e).splitlines()[0]}") from None
+            env.view(s)
             return 0
         if args.cmd == "show":
             print(show(args.scenario), end="")
@@ -227,7 +227,7 @@ def main(argv=None) -> int:
             print(md.split("## Details")[0].rstrip())
             print(f"wrote {out / 'report.md'}")
             return 0
-    except (UsageError, ScenarioError, ValueError, FileNotFoundError, RenderError) as e:
+    except (UsageError, LyapmjError) as e:      # bad input; anything else is a bug: its traceback
         print(f"lyapmj: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import core
+from .errors import ScenarioError
 
 KINETIC = ("quadratic", "abs")
 
@@ -32,11 +33,11 @@ class LyapunovController:
         self.alpha = np.asarray(alpha, dtype=float)
         nv = len(self.robot.velocities)
         if self.alpha.shape != (nv,):
-            raise ValueError(f"alpha: need {nv} values (one per velocity {list(self.robot.velocities)})")
+            raise ScenarioError("gains.alpha", f"need {nv} values (one per velocity {list(self.robot.velocities)})")
         if not np.all(np.isfinite(self.alpha)) or np.any(self.alpha <= 0):
-            raise ValueError("alpha: every value must be finite and > 0")
+            raise ScenarioError("gains.alpha", "every value must be finite and > 0")
         if kinetic not in KINETIC:
-            raise ValueError(f"kinetic: {kinetic!r} is not one of {KINETIC}")
+            raise ScenarioError("kinetic", f"{kinetic!r} is not one of {KINETIC}")
         self.kinetic = kinetic
         # the compiled core's tables: robot, terms, gains
         self.tables = self.robot.tables(**potential.parts, alpha=self.alpha, kinetic=kinetic)

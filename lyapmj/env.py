@@ -41,6 +41,7 @@ from dm_control.rl import control  # noqa: E402
 from dm_env import specs  # noqa: E402
 
 from . import physics as lyphysics  # noqa: E402
+from .errors import RenderError  # noqa: E402
 from .scenario import Scenario, load as load_scenario  # noqa: E402
 
 
@@ -115,7 +116,7 @@ def load(scenario, variant: str | None = None, duration: float | None = None) ->
 def view(scenario, variant: str | None = None):
     """dm_control's interactive viewer with the controller running (needs a display)."""
     if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
-        raise RuntimeError("view: needs a display (DISPLAY is not set); use lyapmj run --video off-screen")
+        raise RenderError("view", "needs a display (DISPLAY is not set); use lyapmj run --video off-screen")
     from dm_control import viewer
     s = _scenario(scenario, variant)
     viewer.launch(lambda: load(s), policy=policy(s))

@@ -7,8 +7,8 @@ import io
 import json
 import math
 import os
+import secrets
 import sys
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import feasibility, kinematic, metrics, physics
+from .errors import ArgumentError
 from .scenario import Scenario, builtin_names, load, variant_names
 from .trajectory import Trajectory
 
@@ -39,9 +40,9 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     T = s.duration if duration is None else duration
     bad = [e for e in engines if e not in ENGINES]
     if bad:
-        raise ValueError(f"engine: {bad[0]!r} is not one of {ENGINES}")
+        raise ArgumentError("engine", f"{bad[0]!r} is not one of {ENGINES}")
     if not (math.isfinite(T) and T > 0):
-        raise ValueError(f"duration: must be finite and > 0, got {T}")
+        raise ArgumentError("duration", f"must be finite and > 0, got {T}")
     scene = physics.Scene(s)
     trajs, out = {}, {}
     ref = kinematic.integrate(s.controller, s.q0, s.v0, T)
@@ -146,7 +147,10 @@ def write_atomic(path: Path, data: bytes | str):
     """Write to a temporary file beside ``path`` and rename it into place, so an
     interrupted write never leaves a file that looks finished."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    # created like any other file, with the user's umask (mkstemp's 0600
+    # would keep results from everyone else), under a name no one else uses
+    tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(6)}"
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data.encode() if isinstance(data, str) else data)

@@ -37,9 +37,17 @@ from numba import carray, njit, types
 from numba.extending import intrinsic
 
 from . import core
+from .errors import ModelMapError
 from .trajectory import Trajectory
 
 DISTMAX = 100.0       # distances are capped here; far larger than any scene
+
+
+def check_model(scenario):
+    """Refuse (``ModelMapError``, naming the field) a scenario whose joints,
+    actuators, tendons, geoms or held bodies its model lacks or has of the
+    wrong kind: the checks of building its Scene."""
+    Scene(scenario)
 
 
 class Scene:
@@ -48,7 +56,7 @@ class Scene:
         try:
             self.model = mujoco.MjModel.from_xml_path(str(scenario.scene))
         except ValueError as e:
-            raise ValueError(f"scene: {scenario.scene.name} does not compile: {e}") from None
+            raise ModelMapError("scene", f"{scenario.scene.name} does not compile: {e}") from None
         m, robot, ph = self.model, scenario.robot, scenario.physics
         where = scenario.scene.name
 
@@ -56,16 +64,16 @@ class Scene:
             try:
                 return m.joint(name).id
             except KeyError:
-                raise ValueError(f"{field}: no joint {name!r} in {where}") from None
+                raise ModelMapError(field, f"no joint {name!r} in {where}") from None
 
         def actuator(name, field, integrator):
             try:
                 a = m.actuator(name).id
             except KeyError:
-                raise ValueError(f"{field}: no actuator {name!r} in {where}") from None
+                raise ModelMapError(field, f"no actuator {name!r} in {where}") from None
             if (int(m.actuator_dyntype[a]) == int(mujoco.mjtDyn.mjDYN_INTEGRATOR)) != integrator:
                 kind = "an acceleration command (dyntype integrator)" if integrator else "a velocity servo"
-                raise ValueError(f"{field}: actuator {name!r} in {where} must be {kind}")
+                raise ModelMapError(field, f"actuator {name!r} in {where} must be {kind}")
             return a
 
         # --- positions: q_i is a hinge/slide joint, or x, y, yaw of a free joint.
@@ -75,7 +83,7 @@ class Scene:
             name, comp = ph.q.get(c, (c, ""))
             j = joint(name, f"physics.q.{c}")
             if (int(m.jnt_type[j]) == FREE) != bool(comp):
-                raise ValueError(f"physics.q.{c}: joint {name!r} needs "
+                raise ModelMapError(f"physics.q.{c}", f"joint {name!r} needs "
                                  f"{'a component :x, :y or :yaw' if comp == '' else 'to be a free joint'}")
             self.q_joint.append(j)
             self.q_comp.append(comp)
@@ -111,10 +119,10 @@ class Scene:
                 try:
                     t = m.tendon(name).id
                 except KeyError:
-                    raise ValueError(f"{field}: no tendon {name!r} in {where}") from None
+                    raise ModelMapError(field, f"no tendon {name!r} in {where}") from None
                 for w in range(m.tendon_adr[t], m.tendon_adr[t] + m.tendon_num[t]):
                     if int(m.wrap_type[w]) != int(mujoco.mjtWrap.mjWRAP_JOINT):
-                        raise ValueError(f"{field}: tendon {name!r} must be a fixed tendon")
+                        raise ModelMapError(field, f"tendon {name!r} must be a fixed tendon")
                     self.C[i, m.jnt_dofadr[m.wrap_objid[w]]] += scale * m.wrap_prm[w]
             self.measured[i], self.scale[i] = True, scale
             act[i] = actuator(name, field, integrator=True)
@@ -135,7 +143,7 @@ class Scene:
                 self.servo_act.append(actuator(name, f"physics.q.{robot.coords[i]}", integrator=False))
         self.servo, self.servo_act = np.array(self.servo, np.int64), np.array(self.servo_act, np.int64)
         if (~self.measured).any() and not len(self.servo):
-            raise ValueError(f"physics.v: internal velocities need coordinates driven by velocity "
+            raise ModelMapError("physics.v", f"internal velocities need coordinates driven by velocity "
                              f"servos (actuators named like their joints) in {where}")
         mapped = set(self.q_joint) | {int(m.dof_jntid[d]) for d in driven}
         self.passive = [j for j in range(m.njnt) if j not in mapped
@@ -146,23 +154,23 @@ class Scene:
         self.pairs, self.pair_names = judged_pairs(m)
         names = {tuple(sorted(c)) for c in scenario.physics.intended_contacts}
         geoms = {m.geom(g).name for g in range(m.ngeom)}
-        for c in scenario.physics.intended_contacts:
+        for k, c in enumerate(scenario.physics.intended_contacts):
             for g in c:
                 if g not in geoms:
-                    raise ValueError(f"physics.intended_contacts: no geom {g!r} in {where}")
+                    raise ModelMapError(f"physics.intended_contacts[{k}]", f"no geom {g!r} in {where}")
         self.intended = np.array([tuple(sorted(n.split("|"))) in names for n in self.pair_names], dtype=bool)
         # Bodies the robot holds (the bar of chapter 4): their planar joints, so
         # that a kinematic trajectory can carry them where the thesis assumes.
         self.holds = []
-        for h in scenario.holds:
+        for k, h in enumerate(scenario.holds):
             try:
                 b = m.body(h.body).id
             except KeyError:
-                raise ValueError(f"hold.body: no body {h.body!r} in {where}") from None
+                raise ModelMapError(f"hold[{k}].body", f"no body {h.body!r} in {where}") from None
             j0, nj = m.body_jntadr[b], m.body_jntnum[b]
             kinds = [int(m.jnt_type[j]) for j in range(j0, j0 + nj)]
             if kinds != [int(mujoco.mjtJoint.mjJNT_SLIDE)] * 2 + [int(mujoco.mjtJoint.mjJNT_HINGE)]:
-                raise ValueError(f"hold.body: {h.body!r} needs joints slide x, slide y, hinge z")
+                raise ModelMapError(f"hold[{k}].body", f"{h.body!r} needs joints slide x, slide y, hinge z")
             self.holds.append((h, m.jnt_qposadr[j0:j0 + 3].copy(), m.body_pos[b, :2].copy()))
 
         # equality rows (closed chains) read by the compiled loop after every step
@@ -251,7 +259,7 @@ def _equality_rows(m, scenario, scene):
     EQ = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
     rows = int(np.sum(d.efc_type[:d.nefc] == EQ))
     if not rows or not np.all(d.efc_type[:rows] == EQ):
-        raise ValueError("scene: the equality constraints' rows are not the first constraint rows")
+        raise RuntimeError("scene: the equality constraints' rows are not the first constraint rows")
     want = {"efc_pos": d.efc_pos.ctypes.data, "efc_force": d.efc_force.ctypes.data}
     found = {}
     for off in range(0, 1 << 21, 8):          # mjData is ~200 kB; its pointers come last
@@ -262,12 +270,12 @@ def _equality_rows(m, scenario, scene):
         if len(found) == 2:
             break
     else:
-        raise ValueError("scene: the constraint arrays' pointers were not found in mjData")
+        raise RuntimeError("scene: the constraint arrays' pointers were not found in mjData")
     offsets = np.array([found["efc_pos"], found["efc_force"]], dtype=np.int64)
     mujoco.mj_step(m, d)
     for k, off in zip(("efc_pos", "efc_force"), offsets):
         if ctypes.c_uint64.from_address(d._address + int(off)).value != getattr(d, k).ctypes.data:
-            raise ValueError(f"scene: mjData's {k} pointer is not where it was found")
+            raise RuntimeError(f"scene: mjData's {k} pointer is not where it was found")
     return rows, offsets
 
 

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import core
+from .errors import ScenarioError
 
 AXES = {"x": 0, "y": 1}
 
@@ -103,15 +104,17 @@ class Potential:
         self.robot = robot
         self.terms = list(terms)
         self.names = tuple(t.name for t in self.terms)
-        if len(set(self.names)) != len(self.names):
-            raise ValueError("avoid: duplicate avoidance function names")
+        for i, n in enumerate(self.names):
+            if n in self.names[:i]:
+                raise ScenarioError(f"avoid[{i}].name", f"{n!r} is the name of avoid[{self.names.index(n)}] too")
         pnames = list(robot.point_names)
         npts, nq = len(pnames), len(robot.coords)
         self.n_points, self.nq = npts, nq
 
+        # Errors name the field by its path in a scenario file: avoid[i], attract[k].
         def point_index(name, field):
             if name not in pnames:
-                raise ValueError(f"{field}: unknown point {name!r} (robot has {pnames})")
+                raise ScenarioError(field, f"unknown point {name!r} (robot has {pnames})")
             return pnames.index(name)
 
         def feature_index(feature, field):
@@ -120,46 +123,45 @@ class Potential:
                 return 2 * npts + robot.coords.index(feature)
             point, dot, axis = feature.rpartition(".")
             if not dot or axis not in AXES:
-                raise ValueError(
-                    f"{field}: {feature!r} is neither a coordinate {list(robot.coords)} "
-                    "nor 'point.x' / 'point.y'")
+                raise ScenarioError(field, f"{feature!r} is neither a coordinate {list(robot.coords)} "
+                                           "nor 'point.x' / 'point.y'")
             return 2 * point_index(point, field) + AXES[axis]
 
         bounds = [(i, t) for i, t in enumerate(self.terms) if isinstance(t, Bound)]
         circles = [(i, t) for i, t in enumerate(self.terms) if isinstance(t, Circle)]
-        b = {"idx": [feature_index(t.feature, f"avoid.{t.name}") for _, t in bounds],
+        b = {"idx": [feature_index(t.feature, f"avoid[{i}]") for i, t in bounds],
              "out": [i for i, _ in bounds], "s": [float(t.side) for _, t in bounds],
              "c": [t.c for _, t in bounds], "abs": [float(t.absolute) for _, t in bounds],
              "beta": [t.beta for _, t in bounds]}
         c = {"pts": [], "mov": [], "fix": [], "out": [i for i, _ in circles],
              "side": [-1.0 if t.inside else 1.0 for _, t in circles],
              "r2": [t.radius ** 2 for _, t in circles], "beta": [t.beta for _, t in circles]}
-        for _, t in circles:
+        for i, t in circles:
             if (t.to or t.center_to) and t.inside:
-                raise ValueError(f"avoid.{t.name}: a link (to) can only be kept outside a circle")
+                raise ScenarioError(f"avoid[{i}].inside", "a link (to) can only be kept outside a circle")
             if t.center_to and not isinstance(t.center, str):
-                raise ValueError(f"avoid.{t.name}: a segment obstacle runs between two points")
+                raise ScenarioError(f"avoid[{i}].segment", "a segment obstacle runs between two points")
             # the four ends [a, b, c, e]: the link from point to ``to`` (a point: a = b)
             # and the obstacle from centre to ``center_to`` (a centre: c = e), each
             # a robot point (moving) or a fixed position
-            a = point_index(t.point, f"avoid.{t.name}")
-            e = point_index(t.to, f"avoid.{t.name}.to") if t.to else a
+            a = point_index(t.point, f"avoid[{i}].point")
+            e = point_index(t.to, f"avoid[{i}].to") if t.to else a
             moving = isinstance(t.center, str)
-            o = point_index(t.center, f"avoid.{t.name}") if moving else 0
-            f = point_index(t.center_to, f"avoid.{t.name}.segment") if t.center_to else o
+            o = point_index(t.center, f"avoid[{i}].{'segment' if t.center_to else 'circle'}") if moving else 0
+            f = point_index(t.center_to, f"avoid[{i}].segment") if t.center_to else o
             fixed = np.add((0.0, 0.0) if moving else t.center, t.offset)
             c["pts"].append([a, e, o, f])
             c["mov"].append([1.0, 1.0, float(moving), float(moving)])
             c["fix"].append([(0.0, 0.0), (0.0, 0.0), fixed, fixed])
         f = {"idx": [], "t": [], "abs": []}
-        for at in attraction:
-            k = point_index(at.point, "attract.point")
+        for n, at in enumerate(attraction):
+            k = point_index(at.point, f"attract[{n}].point")
             for ax in at.axes:
                 f["idx"].append(2 * k + ax)
                 f["t"].append(at.target[ax])
                 f["abs"].append(float(at.norm == "abs"))
         if not f["idx"]:
-            raise ValueError("attract: at least one target is needed")
+            raise ScenarioError("attract", "at least one target is needed")
         ints = {"idx", "out", "pts"}
         self.parts = {
             "bounds": {k: np.array(v, dtype=np.int64 if k in ints else float) for k, v in b.items()},

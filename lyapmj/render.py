@@ -21,14 +21,13 @@ import mujoco
 import numpy as np
 
 from . import physics
+from .errors import ArgumentError, RenderError
+
+__all__ = ["RenderError", "check", "gl_context", "video"]
 
 GHOST_ALPHA = 0.3
 _EYE = np.eye(3).ravel()
 TRACE_POINTS = 200          # the trace is drawn as at most this many segments
-
-
-class RenderError(RuntimeError):
-    """Off-screen rendering or video writing is not possible here."""
 
 
 def _backend(name):
@@ -49,7 +48,7 @@ def gl_context(width, height):
             return ctx, backend
         except Exception as e:  # noqa: BLE001 -- any failure means: try the next backend
             errors.append(f"{backend}: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}")
-    raise RenderError("no off-screen OpenGL (" + "; ".join(errors)
+    raise RenderError("video", "no off-screen OpenGL (" + "; ".join(errors)
                       + "); install Mesa's EGL (libegl1) or OSMesa (libosmesa6)")
 
 
@@ -65,7 +64,7 @@ def _ffmpeg():
         import imageio_ffmpeg
         import mediapy
     except ImportError as e:
-        raise RenderError(f"video needs mediapy and imageio-ffmpeg: {e}") from None
+        raise RenderError("video", f"needs mediapy and imageio-ffmpeg: {e}") from None
     mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
     return mediapy
 
@@ -123,11 +122,11 @@ def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dic
     """Write the physics run of ``res`` to ``out`` (an .mp4). Returns counts and
     timings. The kinematic reference, when present, is the ghost."""
     if not (width > 0 and height > 0 and fps > 0 and speedup > 0):
-        raise ValueError("video: width, height, fps and speed-up must be > 0")
+        raise ArgumentError("video", "width, height, fps and speed-up must be > 0")
     s = res.scenario
     ph = res.trajectories.get("physics")
     if ph is None:
-        raise ValueError("video: the run has no physics trajectory")
+        raise ArgumentError("video", "the run has no physics trajectory")
     ref = res.trajectories.get("kinematic")
     mediapy = _ffmpeg()
     scene = physics.Scene(s)

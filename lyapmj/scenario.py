@@ -22,14 +22,15 @@ from pathlib import Path
 import numpy as np
 
 from .controller import KINETIC, LyapunovController
+from .errors import LyapmjError, ScenarioError
 from .potential import AXES, Attraction, Bound, Circle, Potential
 from .robots import Composite, MobileManipulator, PlanarArm, PointMass
 
-ROBOT_KINDS = {"planar_arm": PlanarArm, "point_mass": PointMass, "mobile_manipulator": MobileManipulator}
+__all__ = ["Scenario", "ScenarioError", "load", "read_dict", "from_dict", "show", "builtin_names",
+           "variant_names", "select_variant"]
 
-
-class ScenarioError(ValueError):
-    """A scenario that cannot be loaded; the message names the field."""
+FREE_COMPONENTS = ("", "x", "y", "yaw")     # "joint", "joint:x", ...: a hinge or slide, or part of a free joint
+DOC_KEYS = ("source",)                      # where a table's numbers come from: documentation, never read
 
 
 def mjcf_dir() -> Path:
@@ -38,7 +39,7 @@ def mjcf_dir() -> Path:
     for cand in (here / "mjcf", here.parent / "mjcf"):
         if cand.is_dir():
             return cand
-    raise FileNotFoundError("the mjcf/ models are not installed beside the lyapmj package")
+    raise LyapmjError("mjcf", "the models are not installed beside the lyapmj package")
 
 
 _PI = re.compile(r"^\s*([+-]?)\s*(\d*\.?\d*)\s*pi\s*(?:/\s*(\d+\.?\d*))?\s*$")
@@ -47,7 +48,7 @@ _PI = re.compile(r"^\s*([+-]?)\s*(\d*\.?\d*)\s*pi\s*(?:/\s*(\d+\.?\d*))?\s*$")
 def number(x, field_name: str) -> float:
     """A finite float from a TOML number or a pi multiple like "-2pi/3"."""
     if isinstance(x, bool):
-        raise ScenarioError(f"{field_name}: expected a number, got {x!r}")
+        raise ScenarioError(field_name, f"expected a number, got {x!r}")
     if isinstance(x, (int, float)):
         val = float(x)
     elif isinstance(x, str) and (m := _PI.match(x)):
@@ -55,22 +56,27 @@ def number(x, field_name: str) -> float:
         k = float(m.group(2)) if m.group(2) not in ("", ".") else 1.0
         den = float(m.group(3)) if m.group(3) else 1.0
         if den == 0:
-            raise ScenarioError(f"{field_name}: division by zero in {x!r}")
+            raise ScenarioError(field_name, f"division by zero in {x!r}")
         val = sign * k * math.pi / den
     else:
-        raise ScenarioError(f"{field_name}: expected a number or a multiple of pi like 'pi/3', got {x!r}")
+        raise ScenarioError(field_name, f"expected a number or a multiple of pi like 'pi/3', got {x!r}")
     if not math.isfinite(val):
-        raise ScenarioError(f"{field_name}: must be finite, got {x!r}")
+        raise ScenarioError(field_name, f"must be finite, got {x!r}")
     return val
 
 
 class _Table:
-    """A TOML table read key by key; leftover keys are refused by ``done()``."""
+    """A TOML table read key by key; leftover keys are refused by ``done()``.
+    Documentation keys (``DOC_KEYS``) may stand in any table: they must be text
+    and are otherwise not read."""
 
     def __init__(self, data, where: str):
         if not isinstance(data, dict):
-            raise ScenarioError(f"{where}: expected a table")
+            raise ScenarioError(where, "expected a table")
         self.data, self.where, self.used = data, where, set()
+        for k in DOC_KEYS:
+            if k in data and where:             # (the top level's source is the scenario's own)
+                self.get(k, kind=str)
 
     def _f(self, key):
         return f"{self.where}.{key}" if self.where else key
@@ -81,13 +87,13 @@ class _Table:
         if key in self.data:
             return True, self.data[key]
         if default is ...:
-            raise ScenarioError(f"{self._f(key)}: missing")
+            raise ScenarioError(self._f(key), "missing")
         return False, default
 
     def get(self, key, default=..., kind=None):
         present, val = self._lookup(key, default)
         if present and kind is not None and (not isinstance(val, kind) or (isinstance(val, bool) and kind is not bool)):
-            raise ScenarioError(f"{self._f(key)}: wrong type {type(val).__name__}")
+            raise ScenarioError(self._f(key), f"wrong type {type(val).__name__}")
         return val
 
     def num(self, key, default=...):
@@ -97,7 +103,7 @@ class _Table:
     def positive(self, key, default=...):
         val = self.num(key, default)
         if val is not None and val <= 0:
-            raise ScenarioError(f"{self._f(key)}: must be > 0, got {val}")
+            raise ScenarioError(self._f(key), f"must be > 0, got {val}")
         return val
 
     def vector(self, key, n, default=...):
@@ -105,7 +111,7 @@ class _Table:
         if not present:
             return val
         if not isinstance(val, list) or len(val) != n:
-            raise ScenarioError(f"{self._f(key)}: expected a list of {n} numbers")
+            raise ScenarioError(self._f(key), f"expected a list of {n} numbers")
         return tuple(number(x, f"{self._f(key)}[{i}]") for i, x in enumerate(val))
 
     def table(self, key, default=...):
@@ -114,7 +120,7 @@ class _Table:
     def done(self):
         extra = sorted(set(self.data) - self.used)
         if extra:
-            raise ScenarioError(f"{self._f(extra[0])}: unknown key")
+            raise ScenarioError(self._f(extra[0]), "unknown key")
 
 
 @dataclass(frozen=True)
@@ -189,7 +195,7 @@ def _named_vector(t: _Table, key: str, names, positive=False, placed=()):
     tab = t.table(key)
     for n in placed:
         if n in tab.data:
-            raise ScenarioError(f"{tab._f(n)}: follows from the robot's end_effector; do not give it")
+            raise ScenarioError(tab._f(n), "follows from the robot's end_effector; do not give it")
     vals = [0.0 if n in placed else tab.positive(n) if positive else tab.num(n) for n in names]
     tab.done()
     return np.array(vals)
@@ -198,9 +204,8 @@ def _named_vector(t: _Table, key: str, names, positive=False, placed=()):
 def _avoid_term(t: _Table) -> Bound | Circle:
     name = t.get("name", kind=str)
     beta = t.positive("beta")
-    t.get("source", "", str)
     if "circle" in t.data and "segment" in t.data:
-        raise ScenarioError(f"{t.where}: give either circle or segment")
+        raise ScenarioError(t.where, "give either circle or segment")
     if "circle" in t.data:
         t.used.add("circle")
         c = t.data["circle"]
@@ -214,21 +219,21 @@ def _avoid_term(t: _Table) -> Bound | Circle:
         # other points (another arm's link, the bar); radius = the sum of their radii
         seg = t.get("segment", kind=list)
         if len(seg) != 2 or not all(isinstance(x, str) for x in seg):
-            raise ScenarioError(f"{t._f('segment')}: expected two point names")
+            raise ScenarioError(t._f("segment"), "expected two point names")
         return Circle(name, beta, t.get("point", kind=str), seg[0], t.positive("radius"),
                       to=t.get("to", None, str), center_to=seg[1])
     keys = [k for k in ("coord", "abs", "point") if k in t.data]
     if len(keys) != 1:
-        raise ScenarioError(f"{t.where}: give exactly one of coord, abs, point (with axis), circle or segment")
+        raise ScenarioError(t.where, "give exactly one of coord, abs, point (with axis), circle or segment")
     feat = t.get(keys[0], kind=str)
     if keys[0] == "point":
         axis = t.get("axis", kind=str)
         if axis not in AXES:
-            raise ScenarioError(f"{t._f('axis')}: must be 'x' or 'y', got {axis!r}")
+            raise ScenarioError(t._f("axis"), f"must be 'x' or 'y', got {axis!r}")
         feat = f"{feat}.{axis}"
     sides = [k for k in ("above", "below") if k in t.data]
     if len(sides) != 1:
-        raise ScenarioError(f"{t.where}: give exactly one of above or below")
+        raise ScenarioError(t.where, "give exactly one of above or below")
     c = t.num(sides[0])
     return Bound(name, beta, feat, +1 if sides[0] == "above" else -1, c, absolute=keys[0] == "abs")
 
@@ -251,14 +256,14 @@ def _check_geometry(parts, terms, controlled, target):
         else:
             continue
         if W <= 0:
-            raise ScenarioError(f"target.position: outside D(V): {t.name} (avoid[{k}]) = {W:.6g} <= 0 at the target")
+            raise ScenarioError("target.position", f"outside D(V): {t.name} (avoid[{k}]) = {W:.6g} <= 0 at the target")
     for i, p in enumerate(parts):
         if not isinstance(p, PlanarArm):
             continue
         for k, t in enumerate(terms):
             if isinstance(t, Circle) and not t.inside and not isinstance(t.center, str) \
                     and t.point in p.point_names and np.linalg.norm(p.base - t.center) <= t.radius:
-                raise ScenarioError(f"avoid[{k}]: {t.name}'s circle covers the base of robot[{i}] at "
+                raise ScenarioError(f"avoid[{k}]", f"{t.name}'s circle covers the base of robot[{i}] at "
                                     f"({p.base[0]:g}, {p.base[1]:g})")
             # Walls are bounds on points, and the base may stand on or behind one
             # (the thesis's arm stands in the corner, a whole-body variant offsets
@@ -268,8 +273,252 @@ def _check_geometry(parts, terms, controlled, target):
             far, near = segs.sum(), max(0.0, 2 * segs.max() - segs.sum())
             dist = float(np.linalg.norm(target - p.base))
             if not near <= dist <= far:
-                raise ScenarioError(f"target.position: out of reach of robot[{i}]: {dist:.6g} from its base, "
+                raise ScenarioError("target.position", f"out of reach of robot[{i}]: {dist:.6g} from its base, "
                                     f"reach {near:.6g} to {far:.6g}")
+
+
+# ------------------------------------------------------------- sections ----
+# One reader per section of a file; ``from_dict`` is their table of contents.
+
+@dataclass(frozen=True)
+class _Head:
+    name: str
+    title: str
+    source: str
+    variant: str
+    notes: str
+    duration: float
+    tolerance: float
+    claimed_time: float | None
+    snapshot_every: float
+    kinetic: str
+
+
+def _read_head(t: _Table) -> _Head:
+    duration = t.positive("duration")
+    kinetic = t.get("kinetic", "quadratic", str)
+    if kinetic not in KINETIC:
+        raise ScenarioError("kinetic", f"{kinetic!r} is not one of {KINETIC}")
+    return _Head(name=t.get("name", kind=str), title=t.get("title", kind=str), source=t.get("source", kind=str),
+                 variant=t.get("variant", "thesis", str), notes=t.get("notes", "", str), duration=duration,
+                 tolerance=t.positive("tolerance"), claimed_time=t.positive("claimed_time", None),
+                 # how often the snapshot figure draws the robot (the thesis's own figure cadence)
+                 snapshot_every=t.positive("snapshot_every", duration / 20), kinetic=kinetic)
+
+
+def _read_scene(t: _Table, origin: Path | None) -> Path:
+    """A user's file names its model relative to itself; a built-in, and any
+    path written "lyapmj:...", inside the models shipped with lyapmj (mjcf/)."""
+    rel = t.get("scene", kind=str)
+    if rel.startswith(SHIPPED):
+        scene = mjcf_dir() / rel[len(SHIPPED):]
+    elif origin is not None:
+        scene = (origin.parent / rel).resolve()
+    else:
+        scene = mjcf_dir() / rel
+    if not scene.is_file():
+        raise ScenarioError("scene", f"model file {rel!r} not found")
+    return scene
+
+
+def _links(rt: _Table):
+    return [number(x, f"{rt.where}.links[{j}]") for j, x in enumerate(rt.get("links", kind=list))]
+
+
+def _planar_arm(rt: _Table):
+    # The thesis's (x1, x2) where it is not the tip: the point of the last link
+    # that is there at the initial configuration (Tables 2.2 and 3.2 print an
+    # x1, x2 that the printed angles do not give).
+    arm = PlanarArm(_links(rt), rt.vector("base", 2, (0.0, 0.0)), rt.get("prefix", "", str), where=rt.where)
+    return arm, rt.vector("end_effector", 2, None)
+
+
+def _point_mass(rt: _Table):
+    return PointMass(rt.get("name", kind=str)), None
+
+
+def _mobile_manipulator(rt: _Table):
+    # The thesis gives the end-effector (x1, x2), not the platform: the
+    # platform stands where the angles put that end-effector.
+    part = MobileManipulator(_links(rt), rt.get("drive", kind=str), rt.get("turning", kind=str), rt.num("mount"),
+                             rt.positive("axle", None), rt.positive("wheelbase", None), where=rt.where)
+    return part, rt.vector("end_effector", 2, None)
+
+
+ROBOTS = {"planar_arm": _planar_arm, "point_mass": _point_mass, "mobile_manipulator": _mobile_manipulator}
+"""robot kind -> reader of its [[robot]] table: (part, end-effector position or None)."""
+
+
+def _read_robots(t: _Table):
+    parts, effectors = [], []
+    for i, r in enumerate(t.get("robot", kind=list)):
+        rt = _Table(r, f"robot[{i}]")
+        kind = rt.get("kind", kind=str)
+        if kind not in ROBOTS:
+            raise ScenarioError(f"robot[{i}].kind", f"{kind!r} is not one of {sorted(ROBOTS)}")
+        part, at = ROBOTS[kind](rt)
+        rt.done()
+        parts.append(part)
+        effectors.append(at)
+    if not parts:
+        raise ScenarioError("robot", "at least one robot is needed")
+    return parts, effectors
+
+
+def _compose(parts):
+    return Composite(parts) if len(parts) > 1 else parts[0]
+
+
+def place_end_effectors(parts, q0, effectors):
+    """(parts, q0) with each part's end effector where its scenario puts it
+    (``effectors[i]`` or None): each robot decides what that moves (an arm's
+    end-effector point, a platform's position). Pure: nothing is changed in place."""
+    out, q, k = [], np.array(q0, dtype=float), 0
+    for part, at in zip(parts, effectors):
+        n = len(part.coords)
+        if at is not None:
+            part, q[k:k + n] = part.placed(q[k:k + n], at)
+        out.append(part)
+        k += n
+    return out, q
+
+
+def _read_initial(t: _Table, parts, effectors):
+    """q0, v0 and whether a start outside D(V) is to be judged rather than refused."""
+    init = t.table("initial")
+    robot = _compose(parts)
+    placed = {c for p, at in zip(parts, effectors) if at is not None for c in p.placed_coords}
+    q0 = _named_vector(init, "q", robot.coords, placed=placed)
+    v0 = _named_vector(init, "v", robot.velocities)
+    # A thesis table may start outside D(V) (Table 2.2 taken literally); a file
+    # says so to have that judged rather than refused.
+    outside_ok = init.get("outside_domain", False, bool)
+    init.done()
+    return q0, v0, outside_ok
+
+
+def _read_gains(t: _Table, robot):
+    gains = t.table("gains")
+    alpha = _named_vector(gains, "alpha", robot.velocities, positive=True)
+    gains.done()
+    return alpha
+
+
+def _read_attractions(t: _Table):
+    attract = []
+    for i, a in enumerate(t.get("attract", kind=list)):
+        at = _Table(a, f"attract[{i}]")
+        axes = at.get("axes", ["x", "y"], list)
+        if not axes or any(ax not in AXES for ax in axes):
+            raise ScenarioError(f"attract[{i}].axes", "a list of 'x' and/or 'y'")
+        norm = at.get("norm", "quadratic", str)
+        if norm not in ("quadratic", "abs"):
+            raise ScenarioError(f"attract[{i}].norm", f"'quadratic' or 'abs', got {norm!r}")
+        attract.append(Attraction(at.get("point", kind=str), at.vector("target", 2),
+                                  tuple(AXES[ax] for ax in axes), norm))
+        at.done()
+    return attract
+
+
+def _read_avoid(t: _Table):
+    terms = []
+    for i, a in enumerate(t.get("avoid", [], list)):
+        at = _Table(a, f"avoid[{i}]")
+        terms.append(_avoid_term(at))
+        at.done()
+    return terms
+
+
+def _read_target(t: _Table, robot):
+    """The controlled point and its published target; further points whose
+    targets the thesis claims are reached (the second arm of chapter 4), judged
+    although V may not attract them."""
+    tt = t.table("target")
+    controlled = tt.get("point", kind=str)
+    target = np.array(tt.vector("position", 2))
+    others = {}
+    for i, o in enumerate(tt.get("others", [], list)):
+        ot = _Table(o, f"target.others[{i}]")
+        others[ot.get("point", kind=str)] = np.array(ot.vector("position", 2))
+        ot.done()
+    tt.done()
+    for field_name, n in [("target.point", controlled)] + [(f"target.others[{i}].point", n)
+                                                            for i, n in enumerate(others)]:
+        if n not in robot.point_names:
+            raise ScenarioError(field_name, f"unknown point {n!r} (robot has {list(robot.point_names)})")
+    return controlled, target, others
+
+
+def _read_trace(t: _Table, robot):
+    # the thesis's "front point of the platform" of Figures 5.3 and 6.3
+    trace = t.get("trace", [], list)
+    for i, n in enumerate(trace):
+        if not isinstance(n, str) or n not in robot.point_names:
+            raise ScenarioError(f"trace[{i}]", f"unknown point {n!r} (robot has {list(robot.point_names)})")
+    return tuple(trace)
+
+
+def _read_holds(t: _Table, robot):
+    holds = []
+    for i, h in enumerate(t.get("hold", [], list)):
+        ht = _Table(h, f"hold[{i}]")
+        pts = ht.get("points", kind=list)
+        if len(pts) != 2 or any(not isinstance(p, str) or p not in robot.point_names for p in pts):
+            raise ScenarioError(f"hold[{i}].points", f"two point names of the robot {list(robot.point_names)}")
+        holds.append(Hold(ht.get("name", kind=str), tuple(pts), ht.vector("offset", 2), ht.get("body", kind=str)))
+        ht.done()
+    return tuple(holds)
+
+
+def _read_q_map(ph: _Table, robot):
+    """coordinate -> (joint, component): a hinge or slide ("name"), or x, y,
+    yaw of a free joint ("name:x"); default the joint named like the coordinate."""
+    if "q" not in ph.data:
+        return {}
+    qt, qmap = ph.table("q"), {}
+    for c in robot.coords:
+        j = qt.get(c, c, str)
+        joint, _, comp = j.partition(":")
+        if not joint or comp not in FREE_COMPONENTS:
+            raise ScenarioError(f"physics.q.{c}", f"a joint name, or 'name:x', 'name:y', 'name:yaw' "
+                                                  f"of a free joint, got {j!r}")
+        qmap[c] = (joint, comp)
+    qt.done()
+    return qmap
+
+
+def _read_v_map(ph: _Table, robot):
+    """velocity -> ("joint" | "tendon", name, scale) or ("internal",)."""
+    if "v" not in ph.data:
+        return {}
+    vt, vmap = ph.table("v"), {}
+    for c in robot.velocities:
+        if c not in vt.data:
+            raise ScenarioError(f"physics.v.{c}", "missing")
+        if vt.data[c] == "internal":
+            vt.used.add(c)
+            vmap[c] = ("internal",)
+            continue
+        e = vt.table(c)
+        kinds = [k for k in ("joint", "tendon") if k in e.data]
+        if len(kinds) != 1:
+            raise ScenarioError(f"physics.v.{c}", "'internal' or a table with one of joint, tendon")
+        vmap[c] = (kinds[0], e.get(kinds[0], kind=str), e.positive("scale", 1.0))
+        e.done()
+    vt.done()
+    return vmap
+
+
+def _read_physics(t: _Table, robot) -> PhysicsSettings:
+    ph = t.table("physics")
+    contacts = ph.get("intended_contacts", [], list)
+    for i, c in enumerate(contacts):
+        if not (isinstance(c, list) and len(c) == 2 and all(isinstance(g, str) for g in c)):
+            raise ScenarioError(f"physics.intended_contacts[{i}]", "a [geom, geom] name pair")
+    out = PhysicsSettings(intended_contacts=tuple(tuple(c) for c in contacts), q=_read_q_map(ph, robot),
+                          v=_read_v_map(ph, robot))
+    ph.done()
+    return out
 
 
 def _read(path_or_name) -> tuple[str, Path | None]:
@@ -278,31 +527,44 @@ def _read(path_or_name) -> tuple[str, Path | None]:
     p = Path(path_or_name)
     if p.suffix == ".toml":
         if not p.is_file():
-            raise ScenarioError(f"scenario file {str(p)!r} not found")
+            raise ScenarioError("scenario", f"file {str(p)!r} not found")
         return p.read_text(), p
     names = builtin_names()
     if str(path_or_name) not in names:
-        raise ScenarioError(f"unknown scenario {str(path_or_name)!r} (built-in: {', '.join(names)})")
+        raise ScenarioError("scenario", f"unknown scenario {str(path_or_name)!r} (built-in: {', '.join(names)})")
     return (resources.files("lyapmj.scenarios") / f"{path_or_name}.toml").read_text(), None
 
 
-def _parse(text):
+def _parse(text, where: str):
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"scenario file is not valid TOML: {e}") from None
+        raise ScenarioError(where, f"not valid TOML: {e}") from None
 
 
-def load(path_or_name, variant: str | None = None) -> Scenario:
+def read_dict(path_or_name, variant: str | None = None) -> dict:
+    """The parsed file of a built-in (by name) or of a TOML file (by path), in
+    one of its variants: what ``from_dict`` reads."""
+    return select_variant(_parse(_read(path_or_name)[0], str(path_or_name)), variant)
+
+
+def load(path_or_name, variant: str | None = None, *, check_model: bool = True) -> Scenario:
     """Load a built-in scenario by name or a TOML file by path, in one of its
-    variants (default: the file's own, ``thesis`` for the built-ins)."""
-    text, origin = _read(path_or_name)
-    return from_dict(select_variant(_parse(text), variant), origin)
+    variants (default: the file's own, ``thesis`` for the built-ins).
+    ``check_model``: also open its MuJoCo model and check every name the
+    scenario gives it (joints, actuators, tendons, geoms, held bodies), so
+    that a mistake is refused here, before anything runs (``ModelMapError``)."""
+    _, origin = _read(path_or_name)
+    s = from_dict(read_dict(path_or_name, variant), origin)
+    if check_model:
+        from . import physics               # the one module that touches MuJoCo
+        physics.check_model(s)
+    return s
 
 
 def variant_names(path_or_name) -> list[str]:
     """The variants a scenario file defines, its own first."""
-    data = _parse(_read(path_or_name)[0])
+    data = _parse(_read(path_or_name)[0], str(path_or_name))
     return [data.get("variant", "thesis"), *data.get("variants", {})]
 
 
@@ -312,13 +574,13 @@ def select_variant(data: dict, variant: str | None) -> dict:
     tables inside tables included, is replaced)."""
     variants = data.get("variants", {})
     if not isinstance(variants, dict) or not all(isinstance(v, dict) for v in variants.values()):
-        raise ScenarioError("variants: expected tables [variants.NAME]")
+        raise ScenarioError("variants", "expected tables [variants.NAME]")
     base = {k: v for k, v in data.items() if k != "variants"}
     own = base.get("variant", "thesis")
     if variant is None or variant == own:
         return base
     if variant not in variants:
-        raise ScenarioError(f"variant: {variant!r} is not one of {[own, *variants]}")
+        raise ScenarioError("variant", f"{variant!r} is not one of {[own, *variants]}")
 
     # One level deep: [variants.X.gains] changes keys of [gains], but a table
     # inside it (alpha = {...}, physics.v = {...}) is replaced whole, since its
@@ -337,7 +599,7 @@ def show(name: str) -> str:
     path marked as one shipped with lyapmj, so that the copy runs from anywhere."""
     text, _ = _read(name)
     if _ is not None:
-        raise ScenarioError(f"show: {name!r} is a file, not a built-in scenario")
+        raise ScenarioError("show", f"{name!r} is a file, not a built-in scenario")
     body = re.sub(r'^(\s*scene\s*=\s*")(?!{0})([^"]+)"'.format(SHIPPED), rf'\g<1>{SHIPPED}\g<2>"',
                   text, flags=re.M)
     return (f"# The built-in scenario {name!r}, printed by `lyapmj show {name}`: copy it, change it,\n"
@@ -351,214 +613,39 @@ def builtin_names() -> list[str]:
 
 
 def from_dict(data: dict, origin: Path | None = None) -> Scenario:
-    """A Scenario from one parsed file; its ``[variants]``, if any, are not applied."""
+    """A Scenario from one parsed file (its own variant; ``[variants]`` are not
+    applied: see ``read_dict``). ``origin``: the file, for a relative scene path.
+    The model itself is not opened here (``load`` checks it)."""
     t = _Table(select_variant(data, None), "")
-    name = t.get("name", kind=str)
-    title = t.get("title", kind=str)
-    source = t.get("source", kind=str)
-    variant = t.get("variant", "thesis", str)
-    notes = t.get("notes", "", str)
-    duration = t.positive("duration")
-    tolerance = t.positive("tolerance")
-    claimed = t.positive("claimed_time", None)
-    # how often the snapshot figure draws the robot (the thesis's own figure cadence)
-    snapshot_every = t.positive("snapshot_every", duration / 20)
-    kinetic = t.get("kinetic", "quadratic", str)
-    if kinetic not in KINETIC:
-        raise ScenarioError(f"kinetic: {kinetic!r} is not one of {KINETIC}")
-
-    scene_rel = t.get("scene", kind=str)
-    # A user's file names its model relative to itself; a built-in, and any
-    # path written "lyapmj:...", inside the models shipped with lyapmj (mjcf/).
-    if scene_rel.startswith(SHIPPED):
-        scene = mjcf_dir() / scene_rel[len(SHIPPED):]
-    elif origin is not None:
-        scene = (origin.parent / scene_rel).resolve()
-    else:
-        scene = mjcf_dir() / scene_rel
-    if not scene.is_file():
-        raise ScenarioError(f"scene: model file {scene_rel!r} not found")
-
-    parts, effectors = [], {}
-    robots = t.get("robot", kind=list)
-    for i, r in enumerate(robots):
-        rt = _Table(r, f"robot[{i}]")
-        kind = rt.get("kind", kind=str)
-        rt.get("source", "", str)
-        if kind == "planar_arm":
-            links = rt.get("links", kind=list)
-            links = [number(x, f"robot[{i}].links[{j}]") for j, x in enumerate(links)]
-            if not links or any(x <= 0 for x in links):
-                raise ScenarioError(f"robot[{i}].links: every link length must be > 0")
-            base_xy = rt.vector("base", 2, (0.0, 0.0))
-            prefix = rt.get("prefix", "", str)
-            # The thesis's (x1, x2) where it is not the tip: the point of the last
-            # link that is here at the initial configuration (Tables 2.2 and 3.2 print
-            # an x1, x2 that the printed angles do not give).
-            at = rt.vector("end_effector", 2, None)
-            if at is not None:
-                effectors[len(parts)] = at
-            parts.append(PlanarArm(links, base_xy, prefix))
-        elif kind == "point_mass":
-            parts.append(PointMass(rt.get("name", kind=str)))
-        elif kind == "mobile_manipulator":
-            links = rt.get("links", kind=list)
-            links = [number(x, f"robot[{i}].links[{j}]") for j, x in enumerate(links)]
-            if len(links) != 2 or any(x <= 0 for x in links):
-                raise ScenarioError(f"robot[{i}].links: two link lengths > 0")
-            try:
-                part = MobileManipulator(links, rt.get("drive", kind=str), rt.get("turning", kind=str),
-                                         rt.num("mount"), rt.positive("axle", None),
-                                         rt.positive("wheelbase", None))
-            except ValueError as e:
-                raise ScenarioError(str(e).replace("robot.", f"robot[{i}].")) from None
-            # The thesis gives the end-effector (x1, x2), not the platform: the
-            # platform stands where the angles put that end-effector.
-            at = rt.vector("end_effector", 2, None)
-            if at is not None:
-                effectors[len(parts)] = at
-            parts.append(part)
-        else:
-            raise ScenarioError(f"robot[{i}].kind: {kind!r} is not one of {sorted(ROBOT_KINDS)}")
-        rt.done()
-    if not parts:
-        raise ScenarioError("robot: at least one robot is needed")
-    try:
-        robot = Composite(parts) if len(parts) > 1 else parts[0]
-    except ValueError as e:
-        raise ScenarioError(str(e)) from None
-
-    init = t.table("initial")
-    placed = {c for i, p in enumerate(parts) if i in effectors and isinstance(p, MobileManipulator)
-              for c in p.coords[:2]}
-    q0 = _named_vector(init, "q", robot.coords, placed=placed)
-    v0 = _named_vector(init, "v", robot.velocities)
-    init.get("source", "", str)
-    # A thesis table may start outside D(V) (Table 2.2 taken literally); a file
-    # says so to have that judged rather than refused.
-    outside_ok = init.get("outside_domain", False, bool)
-    init.done()
-    if effectors:
-        k = 0
-        for i, part in enumerate(parts):
-            qi = q0[k:k + len(part.coords)]
-            k += len(part.coords)
-            if i in effectors and isinstance(part, MobileManipulator):
-                q0[k - len(part.coords):k - len(part.coords) + 2] = \
-                    np.asarray(effectors[i]) - part.tip_offset(qi)
-            elif i in effectors:
-                off = PlanarArm.effector_at(part.links, qi, effectors[i], part.base)
-                parts[i] = PlanarArm(part.links, part.base, part.prefix, effector=off)
-        robot = Composite(parts) if len(parts) > 1 else parts[0]
-
-    gains = t.table("gains")
-    alpha = _named_vector(gains, "alpha", robot.velocities, positive=True)
-    gains.get("source", "", str)
-    gains.done()
-
-    attract = []
-    for i, a in enumerate(t.get("attract", kind=list)):
-        at = _Table(a, f"attract[{i}]")
-        axes = at.get("axes", ["x", "y"], list)
-        if not axes or any(ax not in AXES for ax in axes):
-            raise ScenarioError(f"attract[{i}].axes: a list of 'x' and/or 'y'")
-        norm = at.get("norm", "quadratic", str)
-        if norm not in ("quadratic", "abs"):
-            raise ScenarioError(f"attract[{i}].norm: 'quadratic' or 'abs', got {norm!r}")
-        attract.append(Attraction(at.get("point", kind=str), at.vector("target", 2),
-                                  tuple(AXES[ax] for ax in axes), norm))
-        at.get("source", "", str)
-        at.done()
-
-    terms = []
-    for i, a in enumerate(t.get("avoid", [], list)):
-        at = _Table(a, f"avoid[{i}]")
-        terms.append(_avoid_term(at))
-        at.done()
-
-    target_t = t.table("target")
-    controlled = target_t.get("point", kind=str)
-    target = np.array(target_t.vector("position", 2))
-    target_t.get("source", "", str)
-    # Further points whose targets the thesis claims are reached (the second arm
-    # of chapter 4), judged although V may not attract them.
-    others = {}
-    for i, o in enumerate(target_t.get("others", [], list)):
-        ot = _Table(o, f"target.others[{i}]")
-        others[ot.get("point", kind=str)] = np.array(ot.vector("position", 2))
-        ot.get("source", "", str)
-        ot.done()
-    target_t.done()
-    for n in (controlled, *others):
-        if n not in robot.point_names:
-            raise ScenarioError(f"target: unknown point {n!r} (robot has {list(robot.point_names)})")
-    # the thesis's "front point of the platform" of Figures 5.3 and 6.3
-    trace = t.get("trace", [], list)
-    for n in trace:
-        if not isinstance(n, str) or n not in robot.point_names:
-            raise ScenarioError(f"trace: unknown point {n!r} (robot has {list(robot.point_names)})")
-
-    holds = []
-    for i, h in enumerate(t.get("hold", [], list)):
-        ht = _Table(h, f"hold[{i}]")
-        pts = ht.get("points", kind=list)
-        if len(pts) != 2 or any(not isinstance(p, str) or p not in robot.point_names for p in pts):
-            raise ScenarioError(f"hold[{i}].points: two point names of the robot {list(robot.point_names)}")
-        holds.append(Hold(ht.get("name", kind=str), tuple(pts), ht.vector("offset", 2), ht.get("body", kind=str)))
-        ht.get("source", "", str)
-        ht.done()
-
-    ph = t.table("physics")
-    contacts = ph.get("intended_contacts", [], list)
-    if any(not (isinstance(c, list) and len(c) == 2 and all(isinstance(g, str) for g in c)) for c in contacts):
-        raise ScenarioError("physics.intended_contacts: a list of [geom, geom] name pairs")
-    qmap = {}
-    if "q" in ph.data:
-        qt = ph.table("q")
-        for c in robot.coords:
-            j = qt.get(c, c, str)
-            joint, _, comp = j.partition(":")
-            if not joint or comp not in ("", "x", "y", "yaw"):
-                raise ScenarioError(f"physics.q.{c}: a joint name, or 'name:x', 'name:y', 'name:yaw' "
-                                    f"of a free joint, got {j!r}")
-            qmap[c] = (joint, comp)
-        qt.done()
-    vmap = {}
-    if "v" in ph.data:
-        vt = ph.table("v")
-        for c in robot.velocities:
-            if c not in vt.data:
-                raise ScenarioError(f"physics.v.{c}: missing")
-            if vt.data[c] == "internal":
-                vt.used.add(c)
-                vmap[c] = ("internal",)
-                continue
-            e = vt.table(c)
-            kinds = [k for k in ("joint", "tendon") if k in e.data]
-            if len(kinds) != 1:
-                raise ScenarioError(f"physics.v.{c}: 'internal' or a table with one of joint, tendon")
-            vmap[c] = (kinds[0], e.get(kinds[0], kind=str), e.positive("scale", 1.0))
-            e.done()
-        vt.done()
-    physics = PhysicsSettings(intended_contacts=tuple(tuple(c) for c in contacts), q=qmap, v=vmap)
-    ph.get("source", "", str)
-    ph.done()
+    head = _read_head(t)
+    scene = _read_scene(t, origin)
+    parts, effectors = _read_robots(t)
+    q0, v0, outside_ok = _read_initial(t, parts, effectors)
+    parts, q0 = place_end_effectors(parts, q0, effectors)
+    robot = _compose(parts)
+    alpha = _read_gains(t, robot)
+    attract = _read_attractions(t)
+    terms = _read_avoid(t)
+    controlled, target, others = _read_target(t, robot)
+    trace = _read_trace(t, robot)
+    holds = _read_holds(t, robot)
+    physics = _read_physics(t, robot)
     t.done()
 
-    try:
-        potential = Potential(robot, attract, terms)
-        controller = LyapunovController(potential, alpha, kinetic)
-    except ValueError as e:
-        raise ScenarioError(str(e)) from None
+    controller = LyapunovController(Potential(robot, attract, terms), alpha, head.kinetic)
     _check_geometry(parts, terms, controlled, target)
+    _check_start(controller.potential, q0, outside_ok)
+    return Scenario(name=head.name, title=head.title, source=head.source, variant=head.variant, scene=scene,
+                    duration=head.duration, tolerance=head.tolerance, claimed_time=head.claimed_time,
+                    controlled_point=controlled, target=target, q0=q0, v0=v0,
+                    controller=controller, physics=physics, notes=head.notes,
+                    attract=attract, snapshot_every=head.snapshot_every, holds=holds,
+                    other_targets=others, trace=trace)
+
+
+def _check_start(potential, q0, outside_ok):
     W0 = potential.margins(q0[None])[0][0]
     if len(W0) and W0.min() <= 0 and not outside_ok:
         i = int(np.argmin(W0))
-        raise ScenarioError(f"initial: the initial state is outside D(V): {potential.names[i]} = {W0[i]:.6g} <= 0 "
-                            f"(set initial.outside_domain = true to have that judged)")
-    return Scenario(name=name, title=title, source=source, variant=variant, scene=scene,
-                    duration=duration, tolerance=tolerance, claimed_time=claimed,
-                    controlled_point=controlled, target=target, q0=q0, v0=v0,
-                    controller=controller, physics=physics, notes=notes,
-                    attract=attract, snapshot_every=snapshot_every, holds=tuple(holds),
-                    other_targets=others, trace=tuple(trace))
+        raise ScenarioError("initial", f"the initial state is outside D(V): {potential.names[i]} = {W0[i]:.6g} "
+                                       f"<= 0 (set initial.outside_domain = true to have that judged)")

@@ -4,8 +4,7 @@ files either load or give such a line, never a traceback."""
 
 import copy
 import math
-import subprocess
-import sys
+import re
 import tomllib
 from pathlib import Path
 
@@ -13,16 +12,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from lyapmj import physics, scenario
-from lyapmj.scenario import ScenarioError, from_dict
+from helpers import lyapmj
+
+from lyapmj import LyapmjError, ModelMapError, physics, scenario
+from lyapmj.scenario import from_dict
 
 DATA = Path(__file__).parent / "data"
 CONTROL = (DATA / "positive-control.toml").read_text()
-
-
-def lyapmj(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "lyapmj.cli", *args], capture_output=True,
-                          text=True, cwd=cwd, timeout=600)
 
 
 def edited(old, new):
@@ -54,7 +50,7 @@ CASES = [
      "avoid[4]: W17's circle covers the base of robot[0] at (0, 0)"),
     ("a joint the model lacks", edited('[physics]', '[physics]\nq = { theta1 = "shoulder" }'),
      "physics.q.theta1: no joint 'shoulder'"),
-    ("not TOML", "name = ", "scenario file is not valid TOML"),
+    ("not TOML", "name = ", ".bad-not-TOML.toml: not valid TOML"),
 ]
 
 
@@ -83,9 +79,9 @@ def test_a_published_state_outside_D_V_is_judged_when_the_file_says_so():
 def _bases():
     arm = tomllib.loads(CONTROL)
     arm["scene"] = str((DATA / arm["scene"]).resolve())
-    mobile = scenario.select_variant(tomllib.loads(scenario.show("diffdrive-1").split("\n", 3)[3]), "wheeled")
+    mobile = scenario.read_dict("diffdrive-1", "wheeled")
     # link-against-link and link-against-bar margins, a held bar, an inside circle
-    dual = scenario.select_variant(tomllib.loads(scenario.show("dual-arm-bar").split("\n", 3)[3]), "whole-body")
+    dual = scenario.read_dict("dual-arm-bar", "whole-body")
     return [arm, mobile, dual]
 
 
@@ -137,12 +133,18 @@ def mutation(draw):
 def test_a_mutated_file_loads_or_is_refused_in_one_line(data):
     try:
         s = from_dict(data, DATA / "mutant.toml")
-        physics.Scene(s)
-    except ValueError as e:                  # ScenarioError is one; so are the model-map errors
-        msg = str(e)
-        assert msg and "\n" not in msg and ":" in msg, msg
+        physics.check_model(s)
+    except LyapmjError as e:                 # a scenario or model-map error; anything else is a bug
+        assert "\n" not in str(e) and e.detail, str(e)
+        # the field is a key path, and its first key is one of the file's sections
+        assert FIELD.match(e.field), str(e)
+        assert e.field.split(".")[0].split("[")[0] in SECTIONS, str(e)
         return
     assert math.isfinite(s.duration)
+
+
+FIELD = re.compile(r"^[a-z_]\w*(\[\d+\])?(\.\w+(\[\d+\])?)*( \(default: .*\))?$")
+SECTIONS = {k for b in BASES for k in b} | {"robot", "avoid", "attract", "hold", "trace", "physics", "kinetic"}
 
 
 # ----------------------------------------------------- runs that go wrong ----
@@ -180,3 +182,40 @@ def test_an_interrupted_write_leaves_no_file_that_looks_finished(tmp_path, monke
     with pytest.raises(KeyboardInterrupt):
         experiment.write_atomic(target, "{}")
     assert list(tmp_path.iterdir()) == []
+
+
+# ----------------------------------------------------------- typed errors ----
+def test_load_checks_the_model_so_a_library_user_is_refused_before_anything_runs(tmp_path):
+    """The 3-link arm's scenario pointed at the platform's model, which has no third arm joint."""
+    text = scenario.show("arm-wall").replace('scene = "lyapmj:arm3/scene_wall.xml"',
+                                             'scene = "lyapmj:mobile/scene_diffdrive_planar.xml"')
+    (tmp_path / "mine.toml").write_text(text)
+    with pytest.raises(ModelMapError) as e:
+        scenario.load(tmp_path / "mine.toml")
+    assert e.value.field == "physics.q.theta3" and "no joint 'theta3'" in e.value.detail
+    assert isinstance(e.value, ValueError)
+    scenario.load(tmp_path / "mine.toml", check_model=False)      # the file itself is fine
+
+
+def test_a_bug_is_not_posed_as_bad_input(monkeypatch):
+    """Only lyapmj's own errors become the one-line status 2; a ValueError from
+    anywhere else is a bug and keeps its traceback."""
+    from lyapmj import cli
+
+    def broken(*a, **k):
+        raise ValueError("not a user's mistake")
+    monkeypatch.setattr(cli, "load", broken)
+    with pytest.raises(ValueError, match="not a user's mistake"):
+        cli.main(["run", "arm-wall"])
+
+
+def test_results_are_written_with_the_users_umask(tmp_path):
+    import os
+    from lyapmj.experiment import write_atomic
+    old = os.umask(0o022)
+    try:
+        write_atomic(tmp_path / "metrics.json", "{}")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "metrics.json").stat().st_mode & 0o777 == 0o644
+    assert [p.name for p in tmp_path.iterdir()] == ["metrics.json"]        # no temporary left

@@ -2,11 +2,10 @@
 
 import json
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from helpers import lyapmj
 
 from lyapmj import scenario
 
@@ -14,11 +13,6 @@ REQUIRED = {"scenario", "variant", "engine", "duration", "target_reached", "fina
             "convergence_time", "final_q", "V_monotone", "V_max_increase", "left_domain",
             "min_margin", "min_clearance", "contact_free", "contacts", "peak_speed", "peak_accel"}
 PHYSICS_ONLY = {"accel_tracking_error", "max_deviation_from_kinematic"}
-
-
-def lyapmj(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "lyapmj.cli", *args], capture_output=True,
-                          text=True, cwd=cwd, timeout=600)
 
 
 def test_list_names_every_builtin_scenario():
@@ -185,8 +179,7 @@ def test_show_prints_a_file_that_a_user_can_change_and_run(tmp_path):
 def test_view_without_a_display_is_one_line(tmp_path):
     import os
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    r = subprocess.run([sys.executable, "-m", "lyapmj.cli", "view", "arm-wall"], capture_output=True,
-                       text=True, timeout=600, env=env)
+    r = lyapmj("view", "arm-wall", env=env)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "needs a display" in lines[0], r.stderr

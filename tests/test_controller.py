@@ -4,7 +4,7 @@ checked with a finite-difference gradient of V (independent of grad P)."""
 import numpy as np
 import pytest
 
-from conftest import random_states_in_domain
+from helpers import random_states_in_domain
 from lyapmj.controller import LyapunovController
 
 

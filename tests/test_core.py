@@ -5,19 +5,9 @@ batch, and the sign-keeping coordinates of K = sum |v_j|."""
 import numpy as np
 import pytest
 
-from conftest import random_states_in_domain
+from helpers import fd_gradient as _fd
+from helpers import random_states_in_domain
 from lyapmj import core, kinematic, scenario
-
-H = 1e-6
-
-
-def _fd(fun, x):
-    cols = []
-    for i in range(len(x)):
-        e = np.zeros(len(x))
-        e[i] = H
-        cols.append((fun(x + e) - fun(x - e)) / (2 * H))
-    return np.stack(cols, axis=-1)
 
 
 def _close(a, b, rtol=1e-5):

@@ -190,10 +190,7 @@ def test_the_published_wheel_speeds_are_far_beyond_what_the_floor_can_take():
 def _control(name):
     """A state wheels can follow: the wheeled variant of a built-in at rest, a
     target 0.8 ahead, gains that ask for accelerations well inside mu g."""
-    from importlib import resources
-    import tomllib
-    text = (resources.files("lyapmj.scenarios") / f"{name}.toml").read_text()
-    d = scenario.select_variant(tomllib.loads(text), "wheeled")
+    d = scenario.read_dict(name, "wheeled")
     s = scenario.load(name, "wheeled")
     th = s.q0[2]
     target = (s.robot.points(s.q0[None])[0][0, 3] + 0.8 * np.array([np.cos(th), np.sin(th)])).tolist()

@@ -4,7 +4,7 @@ differences at random points of D(V)."""
 import numpy as np
 import pytest
 
-from conftest import random_states_in_domain
+from helpers import fd_gradient, random_states_in_domain
 from lyapmj.potential import Attraction, Bound, Circle, Potential
 from lyapmj.robots import PlanarArm
 
@@ -13,13 +13,8 @@ RTOL = 1e-6       # what those two errors allow on these O(1..1e3) quantities
 
 
 def fd_grad(fun, q):
-    """d fun / dq by central differences; fun maps (B, nq) to (B, ...)."""
-    cols = []
-    for i in range(q.shape[1]):
-        e = np.zeros(q.shape[1])
-        e[i] = H
-        cols.append((fun(q + e) - fun(q - e)) / (2 * H))
-    return np.stack(cols, axis=-1)
+    """d fun / dq by central differences, row by row; fun maps (B, nq) to (B, ...)."""
+    return np.stack([fd_gradient(lambda x: fun(x[None])[0], qb, H) for qb in q])
 
 
 def assert_close(a, b):

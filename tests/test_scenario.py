@@ -3,18 +3,13 @@ them, and a bad value is refused with a message naming its field."""
 
 import math
 import shutil
-import tomllib
-from importlib import resources
 
 import numpy as np
 import pytest
+from helpers import builtin_dict
 
 from lyapmj import scenario
 from lyapmj.scenario import ScenarioError, from_dict, number
-
-
-def builtin_dict(name):
-    return tomllib.loads((resources.files("lyapmj.scenarios") / f"{name}.toml").read_text())
 
 
 @pytest.mark.parametrize("text, value", [("pi/3", math.pi / 3), ("-2pi/3", -2 * math.pi / 3),
@@ -39,7 +34,7 @@ def test_every_builtin_loads_with_the_thesis_variant():
 def mutate(path, value, name="arm-rectangle", variant=None):
     """A built-in's parsed file (in one of its variants) with one value changed
     (KeyError: removed)."""
-    d = scenario.select_variant(builtin_dict(name), variant)
+    d = builtin_dict(name, variant)
     target = d
     for key in path[:-1]:
         target = target[key]
@@ -78,15 +73,15 @@ def test_a_bad_value_names_its_field(path, value, field):
 @pytest.mark.parametrize("path, value, field", [
     (("avoid", 20, "segment"), ["elbow2"], "avoid[20].segment: expected two point names"),
     (("avoid", 20, "segment"), "elbow2", "avoid[20].segment: wrong type"),
-    (("avoid", 20, "segment"), ["elbow2", "knee"], "unknown point 'knee'"),
+    (("avoid", 20, "segment"), ["elbow2", "knee"], "avoid[20].segment: unknown point 'knee'"),
     (("avoid", 20, "circle"), [1, 1], "avoid[20]: give either circle or segment"),
-    (("avoid", 18, "to"), "knee", "unknown point 'knee'"),
-    (("avoid", 18, "inside"), True, "a link (to) can only be kept outside a circle"),
+    (("avoid", 18, "to"), "knee", "avoid[18].to: unknown point 'knee'"),
+    (("avoid", 18, "inside"), True, "avoid[18].inside: a link (to) can only be kept outside a circle"),
 ])
 def test_a_bad_link_margin_names_its_field(path, value, field):
     """The whole-body variant's link terms: 18 is link 2 against the circle,
     20 link 1 against link 3."""
-    good = scenario.select_variant(builtin_dict("arm-rectangle"), "whole-body")
+    good = builtin_dict("arm-rectangle", "whole-body")
     assert good["avoid"][18]["name"] == "L2" and good["avoid"][20]["name"] == "S13"
     with pytest.raises(ScenarioError) as e:
         from_dict(mutate(path, value, variant="whole-body"))
@@ -101,8 +96,7 @@ def test_unknown_builtin_lists_the_known_ones():
 
 def test_a_user_file_resolves_its_scene_next_to_itself(tmp_path):
     shutil.copytree(scenario.mjcf_dir() / "arm3", tmp_path / "models")
-    text = (resources.files("lyapmj.scenarios") / "arm-wall.toml").read_text()
-    text = text.replace('scene = "arm3/scene_wall.xml"', 'scene = "models/scene_wall.xml"')
+    text = scenario.show("arm-wall").replace('scene = "lyapmj:arm3/scene_wall.xml"', 'scene = "models/scene_wall.xml"')
     (tmp_path / "mine.toml").write_text(text)
     s = scenario.load(tmp_path / "mine.toml")
     assert s.scene == (tmp_path / "models" / "scene_wall.xml").resolve()
@@ -145,7 +139,7 @@ def mutate_mobile(path, value, variant=None):
     (("robot", 0, "axle"), KeyError, "wheeled", "robot[0].axle"),
     (("robot", 0, "axle"), 0, "wheeled", "robot[0].axle: must be > 0"),
     (("initial", "q", "x_G"), 1.0, None, "initial.q.x_G: follows from the robot's end_effector"),
-    (("trace",), ["nose"], None, "trace: unknown point 'nose'"),
+    (("trace",), ["nose"], None, "trace[0]: unknown point 'nose'"),
     (("physics", "q", "x_G"), "base_x:z", None, "physics.q.x_G"),
     (("physics", "v", "v_R"), {"spring": "x"}, None, "physics.v.v_R"),
     (("physics", "v", "omega"), KeyError, None, "physics.v.omega: missing"),

@@ -91,8 +91,7 @@ def test_the_judge_finds_a_witness_where_one_exists_and_none_where_none_does():
     """arm-rectangle whole-body with the target moved to where the arm can go
     around nothing (below the circle, beside the start): a witness path, verified
     contact-free in MuJoCo. The published target: none in the start's part."""
-    from test_scenario import builtin_dict
-    data = scenario.select_variant(builtin_dict("arm-rectangle"), "whole-body")
+    data = scenario.read_dict("arm-rectangle", "whole-body")
     data["target"] = dict(data["target"], position=[3.0, 1.0])
     data["attract"] = [dict(data["attract"][0], target=[3.0, 1.0])]
     s = scenario.from_dict(data)

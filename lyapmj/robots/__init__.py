@@ -20,6 +20,7 @@ from typing import Protocol
 
 import numpy as np
 
+from ..errors import ScenarioError
 from .arm import PlanarArm
 from .chain import Chain, ChainGeometry
 from .mobile import MobileManipulator
@@ -51,7 +52,7 @@ class Composite(ChainGeometry):
         for kind, names in (("coordinate", self.coords), ("point", self.point_names)):
             dup = {n for n in names if names.count(n) > 1}
             if dup:
-                raise ValueError(f"robot: duplicate {kind} name(s) {sorted(dup)}")
+                raise ScenarioError("robot", f"duplicate {kind} name(s) {sorted(dup)}")
         self._q_slices, self._v_slices = [], []
         i = j = 0
         for p in parts:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ScenarioError
 from .chain import A_CONST, Chain, ChainGeometry
 
 
@@ -29,12 +30,14 @@ class PlanarArm(ChainGeometry):
     default ``(l_n, 0)``: the tip) and ``base``.
     """
 
-    def __init__(self, links, base=(0.0, 0.0), prefix: str = "", effector=None):
+    placed_coords = ()          # placing the end effector moves no coordinate
+
+    def __init__(self, links, base=(0.0, 0.0), prefix: str = "", effector=None, where: str = "robot"):
         self.links = np.asarray(links, dtype=float)
         if self.links.ndim != 1 or len(self.links) < 1:
-            raise ValueError("robot.links: need a list of link lengths")
+            raise ScenarioError(f"{where}.links", "need a list of link lengths")
         if not np.all(np.isfinite(self.links)) or np.any(self.links <= 0):
-            raise ValueError("robot.links: every link length must be finite and > 0")
+            raise ScenarioError(f"{where}.links", "every link length must be finite and > 0")
         self.base = np.asarray(base, dtype=float)
         self.prefix = prefix
         self.label = prefix.rstrip("_") or "arm"
@@ -66,6 +69,11 @@ class PlanarArm(ChainGeometry):
 
     def a_entries(self):
         return [(j, j, A_CONST, 0, 1.0) for j in range(self._n)]      # A = I
+
+    def placed(self, q, at):
+        """(robot, q) with the end effector at ``at`` when the arm is at q: the
+        arm's own end effector is the point of its last link that is there."""
+        return PlanarArm(self.links, self.base, self.prefix, PlanarArm.effector_at(self.links, q, at, self.base)), q
 
     @staticmethod
     def effector_at(links, q0, point, base=(0.0, 0.0)):

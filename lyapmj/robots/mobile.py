@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ScenarioError
 from .chain import A_CONST, A_COS, A_SIN, A_TAN, Chain, ChainGeometry
 
 MODELS = {("differential", "independent"), ("differential", "wheels"),
@@ -48,25 +49,25 @@ MODELS = {("differential", "independent"), ("differential", "wheels"),
 
 class MobileManipulator(ChainGeometry):
     def __init__(self, links, drive: str, turning: str, mount: float,
-                 axle: float | None = None, wheelbase: float | None = None):
+                 axle: float | None = None, wheelbase: float | None = None, where: str = "robot"):
         self.links = np.asarray(links, dtype=float)
         if self.links.shape != (2,) or not np.all(np.isfinite(self.links)) or np.any(self.links <= 0):
-            raise ValueError("robot.links: need two finite link lengths > 0")
+            raise ScenarioError(f"{where}.links", "need two finite link lengths > 0")
         if drive not in {d for d, _ in MODELS}:
-            raise ValueError(f"robot.drive: {drive!r} is not 'differential' or 'car'")
+            raise ScenarioError(f"{where}.drive", f"{drive!r} is not 'differential' or 'car'")
         if (drive, turning) not in MODELS:
-            raise ValueError(f"robot.turning: {turning!r} with drive {drive!r} is not one of "
+            raise ScenarioError(f"{where}.turning", f"{turning!r} with drive {drive!r} is not one of "
                              f"{sorted(MODELS)}")
         if not np.isfinite(mount) or mount < 0:
-            raise ValueError("robot.mount: must be finite and >= 0")
+            raise ScenarioError(f"{where}.mount", "must be finite and >= 0")
         self.drive, self.turning, self.mount = drive, turning, float(mount)
         self.label = "platform"
         if turning == "wheels":
             if axle is None or not np.isfinite(axle) or axle <= 0:
-                raise ValueError("robot.axle: the axle length L must be finite and > 0")
+                raise ScenarioError(f"{where}.axle", "the axle length L must be finite and > 0")
         if turning == "steering":
             if wheelbase is None or not np.isfinite(wheelbase) or wheelbase <= 0:
-                raise ValueError("robot.wheelbase: must be finite and > 0")
+                raise ScenarioError(f"{where}.wheelbase", "must be finite and > 0")
         self.axle, self.wheelbase = axle, wheelbase
         steer = ("phi",) if turning == "steering" else ()
         self.coords = ("x_G", "y_G", "theta0", *steer, "theta1", "theta2")
@@ -81,6 +82,18 @@ class MobileManipulator(ChainGeometry):
         self._nq, self._nv = len(self.coords), len(self.velocities)
         self._a1 = self.coords.index("theta1")        # first arm coordinate
         self._b1 = self.velocities.index("theta1_dot")
+
+    @property
+    def placed_coords(self):
+        """The coordinates that placing the end effector decides: (x_G, y_G)."""
+        return self.coords[:2]
+
+    def placed(self, q, at):
+        """(robot, q) with the end effector at ``at``: the platform stands where
+        the angles put it there (the thesis gives x1, x2, not the platform)."""
+        q = np.array(q, dtype=float)
+        q[:2] = np.asarray(at, float) - self.tip_offset(q)
+        return self, q
 
     def tip_offset(self, q):
         """end_effector - (x_G, y_G) at one configuration q: where the platform

@@ -10,6 +10,8 @@ from .chain import A_CONST, Chain, ChainGeometry
 
 
 class PointMass(ChainGeometry):
+    placed_coords = ()
+
     def __init__(self, name: str):
         self.name = name
         self.label = name

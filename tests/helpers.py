@@ -1,0 +1,58 @@
+"""What several test modules share: the command line run as a user runs it,
+a built-in's parsed file, finite differences, and states drawn inside D(V)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+
+from lyapmj import scenario
+
+
+def lyapmj(*args, cwd=None, env=None):
+    """``lyapmj ARGS`` in a fresh process, as a user runs it (a CompletedProcess)."""
+    return subprocess.run([sys.executable, "-m", "lyapmj.cli", *args], capture_output=True,
+                          text=True, cwd=cwd, env=env, timeout=600)
+
+
+def builtin_dict(name, variant=None):
+    """A built-in scenario's parsed file, in one of its variants."""
+    return scenario.read_dict(name, variant)
+
+
+def fd_gradient(fun, x, h=1e-6):
+    """Central differences of fun (R^n -> R^k, or a scalar) at x: (k, n) or (n,)."""
+    x = np.asarray(x, float)
+    cols = []
+    for i in range(len(x)):
+        e = np.zeros_like(x)
+        e[i] = h
+        cols.append((np.asarray(fun(x + e)) - np.asarray(fun(x - e))) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+MAX_DRAWS = 20000
+
+
+def random_states_in_domain(s, n, rng, spread=0.3, max_draws=MAX_DRAWS):
+    """Configurations near the initial one, kept where every W_i > 0 and away from
+    the kinks of |.| (where a derivative is one-sided). Where the domain is thin
+    (a margin that holds a tip within 0.05 of the bar) the spread halves every
+    200 draws; after ``max_draws`` the test fails instead of looping on."""
+    out = []
+    W0 = s.potential.margins(s.q0[None])[0][0]
+    kinks = s.potential.kink_features              # features inside an |.|
+    floor = np.minimum(1e-2, 0.5 * W0)
+    for tries in range(1, max_draws + 1):
+        q = s.q0 + spread * rng.standard_normal(len(s.q0))
+        W = s.potential.margins(q[None])[0][0]
+        X, _ = s.potential.features(q[None])
+        if np.all(W > floor) and np.all(np.abs(X[0, kinks]) > 1e-3):
+            out.append(q)
+            if len(out) == n:
+                return np.array(out)
+        if tries % 200 == 0:
+            spread /= 2
+    raise AssertionError(f"{s.name}/{s.variant}: {len(out)} of {n} states in D(V) after {max_draws} draws")
