@@ -58,9 +58,8 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
         # a verdict that hangs on the reference gets a second, independent integration
         m = out["kinematic"]
         why = kinematic.needs_check(ref, T, m["final_error"], s.tolerance)
-        m["reference_check"] = (metrics.reference_check(
-            s, ref, m, kinematic.second_opinion(s.controller, s.q0, s.v0, T, times=ref.t), why)
-            if why else None)
+        metrics.with_reference_check(m, metrics.reference_check(
+            s, ref, m, kinematic.second_opinion(s.controller, s.q0, s.v0, T, times=ref.t), why) if why else None)
     # whether anything could reach the target: a fact of the scenario, not of an engine
     feas = feasibility.judge(s, scene, reached=any(m["target_reached"] for m in out.values()),
                              search_path=search)

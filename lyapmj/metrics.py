@@ -8,6 +8,9 @@ import numpy as np
 
 from .physics import clearance
 
+# ------------------------------------------------------------ thresholds ----
+# Every threshold a verdict uses, in one place.
+#
 # V may rise by integration error alone: the reference runs at rtol 1e-8 per
 # step, so a rise above the running minimum of more than 1e-6 of V(0) is an
 # increase, not round-off.
@@ -20,10 +23,18 @@ U_SETTLED = 1e-3
 # contacts sit within ~1e-4 of zero, and the wall of Table 2.3 is placed to the
 # printed precision of x1 (5 decimals).
 TOUCH = 1e-3
+# An intended contact (the tip on the wall of Table 2.3) is kept if it touches
+# for 99 % of the run.
+KEPT = 0.99
 # A rigid chassis on a flat floor tilts by its contacts' penetration over its
 # track while its wheels are down (~1e-3 rad); past 0.5 rad (29 degrees) a
 # wheel is far off the floor and the platform is going over.
 TIPPED = 0.5
+# "Reaches the target in about N units of time" holds if it settles by 1.5 N.
+ABOUT = 1.5
+# The no-side-slip constraint (5.1), (6.1) is kept if the platform's sideways
+# velocity stays within 1 % of its peak speed.
+SLIP = 0.01
 
 
 def _running_rise(V):
@@ -147,15 +158,15 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
         "u_converged": bool(completed and np.max(np.abs(traj.u[tail])) <= U_SETTLED * np.max(np.abs(traj.u))),
         "samples": int(len(t)),
     }
-    for h in s.holds:
-        m.update(hold_metrics(s, traj, h))
+    if s.holds:
+        m["holds"] = {h.name: hold_metrics(s, traj, h) for h in s.holds}
     if getattr(s.robot, "platform", None):
         m.update(platform_metrics(s, traj, scene))
     if "qpos" in traj.extra:
         # the held body itself, as MuJoCo moved it: its yaw against the offset's direction
         for h, adr, _ in scene.holds:
             yaw = traj.extra["qpos"][:, adr[2]] - np.arctan2(h.offset[1], h.offset[0])
-            m[f"{h.name}_body_tilt_max"] = float(np.max(np.abs(np.angle(np.exp(1j * yaw)))))
+            m["holds"][h.name]["body_tilt_max"] = float(np.max(np.abs(np.angle(np.exp(1j * yaw)))))
     if traj.engine == "kinematic":
         m["integrator"] = {k: traj.extra[k] for k in ("method", "rtol", "atol", "steps", "rejected", "methods",
                                                       "switches", "rhs_evaluations", "jacobians", "coordinates")
@@ -183,7 +194,83 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
         m["integrator"] = traj.extra["integrator"]
         if reference is not None:
             m.update(deviation(s, traj, reference))
+    m["verdicts"] = verdicts(m)
     return m
+
+
+def with_reference_check(m: dict, check: dict | None) -> dict:
+    """m with the second opinion on its reference (``reference_check``), its
+    verdicts decided again: where the integrators disagree they are undecided."""
+    m["reference_check"] = check
+    m["verdicts"] = verdicts(m)
+    return m
+
+
+# ---------------------------------------------------------------- verdicts ----
+VERDICTS = ("completed", "reaches_target", "time_to_target", "V_non_increasing", "contact_free",
+            "keeps_intended_contact", "u_converged", "no_side_slip", "stays_upright")
+# what a disagreement of the two integrators leaves undecided (the rest are physics-only or do not hang on it)
+HANG_ON_REFERENCE = ("completed", "reaches_target", "time_to_target", "V_non_increasing", "contact_free",
+                     "u_converged")
+
+
+def _g(x):
+    return "—" if x is None or (isinstance(x, float) and not np.isfinite(x)) else f"{x:.3g}" \
+        if isinstance(x, float) else str(x)
+
+
+def verdicts(m: dict) -> dict:
+    """Every verdict of a run, decided here and only here: name -> {ok, value,
+    detail}, ok True or False, or None where the verdict does not apply to
+    this run (or is undecided: the detail says which)."""
+    out = {}
+
+    def put(name, ok, value, detail):
+        out[name] = {"ok": None if ok is None else bool(ok), "value": value, "detail": detail}
+
+    ld, dv = m["left_domain"], m["diverged"]
+    put("completed", m["completed"], m["time_end"],
+        "completed" if m["completed"] else f"left D(V) at t = {_g(ld['time'])} ({ld['term']})" if ld
+        else f"diverged at t = {_g(dv['time'])}")
+    put("reaches_target", m["target_reached"], m["final_error"],
+        f"error {_g(m['final_error'])}, tol {_g(m['tolerance'])}")
+    conv, claimed = m["convergence_time"], m.get("claimed_time")
+    put("time_to_target", conv is not None and (claimed is None or conv <= ABOUT * claimed), conv,
+        f"never (claimed ~{_g(claimed)})" if conv is None else f"{_g(conv)}, claimed ~{_g(claimed)}")
+    put("V_non_increasing", m["V_monotone"], m["V_max_increase"], f"max rise {_g(m['V_max_increase'])}")
+    # intended contacts (a tip holding the bar) are judged apart
+    intended = m.get("intended_contacts") or {}
+    judged = {p: d for p, d in m["min_clearance"].items() if p not in intended}
+    pair, worst = min(judged.items(), key=lambda kv: kv[1]) if judged else ("—", None)
+    put("contact_free", m["contact_free"], worst, f"min clearance {_g(worst)} at {pair}")
+    if intended:
+        put("keeps_intended_contact", all(g["touching_fraction"] >= KEPT for g in intended.values()),
+            min(g["touching_fraction"] for g in intended.values()),
+            "; ".join(f"{p}: touching {100 * g['touching_fraction']:.3g} % of the run, gap up to {_g(g['max_gap'])}"
+                      for p, g in intended.items()))
+    else:
+        put("keeps_intended_contact", None, None, "no intended contact")
+    put("u_converged", m["u_converged"], m["u_tail_max"], f"max |u| over the last 10 %: {_g(m['u_tail_max'])}")
+    if "lateral_slip_max" in m:
+        put("no_side_slip", m["lateral_slip_max"] <= SLIP * max(m["platform_speed_max"], 1e-300),
+            m["lateral_slip_max"], f"lateral {_g(m['lateral_slip_max'])} at peak speed {_g(m['platform_speed_max'])}")
+    else:
+        put("no_side_slip", None, None, "no platform")
+    if m.get("platform_can_tilt"):
+        put("stays_upright", not m["platform_tipped"], m["platform_tilt_max"],
+            f"tilt up to {_g(m['platform_tilt_max'])} rad"
+            + (f", over at t = {_g(m['platform_tipped_time'])}" if m["platform_tipped"] else ""))
+    else:
+        put("stays_upright", None, None, "no tilting joint")
+    chk = m.get("reference_check")
+    if chk and not chk["agree"]:
+        # two integrators of one flow disagree: the numbers are the methods', not the scheme's
+        other = f"{chk['method']}: {chk['status']} at t = {_g(chk['end_time'])}, error {_g(chk['final_error'])}"
+        for k in HANG_ON_REFERENCE:
+            v = out[k]
+            mark = "—" if v["ok"] is None else "yes" if v["ok"] else "no"
+            put(k, None, v["value"], f"undecided: the integrators disagree (reference: {mark}, {v['detail']}; {other})")
+    return out
 
 
 def platform_metrics(s, traj, scene) -> dict:
@@ -234,10 +321,10 @@ def hold_metrics(s, traj, h) -> dict:
     off = np.asarray(h.offset)
     rel = p2 - p1
     tilt = np.angle(np.exp(1j * (np.arctan2(rel[:, 1], rel[:, 0]) - np.arctan2(off[1], off[0]))))
-    return {f"{h.name}_residual_max": float(np.max(np.linalg.norm(rel - off, axis=1))),
-            f"{h.name}_length_error_max": float(np.max(np.abs(np.linalg.norm(rel, axis=1) - np.linalg.norm(off)))),
-            f"{h.name}_tilt_max": float(np.max(np.abs(tilt))),
-            f"{h.name}_residual_final": float(np.linalg.norm(rel[-1] - off))}
+    return {"residual_max": float(np.max(np.linalg.norm(rel - off, axis=1))),
+            "length_error_max": float(np.max(np.abs(np.linalg.norm(rel, axis=1) - np.linalg.norm(off)))),
+            "tilt_max": float(np.max(np.abs(tilt))),
+            "residual_final": float(np.linalg.norm(rel[-1] - off))}
 
 
 def actuator_power(s, traj) -> dict:

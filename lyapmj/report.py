@@ -8,15 +8,6 @@ import html as _html
 import math
 from pathlib import Path
 
-# "Reaches the target in about N units of time" holds if it settles by 1.5 N.
-ABOUT = 1.5
-# An intended contact (the tip on the wall of Table 2.3) is kept if it touches
-# for 99 % of the run.
-KEPT = 0.99
-# The no-side-slip constraint (5.1), (6.1) is kept if the platform's sideways
-# velocity stays within 1 % of its peak speed.
-SLIP = 0.01
-
 
 def _f(x, nd=3):
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
@@ -30,54 +21,36 @@ def _yes(b):
     return "yes" if b else "**no**"
 
 
-def _intended(m):
-    got = m.get("intended_contacts") or {}
-    if not got:
-        return "—"
-    return "; ".join(f"{_yes(g['touching_fraction'] >= KEPT)} ({pair}: touching "
-                     f"{100 * g['touching_fraction']:.3g} % of the run, gap up to {_f(g['max_gap'])})"
-                     for pair, g in got.items())
+# the report's column for each verdict that lyapmj.metrics.verdicts decides
+LABELS = {"completed": "run", "reaches_target": "reaches target", "time_to_target": "time to target",
+          "V_non_increasing": "V non-increasing", "contact_free": "contact-free",
+          "keeps_intended_contact": "keeps intended contact", "u_converged": "u -> 0",
+          "drift": "drift from kinematic", "accel": "accel tracking",
+          "no_side_slip": "no side slip", "stays_upright": "stays upright"}
+
+
+def _cell(v):
+    """A verdict as a cell: its mark and the number behind it; the detail
+    alone where the verdict does not apply or is undecided."""
+    if v["ok"] is None:
+        return v["detail"] if v["detail"].startswith("undecided") else "—"
+    return f"{_yes(v['ok'])} ({v['detail']})"
 
 
 def verdict_rows(m: dict) -> dict:
-    """The published claims of a run, each as (verdict, number)."""
-    reached = m["target_reached"]
-    conv = m["convergence_time"]
-    claimed = m.get("claimed_time")
-    ld = m["left_domain"]
-    dv = m["diverged"]
-    # intended contacts (a tip holding the bar) are judged in their own column
-    judged = {p: d for p, d in m["min_clearance"].items() if p not in (m.get("intended_contacts") or {})}
-    worst = min(judged.items(), key=lambda kv: kv[1]) if judged else ("—", None)
-    ended = ("completed" if m["completed"] else
-             f"left D(V) at t = {_f(ld['time'])} ({ld['term']})" if ld else
-             f"diverged at t = {_f(dv['time'])}")
-    rows = {
-        "run": ended,
-        "reaches target": f"{_yes(reached)} (error {_f(m['final_error'])}, tol {_f(m['tolerance'])})",
-        "time to target": (f"never (claimed ~{_f(claimed)})" if conv is None else
-                           f"{_yes(claimed is None or conv <= ABOUT * claimed)} ({_f(conv)}, claimed ~{_f(claimed)})"),
-        "V non-increasing": f"{_yes(m['V_monotone'])} (max rise {_f(m['V_max_increase'])})",
-        "contact-free": f"{_yes(m['contact_free'])} (min clearance {_f(worst[1])} at {worst[0]})",
-        "keeps intended contact": _intended(m),
-        "u -> 0": f"{_yes(m['u_converged'])} (max |u| over the last 10 %: {_f(m['u_tail_max'])})",
-        "drift from kinematic": (_f(m.get("max_deviation_from_kinematic"))
-                                 if m["engine"] == "physics" else "—"),
-        "accel tracking": (_f(m.get("accel_tracking_error")) if m["engine"] == "physics" else "—"),
-        "no side slip": (f"{_yes(m['lateral_slip_max'] <= SLIP * max(m['platform_speed_max'], 1e-300))} "
-                         f"(lateral {_f(m['lateral_slip_max'])} at peak speed {_f(m['platform_speed_max'])})"
-                         if "lateral_slip_max" in m else "—"),
-        "stays upright": ((f"{_yes(not m['platform_tipped'])} (tilt up to {_f(m['platform_tilt_max'])} rad"
-                           + (f", over at t = {_f(m['platform_tipped_time'])})" if m["platform_tipped"] else ")"))
-                          if m.get("platform_can_tilt") else "—"),
-    }
-    chk = m.get("reference_check")
-    if chk and not chk["agree"]:
-        # two integrators of one flow disagree: the numbers are the methods', not the scheme's
-        other = (f"{chk['method']}: {chk['status']} at t = {_f(chk['end_time'])}, "
-                 f"error {_f(chk['final_error'])}")
-        for k in ("run", "reaches target", "time to target", "V non-increasing", "contact-free", "u -> 0"):
-            rows[k] = f"undecided: the integrators disagree (reference: {rows[k]}; {other})"
+    """The published claims of a run, each as its cell (verdict and number),
+    as metrics decided them; and the two numbers of physics against the model."""
+    V = m["verdicts"]
+    rows = {}
+    for key, label in LABELS.items():
+        if key == "completed":
+            rows[label] = V[key]["detail"]
+        elif key == "drift":
+            rows[label] = _f(m.get("max_deviation_from_kinematic")) if m["engine"] == "physics" else "—"
+        elif key == "accel":
+            rows[label] = _f(m.get("accel_tracking_error")) if m["engine"] == "physics" else "—"
+        else:
+            rows[label] = _cell(V[key])
     return rows
 
 
@@ -116,12 +89,10 @@ def detail_lines(m: dict) -> list[str]:
         kind = "intended" if c["intended"] else "COLLISION"
         lines.append(f"{kind}: {c['geom1']} / {c['geom2']} from t = {_f(c['first_time'])}, "
                      f"depth {_f(c['max_penetration'])}")
-    for k in sorted(m):
-        if k.endswith("_residual_max"):
-            h = k[:-len("_residual_max")]
-            lines.append(f"{h}: residual up to {_f(m[k])} (final {_f(m[h + '_residual_final'])}), "
-                         f"length error up to {_f(m[h + '_length_error_max'])}, "
-                         f"tilt up to {_f(m[h + '_tilt_max'])} rad")
+    for name, h in (m.get("holds") or {}).items():
+        lines.append(f"{name}: residual up to {_f(h['residual_max'])} (final {_f(h['residual_final'])}), "
+                     f"length error up to {_f(h['length_error_max'])}, tilt up to {_f(h['tilt_max'])} rad"
+                     + (f"; the body itself tilts up to {_f(h['body_tilt_max'])} rad" if "body_tilt_max" in h else ""))
     if m.get("equality_violation_max"):
         lines.append(f"closed chain in MuJoCo: equality violation up to {_f(m['equality_violation_max'])}, "
                      f"constraint force up to {_f(m['constraint_force_max'])}")
@@ -216,96 +187,106 @@ def _groups(all_metrics):
     return out
 
 
-def markdown(all_metrics: list[dict], assets: dict | None = None, compare: dict | None = None) -> str:
+# ------------------------------------------------------------ the document ----
+# The report is built once as a list of blocks, then rendered to Markdown and
+# to HTML: ("h", level, text, anchor), ("p", text), ("i", text) (a quote: the
+# source), ("table", header, rows), ("list", items), ("figures", paths),
+# ("video", path, inline). Cell text may mark a failed verdict as **no**.
+
+def document(all_metrics: list[dict], assets: dict | None = None, compare: dict | None = None) -> list[tuple]:
     """``assets``: (scenario, variant) -> {"figures": [...], "videos": [...]}, paths
     relative to the report; ``compare``: scenario -> figures of its variants side by side."""
     assets, compare = assets or {}, compare or {}
-    lines = [f"# {TITLE}", "", INTRO, ""]
+    doc = [("h", 1, TITLE, None), ("p", INTRO)]
     cols = list(verdict_rows(all_metrics[0]).keys()) if all_metrics else []
-    lines.append("| scenario | variant | engine | " + " | ".join(cols) + " |")
-    lines.append("|" + "---|" * (3 + len(cols)))
-    for m in all_metrics:
-        row = verdict_rows(m)
-        # a "|" inside a cell (geom pairs, |u|) must not split the Markdown table
-        lines.append(f"| {m['scenario']} | {m['variant']} | {m['engine']} | "
-                     + " | ".join(row[c].replace("|", "\\|") for c in cols) + " |")
+    doc.append(("table", ["scenario", "variant", "engine", *cols],
+                [[m["scenario"], m["variant"], m["engine"], *verdict_rows(m).values()] for m in all_metrics]))
     for name, header, rows in comparison(all_metrics):
-        lines += ["", f"## {name}: the thesis and whole-body variants side by side", "",
-                  "Minimum clearance (MuJoCo signed distance) of every judged pair over the run; "
-                  "intended contacts (a tip holding the bar) are negative by design.", "",
-                  "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-        lines += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows]
-        lines += [""] + [f"![{Path(f).stem}]({f})" for f in compare.get(name, []) if f.endswith(".png")]
-        for (n, v), got in assets.items():
-            if n == name:
-                lines += [f"- video, {v}: [{x}]({x})" for x in got.get("videos", [])]
-    lines += ["", "## Details", ""]
+        doc += [("h", 2, f"{name}: the thesis and whole-body variants side by side", None),
+                ("p", "Minimum clearance (MuJoCo signed distance) of every judged pair over the run; "
+                      "intended contacts (a tip holding the bar) are negative by design."),
+                ("table", header, rows),
+                ("figures", [f for f in compare.get(name, []) if f.endswith(".png")])]
+        doc += [("video", x, f"video, {v}", False) for (n, v), got in assets.items() if n == name
+                for x in got.get("videos", [])]
+    doc.append(("h", 2, "Details", None))
     for (name, variant), ms in _groups(all_metrics).items():
-        lines += [f"### {name} ({variant}): {ms[0].get('source', '')}", ""]
+        doc += [("h", 3, f"{name} ({variant})", f"{name}-{variant}"), ("i", ms[0].get("source", ""))]
         if ms[0].get("notes"):
-            lines += [ms[0]["notes"], ""]
+            doc.append(("p", ms[0]["notes"]))
         for m in ms:
-            lines += [f"#### {m['engine']}", ""] + [f"- {ln}" for ln in detail_lines(m)] + [""]
-        lines += [f"- {ln}" for ln in feasibility_lines(ms[0])] + [""]
+            doc += [("h", 4, m["engine"], None), ("list", detail_lines(m))]
+        doc.append(("list", feasibility_lines(ms[0])))
         got = assets.get((name, variant), {})
-        for v in got.get("videos", []):
-            lines += [f"- video: [{v}]({v})"]
-        for f in got.get("figures", []):
-            if f.endswith(".png"):
-                lines += [f"![{Path(f).stem}]({f})"]
-        lines.append("")
-    return "\n".join(lines) + "\n"
+        doc += [("video", v, "video", True) for v in got.get("videos", [])]
+        doc.append(("figures", [f for f in got.get("figures", []) if f.endswith(".png")]))
+    return doc
+
+
+def markdown(all_metrics: list[dict], assets: dict | None = None, compare: dict | None = None) -> str:
+    """The report as Markdown (figures linked)."""
+    def cell(c):
+        return str(c).replace("|", "\\|")      # a "|" in a cell (geom pairs, |u|) must not split the table
+
+    lines = []
+    for b in document(all_metrics, assets, compare):
+        kind = b[0]
+        if kind == "h":
+            lines += [f"{'#' * b[1]} {b[2]}", ""]
+        elif kind in ("p", "i"):
+            lines += [b[1] if kind == "p" else f"*{b[1]}*", ""]
+        elif kind == "table":
+            lines += ["| " + " | ".join(cell(h) for h in b[1]) + " |", "|" + "---|" * len(b[1])]
+            lines += ["| " + " | ".join(cell(c) for c in r) + " |" for r in b[2]] + [""]
+        elif kind == "list" and b[1]:
+            lines += [f"- {ln}" for ln in b[1]] + [""]
+        elif kind == "figures" and b[1]:
+            lines += [f"![{Path(f).stem}]({f})" for f in b[1]] + [""]
+        elif kind == "video":
+            lines += [f"- {b[2]}: [{b[1]}]({b[1]})", ""]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+_STYLE = ("body{font-family:sans-serif;max-width:1200px;margin:auto;padding:1em}"
+          "table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;padding:3px 5px;"
+          "vertical-align:top}th{background:#eee}b{color:#b00}img{max-width:100%}"
+          ".figs{display:flex;flex-wrap:wrap;gap:8px}.figs img{width:48%}")
 
 
 def html(all_metrics: list[dict], assets: dict | None = None, root: Path | None = None,
          compare: dict | None = None) -> str:
-    """A standalone page: the same content, figures embedded (PNG as data URIs),
-    videos linked relative to the page in ``root``."""
-    assets, compare = assets or {}, compare or {}
+    """A standalone page of the same document: figures embedded (PNG as data
+    URIs, read from ``root``), videos linked relative to the page."""
     e = _html.escape
-    cols = list(verdict_rows(all_metrics[0]).keys()) if all_metrics else []
+
+    def text(t):
+        return e(str(t)).replace("**no**", "<b>no</b>")
+
+    def img(f):
+        data = base64.b64encode((root / f).read_bytes()).decode() if root else ""
+        return f"<img alt='{e(Path(f).stem)}' title='{e(f)}' src='data:image/png;base64,{data}'>"
+
     out = ["<!doctype html><html><head><meta charset='utf-8'>", f"<title>{e(TITLE)}</title>",
-           "<style>body{font-family:sans-serif;max-width:1200px;margin:auto;padding:1em}"
-           "table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;padding:3px 5px;"
-           "vertical-align:top}th{background:#eee}b{color:#b00}img{max-width:100%}"
-           ".figs{display:flex;flex-wrap:wrap;gap:8px}.figs img{width:48%}</style></head><body>",
-           f"<h1>{e(TITLE)}</h1><p>{e(INTRO)}</p><table><tr><th>scenario</th><th>variant</th><th>engine</th>"
-           + "".join(f"<th>{e(c)}</th>" for c in cols) + "</tr>"]
-    for m in all_metrics:
-        row = verdict_rows(m)
-        cells = [e(row[c]).replace("**no**", "<b>no</b>") for c in cols]
-        out.append(f"<tr><td>{e(m['scenario'])}</td><td>{e(m['variant'])}</td><td>{e(m['engine'])}</td>"
-                   + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
-    out.append("</table>")
-    for name, header, rows in comparison(all_metrics):
-        out.append(f"<h2>{e(name)}: the thesis and whole-body variants side by side</h2><table><tr>"
-                   + "".join(f"<th>{e(h)}</th>" for h in header) + "</tr>"
-                   + "".join("<tr>" + "".join(f"<td>{e(c).replace('**no**', '<b>no</b>')}</td>" for c in r) + "</tr>"
-                             for r in rows) + "</table>")
-        for f in compare.get(name, []):
-            if f.endswith(".png"):
-                data = base64.b64encode((root / f).read_bytes()).decode() if root else ""
-                out.append(f"<img alt='{e(Path(f).stem)}' title='{e(f)}' src='data:image/png;base64,{data}'>")
-        for (n, v), got in assets.items():
-            if n == name:
-                out += [f"<p>video, {e(v)}: <a href='{e(x)}'>{e(x)}</a></p>" for x in got.get("videos", [])]
-    for (name, variant), ms in _groups(all_metrics).items():
-        out.append(f"<h2 id='{e(name)}-{e(variant)}'>{e(name)} ({e(variant)})</h2><p><i>{e(ms[0].get('source', ''))}</i></p>")
-        if ms[0].get("notes"):
-            out.append(f"<p>{e(ms[0]['notes'])}</p>")
-        for m in ms:
-            out.append(f"<h3>{e(m['engine'])}</h3><ul>" + "".join(f"<li>{e(ln)}</li>" for ln in detail_lines(m))
-                       + "</ul>")
-        out.append("<ul>" + "".join(f"<li>{e(ln)}</li>" for ln in feasibility_lines(ms[0])) + "</ul>")
-        got = assets.get((name, variant), {})
-        for v in got.get("videos", []):
-            out.append(f"<p>video: <a href='{e(v)}'>{e(v)}</a></p><video controls width='640' src='{e(v)}'></video>")
-        figs = [f for f in got.get("figures", []) if f.endswith(".png")]
-        if figs:
-            out.append("<div class='figs'>")
-            for f in figs:
-                data = base64.b64encode((root / f).read_bytes()).decode() if root else ""
-                out.append(f"<img alt='{e(Path(f).stem)}' title='{e(f)}' src='data:image/png;base64,{data}'>")
-            out.append("</div>")
+           f"<style>{_STYLE}</style></head><body>"]
+    for b in document(all_metrics, assets, compare):
+        kind = b[0]
+        if kind == "h":
+            anchor = f" id='{e(b[3])}'" if b[3] else ""
+            out.append(f"<h{b[1]}{anchor}>{text(b[2])}</h{b[1]}>")
+        elif kind == "p":
+            out.append(f"<p>{text(b[1])}</p>")
+        elif kind == "i":
+            out.append(f"<p><i>{text(b[1])}</i></p>")
+        elif kind == "table":
+            out.append("<table><tr>" + "".join(f"<th>{text(h)}</th>" for h in b[1]) + "</tr>"
+                       + "".join("<tr>" + "".join(f"<td>{text(c)}</td>" for c in r) + "</tr>" for r in b[2])
+                       + "</table>")
+        elif kind == "list" and b[1]:
+            out.append("<ul>" + "".join(f"<li>{text(ln)}</li>" for ln in b[1]) + "</ul>")
+        elif kind == "figures" and b[1]:
+            out.append("<div class='figs'>" + "".join(img(f) for f in b[1]) + "</div>")
+        elif kind == "video":
+            out.append(f"<p>{text(b[2])}: <a href='{e(b[1])}'>{e(b[1])}</a></p>"
+                       + (f"<video controls width='640' src='{e(b[1])}'></video>" if b[3] else ""))
     out.append("</body></html>")
     return "\n".join(out) + "\n"

@@ -11,7 +11,7 @@ from lyapmj import scenario
 
 REQUIRED = {"scenario", "variant", "engine", "duration", "target_reached", "final_error",
             "convergence_time", "final_q", "V_monotone", "V_max_increase", "left_domain",
-            "min_margin", "min_clearance", "contact_free", "contacts", "peak_speed", "peak_accel"}
+            "min_margin", "min_clearance", "contact_free", "contacts", "peak_speed", "peak_accel", "verdicts"}
 PHYSICS_ONLY = {"accel_tracking_error", "max_deviation_from_kinematic"}
 
 

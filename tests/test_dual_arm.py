@@ -50,7 +50,7 @@ def both():
 
 def test_the_thesis_scheme_does_not_keep_the_bar(both):
     k, p = both["thesis"]["kinematic"], both["thesis"]["physics"]
-    assert k["bar_residual_max"] > 0.1                         # arm 2 is not driven along
+    assert k["holds"]["bar"]["residual_max"] > 0.1                         # arm 2 is not driven along
     assert p["equality_violation_max"] > 0.01                  # measured, not assumed zero
     assert p["constraint_force_max"] > 0
     # reported for the two arms; it discriminates only over the full run (0.88 at
@@ -61,11 +61,11 @@ def test_the_thesis_scheme_does_not_keep_the_bar(both):
 def test_the_cooperative_variant_keeps_it_with_less_force(both):
     t, c = both["thesis"], both["cooperative"]
     for engine in ("kinematic", "physics"):
-        assert c[engine]["bar_residual_max"] < 0.05             # the margin's radius
-        assert c[engine]["bar_residual_max"] < t[engine]["bar_residual_max"] / 10
+        assert c[engine]["holds"]["bar"]["residual_max"] < 0.05             # the margin's radius
+        assert c[engine]["holds"]["bar"]["residual_max"] < t[engine]["holds"]["bar"]["residual_max"] / 10
     assert c["physics"]["constraint_force_max"] < t["physics"]["constraint_force_max"]
     assert c["physics"]["equality_violation_max"] < t["physics"]["equality_violation_max"] / 10
-    assert c["physics"]["bar_tilt_max"] < 0.01 and c["physics"]["bar_body_tilt_max"] < 0.01
+    assert c["physics"]["holds"]["bar"]["tilt_max"] < 0.01 and c["physics"]["holds"]["bar"]["body_tilt_max"] < 0.01
 
 
 def test_the_contact_free_verdict_names_the_closest_pair_that_is_not_held(both):

@@ -86,12 +86,16 @@ def test_a_verdict_that_hangs_on_the_reference_gets_a_second_opinion_that_agrees
 
 
 def test_where_the_integrators_disagree_the_report_decides_nothing():
-    from lyapmj import experiment, report
+    from lyapmj import experiment, metrics, report
     res = experiment.run("arm-wall", engines=("kinematic",), duration=1.0, search=False)
     m = res.metrics["kinematic"]
-    m["reference_check"] = dict(m["reference_check"] or {}, agree=False, method="LSODA", status="left D(V)",
-                                end_time=0.5, final_error=1.0, why=["test"], final_point_gap=1.0,
-                                min_margin={"W5": -1.0})
+    assert m["verdicts"]["completed"]["ok"] is True
+    metrics.with_reference_check(m, dict(m["reference_check"] or {}, agree=False, method="LSODA",
+                                         status="left D(V)", end_time=0.5, final_error=1.0, why=["test"],
+                                         final_point_gap=1.0, min_margin={"W5": -1.0}))
+    for k in metrics.HANG_ON_REFERENCE:
+        v = m["verdicts"][k]
+        assert v["ok"] is None and v["detail"].startswith("undecided: the integrators disagree"), v
     rows = report.verdict_rows(m)
     for k in ("run", "reaches target", "V non-increasing", "contact-free", "u -> 0"):
         assert rows[k].startswith("undecided: the integrators disagree"), rows[k]

@@ -70,3 +70,28 @@ def test_fixed_step_headroom_is_the_least_margin_over_its_one_step_decrease():
     rising = np.column_stack([np.arange(5.0) + 1])
     assert margin_headroom(Trajectory("physics", t, z, z, z, np.zeros(5), rising), ("W1",)) is None
     assert margin_headroom(Trajectory("kinematic", t, z, z, z, np.zeros(5), W), ("W1", "W2")) is None
+
+
+def test_every_verdict_is_decided_once_with_its_number():
+    """metrics.verdicts: every verdict of the report, ok true/false where it
+    applies and null where it does not, each agreeing with the number behind it."""
+    s = scenario.load("arm-wall")
+    sc = physics.Scene(s)
+    t = np.linspace(0, 1, 11)
+    q = np.repeat(s.q0[None], 11, axis=0)
+    m = metrics.evaluate(s, _traj(s, t, q), sc)
+    V = m["verdicts"]
+    assert set(V) == set(metrics.VERDICTS)
+    assert all(set(v) == {"ok", "value", "detail"} and v["detail"] for v in V.values())
+    assert V["reaches_target"] == {"ok": False, "value": m["final_error"], "detail": V["reaches_target"]["detail"]}
+    assert V["time_to_target"]["ok"] is False and V["time_to_target"]["value"] is None      # never moved
+    assert V["V_non_increasing"]["ok"] is True and V["completed"]["ok"] is True
+    # the tip on the wall of Table 2.3 is intended: judged apart, here as touching or not
+    assert V["keeps_intended_contact"]["ok"] is (min(g["touching_fraction"] for g in
+                                                     m["intended_contacts"].values()) >= metrics.KEPT)
+    assert V["no_side_slip"]["ok"] is None and V["stays_upright"]["ok"] is None        # an arm: no platform
+    # a claimed time is met by settling within ABOUT of it, not after
+    m2 = dict(m, convergence_time=metrics.ABOUT * 2.0 + 0.1, claimed_time=2.0)
+    assert metrics.verdicts(m2)["time_to_target"]["ok"] is False
+    m2["convergence_time"] = metrics.ABOUT * 2.0
+    assert metrics.verdicts(m2)["time_to_target"]["ok"] is True
