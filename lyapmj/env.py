@@ -76,6 +76,15 @@ class Task(control.Task):
         q, v = self.loop.last
         self.loop.apply(physics.data.ptr, q, v, np.asarray(action, float))
 
+    def observation_spec(self, physics):
+        # declared, not read off a first observation: a spec is asked for before any episode starts
+        s = self.scenario
+        return collections.OrderedDict(
+            q=specs.Array(shape=(len(s.robot.coords),), dtype=float, name="q"),
+            v=specs.Array(shape=(len(s.robot.velocities),), dtype=float, name="v"),
+            tip=specs.Array(shape=(2,), dtype=float, name="tip"),
+            margins=specs.Array(shape=(len(s.potential.names),), dtype=float, name="margins"))
+
     def get_observation(self, physics):
         q, v = self.loop.last
         pos = self.scenario.robot.points(q[None])[0][0, self._point]

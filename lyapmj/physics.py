@@ -516,10 +516,16 @@ class Loop:
                sc.servo_act, self.v_int, self._A, self._An, self._qn)
 
 
-def simulate(scenario, duration, scene: Scene | None = None) -> Trajectory:
+def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData | None = None) -> Trajectory:
+    """The closed loop from the scenario's initial state for ``duration``.
+    ``data``: an MjData of the scene to run in (set to the initial state
+    first); after the run it holds the state where the run ended."""
     scene = scene or Scene(scenario)
     m, tab = scene.model, scenario.controller.tables
     d = scene.data_at(scenario.q0, scenario.v0)
+    if data is not None:
+        mujoco.mj_copyData(data, m, d)
+        d = data
     dt = m.opt.timestep
     n = int(round(duration / dt))
     nq, nv, nm = len(scenario.q0), len(scenario.v0), len(scenario.potential.names)

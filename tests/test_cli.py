@@ -115,14 +115,28 @@ def test_validate_named_scenarios_puts_their_variants_side_by_side(tmp_path):
     side = md.split("## arm-moving-obstacle: the thesis and whole-body variants side by side")[1].split("\n## ")[0]
     rows = [ln for ln in side.splitlines() if ln.startswith("|")]
     assert rows[0].count("whole-body") == 2 and rows[0].count("thesis ") == 2
-    assert any(ln.startswith("| equilibrium in D(V) | **no** (W17 <= -0.13") for ln in rows), rows
-    path = next(ln for ln in rows if ln.startswith("| motion to target in D(V) |"))
+    # each cell says what the run's own feasibility record says (derived, not copied from an output)
+    eq = _cells(next(ln for ln in rows if ln.startswith("| equilibrium in D(V) |")))
+    for cell, m in zip(eq, report, strict=True):
+        e = m["feasibility"]["equilibrium"]
+        assert cell.startswith("yes" if e["bound"] > 0 else "**no**") and f"{e['term']} <= " in cell, cell
+    path = _cells(next(ln for ln in rows if ln.startswith("| motion to target in D(V) |")))
+    for cell, m in zip(path, report, strict=True):
+        p = m["feasibility"]["path"]
+        want = ("not searched" if not p["searched"] else "none" if not p["found"] else
+                "yes, contact-free" if p["contact_free"] else "in D(V), but **not** contact-free")
+        assert cell.startswith(want), (cell, want)
     # the thesis's D(V) lets the circle and link 1 into the walls; the whole-body D(V) does not
-    assert path.count("**not** contact-free (witness") == 4 and path.count("yes, contact-free (witness") == 2
+    assert {m["variant"] for m, c in zip(report, path) if "**not**" in c} == {"thesis", "thesis-x1x2"}
     pairs = [ln for ln in rows if ln.startswith("| min clearance ")]
     assert "link3\\|disc" in " ".join(pairs) and len(pairs) == len(report[0]["min_clearance"])
     bad = lyapmj("validate", "nowhere", "--out", str(tmp_path / "x"))
     assert bad.returncode == 2 and "unknown scenario 'nowhere'" in bad.stderr and not (tmp_path / "x").exists()
+
+
+def _cells(row):
+    """The cells of a Markdown table row after its first (the row's label); "\\|" is not a border."""
+    return [c.strip() for c in re.split(r"(?<!\\)\|", row.strip())[2:-1]]
 
 
 def test_run_a_user_file(tmp_path):

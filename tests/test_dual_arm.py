@@ -52,7 +52,7 @@ def test_the_thesis_scheme_does_not_keep_the_bar(both):
     k, p = both["thesis"]["kinematic"], both["thesis"]["physics"]
     assert k["holds"]["bar"]["residual_max"] > 0.1                         # arm 2 is not driven along
     assert p["equality_violation_max"] > 0.01                  # measured, not assumed zero
-    assert p["constraint_force_max"] > 0
+    # (how much force the chain carries is judged against the cooperative variant below)
     # reported for the two arms; it discriminates only over the full run (0.88 at
     # 20 units), not over these 2, so the force above is what this test judges
     assert "actuators_opposed_fraction" in p and set(p["actuator_work"]) == {"arm1", "arm2"}

@@ -11,6 +11,8 @@ import lyapmj.env
 from lyapmj import metrics, physics, report, scenario
 from lyapmj.trajectory import Trajectory
 
+from conftest import CASES
+
 CONTROL = Path(__file__).parent / "data" / "positive-control.toml"
 
 
@@ -73,3 +75,30 @@ def test_leaving_D_V_ends_the_episode_with_reward_0():
     env, obs, acts, rewards, last = rollout(s, 0.1)
     assert last.discount == 0.0 and rewards[-1] == 0.0
     assert obs[-1]["margins"].min() <= 0
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: f"{c[0]}/{c[1]}")
+def test_every_builtin_and_variant_steps_as_an_environment(case):
+    """As dm_control's suite_test.py does over every task: observations match
+    their specs and are finite, rewards lie in [0, 1], actions of the spec's
+    shape are taken, and an episode ends by its time limit or a termination."""
+    s = scenario.load(*case)
+    env = lyapmj.env.load(s, duration=0.02)
+    pol = lyapmj.policy(s)
+    spec = env.observation_spec()
+    assert env.action_spec().shape == (len(s.robot.velocities),)
+    ts = env.reset()
+    steps = 0
+    while True:
+        assert set(ts.observation) == set(spec)
+        for k, o in ts.observation.items():
+            spec[k].validate(o)
+            assert np.all(np.isfinite(o)), (k, o)
+        if ts.last():
+            break
+        if steps:
+            assert 0.0 <= ts.reward <= 1.0
+        ts = env.step(pol(ts))
+        steps += 1
+    # the episode ran until its time limit, or ended early because the state left D(V)
+    assert steps == round(0.02 / env.physics.timestep()) or ts.observation["margins"].min() <= 0

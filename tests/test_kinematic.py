@@ -12,6 +12,7 @@ SHORT = 2.0       # time units: enough to cross the fast transient of every scen
 
 def test_V_never_increases_along_the_reference(scen):
     tr = kinematic.integrate(scen.controller, scen.q0, scen.v0, SHORT)
+    assert tr.t[-1] == SHORT and tr.left_domain is None and tr.diverged is None     # over the whole span
     rise = np.max(tr.V - np.minimum.accumulate(tr.V))
     assert rise <= metrics.V_RISE_TOL * abs(tr.V[0]), rise
     assert tr.V[-1] < tr.V[0]
@@ -19,6 +20,7 @@ def test_V_never_increases_along_the_reference(scen):
 
 def test_every_recorded_state_is_inside_D_V(scen):
     tr = kinematic.integrate(scen.controller, scen.q0, scen.v0, SHORT)
+    assert tr.t[-1] == SHORT and len(tr.t) > 10
     assert np.all(tr.W > 0)
 
 

@@ -184,7 +184,8 @@ def test_the_published_wheel_speeds_are_far_beyond_what_the_floor_can_take():
     assert max(m["peak_accel_commanded"]["v_R"], m["peak_accel_commanded"]["v_L"]) > 5e4
     assert m["platform_tipped"] and m["platform_tipped_time"] < 0.05
     assert m["longitudinal_slip_max"] > 100 and not m["target_reached"]
-    assert np.isfinite(m["time_end"]) and m["samples"] >= 1
+    # the record is whole up to where the run ended: one sample per step
+    assert m["samples"] == round(m["time_end"] / m["timestep"]) + 1
 
 
 def _control(name):

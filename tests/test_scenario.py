@@ -18,10 +18,19 @@ def test_numbers_as_the_thesis_prints_them(text, value):
     assert number(text, "x") == pytest.approx(value, rel=1e-15)
 
 
-@pytest.mark.parametrize("text", ["pie", "3pi/", "1e400", True, "nan"])
-def test_bad_numbers_are_refused(text):
-    with pytest.raises(ScenarioError, match="^x:"):
+@pytest.mark.parametrize("text, says", [("pie", "multiple of pi"), ("3pi/", "multiple of pi"),
+                                        ("1e400", "multiple of pi"), ("nan", "multiple of pi"),
+                                        (True, "expected a number"), ("pi/0", "division by zero")])
+def test_bad_numbers_are_refused(text, says):
+    with pytest.raises(ScenarioError, match=f"^x: .*{says}"):
         number(text, "x")
+
+
+@pytest.mark.parametrize("value", [math.inf, -math.inf, math.nan, 1e400, "1" + "0" * 400 + "pi"])
+def test_non_finite_numbers_are_refused_as_such(value):
+    """TOML's inf and nan (and a float literal past the range) are numbers, refused for not being finite."""
+    with pytest.raises(ScenarioError, match="^x: must be finite"):
+        number(value, "x")
 
 
 def test_every_builtin_loads_with_the_thesis_variant():

@@ -33,14 +33,30 @@ def test_scene_compiles_names_everything_and_steps_without_warnings(path):
     assert all(w.number == 0 for w in d.warning), [w.number for w in d.warning]
 
 
+SPAN = 0.3
+
+
 @pytest.mark.parametrize("name", scenario.builtin_names())
 def test_closed_loop_physics_steps_without_warnings(name):
-    """Every scenario as published (its own variant). The wheeled variants start
-    at the published wheel speeds too, which real wheels cannot follow (they
-    end in a verdict, tests/test_mobile.py); their scenes are shown sound from
+    """Every scenario as published (its own variant), over the whole span: a
+    run that the controller ends early (it left D(V): a verdict) is carried on
+    from where it stopped with its last commands held, so the scene itself is
+    stepped through SPAN in the state the scheme drove it to. The wheeled
+    variants start at the published wheel speeds, which real wheels cannot
+    follow (a verdict, tests/test_mobile.py); their scenes are shown sound from
     a state wheels can follow in tests/test_mobile.py."""
-    tr = physics.simulate(scenario.load(name), 0.3)
+    s = scenario.load(name)
+    scene = physics.Scene(s)
+    m = scene.model
+    d = mujoco.MjData(m)
+    tr = physics.simulate(s, SPAN, scene, data=d)
     assert tr.diverged is None
+    if tr.t[-1] < SPAN - 1e-9:
+        assert tr.left_domain is not None                   # the only other way a run ends early
+    assert d.time == pytest.approx(tr.t[-1])
+    while d.time < SPAN - 1e-9:
+        mujoco.mj_step(m, d)
+    assert all(w.number == 0 for w in d.warning), [w.number for w in d.warning]
 
 
 def _face(m, name, axis, side):
