@@ -92,7 +92,7 @@ def render_cost(name="arm-wall"):
     s = scenario.load(name)
     scene = physics.Scene(s)
     t_phys, ph = best_of(lambda: physics.simulate(s, s.duration, scene), repeat=1)
-    res = experiment.Result(s, {"physics": ph, "kinematic": kinematic.integrate(s.controller, s.q0, s.v0,
+    res = experiment.Result(scene, {"physics": ph, "kinematic": kinematic.integrate(s.controller, s.q0, s.v0,
                                                                                s.duration)}, {})
     with tempfile.TemporaryDirectory() as tmp:
         t_vid, info = best_of(lambda: render.video(res, Path(tmp) / "v.mp4"), repeat=1)
@@ -152,7 +152,7 @@ def main():
     t_naive, nv = best_of(lambda: naive_reference(y0, T, rtol, atol), repeat=1)
     gap = np.max(np.abs(nv.y[:, -1] - np.concatenate([ref.q[-1], ref.v[-1]])))
     print(f"  arm-moving-obstacle, {T:g} units, rtol {rtol:g}, atol {atol:g}: reference {t_ref:.3f} s "
-          f"({ref.extra['steps']} steps, {ref.extra['rhs_evaluations']} evaluations), naive {t_naive:.2f} s "
+          f"({ref.integrator['steps']} steps, {ref.integrator['rhs_evaluations']} evaluations), naive {t_naive:.2f} s "
           f"({nv.nfev} evaluations): {t_naive / t_ref:6.1f} x (target >= 50); final states differ by {gap:.1e}")
 
     t_phys, t_vid, info = render_cost()

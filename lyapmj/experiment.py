@@ -25,10 +25,17 @@ ENGINES = ("kinematic", "physics")
 
 @dataclass
 class Result:
-    scenario: Scenario
+    """One scenario's runs: the Scene they ran in (compiled once: figures,
+    video and metrics all use it), the trajectories and the metrics per engine."""
+
+    scene: physics.Scene
     trajectories: dict[str, Trajectory]
     metrics: dict[str, dict]
     files: list = field(default_factory=list)     # what write_result wrote, where run_many wrote it
+
+    @property
+    def scenario(self) -> Scenario:
+        return self.scene.scenario
 
 
 def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None,
@@ -52,8 +59,8 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
         trajs["physics"] = physics.simulate(s, T, scene)
     for e, tr in trajs.items():
         # both engines judged by one geometry: MuJoCo's signed distances
-        tr.extra["clearance"] = physics.clearance(scene, scene.qpos_along(tr))
-        out[e] = metrics.evaluate(s, tr, scene, reference=ref if e == "physics" else None, duration=T)
+        tr.clearance = physics.clearance(scene, scene.qpos_along(tr))
+        out[e] = metrics.evaluate(scene, tr, reference=ref if e == "physics" else None, duration=T)
     if "kinematic" in out:
         # a verdict that hangs on the reference gets a second, independent integration
         m = out["kinematic"]
@@ -65,7 +72,7 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
                              search_path=search)
     for m in out.values():
         m["feasibility"] = feas
-    return Result(s, trajs, out)
+    return Result(scene, trajs, out)
 
 
 def run_many(cases, duration=None, jobs=1, progress=False, search=True, out=None, figures=True) -> list[Result]:
@@ -179,12 +186,13 @@ def write_result(res: Result, out: Path, figures: bool = True, video: dict | Non
         tr = res.trajectories[engine]
         arrays = dict(t=tr.t, q=tr.q, v=tr.v, u=tr.u, V=tr.V, W=tr.W, coords=np.array(res.scenario.robot.coords),
                       margins=np.array(res.scenario.potential.names),
-                      **{k: v for k, v in tr.extra.items() if isinstance(v, np.ndarray)})
+                      **(tr.physics.series() if tr.physics is not None else {}),
+                      **({"clearance": tr.clearance} if tr.clearance is not None else {}))
         write_atomic(out / engine / "trajectory.npz", _npz(arrays))
     files = []
     if figures:
         from . import figures as fig                # matplotlib only when drawing
-        files += fig.write_all(res, physics.Scene(res.scenario), out / "figures")
+        files += fig.write_all(res, out / "figures")
     if video is not None and "physics" in res.trajectories:
         from . import render                        # OpenGL only when rendering
         files.append(Path(render.video(res, out / "physics" / "video.mp4", **video)["path"]))

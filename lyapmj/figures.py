@@ -180,7 +180,7 @@ def margins(res, scene, out):
     names = s.potential.names
     colors = plt.cm.tab20(np.linspace(0, 1, max(len(names), 1)))
     for e, tr in res.trajectories.items():
-        t, Wt, dist = _thin(tr.t, tr.W, tr.extra["clearance"])
+        t, Wt, dist = _thin(tr.t, tr.W, tr.clearance)
         label = e == "physics" or len(res.trajectories) == 1          # one legend entry per curve
         for i, n in enumerate(names):
             w = np.where(Wt[:, i] > 0, Wt[:, i], np.nan)
@@ -229,8 +229,9 @@ def path(res, scene, out):
     return _save(fig, out, "path")
 
 
-def write_all(res, scene, out: Path) -> list[Path]:
+def write_all(res, out: Path) -> list[Path]:
     """Every figure of a run into ``out``; returns the paths written."""
+    scene = res.scene
     every = res.scenario.snapshot_every
     files = []
     for e in res.trajectories:
@@ -250,9 +251,9 @@ def clearance_variants(results, out: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     colors = plt.cm.tab10(np.arange(len(results)) % 10)
     for res, c in zip(results, colors):
-        free = ~physics.Scene(res.scenario).intended
+        free = ~res.scene.intended
         for e, tr in res.trajectories.items():
-            d = tr.extra["clearance"][:, free].min(axis=1) if free.any() else np.full(len(tr.t), np.nan)
+            d = tr.clearance[:, free].min(axis=1) if free.any() else np.full(len(tr.t), np.nan)
             t, d = _thin(tr.t, d)
             ax.plot(t, d, color=c, label=f"{res.scenario.variant}, {e}", **ENGINE_STYLE[e])
             ax.plot(t[-1:], d[-1:], "x" if e == "physics" else "+", color=c, ms=7)   # where the run ended

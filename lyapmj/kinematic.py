@@ -472,7 +472,7 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
     Wr = np.concatenate(rec_W).reshape(len(t), m)
     if status == FAILED:
         left, diverged = _verdict_fail(int(state[4]), int(state[5]), names, t[-1], Wr[-1], Wr[0])
-    extra = {"method": "Dormand-Prince 5(4) and Radau IIA 5, domain-aware" if state[6] else
+    account = {"method": "Dormand-Prince 5(4) and Radau IIA 5, domain-aware" if state[6] else
              "Dormand-Prince 5(4), domain-aware",
              "rtol": rtol, "atol": atol, "steps": int(stats[0] + stats[2]), "rejected": int(stats[1] + stats[3]),
              "methods": {METHODS[0]: {"accepted": int(stats[0]), "rejected": int(stats[1])},
@@ -482,7 +482,7 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
     return Trajectory(
         engine="kinematic", t=t, q=Y[:, :nq], v=core.velocities(mode, Y[:, nq:]),
         u=np.concatenate(rec_u), V=np.concatenate(rec_V), W=Wr,
-        left_domain=left, diverged=diverged, extra=extra)
+        left_domain=left, diverged=diverged, integrator=account)
 
 
 def _verdict_fail(why, term, names, t, W, W0):

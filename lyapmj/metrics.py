@@ -66,7 +66,7 @@ def margin_headroom(traj, names):
     the number of such steps a margin had left. Above 1 no step crossed; a
     barrier thinner than one step's decrease could be jumped. Physics only
     (uniform steps); None where no margin ever decreased."""
-    if traj.engine != "physics" or len(traj.W) < 2 or not traj.W.shape[1]:
+    if traj.physics is None or len(traj.W) < 2 or not traj.W.shape[1]:
         return None
     W = traj.W
     drop = W[:-1] - W[1:]
@@ -80,11 +80,11 @@ def margin_headroom(traj, names):
             "step_decrease": float(drop[k, i])}
 
 
-def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
-    """The metrics dict of one run (JSON-ready). ``reference`` is the kinematic
-    trajectory to compare a physics run against; ``duration`` the span asked for
-    (default: the scenario's)."""
-    s = scenario
+def evaluate(scene, traj, reference=None, duration=None) -> dict:
+    """The metrics dict of one run (JSON-ready) of the scene's scenario.
+    ``reference`` is the kinematic trajectory to compare a physics run
+    against; ``duration`` the span asked for (default: the scenario's)."""
+    s = scene.scenario
     t = traj.t
     p = _point(s, traj.q, s.controlled_point)
     err = np.linalg.norm(p - s.target, axis=1)
@@ -106,17 +106,15 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
     others = {n: float(np.linalg.norm(_point(s, traj.q[-1], n)[0] - p)) for n, p in s.other_targets.items()}
     final_errors.update(others)
 
-    dist = traj.extra.get("clearance")
-    if dist is None:
-        dist = clearance(scene, scene.qpos_along(traj))
+    dist = traj.clearance if traj.clearance is not None else clearance(scene, scene.qpos_along(traj))
     contacts = _contacts(scene.pair_names, scene.intended, t, dist)
     finite_W = np.where(np.isfinite(traj.W), traj.W, np.inf)
     tail = t >= t[-1] - TAIL * (t[-1] - t[0]) if len(t) > 1 else np.ones(1, bool)
 
     vel_names, v = s.robot.velocities, traj.v
-    accel = traj.extra.get("a_real", traj.u)
+    ph = traj.physics
     # where there is no realised value (the last sample, an internal velocity) the command stands
-    accel = np.where(np.isfinite(accel), accel, traj.u)
+    accel = traj.u if ph is None else np.where(np.isfinite(ph.a_real), ph.a_real, traj.u)
     m = {
         "scenario": s.name,
         "variant": s.variant,
@@ -162,21 +160,19 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
         m["holds"] = {h.name: hold_metrics(s, traj, h) for h in s.holds}
     if getattr(s.robot, "platform", None):
         m.update(platform_metrics(s, traj, scene))
-    if "qpos" in traj.extra:
+    if ph is not None:
         # the held body itself, as MuJoCo moved it: its yaw against the offset's direction
-        for h, adr, _ in scene.holds:
-            yaw = traj.extra["qpos"][:, adr[2]] - np.arctan2(h.offset[1], h.offset[0])
-            m["holds"][h.name]["body_tilt_max"] = float(np.max(np.abs(np.angle(np.exp(1j * yaw)))))
-    if traj.engine == "kinematic":
-        m["integrator"] = {k: traj.extra[k] for k in ("method", "rtol", "atol", "steps", "rejected", "methods",
-                                                      "switches", "rhs_evaluations", "jacobians", "coordinates")
-                           if k in traj.extra}
-    if traj.engine == "physics":
+        for h in scene.holds:
+            yaw = ph.qpos[:, h.qadr[2]] - np.arctan2(h.hold.offset[1], h.hold.offset[0])
+            m["holds"][h.hold.name]["body_tilt_max"] = float(np.max(np.abs(np.angle(np.exp(1j * yaw)))))
+    if traj.integrator is not None:
+        m["integrator"] = dict(traj.integrator)
+    if ph is not None:
         # Velocities kept inside the controller (the planar base's) have no
         # realised acceleration: tracking is judged on the measured ones.
-        cols = np.isfinite(traj.extra["a_real"]).any(axis=0)
+        cols = np.isfinite(ph.a_real).any(axis=0)
         vel_names = [n for n, c in zip(vel_names, cols) if c]
-        a, u = traj.extra["a_real"][:, cols], traj.u[:, cols]
+        a, u = ph.a_real[:, cols], traj.u[:, cols]
         ok = np.all(np.isfinite(a), axis=1) & cols.any()
         num = float(np.sqrt(np.mean((a[ok] - u[ok]) ** 2))) if ok.any() else float("nan")
         den = float(np.sqrt(np.mean(u[ok] ** 2))) if ok.any() else float("nan")
@@ -187,11 +183,11 @@ def evaluate(scenario, traj, scene, reference=None, duration=None) -> dict:
             n: float(np.sqrt(np.mean((a[ok, i] - u[ok, i]) ** 2) / max(np.mean(u[ok, i] ** 2), 1e-300)))
             for i, n in enumerate(vel_names)} if ok.any() else {}
         m["peak_accel_commanded"] = {n: float(np.max(np.abs(traj.u[:, i]))) for i, n in enumerate(s.robot.velocities)}
-        m["timestep"] = traj.extra["timestep"]
-        m["constraint_force_max"] = float(np.max(traj.extra["equality_force"]))
-        m["equality_violation_max"] = float(np.max(traj.extra["equality_violation"]))
+        m["timestep"] = ph.timestep
+        m["constraint_force_max"] = float(np.max(ph.equality_force))
+        m["equality_violation_max"] = float(np.max(ph.equality_violation))
         m.update(actuator_power(s, traj))
-        m["integrator"] = traj.extra["integrator"]
+        m["integrator"] = ph.integrator
         if reference is not None:
             m.update(deviation(s, traj, reference))
     m["verdicts"] = verdicts(m)
@@ -290,12 +286,13 @@ def platform_metrics(s, traj, scene) -> dict:
     round-off; physics shows what the servos, wheels and floor make of it."""
     ix, iy, ith = (s.robot.coords.index(c) for c in s.robot.platform)
     implied = np.matmul(s.robot.A(traj.q), traj.v[:, :, None])[:, :, 0]
-    actual = traj.extra.get("qdot", implied)
+    ph = traj.physics
+    actual = implied if ph is None else ph.qdot
     c, sn = np.cos(traj.q[:, ith]), np.sin(traj.q[:, ith])
     lateral = -actual[:, ix] * sn + actual[:, iy] * c
     longitudinal = (actual[:, ix] - implied[:, ix]) * c + (actual[:, iy] - implied[:, iy]) * sn
     turning = actual[:, ith] - implied[:, ith]
-    tilt = traj.extra.get("platform_tilt", np.zeros(1))
+    tilt = np.zeros(1) if ph is None else ph.platform_tilt
     step = np.linalg.norm(np.diff(traj.q[:, [ix, iy]], axis=0), axis=1)
 
     def peak(x):
@@ -304,7 +301,7 @@ def platform_metrics(s, traj, scene) -> dict:
 
     out = {"lateral_slip_max": peak(lateral), "longitudinal_slip_max": peak(longitudinal),
            "turning_slip_max": peak(turning), "platform_tilt_max": peak(tilt),
-           "platform_can_tilt": bool(traj.engine == "physics" and scene.free),
+           "platform_can_tilt": bool(ph is not None and scene.coords.is_free()),
            "platform_tipped": bool(peak(tilt) > TIPPED),
            "platform_speed_max": peak(np.hypot(actual[:, ix], actual[:, iy])),
            "platform_travel": float(step.sum())}
@@ -331,7 +328,7 @@ def actuator_power(s, traj) -> dict:
     """Mechanical power tau . v of each robot part's actuators; parts that push
     against each other show as one doing positive work while the other does
     negative work on the same motion."""
-    tau, v, dt = traj.extra["actuator_force"], traj.v, traj.extra["timestep"]
+    tau, v, dt = traj.physics.actuator_force, traj.v, traj.physics.timestep
     parts = getattr(s.robot, "velocity_parts", [(getattr(s.robot, "label", "robot"), slice(None))])
     power = {label: (tau[:, sl] * v[:, sl]).sum(axis=1) for label, sl in parts}
     out = {"actuator_work": {k: float(p.sum() * dt) for k, p in power.items()},

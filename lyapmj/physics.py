@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import llvmlite.binding as _llvm
@@ -38,9 +39,210 @@ from numba.extending import intrinsic
 
 from . import core
 from .errors import ModelMapError
-from .trajectory import Trajectory
+from .trajectory import PhysicsRecord, Trajectory
 
 DISTMAX = 100.0       # distances are capped here; far larger than any scene
+
+
+# ------------------------------------------------------------- the Scene ----
+# A Scene is built from four parts, each found in the compiled model by one
+# function: where the coordinates are (CoordinateMap), how the velocities are
+# measured and driven (VelocityMap), which geom pairs are judged (Pair), and
+# the bodies the robot holds (HeldBody).
+
+# A free joint's qpos is (x, y, z, qw, qx, qy, qz), its qvel (vx, vy, vz, wx, wy, wz).
+FREE_QPOS = {"x": 0, "y": 1, "yaw": 3}     # "yaw": read from the quaternion, which starts here
+FREE_QVEL = {"x": 0, "y": 1, "yaw": 5}     # "yaw": the rate about z
+
+
+@dataclass(frozen=True)
+class CoordinateMap:
+    """Where each coordinate q_i is in MuJoCo's state: a hinge or slide joint,
+    or x, y or yaw of a free joint (its quaternion for yaw)."""
+
+    joint: np.ndarray       # (nq,) joint ids
+    component: tuple        # "" (a hinge or slide), "x", "y" or "yaw" of a free joint
+    qadr: np.ndarray        # (nq,) qpos address (for yaw: the quaternion's)
+    vadr: np.ndarray        # (nq,) qvel address
+    yaw: np.ndarray         # (nq,) bool: read from a quaternion
+    free_quat: np.ndarray   # qpos addresses of the quaternions of the free joints used
+
+    def is_free(self):
+        return len(self.free_quat) > 0
+
+
+def coordinate_map(m, scenario, where) -> CoordinateMap:
+    FREE = int(mujoco.mjtJoint.mjJNT_FREE)
+    joints, comps = [], []
+    for c in scenario.robot.coords:
+        name, comp = scenario.physics.q.get(c, (c, ""))
+        j = _id(m.joint, name, f"physics.q.{c}", "joint", where)
+        if (int(m.jnt_type[j]) == FREE) != bool(comp):
+            raise ModelMapError(f"physics.q.{c}", f"joint {name!r} needs "
+                                f"{'a component :x, :y or :yaw' if comp == '' else 'to be a free joint'}")
+        joints.append(j)
+        comps.append(comp)
+    qadr = [m.jnt_qposadr[j] + (FREE_QPOS[cp] if cp else 0) for j, cp in zip(joints, comps)]
+    vadr = [m.jnt_dofadr[j] + (FREE_QVEL[cp] if cp else 0) for j, cp in zip(joints, comps)]
+    quat = sorted({int(m.jnt_qposadr[j]) + FREE_QPOS["yaw"] for j, cp in zip(joints, comps) if cp})
+    return CoordinateMap(np.array(joints, np.int64), tuple(comps), np.array(qadr, np.int64),
+                         np.array(vadr, np.int64), np.array([cp == "yaw" for cp in comps], np.bool_),
+                         np.array(quat, np.int64))
+
+
+@dataclass(frozen=True)
+class VelocityMap:
+    """How each velocity v_i meets the model: measured, v_i = C_i qvel (scale
+    times a joint's or a fixed tendon's rate), its actuator (an acceleration
+    command) taking u_i / scale; or internal (kept by the controller). The
+    coordinates no measured velocity drives, with a velocity servo named like
+    their joint, follow A(q) v (the planar base); other hinges are passive
+    (free wheels)."""
+
+    C: np.ndarray           # (nv, model nv)
+    measured: np.ndarray    # (nv,) bool
+    scale: np.ndarray       # (nv,)
+    meas_idx: np.ndarray    # indices of the measured velocities
+    act_meas: np.ndarray    # their actuators
+    actadr: np.ndarray      # their actuators' activation addresses
+    servo: np.ndarray       # coordinates driven by velocity servos
+    servo_act: np.ndarray   # those servos
+    passive: tuple          # passive hinge joints
+
+    @property
+    def C_meas(self):
+        """The measured velocities' rows of C (the loop reads these)."""
+        return self._C_meas
+
+    def __post_init__(self):
+        object.__setattr__(self, "_C_meas", np.ascontiguousarray(self.C[self.measured]))
+
+
+def velocity_map(m, scenario, coords: CoordinateMap, where) -> VelocityMap:
+    robot, ph = scenario.robot, scenario.physics
+    nv = len(robot.velocities)
+    vmap = ph.v or {c: ("joint", robot.coords[i] if i < len(robot.coords) else c, 1.0)
+                    for i, c in enumerate(robot.velocities)}
+    C = np.zeros((nv, m.nv))
+    measured = np.zeros(nv, bool)
+    act = np.full(nv, -1)
+    scale = np.ones(nv)
+    driven = set()                                  # dofs a measured velocity owns
+    for i, c in enumerate(robot.velocities):
+        spec = vmap[c]
+        if spec[0] == "internal":
+            continue
+        kind, name, s = spec
+        field = f"physics.v.{c}" if ph.v else f"physics.v.{c} (default: joint {name!r})"
+        if kind == "joint":
+            C[i, m.jnt_dofadr[_id(m.joint, name, field, "joint", where)]] = s
+        else:
+            t = _id(m.tendon, name, field, "tendon", where)
+            for w in range(m.tendon_adr[t], m.tendon_adr[t] + m.tendon_num[t]):
+                if int(m.wrap_type[w]) != int(mujoco.mjtWrap.mjWRAP_JOINT):
+                    raise ModelMapError(field, f"tendon {name!r} must be a fixed tendon")
+                C[i, m.jnt_dofadr[m.wrap_objid[w]]] += s * m.wrap_prm[w]
+        measured[i], scale[i] = True, s
+        act[i] = _actuator(m, name, field, where, integrator=True)
+        driven |= set(np.flatnonzero(C[i]))
+    servo, servo_act = [], []
+    for i, (j, cp) in enumerate(zip(coords.joint, coords.component)):
+        if cp or m.jnt_dofadr[j] in driven:
+            continue
+        name = m.joint(j).name
+        if _has(m.actuator, name):
+            servo.append(i)
+            servo_act.append(_actuator(m, name, f"physics.q.{robot.coords[i]}", where, integrator=False))
+    if (~measured).any() and not servo:
+        raise ModelMapError("physics.v", f"internal velocities need coordinates driven by velocity "
+                                         f"servos (actuators named like their joints) in {where}")
+    mapped = set(coords.joint.tolist()) | {int(m.dof_jntid[d]) for d in driven}
+    passive = tuple(j for j in range(m.njnt) if j not in mapped
+                    and int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE))
+    act_meas = act[measured]
+    return VelocityMap(C=C, measured=measured, scale=scale, meas_idx=np.flatnonzero(measured).astype(np.int64),
+                       act_meas=act_meas, actadr=np.array([m.actuator_actadr[a] for a in act_meas], np.int64),
+                       servo=np.array(servo, np.int64), servo_act=np.array(servo_act, np.int64), passive=passive)
+
+
+@dataclass(frozen=True)
+class Pair:
+    """A geom pair whose signed distance is judged, the robot's geom first."""
+
+    geom1: int
+    geom2: int
+    name: str               # "geom1|geom2" by name
+    intended: bool          # a contact the scenario means (the tip on the wall, the tips holding the bar)
+
+
+def judged_pairs(m, intended_contacts=(), where="") -> list[Pair]:
+    """Every pair of collision geoms (contype or conaffinity nonzero) of which
+    one moves, but two geoms of one body or of a body and its parent (joined
+    at their joint; MuJoCo never collides those either), unless the parent
+    is the world.
+
+    MuJoCo's contype/conaffinity filter is deliberately not applied: the
+    verdict "contact-free" is about geometry, not about which contacts MuJoCo
+    computes. A scene that switches a pair's contact off (to keep physics from
+    pushing two bodies apart) still has those bodies judged when they pass
+    through each other. (No built-in scene filters a pair.)"""
+    geoms = {m.geom(g).name for g in range(m.ngeom)}
+    for k, c in enumerate(intended_contacts):
+        for g in c:
+            if g not in geoms:
+                raise ModelMapError(f"physics.intended_contacts[{k}]", f"no geom {g!r} in {where}")
+    meant = {tuple(sorted(c)) for c in intended_contacts}
+    coll = [g for g in range(m.ngeom) if m.geom_contype[g] or m.geom_conaffinity[g]]
+    moving = [g for g in coll if m.body_weldid[m.geom_bodyid[g]] != 0]
+    pairs, seen = [], set()
+    for g1 in moving:
+        for g2 in coll:
+            b1, b2 = m.geom_bodyid[g1], m.geom_bodyid[g2]
+            adjacent = (m.body_parentid[b1] == b2 and b2 != 0) or (m.body_parentid[b2] == b1 and b1 != 0)
+            if b1 == b2 or adjacent or frozenset((g1, g2)) in seen:
+                continue
+            seen.add(frozenset((g1, g2)))
+            n1, n2 = m.geom(g1).name, m.geom(g2).name
+            pairs.append(Pair(g1, g2, f"{n1}|{n2}", tuple(sorted((n1, n2))) in meant))
+    return pairs
+
+
+@dataclass(frozen=True)
+class HeldBody:
+    """A body the robot holds (the bar of chapter 4), with the qpos addresses
+    of its planar joints (slide x, slide y, hinge z) and its rest position, so
+    that a kinematic trajectory can carry it where the thesis assumes."""
+
+    hold: object            # the scenario's Hold
+    qadr: np.ndarray        # (3,)
+    rest: np.ndarray        # (2,) the body's position in its parent at qpos 0
+
+
+def held_bodies(m, scenario, where) -> list[HeldBody]:
+    out = []
+    PLANAR = [int(mujoco.mjtJoint.mjJNT_SLIDE)] * 2 + [int(mujoco.mjtJoint.mjJNT_HINGE)]
+    for k, h in enumerate(scenario.holds):
+        b = _id(m.body, h.body, f"hold[{k}].body", "body", where)
+        j0, nj = m.body_jntadr[b], m.body_jntnum[b]
+        if [int(m.jnt_type[j]) for j in range(j0, j0 + nj)] != PLANAR:
+            raise ModelMapError(f"hold[{k}].body", f"{h.body!r} needs joints slide x, slide y, hinge z")
+        out.append(HeldBody(h, m.jnt_qposadr[j0:j0 + 3].copy(), m.body_pos[b, :2].copy()))
+    return out
+
+
+def _id(accessor, name, field, kind, where):
+    try:
+        return accessor(name).id
+    except KeyError:
+        raise ModelMapError(field, f"no {kind} {name!r} in {where}") from None
+
+
+def _actuator(m, name, field, where, integrator):
+    a = _id(m.actuator, name, field, "actuator", where)
+    if (int(m.actuator_dyntype[a]) == int(mujoco.mjtDyn.mjDYN_INTEGRATOR)) != integrator:
+        kind = "an acceleration command (dyntype integrator)" if integrator else "a velocity servo"
+        raise ModelMapError(field, f"actuator {name!r} in {where} must be {kind}")
+    return a
 
 
 def check_model(scenario):
@@ -51,130 +253,36 @@ def check_model(scenario):
 
 
 class Scene:
+    """A scenario's compiled MJCF and how the scenario meets it: ``coords``,
+    ``velocities``, the judged ``pairs`` and the ``holds``, each built from the
+    model by its own function above. Compiled once per run and passed on."""
+
     def __init__(self, scenario):
         self.scenario = scenario
         try:
             self.model = mujoco.MjModel.from_xml_path(str(scenario.scene))
         except ValueError as e:
             raise ModelMapError("scene", f"{scenario.scene.name} does not compile: {e}") from None
-        m, robot, ph = self.model, scenario.robot, scenario.physics
-        where = scenario.scene.name
-
-        def joint(name, field):
-            try:
-                return m.joint(name).id
-            except KeyError:
-                raise ModelMapError(field, f"no joint {name!r} in {where}") from None
-
-        def actuator(name, field, integrator):
-            try:
-                a = m.actuator(name).id
-            except KeyError:
-                raise ModelMapError(field, f"no actuator {name!r} in {where}") from None
-            if (int(m.actuator_dyntype[a]) == int(mujoco.mjtDyn.mjDYN_INTEGRATOR)) != integrator:
-                kind = "an acceleration command (dyntype integrator)" if integrator else "a velocity servo"
-                raise ModelMapError(field, f"actuator {name!r} in {where} must be {kind}")
-            return a
-
-        # --- positions: q_i is a hinge/slide joint, or x, y, yaw of a free joint.
-        FREE = int(mujoco.mjtJoint.mjJNT_FREE)
-        self.q_joint, self.q_comp = [], []
-        for c in robot.coords:
-            name, comp = ph.q.get(c, (c, ""))
-            j = joint(name, f"physics.q.{c}")
-            if (int(m.jnt_type[j]) == FREE) != bool(comp):
-                raise ModelMapError(f"physics.q.{c}", f"joint {name!r} needs "
-                                 f"{'a component :x, :y or :yaw' if comp == '' else 'to be a free joint'}")
-            self.q_joint.append(j)
-            self.q_comp.append(comp)
-        # qpos / qvel addresses of each coordinate (a free joint's yaw is handled apart)
-        off = {"": 0, "x": 0, "y": 1, "yaw": 0}
-        self.qadr = np.array([m.jnt_qposadr[j] + off[cp] for j, cp in zip(self.q_joint, self.q_comp)])
-        self.vadr = np.array([m.jnt_dofadr[j] + {"": 0, "x": 0, "y": 1, "yaw": 5}[cp]
-                              for j, cp in zip(self.q_joint, self.q_comp)])
-        self.yaw = np.array([i for i, cp in enumerate(self.q_comp) if cp == "yaw"], dtype=int)
-        self.yaw_flag = np.array([cp == "yaw" for cp in self.q_comp], dtype=np.bool_)
-        self.free = sorted({int(m.jnt_qposadr[j]) for j, cp in zip(self.q_joint, self.q_comp) if cp})
-        self.free_adr = np.array(self.free, dtype=np.int64)
-
-        # --- velocities: measured v = C qvel (scale times a joint's or tendon's rate),
-        # its actuator takes u / scale; or internal.
-        nv = len(robot.velocities)
-        vmap = ph.v or {c: ("joint", robot.coords[i] if i < len(robot.coords) else c, 1.0)
-                        for i, c in enumerate(robot.velocities)}
-        self.C = np.zeros((nv, m.nv))
-        self.measured = np.zeros(nv, bool)
-        act = np.full(nv, -1)
-        self.scale = np.ones(nv)
-        driven = set()                                  # dofs a measured velocity owns
-        for i, c in enumerate(robot.velocities):
-            spec = vmap[c]
-            if spec[0] == "internal":
-                continue
-            kind, name, scale = spec
-            field = f"physics.v.{c}" if ph.v else f"physics.v.{c} (default: joint {name!r})"
-            if kind == "joint":
-                self.C[i, m.jnt_dofadr[joint(name, field)]] = scale
-            else:
-                try:
-                    t = m.tendon(name).id
-                except KeyError:
-                    raise ModelMapError(field, f"no tendon {name!r} in {where}") from None
-                for w in range(m.tendon_adr[t], m.tendon_adr[t] + m.tendon_num[t]):
-                    if int(m.wrap_type[w]) != int(mujoco.mjtWrap.mjWRAP_JOINT):
-                        raise ModelMapError(field, f"tendon {name!r} must be a fixed tendon")
-                    self.C[i, m.jnt_dofadr[m.wrap_objid[w]]] += scale * m.wrap_prm[w]
-            self.measured[i], self.scale[i] = True, scale
-            act[i] = actuator(name, field, integrator=True)
-            driven |= set(np.flatnonzero(self.C[i]))
-        self.act_meas = act[self.measured]                # the measured velocities' actuators
-        self.meas_idx = np.flatnonzero(self.measured).astype(np.int64)
-        self.actadr = np.array([m.actuator_actadr[a] for a in self.act_meas], dtype=int)
-        self.C_meas = self.C[self.measured]
-        # Coordinates whose joint no measured velocity drives, and which have a
-        # velocity servo of the joint's name: they follow A(q) v (the planar base).
-        self.servo, self.servo_act = [], []
-        for i, (j, cp) in enumerate(zip(self.q_joint, self.q_comp)):
-            if cp or m.jnt_dofadr[j] in driven:
-                continue
-            name = m.joint(j).name
-            if _has(m.actuator, name):
-                self.servo.append(i)
-                self.servo_act.append(actuator(name, f"physics.q.{robot.coords[i]}", integrator=False))
-        self.servo, self.servo_act = np.array(self.servo, np.int64), np.array(self.servo_act, np.int64)
-        if (~self.measured).any() and not len(self.servo):
-            raise ModelMapError("physics.v", f"internal velocities need coordinates driven by velocity "
-                             f"servos (actuators named like their joints) in {where}")
-        mapped = set(self.q_joint) | {int(m.dof_jntid[d]) for d in driven}
-        self.passive = [j for j in range(m.njnt) if j not in mapped
-                        and int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE)]
-
-        self.sites = np.array([m.site(p).id if _has(m.site, p) else -1
-                               for p in scenario.robot.point_names])
-        self.pairs, self.pair_names = judged_pairs(m)
-        names = {tuple(sorted(c)) for c in scenario.physics.intended_contacts}
-        geoms = {m.geom(g).name for g in range(m.ngeom)}
-        for k, c in enumerate(scenario.physics.intended_contacts):
-            for g in c:
-                if g not in geoms:
-                    raise ModelMapError(f"physics.intended_contacts[{k}]", f"no geom {g!r} in {where}")
-        self.intended = np.array([tuple(sorted(n.split("|"))) in names for n in self.pair_names], dtype=bool)
-        # Bodies the robot holds (the bar of chapter 4): their planar joints, so
-        # that a kinematic trajectory can carry them where the thesis assumes.
-        self.holds = []
-        for k, h in enumerate(scenario.holds):
-            try:
-                b = m.body(h.body).id
-            except KeyError:
-                raise ModelMapError(f"hold[{k}].body", f"no body {h.body!r} in {where}") from None
-            j0, nj = m.body_jntadr[b], m.body_jntnum[b]
-            kinds = [int(m.jnt_type[j]) for j in range(j0, j0 + nj)]
-            if kinds != [int(mujoco.mjtJoint.mjJNT_SLIDE)] * 2 + [int(mujoco.mjtJoint.mjJNT_HINGE)]:
-                raise ModelMapError(f"hold[{k}].body", f"{h.body!r} needs joints slide x, slide y, hinge z")
-            self.holds.append((h, m.jnt_qposadr[j0:j0 + 3].copy(), m.body_pos[b, :2].copy()))
-
+        m, where = self.model, scenario.scene.name
+        self.coords = coordinate_map(m, scenario, where)
+        self.velocities = velocity_map(m, scenario, self.coords, where)
+        self.pairs = judged_pairs(m, scenario.physics.intended_contacts, where)
+        self.holds = held_bodies(m, scenario, where)
+        self.sites = np.array([m.site(p).id if _has(m.site, p) else -1 for p in scenario.robot.point_names])
         # equality rows (closed chains) read by the compiled loop after every step
         self.eq_rows, self.efc_offsets = _equality_rows(m, scenario, self)
+
+    @property
+    def pair_names(self):
+        return [p.name for p in self.pairs]
+
+    @property
+    def intended(self):
+        return np.array([p.intended for p in self.pairs], dtype=bool)
+
+    @property
+    def pair_ids(self):
+        return np.array([(p.geom1, p.geom2) for p in self.pairs], dtype=np.int32).reshape(-1, 2)
 
     def qpos_of(self, q):
         """Full MuJoCo qpos (N, nq) for robot coordinates q (N, ncoords): held
@@ -182,30 +290,30 @@ class Scene:
         the offset, unrotated relative to the offset's direction); a free joint
         keeps its model height, level at the coordinates' yaw."""
         q = np.atleast_2d(q)
+        cm = self.coords
         out = np.tile(self.model.qpos0, (len(q), 1))
-        flat = np.array([cp != "yaw" for cp in self.q_comp])
-        out[:, self.qadr[flat]] = q[:, flat]
-        for i in self.yaw:                                # a level body turned by yaw about z
-            a = self.qadr[i] + 3
+        out[:, cm.qadr[~cm.yaw]] = q[:, ~cm.yaw]
+        for i in np.flatnonzero(cm.yaw):                  # a level body turned by yaw about z
+            a = cm.qadr[i]
             out[:, a:a + 4] = 0.0
             out[:, a] = np.cos(q[:, i] / 2)
             out[:, a + 3] = np.sin(q[:, i] / 2)
         if self.holds:
             pts = self.scenario.robot.points(q)[0]
             names = self.scenario.robot.point_names
-            for h, adr, rest in self.holds:
-                off = np.asarray(h.offset)
-                centre = pts[:, names.index(h.points[0])] + off / 2
-                out[:, adr[0]] = centre[:, 0] - rest[0]
-                out[:, adr[1]] = centre[:, 1] - rest[1]
+            for hb in self.holds:
+                off = np.asarray(hb.hold.offset)
+                centre = pts[:, names.index(hb.hold.points[0])] + off / 2
+                out[:, hb.qadr[0]] = centre[:, 0] - hb.rest[0]
+                out[:, hb.qadr[1]] = centre[:, 1] - hb.rest[1]
                 # the body's own x axis runs from the first point to the second
-                out[:, adr[2]] = np.arctan2(off[1], off[0])
+                out[:, hb.qadr[2]] = np.arctan2(off[1], off[0])
         return out
 
     def qpos_along(self, traj):
         """Full qpos of every sample of a trajectory: recorded by physics, built
         by ``qpos_of`` for the kinematic reference."""
-        return traj.extra["qpos"] if "qpos" in traj.extra else self.qpos_of(traj.q)
+        return traj.physics.qpos if traj.physics is not None else self.qpos_of(traj.q)
 
     def data_at(self, q, v=None):
         """MjData at (q, v): every coordinate's joint moving at its rate A(q) v,
@@ -217,11 +325,12 @@ class Scene:
         if v is not None:
             v = np.asarray(v, float)
             rates = (self.scenario.robot.A(np.asarray(q, float)[None]) @ v)[0]
-            d.qvel[self.vadr] = rates
-            for Ci, vi in zip(self.C_meas, v[self.measured]):
+            vm = self.velocities
+            d.qvel[self.coords.vadr] = rates
+            for Ci, vi in zip(vm.C_meas, v[vm.measured]):
                 # least-norm change of qvel that gives C_i qvel = v_i
                 d.qvel[:] += Ci * (vi - Ci @ d.qvel) / (Ci @ Ci)
-            d.act[self.actadr] = (self.C_meas @ d.qvel) / self.scale[self.measured]
+            d.act[vm.actadr] = (vm.C_meas @ d.qvel) / vm.scale[vm.measured]
             mujoco.mj_forward(m, d)
             self._roll(d)
         mujoco.mj_forward(m, d)
@@ -232,7 +341,7 @@ class Scene:
         floor) get the rate that best removes the contact point's slip."""
         m = self.model
         jacp = np.zeros((3, m.nv))
-        for j in self.passive:
+        for j in self.velocities.passive:
             b, dof = m.jnt_bodyid[j], m.jnt_dofadr[j]
             for c in d.contact[:d.ncon]:
                 b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
@@ -314,31 +423,6 @@ def _has(accessor, name):
         return False
 
 
-def judged_pairs(m):
-    """Every (moving geom, other geom) pair that can collide, robot geom first.
-
-    Collision geoms are those with a nonzero contype or conaffinity. Pairs in one
-    body, or in a parent and its child (joined at their joint), are not judged:
-    MuJoCo does not collide them either -- unless the parent is the world.
-    """
-    coll = [g for g in range(m.ngeom) if m.geom_contype[g] or m.geom_conaffinity[g]]
-    moving = [g for g in coll if m.body_weldid[m.geom_bodyid[g]] != 0]
-    pairs, seen = [], set()
-    for g1 in moving:
-        for g2 in coll:
-            b1, b2 = m.geom_bodyid[g1], m.geom_bodyid[g2]
-            adjacent = (m.body_parentid[b1] == b2 and b2 != 0) or (m.body_parentid[b2] == b1 and b1 != 0)
-            if b1 == b2 or adjacent:
-                continue
-            key = frozenset((g1, g2))
-            if key in seen:
-                continue
-            seen.add(key)
-            pairs.append((g1, g2))
-    names = [f"{m.geom(a).name}|{m.geom(b).name}" for a, b in pairs]
-    return np.array(pairs, dtype=int).reshape(-1, 2), names
-
-
 def _warnings(d):
     return int(d.warning.number.sum())
 
@@ -375,8 +459,8 @@ def _read(qpos, qvel, qadr, yaw, meas, Cm, v_int, prev, have_prev, q, v):
     from its quaternion, on the branch nearest ``prev``), measured velocities
     C qvel, the others the loop's own."""
     for i in range(len(qadr)):
-        if yaw[i]:
-            a = qadr[i] + 3
+        if yaw[i]:                          # qadr: the quaternion (w, x, y, z)
+            a = qadr[i]
             w, x, y, z = qpos[a], qpos[a + 1], qpos[a + 2], qpos[a + 3]
             qi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
             if have_prev:
@@ -443,8 +527,8 @@ def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
         for i in range(nq):
             QD[k, i] = qvel[vadr[i]]
         tl = 0.0
-        for a in free:
-            x, y = qpos[a + 4], qpos[a + 5]
+        for a in free:                      # the quaternion (w, x, y, z) of a free chassis
+            x, y = qpos[a + 1], qpos[a + 2]
             tl = max(tl, math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
         tilt[k] = tl
         Vv[k], _ = core.control(F, I, t, q, v, U[k], W[k], gP, A, pos, jac, cs, E, gS)
@@ -501,19 +585,20 @@ class Loop:
         """(q, v) at d's state; call once per step (a free joint's yaw is
         unwrapped against the previous reading)."""
         sc = self.scene
-        q, v = np.empty(len(sc.qadr)), np.empty(len(self.v_int))
+        cm, vm = sc.coords, sc.velocities
+        q, v = np.empty(len(cm.qadr)), np.empty(len(self.v_int))
         prev = self.q if self.q is not None else q
-        _read(d.qpos, d.qvel, sc.qadr, sc.yaw_flag, sc.meas_idx, sc.C_meas, self.v_int, prev,
+        _read(d.qpos, d.qvel, cm.qadr, cm.yaw, vm.meas_idx, vm.C_meas, self.v_int, prev,
               self.q is not None, q, v)
         self.q = q
         self.last = (q, v)
         return q, v
 
     def apply(self, d, q, v, u):
-        sc = self.scene
+        vm = self.scene.velocities
         _apply(self._tab.F, self._tab.I, self._t, np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
-               np.ascontiguousarray(u, float), self.dt, d.ctrl, sc.meas_idx, sc.act_meas, sc.scale, sc.servo,
-               sc.servo_act, self.v_int, self._A, self._An, self._qn)
+               np.ascontiguousarray(u, float), self.dt, d.ctrl, vm.meas_idx, vm.act_meas, vm.scale, vm.servo,
+               vm.servo_act, self.v_int, self._A, self._An, self._qn)
 
 
 def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData | None = None) -> Trajectory:
@@ -550,9 +635,10 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
     time = float(d.time)
 
     offsets = scene.efc_offsets if scene.eq_rows else np.zeros(2, np.int64)
+    cm, vm = scene.coords, scene.velocities
     k, status, time = _run(tab.F, tab.I, m._address, d._address, d.qpos, d.qvel, d.ctrl, d.actuator_force, warn,
-                           warn0, dt, time, scene.qadr, scene.yaw_flag, scene.meas_idx, scene.C_meas,
-                           scene.act_meas, scene.scale, scene.servo, scene.servo_act, scene.free_adr, scene.vadr,
+                           warn0, dt, time, cm.qadr, cm.yaw, vm.meas_idx, vm.C_meas,
+                           vm.act_meas, vm.scale, vm.servo, vm.servo_act, cm.free_quat, cm.vadr,
                            v_int, prev, n, scene.eq_rows, offsets,
                            t, q, v, u, V, W, qpos, qdot, tilt, a_real, act_force, eq_viol, eq_force)
     left = diverged = None
@@ -569,10 +655,10 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
     return Trajectory(
         engine="physics", t=t[:end], q=q[:end], v=v[:end], u=u[:end], V=V[:end], W=W[:end],
         left_domain=left, diverged=diverged,
-        extra={"a_real": a_real[:end], "qpos": qpos[:end], "qdot": qdot[:end],
-               "platform_tilt": tilt[:end], "actuator_force": act_force[:end],
-               "equality_violation": eq_viol[:end], "equality_force": eq_force[:end],
-               "timestep": dt, "integrator": mujoco.mjtIntegrator(m.opt.integrator).name})
+        physics=PhysicsRecord(a_real=a_real[:end], qpos=qpos[:end], qdot=qdot[:end], platform_tilt=tilt[:end],
+                              actuator_force=act_force[:end], equality_violation=eq_viol[:end],
+                              equality_force=eq_force[:end], timestep=dt,
+                              integrator=mujoco.mjtIntegrator(m.opt.integrator).name))
 
 
 @njit(cache=True, error_model="numpy")
@@ -590,7 +676,7 @@ def clearance(scene: Scene, qpos) -> np.ndarray:
     d = mujoco.MjData(m)
     qpos = np.ascontiguousarray(qpos, dtype=float)
     out = np.empty((len(qpos), len(scene.pairs)))
-    _clearance(m._address, d._address, d.qpos, qpos, scene.pairs.astype(np.int32), out)
+    _clearance(m._address, d._address, d.qpos, qpos, scene.pair_ids, out)
     return out
 
 

@@ -129,7 +129,7 @@ def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dic
         raise ArgumentError("video", "the run has no physics trajectory")
     ref = res.trajectories.get("kinematic")
     mediapy = _ffmpeg()
-    scene = physics.Scene(s)
+    scene = res.scene
     m = scene.model
     m.vis.global_.offwidth, m.vis.global_.offheight = max(width, m.vis.global_.offwidth), \
         max(height, m.vis.global_.offheight)

@@ -56,3 +56,12 @@ def random_states_in_domain(s, n, rng, spread=0.3, max_draws=MAX_DRAWS):
         if tries % 200 == 0:
             spread /= 2
     raise AssertionError(f"{s.name}/{s.variant}: {len(out)} of {n} states in D(V) after {max_draws} draws")
+
+
+def physics_record(n, nv, timestep=1e-3, **series):
+    """A PhysicsRecord of n samples, zero but for the series given: for
+    synthetic physics trajectories whose answers are known."""
+    from lyapmj.trajectory import PhysicsRecord
+    base = dict(a_real=np.zeros((n, nv)), qpos=np.zeros((n, 1)), qdot=np.zeros((n, nv)), platform_tilt=np.zeros(n),
+                actuator_force=np.zeros((n, nv)), equality_violation=np.zeros(n), equality_force=np.zeros(n))
+    return PhysicsRecord(**(base | series), timestep=timestep, integrator="test")

@@ -67,7 +67,7 @@ def test_under_K_abs_every_rate_keeps_its_sign_in_the_reference():
     # decays towards 0 (below the smallest double by t ~ 5 for theta1_dot)
     assert np.all(np.isfinite(tr.v)) and np.all(tr.v * np.sign(s.v0) >= 0)
     assert np.all(tr.v[1] != 0)
-    assert tr.extra["coordinates"].startswith("v_j = s_j exp(w_j)")
+    assert tr.integrator["coordinates"].startswith("v_j = s_j exp(w_j)")
 
 
 def test_a_rate_that_starts_at_zero_stays_zero_under_K_abs():
@@ -87,8 +87,8 @@ def test_the_thin_barrier_of_table_2_2_is_followed_by_the_implicit_method():
     assert tr.left_domain is None and tr.diverged is None
     assert tr.t[-1] == pytest.approx(0.5)
     assert np.all(tr.W > 0) and tr.W[:, -1].min() < 1e-6
-    used = tr.extra["methods"]
-    assert used[kinematic.METHODS[1]]["accepted"] > 0 and tr.extra["switches"] > 0
+    used = tr.integrator["methods"]
+    assert used[kinematic.METHODS[1]]["accepted"] > 0 and tr.integrator["switches"] > 0
 
 
 def test_the_second_opinion_agrees_with_the_reference_on_table_2_3():

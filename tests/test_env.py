@@ -47,15 +47,10 @@ def test_a_policy_rollout_is_the_physics_run_and_has_its_verdicts(name, variant,
     u = np.vstack([acts, s.controller.u(q[-1:], v[-1:])])
     mine = Trajectory("physics", t, q, v, u, V, np.array([o["margins"] for o in obs]))
     scene = physics.Scene(s)
-    ref.extra = {}                                        # judge both from the same fields
-    a = report.verdict_rows(metrics.evaluate(s, _as_plain(mine), scene))
-    b = report.verdict_rows(metrics.evaluate(s, _as_plain(ref), scene))
+    ref.physics = None                                    # judge both from the same fields
+    a = report.verdict_rows(metrics.evaluate(scene, mine))
+    b = report.verdict_rows(metrics.evaluate(scene, ref))
     assert a == b
-
-
-def _as_plain(tr):
-    tr.engine = "dm_control"                              # no physics-only series to judge
-    return tr
 
 
 def test_observation_action_and_reward_are_as_documented():

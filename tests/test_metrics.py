@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 
+from helpers import physics_record
+
 from lyapmj import metrics, physics, scenario
 from lyapmj.trajectory import Trajectory
 
@@ -12,7 +14,7 @@ def _traj(s, t, q, V=None):
     W = s.potential.margins(q)[0]
     V = np.linspace(1, 0, n) if V is None else V
     return Trajectory("kinematic", t, q, np.zeros((n, 3)), np.zeros((n, 3)), V, W,
-                      extra={"method": "test", "rtol": 0, "atol": 0, "steps": n, "rejected": 0})
+                      integrator={"method": "test", "rtol": 0, "atol": 0, "steps": n, "rejected": 0})
 
 
 def test_convergence_time_is_the_first_time_the_error_stays_below_tolerance():
@@ -21,12 +23,12 @@ def test_convergence_time_is_the_first_time_the_error_stays_below_tolerance():
     t = np.linspace(0, 1, 11)
     q = np.repeat(s.q0[None], 11, axis=0)
     tr = _traj(s, t, q)
-    m = metrics.evaluate(s, tr, sc)
+    m = metrics.evaluate(sc, tr)
     assert m["convergence_time"] is None and not m["target_reached"]   # never moved
     # Pretend the target is where the arm rests from t = 0.6 on.
     q[6:, 0] += 0.1
     s.target = s.robot.points(q[-1:])[0][0, s.robot.point_names.index("end_effector")]
-    m = metrics.evaluate(s, _traj(s, t, q), sc)
+    m = metrics.evaluate(sc, _traj(s, t, q))
     assert m["convergence_time"] == t[6]
     assert m["target_reached"] and m["final_error"] == 0.0
 
@@ -36,9 +38,9 @@ def test_V_rise_is_measured_above_the_running_minimum():
     sc = physics.Scene(s)
     t = np.linspace(0, 1, 5)
     q = np.repeat(s.q0[None], 5, axis=0)
-    m = metrics.evaluate(s, _traj(s, t, q, V=np.array([5.0, 3.0, 3.5, 3.2, 1.0])), sc)
+    m = metrics.evaluate(sc, _traj(s, t, q, V=np.array([5.0, 3.0, 3.5, 3.2, 1.0])))
     assert m["V_max_increase"] == 0.5 and not m["V_monotone"]
-    m = metrics.evaluate(s, _traj(s, t, q, V=np.array([5.0, 3.0, 3.0, 2.0, 1.0])), sc)
+    m = metrics.evaluate(sc, _traj(s, t, q, V=np.array([5.0, 3.0, 3.0, 2.0, 1.0])))
     assert m["V_max_increase"] == 0.0 and m["V_monotone"]
 
 
@@ -47,7 +49,7 @@ def test_contacts_are_reported_with_first_time_and_depth():
     sc = physics.Scene(s)
     t = np.array([0.0, 1.0, 2.0])
     q = np.array([s.q0, [np.pi / 3, -np.pi / 3, 2.534], s.q0])   # tip inside the circle at t = 1
-    m = metrics.evaluate(s, _traj(s, t, q), sc)
+    m = metrics.evaluate(sc, _traj(s, t, q))
     hits = [c for c in m["contacts"] if (c["geom1"], c["geom2"]) == ("link3", "circle")]
     assert len(hits) == 1 and hits[0]["first_time"] == 1.0 and hits[0]["max_penetration"] > 0
     assert not m["contact_free"]
@@ -62,13 +64,14 @@ def test_fixed_step_headroom_is_the_least_margin_over_its_one_step_decrease():
     t = np.arange(5) * 1e-3
     W = np.column_stack([1.0 - 0.1 * np.arange(5), [0.9, 0.9, 0.9, 0.3, 0.0]])
     z = np.zeros((5, 1))
-    h = margin_headroom(Trajectory("physics", t, z, z, z, np.zeros(5), W), ("W1", "W2"))
+    rec = physics_record(5, 1)
+    h = margin_headroom(Trajectory("physics", t, z, z, z, np.zeros(5), W, physics=rec), ("W1", "W2"))
     assert h == {"steps": 1.0, "term": "W2", "time": t[3], "step_decrease": pytest.approx(0.3)}
     W[4, 1] = 0.2                  # now W2's worst step is 0.9 -> 0.3: 1.5 steps of headroom
-    h = margin_headroom(Trajectory("physics", t, z, z, z, np.zeros(5), W), ("W1", "W2"))
+    h = margin_headroom(Trajectory("physics", t, z, z, z, np.zeros(5), W, physics=rec), ("W1", "W2"))
     assert h["term"] == "W2" and h["steps"] == pytest.approx(1.5) and h["time"] == t[2]
     rising = np.column_stack([np.arange(5.0) + 1])
-    assert margin_headroom(Trajectory("physics", t, z, z, z, np.zeros(5), rising), ("W1",)) is None
+    assert margin_headroom(Trajectory("physics", t, z, z, z, np.zeros(5), rising, physics=rec), ("W1",)) is None
     assert margin_headroom(Trajectory("kinematic", t, z, z, z, np.zeros(5), W), ("W1", "W2")) is None
 
 
@@ -79,7 +82,7 @@ def test_every_verdict_is_decided_once_with_its_number():
     sc = physics.Scene(s)
     t = np.linspace(0, 1, 11)
     q = np.repeat(s.q0[None], 11, axis=0)
-    m = metrics.evaluate(s, _traj(s, t, q), sc)
+    m = metrics.evaluate(sc, _traj(s, t, q))
     V = m["verdicts"]
     assert set(V) == set(metrics.VERDICTS)
     assert all(set(v) == {"ok", "value", "detail"} and v["detail"] for v in V.values())

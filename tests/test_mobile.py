@@ -10,6 +10,7 @@ from lyapmj import experiment, kinematic, metrics, physics, scenario
 from lyapmj.robots import MobileManipulator
 from lyapmj.trajectory import Trajectory
 
+from helpers import physics_record
 from test_potential import fd_grad
 
 MODELS = [MobileManipulator([2, 2], "differential", "independent", 1.0),
@@ -151,8 +152,8 @@ def test_slip_metrics_measure_what_the_platform_did():
     qdot[:, 0] += -0.3 * sn + 0.7 * c                 # 0.3 sideways, 0.7 forward
     qdot[:, 1] += 0.3 * c + 0.7 * sn
     qdot[:, 2] += 0.1
-    tr = Trajectory("physics", np.arange(n) * 0.1, q, v, np.zeros_like(v), np.ones(n), np.ones((n, 2)),
-                    extra={"qdot": qdot, "platform_tilt": np.array([0, 0.2, 0.6, 0.1, 0])})
+    rec = physics_record(n, len(s.v0), 0.1, qdot=qdot, platform_tilt=np.array([0, 0.2, 0.6, 0.1, 0]))
+    tr = Trajectory("physics", np.arange(n) * 0.1, q, v, np.zeros_like(v), np.ones(n), np.ones((n, 2)), physics=rec)
     m = metrics.platform_metrics(s, tr, physics.Scene(s))
     assert m["lateral_slip_max"] == pytest.approx(0.3)
     assert m["longitudinal_slip_max"] == pytest.approx(0.7)

@@ -1,5 +1,6 @@
 """MuJoCo physics under acceleration commands."""
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -9,7 +10,7 @@ from lyapmj import experiment, physics, scenario
 def test_realised_acceleration_tracks_the_command():
     s = scenario.load("arm-wall")
     tr = physics.simulate(s, 0.5)
-    a, u = tr.extra["a_real"][:-1], tr.u[:-1]
+    a, u = tr.physics.a_real[:-1], tr.u[:-1]
     rel = np.sqrt(np.mean((a - u) ** 2) / np.mean(u ** 2))
     # M / (kv dt) ~ 4e-4 for kv = 1e8 (mjcf/arm3/arm_defaults.xml)
     assert rel < 2e-3, rel
@@ -28,7 +29,7 @@ def test_reruns_are_bit_identical():
     b = physics.simulate(s, 0.2)
     for k in ("t", "q", "v", "u", "V", "W"):
         np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
-    np.testing.assert_array_equal(a.extra["a_real"], b.extra["a_real"])
+    np.testing.assert_array_equal(a.physics.a_real, b.physics.a_real)
 
 
 def test_leaving_D_V_in_physics_is_a_verdict():
@@ -55,6 +56,19 @@ def test_judged_pairs_cover_every_moving_geom_against_every_obstacle():
     assert "link1|link3" in names                     # self-collision is judged
 
 
+def test_a_pair_that_mujoco_does_not_collide_is_still_judged():
+    """contype 1, conaffinity 0 on both: MuJoCo never makes them a contact;
+    the judge measures them all the same. A child and its parent are not judged."""
+    m = mujoco.MjModel.from_xml_string("""<mujoco><worldbody>
+        <geom name="post" type="box" size=".1 .1 .1" contype="1" conaffinity="0"/>
+        <body name="a"><joint type="hinge"/><geom name="arm" type="capsule" size=".1" fromto="0 0 0 1 0 0" contype="1" conaffinity="0"/>
+          <body name="b"><joint type="hinge"/><geom name="hand" size=".1" contype="1" conaffinity="0"/></body>
+        </body></worldbody></mujoco>""")
+    pairs = physics.judged_pairs(m, [("hand", "post")])
+    assert {p.name for p in pairs} == {"arm|post", "hand|post"}
+    assert [p.intended for p in pairs if p.name == "hand|post"] == [True]
+
+
 def test_metrics_of_a_rerun_are_identical():
     a = experiment.run("arm-moving-obstacle", duration=0.3).metrics
     b = experiment.run("arm-moving-obstacle", duration=0.3).metrics
@@ -75,7 +89,6 @@ def test_the_compiled_loop_is_the_python_loop_step_for_step():
     through the same Loop (the dm_control path), with the closed chain's
     equality rows read from MuJoCo's own arrays, every state and reading is
     the same, bit for bit."""
-    import mujoco
     s = scenario.load("dual-arm-bar")
     sc = physics.Scene(s)
     n = 50
@@ -85,13 +98,13 @@ def test_the_compiled_loop_is_the_python_loop_step_for_step():
     EQ = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
     for k in range(n):
         q, v = loop.read(d)
-        np.testing.assert_array_equal(d.qpos, tr.extra["qpos"][k])
+        np.testing.assert_array_equal(d.qpos, tr.physics.qpos[k])
         np.testing.assert_array_equal(v, tr.v[k])
         u = s.controller.u(q[None], v[None])[0]
         np.testing.assert_array_equal(u, tr.u[k])
         loop.apply(d, q, v, u)
         mujoco.mj_step(sc.model, d)
         rows = d.efc_type[:d.nefc] == EQ
-        assert tr.extra["equality_violation"][k] == np.abs(d.efc_pos[:d.nefc][rows]).max()
-        assert tr.extra["equality_force"][k] == pytest.approx(np.linalg.norm(d.efc_force[:d.nefc][rows]), rel=1e-14)
-    assert tr.extra["equality_violation"][:n].max() > 0
+        assert tr.physics.equality_violation[k] == np.abs(d.efc_pos[:d.nefc][rows]).max()
+        assert tr.physics.equality_force[k] == pytest.approx(np.linalg.norm(d.efc_force[:d.nefc][rows]), rel=1e-14)
+    assert tr.physics.equality_violation[:n].max() > 0

@@ -132,8 +132,7 @@ def test_physics_keeps_every_margin_positive_with_steps_to_spare(name):
     assert m["completed"] and not m["left_domain"] and not m["diverged"]
     assert min(m["min_margin"].values()) > 0
     assert m["contact_free"]
-    scene = physics.Scene(res.scenario)
-    free = [p for p, i in zip(scene.pair_names, scene.intended) if not i]
+    free = [p.name for p in res.scene.pairs if not p.intended]
     assert min(m["min_clearance"][p] for p in free) > 0
     assert m["margin_headroom"]["steps"] > 10
 
