@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import core
-from .potential import Bound, Circle
+from .potential import Bound
 
 STEP = 0.01          # edge check resolution, max-norm in q (rad); a witness is verified at STEP / 10
 SAMPLES = 2000       # roadmap nodes in D(V)
@@ -34,25 +34,11 @@ def equilibrium(s) -> dict | None:
     ``{"term", "bound"}`` of the smallest, or None if none is decidable."""
     targets = {a.point: np.asarray(a.target, float) for a in s.attract
                if a.axes == (0, 1) and a.norm == "quadratic"}
-    best = None
-    for t in s.potential.terms:
-        if isinstance(t, Bound):
-            point, _, axis = t.feature.rpartition(".")
-            if point not in targets:
-                continue
-            g = targets[point][0 if axis == "x" else 1]
-            W = t.side * ((abs(g) if t.absolute else g) - t.c)
-        elif isinstance(t, Circle) and not t.inside and t.center_to is None:
-            o = np.asarray(t.center, float) if not isinstance(t.center, str) else targets.get(t.center)
-            ends = [p for p in (t.point, t.to) if p in targets]
-            if o is None or not ends:
-                continue
-            W = min(0.5 * (np.sum((targets[p] - o - np.asarray(t.offset)) ** 2) - t.radius ** 2) for p in ends)
-        else:
-            continue
-        if best is None or W < best["bound"]:
-            best = {"term": t.name, "bound": float(W)}
-    return best
+    bounds = s.potential.margin_bounds(targets)
+    if not bounds:
+        return None
+    k = min(bounds, key=lambda i: (bounds[i], i))
+    return {"term": s.potential.names[k], "bound": float(bounds[k])}
 
 
 def _residual(s, q):

@@ -232,7 +232,7 @@ def verdicts(m: dict) -> dict:
         f"error {_g(m['final_error'])}, tol {_g(m['tolerance'])}")
     conv, claimed = m["convergence_time"], m.get("claimed_time")
     put("time_to_target", conv is not None and (claimed is None or conv <= ABOUT * claimed), conv,
-        f"never (claimed ~{_g(claimed)})" if conv is None else f"{_g(conv)}, claimed ~{_g(claimed)}")
+        f"never, claimed ~{_g(claimed)}" if conv is None else f"{_g(conv)}, claimed ~{_g(claimed)}")
     put("V_non_increasing", m["V_monotone"], m["V_max_increase"], f"max rise {_g(m['V_max_increase'])}")
     # intended contacts (a tip holding the bar) are judged apart
     intended = m.get("intended_contacts") or {}

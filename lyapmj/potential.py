@@ -97,8 +97,93 @@ class Attraction:
     norm: str = "quadratic"
 
 
+class _Indexer:
+    """Point and feature indices of a robot, with errors that name the field
+    by its path in a scenario file (avoid[i], attract[k])."""
+
+    def __init__(self, robot):
+        self.robot, self.points = robot, list(robot.point_names)
+
+    def point(self, name, field):
+        if name not in self.points:
+            raise ScenarioError(field, f"unknown point {name!r} (robot has {self.points})")
+        return self.points.index(name)
+
+    def feature(self, feature, field):
+        # Features are laid out as [p0.x, p0.y, p1.x, ..., q0, q1, ...].
+        if feature in self.robot.coords:
+            return 2 * len(self.points) + self.robot.coords.index(feature)
+        point, dot, axis = feature.rpartition(".")
+        if not dot or axis not in AXES:
+            raise ScenarioError(field, f"{feature!r} is neither a coordinate {list(self.robot.coords)} "
+                                       "nor 'point.x' / 'point.y'")
+        return 2 * self.point(point, field) + AXES[axis]
+
+
+_INTS = {"idx", "out", "pts"}
+
+
+def _arrays(d):
+    return {k: np.array(v, dtype=np.int64 if k in _INTS else float) for k, v in d.items()}
+
+
+def bound_table(terms, idx: _Indexer) -> dict:
+    """The bounds W = s (g(X_f) - c) among ``terms``: feature, report slot, side, c, |.|, beta."""
+    bounds = [(i, t) for i, t in enumerate(terms) if isinstance(t, Bound)]
+    return _arrays({"idx": [idx.feature(t.feature, f"avoid[{i}]") for i, t in bounds],
+                    "out": [i for i, _ in bounds], "s": [float(t.side) for _, t in bounds],
+                    "c": [t.c for _, t in bounds], "abs": [float(t.absolute) for _, t in bounds],
+                    "beta": [t.beta for _, t in bounds]})
+
+
+def distance_table(terms, idx: _Indexer) -> dict:
+    """The distances W = side / 2 (|d|^2 - r^2) among ``terms``, each as the four
+    ends [a, b, c, e] of two segments: the link from ``point`` to ``to`` (a
+    point: a = b) and the obstacle from ``center`` to ``center_to`` (a centre:
+    c = e), each a robot point (moving) or a fixed position."""
+    circles = [(i, t) for i, t in enumerate(terms) if isinstance(t, Circle)]
+    c = {"pts": [], "mov": [], "fix": [], "out": [i for i, _ in circles],
+         "side": [-1.0 if t.inside else 1.0 for _, t in circles],
+         "r2": [t.radius ** 2 for _, t in circles], "beta": [t.beta for _, t in circles]}
+    for i, t in circles:
+        if (t.to or t.center_to) and t.inside:
+            raise ScenarioError(f"avoid[{i}].inside", "a link (to) can only be kept outside a circle")
+        if t.center_to and not isinstance(t.center, str):
+            raise ScenarioError(f"avoid[{i}].segment", "a segment obstacle runs between two points")
+        a = idx.point(t.point, f"avoid[{i}].point")
+        e = idx.point(t.to, f"avoid[{i}].to") if t.to else a
+        moving = isinstance(t.center, str)
+        o = idx.point(t.center, f"avoid[{i}].{'segment' if t.center_to else 'circle'}") if moving else 0
+        f = idx.point(t.center_to, f"avoid[{i}].segment") if t.center_to else o
+        fixed = np.add((0.0, 0.0) if moving else t.center, t.offset)
+        c["pts"].append([a, e, o, f])
+        c["mov"].append([1.0, 1.0, float(moving), float(moving)])
+        c["fix"].append([(0.0, 0.0), (0.0, 0.0), fixed, fixed])
+    out = _arrays(c)
+    out["pts"], out["mov"], out["fix"] = out["pts"].reshape(-1, 4), out["mov"].reshape(-1, 4), \
+        out["fix"].reshape(-1, 4, 2)
+    return out
+
+
+def attraction_table(attraction, idx: _Indexer) -> dict:
+    """F's attracted axes: feature, target, |.| or squared."""
+    f = {"idx": [], "t": [], "abs": []}
+    for n, at in enumerate(attraction):
+        k = idx.point(at.point, f"attract[{n}].point")
+        for ax in at.axes:
+            f["idx"].append(2 * k + ax)
+            f["t"].append(at.target[ax])
+            f["abs"].append(float(at.norm == "abs"))
+    if not f["idx"]:
+        raise ScenarioError("attract", "at least one target is needed")
+    return _arrays(f)
+
+
 class Potential:
-    """P(q) for one robot. ``terms`` are Bound and Circle margins in report order."""
+    """P(q) for one robot. ``terms`` are Bound and Circle margins in report
+    order. Each family of terms -- bounds, distances (point, link, segment),
+    attraction -- is turned into its own table by its own function below;
+    the compiled core evaluates them."""
 
     def __init__(self, robot, attraction: list[Attraction], terms: list[Bound | Circle]):
         self.robot = robot
@@ -107,72 +192,41 @@ class Potential:
         for i, n in enumerate(self.names):
             if n in self.names[:i]:
                 raise ScenarioError(f"avoid[{i}].name", f"{n!r} is the name of avoid[{self.names.index(n)}] too")
-        pnames = list(robot.point_names)
-        npts, nq = len(pnames), len(robot.coords)
-        self.n_points, self.nq = npts, nq
-
-        # Errors name the field by its path in a scenario file: avoid[i], attract[k].
-        def point_index(name, field):
-            if name not in pnames:
-                raise ScenarioError(field, f"unknown point {name!r} (robot has {pnames})")
-            return pnames.index(name)
-
-        def feature_index(feature, field):
-            # Features are laid out as [p0.x, p0.y, p1.x, ..., q0, q1, ...].
-            if feature in robot.coords:
-                return 2 * npts + robot.coords.index(feature)
-            point, dot, axis = feature.rpartition(".")
-            if not dot or axis not in AXES:
-                raise ScenarioError(field, f"{feature!r} is neither a coordinate {list(robot.coords)} "
-                                           "nor 'point.x' / 'point.y'")
-            return 2 * point_index(point, field) + AXES[axis]
-
-        bounds = [(i, t) for i, t in enumerate(self.terms) if isinstance(t, Bound)]
-        circles = [(i, t) for i, t in enumerate(self.terms) if isinstance(t, Circle)]
-        b = {"idx": [feature_index(t.feature, f"avoid[{i}]") for i, t in bounds],
-             "out": [i for i, _ in bounds], "s": [float(t.side) for _, t in bounds],
-             "c": [t.c for _, t in bounds], "abs": [float(t.absolute) for _, t in bounds],
-             "beta": [t.beta for _, t in bounds]}
-        c = {"pts": [], "mov": [], "fix": [], "out": [i for i, _ in circles],
-             "side": [-1.0 if t.inside else 1.0 for _, t in circles],
-             "r2": [t.radius ** 2 for _, t in circles], "beta": [t.beta for _, t in circles]}
-        for i, t in circles:
-            if (t.to or t.center_to) and t.inside:
-                raise ScenarioError(f"avoid[{i}].inside", "a link (to) can only be kept outside a circle")
-            if t.center_to and not isinstance(t.center, str):
-                raise ScenarioError(f"avoid[{i}].segment", "a segment obstacle runs between two points")
-            # the four ends [a, b, c, e]: the link from point to ``to`` (a point: a = b)
-            # and the obstacle from centre to ``center_to`` (a centre: c = e), each
-            # a robot point (moving) or a fixed position
-            a = point_index(t.point, f"avoid[{i}].point")
-            e = point_index(t.to, f"avoid[{i}].to") if t.to else a
-            moving = isinstance(t.center, str)
-            o = point_index(t.center, f"avoid[{i}].{'segment' if t.center_to else 'circle'}") if moving else 0
-            f = point_index(t.center_to, f"avoid[{i}].segment") if t.center_to else o
-            fixed = np.add((0.0, 0.0) if moving else t.center, t.offset)
-            c["pts"].append([a, e, o, f])
-            c["mov"].append([1.0, 1.0, float(moving), float(moving)])
-            c["fix"].append([(0.0, 0.0), (0.0, 0.0), fixed, fixed])
-        f = {"idx": [], "t": [], "abs": []}
-        for n, at in enumerate(attraction):
-            k = point_index(at.point, f"attract[{n}].point")
-            for ax in at.axes:
-                f["idx"].append(2 * k + ax)
-                f["t"].append(at.target[ax])
-                f["abs"].append(float(at.norm == "abs"))
-        if not f["idx"]:
-            raise ScenarioError("attract", "at least one target is needed")
-        ints = {"idx", "out", "pts"}
-        self.parts = {
-            "bounds": {k: np.array(v, dtype=np.int64 if k in ints else float) for k, v in b.items()},
-            "circles": {k: np.array(v, dtype=np.int64 if k in ints else float) for k, v in c.items()},
-            "attraction": {k: np.array(v, dtype=np.int64 if k in ints else float) for k, v in f.items()},
-        }
-        self.parts["circles"]["pts"] = self.parts["circles"]["pts"].reshape(-1, 4)
-        self.parts["circles"]["mov"] = self.parts["circles"]["mov"].reshape(-1, 4)
-        self.parts["circles"]["fix"] = self.parts["circles"]["fix"].reshape(-1, 4, 2)
+        self.n_points, self.nq = len(robot.point_names), len(robot.coords)
+        idx = _Indexer(robot)
+        self.parts = {"bounds": bound_table(self.terms, idx), "circles": distance_table(self.terms, idx),
+                      "attraction": attraction_table(attraction, idx)}
         self.beta = np.array([t.beta for t in self.terms])
         self.tables = robot.tables(**self.parts)
+
+    def margin_bounds(self, at: dict) -> dict:
+        """Upper bounds on the margins that the positions of some points alone
+        decide (``at``: point -> (x, y); every attracted point on its target,
+        say): term index -> bound. A bound on a point's axis is its value; the
+        distance margin of a point, or of a link with that point as an end,
+        against a fixed centre or a point in ``at`` is at most its value at
+        that end (a link is at least as close as its ends). Terms that need
+        anything else (a coordinate, a segment obstacle, an unplaced point)
+        are left out. The one place these formulas live outside the core: the
+        scenario's checks of its target and the feasibility bound use it."""
+        at = {k: np.asarray(v, float) for k, v in at.items()}
+        out = {}
+        for i, t in enumerate(self.terms):
+            if isinstance(t, Bound):
+                point, _, axis = t.feature.rpartition(".")
+                if point in at and axis in AXES:
+                    g = at[point][AXES[axis]]
+                    out[i] = float(t.side * ((abs(g) if t.absolute else g) - t.c))
+            elif t.center_to is None:
+                o = at.get(t.center) if isinstance(t.center, str) else np.asarray(t.center, float)
+                ends = [at[p] for p in (t.point, t.to) if p in at]
+                if o is None or not ends:
+                    continue
+                o = o + np.asarray(t.offset)
+                d2 = [float(np.sum((p - o) ** 2)) for p in ends]
+                # inside a circle a link is not allowed (Potential refuses it): a point's own value
+                out[i] = 0.5 * (t.radius ** 2 - d2[0]) if t.inside else 0.5 * (min(d2) - t.radius ** 2)
+        return out
 
     @property
     def kink_features(self):

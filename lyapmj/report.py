@@ -46,9 +46,9 @@ def verdict_rows(m: dict) -> dict:
         if key == "completed":
             rows[label] = V[key]["detail"]
         elif key == "drift":
-            rows[label] = _f(m.get("max_deviation_from_kinematic")) if m["engine"] == "physics" else "—"
+            rows[label] = _f(m.get("max_deviation_from_kinematic"))       # physics against its reference
         elif key == "accel":
-            rows[label] = _f(m.get("accel_tracking_error")) if m["engine"] == "physics" else "—"
+            rows[label] = _f(m.get("accel_tracking_error"))               # where accelerations are realised
         else:
             rows[label] = _cell(V[key])
     return rows

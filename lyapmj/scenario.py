@@ -238,25 +238,15 @@ def _avoid_term(t: _Table) -> Bound | Circle:
     return Bound(name, beta, feat, +1 if sides[0] == "above" else -1, c, absolute=keys[0] == "abs")
 
 
-def _bound_at(t: Bound, xy) -> float:
-    g = xy[AXES[t.feature.rsplit(".", 1)[1]]]
-    return t.side * ((abs(g) if t.absolute else g) - t.c)
-
-
-def _check_geometry(parts, terms, controlled, target):
-    """What can be refused before a run: a target outside D(V) (a margin of the
-    controlled point alone, evaluated at the target) or out of an arm's reach,
-    and a circular obstacle over an arm's base."""
-    for k, t in enumerate(terms):
-        if isinstance(t, Bound) and t.feature.rsplit(".", 1)[0] == controlled:
-            W = _bound_at(t, target)
-        elif isinstance(t, Circle) and t.point == controlled and not isinstance(t.center, str):
-            d2 = float(np.sum((target - np.asarray(t.center) - (np.asarray(t.offset) if t.inside else 0)) ** 2))
-            W = 0.5 * ((t.radius ** 2 - d2) if t.inside else (d2 - t.radius ** 2))
-        else:
-            continue
+def _check_geometry(parts, potential, controlled, target):
+    """What can be refused before a run: a target outside D(V) (a margin that
+    the controlled point alone decides, at the target) or out of an arm's
+    reach, and a circular obstacle over an arm's base."""
+    for k, W in potential.margin_bounds({controlled: target}).items():
         if W <= 0:
-            raise ScenarioError("target.position", f"outside D(V): {t.name} (avoid[{k}]) = {W:.6g} <= 0 at the target")
+            raise ScenarioError("target.position", f"outside D(V): {potential.names[k]} (avoid[{k}]) = {W:.6g} "
+                                                   f"<= 0 at the target")
+    terms = potential.terms
     for i, p in enumerate(parts):
         if not isinstance(p, PlanarArm):
             continue
@@ -264,7 +254,7 @@ def _check_geometry(parts, terms, controlled, target):
             if isinstance(t, Circle) and not t.inside and not isinstance(t.center, str) \
                     and t.point in p.point_names and np.linalg.norm(p.base - t.center) <= t.radius:
                 raise ScenarioError(f"avoid[{k}]", f"{t.name}'s circle covers the base of robot[{i}] at "
-                                    f"({p.base[0]:g}, {p.base[1]:g})")
+                                                   f"({p.base[0]:g}, {p.base[1]:g})")
             # Walls are bounds on points, and the base may stand on or behind one
             # (the thesis's arm stands in the corner, a whole-body variant offsets
             # the walls by the capsule radius): only circles are judged here.
@@ -274,7 +264,7 @@ def _check_geometry(parts, terms, controlled, target):
             dist = float(np.linalg.norm(target - p.base))
             if not near <= dist <= far:
                 raise ScenarioError("target.position", f"out of reach of robot[{i}]: {dist:.6g} from its base, "
-                                    f"reach {near:.6g} to {far:.6g}")
+                                                       f"reach {near:.6g} to {far:.6g}")
 
 
 # ------------------------------------------------------------- sections ----
@@ -633,7 +623,7 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     t.done()
 
     controller = LyapunovController(Potential(robot, attract, terms), alpha, head.kinetic)
-    _check_geometry(parts, terms, controlled, target)
+    _check_geometry(parts, controller.potential, controlled, target)
     _check_start(controller.potential, q0, outside_ok)
     return Scenario(name=head.name, title=head.title, source=head.source, variant=head.variant, scene=scene,
                     duration=head.duration, tolerance=head.tolerance, claimed_time=head.claimed_time,

@@ -252,3 +252,25 @@ def test_a_zero_length_segment_obstacle_is_the_moving_point_circle():
     q = np.random.default_rng(23).uniform(-2, 5, (6, 5))
     for x, y in zip(a.evaluate(q), b.evaluate(q)):
         np.testing.assert_allclose(x, y, rtol=1e-14)
+
+
+def test_each_family_of_terms_evaluates_on_its_own(scen):
+    """Bounds and distances, each as a potential of its own family alone, give
+    the same margins as in the whole P; and the margins the scenario and the
+    feasibility bound read off point positions (margin_bounds) are the core's
+    values where they are exact (a point's bound, a point's distance)."""
+    pot = scen.potential
+    q = random_states_in_domain(scen, 3, np.random.default_rng(8), spread=0.05)
+    W = pot.values(q)
+    attract = [Attraction(p, (0.0, 0.0)) for p in scen.robot.point_names[:1]]
+    for family in (Bound, Circle):
+        idx = [i for i, t in enumerate(pot.terms) if isinstance(t, family)]
+        if idx:
+            alone = Potential(scen.robot, attract, [pot.terms[i] for i in idx])
+            np.testing.assert_array_equal(alone.values(q), W[:, idx])
+    pos, _ = scen.robot.points(q[:1])
+    at = dict(zip(scen.robot.point_names, pos[0]))
+    for i, b in pot.margin_bounds(at).items():
+        t = pot.terms[i]
+        exact = isinstance(t, Bound) or t.to is None
+        assert (b == pytest.approx(W[0, i], rel=1e-12, abs=1e-12)) if exact else b >= W[0, i] - 1e-12, t
