@@ -81,20 +81,46 @@ def margin_headroom(traj, names):
 
 
 def evaluate(scene, traj, reference=None, duration=None) -> dict:
-    """The metrics dict of one run (JSON-ready) of the scene's scenario.
-    ``reference`` is the kinematic trajectory to compare a physics run
-    against; ``duration`` the span asked for (default: the scenario's)."""
+    """The metrics dict of one run (JSON-ready) of the scene's scenario, then
+    its verdicts. ``reference`` is the kinematic trajectory to compare a
+    physics run against; ``duration`` the span asked for (default: the
+    scenario's). Each part of the dict comes from one function below."""
     s = scene.scenario
+    completed = traj.left_domain is None and traj.diverged is None
+    m = {"scenario": s.name, "variant": s.variant, "source": s.source, "notes": " ".join(s.notes.split()),
+         "engine": traj.engine, "duration": s.duration if duration is None else duration,
+         "time_end": float(traj.t[-1]), "completed": completed}
+    m.update(target_metrics(s, traj, completed))
+    m.update(lyapunov_metrics(s, traj))
+    m.update(contact_metrics(scene, traj))
+    m.update(motion_metrics(s, traj, completed))
+    if s.holds:
+        m["holds"] = {h.name: hold_metrics(s, traj, h) for h in s.holds}
+    if getattr(s.robot, "platform", None):
+        m.update(platform_metrics(s, traj, scene))
+    if traj.integrator is not None:
+        m["integrator"] = dict(traj.integrator)
+    if traj.physics is not None:
+        for h in scene.holds:
+            m["holds"][h.hold.name]["body_tilt_max"] = held_body_tilt(traj, h)
+        m.update(tracking_metrics(s, traj))
+        if reference is not None:
+            m.update(deviation(s, traj, reference))
+    m["verdicts"] = verdicts(m)
+    return m
+
+
+def target_metrics(s, traj, completed) -> dict:
+    """How near the controlled point (and every other judged point) ends to
+    its target, and when it settled there."""
     t = traj.t
-    p = _point(s, traj.q, s.controlled_point)
-    err = np.linalg.norm(p - s.target, axis=1)
+    err = np.linalg.norm(_point(s, traj.q, s.controlled_point) - s.target, axis=1)
     below = err <= s.tolerance
     # first time after which the error stays under the tolerance
     conv = None
     if below[-1]:
         last_above = np.flatnonzero(~below)
         conv = float(t[last_above[-1] + 1]) if len(last_above) else float(t[0])
-    completed = traj.left_domain is None and traj.diverged is None
     # per attracted point: its distance to its target over every attracted axis
     axes, targets = {}, {}
     for a in s.attract:
@@ -105,92 +131,79 @@ def evaluate(scene, traj, reference=None, duration=None) -> dict:
     # points whose targets are claimed but not attracted (arm 2 of chapter 4)
     others = {n: float(np.linalg.norm(_point(s, traj.q[-1], n)[0] - p)) for n, p in s.other_targets.items()}
     final_errors.update(others)
+    return {"target": s.target.tolist(), "controlled_point": s.controlled_point, "tolerance": s.tolerance,
+            "target_reached": bool(completed and below[-1] and all(e <= s.tolerance for e in others.values())),
+            "final_error": float(err[-1]), "final_errors": final_errors, "convergence_time": conv,
+            "claimed_time": s.claimed_time, "final_q": dict(zip(s.robot.coords, map(float, traj.q[-1])))}
 
-    dist = traj.clearance if traj.clearance is not None else clearance(scene, scene.qpos_along(traj))
-    contacts = _contacts(scene.pair_names, scene.intended, t, dist)
+
+def lyapunov_metrics(s, traj) -> dict:
+    """V along the run, how the run ended, and the margins of D(V)."""
     finite_W = np.where(np.isfinite(traj.W), traj.W, np.inf)
-    tail = t >= t[-1] - TAIL * (t[-1] - t[0]) if len(t) > 1 else np.ones(1, bool)
+    return {"V_initial": float(traj.V[0]), "V_final": float(traj.V[np.isfinite(traj.V)][-1]),
+            "V_monotone": _running_rise(traj.V) <= V_RISE_TOL * max(abs(float(traj.V[0])), 1.0),
+            "V_max_increase": _running_rise(traj.V), "left_domain": traj.left_domain, "diverged": traj.diverged,
+            "min_margin": {n: float(finite_W[:, i].min()) for i, n in enumerate(s.potential.names)},
+            "margin_headroom": margin_headroom(traj, s.potential.names)}
 
-    vel_names, v = s.robot.velocities, traj.v
-    ph = traj.physics
+
+def contact_metrics(scene, traj) -> dict:
+    """MuJoCo's signed distance of every judged pair along the run (either
+    engine), the contacts, and how the intended ones were kept."""
+    dist = traj.clearance if traj.clearance is not None else clearance(scene, scene.qpos_along(traj))
+    contacts = _contacts(scene.pair_names, scene.intended, traj.t, dist)
+    return {"min_clearance": {n: float(dist[:, j].min()) for j, n in enumerate(scene.pair_names)},
+            "contact_free": not any(not c["intended"] for c in contacts), "contacts": contacts,
+            # For a contact the scenario intends (the tip on the wall of Table 2.3):
+            # how far the pair ever separates, and for what share of the run it touches.
+            "intended_contacts": {n: {"max_gap": float(dist[:, j].max()),
+                                      "touching_fraction": float(np.mean(dist[:, j] <= TOUCH))}
+                                  for j, n in enumerate(scene.pair_names) if scene.intended[j]}}
+
+
+def motion_metrics(s, traj, completed) -> dict:
+    """Peak rates and accelerations, and whether the controls settled (u -> 0)."""
+    t, ph = traj.t, traj.physics
     # where there is no realised value (the last sample, an internal velocity) the command stands
     accel = traj.u if ph is None else np.where(np.isfinite(ph.a_real), ph.a_real, traj.u)
-    m = {
-        "scenario": s.name,
-        "variant": s.variant,
-        "source": s.source,
-        "notes": " ".join(s.notes.split()),
-        "engine": traj.engine,
-        "duration": s.duration if duration is None else duration,
-        "time_end": float(t[-1]),
-        "completed": completed,
-        "target": s.target.tolist(),
-        "controlled_point": s.controlled_point,
-        "tolerance": s.tolerance,
-        "target_reached": bool(completed and below[-1] and all(e <= s.tolerance for e in others.values())),
-        "final_error": float(err[-1]),
-        "final_errors": final_errors,
-        "convergence_time": conv,
-        "claimed_time": s.claimed_time,
-        "final_q": dict(zip(s.robot.coords, map(float, traj.q[-1]))),
-        "V_initial": float(traj.V[0]),
-        "V_final": float(traj.V[np.isfinite(traj.V)][-1]),
-        "V_monotone": _running_rise(traj.V) <= V_RISE_TOL * max(abs(float(traj.V[0])), 1.0),
-        "V_max_increase": _running_rise(traj.V),
-        "left_domain": traj.left_domain,
-        "diverged": traj.diverged,
-        "min_margin": {n: float(finite_W[:, i].min()) for i, n in enumerate(s.potential.names)},
-        "margin_headroom": margin_headroom(traj, s.potential.names),
-        "min_clearance": {n: float(dist[:, j].min()) for j, n in enumerate(scene.pair_names)},
-        "contact_free": not any(not c["intended"] for c in contacts),
-        "contacts": contacts,
-        # For a contact the scenario intends (the tip on the wall of Table 2.3):
-        # how far the pair ever separates, and for what share of the run it touches.
-        "intended_contacts": {
-            n: {"max_gap": float(dist[:, j].max()),
-                "touching_fraction": float(np.mean(dist[:, j] <= TOUCH))}
-            for j, n in enumerate(scene.pair_names) if scene.intended[j]},
-        "peak_speed": {n: float(np.max(np.abs(v[:, i]))) for i, n in enumerate(vel_names)},
-        "peak_accel": {n: float(np.max(np.abs(accel[:, i]))) for i, n in enumerate(vel_names)},
-        "u_tail_max": float(np.max(np.abs(traj.u[tail]))),
-        "u_converged": bool(completed and np.max(np.abs(traj.u[tail])) <= U_SETTLED * np.max(np.abs(traj.u))),
-        "samples": int(len(t)),
-    }
-    if s.holds:
-        m["holds"] = {h.name: hold_metrics(s, traj, h) for h in s.holds}
-    if getattr(s.robot, "platform", None):
-        m.update(platform_metrics(s, traj, scene))
-    if ph is not None:
-        # the held body itself, as MuJoCo moved it: its yaw against the offset's direction
-        for h in scene.holds:
-            yaw = ph.qpos[:, h.qadr[2]] - np.arctan2(h.hold.offset[1], h.hold.offset[0])
-            m["holds"][h.hold.name]["body_tilt_max"] = float(np.max(np.abs(np.angle(np.exp(1j * yaw)))))
-    if traj.integrator is not None:
-        m["integrator"] = dict(traj.integrator)
-    if ph is not None:
-        # Velocities kept inside the controller (the planar base's) have no
-        # realised acceleration: tracking is judged on the measured ones.
-        cols = np.isfinite(ph.a_real).any(axis=0)
-        vel_names = [n for n, c in zip(vel_names, cols) if c]
-        a, u = ph.a_real[:, cols], traj.u[:, cols]
-        ok = np.all(np.isfinite(a), axis=1) & cols.any()
-        num = float(np.sqrt(np.mean((a[ok] - u[ok]) ** 2))) if ok.any() else float("nan")
-        den = float(np.sqrt(np.mean(u[ok] ** 2))) if ok.any() else float("nan")
-        m["accel_tracking_error"] = num / den if den > 0 else num
-        m["accel_tracking_rms"] = num
-        # per coordinate: a blocked body (the circle against the roof) shows apart
-        m["accel_tracking_error_per_coordinate"] = {
-            n: float(np.sqrt(np.mean((a[ok, i] - u[ok, i]) ** 2) / max(np.mean(u[ok, i] ** 2), 1e-300)))
-            for i, n in enumerate(vel_names)} if ok.any() else {}
-        m["peak_accel_commanded"] = {n: float(np.max(np.abs(traj.u[:, i]))) for i, n in enumerate(s.robot.velocities)}
-        m["timestep"] = ph.timestep
-        m["constraint_force_max"] = float(np.max(ph.equality_force))
-        m["equality_violation_max"] = float(np.max(ph.equality_violation))
-        m.update(actuator_power(s, traj))
-        m["integrator"] = ph.integrator
-        if reference is not None:
-            m.update(deviation(s, traj, reference))
-    m["verdicts"] = verdicts(m)
+    tail = t >= t[-1] - TAIL * (t[-1] - t[0]) if len(t) > 1 else np.ones(1, bool)
+    names = s.robot.velocities
+    return {"peak_speed": {n: float(np.max(np.abs(traj.v[:, i]))) for i, n in enumerate(names)},
+            "peak_accel": {n: float(np.max(np.abs(accel[:, i]))) for i, n in enumerate(names)},
+            "u_tail_max": float(np.max(np.abs(traj.u[tail]))),
+            "u_converged": bool(completed and np.max(np.abs(traj.u[tail])) <= U_SETTLED * np.max(np.abs(traj.u))),
+            "samples": int(len(t))}
+
+
+def held_body_tilt(traj, h) -> float:
+    """The held body itself, as MuJoCo moved it: its yaw against the offset's direction, at most."""
+    yaw = traj.physics.qpos[:, h.qadr[2]] - np.arctan2(h.hold.offset[1], h.hold.offset[0])
+    return float(np.max(np.abs(np.angle(np.exp(1j * yaw)))))
+
+
+def tracking_metrics(s, traj) -> dict:
+    """How the realised accelerations followed the commands, and what the
+    engine itself did (closed chains, actuators). Physics only.
+
+    Velocities kept inside the controller (the planar base's) have no
+    realised acceleration: tracking is judged on the measured ones."""
+    ph = traj.physics
+    cols = np.isfinite(ph.a_real).any(axis=0)
+    names = [n for n, c in zip(s.robot.velocities, cols) if c]
+    a, u = ph.a_real[:, cols], traj.u[:, cols]
+    ok = np.all(np.isfinite(a), axis=1) & cols.any()
+    num = float(np.sqrt(np.mean((a[ok] - u[ok]) ** 2))) if ok.any() else float("nan")
+    den = float(np.sqrt(np.mean(u[ok] ** 2))) if ok.any() else float("nan")
+    m = {"accel_tracking_error": num / den if den > 0 else num, "accel_tracking_rms": num,
+         # per coordinate: a blocked body (the circle against the roof) shows apart
+         "accel_tracking_error_per_coordinate": {
+             n: float(np.sqrt(np.mean((a[ok, i] - u[ok, i]) ** 2) / max(np.mean(u[ok, i] ** 2), 1e-300)))
+             for i, n in enumerate(names)} if ok.any() else {},
+         "peak_accel_commanded": {n: float(np.max(np.abs(traj.u[:, i]))) for i, n in enumerate(s.robot.velocities)},
+         "timestep": ph.timestep, "constraint_force_max": float(np.max(ph.equality_force)),
+         "equality_violation_max": float(np.max(ph.equality_violation))}
+    m.update(actuator_power(s, traj))
+    m["integrator"] = ph.integrator
     return m
 
 
