@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from .errors import LyapmjError
-from .scenario import builtin_names, load, show, variant_names
+from .scenario import builtin_names, load, parse_assignment, show, variant_names
 
 
 class _Parser(argparse.ArgumentParser):
@@ -102,6 +102,9 @@ def _parser():
     r = sub.add_parser("run", help="run one scenario")
     r.add_argument("scenario", help="a built-in name or a .toml file")
     r.add_argument("--variant", default=None, help="one of the scenario's variants (default: its own, 'thesis')")
+    r.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                   help="change one value of the scenario, by its key path as `lyapmj show` prints the file "
+                        "(initial.q.theta1=pi/3, gains.alpha.theta1_dot=50, avoid[16].beta=1e-3); repeatable")
     r.add_argument("--engine", choices=["kinematic", "physics", "both"], default="both")
     r.add_argument("--duration", type=_duration, default=None, help="time units (default: the scenario's)")
     r.add_argument("--out", default=None, help="output folder (default: results/SCENARIO/VARIANT)")
@@ -122,12 +125,34 @@ def _parser():
     v.add_argument("--search", action=argparse.BooleanOptionalAction, default=True,
                    help="where a target is not reached, search for a motion that reaches it (default: yes)")
     v.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw = sub.add_parser("sweep", help="one scenario over a grid or a random sample of changed values")
+    sw.add_argument("scenario", help="a built-in name or a .toml file")
+    sw.add_argument("--variant", default=None, help="one of the scenario's variants (default: its own)")
+    sw.add_argument("--vary", action="append", default=[], metavar="PATH=LO:HI:N",
+                    help="a grid axis over a key path (initial.q.theta1=-1:1:21); the axes' product is run")
+    sw.add_argument("--sample", action="append", default=[], metavar="PATH=LO:HI",
+                    help="a sampled axis: --samples N uniform points (depending on --seed alone)")
+    sw.add_argument("--samples", type=int, default=0, help="points of the sample (with --sample)")
+    sw.add_argument("--seed", type=int, default=0, help="the sample's seed (default 0)")
+    sw.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
+    sw.add_argument("--engine", choices=["kinematic", "physics", "both"], default="physics")
+    sw.add_argument("--duration", type=_duration, default=None, help="time units (default: the scenario's)")
+    sw.add_argument("--out", default=None, help="output folder (default: results/sweeps/SCENARIO-VARIANT)")
+    sw.add_argument("--jobs", type=_jobs, default=os.cpu_count() or 1, help="worker processes (default: one per core)")
+    sw.add_argument("--chunk-size", type=_jobs, default=None, help="runs per chunk file (default 16)")
+    sw.add_argument("--resume", action="store_true", help="finish an interrupted sweep in the same --out")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
     w = sub.add_parser("view", help="dm_control's interactive viewer with the controller running (needs a display)")
     w.add_argument("scenario", help="a built-in name or a .toml file")
     w.add_argument("--variant", default=None, help="one of the scenario's variants")
     v.add_argument("--duration", type=_duration, default=None,
                    help="override every scenario's duration (a quick check; verdicts then judge that span)")
     return p
+
+
+def _digest(changes: dict) -> str:
+    import hashlib
+    return hashlib.sha256(json.dumps(changes, sort_keys=True).encode()).hexdigest()[:8]
 
 
 def _check_writable(out: Path):
@@ -172,8 +197,11 @@ def main(argv=None) -> int:
             print(show(args.scenario), end="")
             return 0
         if args.cmd == "run":
-            s = load(args.scenario, args.variant)
-            out = Path(args.out or Path("results") / s.name / s.variant)
+            changes = dict(parse_assignment(a) for a in args.set)
+            s = load(args.scenario, args.variant, changes=changes)
+            # a changed scenario does not overwrite the published one's results
+            out = Path(args.out or Path("results") / s.name / (s.variant + (f"-set-{_digest(changes)}" if changes
+                                                                            else "")))
             _check_writable(out)
             video = _video(args)
             engines = experiment.ENGINES if args.engine == "both" else (args.engine,)
@@ -186,6 +214,22 @@ def main(argv=None) -> int:
                 print(f"{s.name} ({s.variant}) [{e}] "
                       + "; ".join(f"{k}: {v}" for k, v in report.verdict_rows(m).items()))
             print(f"wrote {out}")
+            return 0
+        if args.cmd == "sweep":
+            from . import sweep
+            spec = sweep.Spec(args.scenario, args.variant,
+                              vary=tuple(sweep.parse_axis(a, "--vary") for a in args.vary),
+                              sample=tuple(sweep.parse_axis(a, "--sample") for a in args.sample),
+                              samples=args.samples, seed=args.seed, engine=args.engine, duration=args.duration,
+                              fixed=dict(parse_assignment(a) for a in args.set))
+            spec.check()
+            s = load(args.scenario, args.variant, changes=spec.fixed)
+            out = Path(args.out or Path("results") / "sweeps" / f"{s.name}-{s.variant}")
+            _check_writable(out)
+            table = sweep.run(spec, out, jobs=args.jobs, chunk_size=args.chunk_size or sweep.CHUNK_SIZE,
+                              resume=args.resume, progress=not args.quiet and sys.stderr.isatty())
+            print(sweep.summary(table))
+            print(f"wrote {table}")
             return 0
         if args.cmd == "validate":
             out = Path(args.out)

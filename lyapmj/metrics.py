@@ -90,6 +90,8 @@ def evaluate(scene, traj, reference=None, duration=None) -> dict:
     m = {"scenario": s.name, "variant": s.variant, "source": s.source, "notes": " ".join(s.notes.split()),
          "engine": traj.engine, "duration": s.duration if duration is None else duration,
          "time_end": float(traj.t[-1]), "completed": completed}
+    if s.changes:
+        m["changes"] = dict(s.changes)             # what was set over the scenario file (run --set, a sweep)
     m.update(target_metrics(s, traj, completed))
     m.update(lyapunov_metrics(s, traj))
     m.update(contact_metrics(scene, traj))

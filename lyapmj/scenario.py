@@ -12,6 +12,7 @@ field.
 
 from __future__ import annotations
 
+import copy
 import math
 import re
 import tomllib
@@ -27,7 +28,7 @@ from .potential import AXES, Attraction, Bound, Circle, Potential
 from .robots import Composite, MobileManipulator, PlanarArm, PointMass
 
 __all__ = ["Scenario", "ScenarioError", "load", "read_dict", "from_dict", "show", "builtin_names",
-           "variant_names", "select_variant"]
+           "variant_names", "select_variant", "get_path", "set_path", "parse_assignment"]
 
 FREE_COMPONENTS = ("", "x", "y", "yaw")     # "joint", "joint:x", ...: a hinge or slide, or part of a free joint
 DOC_KEYS = ("source",)                      # where a table's numbers come from: documentation, never read
@@ -179,6 +180,7 @@ class Scenario:
     holds: tuple = ()
     other_targets: dict = field(default_factory=dict)   # point -> (2,) judged, not attracted
     trace: tuple = ()                                   # further points whose paths are drawn
+    changes: dict = field(default_factory=dict)         # key path -> value set over the file (run --set, a sweep)
 
     @property
     def robot(self):
@@ -532,20 +534,31 @@ def _parse(text, where: str):
         raise ScenarioError(where, f"not valid TOML: {e}") from None
 
 
+def origin(path_or_name) -> Path | None:
+    """The file a scenario comes from (its relative model path starts there); None for a built-in."""
+    return _read(path_or_name)[1]
+
+
 def read_dict(path_or_name, variant: str | None = None) -> dict:
     """The parsed file of a built-in (by name) or of a TOML file (by path), in
     one of its variants: what ``from_dict`` reads."""
     return select_variant(_parse(_read(path_or_name)[0], str(path_or_name)), variant)
 
 
-def load(path_or_name, variant: str | None = None, *, check_model: bool = True) -> Scenario:
+def load(path_or_name, variant: str | None = None, *, changes: dict | None = None,
+         check_model: bool = True) -> Scenario:
     """Load a built-in scenario by name or a TOML file by path, in one of its
-    variants (default: the file's own, ``thesis`` for the built-ins).
+    variants (default: the file's own, ``thesis`` for the built-ins), with
+    ``changes`` (key path -> value) set over it.
     ``check_model``: also open its MuJoCo model and check every name the
     scenario gives it (joints, actuators, tendons, geoms, held bodies), so
     that a mistake is refused here, before anything runs (``ModelMapError``)."""
     _, origin = _read(path_or_name)
-    s = from_dict(read_dict(path_or_name, variant), origin)
+    data = read_dict(path_or_name, variant)
+    for path, value in (changes or {}).items():
+        data = set_path(data, path, value)
+    s = from_dict(data, origin)
+    s.changes = dict(changes or {})
     if check_model:
         from . import physics               # the one module that touches MuJoCo
         physics.check_model(s)
@@ -579,6 +592,79 @@ def select_variant(data: dict, variant: str | None) -> dict:
     for k, v in variants[variant].items():
         out[k] = base[k] | v if isinstance(v, dict) and isinstance(base.get(k), dict) else v
     return out | {"variant": variant}
+
+
+# ------------------------------------------------------------- key paths ----
+# A key path names one value of a scenario file as ``lyapmj show`` prints it:
+# tables by key, lists by index (``avoid[16].beta``), and a list of named
+# tables also by name (``avoid.W17.beta``): ``initial.q.theta1``,
+# ``gains.alpha.theta1_dot``, ``target.position[0]``.
+
+_TOKEN = re.compile(r"^([^.\[\]]+)((?:\[\d+\])*)$")
+
+
+def path_tokens(path: str) -> list:
+    """``avoid[16].beta`` -> ["avoid", 16, "beta"] (names stay strings)."""
+    out = []
+    for part in path.split("."):
+        m = _TOKEN.match(part)
+        if not m:
+            raise ScenarioError(path, "not a key path like initial.q.theta1 or avoid[16].beta")
+        out.append(m.group(1))
+        out += [int(i) for i in re.findall(r"\[(\d+)\]", m.group(2))]
+    return out
+
+
+def _step(node, key, path):
+    if isinstance(node, dict):
+        if key not in node:
+            raise ScenarioError(path, f"the scenario has no {key!r} here (it has: {', '.join(map(str, node))})")
+        return key
+    if isinstance(node, list):
+        if isinstance(key, int):
+            if not 0 <= key < len(node):
+                raise ScenarioError(path, f"index {key} out of range: the list has {len(node)} entries")
+            return key
+        named = [i for i, e in enumerate(node) if isinstance(e, dict) and e.get("name") == key]
+        if not named:
+            raise ScenarioError(path, f"no entry named {key!r} in this list")
+        return named[0]
+    raise ScenarioError(path, f"{key!r}: the value before it is not a table or a list")
+
+
+def get_path(data: dict, path: str):
+    """The value at a key path of a parsed file (the file's own variant)."""
+    node = select_variant(data, None)
+    for k in path_tokens(path):
+        node = node[_step(node, k, path)]
+    return node
+
+
+def set_path(data: dict, path: str, value) -> dict:
+    """A copy of a parsed file with the value at ``path`` replaced (the key
+    must exist: a sweep or ``--set`` changes a scenario, it does not extend it)."""
+    out = copy.deepcopy(select_variant(data, None))
+    node, keys = out, path_tokens(path)
+    for k in keys[:-1]:
+        node = node[_step(node, k, path)]
+    node[_step(node, keys[-1], path)] = value
+    return out
+
+
+def parse_value(text: str):
+    """A value as written after PATH=: a TOML value (3.5, [1, 2], true,
+    "text"), else the text itself (pi/3)."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text.strip()
+
+
+def parse_assignment(text: str, option="--set") -> tuple[str, object]:
+    path, eq, value = text.partition("=")
+    if not eq or not path.strip():
+        raise ScenarioError(option, f"expected PATH=VALUE, got {text!r}")
+    return path.strip(), parse_value(value)
 
 
 SHIPPED = "lyapmj:"       # a model path inside the models shipped with lyapmj

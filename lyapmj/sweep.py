@@ -1,0 +1,345 @@
+"""Sweeps: one scenario run over a grid or a random sample of changed values.
+
+A sweep varies key paths of a scenario file (as ``lyapmj show`` prints it):
+``--vary PATH=LO:HI:N`` axes make a grid (their product), ``--sample
+PATH=LO:HI`` axes a random sample of ``samples`` points that depends on the
+seed alone. Both together: every grid point with every sample point.
+
+Every run is exactly ``lyapmj run SCENARIO --set PATH=VALUE ...`` (the same
+loading, engines and verdicts), so a row of the table is that run's record.
+Runs are cut into chunks of ``chunk_size`` in run order; each chunk is
+computed in a worker process and written atomically as its own Parquet file,
+so an interrupted sweep keeps every chunk it finished and ``resume`` runs
+only the rest. The table is the same for any number of jobs and any chunk
+size.
+
+Output, in DIR: ``sweep.json`` (the manifest: the spec, its runs and
+chunking, the versions and the machine), ``chunks/chunk-NNNNN.parquet`` and
+``table.parquet`` (every row in run order: pandas, polars and DuckDB read it).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import re
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .errors import ArgumentError, LyapmjError, ScenarioError
+from .experiment import ENGINES, jsonable, write_atomic
+from .scenario import get_path, read_dict
+
+CHUNK_SIZE = 16
+MAX_RUNS = 10_000_000            # a grid beyond this is refused with its size
+_RANGE = re.compile(r"^\s*([^:]+):([^:]+)(?::([^:]+))?\s*$")
+
+
+@dataclass(frozen=True)
+class Axis:
+    path: str
+    lo: float
+    hi: float
+    n: int | None = None          # grid points; None for a sampled axis
+
+
+def parse_axis(text: str, option: str) -> Axis:
+    """``PATH=LO:HI:N`` (``--vary``) or ``PATH=LO:HI`` (``--sample``)."""
+    from .scenario import number, parse_value
+    path, eq, rng = text.partition("=")
+    m = _RANGE.match(rng) if eq else None
+    grid = option == "--vary"
+    if not path.strip() or not m or (m.group(3) is None) == grid:
+        raise ArgumentError(option, f"expected PATH=LO:HI{':N' if grid else ''}, got {text!r}")
+    path = path.strip()
+    lo = number(parse_value(m.group(1)), f"{option} {path} LO")
+    hi = number(parse_value(m.group(2)), f"{option} {path} HI")
+    if lo > hi:
+        raise ArgumentError(f"{option} {path}", f"LO {lo:g} > HI {hi:g}")
+    n = None
+    if grid:
+        try:
+            n = int(m.group(3))
+        except ValueError:
+            raise ArgumentError(f"{option} {path}", f"N must be a whole number, got {m.group(3)!r}") from None
+        if n < 1:
+            raise ArgumentError(f"{option} {path}", f"N must be >= 1, got {n}")
+    return Axis(path, lo, hi, n)
+
+
+@dataclass(frozen=True)
+class Spec:
+    """What a sweep runs: everything the table depends on (the manifest's spec)."""
+
+    scenario: str                 # a built-in name or a .toml path
+    variant: str | None = None
+    vary: tuple = ()              # grid Axes
+    sample: tuple = ()            # sampled Axes
+    samples: int = 0
+    seed: int = 0
+    engine: str = "physics"       # physics, kinematic or both
+    duration: float | None = None
+    fixed: dict = field(default_factory=dict)   # --set values common to every run
+
+    def check(self):
+        """Refuse, before anything runs, what cannot be swept (one line naming the field)."""
+        if self.engine not in (*ENGINES, "both"):
+            raise ArgumentError("--engine", f"{self.engine!r} is not one of {(*ENGINES, 'both')}")
+        if not self.vary and not self.sample:
+            raise ArgumentError("--vary", "give at least one --vary or --sample axis")
+        if self.sample and self.samples < 1:
+            raise ArgumentError("--samples", f"a --sample axis needs --samples N >= 1, got {self.samples}")
+        if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
+            raise ArgumentError("--duration", f"must be finite and > 0, got {self.duration}")
+        paths = [a.path for a in (*self.vary, *self.sample)]
+        dup = {p for p in paths if paths.count(p) > 1}
+        if dup:
+            raise ArgumentError("--vary", f"{sorted(dup)[0]} is an axis twice")
+        data = read_dict(self.scenario, self.variant)
+        for p in (*paths, *self.fixed):
+            get_path(data, p)                    # the scenario has it, or ScenarioError naming it
+        if self.n_runs > MAX_RUNS:
+            raise ArgumentError("--vary", f"{self.n_runs:,} runs: more than {MAX_RUNS:,}")
+
+    @property
+    def n_runs(self) -> int:
+        n = math.prod(a.n for a in self.vary) if self.vary else 1
+        return n * (self.samples if self.sample else 1)
+
+    def engines(self):
+        return ENGINES if self.engine == "both" else (self.engine,)
+
+    def point(self, i: int) -> dict:
+        """Run i's changes (path -> value): run order is the grid's product
+        (last axis fastest), each grid point with every sample point. The
+        sample depends on the seed alone, not on chunks, jobs or workers."""
+        S = self.samples if self.sample else 1
+        g, j = divmod(i, S)
+        out = dict(self.fixed)
+        if self.vary:
+            for a, k in zip(self.vary, np.unravel_index(g, [a.n for a in self.vary])):
+                out[a.path] = float(a.lo if a.n == 1 else a.lo + (a.hi - a.lo) * int(k) / (a.n - 1))
+        if self.sample:
+            u = _draws(self.seed, self.samples, len(self.sample))[j]
+            out.update({a.path: float(a.lo + (a.hi - a.lo) * x) for a, x in zip(self.sample, u)})
+        return out
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["vary"] = [asdict(a) for a in self.vary]
+        d["sample"] = [asdict(a) for a in self.sample]
+        return d
+
+
+_DRAWS = {}
+
+
+def _draws(seed, n, d):
+    """The sample's uniform draws (n, d), once per process."""
+    key = (seed, n, d)
+    if key not in _DRAWS:
+        _DRAWS.clear()
+        _DRAWS[key] = np.random.default_rng(seed).random((n, d))
+    return _DRAWS[key]
+
+
+def manifest(spec: Spec, chunk_size: int) -> dict:
+    import mujoco
+    import numba
+    return {"spec": spec.to_json(), "runs": spec.n_runs, "chunk_size": chunk_size,
+            "chunks": -(-spec.n_runs // chunk_size),
+            "versions": {"lyapmj": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
+                         "numba": numba.__version__},
+            "threads": {"numba": numba.config.NUMBA_NUM_THREADS, "cpus": os.cpu_count()},
+            "machine": {"system": platform.system(), "machine": platform.machine(),
+                        "processor": platform.processor(), "python": platform.python_version()}}
+
+
+# ------------------------------------------------------------------ rows ----
+VERDICT_COLUMNS = ("completed", "reaches_target", "time_to_target", "V_non_increasing", "contact_free",
+                   "keeps_intended_contact", "u_converged", "no_side_slip", "stays_upright")
+
+
+def rows_of(run: int, changes: dict, metrics: dict, outside: bool) -> list[dict]:
+    """One row per engine: the run, its changed values, every verdict as its
+    own column (true, false or null), and the numbers behind them."""
+    out = []
+    for engine, m in metrics.items():
+        ld, dv = m["left_domain"], m["diverged"]
+        clear = m["min_clearance"]
+        judged = {p: d for p, d in clear.items() if p not in (m.get("intended_contacts") or {})}
+        pair = min(judged, key=judged.get) if judged else None
+        row = {"run": run, **changes, "engine": engine, "refused": None}
+        row.update({k: m["verdicts"][k]["ok"] for k in VERDICT_COLUMNS})
+        row.update(final_error=m["final_error"], convergence_time=m["convergence_time"],
+                   min_clearance=judged[pair] if pair else None, min_clearance_pair=pair,
+                   left_domain_term=ld["term"] if ld else None, left_domain_time=ld["time"] if ld else None,
+                   diverged=dv is not None, diverged_time=dv["time"] if dv else None,
+                   outside_domain_at_start=outside,
+                   time_end=m["time_end"])
+        out.append(row)
+    return out
+
+
+def refused_rows(run: int, changes: dict, engines, why: str) -> list[dict]:
+    """A point whose scenario cannot be built (its target outside D(V), say):
+    a row that says so, never a stopped sweep."""
+    return [{"run": run, **changes, "engine": e, "refused": why} for e in engines]
+
+
+def run_point(spec: Spec, run: int, changes: dict) -> list[dict]:
+    """One run of the sweep: ``lyapmj run --set`` with ``changes``, but for
+    one thing: a start outside D(V) is judged (its row says
+    outside_domain_at_start), not refused. A point whose scenario cannot be
+    built at all (a target outside D(V)) is a row that says why."""
+    from . import experiment
+    from .scenario import from_dict, origin, set_path
+    data = read_dict(spec.scenario, spec.variant)
+    for p, v in changes.items():
+        data = set_path(data, p, v)
+    data.setdefault("initial", {})["outside_domain"] = True
+    try:
+        s = from_dict(data, origin(spec.scenario))
+    except ScenarioError as e:
+        return refused_rows(run, changes, spec.engines(), str(e))
+    s.changes = dict(changes)
+    W0 = s.potential.values(s.q0[None])[0]
+    res = experiment.run(s, spec.engines(), spec.duration, search=False)
+    return rows_of(run, changes, res.metrics, bool(len(W0) and not np.all(W0 > 0)))
+
+
+def run_chunk(spec: Spec, k: int, chunk_size: int) -> list[dict]:
+    lo, hi = k * chunk_size, min(spec.n_runs, (k + 1) * chunk_size)
+    return [r for i in range(lo, hi) for r in run_point(spec, i, spec.point(i))]
+
+
+# ------------------------------------------------------------ the files ----
+def _chunk_path(out: Path, k: int) -> Path:
+    return out / "chunks" / f"chunk-{k:05d}.parquet"
+
+
+def _table(rows, paths):
+    import pyarrow as pa
+    cols = ["run", *paths, "engine", "refused", *VERDICT_COLUMNS, "final_error", "convergence_time",
+            "min_clearance", "min_clearance_pair", "left_domain_term", "left_domain_time", "diverged",
+            "diverged_time", "outside_domain_at_start", "time_end"]
+    types = {"run": pa.int64(), "engine": pa.string(), "refused": pa.string(), "min_clearance_pair": pa.string(),
+             "left_domain_term": pa.string(), "diverged": pa.bool_(), "outside_domain_at_start": pa.bool_(),
+             **{c: pa.bool_() for c in VERDICT_COLUMNS}}
+    return pa.table({c: pa.array([r.get(c) for r in rows], type=types.get(c, pa.float64())) for c in cols})
+
+
+def _parquet_bytes(table) -> bytes:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    return sink.getvalue().to_pybytes()
+
+
+def run(spec: Spec, out: Path, *, jobs: int = 1, chunk_size: int = CHUNK_SIZE, resume: bool = False,
+        progress: bool = False) -> Path:
+    """The sweep into ``out``; returns the table's path. Refuses (one line, nothing
+    written) a bad spec, or a folder that holds another sweep."""
+    import pyarrow.parquet as pq
+    if chunk_size < 1:
+        raise ArgumentError("--chunk-size", f"must be >= 1, got {chunk_size}")
+    spec.check()
+    out = Path(out)
+    _check_room(out, spec)
+    man = manifest(spec, chunk_size)
+    old = out / "sweep.json"
+    if old.exists():
+        if not resume:
+            raise ArgumentError("--out", f"{out} holds a sweep already: --resume it, or choose another folder")
+        prev = json.loads(old.read_text())
+        for key in ("spec", "runs", "chunk_size"):
+            if prev.get(key) != jsonable(man[key]):
+                raise ArgumentError("--resume", f"the sweep in {out} differs in {key}: "
+                                                f"{_first_difference(prev.get(key), jsonable(man[key]))}")
+    else:
+        write_atomic(old, json.dumps(jsonable(man), indent=2) + "\n")
+    paths = [a.path for a in (*spec.vary, *spec.sample)] + [p for p in spec.fixed]
+    todo = [k for k in range(man["chunks"]) if not _chunk_path(out, k).exists()]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=spec.n_runs, initial=spec.n_runs - _runs_in(todo, chunk_size, spec.n_runs),
+                   desc="runs", unit="run")
+
+    def done(k, rows):
+        write_atomic(_chunk_path(out, k), _parquet_bytes(_table(rows, paths)))
+        if bar:
+            bar.update(_runs_in([k], chunk_size, spec.n_runs))
+
+    try:
+        if jobs <= 1 or len(todo) <= 1:
+            for k in todo:
+                done(k, run_chunk(spec, k, chunk_size))
+        else:
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+            with ProcessPoolExecutor(max_workers=min(jobs, len(todo))) as pool:
+                futures = {pool.submit(run_chunk, spec, k, chunk_size): k for k in todo}
+                for f in as_completed(futures):
+                    done(futures[f], f.result())
+    finally:
+        if bar:
+            bar.close()
+    import pyarrow as pa
+    table = pa.concat_tables([pq.read_table(_chunk_path(out, k)) for k in range(man["chunks"])])
+    write_atomic(out / "table.parquet", _parquet_bytes(table))
+    return out / "table.parquet"
+
+
+ROW_BYTES = 400         # a row in Parquet, chunk and table together, generously
+
+
+def _check_room(out: Path, spec: Spec):
+    """Refuse a sweep whose files would not fit on the disk, with the estimate."""
+    import shutil
+    p = out.absolute()
+    while not p.exists():
+        p = p.parent
+    need = spec.n_runs * len(spec.engines()) * ROW_BYTES
+    free = shutil.disk_usage(p).free
+    if need > free // 2:
+        raise ArgumentError("--vary", f"{spec.n_runs:,} runs need about {need / 1e9:.3g} GB of files; "
+                                      f"{free / 1e9:.3g} GB free under {p}")
+
+
+def _runs_in(chunks, chunk_size, n):
+    return sum(min(n, (k + 1) * chunk_size) - k * chunk_size for k in chunks)
+
+
+def _first_difference(a, b, where=""):
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            if a.get(k) != b.get(k):
+                return _first_difference(a.get(k), b.get(k), f"{where}.{k}" if where else k)
+    return f"{where or 'value'} was {a!r}, now {b!r}"
+
+
+__all__ = ["Axis", "Spec", "parse_axis", "run", "run_point", "LyapmjError"]
+
+
+def summary(table_path) -> str:
+    """One line per engine: how many runs ended how."""
+    import pyarrow.parquet as pq
+    t = pq.read_table(table_path).to_pylist()
+    lines = []
+    for e in dict.fromkeys(r["engine"] for r in t):
+        rows = [r for r in t if r["engine"] == e]
+        refused = sum(r["refused"] is not None for r in rows)
+        ran = [r for r in rows if r["refused"] is None]
+        ok = sum(bool(r["reaches_target"]) and bool(r["contact_free"]) for r in ran)
+        left = sum(r["left_domain_term"] is not None for r in ran)
+        lines.append(f"{e}: {len(rows)} runs: {ok} reached the target contact-free, "
+                     f"{sum(bool(r['reaches_target']) for r in ran) - ok} reached it with contact, "
+                     f"{left} left D(V) ({sum(bool(r['outside_domain_at_start']) for r in ran)} from the start), "
+                     f"{sum(bool(r['diverged']) for r in ran)} diverged, {refused} refused")
+    return "\n".join(lines)

@@ -1,0 +1,129 @@
+"""Sweeps: the grid and the sample, a row equal to `lyapmj run --set`, the
+table the same for any jobs and chunking, resuming, and bad input refused
+before anything is written."""
+
+import json
+import os
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from helpers import lyapmj
+
+from lyapmj import ArgumentError, experiment, scenario, sweep
+
+
+def _spec(**kw):
+    base = dict(scenario="arm-wall", vary=(sweep.parse_axis("gains.alpha.theta1_dot=20:80:3", "--vary"),
+                                          sweep.parse_axis("initial.q.theta1=0.9:1.1:2", "--vary")),
+                duration=0.1)
+    return sweep.Spec(**(base | kw))
+
+
+def test_the_grid_is_the_product_of_its_axes_last_fastest():
+    s = _spec()
+    pts = [s.point(i) for i in range(s.n_runs)]
+    assert s.n_runs == 6 and pts[0] == {"gains.alpha.theta1_dot": 20.0, "initial.q.theta1": 0.9}
+    assert [p["initial.q.theta1"] for p in pts] == [0.9, 1.1] * 3
+    assert [p["gains.alpha.theta1_dot"] for p in pts] == [20.0, 20.0, 50.0, 50.0, 80.0, 80.0]
+
+
+def test_the_sample_depends_on_the_seed_alone():
+    ax = (sweep.parse_axis("initial.q.theta1=0.9:1.1", "--sample"),)
+    a = sweep.Spec("arm-wall", sample=ax, samples=50, seed=3)
+    b = sweep.Spec("arm-wall", sample=ax, samples=50, seed=4)
+    pa = [a.point(i) for i in range(50)]
+    assert pa == [a.point(i) for i in reversed(range(50))][::-1]          # any order of asking
+    assert all(0.9 <= p["initial.q.theta1"] <= 1.1 for p in pa)
+    assert pa != [b.point(i) for i in range(50)]
+    grid = sweep.Spec("arm-wall", vary=_spec().vary[:1], sample=ax, samples=4, seed=3)
+    assert grid.n_runs == 12 and grid.point(5)["initial.q.theta1"] == pa[1]["initial.q.theta1"]
+
+
+def test_the_table_is_the_same_for_any_jobs_and_chunking(tmp_path):
+    s = _spec()
+    tables = [pq.read_table(sweep.run(s, tmp_path / f"{j}-{c}", jobs=j, chunk_size=c))
+              for j, c in ((1, 6), (2, 1), (2, 4))]
+    assert tables[0].num_rows == 6 and tables[0]["run"].to_pylist() == list(range(6))
+    assert all(t.equals(tables[0]) for t in tables[1:])
+    man = json.loads((tmp_path / "2-4" / "sweep.json").read_text())
+    assert man["runs"] == 6 and man["chunks"] == 2 and man["spec"]["vary"][0]["path"] == "gains.alpha.theta1_dot"
+    assert {"lyapmj", "mujoco", "numpy"} <= set(man["versions"])
+
+
+@pytest.mark.parametrize("name, variant, axis", [
+    ("arm-wall", None, "gains.alpha.theta2_dot=40:120:2"),                    # an arm
+    ("dual-arm-bar", "cooperative", "gains.alpha.arm1_theta1_dot=80:120:2"),   # the closed chain
+    ("diffdrive-1", "thesis", "target.position[0]=2.5:3:2"),                  # the planar base
+    ("carlike-1", "wheeled", "gains.alpha.theta1_dot=50:100:2"),              # wheels
+])
+def test_a_row_is_the_run_with_those_values_set(tmp_path, name, variant, axis):
+    s = sweep.Spec(name, variant, vary=(sweep.parse_axis(axis, "--vary"),), engine="both", duration=0.1)
+    rows = pq.read_table(sweep.run(s, tmp_path, chunk_size=1)).to_pylist()
+    i = int(np.random.default_rng(len(name)).integers(s.n_runs))
+    res = experiment.run(scenario.load(name, variant, changes=s.point(i)), duration=0.1, search=False)
+    for r in (r for r in rows if r["run"] == i):
+        m = res.metrics[r["engine"]]
+        assert r["final_error"] == m["final_error"] and r["time_end"] == m["time_end"]
+        assert all(r[k] == m["verdicts"][k]["ok"] for k in sweep.VERDICT_COLUMNS)
+
+
+def test_the_command_line_run_set_gives_the_row(tmp_path):
+    s = _spec(vary=(sweep.parse_axis("gains.alpha.theta1_dot=20:80:2", "--vary"),))
+    row = pq.read_table(sweep.run(s, tmp_path / "sw")).to_pylist()[1]
+    r = lyapmj("run", "arm-wall", "--set", "gains.alpha.theta1_dot=80", "--engine", "physics", "--duration", "0.1",
+               "--no-figures", "--no-search", "--out", str(tmp_path / "run"))
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "run" / "physics" / "metrics.json").read_text())
+    assert m["changes"] == {"gains.alpha.theta1_dot": 80} and m["final_error"] == row["final_error"]
+
+
+def test_resume_runs_only_what_is_missing_and_checks_the_spec(tmp_path):
+    s = _spec()
+    table = pq.read_table(sweep.run(s, tmp_path, chunk_size=2))
+    chunks = sorted((tmp_path / "chunks").iterdir())
+    kept = {p: p.stat().st_mtime_ns for p in chunks[1:]}
+    chunks[0].unlink()                                  # an interrupted sweep: one chunk never written
+    with pytest.raises(ArgumentError, match="holds a sweep already"):
+        sweep.run(s, tmp_path, chunk_size=2)
+    assert pq.read_table(sweep.run(s, tmp_path, chunk_size=2, resume=True)).equals(table)
+    assert all(p.stat().st_mtime_ns == t for p, t in kept.items())          # complete chunks untouched
+    with pytest.raises(ArgumentError, match=r"^--resume: .*differs in spec: duration was 0.1, now 0.2"):
+        sweep.run(_spec(duration=0.2), tmp_path, chunk_size=2, resume=True)
+
+
+def test_a_start_outside_D_V_is_a_row_not_an_error(tmp_path):
+    s = sweep.Spec("arm-rectangle", "thesis-x1x2", vary=(sweep.parse_axis("gains.alpha.theta1_dot=1:2:2", "--vary"),),
+                   engine="both", duration=0.05)
+    rows = pq.read_table(sweep.run(s, tmp_path)).to_pylist()
+    assert len(rows) == 4 and all(r["outside_domain_at_start"] and r["left_domain_term"] == "W17" for r in rows)
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--vary", "gains.alpha.nope=1:2:3"], "gains.alpha.nope: the scenario has no 'nope'"),
+    (["--vary", "gains.alpha.theta1_dot=2:1:3"], "--vary gains.alpha.theta1_dot: LO 2 > HI 1"),
+    (["--vary", "gains.alpha.theta1_dot=1:2:0"], "--vary gains.alpha.theta1_dot: N must be >= 1"),
+    (["--vary", "gains.alpha.theta1_dot=1:2"], "--vary: expected PATH=LO:HI:N"),
+    (["--sample", "gains.alpha.theta1_dot=1:2"], "--samples: a --sample axis needs --samples N >= 1"),
+    ([], "--vary: give at least one --vary or --sample axis"),
+    (["--vary", "gains.alpha.theta1_dot=1:2:100000", "--vary", "gains.alpha.theta2_dot=1:2:100000"],
+     "--vary: 10,000,000,000 runs"),
+])
+def test_bad_sweeps_are_one_line_and_write_nothing(tmp_path, args, says):
+    out = tmp_path / "out"
+    r = lyapmj("sweep", "arm-wall", *args, "--out", str(out))
+    assert r.returncode == 2 and r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0] == f"lyapmj: error: {lines[0][len('lyapmj: error: '):]}" and says in lines[0]
+    assert not out.exists()
+
+
+def test_a_sweep_from_the_command_line_writes_its_files(tmp_path):
+    r = lyapmj("sweep", "arm-wall", "--vary", "initial.q.theta1=0.9:1.1:2", "--duration", "0.05",
+               "--jobs", "1", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert "physics: 2 runs" in r.stdout and (tmp_path / "table.parquet").is_file()
+    mode = (tmp_path / "table.parquet").stat().st_mode & 0o777
+    um = os.umask(0)
+    os.umask(um)
+    assert mode == 0o666 & ~um
