@@ -245,6 +245,28 @@ def _actuator(m, name, field, where, integrator):
     return a
 
 
+def actuate(m, velocities: VelocityMap, a):
+    """The scenario's real actuation (``scenario.physics.actuation``) written
+    into its compiled model; nothing changes for the ideal one. The gain and
+    force limit apply to every actuator the loop drives (acceleration
+    commands and the planar base's velocity servos: force = kv (act - rate))."""
+    driven = [*velocities.act_meas, *velocities.servo_act]
+    if a.timestep is not None:
+        m.opt.timestep = a.timestep
+    for i in driven:
+        if a.servo_kv is not None:
+            m.actuator_gainprm[i, 0], m.actuator_biasprm[i, 2] = a.servo_kv, -a.servo_kv
+        if a.force_limit is not None:
+            m.actuator_forcelimited[i] = 1
+            m.actuator_forcerange[i] = (-a.force_limit, a.force_limit)
+    if a.friction_scale != 1.0:
+        m.geom_friction[:] *= a.friction_scale
+    if a.mass_scale != 1.0:
+        m.body_mass[1:] *= a.mass_scale
+        m.body_inertia[1:] *= a.mass_scale
+        mujoco.mj_setConst(m, mujoco.MjData(m))
+
+
 def check_model(scenario):
     """Refuse (``ModelMapError``, naming the field) a scenario whose joints,
     actuators, tendons, geoms or held bodies its model lacks or has of the
@@ -266,6 +288,8 @@ class Scene:
         m, where = self.model, scenario.scene.name
         self.coords = coordinate_map(m, scenario, where)
         self.velocities = velocity_map(m, scenario, self.coords, where)
+        self.actuation = scenario.physics.actuation
+        actuate(m, self.velocities, self.actuation)
         self.pairs = judged_pairs(m, scenario.physics.intended_contacts, where)
         self.holds = held_bodies(m, scenario, where)
         self.sites = np.array([m.site(p).id if _has(m.site, p) else -1 for p in scenario.robot.point_names])
@@ -509,15 +533,22 @@ DONE, NONFINITE, LEFT, WARNED = 1, 2, 3, 4
 @njit(cache=True, error_model="numpy")
 def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
          qadr, yaw, meas, Cm, act, scale, servo, servo_act, free, vadr,
-         v_int, prev, n, eq_rows, efc_offsets,
+         v_int, prev, n, eq_rows, efc_offsets, period, sigma, seed,
          T, Q, Vl, U, Vv, W, QP, QD, tilt, a_real, f_act, eq_viol, eq_force):
     """The closed loop's samples 0 .. n, each read, judged and (but the last)
-    stepped; returns (k, status, time) with k the last sample."""
+    stepped; returns (k, status, time) with k the last sample. u is computed
+    every ``period`` steps and held between, from q and v with Gaussian noise
+    of standard deviation ``sigma`` (seeded by ``seed``); V and the margins,
+    which the verdicts judge, are always the true state's."""
     t = core.unpack(I)
     nv, nq = t.nv, t.nq
     _, gP, A, pos, jac, cs, E, gS = core.work(t)
     An = np.empty((nq, nv))
     qn = np.empty(nq)
+    u_true, u_cmd = np.empty(nv), np.zeros(nv)
+    q_seen, v_seen, W_seen = np.empty(nq), np.empty(nv), np.empty(t.m)
+    if sigma > 0:
+        np.random.seed(seed)
     for k in range(n + 1):
         q, v = Q[k], Vl[k]
         _read(qpos, qvel, qadr, yaw, meas, Cm, v_int, prev, k > 0, q, v)
@@ -531,7 +562,17 @@ def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
             x, y = qpos[a + 1], qpos[a + 2]
             tl = max(tl, math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
         tilt[k] = tl
-        Vv[k], _ = core.control(F, I, t, q, v, U[k], W[k], gP, A, pos, jac, cs, E, gS)
+        Vv[k], _ = core.control(F, I, t, q, v, u_true, W[k], gP, A, pos, jac, cs, E, gS)
+        if k % period == 0:
+            if sigma > 0:
+                for i in range(nq):
+                    q_seen[i] = q[i] + sigma * np.random.standard_normal()
+                for c in range(nv):
+                    v_seen[c] = v[c] + sigma * np.random.standard_normal()
+                core.control(F, I, t, q_seen, v_seen, u_cmd, W_seen, gP, A, pos, jac, cs, E, gS)
+            else:
+                u_cmd[:] = u_true
+        U[k] = u_cmd
         # a non-finite state makes V non-finite, so two checks cover it
         usum = 0.0
         for c in range(nv):
@@ -635,11 +676,12 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
     time = float(d.time)
 
     offsets = scene.efc_offsets if scene.eq_rows else np.zeros(2, np.int64)
-    cm, vm = scene.coords, scene.velocities
+    cm, vm, act = scene.coords, scene.velocities, scene.actuation
     k, status, time = _run(tab.F, tab.I, m._address, d._address, d.qpos, d.qvel, d.ctrl, d.actuator_force, warn,
                            warn0, dt, time, cm.qadr, cm.yaw, vm.meas_idx, vm.C_meas,
                            vm.act_meas, vm.scale, vm.servo, vm.servo_act, cm.free_quat, cm.vadr,
-                           v_int, prev, n, scene.eq_rows, offsets,
+                           v_int, prev, n, scene.eq_rows, offsets, act.control_period, act.obs_noise,
+                           act.noise_seed,
                            t, q, v, u, V, W, qpos, qdot, tilt, a_real, act_force, eq_viol, eq_force)
     left = diverged = None
     if status == NONFINITE:

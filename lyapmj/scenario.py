@@ -16,7 +16,7 @@ import copy
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 
@@ -144,6 +144,38 @@ class PhysicsSettings:
     intended_contacts: tuple[tuple[str, str], ...] = ()
     q: dict = field(default_factory=dict)
     v: dict = field(default_factory=dict)
+    actuation: Actuation = field(default_factory=lambda: Actuation())
+
+
+@dataclass(frozen=True)
+class Actuation:
+    """Real actuation, over the model's ideal one (the robustness axes of a
+    sweep; absent from the built-ins, whose numbers are the MJCF's):
+
+    * ``force_limit``: |force| at most this on every acceleration-command actuator;
+    * ``servo_kv``: their gain kv (force = kv (act - qvel)) instead of the MJCF's;
+    * ``control_period``: u computed every this many physics steps and held between;
+    * ``timestep``: the physics step instead of the MJCF's;
+    * ``obs_noise``: Gaussian noise of this standard deviation on every q and v
+      the controller reads (the verdicts judge the true state), seeded by
+      ``noise_seed``;
+    * ``mass_scale``, ``friction_scale``: every body's mass and inertia, every
+      geom's friction, times this."""
+
+    force_limit: float | None = None
+    servo_kv: float | None = None
+    control_period: int = 1
+    timestep: float | None = None
+    obs_noise: float = 0.0
+    noise_seed: int = 0
+    mass_scale: float = 1.0
+    friction_scale: float = 1.0
+
+    def is_ideal(self):
+        return self == Actuation()
+
+
+ACTUATION = tuple(f.name for f in fields(Actuation))
 
 
 @dataclass(frozen=True)
@@ -508,9 +540,24 @@ def _read_physics(t: _Table, robot) -> PhysicsSettings:
         if not (isinstance(c, list) and len(c) == 2 and all(isinstance(g, str) for g in c)):
             raise ScenarioError(f"physics.intended_contacts[{i}]", "a [geom, geom] name pair")
     out = PhysicsSettings(intended_contacts=tuple(tuple(c) for c in contacts), q=_read_q_map(ph, robot),
-                          v=_read_v_map(ph, robot))
+                          v=_read_v_map(ph, robot), actuation=_read_actuation(ph))
     ph.done()
     return out
+
+
+def _read_actuation(ph: _Table) -> Actuation:
+    def whole(key, default, least):
+        val = ph.get(key, default, int)
+        if val < least:
+            raise ScenarioError(ph._f(key), f"must be a whole number >= {least}, got {val}")
+        return val
+    noise = ph.num("obs_noise", 0.0)
+    if noise < 0:
+        raise ScenarioError(ph._f("obs_noise"), f"must be >= 0, got {noise}")
+    return Actuation(force_limit=ph.positive("force_limit", None), servo_kv=ph.positive("servo_kv", None),
+                     control_period=whole("control_period", 1, 1), timestep=ph.positive("timestep", None),
+                     obs_noise=noise, noise_seed=whole("noise_seed", 0, 0),
+                     mass_scale=ph.positive("mass_scale", 1.0), friction_scale=ph.positive("friction_scale", 1.0))
 
 
 def _read(path_or_name) -> tuple[str, Path | None]:
@@ -633,18 +680,31 @@ def _step(node, key, path):
 
 
 def get_path(data: dict, path: str):
-    """The value at a key path of a parsed file (the file's own variant)."""
+    """The value at a key path of a parsed file (the file's own variant); an
+    actuation key that the file leaves at its default (``physics.force_limit``)
+    is there with that default."""
     node = select_variant(data, None)
-    for k in path_tokens(path):
+    keys = path_tokens(path)
+    if _actuation_key(keys):
+        return node.get("physics", {}).get(keys[1], getattr(Actuation(), keys[1]))
+    for k in keys:
         node = node[_step(node, k, path)]
     return node
 
 
+def _actuation_key(keys):
+    return len(keys) == 2 and keys[0] == "physics" and keys[1] in ACTUATION
+
+
 def set_path(data: dict, path: str, value) -> dict:
     """A copy of a parsed file with the value at ``path`` replaced (the key
-    must exist: a sweep or ``--set`` changes a scenario, it does not extend it)."""
+    must exist, or be one of the physics table's actuation keys: a sweep or
+    ``--set`` changes a scenario, it does not extend it)."""
     out = copy.deepcopy(select_variant(data, None))
     node, keys = out, path_tokens(path)
+    if _actuation_key(keys):                    # the file may leave these at their defaults
+        out.setdefault("physics", {})[keys[1]] = value
+        return out
     for k in keys[:-1]:
         node = node[_step(node, k, path)]
     node[_step(node, keys[-1], path)] = value

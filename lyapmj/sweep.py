@@ -25,7 +25,7 @@ import math
 import os
 import platform
 import re
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +33,7 @@ import numpy as np
 from . import __version__
 from .errors import ArgumentError, LyapmjError, ScenarioError
 from .experiment import ENGINES, jsonable, write_atomic
-from .scenario import get_path, read_dict
+from .scenario import ACTUATION, get_path, read_dict
 
 CHUNK_SIZE = 16
 MAX_RUNS = 10_000_000            # a grid beyond this is refused with its size
@@ -46,6 +46,10 @@ class Axis:
     lo: float
     hi: float
     n: int | None = None          # grid points; None for a sampled axis
+    whole: bool = False           # the value is a whole number (a control period): rounded
+
+    def value(self, x: float):
+        return int(round(x)) if self.whole else float(x)
 
 
 def parse_axis(text: str, option: str) -> Axis:
@@ -86,6 +90,16 @@ class Spec:
     duration: float | None = None
     fixed: dict = field(default_factory=dict)   # --set values common to every run
 
+    def __post_init__(self):
+        # an axis over a whole-number value of the file (a control period, a seed) takes whole numbers
+        try:
+            data = read_dict(self.scenario, self.variant)
+            whole = {a.path: _is_whole(get_path(data, a.path)) for a in (*self.vary, *self.sample)}
+        except LyapmjError:
+            return                                  # check() names what is wrong
+        for name in ("vary", "sample"):
+            object.__setattr__(self, name, tuple(replace(a, whole=whole[a.path]) for a in getattr(self, name)))
+
     def check(self):
         """Refuse, before anything runs, what cannot be swept (one line naming the field)."""
         if self.engine not in (*ENGINES, "both"):
@@ -97,12 +111,17 @@ class Spec:
         if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
             raise ArgumentError("--duration", f"must be finite and > 0, got {self.duration}")
         paths = [a.path for a in (*self.vary, *self.sample)]
+        for a in (*self.vary, *self.sample):
+            if a.whole and (a.lo != int(a.lo) or a.hi != int(a.hi)):
+                raise ArgumentError(a.path, f"takes whole numbers: LO and HI too, got {a.lo:g}:{a.hi:g}")
         dup = {p for p in paths if paths.count(p) > 1}
         if dup:
             raise ArgumentError("--vary", f"{sorted(dup)[0]} is an axis twice")
         data = read_dict(self.scenario, self.variant)
         for p in (*paths, *self.fixed):
             get_path(data, p)                    # the scenario has it, or ScenarioError naming it
+            if self.engine == "kinematic" and p.split(".")[0] == "physics" and p.split(".")[-1] in ACTUATION:
+                raise ArgumentError(p, "a physics axis: not with --engine kinematic")
         if self.n_runs > MAX_RUNS:
             raise ArgumentError("--vary", f"{self.n_runs:,} runs: more than {MAX_RUNS:,}")
 
@@ -123,10 +142,10 @@ class Spec:
         out = dict(self.fixed)
         if self.vary:
             for a, k in zip(self.vary, np.unravel_index(g, [a.n for a in self.vary])):
-                out[a.path] = float(a.lo if a.n == 1 else a.lo + (a.hi - a.lo) * int(k) / (a.n - 1))
+                out[a.path] = a.value(a.lo if a.n == 1 else a.lo + (a.hi - a.lo) * int(k) / (a.n - 1))
         if self.sample:
             u = _draws(self.seed, self.samples, len(self.sample))[j]
-            out.update({a.path: float(a.lo + (a.hi - a.lo) * x) for a, x in zip(self.sample, u)})
+            out.update({a.path: a.value(a.lo + (a.hi - a.lo) * x) for a, x in zip(self.sample, u)})
         return out
 
     def to_json(self) -> dict:
@@ -134,6 +153,10 @@ class Spec:
         d["vary"] = [asdict(a) for a in self.vary]
         d["sample"] = [asdict(a) for a in self.sample]
         return d
+
+
+def _is_whole(x):
+    return isinstance(x, int) and not isinstance(x, bool)
 
 
 _DRAWS = {}
@@ -223,14 +246,14 @@ def _chunk_path(out: Path, k: int) -> Path:
     return out / "chunks" / f"chunk-{k:05d}.parquet"
 
 
-def _table(rows, paths):
+def _table(rows, paths, whole=()):
     import pyarrow as pa
     cols = ["run", *paths, "engine", "refused", *VERDICT_COLUMNS, "final_error", "convergence_time",
             "min_clearance", "min_clearance_pair", "left_domain_term", "left_domain_time", "diverged",
             "diverged_time", "outside_domain_at_start", "time_end"]
     types = {"run": pa.int64(), "engine": pa.string(), "refused": pa.string(), "min_clearance_pair": pa.string(),
              "left_domain_term": pa.string(), "diverged": pa.bool_(), "outside_domain_at_start": pa.bool_(),
-             **{c: pa.bool_() for c in VERDICT_COLUMNS}}
+             **{c: pa.bool_() for c in VERDICT_COLUMNS}, **{p: pa.int64() for p in whole}}
     return pa.table({c: pa.array([r.get(c) for r in rows], type=types.get(c, pa.float64())) for c in cols})
 
 
@@ -265,6 +288,7 @@ def run(spec: Spec, out: Path, *, jobs: int = 1, chunk_size: int = CHUNK_SIZE, r
     else:
         write_atomic(old, json.dumps(jsonable(man), indent=2) + "\n")
     paths = [a.path for a in (*spec.vary, *spec.sample)] + [p for p in spec.fixed]
+    whole = {a.path for a in (*spec.vary, *spec.sample) if a.whole} | {p for p, v in spec.fixed.items() if _is_whole(v)}
     todo = [k for k in range(man["chunks"]) if not _chunk_path(out, k).exists()]
     bar = None
     if progress:
@@ -273,7 +297,7 @@ def run(spec: Spec, out: Path, *, jobs: int = 1, chunk_size: int = CHUNK_SIZE, r
                    desc="runs", unit="run")
 
     def done(k, rows):
-        write_atomic(_chunk_path(out, k), _parquet_bytes(_table(rows, paths)))
+        write_atomic(_chunk_path(out, k), _parquet_bytes(_table(rows, paths, whole)))
         if bar:
             bar.update(_runs_in([k], chunk_size, spec.n_runs))
 

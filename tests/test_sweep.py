@@ -106,6 +106,8 @@ def test_a_start_outside_D_V_is_a_row_not_an_error(tmp_path):
     (["--vary", "gains.alpha.theta1_dot=1:2"], "--vary: expected PATH=LO:HI:N"),
     (["--sample", "gains.alpha.theta1_dot=1:2"], "--samples: a --sample axis needs --samples N >= 1"),
     ([], "--vary: give at least one --vary or --sample axis"),
+    (["--vary", "physics.force_limit=10:100:3", "--engine", "kinematic"],
+     "physics.force_limit: a physics axis: not with --engine kinematic"),
     (["--vary", "gains.alpha.theta1_dot=1:2:100000", "--vary", "gains.alpha.theta2_dot=1:2:100000"],
      "--vary: 10,000,000,000 runs"),
 ])

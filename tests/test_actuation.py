@@ -1,0 +1,74 @@
+"""Real actuation over the model's ideal one (scenario physics.force_limit,
+servo_kv, control_period, timestep, obs_noise, mass_scale, friction_scale):
+each does what it says, and the ideal one changes nothing."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from lyapmj import physics, scenario
+
+
+def _run(changes, name="arm-wall", T=0.2):
+    s = scenario.load(name, changes=changes)
+    scene = physics.Scene(s)
+    return s, scene, physics.simulate(s, T, scene)
+
+
+def test_the_ideal_actuation_changes_nothing():
+    s, scene, tr = _run({})
+    m0 = mujoco.MjModel.from_xml_path(str(s.scene))
+    for f in ("actuator_gainprm", "actuator_biasprm", "actuator_forcerange", "body_mass", "geom_friction"):
+        np.testing.assert_array_equal(getattr(scene.model, f), getattr(m0, f))
+    _, _, same = _run({"physics.obs_noise": 0.0, "physics.control_period": 1})
+    np.testing.assert_array_equal(same.q, tr.q)
+
+
+def test_a_force_limit_caps_every_actuator_the_loop_drives():
+    _, _, ideal = _run({})
+    F = 0.5 * np.abs(ideal.physics.actuator_force).max()
+    _, scene, tr = _run({"physics.force_limit": F})
+    assert np.abs(tr.physics.actuator_force).max() <= F * (1 + 1e-12)
+    assert not np.array_equal(tr.q, ideal.q)
+    for a in scene.velocities.act_meas:
+        assert scene.model.actuator_forcelimited[a] and tuple(scene.model.actuator_forcerange[a]) == (-F, F)
+
+
+def test_u_is_held_for_the_control_period():
+    _, _, tr = _run({"physics.control_period": 7})
+    k = np.arange(len(tr.t) - 1)
+    np.testing.assert_array_equal(tr.u[k], tr.u[k - k % 7])
+    assert not np.array_equal(tr.u[7], tr.u[0])                 # and it changes from one period to the next
+
+
+def test_the_time_step_and_the_servo_gain_are_the_scenarios():
+    _, scene, tr = _run({"physics.timestep": 5e-4, "physics.servo_kv": 1e6})
+    assert tr.physics.timestep == 5e-4 and np.allclose(np.diff(tr.t), 5e-4)
+    a = scene.velocities.act_meas[0]
+    assert scene.model.actuator_gainprm[a, 0] == 1e6 and scene.model.actuator_biasprm[a, 2] == -1e6
+
+
+def test_sensing_noise_is_seeded_and_the_verdicts_judge_the_true_state():
+    s, _, a = _run({"physics.obs_noise": 1e-3, "physics.noise_seed": 5})
+    _, _, b = _run({"physics.obs_noise": 1e-3, "physics.noise_seed": 5})
+    _, _, c = _run({"physics.obs_noise": 1e-3, "physics.noise_seed": 6})
+    np.testing.assert_array_equal(a.q, b.q)
+    assert not np.array_equal(a.q, c.q)
+    np.testing.assert_allclose(a.W, s.potential.values(a.q), rtol=1e-12, atol=1e-12)    # margins of the true q
+    np.testing.assert_allclose(a.V, s.controller.V(a.q, a.v), rtol=1e-12)
+
+
+def test_masses_and_friction_are_scaled():
+    s, scene, tr = _run({"physics.mass_scale": 2.0, "physics.friction_scale": 0.5}, name="carlike-1")
+    m0 = mujoco.MjModel.from_xml_path(str(s.scene))
+    np.testing.assert_allclose(scene.model.body_mass[1:], 2 * m0.body_mass[1:])
+    np.testing.assert_allclose(scene.model.body_inertia[1:], 2 * m0.body_inertia[1:])
+    np.testing.assert_allclose(scene.model.geom_friction, 0.5 * m0.geom_friction)
+    assert tr.diverged is None
+
+
+@pytest.mark.parametrize("key, value, says", [("control_period", 0, "whole number >= 1"),
+                                             ("obs_noise", -1.0, "must be >= 0"), ("force_limit", 0, "> 0")])
+def test_bad_actuation_is_refused_naming_the_field(key, value, says):
+    with pytest.raises(scenario.ScenarioError, match=f"^physics.{key}: .*{says}"):
+        scenario.load("arm-wall", changes={f"physics.{key}": value})
