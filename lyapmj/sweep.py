@@ -25,7 +25,7 @@ import math
 import os
 import platform
 import re
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +33,7 @@ import numpy as np
 from . import __version__
 from .errors import ArgumentError, LyapmjError, ScenarioError
 from .experiment import ENGINES, jsonable, write_atomic
-from .scenario import ACTUATION, get_path, read_dict
+from .scenario import ACTUATION, Actuation, get_path, read_dict
 
 CHUNK_SIZE = 16
 MAX_RUNS = 10_000_000            # a grid beyond this is refused with its size
@@ -91,14 +91,9 @@ class Spec:
     fixed: dict = field(default_factory=dict)   # --set values common to every run
 
     def __post_init__(self):
-        # an axis over a whole-number value of the file (a control period, a seed) takes whole numbers
-        try:
-            data = read_dict(self.scenario, self.variant)
-            whole = {a.path: _is_whole(get_path(data, a.path)) for a in (*self.vary, *self.sample)}
-        except LyapmjError:
-            return                                  # check() names what is wrong
+        # an axis over a whole-number setting (a control period, a noise seed) takes whole numbers
         for name in ("vary", "sample"):
-            object.__setattr__(self, name, tuple(replace(a, whole=whole[a.path]) for a in getattr(self, name)))
+            object.__setattr__(self, name, tuple(replace(a, whole=a.path in WHOLE) for a in getattr(self, name)))
 
     def check(self):
         """Refuse, before anything runs, what cannot be swept (one line naming the field)."""
@@ -153,6 +148,9 @@ class Spec:
         d["vary"] = [asdict(a) for a in self.vary]
         d["sample"] = [asdict(a) for a in self.sample]
         return d
+
+
+WHOLE = {f"physics.{f.name}" for f in fields(Actuation) if f.type == "int"}
 
 
 def _is_whole(x):
