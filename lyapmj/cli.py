@@ -141,6 +141,8 @@ def _parser():
     sw.add_argument("--jobs", type=_jobs, default=os.cpu_count() or 1, help="worker processes (default: one per core)")
     sw.add_argument("--chunk-size", type=_jobs, default=None, help="runs per chunk file (default 16)")
     sw.add_argument("--resume", action="store_true", help="finish an interrupted sweep in the same --out")
+    sw.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
+                    help="write the maps, shares and report.md, report.html (default: yes)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     w = sub.add_parser("view", help="dm_control's interactive viewer with the controller running (needs a display)")
     w.add_argument("scenario", help="a built-in name or a .toml file")
@@ -228,8 +230,11 @@ def main(argv=None) -> int:
             _check_writable(out)
             table = sweep.run(spec, out, jobs=args.jobs, chunk_size=args.chunk_size or sweep.CHUNK_SIZE,
                               resume=args.resume, progress=not args.quiet and sys.stderr.isatty())
+            if args.figures:
+                from . import sweep_report
+                sweep_report.write(out, table)
             print(sweep.summary(table))
-            print(f"wrote {table}")
+            print(f"wrote {table}" + (f" and {out / 'report.md'}" if args.figures else ""))
             return 0
         if args.cmd == "validate":
             out = Path(args.out)

@@ -225,11 +225,16 @@ def document(all_metrics: list[dict], assets: dict | None = None, compare: dict 
 
 def markdown(all_metrics: list[dict], assets: dict | None = None, compare: dict | None = None) -> str:
     """The report as Markdown (figures linked)."""
+    return render_markdown(document(all_metrics, assets, compare))
+
+
+def render_markdown(doc: list[tuple]) -> str:
+    """A document (see ``document``) as Markdown, figures linked."""
     def cell(c):
         return str(c).replace("|", "\\|")      # a "|" in a cell (geom pairs, |u|) must not split the table
 
     lines = []
-    for b in document(all_metrics, assets, compare):
+    for b in doc:
         kind = b[0]
         if kind == "h":
             lines += [f"{'#' * b[1]} {b[2]}", ""]
@@ -257,6 +262,11 @@ def html(all_metrics: list[dict], assets: dict | None = None, root: Path | None 
          compare: dict | None = None) -> str:
     """A standalone page of the same document: figures embedded (PNG as data
     URIs, read from ``root``), videos linked relative to the page."""
+    return render_html(document(all_metrics, assets, compare), root, TITLE)
+
+
+def render_html(doc: list[tuple], root: Path | None, title: str) -> str:
+    """A document as one standalone page: PNG figures embedded from ``root``."""
     e = _html.escape
 
     def text(t):
@@ -266,9 +276,9 @@ def html(all_metrics: list[dict], assets: dict | None = None, root: Path | None 
         data = base64.b64encode((root / f).read_bytes()).decode() if root else ""
         return f"<img alt='{e(Path(f).stem)}' title='{e(f)}' src='data:image/png;base64,{data}'>"
 
-    out = ["<!doctype html><html><head><meta charset='utf-8'>", f"<title>{e(TITLE)}</title>",
+    out = ["<!doctype html><html><head><meta charset='utf-8'>", f"<title>{e(title)}</title>",
            f"<style>{_STYLE}</style></head><body>"]
-    for b in document(all_metrics, assets, compare):
+    for b in doc:
         kind = b[0]
         if kind == "h":
             anchor = f" id='{e(b[3])}'" if b[3] else ""

@@ -129,3 +129,34 @@ def test_a_sweep_from_the_command_line_writes_its_files(tmp_path):
     um = os.umask(0)
     os.umask(um)
     assert mode == 0o666 & ~um
+
+
+def test_the_report_counts_every_run_once_and_its_links_resolve(tmp_path):
+    import re
+    from lyapmj import sweep_report
+    s = sweep.Spec("arm-rectangle", vary=(sweep.parse_axis("initial.q.theta1=0.8:1.3:3", "--vary"),
+                                          sweep.parse_axis("initial.q.theta2=-2.2:-1.9:2", "--vary")),
+                   engine="both", duration=0.1)
+    table = sweep.run(s, tmp_path)
+    files = sweep_report.write(tmp_path, table)
+    rows = pq.read_table(table).to_pylist()
+    md = (tmp_path / "report.md").read_text()
+    for e in ("kinematic", "physics"):
+        counts = [sum(sweep_report.outcome(r) == o for r in rows if r["engine"] == e) for o in sweep_report.OUTCOMES]
+        line = next(ln for ln in md.splitlines() if ln.startswith(f"| {e} |"))
+        assert line.split(" | ")[1:1 + len(counts)] == [str(c) for c in counts] and sum(counts) == 6
+    links = re.findall(r"\]\(([^)]+)\)", md)
+    assert len(links) == 2 + 2 * 3 and all((tmp_path / f).is_file() for f in links)
+    assert all(f.is_file() for f in files)
+    page = (tmp_path / "report.html").read_text()
+    assert page.count("data:image/png;base64,") == len(links)
+
+
+def test_wilson_intervals_are_the_textbook_ones():
+    from lyapmj.sweep_report import wilson
+    lo, hi = wilson(0, 7)
+    assert lo == 0.0 and hi == pytest.approx(1.959964 ** 2 / (7 + 1.959964 ** 2), rel=1e-6)
+    z, n, p = 1.959964, 10, 0.5                     # Wilson (1927): centre and half-width
+    c = (p + z * z / (2 * n)) / (1 + z * z / n)
+    h = z / (1 + z * z / n) * (p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5
+    assert wilson(5, 10) == pytest.approx((c - h, c + h), rel=1e-6)

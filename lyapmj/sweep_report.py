@@ -1,0 +1,191 @@
+"""What a sweep found, for people: every run as one outcome class, maps over
+two axes, shares over one axis with their 95 % Wilson intervals, written to
+DIR/figures/ and DIR/report.md, DIR/report.html (the validation report's
+renderers).
+
+Outcome classes, in this order: started outside D(V), refused (its scenario
+could not be built), diverged, left D(V), reached and contact-free, reached
+with contact, not reached.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .experiment import write_atomic
+from .report import render_html, render_markdown
+from .scenario import get_path, read_dict
+
+OUTCOMES = ("started outside D(V)", "refused", "diverged", "left D(V)", "reached, contact-free",
+            "reached with contact", "not reached")
+COLORS = ("#7f7f7f", "#bcbd22", "#9467bd", "#d62728", "#2ca02c", "#ff7f0e", "#1f77b4")
+BINS = 10            # a sampled axis is cut into this many bins for its shares
+
+
+def outcome(row: dict) -> str:
+    if row.get("refused"):
+        return "refused"
+    if row["outside_domain_at_start"]:
+        return "started outside D(V)"
+    if row["diverged"]:
+        return "diverged"
+    if row["left_domain_term"] is not None:
+        return "left D(V)"
+    if row["reaches_target"]:
+        return "reached, contact-free" if row["contact_free"] else "reached with contact"
+    return "not reached"
+
+
+def wilson(k: int, n: int) -> tuple[float, float]:
+    """The 95 % Wilson score interval of k successes in n (scipy's binomtest)."""
+    from scipy.stats import binomtest
+    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def shares(rows, path, values=None):
+    """Over one axis: per value (a grid's) or bin (a sample's), the runs, how
+    many reached the target contact-free, and the Wilson interval."""
+    x = np.array([r[path] for r in rows], float)
+    if values is not None:
+        groups = [(v, x == v) for v in values]
+    else:
+        edges = np.linspace(x.min(), x.max(), BINS + 1)
+        idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, BINS - 1)
+        groups = [(0.5 * (edges[b] + edges[b + 1]), idx == b) for b in range(BINS)]
+    out = []
+    for v, sel in groups:
+        n = int(sel.sum())
+        if not n:
+            continue
+        k = sum(outcome(r) == "reached, contact-free" for r, s in zip(rows, sel) if s)
+        lo, hi = wilson(k, n)
+        out.append({"value": float(v), "runs": n, "reached_contact_free": k, "share": k / n, "low": lo, "high": hi})
+    return out
+
+
+def _published(manifest):
+    spec = manifest["spec"]
+    data = read_dict(spec["scenario"], spec["variant"])
+    out = {}
+    for a in spec["vary"] + spec["sample"]:
+        try:
+            from .scenario import number
+            out[a["path"]] = number(get_path(data, a["path"]), a["path"])
+        except Exception:  # noqa: BLE001 -- a default that is None (no force limit): nothing to mark
+            pass
+    return out
+
+
+def _map(ax, rows, px, py, what, published):
+    import matplotlib.colors as mcolors
+    x = np.array([r[px] for r in rows], float)
+    y = np.array([r[py] for r in rows], float)
+    if what == "outcome":
+        c = [OUTCOMES.index(outcome(r)) for r in rows]
+        sc = ax.scatter(x, y, c=c, cmap=mcolors.ListedColormap(COLORS), vmin=-0.5, vmax=len(OUTCOMES) - 0.5,
+                        s=_size(len(rows)), marker="s", linewidths=0)
+        for i, name in enumerate(OUTCOMES):
+            if i in c:
+                ax.scatter([], [], color=COLORS[i], marker="s", label=name)
+        ax.legend(fontsize=7, loc="best", framealpha=0.8)
+    else:
+        key = "convergence_time" if what == "convergence time" else "min_clearance"
+        v = np.array([np.nan if r.get(key) is None else r[key] for r in rows], float)
+        sc = ax.scatter(x, y, c=v, cmap="viridis", s=_size(len(rows)), marker="s", linewidths=0)
+        ax.figure.colorbar(sc, ax=ax, label=what)
+    if px in published and py in published:
+        ax.plot(published[px], published[py], "k*", ms=14, mfc="none", label="published")
+    ax.set_xlabel(px)
+    ax.set_ylabel(py)
+
+
+def _size(n):
+    return max(4.0, min(120.0, 6000.0 / max(n, 1)))
+
+
+def write(out: Path, table_path: Path) -> list[Path]:
+    """Figures and report.md, report.html of the sweep in ``out``; returns the files."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pyarrow.parquet as pq
+    out = Path(out)
+    man = json.loads((out / "sweep.json").read_text())
+    spec = man["spec"]
+    rows = pq.read_table(table_path).to_pylist()
+    axes = [a["path"] for a in spec["vary"] + spec["sample"]]
+    grid_values = {a["path"]: np.linspace(a["lo"], a["hi"], a["n"]).tolist() for a in spec["vary"]}
+    published = _published(man)
+    engines = list(dict.fromkeys(r["engine"] for r in rows))
+    figs, files = out / "figures", []
+    figs.mkdir(parents=True, exist_ok=True)
+    name = f"{spec['scenario']} ({spec['variant'] or 'its own variant'})"
+    doc = [("h", 1, f"Sweep of {name}", None),
+           ("p", f"{man['runs']} runs, each `lyapmj run --set` with the values of its row, over "
+                 + ", ".join(f"{a['path']} from {a['lo']:g} to {a['hi']:g}"
+                             + (f" ({a['n']} values)" if a.get("n") else f" ({spec['samples']} samples, seed "
+                                                                           f"{spec['seed']})")
+                             for a in spec["vary"] + spec["sample"])
+                 + (f"; duration {spec['duration']:g}" if spec["duration"] else "") + ".")]
+    # the counts
+    header = ["engine", *OUTCOMES, "all"]
+    table = []
+    for e in engines:
+        er = [r for r in rows if r["engine"] == e]
+        k = [sum(outcome(r) == o for r in er) for o in OUTCOMES]
+        lo, hi = wilson(k[OUTCOMES.index("reached, contact-free")], len(er))
+        table.append([e, *map(str, k), f"{len(er)} (reached contact-free: {lo:.3g} to {hi:.3g}, 95 %)"])
+    doc += [("h", 2, "Outcomes", None), ("table", header, table)]
+    # over one axis
+    for path in axes:
+        doc.append(("h", 2, f"Over {path}", None))
+        fig, ax = plt.subplots(figsize=(6.5, 3.6))
+        for e in engines:
+            sh = shares([r for r in rows if r["engine"] == e], path, grid_values.get(path))
+            x = [s["value"] for s in sh]
+            ax.plot(x, [s["share"] for s in sh], "o-", label=e)
+            ax.fill_between(x, [s["low"] for s in sh], [s["high"] for s in sh], alpha=0.2)
+            doc.append(("table", [f"{path} ({e})", "runs", "reached, contact-free", "share", "95 % interval"],
+                        [[f"{s['value']:.4g}", str(s["runs"]), str(s["reached_contact_free"]), f"{s['share']:.3g}",
+                          f"{s['low']:.3g} to {s['high']:.3g}"] for s in sh]))
+        if path in published:
+            ax.axvline(published[path], color="k", ls="--", lw=1, label="published")
+        ax.set_xlabel(path)
+        ax.set_ylabel("reached, contact-free (share)")
+        ax.set_ylim(-0.05, 1.05)
+        ax.legend(fontsize=8)
+        f = figs / f"share_{_slug(path)}.png"
+        fig.savefig(f, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        files.append(f)
+        doc.append(("figures", [str(f.relative_to(out))]))
+    # maps over the first two axes
+    if len(axes) >= 2:
+        px, py = axes[0], axes[1]
+        doc.append(("h", 2, f"Maps over {px} and {py}", None))
+        maps = []
+        for e in engines:
+            er = [r for r in rows if r["engine"] == e]
+            for what in ("outcome", "convergence time", "least clearance"):
+                fig, ax = plt.subplots(figsize=(6.0, 4.8))
+                _map(ax, er, px, py, what, published)
+                ax.set_title(f"{what}, {e}", fontsize=10)
+                f = figs / f"map_{_slug(what)}_{e}.png"
+                fig.savefig(f, dpi=110, bbox_inches="tight")
+                plt.close(fig)
+                files.append(f)
+                maps.append(str(f.relative_to(out)))
+        doc.append(("figures", maps))
+    doc.append(("p", "The table: table.parquet (one row per run and engine); the spec, versions and machine: "
+                     "sweep.json."))
+    write_atomic(out / "report.md", render_markdown(doc))
+    write_atomic(out / "report.html", render_html(doc, out, f"Sweep of {name}"))
+    return files + [out / "report.md", out / "report.html"]
+
+
+def _slug(text):
+    return "".join(c if c.isalnum() else "_" for c in text).strip("_")
