@@ -264,9 +264,12 @@ def _parquet_bytes(table) -> bytes:
 
 
 def run(spec: Spec, out: Path, *, jobs: int = 1, chunk_size: int = CHUNK_SIZE, resume: bool = False,
-        progress: bool = False) -> Path:
+        progress: bool = False, dask: str | None = None) -> Path:
     """The sweep into ``out``; returns the table's path. Refuses (one line, nothing
-    written) a bad spec, or a folder that holds another sweep."""
+    written) a bad spec, or a folder that holds another sweep. ``dask``: the
+    address of a dask.distributed scheduler to send the chunks to (its
+    workers load the scenario and build their models themselves; this
+    process writes each chunk once, when its result arrives)."""
     import pyarrow.parquet as pq
     if chunk_size < 1:
         raise ArgumentError("--chunk-size", f"must be >= 1, got {chunk_size}")
@@ -300,7 +303,9 @@ def run(spec: Spec, out: Path, *, jobs: int = 1, chunk_size: int = CHUNK_SIZE, r
             bar.update(_runs_in([k], chunk_size, spec.n_runs))
 
     try:
-        if jobs <= 1 or len(todo) <= 1:
+        if dask is not None:
+            _on_dask(dask, spec, todo, chunk_size, done)
+        elif jobs <= 1 or len(todo) <= 1:
             for k in todo:
                 done(k, run_chunk(spec, k, chunk_size))
         else:
@@ -332,6 +337,28 @@ def _check_room(out: Path, spec: Spec):
     if need > free // 2:
         raise ArgumentError("--vary", f"{spec.n_runs:,} runs need about {need / 1e9:.3g} GB of files; "
                                       f"{free / 1e9:.3g} GB free under {p}")
+
+
+def _on_dask(address, spec, todo, chunk_size, done):
+    """The chunks on a dask.distributed cluster. Each task's key names the
+    sweep (its manifest's digest) and the chunk, so a chunk is one task: one
+    that a lost worker took down is run again by the scheduler, and its
+    result is written here once."""
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise ArgumentError("--dask", "needs dask.distributed: pip install \"lyapmj[dask]\"") from None
+    import hashlib
+    tag = hashlib.sha256(json.dumps(jsonable(spec.to_json()), sort_keys=True).encode()).hexdigest()[:12]
+    try:
+        client = Client(address, timeout=30)
+    except (OSError, TimeoutError, ValueError) as e:
+        raise ArgumentError("--dask", f"no scheduler at {address!r}: {e}") from None
+    with client:
+        futures = {client.submit(run_chunk, spec, k, chunk_size, key=f"lyapmj-sweep-{tag}-chunk-{k:05d}",
+                                 retries=2): k for k in todo}
+        for f in as_completed(futures):
+            done(futures[f], f.result())
 
 
 def _runs_in(chunks, chunk_size, n):

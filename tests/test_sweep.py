@@ -160,3 +160,12 @@ def test_wilson_intervals_are_the_textbook_ones():
     c = (p + z * z / (2 * n)) / (1 + z * z / n)
     h = z / (1 + z * z / n) * (p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5
     assert wilson(5, 10) == pytest.approx((c - h, c + h), rel=1e-6)
+
+
+def test_a_sweep_on_a_dask_cluster_gives_the_local_table(tmp_path):
+    import distributed                              # part of the test extra
+    s = _spec()
+    local = pq.read_table(sweep.run(s, tmp_path / "local", chunk_size=2))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        remote = pq.read_table(sweep.run(s, tmp_path / "dask", chunk_size=2, dask=cl.scheduler_address))
+    assert remote.equals(local)
