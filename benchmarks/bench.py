@@ -11,7 +11,11 @@
    (q, c), its gradient by central differences, scipy's LSODA at the
    reference's tolerances, on arm-moving-obstacle over 20 units;
 4. the cost of a default video against the physics run it shows;
-5. with ``--validate``: ``lyapmj validate`` (every scenario and variant, both
+5. a physics sweep (``lyapmj sweep``, verdicts included, the whole command)
+   of 2048 arm-wall runs over 2 time units against open-loop stepping of the
+   same model from the same state with ``mujoco.batch.Batch`` on the same
+   threads; and runs per second per core of a sweep on every kind of scene;
+6. with ``--validate``: ``lyapmj validate`` (every scenario and variant, both
    engines, figures and searches, no video), first with an empty compilation
    cache, then with the cache the first run left.
 """
@@ -99,6 +103,32 @@ def render_cost(name="arm-wall"):
     return t_phys, t_vid, info
 
 
+def sweep_rate(name, variant, axis, runs, T, jobs):
+    """Runs per second of a physics sweep: the whole of ``sweep.run``."""
+    from lyapmj import sweep
+    spec = sweep.Spec(name, variant, vary=(sweep.parse_axis(f"{axis}:{runs}", "--vary"),), duration=T)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        sweep.run(spec, Path(tmp) / "sweep", jobs=jobs, chunk_size=max(1, runs // (4 * jobs)))
+        return runs / (time.perf_counter() - t0)
+
+
+def batch_open_loop(name, runs, T, threads):
+    """Runs per second of open-loop stepping with mujoco.batch.Batch from the
+    scenario's initial state (no controller, no verdicts)."""
+    from mujoco.batch import Batch
+    s = scenario.load(name)
+    scene = physics.Scene(s)
+    d = scene.data_at(s.q0, s.v0)
+    b = Batch(scene.model, runs, nthread=threads)
+    for f in ("qpos", "qvel", "act"):
+        b.bind(f)[:] = getattr(d, f)
+    n = int(round(T / scene.model.opt.timestep))
+    t0 = time.perf_counter()
+    b.step(nstep=n)
+    return runs / (time.perf_counter() - t0)
+
+
 def validate_times():
     """``lyapmj validate`` twice in a fresh process: with an empty compilation
     cache (compilation included), then with the cache it left."""
@@ -158,6 +188,20 @@ def main():
     t_phys, t_vid, info = render_cost()
     print(f"\nvideo of arm-wall ({info['frames']} frames, {info['width']}x{info['height']}, {info['fps']} fps, "
           f"{info['backend']}): {t_vid:.2f} s against its physics run {t_phys:.2f} s = {t_vid / t_phys:.2f} x")
+
+    jobs = os.cpu_count() or 1
+    sweep_rate("arm-wall", None, "gains.alpha.theta1_dot=20:120", 8, 0.1, 1)      # compile in this process
+    rate = sweep_rate("arm-wall", None, "gains.alpha.theta1_dot=20:120", 2048, 2.0, jobs)
+    open_loop = batch_open_loop("arm-wall", 2048, 2.0, jobs)
+    print(f"\na physics sweep of 2048 arm-wall runs over 2 units, {jobs} processes: {rate:.1f} runs/s; "
+          f"open-loop mujoco.batch.Batch of the same model and state-steps on {jobs} threads: {open_loop:.1f} runs/s: "
+          f"{rate / open_loop:.0%} of it (target >= 50 %)")
+    print("physics sweeps, runs per second per core (64 runs over 2 units, one process):")
+    for name, variant, axis in (("arm-wall", None, "gains.alpha.theta1_dot=20:120"),
+                                ("dual-arm-bar", "cooperative", "gains.alpha.arm1_theta1_dot=80:120"),
+                                ("diffdrive-1", "thesis", "gains.alpha.theta1_dot=30:60"),
+                                ("carlike-1", "wheeled", "gains.alpha.theta1_dot=50:100")):
+        print(f"  {name + '/' + (variant or 'thesis'):26s} {sweep_rate(name, variant, axis, 64, 2.0, 1):7.1f}")
 
     if "--validate" in sys.argv:
         first, second = validate_times()

@@ -39,10 +39,11 @@ class Result:
 
 
 def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None,
-        variant: str | None = None, search: bool = True) -> Result:
-    """Every physics run gets its kinematic reference beside it, for the drift.
-    ``search``: where the target is not reached, look for a motion that reaches
-    it (lyapmj.feasibility; seconds per scenario)."""
+        variant: str | None = None, search: bool = True, drift: bool = True) -> Result:
+    """Every physics run gets its kinematic reference beside it, for the drift
+    (``drift=False``: not, when only physics is asked for and no drift wanted;
+    no verdict depends on it). ``search``: where the target is not reached,
+    look for a motion that reaches it (lyapmj.feasibility; seconds per scenario)."""
     s = load(scenario, variant) if isinstance(scenario, str) else scenario
     T = s.duration if duration is None else duration
     bad = [e for e in engines if e not in ENGINES]
@@ -52,7 +53,7 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
         raise ArgumentError("duration", f"must be finite and > 0, got {T}")
     scene = physics.Scene(s)
     trajs, out = {}, {}
-    ref = kinematic.integrate(s.controller, s.q0, s.v0, T)
+    ref = kinematic.integrate(s.controller, s.q0, s.v0, T) if drift or "kinematic" in engines else None
     if "kinematic" in engines:
         trajs["kinematic"] = ref
     if "physics" in engines:

@@ -20,6 +20,8 @@ chunking, the versions and the machine), ``chunks/chunk-NNNNN.parquet`` and
 
 from __future__ import annotations
 
+import copy
+import functools
 import json
 import math
 import os
@@ -220,7 +222,7 @@ def run_point(spec: Spec, run: int, changes: dict) -> list[dict]:
     built at all (a target outside D(V)) is a row that says why."""
     from . import experiment
     from .scenario import from_dict, origin, set_path
-    data = read_dict(spec.scenario, spec.variant)
+    data = copy.deepcopy(_parsed(spec.scenario, spec.variant))
     for p, v in changes.items():
         data = set_path(data, p, v)
     data.setdefault("initial", {})["outside_domain"] = True
@@ -230,8 +232,15 @@ def run_point(spec: Spec, run: int, changes: dict) -> list[dict]:
         return refused_rows(run, changes, spec.engines(), str(e))
     s.changes = dict(changes)
     W0 = s.potential.values(s.q0[None])[0]
-    res = experiment.run(s, spec.engines(), spec.duration, search=False)
+    # (no drift: no column of the table uses it, and no verdict)
+    res = experiment.run(s, spec.engines(), spec.duration, search=False, drift=False)
     return rows_of(run, changes, res.metrics, bool(len(W0) and not np.all(W0 > 0)))
+
+
+@functools.lru_cache(maxsize=4)
+def _parsed(scenario, variant):
+    """The scenario file, parsed once per process (a sweep's runs differ only in their changes)."""
+    return read_dict(scenario, variant)
 
 
 def run_chunk(spec: Spec, k: int, chunk_size: int) -> list[dict]:
