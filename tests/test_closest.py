@@ -35,11 +35,14 @@ def _hess(E):
     return H
 
 
-def _brute(E, n=801):
+def _brute(E, n=20001):
+    """Every point of [a, b] (finely sampled), each projected onto [c, e]:
+    the least squared distance, halved."""
     s = np.linspace(0, 1, n)[:, None]
     p = E[0] + s * (E[1] - E[0])
-    o = E[2] + s * (E[3] - E[2])
-    return 0.5 * np.min(np.sum((p[:, None] - o[None]) ** 2, axis=2))
+    u = E[3] - E[2]
+    t = np.clip(((p - E[2]) @ u) / max(u @ u, 1e-300), 0, 1)[:, None]
+    return 0.5 * np.min(np.sum((p - E[2] - t * u) ** 2, axis=1))
 
 
 def _segments(rng, n):
