@@ -319,10 +319,14 @@ def run(spec: Spec, out: Path, *, jobs: int = 1, chunk_size: int = CHUNK_SIZE, r
                 done(k, run_chunk(spec, k, chunk_size))
         else:
             from concurrent.futures import ProcessPoolExecutor, as_completed
-            with ProcessPoolExecutor(max_workers=min(jobs, len(todo))) as pool:
+            pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)))
+            try:
                 futures = {pool.submit(run_chunk, spec, k, chunk_size): k for k in todo}
                 for f in as_completed(futures):
                     done(futures[f], f.result())
+            finally:
+                # on Ctrl-C or an error, the chunks not started are dropped, not run first
+                pool.shutdown(wait=True, cancel_futures=True)
     finally:
         if bar:
             bar.close()

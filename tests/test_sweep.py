@@ -169,3 +169,29 @@ def test_a_sweep_on_a_dask_cluster_gives_the_local_table(tmp_path):
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
         remote = pq.read_table(sweep.run(s, tmp_path / "dask", chunk_size=2, dask=cl.scheduler_address))
     assert remote.equals(local)
+
+
+def test_a_killed_sweep_leaves_complete_chunks_and_resumes_to_the_same_table(tmp_path):
+    """SIGKILL mid-sweep (no chance to clean up): what is left are whole chunk
+    files, and --resume finishes the table a sweep run at once gives."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    args = [sys.executable, "-m", "lyapmj.cli", "sweep", "arm-wall", "--vary", "gains.alpha.theta1_dot=20:120:12",
+            "--duration", "0.5", "--jobs", "1", "--chunk-size", "1", "--no-figures", "--quiet"]
+    p = subprocess.Popen(args + ["--out", str(tmp_path / "killed")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    chunks = tmp_path / "killed" / "chunks"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(chunks.glob("chunk-*.parquet"))) < 3:
+        time.sleep(0.02)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    done = sorted(chunks.glob("chunk-*.parquet"))
+    assert 3 <= len(done) < 12 and all(pq.read_table(f).num_rows == 1 for f in done)
+    assert not (tmp_path / "killed" / "table.parquet").exists()
+    r = subprocess.run(args + ["--out", str(tmp_path / "killed"), "--resume"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    full = subprocess.run(args + ["--out", str(tmp_path / "full")], capture_output=True, text=True)
+    assert full.returncode == 0, full.stderr
+    assert pq.read_table(tmp_path / "killed" / "table.parquet").equals(pq.read_table(tmp_path / "full" / "table.parquet"))
