@@ -33,8 +33,9 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .errors import ArgumentError, LyapmjError, ScenarioError
+from .errors import ArgumentError, ScenarioError
 from .experiment import ENGINES, jsonable, write_atomic
+from .metrics import VERDICTS
 from .scenario import ACTUATION, Actuation, get_path, read_dict
 
 CHUNK_SIZE = 16
@@ -184,8 +185,7 @@ def manifest(spec: Spec, chunk_size: int) -> dict:
 
 
 # ------------------------------------------------------------------ rows ----
-VERDICT_COLUMNS = ("completed", "reaches_target", "time_to_target", "V_non_increasing", "contact_free",
-                   "keeps_intended_contact", "u_converged", "no_side_slip", "stays_upright")
+VERDICT_COLUMNS = VERDICTS          # every verdict of lyapmj.metrics, one column each
 
 
 def rows_of(run: int, changes: dict, metrics: dict, outside: bool) -> list[dict]:
@@ -386,9 +386,6 @@ def _first_difference(a, b, where=""):
     return f"{where or 'value'} was {a!r}, now {b!r}"
 
 
-__all__ = ["Axis", "Spec", "parse_axis", "run", "run_point", "LyapmjError"]
-
-
 def summary(table_path) -> str:
     """One line per engine: how many runs ended how."""
     import pyarrow.parquet as pq
@@ -405,3 +402,6 @@ def summary(table_path) -> str:
                      f"{left} left D(V) ({sum(bool(r['outside_domain_at_start']) for r in ran)} from the start), "
                      f"{sum(bool(r['diverged']) for r in ran)} diverged, {refused} refused")
     return "\n".join(lines)
+
+
+__all__ = ["Axis", "Spec", "parse_axis", "run", "run_point", "summary", "VERDICT_COLUMNS"]

@@ -17,7 +17,7 @@ import numpy as np
 
 from .experiment import write_atomic
 from .report import render_html, render_markdown
-from .scenario import get_path, read_dict
+from .scenario import get_path, number, read_dict
 
 OUTCOMES = ("started outside D(V)", "refused", "diverged", "left D(V)", "reached, contact-free",
             "reached with contact", "not reached")
@@ -72,11 +72,9 @@ def _published(manifest):
     data = read_dict(spec["scenario"], spec["variant"])
     out = {}
     for a in spec["vary"] + spec["sample"]:
-        try:
-            from .scenario import number
-            out[a["path"]] = number(get_path(data, a["path"]), a["path"])
-        except Exception:  # noqa: BLE001 -- a default that is None (no force limit): nothing to mark
-            pass
+        value = get_path(data, a["path"])
+        if value is not None:                  # (no force limit: nothing to mark)
+            out[a["path"]] = number(value, a["path"])
     return out
 
 
