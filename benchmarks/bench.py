@@ -104,18 +104,25 @@ def render_cost(name="arm-wall"):
 
 
 def sweep_rate(name, variant, axis, runs, T, jobs):
-    """Runs per second of a physics sweep: the whole of ``sweep.run``."""
+    """(runs per second, physics steps per second) of a physics sweep: the
+    whole of ``sweep.run``. Steps are counted from each row's end time, so
+    runs that end early (a verdict) do not flatter the rate."""
+    import pyarrow.parquet as pq
     from lyapmj import sweep
     spec = sweep.Spec(name, variant, vary=(sweep.parse_axis(f"{axis}:{runs}", "--vary"),), duration=T)
+    dt = physics.Scene(scenario.load(name, variant)).model.opt.timestep
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        sweep.run(spec, Path(tmp) / "sweep", jobs=jobs, chunk_size=max(1, runs // (4 * jobs)))
-        return runs / (time.perf_counter() - t0)
+        table = sweep.run(spec, Path(tmp) / "sweep", jobs=jobs, chunk_size=max(1, runs // (4 * jobs)))
+        wall = time.perf_counter() - t0
+        steps = sum(round(t / dt) for t in pq.read_table(table)["time_end"].to_pylist())
+    return runs / wall, steps / wall
 
 
 def batch_open_loop(name, runs, T, threads):
-    """Runs per second of open-loop stepping with mujoco.batch.Batch from the
-    scenario's initial state (no controller, no verdicts)."""
+    """(runs per second, steps per second) of open-loop stepping with
+    mujoco.batch.Batch from the scenario's initial state (no controller, no
+    verdicts)."""
     from mujoco.batch import Batch
     s = scenario.load(name)
     scene = physics.Scene(s)
@@ -126,7 +133,8 @@ def batch_open_loop(name, runs, T, threads):
     n = int(round(T / scene.model.opt.timestep))
     t0 = time.perf_counter()
     b.step(nstep=n)
-    return runs / (time.perf_counter() - t0)
+    wall = time.perf_counter() - t0
+    return runs / wall, runs * n / wall
 
 
 def validate_times():
@@ -190,18 +198,19 @@ def main():
           f"{info['backend']}): {t_vid:.2f} s against its physics run {t_phys:.2f} s = {t_vid / t_phys:.2f} x")
 
     jobs = os.cpu_count() or 1
-    sweep_rate("arm-wall", None, "gains.alpha.theta1_dot=20:120", 8, 0.1, 1)      # compile in this process
-    rate = sweep_rate("arm-wall", None, "gains.alpha.theta1_dot=20:120", 2048, 2.0, jobs)
-    open_loop = batch_open_loop("arm-wall", 2048, 2.0, jobs)
-    print(f"\na physics sweep of 2048 arm-wall runs over 2 units, {jobs} processes: {rate:.1f} runs/s; "
-          f"open-loop mujoco.batch.Batch of the same model and state-steps on {jobs} threads: {open_loop:.1f} runs/s: "
-          f"{rate / open_loop:.0%} of it (target >= 50 %)")
-    print("physics sweeps, runs per second per core (64 runs over 2 units, one process):")
-    for name, variant, axis in (("arm-wall", None, "gains.alpha.theta1_dot=20:120"),
+    sweep_rate("arm-wall", None, "gains.alpha.theta1_dot=60:120", 8, 0.1, 1)      # compile in this process
+    rate, steps = sweep_rate("arm-wall", None, "gains.alpha.theta1_dot=60:120", 2048, 2.0, jobs)
+    _, open_steps = batch_open_loop("arm-wall", 2048, 2.0, jobs)
+    print(f"\na physics sweep of 2048 arm-wall runs over 2 units (alpha_1 from 60 to 120), {jobs} processes: "
+          f"{rate:.1f} runs/s, {steps / 1e6:.3f} M steps/s; open-loop mujoco.batch.Batch of the same model and "
+          f"state on {jobs} threads: {open_steps / 1e6:.3f} M steps/s: {steps / open_steps:.0%} of it (target >= 50 %)")
+    print("physics sweeps, one process (64 runs over 2 units): runs and steps per second per core")
+    for name, variant, axis in (("arm-wall", None, "gains.alpha.theta1_dot=60:120"),
                                 ("dual-arm-bar", "cooperative", "gains.alpha.arm1_theta1_dot=80:120"),
                                 ("diffdrive-1", "thesis", "gains.alpha.theta1_dot=30:60"),
                                 ("carlike-1", "wheeled", "gains.alpha.theta1_dot=50:100")):
-        print(f"  {name + '/' + (variant or 'thesis'):26s} {sweep_rate(name, variant, axis, 64, 2.0, 1):7.1f}")
+        r, st = sweep_rate(name, variant, axis, 64, 2.0, 1)
+        print(f"  {name + '/' + (variant or 'thesis'):26s} {r:7.1f} runs/s, {st / 1e3:7.1f} k steps/s")
 
     if "--validate" in sys.argv:
         first, second = validate_times()

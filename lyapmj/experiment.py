@@ -39,11 +39,13 @@ class Result:
 
 
 def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None,
-        variant: str | None = None, search: bool = True, drift: bool = True) -> Result:
+        variant: str | None = None, search: bool = True, drift: bool = True,
+        scene: physics.Scene | None = None) -> Result:
     """Every physics run gets its kinematic reference beside it, for the drift
     (``drift=False``: not, when only physics is asked for and no drift wanted;
     no verdict depends on it). ``search``: where the target is not reached,
-    look for a motion that reaches it (lyapmj.feasibility; seconds per scenario)."""
+    look for a motion that reaches it (lyapmj.feasibility; seconds per scenario).
+    ``scene``: the scenario's Scene, if one is at hand (else it is compiled)."""
     s = load(scenario, variant) if isinstance(scenario, str) else scenario
     T = s.duration if duration is None else duration
     bad = [e for e in engines if e not in ENGINES]
@@ -51,7 +53,7 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
         raise ArgumentError("engine", f"{bad[0]!r} is not one of {ENGINES}")
     if not (math.isfinite(T) and T > 0):
         raise ArgumentError("duration", f"must be finite and > 0, got {T}")
-    scene = physics.Scene(s)
+    scene = scene if scene is not None and scene.scenario is s else physics.Scene(s)
     trajs, out = {}, {}
     ref = kinematic.integrate(s.controller, s.q0, s.v0, T) if drift or "kinematic" in engines else None
     if "kinematic" in engines:

@@ -26,6 +26,7 @@ internal and moves its joints through velocity servos at A(q) v.
 
 from __future__ import annotations
 
+import copy
 import ctypes
 import math
 from dataclasses import dataclass
@@ -295,6 +296,21 @@ class Scene:
         self.sites = np.array([m.site(p).id if _has(m.site, p) else -1 for p in scenario.robot.point_names])
         # equality rows (closed chains) read by the compiled loop after every step
         self.eq_rows, self.efc_offsets = _equality_rows(m, scenario, self)
+
+    def rebound(self, scenario) -> "Scene":
+        """This Scene for another scenario of the same model, names and
+        physics settings (a sweep's next point: its gains, initial state or
+        targets changed): the model is not compiled again. ValueError where
+        the scenario differs in anything the Scene was built from."""
+        old = self.scenario
+        same = (scenario.scene == old.scene and scenario.physics == old.physics and scenario.holds == old.holds
+                and scenario.robot.coords == old.robot.coords and scenario.robot.velocities == old.robot.velocities
+                and scenario.robot.point_names == old.robot.point_names)
+        if not same:
+            raise ValueError("rebound: the scenario differs in its model, names or physics settings")
+        new = copy.copy(self)
+        new.scenario = scenario
+        return new
 
     @property
     def pair_names(self):

@@ -233,8 +233,26 @@ def run_point(spec: Spec, run: int, changes: dict) -> list[dict]:
     s.changes = dict(changes)
     W0 = s.potential.values(s.q0[None])[0]
     # (no drift: no column of the table uses it, and no verdict)
-    res = experiment.run(s, spec.engines(), spec.duration, search=False, drift=False)
+    res = experiment.run(s, spec.engines(), spec.duration, search=False, drift=False, scene=_scene(s))
     return rows_of(run, changes, res.metrics, bool(len(W0) and not np.all(W0 > 0)))
+
+
+_LAST_SCENE = []
+
+
+def _scene(s):
+    """The Scene of the previous run, for this one, where nothing it was built
+    from changed (the model is then not compiled again); else a new one."""
+    from . import physics
+    if _LAST_SCENE:
+        try:
+            scene = _LAST_SCENE[0].rebound(s)
+        except ValueError:
+            scene = physics.Scene(s)
+    else:
+        scene = physics.Scene(s)
+    _LAST_SCENE[:] = [scene]
+    return scene
 
 
 @functools.lru_cache(maxsize=4)

@@ -195,3 +195,20 @@ def test_a_killed_sweep_leaves_complete_chunks_and_resumes_to_the_same_table(tmp
     full = subprocess.run(args + ["--out", str(tmp_path / "full")], capture_output=True, text=True)
     assert full.returncode == 0, full.stderr
     assert pq.read_table(tmp_path / "killed" / "table.parquet").equals(pq.read_table(tmp_path / "full" / "table.parquet"))
+
+
+def test_a_scene_is_rebound_only_where_nothing_it_was_built_from_changed():
+    from lyapmj import physics
+    s = scenario.load("arm-wall")
+    scene = physics.Scene(s)
+    other = scenario.load("arm-wall", changes={"gains.alpha.theta1_dot": 40, "initial.q.theta1": 1.0})
+    again = scene.rebound(other)
+    assert again.scenario is other and again.model is scene.model
+    np.testing.assert_array_equal(physics.simulate(other, 0.1, again).q, physics.simulate(other, 0.1).q)
+    # a Scene maps names; a link's length is the scenario's, not the model's: the same Scene
+    longer = scenario.load("arm-wall", changes={"robot[0].links[0]": 2.9})
+    np.testing.assert_array_equal(physics.simulate(longer, 0.1, scene.rebound(longer)).q,
+                                  physics.simulate(longer, 0.1).q)
+    for other in (scenario.load("arm-wall", changes={"physics.force_limit": 10}), scenario.load("arm-rectangle")):
+        with pytest.raises(ValueError, match="rebound"):
+            scene.rebound(other)
