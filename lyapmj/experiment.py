@@ -62,7 +62,8 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
         trajs["physics"] = physics.simulate(s, T, scene)
     for e, tr in trajs.items():
         # both engines judged by one geometry: MuJoCo's signed distances
-        tr.clearance = physics.clearance(scene, scene.qpos_along(tr))
+        if tr.clearance is None:                 # (physics judges its pairs as it steps)
+            tr.clearance = physics.clearance(scene, scene.qpos_along(tr))
         out[e] = metrics.evaluate(scene, tr, reference=ref if e == "physics" else None, duration=T)
     if "kinematic" in out:
         # a verdict that hangs on the reference gets a second, independent integration

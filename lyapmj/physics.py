@@ -549,10 +549,14 @@ DONE, NONFINITE, LEFT, WARNED = 1, 2, 3, 4
 @njit(cache=True, error_model="numpy")
 def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
          qadr, yaw, meas, Cm, act, scale, servo, servo_act, free, vadr,
-         v_int, prev, n, eq_rows, efc_offsets, period, sigma, seed,
-         T, Q, Vl, U, Vv, W, QP, QD, tilt, a_real, f_act, eq_viol, eq_force):
+         v_int, prev, n, eq_rows, efc_offsets, period, sigma, seed, pairs, judge_in_step,
+         T, Q, Vl, U, Vv, W, QP, QD, tilt, a_real, f_act, eq_viol, eq_force, CL):
     """The closed loop's samples 0 .. n, each read, judged and (but the last)
-    stepped; returns (k, status, time) with k the last sample. u is computed
+    stepped; returns (k, status, time) with k the last sample. With
+    ``judge_in_step``, every stepped sample's clearance (the judged ``pairs``)
+    is taken from the kinematics its own step computed (mj_step's forward pass
+    at that state, which the integrator does not touch); the caller judges the
+    last sample. u is computed
     every ``period`` steps and held between, from q and v with Gaussian noise
     of standard deviation ``sigma`` (seeded by ``seed``); V and the margins,
     which the verdicts judge, are always the true state's."""
@@ -618,6 +622,9 @@ def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
             f_act[k, meas[r]] = act_force[act[r]] / scale[meas[r]]
         if eq_rows:
             eq_viol[k], eq_force[k] = _equality(daddr, efc_offsets, eq_rows)
+        if judge_in_step:
+            for j in range(pairs.shape[0]):
+                CL[k, j] = _mj_geomDistance(maddr, daddr, pairs[j, 0], pairs[j, 1], DISTMAX, 0)
     return n, DONE, time
 
 
@@ -693,12 +700,15 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
 
     offsets = scene.efc_offsets if scene.eq_rows else np.zeros(2, np.int64)
     cm, vm, act = scene.coords, scene.velocities, scene.actuation
+    # Runge-Kutta evaluates the forward pass at other states: there the pairs are judged afterwards
+    in_step = int(m.opt.integrator) != int(mujoco.mjtIntegrator.mjINT_RK4)
+    CL = np.empty((n + 1, len(scene.pairs)))
     k, status, time = _run(tab.F, tab.I, m._address, d._address, d.qpos, d.qvel, d.ctrl, d.actuator_force, warn,
                            warn0, dt, time, cm.qadr, cm.yaw, vm.meas_idx, vm.C_meas,
                            vm.act_meas, vm.scale, vm.servo, vm.servo_act, cm.free_quat, cm.vadr,
                            v_int, prev, n, scene.eq_rows, offsets, act.control_period, act.obs_noise,
-                           act.noise_seed,
-                           t, q, v, u, V, W, qpos, qdot, tilt, a_real, act_force, eq_viol, eq_force)
+                           act.noise_seed, scene.pair_ids, in_step,
+                           t, q, v, u, V, W, qpos, qdot, tilt, a_real, act_force, eq_viol, eq_force, CL)
     left = diverged = None
     if status == NONFINITE:
         diverged = {"time": float(t[k]), "reason": "non-finite state, V or u"}
@@ -710,9 +720,13 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
         kinds = [mujoco.mjtWarning(i).name for i, w in enumerate(d.warning) if w.number]
         diverged = {"time": float(t[k] + dt), "reason": f"MuJoCo warning {', '.join(kinds)}"}
     end = k + 1
+    if in_step:                                  # the last sample was not stepped: judged here
+        CL[k] = clearance(scene, qpos[k:end])[0]
+    else:
+        CL = clearance(scene, qpos[:end])
     return Trajectory(
         engine="physics", t=t[:end], q=q[:end], v=v[:end], u=u[:end], V=V[:end], W=W[:end],
-        left_domain=left, diverged=diverged,
+        left_domain=left, diverged=diverged, clearance=CL[:end],
         physics=PhysicsRecord(a_real=a_real[:end], qpos=qpos[:end], qdot=qdot[:end], platform_tilt=tilt[:end],
                               actuator_force=act_force[:end], equality_violation=eq_viol[:end],
                               equality_force=eq_force[:end], timestep=dt,

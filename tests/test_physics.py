@@ -108,3 +108,17 @@ def test_the_compiled_loop_is_the_python_loop_step_for_step():
         assert tr.physics.equality_violation[k] == np.abs(d.efc_pos[:d.nefc][rows]).max()
         assert tr.physics.equality_force[k] == pytest.approx(np.linalg.norm(d.efc_force[:d.nefc][rows]), rel=1e-14)
     assert tr.physics.equality_violation[:n].max() > 0
+
+
+@pytest.mark.parametrize("name, variant, T", [("arm-wall", None, 0.2), ("arm-rectangle", None, 0.2),
+                                              ("dual-arm-bar", "whole-body", 0.2), ("carlike-1", "wheeled", 0.2),
+                                              ("diffdrive-1", "wheeled", 0.6)])     # the last one blows up at 0.537
+def test_the_pairs_judged_as_the_loop_steps_are_those_of_the_recorded_states(name, variant, T):
+    """Each step's own forward pass gives its sample's clearance: the same bits
+    as MuJoCo's kinematics of the recorded qpos afterwards, also where the run
+    leaves D(V) (arm-rectangle at 12 ms) or MuJoCo gives up."""
+    s = scenario.load(name, variant)
+    sc = physics.Scene(s)
+    tr = physics.simulate(s, T, sc)
+    np.testing.assert_array_equal(tr.clearance, physics.clearance(sc, tr.physics.qpos))
+    assert len(tr.clearance) == len(tr.t) and tr.clearance.shape[1] == len(sc.pairs)
