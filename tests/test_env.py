@@ -47,7 +47,7 @@ def test_a_policy_rollout_is_the_physics_run_and_has_its_verdicts(name, variant,
     u = np.vstack([acts, s.controller.u(q[-1:], v[-1:])])
     mine = Trajectory("physics", t, q, v, u, V, np.array([o["margins"] for o in obs]))
     scene = physics.Scene(s)
-    ref.physics = None                                    # judge both from the same fields
+    ref.physics = ref.clearance = None                    # judge both from the same fields
     a = report.verdict_rows(metrics.evaluate(scene, mine))
     b = report.verdict_rows(metrics.evaluate(scene, ref))
     assert a == b
