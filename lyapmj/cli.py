@@ -135,7 +135,8 @@ def _parser():
     sw.add_argument("--samples", type=int, default=0, help="points of the sample (with --sample)")
     sw.add_argument("--seed", type=int, default=0, help="the sample's seed (default 0)")
     sw.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
-    sw.add_argument("--engine", choices=["kinematic", "physics", "both"], default="physics")
+    sw.add_argument("--engine", choices=["kinematic", "physics", "both"], default="physics",
+                    help="(default physics; the file's [sweep] table may say otherwise)")
     sw.add_argument("--duration", type=_duration, default=None, help="time units (default: the scenario's)")
     sw.add_argument("--out", default=None, help="output folder (default: results/sweeps/SCENARIO-VARIANT)")
     sw.add_argument("--jobs", type=_jobs, default=os.cpu_count() or 1, help="worker processes (default: one per core)")
@@ -221,11 +222,16 @@ def main(argv=None) -> int:
             return 0
         if args.cmd == "sweep":
             from . import sweep
-            spec = sweep.Spec(args.scenario, args.variant,
-                              vary=tuple(sweep.parse_axis(a, "--vary") for a in args.vary),
-                              sample=tuple(sweep.parse_axis(a, "--sample") for a in args.sample),
-                              samples=args.samples, seed=args.seed, engine=args.engine, duration=args.duration,
-                              fixed=dict(parse_assignment(a) for a in args.set))
+            # the file's own [sweep] table, where the command line gives no axis
+            kw = sweep.from_file(args.scenario, args.variant) if not (args.vary or args.sample) else {}
+            given = {"vary": tuple(sweep.parse_axis(a, "--vary") for a in args.vary),
+                     "sample": tuple(sweep.parse_axis(a, "--sample") for a in args.sample),
+                     "samples": args.samples, "seed": args.seed, "engine": args.engine, "duration": args.duration,
+                     "fixed": dict(parse_assignment(a) for a in args.set)}
+            defaults = {"vary": (), "sample": (), "samples": 0, "seed": 0, "engine": "physics", "duration": None,
+                        "fixed": {}}
+            kw.update({k: v for k, v in given.items() if v != defaults[k]})
+            spec = sweep.Spec(args.scenario, args.variant, **kw)
             spec.check()
             s = load(args.scenario, args.variant, changes=spec.fixed)
             out = Path(args.out or Path("results") / "sweeps" / f"{s.name}-{s.variant}")

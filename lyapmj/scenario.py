@@ -766,6 +766,7 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     trace = _read_trace(t, robot)
     holds = _read_holds(t, robot)
     physics = _read_physics(t, robot)
+    t.get("sweep", {}, dict)                    # a file's own sweeps: read by lyapmj.sweep
     t.done()
 
     controller = LyapunovController(Potential(robot, attract, terms), alpha, head.kinetic)

@@ -172,6 +172,42 @@ def _draws(seed, n, d):
     return _DRAWS[key]
 
 
+SWEEP_KEYS = {"vary", "sample", "samples", "seed", "engine", "duration", "set"}
+
+
+def from_file(scenario: str, variant: str | None = None) -> dict:
+    """The ``[sweep]`` table of a scenario file, as the keyword arguments of
+    ``Spec`` (axes parsed): ``vary = ["PATH=LO:HI:N", ...]``, ``sample =
+    ["PATH=LO:HI", ...]``, ``samples``, ``seed``, ``engine``, ``duration`` and
+    ``set = { PATH = VALUE }``. Empty where the file has none."""
+    from .scenario import number
+    table = read_dict(scenario, variant).get("sweep", {})
+    extra = sorted(set(table) - SWEEP_KEYS)
+    if extra:
+        raise ScenarioError(f"sweep.{extra[0]}", "unknown key")
+    out = {}
+    for key, option in (("vary", "--vary"), ("sample", "--sample")):
+        axes = table.get(key, [])
+        if not isinstance(axes, list) or not all(isinstance(a, str) for a in axes):
+            raise ScenarioError(f"sweep.{key}", f"a list of {'PATH=LO:HI:N' if key == 'vary' else 'PATH=LO:HI'}")
+        if axes:
+            out[key] = tuple(parse_axis(a, option) for a in axes)
+    for key in ("samples", "seed"):
+        if key in table:
+            if not isinstance(table[key], int) or isinstance(table[key], bool):
+                raise ScenarioError(f"sweep.{key}", f"a whole number, got {table[key]!r}")
+            out[key] = table[key]
+    if "engine" in table:
+        out["engine"] = str(table["engine"])
+    if "duration" in table:
+        out["duration"] = number(table["duration"], "sweep.duration")
+    if "set" in table:
+        if not isinstance(table["set"], dict):
+            raise ScenarioError("sweep.set", "a table of PATH = VALUE")
+        out["fixed"] = dict(table["set"])
+    return out
+
+
 def manifest(spec: Spec, chunk_size: int) -> dict:
     import mujoco
     import numba

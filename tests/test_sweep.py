@@ -212,3 +212,22 @@ def test_a_scene_is_rebound_only_where_nothing_it_was_built_from_changed():
     for other in (scenario.load("arm-wall", changes={"physics.force_limit": 10}), scenario.load("arm-rectangle")):
         with pytest.raises(ValueError, match="rebound"):
             scene.rebound(other)
+
+
+def test_a_file_keeps_its_sweep_in_a_sweep_table(tmp_path):
+    text = scenario.show("arm-wall") + """
+[sweep]
+vary = ["gains.alpha.theta1_dot=40:80:2"]
+duration = 0.05
+set = { "gains.alpha.theta2_dot" = 70 }
+"""
+    (tmp_path / "mine.toml").write_text(text)
+    assert scenario.load(tmp_path / "mine.toml").name == "arm-wall"      # the scenario itself ignores it
+    r = lyapmj("sweep", str(tmp_path / "mine.toml"), "--jobs", "1", "--no-figures", "--out", str(tmp_path / "out"))
+    assert r.returncode == 0, r.stderr
+    rows = pq.read_table(tmp_path / "out" / "table.parquet").to_pylist()
+    assert [r["gains.alpha.theta1_dot"] for r in rows] == [40.0, 80.0]
+    assert all(r["gains.alpha.theta2_dot"] == 70 and r["time_end"] == pytest.approx(0.05) for r in rows)
+    (tmp_path / "bad.toml").write_text(text.replace("duration = 0.05", "colour = 1"))
+    bad = lyapmj("sweep", str(tmp_path / "bad.toml"), "--out", str(tmp_path / "bad"))
+    assert bad.returncode == 2 and "sweep.colour: unknown key" in bad.stderr and not (tmp_path / "bad").exists()
