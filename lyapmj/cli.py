@@ -222,6 +222,9 @@ def main(argv=None) -> int:
             return 0
         if args.cmd == "sweep":
             from . import sweep
+            if args.scenario.endswith(".toml"):
+                # a file by its absolute path: workers (and a --resume from elsewhere) find it
+                args.scenario = str(Path(args.scenario).resolve())
             # the file's own [sweep] table, where the command line gives no axis
             kw = sweep.from_file(args.scenario, args.variant) if not (args.vary or args.sample) else {}
             given = {"vary": tuple(sweep.parse_axis(a, "--vary") for a in args.vary),

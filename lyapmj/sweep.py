@@ -257,13 +257,14 @@ def run_point(spec: Spec, run: int, changes: dict) -> list[dict]:
     outside_domain_at_start), not refused. A point whose scenario cannot be
     built at all (a target outside D(V)) is a row that says why."""
     from . import experiment
-    from .scenario import from_dict, origin, set_path
-    data = copy.deepcopy(_parsed(spec.scenario, spec.variant))
+    from .scenario import from_dict, set_path
+    data = _parsed(spec.scenario, spec.variant)
     for p, v in changes.items():
-        data = set_path(data, p, v)
+        data = set_path(data, p, v)                 # (a copy: the parsed file stays as read)
+    data = copy.deepcopy(data) if not changes else data
     data.setdefault("initial", {})["outside_domain"] = True
     try:
-        s = from_dict(data, origin(spec.scenario))
+        s = from_dict(data, _origin(spec.scenario))
     except ScenarioError as e:
         return refused_rows(run, changes, spec.engines(), str(e))
     s.changes = dict(changes)
@@ -289,6 +290,12 @@ def _scene(s):
         scene = physics.Scene(s)
     _LAST_SCENE[:] = [scene]
     return scene
+
+
+@functools.lru_cache(maxsize=4)
+def _origin(scenario):
+    from .scenario import origin
+    return origin(scenario)
 
 
 @functools.lru_cache(maxsize=4)
