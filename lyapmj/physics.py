@@ -703,12 +703,18 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
     # Runge-Kutta evaluates the forward pass at other states: there the pairs are judged afterwards
     in_step = int(m.opt.integrator) != int(mujoco.mjtIntegrator.mjINT_RK4)
     CL = np.empty((n + 1, len(scene.pairs)))
-    k, status, time = _run(tab.F, tab.I, m._address, d._address, d.qpos, d.qvel, d.ctrl, d.actuator_force, warn,
-                           warn0, dt, time, cm.qadr, cm.yaw, vm.meas_idx, vm.C_meas,
-                           vm.act_meas, vm.scale, vm.servo, vm.servo_act, cm.free_quat, cm.vadr,
-                           v_int, prev, n, scene.eq_rows, offsets, act.control_period, act.obs_noise,
-                           act.noise_seed, scene.pair_ids, in_step,
-                           t, q, v, u, V, W, qpos, qdot, tilt, a_real, act_force, eq_viol, eq_force, CL)
+    # MuJoCo's warnings become the run's verdict (with their text), not lines on stderr
+    said, previous = [], mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(said.append)
+    try:
+        k, status, time = _run(tab.F, tab.I, m._address, d._address, d.qpos, d.qvel, d.ctrl, d.actuator_force, warn,
+                               warn0, dt, time, cm.qadr, cm.yaw, vm.meas_idx, vm.C_meas,
+                               vm.act_meas, vm.scale, vm.servo, vm.servo_act, cm.free_quat, cm.vadr,
+                               v_int, prev, n, scene.eq_rows, offsets, act.control_period, act.obs_noise,
+                               act.noise_seed, scene.pair_ids, in_step,
+                               t, q, v, u, V, W, qpos, qdot, tilt, a_real, act_force, eq_viol, eq_force, CL)
+    finally:
+        mujoco.set_mju_user_warning(previous)
     left = diverged = None
     if status == NONFINITE:
         diverged = {"time": float(t[k]), "reason": "non-finite state, V or u"}
@@ -718,7 +724,8 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
         left = {"term": names[i], "time": float(t[k]), "reason": f"{where}: {names[i]} = {W[k, i]:.6g} <= 0"}
     elif status == WARNED:
         kinds = [mujoco.mjtWarning(i).name for i, w in enumerate(d.warning) if w.number]
-        diverged = {"time": float(t[k] + dt), "reason": f"MuJoCo warning {', '.join(kinds)}"}
+        diverged = {"time": float(t[k] + dt), "reason": f"MuJoCo warning {', '.join(kinds)}"
+                    + (f": {said[0]}" if said else "")}
     end = k + 1
     if in_step:                                  # the last sample was not stepped: judged here
         CL[k] = clearance(scene, qpos[k:end])[0]

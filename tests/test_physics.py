@@ -122,3 +122,17 @@ def test_the_pairs_judged_as_the_loop_steps_are_those_of_the_recorded_states(nam
     tr = physics.simulate(s, T, sc)
     np.testing.assert_array_equal(tr.clearance, physics.clearance(sc, tr.physics.qpos))
     assert len(tr.clearance) == len(tr.t) and tr.clearance.shape[1] == len(sc.pairs)
+
+
+def test_mujocos_warning_is_the_verdicts_reason_and_its_handler_is_put_back():
+    """diffdrive-1 on real wheels at the published speeds: MuJoCo gives up at
+    t = 0.537; its own words go into the verdict, not onto stderr, and
+    whatever warning handler the user had is restored."""
+    mine = []
+    mujoco.set_mju_user_warning(mine.append)
+    try:
+        tr = physics.simulate(scenario.load("diffdrive-1", "wheeled"), 0.6)
+        assert mujoco.get_mju_user_warning() is not None and mine == []
+    finally:
+        mujoco.set_mju_user_warning(None)
+    assert tr.diverged["reason"].startswith("MuJoCo warning mjWARN_BADQACC: Nan, Inf or huge value in QACC")
