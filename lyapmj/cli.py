@@ -132,10 +132,11 @@ def _parser():
                     help="a grid axis over a key path (initial.q.theta1=-1:1:21); the axes' product is run")
     sw.add_argument("--sample", action="append", default=[], metavar="PATH=LO:HI",
                     help="a sampled axis: --samples N uniform points (depending on --seed alone)")
-    sw.add_argument("--samples", type=int, default=0, help="points of the sample (with --sample)")
-    sw.add_argument("--seed", type=int, default=0, help="the sample's seed (default 0)")
+    # (options left out take the file's [sweep] table, else lyapmj.sweep.Spec's defaults)
+    sw.add_argument("--samples", type=int, default=None, help="points of the sample (with --sample)")
+    sw.add_argument("--seed", type=int, default=None, help="the sample's seed (default 0)")
     sw.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
-    sw.add_argument("--engine", choices=["kinematic", "physics", "both"], default="physics",
+    sw.add_argument("--engine", choices=["kinematic", "physics", "both"], default=None,
                     help="(default physics; the file's [sweep] table may say otherwise)")
     sw.add_argument("--duration", type=_duration, default=None, help="time units (default: the scenario's)")
     sw.add_argument("--out", default=None, help="output folder (default: results/sweeps/SCENARIO-VARIANT)")
@@ -231,9 +232,7 @@ def main(argv=None) -> int:
                      "sample": tuple(sweep.parse_axis(a, "--sample") for a in args.sample),
                      "samples": args.samples, "seed": args.seed, "engine": args.engine, "duration": args.duration,
                      "fixed": dict(parse_assignment(a) for a in args.set)}
-            defaults = {"vary": (), "sample": (), "samples": 0, "seed": 0, "engine": "physics", "duration": None,
-                        "fixed": {}}
-            kw.update({k: v for k, v in given.items() if v != defaults[k]})
+            kw.update({k: v for k, v in given.items() if v not in (None, (), {})})
             spec = sweep.Spec(args.scenario, args.variant, **kw)
             spec.check()
             s = load(args.scenario, args.variant, changes=spec.fixed)

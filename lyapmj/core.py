@@ -260,6 +260,21 @@ VALUES, SUM, ROWS = 0, 1, 2      # what _terms gives besides the margins
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _weighting(mode, beta, w, slope):
+    """A term's share of S = 1 + sum beta / W and the weight of its grad X:
+    SUM (beta / W, beta slope / W^2) for grad S's sum; ROWS (0, slope) for grad W alone."""
+    if mode == SUM:
+        return beta / w, beta / (w * w) * slope
+    return 0.0, slope
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _zeroed(g):
+    g[:] = 0.0
+    return g
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _terms(F, I, t, q, pos, jac, E, W, gS, dW, mode):
     """Every margin W_i into W (report order), from the points; then by
     ``mode``: VALUES nothing more; SUM returns S = 1 + sum beta_i / W_i and puts
@@ -282,26 +297,16 @@ def _terms(F, I, t, q, pos, jac, E, W, gS, dW, mode):
         W[i] = w
         if mode == VALUES:
             continue
-        if mode == SUM:
-            beta = F[t.b_beta + j]
-            S += beta / w
-            cw = beta / (w * w) * gb
-            g = gS
-        else:
-            cw = gb
-            g = dW[i]
-            g[:] = 0.0
+        dS, cw = _weighting(mode, F[t.b_beta + j], w, gb)
+        S += dS
+        g = gS if mode == SUM else _zeroed(dW[i])
         if f >= n2:
             g[f - n2] += cw
         else:
             for r in range(nq):
                 g[r] += cw * jac[f >> 1, f & 1, r]
     for j in range(t.nc):
-        for n in range(4):
-            p = I[t.c_pts + 4 * j + n]
-            mv = F[t.c_mov + 4 * j + n]
-            E[n, 0] = mv * pos[p, 0] + F[t.c_fix + 8 * j + 2 * n]
-            E[n, 1] = mv * pos[p, 1] + F[t.c_fix + 8 * j + 2 * n + 1]
+        _ends(F, I, j, t.c_pts, t.c_mov, t.c_fix, pos, E)
         dx, dy, sp, tp, k, par, crossing = closest(E)
         side = F[t.c_side + j]
         w = 0.5 * side * (dx * dx + dy * dy - F[t.c_r2 + j])
@@ -309,15 +314,9 @@ def _terms(F, I, t, q, pos, jac, E, W, gS, dW, mode):
         W[i] = w
         if mode == VALUES:
             continue
-        if mode == SUM:
-            beta = F[t.c_beta + j]
-            S += beta / w
-            cw = side * beta / (w * w)
-            g = gS
-        else:
-            cw = side
-            g = dW[i]
-            g[:] = 0.0
+        dS, cw = _weighting(mode, F[t.c_beta + j], w, side)
+        S += dS
+        g = gS if mode == SUM else _zeroed(dW[i])
         for n in range(4):
             mv = F[t.c_mov + 4 * j + n]
             if mv == 0.0:

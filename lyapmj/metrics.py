@@ -230,6 +230,15 @@ def _g(x):
         if isinstance(x, float) else str(x)
 
 
+def least_clearance(m: dict):
+    """(pair, distance) of the least clearance over the pairs that are not
+    intended contacts (a tip holding the bar is judged apart); (None, None)
+    where there are none."""
+    intended = m.get("intended_contacts") or {}
+    judged = {p: d for p, d in m["min_clearance"].items() if p not in intended}
+    return min(judged.items(), key=lambda kv: kv[1]) if judged else (None, None)
+
+
 def verdicts(m: dict) -> dict:
     """Every verdict of a run, decided here and only here: name -> {ok, value,
     detail}, ok True or False, or None where the verdict does not apply to
@@ -249,11 +258,9 @@ def verdicts(m: dict) -> dict:
     put("time_to_target", conv is not None and (claimed is None or conv <= ABOUT * claimed), conv,
         f"never, claimed ~{_g(claimed)}" if conv is None else f"{_g(conv)}, claimed ~{_g(claimed)}")
     put("V_non_increasing", m["V_monotone"], m["V_max_increase"], f"max rise {_g(m['V_max_increase'])}")
-    # intended contacts (a tip holding the bar) are judged apart
     intended = m.get("intended_contacts") or {}
-    judged = {p: d for p, d in m["min_clearance"].items() if p not in intended}
-    pair, worst = min(judged.items(), key=lambda kv: kv[1]) if judged else ("—", None)
-    put("contact_free", m["contact_free"], worst, f"min clearance {_g(worst)} at {pair}")
+    pair, worst = least_clearance(m)
+    put("contact_free", m["contact_free"], worst, f"min clearance {_g(worst)} at {pair or '—'}")
     if intended:
         put("keeps_intended_contact", all(g["touching_fraction"] >= KEPT for g in intended.values()),
             min(g["touching_fraction"] for g in intended.values()),

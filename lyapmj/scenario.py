@@ -171,9 +171,6 @@ class Actuation:
     mass_scale: float = 1.0
     friction_scale: float = 1.0
 
-    def is_ideal(self):
-        return self == Actuation()
-
 
 ACTUATION = tuple(f.name for f in fields(Actuation))
 
@@ -781,7 +778,7 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
 
 
 def _check_start(potential, q0, outside_ok):
-    W0 = potential.margins(q0[None])[0][0]
+    W0 = potential.values(q0[None])[0]
     if len(W0) and W0.min() <= 0 and not outside_ok:
         i = int(np.argmin(W0))
         raise ScenarioError("initial", f"the initial state is outside D(V): {potential.names[i]} = {W0[i]:.6g} "

@@ -35,7 +35,7 @@ import numpy as np
 from . import __version__
 from .errors import ArgumentError, ScenarioError
 from .experiment import ENGINES, jsonable, write_atomic
-from .metrics import VERDICTS
+from .metrics import VERDICTS, least_clearance
 from .scenario import ACTUATION, Actuation, get_path, read_dict
 
 CHUNK_SIZE = 16
@@ -230,13 +230,11 @@ def rows_of(run: int, changes: dict, metrics: dict, outside: bool) -> list[dict]
     out = []
     for engine, m in metrics.items():
         ld, dv = m["left_domain"], m["diverged"]
-        clear = m["min_clearance"]
-        judged = {p: d for p, d in clear.items() if p not in (m.get("intended_contacts") or {})}
-        pair = min(judged, key=judged.get) if judged else None
+        pair, least = least_clearance(m)
         row = {"run": run, **changes, "engine": engine, "refused": None}
         row.update({k: m["verdicts"][k]["ok"] for k in VERDICT_COLUMNS})
         row.update(final_error=m["final_error"], convergence_time=m["convergence_time"],
-                   min_clearance=judged[pair] if pair else None, min_clearance_pair=pair,
+                   min_clearance=least, min_clearance_pair=pair,
                    left_domain_term=ld["term"] if ld else None, left_domain_time=ld["time"] if ld else None,
                    diverged=dv is not None, diverged_time=dv["time"] if dv else None,
                    outside_domain_at_start=outside,
@@ -447,22 +445,37 @@ def _first_difference(a, b, where=""):
     return f"{where or 'value'} was {a!r}, now {b!r}"
 
 
+# Each run as one outcome class, in this order: started outside D(V), refused
+# (its scenario could not be built), diverged, left D(V), reached and
+# contact-free, reached with contact, not reached.
+OUTCOMES = ("started outside D(V)", "refused", "diverged", "left D(V)", "reached, contact-free",
+            "reached with contact", "not reached")
+
+
+def outcome(row: dict) -> str:
+    if row.get("refused"):
+        return "refused"
+    if row["outside_domain_at_start"]:
+        return "started outside D(V)"
+    if row["diverged"]:
+        return "diverged"
+    if row["left_domain_term"] is not None:
+        return "left D(V)"
+    if row["reaches_target"]:
+        return "reached, contact-free" if row["contact_free"] else "reached with contact"
+    return "not reached"
+
+
 def summary(table_path) -> str:
-    """One line per engine: how many runs ended how."""
+    """One line per engine: how many runs ended in each outcome class."""
     import pyarrow.parquet as pq
     t = pq.read_table(table_path).to_pylist()
     lines = []
     for e in dict.fromkeys(r["engine"] for r in t):
         rows = [r for r in t if r["engine"] == e]
-        refused = sum(r["refused"] is not None for r in rows)
-        ran = [r for r in rows if r["refused"] is None]
-        ok = sum(bool(r["reaches_target"]) and bool(r["contact_free"]) for r in ran)
-        left = sum(r["left_domain_term"] is not None for r in ran)
-        lines.append(f"{e}: {len(rows)} runs: {ok} reached the target contact-free, "
-                     f"{sum(bool(r['reaches_target']) for r in ran) - ok} reached it with contact, "
-                     f"{left} left D(V) ({sum(bool(r['outside_domain_at_start']) for r in ran)} from the start), "
-                     f"{sum(bool(r['diverged']) for r in ran)} diverged, {refused} refused")
+        counts = [sum(outcome(r) == o for r in rows) for o in OUTCOMES]
+        lines.append(f"{e}: {len(rows)} runs: " + ", ".join(f"{c} {o}" for c, o in zip(counts, OUTCOMES) if c))
     return "\n".join(lines)
 
 
-__all__ = ["Axis", "Spec", "parse_axis", "run", "run_point", "summary", "VERDICT_COLUMNS"]
+__all__ = ["Axis", "Spec", "parse_axis", "run", "run_point", "summary", "outcome", "OUTCOMES", "VERDICT_COLUMNS"]

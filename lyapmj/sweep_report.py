@@ -3,9 +3,7 @@ two axes, shares over one axis with their 95 % Wilson intervals, written to
 DIR/figures/ and DIR/report.md, DIR/report.html (the validation report's
 renderers).
 
-Outcome classes, in this order: started outside D(V), refused (its scenario
-could not be built), diverged, left D(V), reached and contact-free, reached
-with contact, not reached.
+The outcome classes are lyapmj.sweep's (``outcome``).
 """
 
 from __future__ import annotations
@@ -18,25 +16,10 @@ import numpy as np
 from .experiment import write_atomic
 from .report import render_html, render_markdown
 from .scenario import get_path, number, read_dict
+from .sweep import OUTCOMES, outcome
 
-OUTCOMES = ("started outside D(V)", "refused", "diverged", "left D(V)", "reached, contact-free",
-            "reached with contact", "not reached")
 COLORS = ("#7f7f7f", "#bcbd22", "#9467bd", "#d62728", "#2ca02c", "#ff7f0e", "#1f77b4")
 BINS = 10            # a sampled axis is cut into this many bins for its shares
-
-
-def outcome(row: dict) -> str:
-    if row.get("refused"):
-        return "refused"
-    if row["outside_domain_at_start"]:
-        return "started outside D(V)"
-    if row["diverged"]:
-        return "diverged"
-    if row["left_domain_term"] is not None:
-        return "left D(V)"
-    if row["reaches_target"]:
-        return "reached, contact-free" if row["contact_free"] else "reached with contact"
-    return "not reached"
 
 
 def wilson(k: int, n: int) -> tuple[float, float]:
