@@ -40,12 +40,14 @@ class Result:
 
 def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None,
         variant: str | None = None, search: bool = True, drift: bool = True,
-        scene: physics.Scene | None = None) -> Result:
+        scene: physics.Scene | None = None, simulated: Trajectory | None = None) -> Result:
     """Every physics run gets its kinematic reference beside it, for the drift
     (``drift=False``: not, when only physics is asked for and no drift wanted;
     no verdict depends on it). ``search``: where the target is not reached,
     look for a motion that reaches it (lyapmj.feasibility; seconds per scenario).
-    ``scene``: the scenario's Scene, if one is at hand (else it is compiled)."""
+    ``scene``: the scenario's Scene, if one is at hand (else it is compiled).
+    ``simulated``: the physics run, where it was already stepped (a sweep's
+    batch, ``physics.simulate_batch``), to be judged here."""
     s = load(scenario, variant) if isinstance(scenario, str) else scenario
     T = s.duration if duration is None else duration
     bad = [e for e in engines if e not in ENGINES]
@@ -59,7 +61,7 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     if "kinematic" in engines:
         trajs["kinematic"] = ref
     if "physics" in engines:
-        trajs["physics"] = physics.simulate(s, T, scene)
+        trajs["physics"] = simulated if simulated is not None else physics.simulate(s, T, scene)
     for e, tr in trajs.items():
         # both engines judged by one geometry: MuJoCo's signed distances
         if tr.clearance is None:                 # (physics judges its pairs as it steps)

@@ -542,69 +542,101 @@ def _apply(F, I, t, q, v, u, dt, ctrl, meas, act, scale, servo, servo_act, v_int
         v_int[c] += dt * u[c]
 
 
-# how the compiled loop stopped
+# how the compiled loop stopped (0: it goes on)
 DONE, NONFINITE, LEFT, WARNED = 1, 2, 3, 4
+
+
+@njit(cache=True, error_model="numpy")
+def _scratch(t):
+    """The per-sample scratch of ``_sample``: ``core.work``'s, then A and q at
+    the step's end (the base's servos), u at the true state, q, v and W as seen."""
+    _, gP, A, pos, jac, cs, E, gS = core.work(t)
+    return (gP, A, pos, jac, cs, E, gS, np.empty((t.nq, t.nv)), np.empty(t.nq), np.empty(t.nv),
+            np.empty(t.nq), np.empty(t.nv), np.empty(t.m))
+
+
+@njit(cache=True, error_model="numpy")
+def _sample(F, I, t, wk, k, n, time, dt, qpos, qvel, ctrl, qadr, yaw, meas, Cm, act, scale, servo, servo_act,
+            free, vadr, v_int, prev, u_cmd, period, sigma, noise, T, Q, Vl, U, Vv, W, QP, QD, tilt):
+    """Sample k of a closed loop: read and record it, judge it and, where the
+    run goes on (0 returned; else how it stopped), send u to the actuators.
+    u is computed every ``period`` samples and held in ``u_cmd`` between,
+    from q and v seen through Gaussian noise (``sigma`` times the row
+    ``k // period`` of the run's draws ``noise``); V and the margins, which
+    the verdicts judge, are always the true state's."""
+    gP, A, pos, jac, cs, E, gS, An, qn, u_true, q_seen, v_seen, W_seen = wk
+    nv, nq = t.nv, t.nq
+    q, v = Q[k], Vl[k]
+    _read(qpos, qvel, qadr, yaw, meas, Cm, v_int, prev, k > 0, q, v)
+    prev[:] = q
+    T[k] = time
+    QP[k] = qpos
+    for i in range(nq):
+        QD[k, i] = qvel[vadr[i]]
+    tl = 0.0
+    for a in free:                      # the quaternion (w, x, y, z) of a free chassis
+        x, y = qpos[a + 1], qpos[a + 2]
+        tl = max(tl, math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
+    tilt[k] = tl
+    Vv[k], _ = core.control(F, I, t, q, v, u_true, W[k], gP, A, pos, jac, cs, E, gS)
+    if k % period == 0:
+        if sigma > 0:
+            j = k // period
+            for i in range(nq):
+                q_seen[i] = q[i] + sigma * noise[j, i]
+            for c in range(nv):
+                v_seen[c] = v[c] + sigma * noise[j, nq + c]
+            core.control(F, I, t, q_seen, v_seen, u_cmd, W_seen, gP, A, pos, jac, cs, E, gS)
+        else:
+            u_cmd[:] = u_true
+    U[k] = u_cmd
+    # a non-finite state makes V non-finite, so two checks cover it
+    usum = 0.0
+    for c in range(nv):
+        usum += U[k, c]
+    if not (math.isfinite(Vv[k]) and math.isfinite(usum)):
+        return NONFINITE
+    for i in range(t.m):
+        if W[k, i] <= 0:
+            return LEFT
+    if k == n:
+        return DONE
+    _apply(F, I, t, q, v, U[k], dt, ctrl, meas, act, scale, servo, servo_act, v_int, A, An, qn)
+    return 0
+
+
+@njit(cache=True, error_model="numpy")
+def _stepped(k, dt, qvel, act_force, meas, Cm, act, scale, v, a_real, f_act):
+    """After sample k's step: the accelerations the measured velocities got
+    and their actuators' forces."""
+    for r in range(len(meas)):
+        acc = 0.0
+        for j in range(len(qvel)):
+            acc += Cm[r, j] * qvel[j]
+        a_real[k, meas[r]] = (acc - v[meas[r]]) / dt
+        f_act[k, meas[r]] = act_force[act[r]] / scale[meas[r]]
 
 
 @njit(cache=True, error_model="numpy")
 def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
          qadr, yaw, meas, Cm, act, scale, servo, servo_act, free, vadr,
-         v_int, prev, n, eq_rows, efc_offsets, period, sigma, seed, pairs, judge_in_step,
+         v_int, prev, n, eq_rows, efc_offsets, period, sigma, noise, pairs, judge_in_step,
          T, Q, Vl, U, Vv, W, QP, QD, tilt, a_real, f_act, eq_viol, eq_force, CL):
     """The closed loop's samples 0 .. n, each read, judged and (but the last)
     stepped; returns (k, status, time) with k the last sample. With
     ``judge_in_step``, every stepped sample's clearance (the judged ``pairs``)
     is taken from the kinematics its own step computed (mj_step's forward pass
     at that state, which the integrator does not touch); the caller judges the
-    last sample. u is computed
-    every ``period`` steps and held between, from q and v with Gaussian noise
-    of standard deviation ``sigma`` (seeded by ``seed``); V and the margins,
-    which the verdicts judge, are always the true state's."""
+    last sample."""
     t = core.unpack(I)
-    nv, nq = t.nv, t.nq
-    _, gP, A, pos, jac, cs, E, gS = core.work(t)
-    An = np.empty((nq, nv))
-    qn = np.empty(nq)
-    u_true, u_cmd = np.empty(nv), np.zeros(nv)
-    q_seen, v_seen, W_seen = np.empty(nq), np.empty(nv), np.empty(t.m)
-    if sigma > 0:
-        np.random.seed(seed)
+    wk = _scratch(t)
+    u_cmd = np.zeros(t.nv)
     for k in range(n + 1):
-        q, v = Q[k], Vl[k]
-        _read(qpos, qvel, qadr, yaw, meas, Cm, v_int, prev, k > 0, q, v)
-        prev[:] = q
-        T[k] = time
-        QP[k] = qpos
-        for i in range(nq):
-            QD[k, i] = qvel[vadr[i]]
-        tl = 0.0
-        for a in free:                      # the quaternion (w, x, y, z) of a free chassis
-            x, y = qpos[a + 1], qpos[a + 2]
-            tl = max(tl, math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
-        tilt[k] = tl
-        Vv[k], _ = core.control(F, I, t, q, v, u_true, W[k], gP, A, pos, jac, cs, E, gS)
-        if k % period == 0:
-            if sigma > 0:
-                for i in range(nq):
-                    q_seen[i] = q[i] + sigma * np.random.standard_normal()
-                for c in range(nv):
-                    v_seen[c] = v[c] + sigma * np.random.standard_normal()
-                core.control(F, I, t, q_seen, v_seen, u_cmd, W_seen, gP, A, pos, jac, cs, E, gS)
-            else:
-                u_cmd[:] = u_true
-        U[k] = u_cmd
-        # a non-finite state makes V non-finite, so two checks cover it
-        usum = 0.0
-        for c in range(nv):
-            usum += U[k, c]
-        if not (math.isfinite(Vv[k]) and math.isfinite(usum)):
-            return k, NONFINITE, time
-        for i in range(t.m):
-            if W[k, i] <= 0:
-                return k, LEFT, time
-        if k == n:
-            return k, DONE, time
-        _apply(F, I, t, q, v, U[k], dt, ctrl, meas, act, scale, servo, servo_act, v_int, A, An, qn)
+        status = _sample(F, I, t, wk, k, n, time, dt, qpos, qvel, ctrl, qadr, yaw, meas, Cm, act, scale, servo,
+                         servo_act, free, vadr, v_int, prev, u_cmd, period, sigma, noise, T, Q, Vl, U, Vv, W, QP,
+                         QD, tilt)
+        if status:
+            return k, status, time
         _mj_step(maddr, daddr)
         time += dt
         w = 0
@@ -614,12 +646,7 @@ def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
             # MuJoCo has reset the state it found unstable: the run ends at
             # the last good sample
             return k, WARNED, time
-        for r in range(len(meas)):
-            acc = 0.0
-            for j in range(len(qvel)):
-                acc += Cm[r, j] * qvel[j]
-            a_real[k, meas[r]] = (acc - v[meas[r]]) / dt
-            f_act[k, meas[r]] = act_force[act[r]] / scale[meas[r]]
+        _stepped(k, dt, qvel, act_force, meas, Cm, act, scale, Vl[k], a_real, f_act)
         if eq_rows:
             eq_viol[k], eq_force[k] = _equality(daddr, efc_offsets, eq_rows)
         if judge_in_step:
@@ -665,6 +692,82 @@ class Loop:
                vm.servo_act, self.v_int, self._A, self._An, self._qn)
 
 
+def _records(runs, n, scene):
+    """What ``runs`` runs of a scene record at their samples 0 .. n (a leading axis of runs)."""
+    s, m = scene.scenario, scene.model
+    nq, nv, nm = len(s.q0), len(s.v0), len(s.potential.names)
+    return dict(t=np.empty((runs, n + 1)), q=np.empty((runs, n + 1, nq)), v=np.empty((runs, n + 1, nv)),
+                u=np.zeros((runs, n + 1, nv)), V=np.empty((runs, n + 1)), W=np.empty((runs, n + 1, nm)),
+                qpos=np.empty((runs, n + 1, m.nq)),
+                qdot=np.empty((runs, n + 1, nq)),            # the coordinates' rates as MuJoCo moves them
+                tilt=np.zeros((runs, n + 1)),
+                a_real=np.full((runs, n + 1, nv), np.nan),   # internal velocities have none
+                act_force=np.zeros((runs, n + 1, nv)),
+                eq_viol=np.zeros((runs, n + 1)),   # largest |violation| of an equality row (closed chains)
+                eq_force=np.zeros((runs, n + 1)),  # norm of the equality constraint forces
+                CL=np.empty((runs, n + 1, len(scene.pairs))))
+
+
+def _draws(scene, n):
+    """The observation noise's standard normal draws of a run of n steps, a
+    row (q then v) per computation of u; none without noise. From numpy's
+    generator seeded by the run's seed: a run and a batch read the same draws."""
+    act, s = scene.actuation, scene.scenario
+    rows = n // act.control_period + 1 if act.obs_noise > 0 else 0
+    return np.random.default_rng(act.noise_seed).standard_normal((rows, len(s.q0) + len(s.v0)))
+
+
+def _judged_in_step(m):
+    # Runge-Kutta evaluates the forward pass at other states: there the pairs are judged afterwards
+    return int(m.opt.integrator) != int(mujoco.mjtIntegrator.mjINT_RK4)
+
+
+def _trajectory(scene, rec, k, status, warned, said):
+    """The Trajectory of a run that stopped at sample k with ``status`` (its
+    records ``rec``; ``warned``: the kinds of MuJoCo warning it raised,
+    ``said``: their text)."""
+    m, names = scene.model, scene.scenario.potential.names
+    t, W = rec["t"], rec["W"]
+    dt = m.opt.timestep
+    left = diverged = None
+    if status == NONFINITE:
+        diverged = {"time": float(t[k]), "reason": "non-finite state, V or u"}
+    elif status == LEFT:
+        i = int(np.argmin(W[k]))
+        where = "initial state outside D(V)" if k == 0 else "the physics state left D(V)"
+        left = {"term": names[i], "time": float(t[k]), "reason": f"{where}: {names[i]} = {W[k, i]:.6g} <= 0"}
+    elif status == WARNED:
+        diverged = {"time": float(t[k] + dt), "reason": f"MuJoCo warning {', '.join(warned)}"
+                    + (f": {said[0]}" if said else "")}
+    end = k + 1
+    CL = rec["CL"]
+    if _judged_in_step(m):                       # the last sample was not stepped: judged here
+        CL[k] = clearance(scene, rec["qpos"][k:end])[0]
+    else:
+        CL = clearance(scene, rec["qpos"][:end])
+    r = {key: a[:end] for key, a in rec.items()}
+    return Trajectory(
+        engine="physics", t=r["t"], q=r["q"], v=r["v"], u=r["u"], V=r["V"], W=r["W"],
+        left_domain=left, diverged=diverged, clearance=CL[:end],
+        physics=PhysicsRecord(a_real=r["a_real"], qpos=r["qpos"], qdot=r["qdot"], platform_tilt=r["tilt"],
+                              actuator_force=r["act_force"], equality_violation=r["eq_viol"],
+                              equality_force=r["eq_force"], timestep=dt,
+                              integrator=mujoco.mjtIntegrator(m.opt.integrator).name))
+
+
+class _Warnings:
+    """MuJoCo's warnings, while a loop runs, as text for the verdict's reason
+    instead of lines on stderr; the user's handler is put back after."""
+
+    def __enter__(self):
+        self.said, self._previous = [], mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(self.said.append)
+        return self.said
+
+    def __exit__(self, *exc):
+        mujoco.set_mju_user_warning(self._previous)
+
+
 def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData | None = None) -> Trajectory:
     """The closed loop from the scenario's initial state for ``duration``.
     ``data``: an MjData of the scene to run in (set to the initial state
@@ -677,67 +780,174 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
         d = data
     dt = m.opt.timestep
     n = int(round(duration / dt))
-    nq, nv, nm = len(scenario.q0), len(scenario.v0), len(scenario.potential.names)
-    t = np.empty(n + 1)
-    q = np.empty((n + 1, nq))
-    v = np.empty((n + 1, nv))
-    u = np.zeros((n + 1, nv))
-    a_real = np.full((n + 1, nv), np.nan)          # internal velocities have none
-    qdot = np.empty((n + 1, nq))                   # the coordinates' rates as MuJoCo moves them
-    qpos = np.empty((n + 1, m.nq))
-    tilt = np.zeros(n + 1)
-    eq_viol = np.zeros(n + 1)          # largest |violation| of an equality row (closed chains)
-    eq_force = np.zeros(n + 1)         # norm of the equality constraint forces
-    act_force = np.zeros((n + 1, nv))
-    V = np.empty(n + 1)
-    W = np.empty((n + 1, nm))
-    v_int = np.asarray(scenario.v0, float).copy()
-    prev = np.zeros(nq)
-    warn = d.warning.number
-    warn0 = _warnings(d)
-    names = scenario.potential.names
-    time = float(d.time)
-
+    rec = {key: a[0] for key, a in _records(1, n, scene).items()}
+    v_int = np.asarray(scenario.v0, float).copy()     # the internal velocities' own state
     offsets = scene.efc_offsets if scene.eq_rows else np.zeros(2, np.int64)
     cm, vm, act = scene.coords, scene.velocities, scene.actuation
-    # Runge-Kutta evaluates the forward pass at other states: there the pairs are judged afterwards
-    in_step = int(m.opt.integrator) != int(mujoco.mjtIntegrator.mjINT_RK4)
-    CL = np.empty((n + 1, len(scene.pairs)))
-    # MuJoCo's warnings become the run's verdict (with their text), not lines on stderr
-    said, previous = [], mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(said.append)
-    try:
-        k, status, time = _run(tab.F, tab.I, m._address, d._address, d.qpos, d.qvel, d.ctrl, d.actuator_force, warn,
-                               warn0, dt, time, cm.qadr, cm.yaw, vm.meas_idx, vm.C_meas,
-                               vm.act_meas, vm.scale, vm.servo, vm.servo_act, cm.free_quat, cm.vadr,
-                               v_int, prev, n, scene.eq_rows, offsets, act.control_period, act.obs_noise,
-                               act.noise_seed, scene.pair_ids, in_step,
-                               t, q, v, u, V, W, qpos, qdot, tilt, a_real, act_force, eq_viol, eq_force, CL)
-    finally:
-        mujoco.set_mju_user_warning(previous)
-    left = diverged = None
-    if status == NONFINITE:
-        diverged = {"time": float(t[k]), "reason": "non-finite state, V or u"}
-    elif status == LEFT:
-        i = int(np.argmin(W[k]))
-        where = "initial state outside D(V)" if k == 0 else "the physics state left D(V)"
-        left = {"term": names[i], "time": float(t[k]), "reason": f"{where}: {names[i]} = {W[k, i]:.6g} <= 0"}
-    elif status == WARNED:
-        kinds = [mujoco.mjtWarning(i).name for i, w in enumerate(d.warning) if w.number]
-        diverged = {"time": float(t[k] + dt), "reason": f"MuJoCo warning {', '.join(kinds)}"
-                    + (f": {said[0]}" if said else "")}
-    end = k + 1
-    if in_step:                                  # the last sample was not stepped: judged here
-        CL[k] = clearance(scene, qpos[k:end])[0]
-    else:
-        CL = clearance(scene, qpos[:end])
-    return Trajectory(
-        engine="physics", t=t[:end], q=q[:end], v=v[:end], u=u[:end], V=V[:end], W=W[:end],
-        left_domain=left, diverged=diverged, clearance=CL[:end],
-        physics=PhysicsRecord(a_real=a_real[:end], qpos=qpos[:end], qdot=qdot[:end], platform_tilt=tilt[:end],
-                              actuator_force=act_force[:end], equality_violation=eq_viol[:end],
-                              equality_force=eq_force[:end], timestep=dt,
-                              integrator=mujoco.mjtIntegrator(m.opt.integrator).name))
+    with _Warnings() as said:
+        k, status, _ = _run(tab.F, tab.I, m._address, d._address, d.qpos, d.qvel, d.ctrl, d.actuator_force,
+                            d.warning.number, _warnings(d), dt, float(d.time), cm.qadr, cm.yaw, vm.meas_idx,
+                            vm.C_meas, vm.act_meas, vm.scale, vm.servo, vm.servo_act, cm.free_quat, cm.vadr,
+                            v_int, np.zeros(len(cm.qadr)), n, scene.eq_rows, offsets, act.control_period,
+                            act.obs_noise, _draws(scene, n), scene.pair_ids, _judged_in_step(m),
+                            rec["t"], rec["q"], rec["v"], rec["u"], rec["V"], rec["W"], rec["qpos"], rec["qdot"],
+                            rec["tilt"], rec["a_real"], rec["act_force"], rec["eq_viol"], rec["eq_force"],
+                            rec["CL"])
+    warned = [mujoco.mjtWarning(i).name for i, w in enumerate(d.warning) if w.number]
+    return _trajectory(scene, rec, k, status, warned, said)
+
+
+# ------------------------------------------------------ the batched loop ----
+# A sweep's runs of one model can step together in one mujoco.batch.Batch:
+# the compiled ``_tick`` reads every run's state from the batch's live
+# arrays, records and judges it (the same ``_sample`` and ``_stepped`` as
+# ``_run``) and writes its controls; the batch then steps the runs still
+# going. Each run keeps its own model (its actuation), so a run in a batch is
+# the run alone, state for state.
+
+@njit(cache=True, error_model="numpy")
+def _tick(k, F, I, maddr, sdaddr, sxpos, sxmat, qpos, qvel, ctrl, act_force, gxpos, gxmat, warn, warn0,
+          dt, time, n, status, end, qadr, yaw, meas, Cm, act, scale, servo, servo_act, free, vadr,
+          v_int, prev, u_cmd, period, sigma, noise, pairs,
+          T, Q, Vl, U, Vv, W, QP, QD, tilt, a_real, f_act, CL):
+    """Step k of a batch: for every run still going, the end of its step
+    k - 1 (its warnings, its accelerations and forces, its clearance from the
+    kinematics that step computed, judged in the scratch MjData ``sdaddr``),
+    then its sample k. Returns the runs to step now."""
+    t = core.unpack(I)
+    wk = _scratch(t)
+    go = np.empty(len(status), np.int64)
+    ng = 0
+    for b in range(len(status)):
+        if status[b]:
+            continue
+        if k > 0:
+            time[b] += dt[b]
+            w = 0
+            for i in range(warn.shape[1]):
+                w += warn[b, i]
+            if w != warn0[b]:
+                status[b], end[b] = WARNED, k - 1
+                continue
+            _stepped(k - 1, dt[b], qvel[b], act_force[b], meas, Cm, act, scale, Vl[b, k - 1], a_real[b], f_act[b])
+            for j in range(pairs.shape[0]):
+                for g in (pairs[j, 0], pairs[j, 1]):
+                    sxpos[g] = gxpos[b, g]
+                    sxmat[g] = gxmat[b, g]
+                CL[b, k - 1, j] = _mj_geomDistance(maddr[b], sdaddr, pairs[j, 0], pairs[j, 1], DISTMAX, 0)
+        st = _sample(F[b], I, t, wk, k, n[b], time[b], dt[b], qpos[b], qvel[b], ctrl[b], qadr, yaw, meas, Cm,
+                     act, scale, servo, servo_act, free, vadr, v_int[b], prev[b], u_cmd[b], period[b], sigma[b],
+                     noise[b], T[b], Q[b], Vl[b], U[b], Vv[b], W[b], QP[b], QD[b], tilt[b])
+        if st:
+            status[b], end[b] = st, k
+        else:
+            go[ng] = b
+            ng += 1
+    return go[:ng]
+
+
+def _batch_key(scene):
+    """What the runs of one batch share: the model's layout and names, how
+    the scenario meets it and the controller's structure (its integer table);
+    each run may differ in its numbers (gains, targets, initial state,
+    actuation). None where a run cannot join a batch: closed chains (the
+    batch does not give the equality rows' forces) and Runge-Kutta (whose
+    forward passes are at other states than the samples)."""
+    m, s = scene.model, scene.scenario
+    if scene.eq_rows or not _judged_in_step(m):
+        return None
+    cm, vm = scene.coords, scene.velocities
+    parts = (cm.qadr, cm.yaw, cm.free_quat, cm.vadr, vm.meas_idx, vm.C_meas, vm.act_meas, vm.scale, vm.servo,
+             vm.servo_act, scene.pair_ids, s.controller.tables.I)
+    return (str(s.scene), m.nq, m.nv, m.na, m.nu, m.ngeom, len(s.controller.tables.F),
+            tuple(np.ascontiguousarray(a).tobytes() for a in parts))
+
+
+def simulate_batch(scenarios, duration, scenes=None, threads=1) -> list[Trajectory]:
+    """``simulate`` for each scenario: the runs that share a model and a
+    controller structure (``_batch_key``) step together in one
+    mujoco.batch.Batch on ``threads`` threads, the others alone. Each
+    Trajectory equals the one ``simulate`` gives, state for state.
+    ``duration`` None: each scenario's own."""
+    scenes = list(scenes) if scenes is not None else [Scene(s) for s in scenarios]
+    out = [None] * len(scenes)
+    groups = {}
+    for i, sc in enumerate(scenes):
+        groups.setdefault(_batch_key(sc), []).append(i)
+    for key, ids in groups.items():
+        if key is None or len(ids) == 1:
+            for i in ids:
+                sc = scenes[i]
+                out[i] = simulate(sc.scenario, sc.scenario.duration if duration is None else duration, sc)
+        else:
+            for i, tr in zip(ids, _simulate_together([scenes[i] for i in ids], duration, threads)):
+                out[i] = tr
+    return out
+
+
+def _simulate_together(scenes, duration, threads):
+    from mujoco.batch import Batch, SimulationError
+    B = len(scenes)
+    first = scenes[0]
+    ns = np.array([int(round((sc.scenario.duration if duration is None else duration) / sc.model.opt.timestep))
+                   for sc in scenes], np.int64)
+    N = int(ns.max())
+    rec = _records(B, N, first)
+    b = Batch(first.model, B, nthread=threads)
+    b.set_models([sc.model for sc in scenes])
+    qpos, qvel, act_state = b.bind("qpos"), b.bind("qvel"), b.bind("act")
+    for i, sc in enumerate(scenes):
+        d = sc.data_at(sc.scenario.q0, sc.scenario.v0)
+        qpos[i], qvel[i], act_state[i] = d.qpos, d.qvel, d.act
+    ctrl, act_force = b.bind("ctrl"), b.bind("actuator_force")
+    gxpos, gxmat = b.bind("geom_xpos"), b.bind("geom_xmat")
+    number = b.warning[:, :, 1]                   # mjWarningStat: (lastinfo, number)
+    warn0 = number.sum(axis=1).astype(np.int64)
+    scratch = mujoco.MjData(first.model)
+    draws = [_draws(sc, int(n)) for sc, n in zip(scenes, ns)]
+    noise = np.zeros((B, max(len(x) for x in draws), len(first.scenario.q0) + len(first.scenario.v0)))
+    for i, x in enumerate(draws):
+        noise[i, :len(x)] = x
+    F = np.stack([sc.scenario.controller.tables.F for sc in scenes])
+    cm, vm = first.coords, first.velocities
+    status, end = np.zeros(B, np.int64), np.zeros(B, np.int64)
+    args = (F, first.scenario.controller.tables.I, np.array([sc.model._address for sc in scenes], np.int64),
+            scratch._address, scratch.geom_xpos, scratch.geom_xmat, qpos, qvel, ctrl, act_force, gxpos, gxmat)
+    run_args = (np.array([sc.model.opt.timestep for sc in scenes]), np.zeros(B), ns, status, end,
+                cm.qadr, cm.yaw, vm.meas_idx, vm.C_meas, vm.act_meas, vm.scale, vm.servo, vm.servo_act,
+                cm.free_quat, cm.vadr, np.stack([np.asarray(sc.scenario.v0, float) for sc in scenes]),
+                np.zeros((B, len(cm.qadr))), np.zeros((B, len(first.scenario.v0))),
+                np.array([sc.actuation.control_period for sc in scenes], np.int64),
+                np.array([sc.actuation.obs_noise for sc in scenes]), noise, first.pair_ids,
+                rec["t"], rec["q"], rec["v"], rec["u"], rec["V"], rec["W"], rec["qpos"], rec["qdot"],
+                rec["tilt"], rec["a_real"], rec["act_force"], rec["CL"])
+    said_by = [[] for _ in range(B)]
+    with _Warnings() as said:
+        for k in range(N + 1):
+            go = _tick(k, *args, number, warn0, *run_args)
+            if said:
+                # MuJoCo's text names no run: it is a run's where that run
+                # alone warned, or where every run that warned was told the same
+                warned = np.flatnonzero((status == WARNED) & (end == k - 1))
+                if len(warned) == 1 or len(set(said)) == 1:
+                    for i in warned:
+                        said_by[i] += said[:1] if len(warned) > 1 else said
+                said.clear()
+            if not len(go):
+                break
+            try:
+                b.step(go)
+            except SimulationError as e:
+                # an error of MuJoCo's own ends those runs where their last step began
+                for i in e.ids:
+                    status[i], end[i] = WARNED, k
+                    said_by[i].append(b.error(int(i)))
+    out = []
+    for i, sc in enumerate(scenes):
+        warned = [mujoco.mjtWarning(w).name for w in np.flatnonzero(number[i])]
+        out.append(_trajectory(sc, {key: a[i] for key, a in rec.items()}, int(end[i]), int(status[i]),
+                               warned, said_by[i]))
+    return out
 
 
 @njit(cache=True, error_model="numpy")

@@ -249,12 +249,11 @@ def refused_rows(run: int, changes: dict, engines, why: str) -> list[dict]:
     return [{"run": run, **changes, "engine": e, "refused": why} for e in engines]
 
 
-def run_point(spec: Spec, run: int, changes: dict) -> list[dict]:
-    """One run of the sweep: ``lyapmj run --set`` with ``changes``, but for
-    one thing: a start outside D(V) is judged (its row says
+def _built(spec: Spec, changes: dict):
+    """The scenario of a sweep's point, as ``lyapmj run --set`` builds it but
+    for one thing: a start outside D(V) is judged (its row says
     outside_domain_at_start), not refused. A point whose scenario cannot be
-    built at all (a target outside D(V)) is a row that says why."""
-    from . import experiment
+    built at all (a target outside D(V)) gives the reason instead."""
     from .scenario import from_dict, set_path
     data = _parsed(spec.scenario, spec.variant)
     for p, v in changes.items():
@@ -264,11 +263,22 @@ def run_point(spec: Spec, run: int, changes: dict) -> list[dict]:
     try:
         s = from_dict(data, _origin(spec.scenario))
     except ScenarioError as e:
-        return refused_rows(run, changes, spec.engines(), str(e))
+        return str(e)
     s.changes = dict(changes)
+    return s
+
+
+def run_point(spec: Spec, run: int, changes: dict, simulated=None, scene=None) -> list[dict]:
+    """One run of the sweep: its rows. ``simulated``: its physics run, where
+    the chunk stepped it in a batch (with its ``scene``)."""
+    from . import experiment
+    s = scene.scenario if scene is not None else _built(spec, changes)
+    if isinstance(s, str):
+        return refused_rows(run, changes, spec.engines(), s)
     W0 = s.potential.values(s.q0[None])[0]
     # (no drift: no column of the table uses it, and no verdict)
-    res = experiment.run(s, spec.engines(), spec.duration, search=False, drift=False, scene=_scene(s))
+    res = experiment.run(s, spec.engines(), spec.duration, search=False, drift=False,
+                         scene=scene or _scene(s), simulated=simulated)
     return rows_of(run, changes, res.metrics, bool(len(W0) and not np.all(W0 > 0)))
 
 
@@ -302,9 +312,28 @@ def _parsed(scenario, variant):
     return read_dict(scenario, variant)
 
 
-def run_chunk(spec: Spec, k: int, chunk_size: int) -> list[dict]:
+def run_chunk(spec: Spec, k: int, chunk_size: int, batch: bool = False) -> list[dict]:
+    """The rows of chunk k, each run judged as ``lyapmj run`` judges it.
+    Each physics run is stepped by the compiled closed loop of ``lyapmj run``
+    or, with ``batch``, the chunk's runs step together in mujoco.batch.Batch
+    (``physics.simulate_batch``; each run state for state what it is alone,
+    so the rows are the same)."""
+    from . import physics
     lo, hi = k * chunk_size, min(spec.n_runs, (k + 1) * chunk_size)
-    return [r for i in range(lo, hi) for r in run_point(spec, i, spec.point(i))]
+    points = [(i, spec.point(i)) for i in range(lo, hi)]
+    built = [_built(spec, ch) for _, ch in points]
+    scenes = [None if isinstance(s, str) else _scene(s) for s in built]
+    simulated = [None] * len(points)
+    if batch and "physics" in spec.engines():
+        ran = [j for j, sc in enumerate(scenes) if sc is not None]
+        for j, tr in zip(ran, physics.simulate_batch([scenes[j].scenario for j in ran], spec.duration,
+                                                     [scenes[j] for j in ran])):
+            simulated[j] = tr
+    rows = []
+    for (i, ch), s, sc, tr in zip(points, built, scenes, simulated):
+        rows += (refused_rows(i, ch, spec.engines(), s) if isinstance(s, str)
+                 else run_point(spec, i, ch, simulated=tr, scene=sc))
+    return rows
 
 
 # ------------------------------------------------------------ the files ----
@@ -332,12 +361,14 @@ def _parquet_bytes(table) -> bytes:
 
 
 def run(spec: Spec, out: Path, *, jobs: int = 1, chunk_size: int = CHUNK_SIZE, resume: bool = False,
-        progress: bool = False, dask: str | None = None) -> Path:
+        progress: bool = False, dask: str | None = None, batch: bool = False) -> Path:
     """The sweep into ``out``; returns the table's path. Refuses (one line, nothing
     written) a bad spec, or a folder that holds another sweep. ``dask``: the
     address of a dask.distributed scheduler to send the chunks to (its
     workers load the scenario and build their models themselves; this
-    process writes each chunk once, when its result arrives)."""
+    process writes each chunk once, when its result arrives). ``batch``: step
+    each chunk's physics runs together in mujoco.batch.Batch (the same table;
+    slower per run on the CPUs measured, see benchmarks/bench.py)."""
     import pyarrow.parquet as pq
     if chunk_size < 1:
         raise ArgumentError("--chunk-size", f"must be >= 1, got {chunk_size}")
@@ -372,15 +403,15 @@ def run(spec: Spec, out: Path, *, jobs: int = 1, chunk_size: int = CHUNK_SIZE, r
 
     try:
         if dask is not None:
-            _on_dask(dask, spec, todo, chunk_size, done)
+            _on_dask(dask, spec, todo, chunk_size, done, batch)
         elif jobs <= 1 or len(todo) <= 1:
             for k in todo:
-                done(k, run_chunk(spec, k, chunk_size))
+                done(k, run_chunk(spec, k, chunk_size, batch))
         else:
             from concurrent.futures import ProcessPoolExecutor, as_completed
             pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)))
             try:
-                futures = {pool.submit(run_chunk, spec, k, chunk_size): k for k in todo}
+                futures = {pool.submit(run_chunk, spec, k, chunk_size, batch): k for k in todo}
                 for f in as_completed(futures):
                     done(futures[f], f.result())
             finally:
@@ -411,7 +442,7 @@ def _check_room(out: Path, spec: Spec):
                                       f"{free / 1e9:.3g} GB free under {p}")
 
 
-def _on_dask(address, spec, todo, chunk_size, done):
+def _on_dask(address, spec, todo, chunk_size, done, batch=False):
     """The chunks on a dask.distributed cluster. Each task's key names the
     sweep (its manifest's digest) and the chunk, so a chunk is one task: one
     that a lost worker took down is run again by the scheduler, and its
@@ -427,7 +458,7 @@ def _on_dask(address, spec, todo, chunk_size, done):
     except (OSError, TimeoutError, ValueError) as e:
         raise ArgumentError("--dask", f"no scheduler at {address!r}: {e}") from None
     with client:
-        futures = {client.submit(run_chunk, spec, k, chunk_size, key=f"lyapmj-sweep-{tag}-chunk-{k:05d}",
+        futures = {client.submit(run_chunk, spec, k, chunk_size, batch, key=f"lyapmj-sweep-{tag}-chunk-{k:05d}",
                                  retries=2): k for k in todo}
         for f in as_completed(futures):
             done(futures[f], f.result())
