@@ -14,7 +14,9 @@
 5. a physics sweep (``lyapmj sweep``, verdicts included, the whole command)
    of 2048 arm-wall runs over 2 time units against open-loop stepping of the
    same model from the same state with ``mujoco.batch.Batch`` on the same
-   threads; and runs per second per core of a sweep on every kind of scene;
+   threads, its runs stepped alone and stepped together in one Batch per
+   chunk (``--batch``); and runs per second per core of a sweep on every
+   kind of scene;
 6. with ``--validate``: ``lyapmj validate`` (every scenario and variant, both
    engines, figures and searches, no video), first with an empty compilation
    cache, then with the cache the first run left.
@@ -103,17 +105,18 @@ def render_cost(name="arm-wall"):
     return t_phys, t_vid, info
 
 
-def sweep_rate(name, variant, axis, runs, T, jobs):
+def sweep_rate(name, variant, axis, runs, T, jobs, batch=False):
     """(runs per second, physics steps per second) of a physics sweep: the
     whole of ``sweep.run``. Steps are counted from each row's end time, so
-    runs that end early (a verdict) do not flatter the rate."""
+    runs that end early (a verdict) do not flatter the rate. ``batch``: each
+    chunk's runs stepped together in mujoco.batch.Batch."""
     import pyarrow.parquet as pq
     from lyapmj import sweep
     spec = sweep.Spec(name, variant, vary=(sweep.parse_axis(f"{axis}:{runs}", "--vary"),), duration=T)
     dt = physics.Scene(scenario.load(name, variant)).model.opt.timestep
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        table = sweep.run(spec, Path(tmp) / "sweep", jobs=jobs, chunk_size=max(1, runs // (4 * jobs)))
+        table = sweep.run(spec, Path(tmp) / "sweep", jobs=jobs, chunk_size=max(1, runs // (4 * jobs)), batch=batch)
         wall = time.perf_counter() - t0
         steps = sum(round(t / dt) for t in pq.read_table(table)["time_end"].to_pylist())
     return runs / wall, steps / wall
@@ -198,12 +201,16 @@ def main():
           f"{info['backend']}): {t_vid:.2f} s against its physics run {t_phys:.2f} s = {t_vid / t_phys:.2f} x")
 
     jobs = os.cpu_count() or 1
-    sweep_rate("arm-wall", None, "gains.alpha.theta1_dot=60:120", 8, 0.1, 1)      # compile in this process
+    for batch in (False, True):                                                  # compile in this process
+        sweep_rate("arm-wall", None, "gains.alpha.theta1_dot=60:120", 8, 0.1, 1, batch)
     rate, steps = sweep_rate("arm-wall", None, "gains.alpha.theta1_dot=60:120", 2048, 2.0, jobs)
+    _, b_steps = sweep_rate("arm-wall", None, "gains.alpha.theta1_dot=60:120", 2048, 2.0, jobs, batch=True)
     _, open_steps = batch_open_loop("arm-wall", 2048, 2.0, jobs)
     print(f"\na physics sweep of 2048 arm-wall runs over 2 units (alpha_1 from 60 to 120), {jobs} processes: "
           f"{rate:.1f} runs/s, {steps / 1e6:.3f} M steps/s; open-loop mujoco.batch.Batch of the same model and "
           f"state on {jobs} threads: {open_steps / 1e6:.3f} M steps/s: {steps / open_steps:.0%} of it (target >= 50 %)")
+    print(f"  the same sweep with each chunk's runs stepped together in mujoco.batch.Batch (--batch): "
+          f"{b_steps / 1e6:.3f} M steps/s: {b_steps / open_steps:.0%} of open loop, {b_steps / steps:.2f} x the runs alone")
     print("physics sweeps, one process (64 runs over 2 units): runs and steps per second per core")
     for name, variant, axis in (("arm-wall", None, "gains.alpha.theta1_dot=60:120"),
                                 ("dual-arm-bar", "cooperative", "gains.alpha.arm1_theta1_dot=80:120"),

@@ -143,6 +143,8 @@ def _parser():
     sw.add_argument("--jobs", type=_jobs, default=os.cpu_count() or 1, help="worker processes (default: one per core)")
     sw.add_argument("--chunk-size", type=_jobs, default=None, help="runs per chunk file (default 16)")
     sw.add_argument("--resume", action="store_true", help="finish an interrupted sweep in the same --out")
+    sw.add_argument("--batch", action="store_true",
+                    help="step each chunk's physics runs together in mujoco.batch.Batch (the same table)")
     sw.add_argument("--dask", default=None, metavar="ADDRESS",
                     help="send the chunks to a dask.distributed scheduler (tcp://host:8786) instead of --jobs")
     sw.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
@@ -239,7 +241,8 @@ def main(argv=None) -> int:
             out = Path(args.out or Path("results") / "sweeps" / f"{s.name}-{s.variant}")
             _check_writable(out)
             table = sweep.run(spec, out, jobs=args.jobs, chunk_size=args.chunk_size or sweep.CHUNK_SIZE,
-                              resume=args.resume, progress=not args.quiet and sys.stderr.isatty(), dask=args.dask)
+                              resume=args.resume, progress=not args.quiet and sys.stderr.isatty(), dask=args.dask,
+                              batch=args.batch)
             if args.figures:
                 from . import sweep_report
                 sweep_report.write(out, table)

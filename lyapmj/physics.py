@@ -555,16 +555,22 @@ def _scratch(t):
             np.empty(t.nq), np.empty(t.nv), np.empty(t.m))
 
 
-@njit(cache=True, error_model="numpy")
-def _sample(F, I, t, wk, k, n, time, dt, qpos, qvel, ctrl, qadr, yaw, meas, Cm, act, scale, servo, servo_act,
-            free, vadr, v_int, prev, u_cmd, period, sigma, noise, T, Q, Vl, U, Vv, W, QP, QD, tilt):
+# inlined where it is called: a call would cost a reference count on every
+# array it is given, each step (and numba inlines at most 32 arguments, so
+# the maps and the records come as tuples)
+@njit(cache=True, error_model="numpy", inline="always")
+def _sample(F, I, t, wk, k, n, time, dt, qpos, qvel, ctrl, maps, v_int, prev, u_cmd, period, sigma, noise, rec):
     """Sample k of a closed loop: read and record it, judge it and, where the
     run goes on (0 returned; else how it stopped), send u to the actuators.
+    ``maps``: the scene's (qadr, yaw, meas, Cm, act, scale, servo, servo_act,
+    free, vadr); ``rec``: the run's records (T, Q, V, U, V, W, qpos, qdot, tilt).
     u is computed every ``period`` samples and held in ``u_cmd`` between,
     from q and v seen through Gaussian noise (``sigma`` times the row
     ``k // period`` of the run's draws ``noise``); V and the margins, which
     the verdicts judge, are always the true state's."""
     gP, A, pos, jac, cs, E, gS, An, qn, u_true, q_seen, v_seen, W_seen = wk
+    qadr, yaw, meas, Cm, act, scale, servo, servo_act, free, vadr = maps
+    T, Q, Vl, U, Vv, W, QP, QD, tilt = rec
     nv, nq = t.nv, t.nq
     q, v = Q[k], Vl[k]
     _read(qpos, qvel, qadr, yaw, meas, Cm, v_int, prev, k > 0, q, v)
@@ -605,7 +611,7 @@ def _sample(F, I, t, wk, k, n, time, dt, qpos, qvel, ctrl, qadr, yaw, meas, Cm, 
     return 0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _stepped(k, dt, qvel, act_force, meas, Cm, act, scale, v, a_real, f_act):
     """After sample k's step: the accelerations the measured velocities got
     and their actuators' forces."""
@@ -631,10 +637,11 @@ def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
     t = core.unpack(I)
     wk = _scratch(t)
     u_cmd = np.zeros(t.nv)
+    maps = (qadr, yaw, meas, Cm, act, scale, servo, servo_act, free, vadr)
+    rec = (T, Q, Vl, U, Vv, W, QP, QD, tilt)
     for k in range(n + 1):
-        status = _sample(F, I, t, wk, k, n, time, dt, qpos, qvel, ctrl, qadr, yaw, meas, Cm, act, scale, servo,
-                         servo_act, free, vadr, v_int, prev, u_cmd, period, sigma, noise, T, Q, Vl, U, Vv, W, QP,
-                         QD, tilt)
+        status = _sample(F, I, t, wk, k, n, time, dt, qpos, qvel, ctrl, maps, v_int, prev, u_cmd, period, sigma,
+                         noise, rec)
         if status:
             return k, status, time
         _mj_step(maddr, daddr)
@@ -816,6 +823,7 @@ def _tick(k, F, I, maddr, sdaddr, sxpos, sxmat, qpos, qvel, ctrl, act_force, gxp
     then its sample k. Returns the runs to step now."""
     t = core.unpack(I)
     wk = _scratch(t)
+    maps = (qadr, yaw, meas, Cm, act, scale, servo, servo_act, free, vadr)
     go = np.empty(len(status), np.int64)
     ng = 0
     for b in range(len(status)):
@@ -835,9 +843,9 @@ def _tick(k, F, I, maddr, sdaddr, sxpos, sxmat, qpos, qvel, ctrl, act_force, gxp
                     sxpos[g] = gxpos[b, g]
                     sxmat[g] = gxmat[b, g]
                 CL[b, k - 1, j] = _mj_geomDistance(maddr[b], sdaddr, pairs[j, 0], pairs[j, 1], DISTMAX, 0)
-        st = _sample(F[b], I, t, wk, k, n[b], time[b], dt[b], qpos[b], qvel[b], ctrl[b], qadr, yaw, meas, Cm,
-                     act, scale, servo, servo_act, free, vadr, v_int[b], prev[b], u_cmd[b], period[b], sigma[b],
-                     noise[b], T[b], Q[b], Vl[b], U[b], Vv[b], W[b], QP[b], QD[b], tilt[b])
+        st = _sample(F[b], I, t, wk, k, n[b], time[b], dt[b], qpos[b], qvel[b], ctrl[b], maps, v_int[b], prev[b],
+                     u_cmd[b], period[b], sigma[b], noise[b],
+                     (T[b], Q[b], Vl[b], U[b], Vv[b], W[b], QP[b], QD[b], tilt[b]))
         if st:
             status[b], end[b] = st, k
         else:

@@ -136,3 +136,41 @@ def test_mujocos_warning_is_the_verdicts_reason_and_its_handler_is_put_back():
     finally:
         mujoco.set_mju_user_warning(None)
     assert tr.diverged["reason"].startswith("MuJoCo warning mjWARN_BADQACC: Nan, Inf or huge value in QACC")
+
+
+def _changed(name, variant, changes):
+    data = scenario.read_dict(name, variant)
+    for p, v in changes.items():
+        data = scenario.set_path(data, p, v)
+    return scenario.from_dict(data, scenario.origin(name))
+
+
+@pytest.mark.parametrize("name, variant, runs", [
+    # an arm, its runs differing in gains, sensing, control period, force limit, time step and masses
+    ("arm-wall", None, [{}, {"gains.alpha.theta1_dot": 120}, {"physics.obs_noise": 0.01, "physics.noise_seed": 3,
+                                                               "physics.control_period": 4},
+                        {"physics.force_limit": 5.0}, {"physics.timestep": 5e-4}, {"physics.mass_scale": 1.5}]),
+    ("arm-rectangle", "whole-body", [{}, {"initial.q.theta1": 1.1}]),
+    ("diffdrive-1", "thesis", [{}, {"gains.alpha.theta1_dot": 40}]),         # the planar base
+    ("carlike-1", "wheeled", [{}, {"physics.obs_noise": 1e-3}]),             # wheels
+    ("diffdrive-1", "wheeled", [{}, {}, {"gains.alpha.theta1_dot": 1}]),     # MuJoCo gives up on the first two
+    ("dual-arm-bar", "cooperative", [{}, {"gains.alpha.arm1_theta1_dot": 80}]),   # a closed chain: stepped alone
+])
+def test_runs_stepped_together_in_a_batch_are_the_runs_alone(name, variant, runs):
+    """physics.simulate_batch steps the runs of one model together in one
+    mujoco.batch.Batch, judging each as it steps: every record, the
+    clearance, the end and its reason are those of the run alone, bit for bit."""
+    ss = [_changed(name, variant, ch) for ch in runs]
+    T = 0.6
+    together = physics.simulate_batch(ss, T)
+    for s, b in zip(ss, together):
+        a = physics.simulate(s, T)
+        for f in ("t", "q", "v", "u", "V", "W", "clearance"):
+            np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+        for f, x in a.physics.series().items():
+            np.testing.assert_array_equal(x, b.physics.series()[f], err_msg=f)
+        assert (a.diverged, a.left_domain) == (b.diverged, b.left_domain)
+    if name == "diffdrive-1" and variant == "wheeled":
+        assert all(b.diverged["reason"].startswith("MuJoCo warning mjWARN_BADQACC: Nan") for b in together[:2])
+    if name == "arm-wall":
+        assert len(together[4].t) == 2 * len(together[0].t) - 1          # its own time step

@@ -40,13 +40,13 @@ def test_the_sample_depends_on_the_seed_alone():
     assert grid.n_runs == 12 and grid.point(5)["initial.q.theta1"] == pa[1]["initial.q.theta1"]
 
 
-def test_the_table_is_the_same_for_any_jobs_and_chunking(tmp_path):
+def test_the_table_is_the_same_for_any_jobs_and_chunking_stepped_alone_or_in_a_batch(tmp_path):
     s = _spec()
-    tables = [pq.read_table(sweep.run(s, tmp_path / f"{j}-{c}", jobs=j, chunk_size=c))
-              for j, c in ((1, 6), (2, 1), (2, 4))]
+    tables = [pq.read_table(sweep.run(s, tmp_path / f"{j}-{c}-{b}", jobs=j, chunk_size=c, batch=b))
+              for j, c, b in ((1, 6, False), (2, 1, False), (2, 4, False), (1, 6, True), (2, 4, True))]
     assert tables[0].num_rows == 6 and tables[0]["run"].to_pylist() == list(range(6))
     assert all(t.equals(tables[0]) for t in tables[1:])
-    man = json.loads((tmp_path / "2-4" / "sweep.json").read_text())
+    man = json.loads((tmp_path / "2-4-False" / "sweep.json").read_text())
     assert man["runs"] == 6 and man["chunks"] == 2 and man["spec"]["vary"][0]["path"] == "gains.alpha.theta1_dot"
     assert {"lyapmj", "mujoco", "numpy"} <= set(man["versions"])
 
