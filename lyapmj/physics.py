@@ -275,27 +275,71 @@ def check_model(scenario):
     Scene(scenario)
 
 
+class _Prefixed:
+    """A compiled model whose robot's names carry a prefix (dm_control's
+    ``mjcf.attach`` puts the attached model's name and a slash before every
+    name in it): the scenario's names are looked up with the prefix, then as
+    the joint of the attachment frame (dm_control's convention moves a free
+    joint there, and names it PREFIX NAME/), then as they are. Everything
+    else is the model's."""
+
+    NAMED = ("joint", "tendon", "actuator", "body", "site", "geom")
+
+    def __init__(self, m, prefix):
+        self._m, self._prefix = m, prefix
+
+    def __getattr__(self, key):
+        found = getattr(self._m, key)
+        if key not in self.NAMED:
+            return found
+
+        def named(name):
+            if isinstance(name, str) and not name.startswith(self._prefix):
+                for full in (self._prefix + name, self._prefix + name + "/"):
+                    try:
+                        return found(full)
+                    except KeyError:
+                        pass
+            return found(name)
+        return named
+
+
 class Scene:
     """A scenario's compiled MJCF and how the scenario meets it: ``coords``,
     ``velocities``, the judged ``pairs`` and the ``holds``, each built from the
-    model by its own function above. Compiled once per run and passed on."""
+    model by its own function above. Compiled once per run and passed on.
 
-    def __init__(self, scenario):
+    ``model``: another compiled model to run the scenario's robot in (the
+    robot's MJCF attached into a model of your own with dm_control's
+    ``mjcf.attach``, ``Physics.model.ptr``), its names under ``prefix``
+    ("car-wheeled/"); the scenario's actuation is written into it. There an
+    intended contact with a geom the model lacks (the wall of the scene the
+    robot came from) is not judged as intended."""
+
+    def __init__(self, scenario, model: mujoco.MjModel | None = None, prefix: str = ""):
         self.scenario = scenario
-        try:
-            self.model = mujoco.MjModel.from_xml_path(str(scenario.scene))
-        except ValueError as e:
-            raise ModelMapError("scene", f"{scenario.scene.name} does not compile: {e}") from None
-        m, where = self.model, scenario.scene.name
+        intended = scenario.physics.intended_contacts
+        if model is None:
+            try:
+                self.model = mujoco.MjModel.from_xml_path(str(scenario.scene))
+            except ValueError as e:
+                raise ModelMapError("scene", f"{scenario.scene.name} does not compile: {e}") from None
+            where = scenario.scene.name
+        else:
+            self.model, where = model, f"the model given (names under {prefix!r})"
+            names = {model.geom(g).name for g in range(model.ngeom)}
+            intended = [tuple(prefix + g for g in c) for c in intended]
+            intended = [c for c in intended if set(c) <= names]
+        m = _Prefixed(self.model, prefix) if prefix else self.model
         self.coords = coordinate_map(m, scenario, where)
         self.velocities = velocity_map(m, scenario, self.coords, where)
         self.actuation = scenario.physics.actuation
-        actuate(m, self.velocities, self.actuation)
-        self.pairs = judged_pairs(m, scenario.physics.intended_contacts, where)
+        actuate(self.model, self.velocities, self.actuation)
+        self.pairs = judged_pairs(self.model, intended, where)
         self.holds = held_bodies(m, scenario, where)
         self.sites = np.array([m.site(p).id if _has(m.site, p) else -1 for p in scenario.robot.point_names])
         # equality rows (closed chains) read by the compiled loop after every step
-        self.eq_rows, self.efc_offsets = _equality_rows(m, scenario, self)
+        self.eq_rows, self.efc_offsets = _equality_rows(self.model, scenario, self)
 
     def rebound(self, scenario) -> "Scene":
         """This Scene for another scenario of the same model, names and

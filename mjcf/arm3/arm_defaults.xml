@@ -5,8 +5,10 @@
 <mujoco>
   <compiler angle="radian" autolimits="true"/>
   <!-- dt = 1 ms: the largest alpha (300, Table 3.2) gives alpha*dt = 0.3 under a
-       zero-order hold. implicitfast keeps the stiff velocity servos stable. -->
-  <option timestep="0.001" integrator="implicitfast"/>
+       zero-order hold. The integrator is set by each robot's own file, once
+       (dm_control's MJCF library refuses an option set twice with different
+       values, where MuJoCo's loader takes the later one). -->
+  <option timestep="0.001"/>
   <default>
     <default class="arm">
       <joint type="hinge" axis="0 0 1"/>

@@ -2,6 +2,8 @@
      Provenance of every number: README.md beside this file. -->
 <mujoco model="arm3_table22">
   <include file="arm_defaults.xml"/>
+  <!-- implicitfast keeps the stiff velocity servos stable -->
+  <option integrator="implicitfast"/>
   <worldbody>
     <body name="base" childclass="arm">
       <geom name="mount" class="visual" type="cylinder" size="0.25 0.06"/>

@@ -1,7 +1,6 @@
 <!-- Ali (2006), Table 3.2: the arm in the rectangle [0, 4.5] x [0, 6] beside a
-     circle of radius 1 driven on two slides (x9, x10) by its own velocity
-     servos (u4, u5). The circle starts at (1.2, 5); qpos of its slides is its
-     centre because the body frame is at the origin. -->
+     circle of radius 1 (moving_disc.xml) driven by its own acceleration
+     commands (u4, u5). The circle starts at (1.2, 5). -->
 <mujoco model="arm-moving-obstacle">
   <include file="arm_table22.xml"/>
   <worldbody>
@@ -11,15 +10,6 @@
     <geom name="right_wall" class="obstacle" pos="5 3 0" size="0.5 4 0.3"/>
     <geom name="floor" class="obstacle" pos="2.25 -0.5 0" size="3.25 0.5 0.3"/>
     <geom name="roof" class="obstacle" pos="2.25 6.5 0" size="3.25 0.5 0.3"/>
-    <body name="disc">
-      <joint name="disc_x" type="slide" axis="1 0 0"/>
-      <joint name="disc_y" type="slide" axis="0 1 0"/>
-      <geom name="disc" type="cylinder" size="1 0.3" density="20" rgba="0.8 0.5 0.3 1"/>
-      <site name="disc" size="0.06" group="3"/>
-    </body>
   </worldbody>
-  <actuator>
-    <general class="accel" name="disc_x" joint="disc_x"/>
-    <general class="accel" name="disc_y" joint="disc_y"/>
-  </actuator>
+  <include file="moving_disc.xml"/>
 </mujoco>
