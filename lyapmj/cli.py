@@ -125,6 +125,7 @@ def _parser():
     v.add_argument("--search", action=argparse.BooleanOptionalAction, default=True,
                    help="where a target is not reached, search for a motion that reaches it (default: yes)")
     v.add_argument("--quiet", action="store_true", help="no progress bar")
+    v.add_argument("--json", action="store_true", help="print report.json's rows (for scripts) instead of a line per run")
     sw = sub.add_parser("sweep", help="one scenario over a grid or a random sample of changed values")
     sw.add_argument("scenario", help="a built-in name or a .toml file")
     sw.add_argument("--variant", default=None, help="one of the scenario's variants (default: its own)")
@@ -286,8 +287,11 @@ def main(argv=None) -> int:
             md = report.markdown(all_m, assets, compare)
             experiment.write_atomic(out / "report.md", md)
             experiment.write_atomic(out / "report.html", report.html(all_m, assets, out, compare))
-            print(md.split("## Details")[0].rstrip())
-            print(f"wrote {out / 'report.md'}")
+            if args.json:
+                print(json.dumps(experiment.jsonable(all_m), indent=2))
+            else:
+                print(report.summary(all_m))
+                print(f"wrote {out / 'report.md'} and {out / 'report.html'}")
             return 0
     except (UsageError, LyapmjError) as e:      # bad input; anything else is a bug: its traceback
         print(f"lyapmj: error: {e}", file=sys.stderr)

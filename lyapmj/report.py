@@ -54,6 +54,33 @@ def verdict_rows(m: dict) -> dict:
     return rows
 
 
+# a verdict's short name in the terminal's one line per run
+SHORT = {"completed": "done", "reaches_target": "target", "time_to_target": "time", "V_non_increasing": "V",
+         "contact_free": "clear", "keeps_intended_contact": "contact", "u_converged": "u->0",
+         "no_side_slip": "no-slip", "stays_upright": "upright"}
+
+
+def summary_line(m: dict) -> str:
+    """One run as one line: scenario, variant, engine and each verdict that
+    applies as NAME+ (holds), NAME- (fails) or NAME? (undecided: the
+    integrators disagree)."""
+    marks = []
+    for key, short in SHORT.items():
+        v = m["verdicts"][key]
+        if v["ok"] is not None:
+            marks.append(short + ("+" if v["ok"] else "-"))
+        elif v["detail"].startswith("undecided"):
+            marks.append(short + "?")
+    return f"{m['scenario']:20s} {m['variant']:12s} {m['engine']:9s} " + " ".join(marks)
+
+
+def summary(all_metrics: list[dict]) -> str:
+    """What ``lyapmj validate`` prints: a line per run and the key to its marks."""
+    lines = [summary_line(m) for m in all_metrics]
+    key = ", ".join(f"{s}: {'completed' if k == 'completed' else LABELS[k]}" for k, s in SHORT.items())
+    return "\n".join(lines + [f"(+ holds, - fails, ? undecided. {key})"])
+
+
 TITLE = "lyapmj validation report"
 INTRO = ("Each thesis scenario run in the kinematic reference and in MuJoCo physics. "
          "A verdict is what the numbers say, whatever the thesis claims.")

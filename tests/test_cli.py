@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 from helpers import lyapmj
 
+from lyapmj import report as report_mod
 from lyapmj import scenario
 
 REQUIRED = {"scenario", "variant", "engine", "duration", "target_reached", "final_error",
@@ -69,6 +70,23 @@ def test_validate_writes_the_report(tmp_path):
     rows = [ln for ln in md.split("\n## ")[0].splitlines() if ln.startswith("|")]    # the verdict table
     cells = {len(re.split(r"(?<!\\)\|", ln)) for ln in rows}
     assert len(rows) == 2 + len(report) and len(cells) == 1      # every row as wide as the header
+    # the terminal: a line per run, its verdicts as marks, and where the report is
+    out = r.stdout.splitlines()
+    assert out[-1] == f"wrote {tmp_path / 'report.md'} and {tmp_path / 'report.html'}"
+    assert len(out) == len(report) + 2 and out[-2].startswith("(+ holds")
+    for line, m in zip(out, report):
+        assert line.split()[:3] == [m["scenario"], m["variant"], m["engine"]]
+        marks = dict((w[:-1], w[-1]) for w in line.split()[3:])
+        for k, short in report_mod.SHORT.items():
+            ok = m["verdicts"][k]["ok"]
+            assert marks.get(short) == (None if ok is None else "+" if ok else "-") or marks.get(short) == "?"
+
+
+def test_validate_json_prints_the_reports_rows(tmp_path):
+    r = lyapmj("validate", "arm-wall", "--duration", "0.05", "--no-search", "--no-figures", "--json",
+               "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout) == json.loads((tmp_path / "report.json").read_text())
 
 
 @pytest.mark.parametrize("args, says", [
