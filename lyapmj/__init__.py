@@ -1,5 +1,7 @@
 """lyapmj: the Lyapunov-based controllers of Ali (2006) put to the test in MuJoCo."""
 
+import sys
+
 from .errors import ArgumentError, LyapmjError, ModelMapError, RenderError, ScenarioError
 
 __version__ = "0.1.0"
@@ -10,3 +12,9 @@ def policy(scenario, variant=None):
     """The scenario's Lyapunov controller as a dm_control policy (lyapmj.env)."""
     from .env import policy as _policy            # dm_control only when asked for
     return _policy(scenario, variant)
+
+
+# Gymnasium's ids (lyapmj/arm-wall, ...) where Gymnasium is in use: importing it
+# here would cost every other use of lyapmj a quarter of a second
+if "gymnasium" in sys.modules:
+    from . import gym_env  # noqa: F401,E402

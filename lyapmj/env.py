@@ -132,10 +132,11 @@ def view(scenario, variant: str | None = None):
 
 
 def policy(scenario, variant: str | None = None):
-    """The scenario's Lyapunov controller as a policy: time_step -> u(q, v)."""
+    """The scenario's Lyapunov controller as a policy: u(q, v) of a dm_control
+    time step, or of an observation (the Gymnasium environment's)."""
     s = _scenario(scenario, variant)
 
     def act(time_step):
-        o = time_step.observation
+        o = getattr(time_step, "observation", time_step)
         return s.controller.u_one(np.asarray(o["q"], float), np.asarray(o["v"], float))
     return act

@@ -23,7 +23,7 @@ import numpy as np
 from . import physics
 from .errors import ArgumentError, RenderError
 
-__all__ = ["RenderError", "check", "gl_context", "video"]
+__all__ = ["RenderError", "View", "check", "gl_context", "video"]
 
 GHOST_ALPHA = 0.3
 _EYE = np.eye(3).ravel()
@@ -118,6 +118,63 @@ def _segment(scn, a, b, width, rgba):
 FPS = 15
 
 
+class View:
+    """An off-screen view of a scene from above, as the videos show it:
+    framed from the scene's bounds at ``q0`` (or following the robot on an
+    open floor), no shadows, reflections or skybox. ``frame(d, decorate)``
+    renders MjData ``d`` (its kinematics computed) with ``decorate(view)``
+    adding geoms to ``view.scn`` first. The video and the Gymnasium
+    environment's rgb_array both draw through it."""
+
+    def __init__(self, scene, q0, width=640, height=480, extra_geoms=16):
+        m = self.model = scene.model
+        self.scene = scene
+        m.vis.global_.offwidth, m.vis.global_.offheight = max(width, m.vis.global_.offwidth), \
+            max(height, m.vis.global_.offheight)
+        # No multisampling, coarser tessellation: on a CPU (Mesa llvmpipe) these
+        # multiply the cost of a frame and do not change what it shows from above.
+        m.vis.quality.offsamples = 0
+        m.vis.quality.numslices, m.vis.quality.numstacks = 16, 4
+        self.ctx, self.backend = gl_context(width, height)
+        try:
+            self.con = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_100)
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.con)
+            self.scn = mujoco.MjvScene(m, maxgeom=2 * m.ngeom + extra_geoms)
+            # The picture needs no shadows, reflections or skybox; each costs more
+            # than the rest of the frame.
+            for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
+                         mujoco.mjtRndFlag.mjRND_SKYBOX):
+                self.scn.flags[flag] = 0
+            self.opt, self.pert = mujoco.MjvOption(), mujoco.MjvPerturb()
+            self.cam = _camera(m, scene, q0, width, height)
+            # On an open floor (no static obstacle to frame: the wheeled platforms)
+            # the camera follows the robot, centred on its points.
+            self.follows = not any(sh["static"] and sh["collides"]
+                                   for sh in physics.shapes_2d(scene, scene.qpos_of(q0)[0]))
+            if self.follows:
+                self.cam.distance *= 2.5          # the floor around the robot shows how it moves
+            self.viewport = mujoco.MjrRect(0, 0, width, height)
+            self._rgb = np.empty((height, width, 3), np.uint8)
+        except BaseException:
+            self.ctx.free()
+            raise
+
+    def frame(self, d, decorate=None, centre=None) -> np.ndarray:
+        """The picture (height, width, 3) of ``d``; ``centre``: where a
+        following camera looks."""
+        if self.follows and centre is not None:
+            self.cam.lookat[:2] = centre
+        mujoco.mjv_updateScene(self.model, d, self.opt, self.pert, self.cam, mujoco.mjtCatBit.mjCAT_ALL, self.scn)
+        if decorate is not None:
+            decorate(self)
+        mujoco.mjr_render(self.viewport, self.scn, self.con)
+        mujoco.mjr_readPixels(self._rgb, None, self.viewport, self.con)
+        return np.flipud(self._rgb)
+
+    def close(self):
+        self.ctx.free()
+
+
 def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dict:
     """Write the physics run of ``res`` to ``out`` (an .mp4). Returns counts and
     timings. The kinematic reference, when present, is the ghost."""
@@ -131,33 +188,9 @@ def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dic
     mediapy = _ffmpeg()
     scene = res.scene
     m = scene.model
-    m.vis.global_.offwidth, m.vis.global_.offheight = max(width, m.vis.global_.offwidth), \
-        max(height, m.vis.global_.offheight)
-    # No multisampling, coarser tessellation: on a CPU (Mesa llvmpipe) these
-    # multiply the cost of a frame and do not change what it shows from above.
-    m.vis.quality.offsamples = 0
-    m.vis.quality.numslices, m.vis.quality.numstacks = 16, 4
-    ctx, backend = gl_context(width, height)
+    view = View(scene, ph.q[0], width, height, extra_geoms=TRACE_POINTS + 16)
     try:
-        con = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_100)
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, con)
-        scn = mujoco.MjvScene(m, maxgeom=2 * m.ngeom + TRACE_POINTS + 16)
-        # The picture needs no shadows, reflections or skybox; each costs more
-        # than the rest of the frame.
-        for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
-                     mujoco.mjtRndFlag.mjRND_SKYBOX):
-            scn.flags[flag] = 0
-        opt, pert = mujoco.MjvOption(), mujoco.MjvPerturb()
-        cam = _camera(m, scene, ph.q[0], width, height)
-        # On an open floor (no static obstacle to frame: the wheeled platforms)
-        # the camera follows the robot, centred on its points.
-        follow = not any(sh["static"] and sh["collides"]
-                         for sh in physics.shapes_2d(scene, scene.qpos_of(ph.q[0])[0]))
-        centre = s.robot.points(ph.q)[0].mean(axis=1) if follow else None
-        if follow:
-            cam.distance *= 2.5          # the floor around the robot shows how it moves
-        viewport = mujoco.MjrRect(0, 0, width, height)
-        rgb = np.empty((height, width, 3), np.uint8)
+        centre = s.robot.points(ph.q)[0].mean(axis=1)
         d, dg = mujoco.MjData(m), mujoco.MjData(m)
 
         # Only the frames written are rendered: one per 1/fps of video, which is
@@ -170,37 +203,45 @@ def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dic
             [np.interp(times, ref.t, ref.q[:, i]) for i in range(ref.q.shape[1])], axis=1))
         qpos = scene.qpos_along(ph)
         trace_idx = np.unique(np.linspace(0, len(ph.t) - 1, TRACE_POINTS).astype(int))
-        z = 0.31                                        # just above the 0.3-high obstacles
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")
         frames = []
-        with mediapy.VideoWriter(tmp, shape=(height, width), fps=fps) as writer:
-            for f, k in enumerate(k_phys):
-                d.qpos[:] = qpos[k]
-                mujoco.mj_kinematics(m, d)
-                if follow:
-                    cam.lookat[:2] = centre[k]
-                mujoco.mjv_updateScene(m, d, opt, pert, cam, mujoco.mjtCatBit.mjCAT_ALL, scn)
+
+        def decorate(f, k):
+            def add(v):
+                scn = v.scn
                 if ghost is not None:
                     n0 = scn.ngeom
                     dg.qpos[:] = ghost[f]
                     mujoco.mj_kinematics(m, dg)
-                    mujoco.mjv_addGeoms(m, dg, opt, pert, mujoco.mjtCatBit.mjCAT_DYNAMIC, scn)
+                    mujoco.mjv_addGeoms(m, dg, v.opt, v.pert, mujoco.mjtCatBit.mjCAT_DYNAMIC, scn)
                     for g in scn.geoms[n0:scn.ngeom]:
                         g.rgba[:3] = 0.2, 0.8, 0.3
                         g.rgba[3] = GHOST_ALPHA
-                _add_geom(scn, mujoco.mjtGeom.mjGEOM_SPHERE, [0.08, 0, 0], [*s.target, z], [0.9, 0.1, 0.1, 1])
+                mark_target(scn, s.target)
                 past = trace_idx[trace_idx <= k]
                 pts = np.vstack([ee_path[past], ee_path[k:k + 1]])
                 for a, b in zip(pts[:-1], pts[1:]):
                     if np.any(a != b):
-                        _segment(scn, [*a, z], [*b, z], 2.0, [0.05, 0.05, 0.05, 1])
-                mujoco.mjr_render(viewport, scn, con)
-                mujoco.mjr_readPixels(rgb, None, viewport, con)
-                writer.add_image(np.flipud(rgb))
+                        _segment(scn, [*a, Z_MARKS], [*b, Z_MARKS], 2.0, [0.05, 0.05, 0.05, 1])
+            return add
+
+        with mediapy.VideoWriter(tmp, shape=(height, width), fps=fps) as writer:
+            for f, k in enumerate(k_phys):
+                d.qpos[:] = qpos[k]
+                mujoco.mj_kinematics(m, d)
+                writer.add_image(view.frame(d, decorate(f, k), centre[k]))
                 frames.append(int(k))
         os.replace(tmp, out)
         return {"path": str(out), "frames": len(frames), "width": width, "height": height,
-                "fps": fps, "speedup": speedup, "backend": backend}
+                "fps": fps, "speedup": speedup, "backend": view.backend}
     finally:
-        ctx.free()
+        view.close()
+
+
+Z_MARKS = 0.31                      # marks drawn just above the 0.3-high obstacles
+
+
+def mark_target(scn, target):
+    """The target as a red marker."""
+    _add_geom(scn, mujoco.mjtGeom.mjGEOM_SPHERE, [0.08, 0, 0], [*target, Z_MARKS], [0.9, 0.1, 0.1, 1])

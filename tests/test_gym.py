@@ -1,0 +1,75 @@
+"""Gymnasium: every built-in scenario and variant registered, passing
+Gymnasium's own checker, and a rollout that is lyapmj.env's, step for step."""
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import lyapmj
+from lyapmj import env as lyenv
+from lyapmj import gym_env, scenario
+
+IDS = gym_env.env_ids()
+# the actions (accelerations) and observations are unbounded by design: the checker's advice on that is not a failure
+pytestmark = pytest.mark.filterwarnings("ignore:.*(infinity|symmetric and normalized).*:UserWarning")
+
+
+def test_every_built_in_and_variant_has_an_id():
+    want = {f"lyapmj/{n}" for n in scenario.builtin_names()} | {
+        f"lyapmj/{n}.{v}" for n in scenario.builtin_names() for v in scenario.variant_names(n)}
+    assert want | {"lyapmj/file"} == set(IDS) and set(IDS) <= set(gymnasium.registry)
+
+
+@pytest.mark.parametrize("env_id", [i for i in IDS if i != "lyapmj/file"])
+def test_every_environment_passes_gymnasiums_checker(env_id):
+    env = gymnasium.make(env_id, duration=0.05)
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset()
+    assert env.observation_space.contains(obs)
+
+
+def test_a_rollout_is_the_dm_control_environments_step_for_step():
+    g = gymnasium.make("lyapmj/arm-wall", duration=0.2)
+    d = lyenv.load("arm-wall", duration=0.2)
+    policy = lyapmj.policy("arm-wall")
+    obs, _ = g.reset(seed=0)
+    ts = d.reset()
+    steps = 0
+    while True:
+        for k in obs:
+            np.testing.assert_array_equal(obs[k], ts.observation[k])
+        obs, reward, terminated, truncated, _ = g.step(policy(obs))
+        ts = d.step(policy(ts))
+        steps += 1
+        assert reward == ts.reward and (terminated or truncated) == ts.last()
+        if ts.last():
+            break
+    assert truncated and not terminated and steps == 200
+
+
+def test_leaving_D_V_terminates(tmp_path):
+    """Table 2.2 as printed starts outside D(V): the first step ends the episode, terminated."""
+    g = gymnasium.make("lyapmj/arm-rectangle", duration=1.0)
+    obs, _ = g.reset()
+    for _ in range(1000):
+        obs, reward, terminated, truncated, _ = g.step(lyapmj.policy("arm-rectangle")(obs))
+        if terminated or truncated:
+            break
+    assert terminated and not truncated and reward == 0.0
+
+
+def test_a_scenario_file_by_its_path(tmp_path):
+    f = tmp_path / "mine.toml"
+    f.write_text(scenario.show("arm-wall"))
+    g = gymnasium.make("lyapmj/file", path=str(f), duration=0.01)
+    obs, _ = g.reset()
+    np.testing.assert_array_equal(obs["q"], scenario.load("arm-wall").q0)
+
+
+def test_rgb_array_is_the_video_view():
+    g = gymnasium.make("lyapmj/arm-wall", duration=0.01, render_mode="rgb_array", width=160, height=120)
+    g.reset()
+    img = g.render()
+    assert img.shape == (120, 160, 3) and img.dtype == np.uint8 and img.std() > 0
+    g.close()
