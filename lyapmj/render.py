@@ -159,15 +159,18 @@ class View:
             self.ctx.free()
             raise
 
-    def frame(self, d, decorate=None, centre=None) -> np.ndarray:
+    def frame(self, d, decorate=None, centre=None, text=()) -> np.ndarray:
         """The picture (height, width, 3) of ``d``; ``centre``: where a
-        following camera looks."""
+        following camera looks; ``text``: (corner, left column, right
+        column) overlays in MuJoCo's own font, corner an mjtGridPos."""
         if self.follows and centre is not None:
             self.cam.lookat[:2] = centre
         mujoco.mjv_updateScene(self.model, d, self.opt, self.pert, self.cam, mujoco.mjtCatBit.mjCAT_ALL, self.scn)
         if decorate is not None:
             decorate(self)
         mujoco.mjr_render(self.viewport, self.scn, self.con)
+        for corner, left, right in text:
+            mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, corner, self.viewport, left, right, self.con)
         mujoco.mjr_readPixels(self._rgb, None, self.viewport, self.con)
         return np.flipud(self._rgb)
 
@@ -226,14 +229,33 @@ def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dic
                         _segment(scn, [*a, Z_MARKS], [*b, Z_MARKS], 2.0, [0.05, 0.05, 0.05, 1])
             return add
 
+        # each frame says what it shows: the run, its time, a key; the verdicts over the last second
+        G = mujoco.mjtGridPos
+        title = f"{s.name} / {s.variant} / physics"
+        key = ("key", "blue: the physics body\n" + ("green ghost: the kinematic reference\n" if ghost is not None
+                                                    else "") + "red: the target\nblack: the end-effector's trace")
+        m_phys = res.metrics.get("physics")
+        verdict = None
+        if m_phys is not None:
+            from .report import summary_line
+            verdict = "verdicts: " + " ".join(summary_line(m_phys).split()[3:])
+        last_second = times[-1] - speedup * 1.0
+        poster = out.with_name(out.stem + "-poster.png")
         with mediapy.VideoWriter(tmp, shape=(height, width), fps=fps) as writer:
             for f, k in enumerate(k_phys):
                 d.qpos[:] = qpos[k]
                 mujoco.mj_kinematics(m, d)
-                writer.add_image(view.frame(d, decorate(f, k), centre[k]))
+                text = [(G.mjGRID_TOPLEFT, title, f"t = {ph.t[k]:.2f}"), (G.mjGRID_BOTTOMLEFT, *key)]
+                if verdict is not None and times[f] >= last_second:
+                    text.append((G.mjGRID_TOPRIGHT, verdict, ""))
+                image = view.frame(d, decorate(f, k), centre[k], text)
+                writer.add_image(image)
                 frames.append(int(k))
         os.replace(tmp, out)
-        return {"path": str(out), "frames": len(frames), "width": width, "height": height,
+        # the last frame beside the video, for the report and anyone who does not play it
+        mediapy.write_image(poster.with_name(f".{poster.name}"), image, fmt="png")
+        os.replace(poster.with_name(f".{poster.name}"), poster)
+        return {"path": str(out), "poster": str(poster), "frames": len(frames), "width": width, "height": height,
                 "fps": fps, "speedup": speedup, "backend": view.backend}
     finally:
         view.close()

@@ -275,8 +275,14 @@ def render_markdown(doc: list[tuple]) -> str:
         elif kind == "figures" and b[1]:
             lines += [f"![{Path(f).stem}]({f})" for f in b[1]] + [""]
         elif kind == "video":
-            lines += [f"- {b[2]}: [{b[1]}]({b[1]})", ""]
+            lines += [f"- {b[2]}: [{b[1]}]({b[1]})", "", f"  [![{b[2]}]({poster_of(b[1])})]({b[1]})", ""]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def poster_of(video: str) -> str:
+    """The poster image render.video writes beside a video (its last frame)."""
+    v = Path(video)
+    return str(v.with_name(v.stem + "-poster.png"))
 
 
 _STYLE = ("body{font-family:sans-serif;max-width:1200px;margin:auto;padding:1em}"
@@ -323,7 +329,9 @@ def render_html(doc: list[tuple], root: Path | None, title: str) -> str:
         elif kind == "figures" and b[1]:
             out.append("<div class='figs'>" + "".join(img(f) for f in b[1]) + "</div>")
         elif kind == "video":
+            still = e(poster_of(b[1]))
             out.append(f"<p>{text(b[2])}: <a href='{e(b[1])}'>{e(b[1])}</a></p>"
-                       + (f"<video controls width='640' src='{e(b[1])}'></video>" if b[3] else ""))
+                       + (f"<video controls width='640' poster='{still}' src='{e(b[1])}'></video>" if b[3] else
+                          f"<br><img alt='{text(b[2])}' width='320' src='{still}'>"))
     out.append("</body></html>")
     return "\n".join(out) + "\n"

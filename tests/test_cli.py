@@ -192,6 +192,9 @@ def test_validate_writes_figures_and_a_standalone_html_whose_links_resolve(tmp_p
     assert all((tmp_path / h).is_file() and h.endswith("physics/video.mp4") for h in hrefs)
     assert all((tmp_path / m["scenario"] / m["variant"] / "physics" / "video.mp4").stat().st_size > 0
                for m in report)
+    # each video's poster (its last frame) is shown beside it, and resolves
+    posters = re.findall(r"(?:src|poster)='([^']+-poster\.png)'", page)
+    assert len(posters) == len(hrefs) and all((tmp_path / f).stat().st_size > 1000 for f in posters)
 
 
 def test_show_prints_a_file_that_a_user_can_change_and_run(tmp_path):

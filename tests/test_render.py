@@ -59,3 +59,29 @@ def test_cli_video_without_opengl_is_one_line_and_writes_nothing(monkeypatch, tm
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no off-screen OpenGL" in err[0]
     assert not out.exists()
+
+
+def test_a_poster_beside_the_video_is_its_last_frame(clip):
+    info, frames = clip
+    poster = mediapy.read_image(info["poster"])
+    assert info["poster"].endswith("video-poster.png") and poster.shape == frames[-1].shape
+    assert np.abs(poster.astype(int) - frames[-1]).mean() < 4       # the video's compression, no more
+
+
+def test_each_frame_carries_its_caption_and_the_last_second_the_verdicts():
+    """The overlay is drawn where it is asked for: the title and time top
+    left, the key bottom left, the verdicts top right."""
+    import mujoco
+    res = experiment.run("arm-wall", duration=0.05, search=False)
+    view = render.View(res.scene, res.scenario.q0, 320, 240)
+    try:
+        d = res.scene.data_at(res.scenario.q0)
+        bare = view.frame(d).astype(int)
+        G = mujoco.mjtGridPos
+        cap = view.frame(d, text=[(G.mjGRID_TOPLEFT, "arm-wall / thesis / physics", "t = 0.00"),
+                                  (G.mjGRID_TOPRIGHT, "verdicts: target-", "")]).astype(int)
+    finally:
+        view.close()
+    changed = np.abs(cap - bare).sum(axis=2) > 0
+    assert changed[:30, :100].any() and changed[:30, -100:].any()     # both corners written
+    assert not changed[-60:, :].any()                                  # and nothing else
