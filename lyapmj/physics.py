@@ -759,7 +759,7 @@ def _records(runs, n, scene):
                 CL=np.empty((runs, n + 1, len(scene.pairs))))
 
 
-def _draws(scene, n):
+def _noise(scene, n):
     """The observation noise's standard normal draws of a run of n steps, a
     row (q then v) per computation of u; none without noise. From numpy's
     generator seeded by the run's seed: a run and a batch read the same draws."""
@@ -840,7 +840,7 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
                             d.warning.number, _warnings(d), dt, float(d.time), cm.qadr, cm.yaw, vm.meas_idx,
                             vm.C_meas, vm.act_meas, vm.scale, vm.servo, vm.servo_act, cm.free_quat, cm.vadr,
                             v_int, np.zeros(len(cm.qadr)), n, scene.eq_rows, offsets, act.control_period,
-                            act.obs_noise, _draws(scene, n), scene.pair_ids, _judged_in_step(m),
+                            act.obs_noise, _noise(scene, n), scene.pair_ids, _judged_in_step(m),
                             rec["t"], rec["q"], rec["v"], rec["u"], rec["V"], rec["W"], rec["qpos"], rec["qdot"],
                             rec["tilt"], rec["a_real"], rec["act_force"], rec["eq_viol"], rec["eq_force"],
                             rec["CL"])
@@ -956,7 +956,7 @@ def _simulate_together(scenes, duration, threads):
     number = b.warning[:, :, 1]                   # mjWarningStat: (lastinfo, number)
     warn0 = number.sum(axis=1).astype(np.int64)
     scratch = mujoco.MjData(first.model)
-    draws = [_draws(sc, int(n)) for sc, n in zip(scenes, ns)]
+    draws = [_noise(sc, int(n)) for sc, n in zip(scenes, ns)]
     noise = np.zeros((B, max(len(x) for x in draws), len(first.scenario.q0) + len(first.scenario.v0)))
     for i, x in enumerate(draws):
         noise[i, :len(x)] = x

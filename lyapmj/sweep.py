@@ -329,11 +329,9 @@ def run_chunk(spec: Spec, k: int, chunk_size: int, batch: bool = False) -> list[
         for j, tr in zip(ran, physics.simulate_batch([scenes[j].scenario for j in ran], spec.duration,
                                                      [scenes[j] for j in ran])):
             simulated[j] = tr
-    rows = []
-    for (i, ch), s, sc, tr in zip(points, built, scenes, simulated):
-        rows += (refused_rows(i, ch, spec.engines(), s) if isinstance(s, str)
-                 else run_point(spec, i, ch, simulated=tr, scene=sc))
-    return rows
+    # (a point that could not be built has no scene: run_point gives its refused rows)
+    return [r for (i, ch), sc, tr in zip(points, scenes, simulated)
+            for r in run_point(spec, i, ch, simulated=tr, scene=sc)]
 
 
 # ------------------------------------------------------------ the files ----

@@ -78,8 +78,10 @@ def test_validate_writes_the_report(tmp_path):
         assert line.split()[:3] == [m["scenario"], m["variant"], m["engine"]]
         marks = dict((w[:-1], w[-1]) for w in line.split()[3:])
         for k, short in report_mod.SHORT.items():
-            ok = m["verdicts"][k]["ok"]
-            assert marks.get(short) == (None if ok is None else "+" if ok else "-") or marks.get(short) == "?"
+            v = m["verdicts"][k]
+            want = ("+" if v["ok"] else "-") if v["ok"] is not None else "?" if v["detail"].startswith(
+                "undecided") else None
+            assert marks.get(short) == want, (line, k)
 
 
 def test_validate_json_prints_the_reports_rows(tmp_path):

@@ -48,8 +48,9 @@ def test_a_rollout_is_the_dm_control_environments_step_for_step():
     assert truncated and not terminated and steps == 200
 
 
-def test_leaving_D_V_terminates(tmp_path):
-    """Table 2.2 as printed starts outside D(V): the first step ends the episode, terminated."""
+def test_leaving_D_V_terminates():
+    """Table 2.2's arm crosses W17 = 0 within its first steps in physics
+    (tests/test_physics.py): the episode ends there, terminated, reward 0."""
     g = gymnasium.make("lyapmj/arm-rectangle", duration=1.0)
     obs, _ = g.reset()
     for _ in range(1000):
