@@ -126,6 +126,8 @@ def _parser():
                    help="where a target is not reached, search for a motion that reaches it (default: yes)")
     v.add_argument("--quiet", action="store_true", help="no progress bar")
     v.add_argument("--json", action="store_true", help="print report.json's rows (for scripts) instead of a line per run")
+    v.add_argument("--standalone", action="store_true",
+                   help="report.html as one file, figures and videos inside it (default: linked beside it)")
     sw = sub.add_parser("sweep", help="one scenario over a grid or a random sample of changed values")
     sw.add_argument("scenario", help="a built-in name or a .toml file")
     sw.add_argument("--variant", default=None, help="one of the scenario's variants (default: its own)")
@@ -286,7 +288,7 @@ def main(argv=None) -> int:
             experiment.write_atomic(out / "report.json", json.dumps(experiment.jsonable(all_m), indent=2) + "\n")
             md = report.markdown(all_m, assets, compare)
             experiment.write_atomic(out / "report.md", md)
-            experiment.write_atomic(out / "report.html", report.html(all_m, assets, out, compare))
+            experiment.write_atomic(out / "report.html", report.html(all_m, assets, out, compare, args.standalone))
             if args.json:
                 print(json.dumps(experiment.jsonable(all_m), indent=2))
             else:

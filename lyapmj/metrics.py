@@ -87,7 +87,8 @@ def evaluate(scene, traj, reference=None, duration=None) -> dict:
     scenario's). Each part of the dict comes from one function below."""
     s = scene.scenario
     completed = traj.left_domain is None and traj.diverged is None
-    m = {"scenario": s.name, "variant": s.variant, "source": s.source, "notes": " ".join(s.notes.split()),
+    m = {"scenario": s.name, "variant": s.variant, "title": s.title, "source": s.source,
+         "claim": " ".join(s.claim.split()), "notes": " ".join(s.notes.split()),
          "engine": traj.engine, "duration": s.duration if duration is None else duration,
          "time_end": float(traj.t[-1]), "completed": completed}
     if s.changes:

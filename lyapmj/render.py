@@ -165,6 +165,7 @@ class View:
         column) overlays in MuJoCo's own font, corner an mjtGridPos."""
         if self.follows and centre is not None:
             self.cam.lookat[:2] = centre
+        self.ctx.make_current()            # another view (a second environment) may have drawn since
         mujoco.mjv_updateScene(self.model, d, self.opt, self.pert, self.cam, mujoco.mjtCatBit.mjCAT_ALL, self.scn)
         if decorate is not None:
             decorate(self)
@@ -175,7 +176,21 @@ class View:
         return np.flipud(self._rgb)
 
     def close(self):
+        # The GL objects go with their own context current: freed later (when
+        # Python collects the view) they would be freed in whichever context
+        # is current then, and take another view's framebuffer with them.
+        self.ctx.make_current()
+        self.con.free()
         self.ctx.free()
+
+
+def verdict_caption(m: dict) -> str:
+    """A run's verdicts as the video shows them over its last second: the
+    terminal's marks, three a line, so that the column stays clear of the
+    title on a small frame."""
+    from .report import summary_line
+    marks = summary_line(m).split()[3:]
+    return "verdicts\n" + "\n".join(" ".join(marks[i:i + 3]) for i in range(0, len(marks), 3))
 
 
 def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dict:
@@ -235,17 +250,14 @@ def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dic
         key = ("key", "blue: the physics body\n" + ("green ghost: the kinematic reference\n" if ghost is not None
                                                     else "") + "red: the target\nblack: the end-effector's trace")
         m_phys = res.metrics.get("physics")
-        verdict = None
-        if m_phys is not None:
-            from .report import summary_line
-            verdict = "verdicts: " + " ".join(summary_line(m_phys).split()[3:])
+        verdict = None if m_phys is None else verdict_caption(m_phys)
         last_second = times[-1] - speedup * 1.0
         poster = out.with_name(out.stem + "-poster.png")
         with mediapy.VideoWriter(tmp, shape=(height, width), fps=fps) as writer:
             for f, k in enumerate(k_phys):
                 d.qpos[:] = qpos[k]
                 mujoco.mj_kinematics(m, d)
-                text = [(G.mjGRID_TOPLEFT, title, f"t = {ph.t[k]:.2f}"), (G.mjGRID_BOTTOMLEFT, *key)]
+                text = [(G.mjGRID_TOPLEFT, f"{title}\nt = {ph.t[k]:.2f}", ""), (G.mjGRID_BOTTOMLEFT, *key)]
                 if verdict is not None and times[f] >= last_second:
                     text.append((G.mjGRID_TOPRIGHT, verdict, ""))
                 image = view.frame(d, decorate(f, k), centre[k], text)

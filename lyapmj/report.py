@@ -6,6 +6,7 @@ from __future__ import annotations
 import base64
 import html as _html
 import math
+import re
 from pathlib import Path
 
 
@@ -84,6 +85,83 @@ def summary(all_metrics: list[dict]) -> str:
 TITLE = "lyapmj validation report"
 INTRO = ("Each thesis scenario run in the kinematic reference and in MuJoCo physics. "
          "A verdict is what the numbers say, whatever the thesis claims.")
+
+
+# ------------------------------------------------------ the claims matrix ----
+# The thesis's published claims, one column each: the verdict that decides it
+# (lyapmj.metrics.verdicts), its label, and what the number beneath the marks is.
+CLAIMS = (("completed", "stays in D(V)", "run ends at t"),
+          ("reaches_target", "reaches the target", "final error"),
+          ("time_to_target", "in about the claimed time", "time to target"),
+          ("contact_free", "avoids every obstacle", "min clearance"),
+          ("V_non_increasing", "V decreases", "largest rise of V"),
+          ("u_converged", "u -> 0", "max |u|, last 10 %"),
+          ("keeps_intended_contact", "keeps its contact (wall, bar, floor)", "touching, % of run"),
+          ("no_side_slip", "no side slip", "lateral slip"),
+          ("stays_upright", "stays upright", "tilt, rad"))
+MARKS = {"ok": "✅", "no": "❌", "undecided": "❔", "na": "–"}
+ENGINE_NAMES = {"kinematic": "the kinematic reference", "physics": "MuJoCo physics"}
+
+
+def beyond_thesis(variant: str) -> bool:
+    """A variant named ``thesis`` or ``thesis-...`` is a reading of the thesis;
+    any other (whole-body, wheeled, cooperative, a user's) goes beyond it."""
+    return not (variant == "thesis" or variant.startswith("thesis-"))
+
+
+def state(v: dict) -> str:
+    """A verdict as ok, no, undecided (the integrators disagree) or na."""
+    if v["ok"] is None:
+        return "undecided" if v["detail"].startswith("undecided") else "na"
+    return "ok" if v["ok"] else "no"
+
+
+def _number(key: str, v: dict) -> str:
+    if state(v) == "na" or (key == "time_to_target" and v["value"] is None):
+        return "never" if state(v) != "na" else ""
+    x = v["value"]
+    return f"{100 * x:.3g} %" if key == "keeps_intended_contact" else _f(float(x) if x is not None else None, 2)
+
+
+def claims_matrix(all_metrics: list[dict]):
+    """(columns, rows) of the claims matrix. columns: (label, what the number
+    is) of every claim that applies to some run; rows: (scenario, variant,
+    beyond the thesis, cells), a cell one (state, number, detail) per engine."""
+    groups = _groups(all_metrics)
+    keys = [c for c in CLAIMS if any(state(m["verdicts"][c[0]]) != "na" for m in all_metrics)]
+    rows = [(n, v, beyond_thesis(v), [[(state(m["verdicts"][k]), _number(k, m["verdicts"][k]),
+                                        f"{m['engine']}: {m['verdicts'][k]['detail']}") for m in ms]
+                                      for k, _, _ in keys])
+            for (n, v), ms in groups.items()]
+    return [(label, what) for _, label, what in keys], rows
+
+
+def verdict_sentence(ms: list[dict]) -> str:
+    """One variant's verdicts, every engine, in one sentence: the claims that
+    hold wherever they apply, those that fail (with the numbers), those that
+    hold in one engine only (with the other's number), those left undecided."""
+    holds, fails, only, undecided = [], [], {}, []
+    for key, label, _ in CLAIMS:
+        got = [(m["engine"], m["verdicts"][key]) for m in ms if state(m["verdicts"][key]) != "na"]
+        st = {state(v) for _, v in got}
+        if not got:
+            continue
+        if st == {"ok"}:
+            holds.append(label)
+        elif st == {"no"}:
+            why = [v["detail"] if len(got) == 1 else f"{e}: {v['detail']}" for e, v in got]
+            fails.append(f"{label} ({'; '.join(why)})")
+        elif "undecided" in st:
+            undecided.append(label)
+        else:
+            ok = " and ".join(ENGINE_NAMES.get(e, e) for e, v in got if state(v) == "ok")
+            bad = "; ".join(f"{e}: {v['detail']}" for e, v in got if state(v) == "no")
+            only.setdefault(ok, []).append(f"{label} ({bad})")
+    parts = ([f"holds: {', '.join(holds)}"] if holds else []) + ([f"fails: {', '.join(fails)}"] if fails else []) \
+        + [f"holds only in {e}: {', '.join(x)}" for e, x in only.items()] \
+        + ([f"undecided (the reference's integrators disagree): {', '.join(undecided)}"] if undecided else [])
+    text = "; ".join(parts) or "no claim applies"
+    return text[0].upper() + text[1:] + "."
 
 
 def detail_lines(m: dict) -> list[str]:
@@ -216,28 +294,67 @@ def _groups(all_metrics):
 
 # ------------------------------------------------------------ the document ----
 # The report is built once as a list of blocks, then rendered to Markdown and
-# to HTML: ("h", level, text, anchor), ("p", text), ("i", text) (a quote: the
-# source), ("table", header, rows), ("list", items), ("figures", paths),
-# ("video", path, inline). Cell text may mark a failed verdict as **no**.
+# to HTML: ("h", level, text, anchor), ("p", text), ("i", text) (a quote),
+# ("table", header, rows), ("matrix", columns, rows) (claims_matrix), ("key",
+# metrics) (how to read the matrix),
+# ("list", items), ("figures", paths), ("gallery", [(image, caption, link)]),
+# ("video", path, caption). Cell text may mark a failed verdict as **no**.
+
+# The figure that stands for a run beside the claims: the thesis's own kind of
+# figure (the robot drawn along its motion), as physics moved it.
+KEY_FIGURE = "snapshots_physics"
+
+
+def key(all_metrics: list[dict], marks: dict = MARKS) -> str:
+    """How to read the claims matrix, its marks drawn as ``marks`` draws them."""
+    engines = [m["engine"] for m in next(iter(_groups(all_metrics).values()), [])]
+    order = ", then ".join(ENGINE_NAMES.get(e, e) for e in engines)
+    return (f"Each cell: a mark per engine ({order}): {marks['ok']} holds, {marks['no']} fails, "
+            f"{marks['undecided']} undecided (the reference's integrators disagree), {marks['na']} does not "
+            "apply; beneath, the number behind each mark in the same order (hover over a mark for its verdict). "
+            "Rows marked beyond the thesis are corrections or extensions, not the published scheme.")
+
 
 def document(all_metrics: list[dict], assets: dict | None = None, compare: dict | None = None) -> list[tuple]:
     """``assets``: (scenario, variant) -> {"figures": [...], "videos": [...]}, paths
-    relative to the report; ``compare``: scenario -> figures of its variants side by side."""
+    relative to the report; ``compare``: scenario -> figures of its variants side by side.
+    First the claims matrix; then, per scenario, the thesis's claim, each
+    variant's verdict in a sentence, its key figure and its video's poster;
+    then the details: every verdict's number, every run's numbers and figures."""
     assets, compare = assets or {}, compare or {}
-    doc = [("h", 1, TITLE, None), ("p", INTRO)]
-    cols = list(verdict_rows(all_metrics[0]).keys()) if all_metrics else []
-    doc.append(("table", ["scenario", "variant", "engine", *cols],
-                [[m["scenario"], m["variant"], m["engine"], *verdict_rows(m).values()] for m in all_metrics]))
+    groups = _groups(all_metrics)
+    doc = [("h", 1, TITLE, None), ("p", INTRO), ("key", all_metrics),
+           ("matrix", *claims_matrix(all_metrics))]
+
+    doc.append(("h", 2, "The scenarios", None))
+    by_name = {}
+    for (name, variant), ms in groups.items():
+        by_name.setdefault(name, []).append((variant, ms))
+    for name, variants in by_name.items():
+        first = variants[0][1][0]
+        doc += [("h", 3, f"{name}: {first.get('title', '')}", name),
+                ("i", f"“{first['claim']}”" if first.get("claim") else "The thesis states no claim for it."),
+                ("list", [f"**{v}**{' (beyond the thesis)' if beyond_thesis(v) else ''}: {verdict_sentence(ms)}"
+                          for v, ms in variants])]
+        shown = []
+        for v, _ in variants:
+            got = assets.get((name, v), {})
+            shown += [(f, f"{v}: the robot along its motion (physics)", None)
+                      for f in got.get("figures", []) if Path(f).stem == KEY_FIGURE and f.endswith(".png")]
+            shown += [(poster_of(x), f"{v}: the video's last frame (click to play)", x) for x in got.get("videos", [])]
+        doc.append(("gallery", shown))
+
+    doc += [("h", 2, "Details", "details"),
+            ("p", "Every verdict with the number behind it, one row per run."),
+            ("table", ["scenario", "variant", "engine", *LABELS.values()],
+             [[m["scenario"], m["variant"], m["engine"], *verdict_rows(m).values()] for m in all_metrics])]
     for name, header, rows in comparison(all_metrics):
-        doc += [("h", 2, f"{name}: the thesis and whole-body variants side by side", None),
+        doc += [("h", 3, f"{name}: the thesis and whole-body variants side by side", None),
                 ("p", "Minimum clearance (MuJoCo signed distance) of every judged pair over the run; "
                       "intended contacts (a tip holding the bar) are negative by design."),
                 ("table", header, rows),
                 ("figures", [f for f in compare.get(name, []) if f.endswith(".png")])]
-        doc += [("video", x, f"video, {v}", False) for (n, v), got in assets.items() if n == name
-                for x in got.get("videos", [])]
-    doc.append(("h", 2, "Details", None))
-    for (name, variant), ms in _groups(all_metrics).items():
+    for (name, variant), ms in groups.items():
         doc += [("h", 3, f"{name} ({variant})", f"{name}-{variant}"), ("i", ms[0].get("source", ""))]
         if ms[0].get("notes"):
             doc.append(("p", ms[0]["notes"]))
@@ -245,7 +362,7 @@ def document(all_metrics: list[dict], assets: dict | None = None, compare: dict 
             doc += [("h", 4, m["engine"], None), ("list", detail_lines(m))]
         doc.append(("list", feasibility_lines(ms[0])))
         got = assets.get((name, variant), {})
-        doc += [("video", v, "video", True) for v in got.get("videos", [])]
+        doc += [("video", v, "video") for v in got.get("videos", [])]
         doc.append(("figures", [f for f in got.get("figures", []) if f.endswith(".png")]))
     return doc
 
@@ -266,14 +383,29 @@ def render_markdown(doc: list[tuple]) -> str:
         if kind == "h":
             lines += [f"{'#' * b[1]} {b[2]}", ""]
         elif kind in ("p", "i"):
-            lines += [b[1] if kind == "p" else f"*{b[1]}*", ""]
-        elif kind == "table":
+            lines += [f"*{b[1]}*" if kind == "i" else b[1], ""]
+        elif kind == "key":
+            lines += [key(b[1]), ""]
+        elif kind == "table" and b[1]:
             lines += ["| " + " | ".join(cell(h) for h in b[1]) + " |", "|" + "---|" * len(b[1])]
             lines += ["| " + " | ".join(cell(c) for c in r) + " |" for r in b[2]] + [""]
+        elif kind == "matrix":
+            columns, rows = b[1], b[2]
+            lines += ["| scenario | variant | " + " | ".join(f"{cell(c)}<br>*{cell(w)}*" for c, w in columns) + " |",
+                      "|" + "---|" * (2 + len(columns))]
+            for name, variant, beyond, cells in rows:
+                marks = [" ".join(MARKS[st] for st, _, _ in c)
+                         + ("<br>" + " · ".join(n or "–" for _, n, _ in c) if any(n for _, n, _ in c) else "")
+                         for c in cells]
+                lines.append(f"| {name} | {variant}{' *(beyond the thesis)*' if beyond else ''} | "
+                             + " | ".join(cell(x) for x in marks) + " |")
+            lines.append("")
         elif kind == "list" and b[1]:
             lines += [f"- {ln}" for ln in b[1]] + [""]
         elif kind == "figures" and b[1]:
             lines += [f"![{Path(f).stem}]({f})" for f in b[1]] + [""]
+        elif kind == "gallery" and b[1]:
+            lines += [f"[![{c}]({f})]({link})" if link else f"![{c}]({f})" for f, c, link in b[1]] + [""]
         elif kind == "video":
             lines += [f"- {b[2]}: [{b[1]}]({b[1]})", "", f"  [![{b[2]}]({poster_of(b[1])})]({b[1]})", ""]
     return "\n".join(lines).rstrip() + "\n"
@@ -285,31 +417,49 @@ def poster_of(video: str) -> str:
     return str(v.with_name(v.stem + "-poster.png"))
 
 
-_STYLE = ("body{font-family:sans-serif;max-width:1200px;margin:auto;padding:1em}"
+_STYLE = ("body{font-family:sans-serif;max-width:1240px;margin:auto;padding:0 1em}"
+          "h1{font-size:20px;margin:6px 0 2px}p{margin:2px 0 6px}body>p:first-of-type{font-size:14px}.key{font-size:12px;color:#444}"
           "table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;padding:3px 5px;"
           "vertical-align:top}th{background:#eee}b{color:#b00}img{max-width:100%}"
-          ".figs{display:flex;flex-wrap:wrap;gap:8px}.figs img{width:48%}")
+          "table.claims{font-size:12px}table.claims th{font-weight:600}table.claims th small{font-weight:400;"
+          "color:#555}table.claims td{text-align:center;padding:2px 4px;line-height:1.2}"
+          "table.claims td.name{text-align:left;white-space:nowrap}.num{font-size:11px;color:#333;white-space:nowrap}"
+          ".mark{font-weight:700;font-size:14px;padding:0 2px}.ok{color:#1a7f37}.no{color:#c62828}"
+          ".undecided{color:#b26a00}.na{color:#999}.beyond{font-size:10px;color:#6a3d9a;font-style:italic}"
+          ".figs{display:flex;flex-wrap:wrap;gap:8px}.figs img{width:48%}"
+          ".gallery{display:flex;flex-wrap:wrap;gap:8px}.gallery figure{margin:0;width:24%}"
+          "figcaption{font-size:12px;color:#444}")
+GLYPHS = {"ok": "✓", "no": "✗", "undecided": "?", "na": "–"}
 
 
 def html(all_metrics: list[dict], assets: dict | None = None, root: Path | None = None,
-         compare: dict | None = None) -> str:
-    """A standalone page of the same document: figures embedded (PNG as data
-    URIs, read from ``root``), videos linked relative to the page."""
-    return render_html(document(all_metrics, assets, compare), root, TITLE)
+         compare: dict | None = None, standalone: bool = False) -> str:
+    """The same document as a page, figures and videos linked relative to it
+    (in ``root``), or with ``standalone`` all of them inside it."""
+    return render_html(document(all_metrics, assets, compare), root, TITLE, standalone)
 
 
-def render_html(doc: list[tuple], root: Path | None, title: str) -> str:
-    """A document as one standalone page: PNG figures embedded from ``root``."""
+def render_html(doc: list[tuple], root: Path | None, title: str, standalone: bool = False) -> str:
+    """A document as one page. Figures and videos are linked relative to the
+    page, which lies in ``root``; ``standalone`` puts them inside the page as
+    data URIs (one file to send, megabytes larger)."""
     e = _html.escape
 
     def text(t):
-        return e(str(t)).replace("**no**", "<b>no</b>")
+        return e(str(t)).replace("**no**", "<b>no</b>").replace("*(beyond the thesis)*", "(beyond the thesis)")
 
-    def img(f):
-        data = base64.b64encode((root / f).read_bytes()).decode() if root else ""
-        return f"<img alt='{e(Path(f).stem)}' title='{e(f)}' src='data:image/png;base64,{data}'>"
+    def src(f, mime):
+        if not standalone:
+            return e(f)
+        return f"data:{mime};base64,{base64.b64encode((root / f).read_bytes()).decode()}"
 
-    out = ["<!doctype html><html><head><meta charset='utf-8'>", f"<title>{e(title)}</title>",
+    def img(f, alt, width=None):
+        return f"<img alt='{e(alt)}' title='{e(f)}'{f' width={width}' if width else ''} src='{src(f, 'image/png')}'>"
+
+    def mark(st, detail):
+        return f"<span class='mark {st}' title='{e(detail)}'>{GLYPHS[st]}</span>"
+
+    out = ["<!doctype html><html lang='en'><head><meta charset='utf-8'>", f"<title>{e(title)}</title>",
            f"<style>{_STYLE}</style></head><body>"]
     for b in doc:
         kind = b[0]
@@ -318,20 +468,48 @@ def render_html(doc: list[tuple], root: Path | None, title: str) -> str:
             out.append(f"<h{b[1]}{anchor}>{text(b[2])}</h{b[1]}>")
         elif kind == "p":
             out.append(f"<p>{text(b[1])}</p>")
+        elif kind == "key":
+            glyphs = {st: f"<span class='mark {st}'>{g}</span>" for st, g in GLYPHS.items()}
+            out.append(f"<p class='key'>{key(b[1], glyphs)}</p>")
         elif kind == "i":
             out.append(f"<p><i>{text(b[1])}</i></p>")
-        elif kind == "table":
+        elif kind == "table" and b[1]:
             out.append("<table><tr>" + "".join(f"<th>{text(h)}</th>" for h in b[1]) + "</tr>"
                        + "".join("<tr>" + "".join(f"<td>{text(c)}</td>" for c in r) + "</tr>" for r in b[2])
                        + "</table>")
+        elif kind == "matrix":
+            columns, rows = b[1], b[2]
+            head = "".join(f"<th>{e(c)}<br><small>{e(w)}</small></th>" for c, w in columns)
+            body = []
+            for i, (name, variant, beyond, cells) in enumerate(rows):
+                tds = "".join("<td>" + "".join(mark(st, d) for st, _, d in c)
+                              + (f"<div class='num'>{' · '.join(e(n or '–') for _, n, _ in c)}</div>"
+                                 if any(n for _, n, _ in c) else "") + "</td>" for c in cells)
+                span = sum(1 for r in rows if r[0] == name)
+                first = i == 0 or rows[i - 1][0] != name      # rows come grouped by scenario
+                body.append("<tr>" + (f"<td class='name' rowspan={span}><a href='#{e(name)}'>{e(name)}</a></td>"
+                                      if first else "")
+                            + f"<td class='name'><a href='#{e(name)}-{e(variant)}'>{e(variant)}</a>"
+                            + (" <span class='beyond'>beyond the thesis</span>" if beyond else "")
+                            + f"</td>{tds}</tr>")
+            out.append(f"<table class='claims' id='claims'><tr><th>scenario</th><th>variant</th>{head}</tr>"
+                       + "".join(body) + "</table>")
         elif kind == "list" and b[1]:
-            out.append("<ul>" + "".join(f"<li>{text(ln)}</li>" for ln in b[1]) + "</ul>")
+            items = (re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", text(ln)) for ln in b[1])
+            out.append("<ul>" + "".join(f"<li>{ln}</li>" for ln in items) + "</ul>")
         elif kind == "figures" and b[1]:
-            out.append("<div class='figs'>" + "".join(img(f) for f in b[1]) + "</div>")
+            out.append("<div class='figs'>" + "".join(img(f, Path(f).stem) for f in b[1]) + "</div>")
+        elif kind == "gallery" and b[1]:
+            figs = []
+            for f, caption, link in b[1]:
+                pic = img(f, caption)
+                if link and not standalone:           # standalone, the video plays in the details
+                    pic = f"<a href='{e(link)}'>{pic}</a>"
+                figs.append(f"<figure>{pic}<figcaption>{e(caption)}</figcaption></figure>")
+            out.append("<div class='gallery'>" + "".join(figs) + "</div>")
         elif kind == "video":
-            still = e(poster_of(b[1]))
-            out.append(f"<p>{text(b[2])}: <a href='{e(b[1])}'>{e(b[1])}</a></p>"
-                       + (f"<video controls width='640' poster='{still}' src='{e(b[1])}'></video>" if b[3] else
-                          f"<br><img alt='{text(b[2])}' width='320' src='{still}'>"))
+            link = "" if standalone else f": <a href='{e(b[1])}'>{e(b[1])}</a>"
+            out.append(f"<p>{text(b[2])}{link}</p><video controls preload='metadata' width='640' "
+                       f"poster='{src(poster_of(b[1]), 'image/png')}' src='{src(b[1], 'video/mp4')}'></video>")
     out.append("</body></html>")
     return "\n".join(out) + "\n"

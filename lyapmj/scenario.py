@@ -204,6 +204,7 @@ class Scenario:
     controller: LyapunovController
     physics: PhysicsSettings
     notes: str = ""
+    claim: str = ""                                     # what the thesis says of it, in its own words
     attract: list = field(default_factory=list)
     snapshot_every: float = 1.0
     holds: tuple = ()
@@ -308,6 +309,7 @@ class _Head:
     source: str
     variant: str
     notes: str
+    claim: str
     duration: float
     tolerance: float
     claimed_time: float | None
@@ -321,7 +323,8 @@ def _read_head(t: _Table) -> _Head:
     if kinetic not in KINETIC:
         raise ScenarioError("kinetic", f"{kinetic!r} is not one of {KINETIC}")
     return _Head(name=t.get("name", kind=str), title=t.get("title", kind=str), source=t.get("source", kind=str),
-                 variant=t.get("variant", "thesis", str), notes=t.get("notes", "", str), duration=duration,
+                 variant=t.get("variant", "thesis", str), notes=t.get("notes", "", str),
+                 claim=t.get("claim", "", str), duration=duration,
                  tolerance=t.positive("tolerance"), claimed_time=t.positive("claimed_time", None),
                  # how often the snapshot figure draws the robot (the thesis's own figure cadence)
                  snapshot_every=t.positive("snapshot_every", duration / 20), kinetic=kinetic)
@@ -772,7 +775,7 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     return Scenario(name=head.name, title=head.title, source=head.source, variant=head.variant, scene=scene,
                     duration=head.duration, tolerance=head.tolerance, claimed_time=head.claimed_time,
                     controlled_point=controlled, target=target, q0=q0, v0=v0,
-                    controller=controller, physics=physics, notes=head.notes,
+                    controller=controller, physics=physics, notes=head.notes, claim=head.claim,
                     attract=attract, snapshot_every=head.snapshot_every, holds=holds,
                     other_targets=others, trace=trace)
 

@@ -164,7 +164,8 @@ def write(out: Path, table_path: Path) -> list[Path]:
     doc.append(("p", "The table: table.parquet (one row per run and engine); the spec, versions and machine: "
                      "sweep.json."))
     write_atomic(out / "report.md", render_markdown(doc))
-    write_atomic(out / "report.html", render_html(doc, out, f"Sweep of {name}"))
+    # one file: a sweep's few maps are small, and the page is what gets passed on
+    write_atomic(out / "report.html", render_html(doc, out, f"Sweep of {name}", standalone=True))
     return files + [out / "report.md", out / "report.html"]
 
 

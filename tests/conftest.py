@@ -6,7 +6,9 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))      # tests/helpers.py
 
-from lyapmj import scenario
+from helpers import lyapmj  # noqa: E402
+
+from lyapmj import scenario  # noqa: E402
 
 BUILTIN = scenario.builtin_names()
 # every built-in scenario in every variant it defines
@@ -27,3 +29,13 @@ IN_DOMAIN = [c for c in CASES if _starts_in_domain(c)]
 @pytest.fixture(params=IN_DOMAIN, ids=lambda c: f"{c[0]}/{c[1]}")
 def scen(request):
     return scenario.load(*request.param)
+
+
+@pytest.fixture(scope="session")
+def validated(tmp_path_factory):
+    """``lyapmj validate`` of every built-in, briefly, with figures and videos:
+    one output that the report's tests (files, Markdown, a real browser) share."""
+    out = tmp_path_factory.mktemp("validated")
+    r = lyapmj("validate", "--duration", "0.3", "--video", "--no-search", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    return out

@@ -67,9 +67,12 @@ def test_validate_writes_the_report(tmp_path):
     md = (tmp_path / "report.md").read_text()
     for n in scenario.builtin_names():
         assert n in md
-    rows = [ln for ln in md.split("\n## ")[0].splitlines() if ln.startswith("|")]    # the verdict table
-    cells = {len(re.split(r"(?<!\\)\|", ln)) for ln in rows}
-    assert len(rows) == 2 + len(report) and len(cells) == 1      # every row as wide as the header
+    # first the claims matrix (a row per scenario and variant), the long table (a row per run) in the details
+    matrix = [ln for ln in md.split("\n## ")[0].splitlines() if ln.startswith("|")]
+    table = [ln for ln in md.split("\n## Details")[1].split("\n### ")[0].splitlines() if ln.startswith("|")]
+    for rows, n in ((matrix, len(report) // 2), (table, len(report))):
+        cells = {len(re.split(r"(?<!\\)\|", ln)) for ln in rows}
+        assert len(rows) == 2 + n and len(cells) == 1      # every row as wide as the header
     # the terminal: a line per run, its verdicts as marks, and where the report is
     out = r.stdout.splitlines()
     assert out[-1] == f"wrote {tmp_path / 'report.md'} and {tmp_path / 'report.html'}"
@@ -132,7 +135,7 @@ def test_validate_named_scenarios_puts_their_variants_side_by_side(tmp_path):
     report = json.loads((tmp_path / "report.json").read_text())
     assert {m["scenario"] for m in report} == {"arm-moving-obstacle"}
     md = (tmp_path / "report.md").read_text()
-    side = md.split("## arm-moving-obstacle: the thesis and whole-body variants side by side")[1].split("\n## ")[0]
+    side = md.split("### arm-moving-obstacle: the thesis and whole-body variants side by side")[1].split("\n#")[0]
     rows = [ln for ln in side.splitlines() if ln.startswith("|")]
     assert rows[0].count("whole-body") == 2 and rows[0].count("thesis ") == 2
     # each cell says what the run's own feasibility record says (derived, not copied from an output)
@@ -167,36 +170,34 @@ def test_run_a_user_file(tmp_path):
     assert m["scenario"] == "positive-control" and m["variant"] == "control"
 
 
-def test_validate_writes_figures_and_a_standalone_html_whose_links_resolve(tmp_path):
-    r = lyapmj("validate", "--duration", "0.3", "--video", "--no-search", "--out", str(tmp_path))
-    assert r.returncode == 0, r.stderr
-    md = (tmp_path / "report.md").read_text()
-    links = re.findall(r"\]\(([^)]+)\)", md)
-    assert links and all((tmp_path / link).is_file() for link in links)
+def test_validate_writes_figures_and_a_report_whose_links_resolve(validated):
+    md = (validated / "report.md").read_text()
+    links = re.findall(r"\]\(([^)#]+)\)", md)
+    assert links and all((validated / link).is_file() for link in links)
     names = {"snapshots_kinematic", "snapshots_physics", "controls", "lyapunov", "margins", "path"}
-    for n in scenario.builtin_names():
-        for v in scenario.variant_names(n):
-            figs = tmp_path / n / v / "figures"
-            for stem in names:
-                for ext in ("png", "svg"):
-                    assert (figs / f"{stem}.{ext}").stat().st_size > 1000, (n, v, stem, ext)
-    page = (tmp_path / "report.html").read_text()
-    # every run's figures, and one side-by-side clearance figure per scenario with a whole-body variant
+    pairs = [(n, v) for n in scenario.builtin_names() for v in scenario.variant_names(n)]
+    for n, v in pairs:
+        figs = validated / n / v / "figures"
+        for stem in names:
+            for ext in ("png", "svg"):
+                assert (figs / f"{stem}.{ext}").stat().st_size > 1000, (n, v, stem, ext)
+    page = (validated / "report.html").read_text()
+    # one side-by-side clearance figure per scenario with a whole-body variant
     side = [n for n in scenario.builtin_names() if "whole-body" in scenario.variant_names(n)]
     for n in side:
-        assert (tmp_path / n / "figures" / "clearance_variants.png").stat().st_size > 1000
-    assert page.count("data:image/png;base64,") == len(names) * len(
-        [(n, v) for n in scenario.builtin_names() for v in scenario.variant_names(n)]) + len(side)
-    hrefs = re.findall(r"href='([^']+)'", page)
-    report = json.loads((tmp_path / "report.json").read_text())
-    # each run's video once in its details, and again beside its variants for the side-by-side scenarios
-    assert len(hrefs) == len(report) // 2 + sum(len(scenario.variant_names(n)) for n in side)
-    assert all((tmp_path / h).is_file() and h.endswith("physics/video.mp4") for h in hrefs)
-    assert all((tmp_path / m["scenario"] / m["variant"] / "physics" / "video.mp4").stat().st_size > 0
-               for m in report)
-    # each video's poster (its last frame) is shown beside it, and resolves
-    posters = re.findall(r"(?:src|poster)='([^']+-poster\.png)'", page)
-    assert len(posters) == len(hrefs) and all((tmp_path / f).stat().st_size > 1000 for f in posters)
+        assert (validated / n / "figures" / "clearance_variants.png").stat().st_size > 1000
+    # figures linked beside the page, not inside it: every run's figures in its details, its key figure
+    # and its video's poster beside the claims, each clearance comparison
+    srcs = re.findall(r"<img [^>]*src='([^']+)'", page)
+    assert "data:" not in page and all((validated / f).stat().st_size > 1000 for f in srcs)
+    assert len(srcs) == (len(names) + 2) * len(pairs) + len(side)
+    # each run's video plays in its details, and its poster beside the claims links to it
+    videos = re.findall(r"<video [^>]*src='([^']+)'", page)
+    hrefs = [h for h in re.findall(r"href='([^'#][^']*)'", page)]
+    assert sorted(videos) == sorted(f"{n}/{v}/physics/video.mp4" for n, v in pairs)
+    assert sorted(hrefs) == sorted(videos * 2) and all((validated / h).stat().st_size > 0 for h in hrefs)
+    posters = re.findall(r"poster='([^']+)'", page)
+    assert posters == [v.replace("video.mp4", "video-poster.png") for v in videos]
 
 
 def test_show_prints_a_file_that_a_user_can_change_and_run(tmp_path):

@@ -73,15 +73,53 @@ def test_each_frame_carries_its_caption_and_the_last_second_the_verdicts():
     left, the key bottom left, the verdicts top right."""
     import mujoco
     res = experiment.run("arm-wall", duration=0.05, search=False)
-    view = render.View(res.scene, res.scenario.q0, 320, 240)
+    view = render.View(res.scene, res.scenario.q0, 640, 480)      # the videos' default size
     try:
         d = res.scene.data_at(res.scenario.q0)
         bare = view.frame(d).astype(int)
         G = mujoco.mjtGridPos
-        cap = view.frame(d, text=[(G.mjGRID_TOPLEFT, "arm-wall / thesis / physics", "t = 0.00"),
-                                  (G.mjGRID_TOPRIGHT, "verdicts: target-", "")]).astype(int)
+        verdict = render.verdict_caption(res.metrics["physics"])
+        cap = view.frame(d, text=[(G.mjGRID_TOPLEFT, "arm-wall / thesis / physics\nt = 0.00", ""),
+                                  (G.mjGRID_TOPRIGHT, verdict, "")]).astype(int)
     finally:
         view.close()
+    assert verdict.count("\n") == 3 and "target-" in verdict    # 7 marks, three a line
     changed = np.abs(cap - bare).sum(axis=2) > 0
-    assert changed[:30, :100].any() and changed[:30, -100:].any()     # both corners written
+    assert changed[:30, :100].any() and changed[:30, -60:].any()      # both corners written
     assert not changed[-60:, :].any()                                  # and nothing else
+    # the title and the verdicts stay apart, even on a 320-pixel frame
+    top = changed[:20].any(axis=0)                                   # the columns the top rows' text touches
+    assert top[:50].any() and top[-50:].any() and not top[50:-50].all(), "the title runs into the verdicts"
+
+
+def test_views_alive_together_each_draw_their_own_picture():
+    """Two views drawn in turn (two environments rendering), and a view made
+    while a closed one is still referenced: each picture is the one its view
+    draws alone. (Each view draws in its own GL context, and frees its GL
+    objects in it.)"""
+    a, b = (experiment.run(n, duration=0.05, search=False) for n in ("arm-wall", "arm-rectangle"))
+
+    def alone(res, w, h):
+        v = render.View(res.scene, res.scenario.q0, w, h)
+        try:
+            return v.frame(res.scene.data_at(res.scenario.q0)).copy()
+        finally:
+            v.close()
+
+    want_a, want_b = alone(a, 320, 240), alone(b, 200, 160)
+    va, vb = render.View(a.scene, a.scenario.q0, 320, 240), render.View(b.scene, b.scenario.q0, 200, 160)
+    try:
+        for _ in range(2):
+            assert np.array_equal(va.frame(a.scene.data_at(a.scenario.q0)), want_a)
+            assert np.array_equal(vb.frame(b.scene.data_at(b.scenario.q0)), want_b)
+    finally:
+        va.close()
+    kept = va                                     # closed, still referenced; collected later
+    vc = render.View(a.scene, a.scenario.q0, 320, 240)
+    try:
+        del kept, va
+        assert np.array_equal(vc.frame(a.scene.data_at(a.scenario.q0)), want_a)
+        assert np.array_equal(vb.frame(b.scene.data_at(b.scenario.q0)), want_b)
+    finally:
+        vc.close()
+        vb.close()
