@@ -1063,7 +1063,8 @@ def shapes_2d(scene: Scene, qpos, moving_only=False):
             # a wheel: its outline from above, as a rectangle of its x and y radii
             s.update(kind="box", center=c[:2].copy(), half=m.geom_size[g, :2].copy(),
                      angle=float(np.arctan2(R[1, 0], R[0, 0])))
-        elif kind in (int(mujoco.mjtGeom.mjGEOM_CYLINDER), int(mujoco.mjtGeom.mjGEOM_SPHERE)):
+        elif kind in (int(mujoco.mjtGeom.mjGEOM_CYLINDER), int(mujoco.mjtGeom.mjGEOM_SPHERE)) or (
+                kind == mujoco.mjtGeom.mjGEOM_CAPSULE and abs(R[2, 2]) > 0.5):      # a pillar: a circle
             s.update(kind="circle", center=c[:2].copy(), radius=float(m.geom_size[g, 0]))
         elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
             axis = R[:, 2] * m.geom_size[g, 1]

@@ -333,7 +333,7 @@ def document(all_metrics: list[dict], assets: dict | None = None, compare: dict 
     for name, variants in by_name.items():
         first = variants[0][1][0]
         doc += [("h", 3, f"{name}: {first.get('title', '')}", name),
-                ("i", f"“{first['claim']}”" if first.get("claim") else "The thesis states no claim for it."),
+                ("i", first.get("claim") or "The thesis states no claim for it."),
                 ("list", [f"**{v}**{' (beyond the thesis)' if beyond_thesis(v) else ''}: {verdict_sentence(ms)}"
                           for v, ms in variants])]
         shown = []

@@ -59,7 +59,7 @@ def test_each_scenario_gives_the_thesis_claim_and_each_variant_in_a_sentence(val
     for n in scenario.builtin_names():
         s = scenario.load(n)
         part = scenarios.split(f"\n### {n}: {s.title}\n")[1].split("\n### ")[0]
-        assert f"*“{' '.join(s.claim.split())}”*" in part and "units of time" in s.claim
+        assert f"*{' '.join(s.claim.split())}*" in part and "units of time" in s.claim
         items = [ln for ln in part.splitlines() if ln.startswith("- **")]
         assert [ln[4:].split("**")[0] for ln in items] == scenario.variant_names(n)
         for ln, v in zip(items, scenario.variant_names(n)):

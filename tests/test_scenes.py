@@ -122,3 +122,35 @@ def test_clearance_is_the_signed_distance():
     dist = physics.clearance(sc, sc.qpos_of(q[keep]))[:, j]
     assert (gap[keep] < 0).any() and (gap[keep] > 0).any()
     np.testing.assert_allclose(dist, np.minimum(gap[keep], physics.DISTMAX), atol=1e-6)
+
+
+@pytest.mark.parametrize("name, obstacle", [("arm-rectangle", "circle"), ("arm-moving-obstacle", "disc")])
+def test_a_link_against_the_circle_is_the_planar_distance(name, obstacle):
+    """The circle is a pillar (a vertical capsule) around the arm's plane: a
+    link's signed distance to it is the planar one, from the link capsule's
+    segment to the circle's centre less both radii, however deep the link is
+    in it (a cylinder's would stop at its half height: the way out over its top)."""
+    s = scenario.load(name)
+    sc = physics.Scene(s)
+    m = sc.model
+    ro = m.geom(obstacle).size[0]
+    q = s.q0 + np.random.default_rng(4).uniform(-1.5, 1.5, size=(400, len(s.q0)))
+    qpos = sc.qpos_of(q)
+    dist = physics.clearance(sc, qpos)
+    d = mujoco.MjData(m)
+    deep = 0
+    for k in range(len(q)):
+        d.qpos[:] = qpos[k]
+        mujoco.mj_kinematics(m, d)
+        c = d.geom(obstacle).xpos[:2]
+        for link in ("link1", "link2", "link3"):
+            g = d.geom(link)
+            r, h = m.geom(link).size[:2]
+            axis = g.xmat.reshape(3, 3)[:2, 2] * h
+            a, b = g.xpos[:2] - axis, g.xpos[:2] + axis
+            t = np.clip(np.dot(c - a, b - a) / np.dot(b - a, b - a), 0, 1)
+            planar = np.linalg.norm(a + t * (b - a) - c) - ro - r
+            deep += planar < -0.5
+            j = sc.pair_names.index(f"{link}|{obstacle}")
+            assert dist[k, j] == pytest.approx(min(planar, physics.DISTMAX), abs=1e-9), (k, link)
+    assert deep > 10                                        # penetrations deeper than the old half height
