@@ -328,7 +328,7 @@ def _terms(F, I, t, q, pos, jac, E, W, gS, dW, mode):
     return S
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def potential(F, I, t, q, pos, jac, cs, E, W, gP, gS):
     """P; grad P into gP (nq), W into W (m); E and gS (nq) are scratch:
     grad P = grad F (1 + sum beta/W) - F sum beta grad W / W^2.
@@ -456,13 +456,21 @@ def control(F, I, t, q, v, u, W, gP, A, pos, jac, cs, E, gS):
     return K + P, P
 
 
+# ``control`` inlined where a state costs about a microsecond or less (a
+# batch's rows, one state from Python, the reference's right-hand side): the
+# call and its 14 arrays' reference counts are a fifth to a third of it there.
+# Inlined into the physics loop's four call sites too, it would cost 20 s more
+# of first compilation for a few per cent of a physics step.
+_control_inline = njit(cache=True, error_model="numpy", inline="always")(control.py_func)
+
+
 @njit(cache=True, error_model="numpy")
 def _control_rows(F, I, Q, Vl, P, V, W, U, G, A, lo, hi):
     t = unpack(I)
     _, gP, _, pos, jac, cs, E, gS = work(t)
     for b in range(lo, hi):
         Ab = A[b]
-        V[b], P[b] = control(F, I, t, Q[b], Vl[b], U[b], W[b], gP, Ab, pos, jac, cs, E, gS)
+        V[b], P[b] = _control_inline(F, I, t, Q[b], Vl[b], U[b], W[b], gP, Ab, pos, jac, cs, E, gS)
         for c in range(t.nv):
             s = 0.0
             for r in range(t.nq):
@@ -504,7 +512,7 @@ def _u_one(F, I, q, v, u, S):
     costs its unboxing, more than the reshapes."""
     t = unpack(I)
     _, gP, A, pos, jac, cs, E, gS = flat_work(t, S)
-    return control(F, I, t, q, v, u, S[:t.m], gP, A, pos, jac, cs, E, gS)[0]
+    return _control_inline(F, I, t, q, v, u, S[:t.m], gP, A, pos, jac, cs, E, gS)[0]
 
 
 @njit(cache=True, error_model="numpy")
@@ -838,7 +846,7 @@ def rhs(F, I, t, mode, z, dz, u, W, wk):
     q = z[:nq]
     v, gP, A, pos, jac, cs, E, gS = wk
     velocity(mode, z[nq:], v)
-    V, P = control(F, I, t, q, v, u, W, gP, A, pos, jac, cs, E, gS)
+    V, P = _control_inline(F, I, t, q, v, u, W, gP, A, pos, jac, cs, E, gS)
     for r in range(nq):
         s = 0.0
         for c in range(nv):
