@@ -40,7 +40,7 @@ class LyapunovController:
             raise ScenarioError("kinetic", f"{kinetic!r} is not one of {KINETIC}")
         self.kinetic = kinetic
         # the compiled core's tables: robot, terms, gains
-        self.tables = self.robot.tables(**potential.parts, alpha=self.alpha, kinetic=kinetic)
+        self.tables = potential.tables.with_gains(self.alpha, kinetic)
         self._one = core.OneState(self.tables)
 
     def K(self, v):

@@ -40,6 +40,7 @@ barrier). tests/test_core.py checks both against finite differences.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections import namedtuple
 
@@ -103,6 +104,17 @@ class Tables:
         self.F = np.concatenate(fl + [np.zeros(1)])
         self.I = np.concatenate([np.array(head, dtype=np.int64)] + it).astype(np.int64)
         self.nq, self.nv, self.npts, self.nseg, self.m = nq, nv, npts, nseg, sizes["m"]
+
+    def with_gains(self, alpha, kinetic) -> "Tables":
+        """These tables with other gains (alpha and the kinetic term): the
+        controller's tables are its potential's but for them, and a copy
+        costs less than packing them again."""
+        head = Tab(*self.I[:_NHEAD].tolist())
+        out = copy.copy(self)
+        out.F, out.I = self.F.copy(), self.I.copy()
+        out.F[head.alpha:head.alpha + self.nv] = np.asarray(alpha, dtype=float)
+        out.I[_SIZES.index("kinetic")] = KINETIC_CODE[kinetic]
+        return out
 
 
 @njit(cache=True, error_model="numpy")
@@ -566,6 +578,24 @@ def _geometry(F, I, Q, pos, jac, A, W, dW, with_margins):
         A_of(F, I, t, Q[b], A[b])
         if with_margins:
             margins(F, I, t, Q[b], pos[b], jac[b], E, W[b], dW[b], True)
+
+
+@njit(cache=True, error_model="numpy")
+def _positions(F, I, Q, pos):
+    t = unpack(I)
+    jac, cs = np.empty((t.npts, 2, t.nq)), np.empty((t.nseg, 2))     # one scratch Jacobian for every row
+    for b in range(Q.shape[0]):
+        points(F, I, t, Q[b], pos[b], jac, cs)
+
+
+def positions(tab: Tables, Q):
+    """pos (B, npts, 2) alone: a metric's path of a point over a run's
+    thousands of samples needs neither the Jacobians nor A (a third of the
+    cost, and most of the memory, of ``geometry``)."""
+    Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
+    pos = np.empty((Q.shape[0], tab.npts, 2))
+    _positions(tab.F, tab.I, Q, pos)
+    return pos
 
 
 def geometry(tab: Tables, Q, with_margins=False):

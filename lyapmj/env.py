@@ -55,7 +55,7 @@ class Task(control.Task):
         self.scenario, self.scene = scenario, scene
         self.loop = None
         self._point = scenario.robot.point_names.index(scenario.controlled_point)
-        p0 = scenario.robot.points(scenario.q0[None])[0][0, self._point]
+        p0 = scenario.robot.positions(scenario.q0[None])[0, self._point]
         self.e0 = max(float(np.linalg.norm(p0 - scenario.target)), 1e-12)
 
     def initialize_episode(self, physics):
@@ -87,7 +87,7 @@ class Task(control.Task):
 
     def get_observation(self, physics):
         q, v = self.loop.last
-        pos = self.scenario.robot.points(q[None])[0][0, self._point]
+        pos = self.scenario.robot.positions(q[None])[0, self._point]
         W = self.scenario.potential.margins(q[None])[0][0]
         return collections.OrderedDict(q=q.copy(), v=v.copy(), tip=pos.copy(), margins=W.copy())
 
@@ -100,7 +100,7 @@ class Task(control.Task):
         W = self._margins()
         if W.size and W.min() <= 0:
             return 0.0
-        pos = self.scenario.robot.points(q[None])[0][0, self._point]
+        pos = self.scenario.robot.positions(q[None])[0, self._point]
         e = float(np.linalg.norm(pos - self.scenario.target))
         return 1.0 - min(1.0, e / self.e0)
 

@@ -109,7 +109,7 @@ def _limits(ax, pts):
 
 
 def _ee(s, q):
-    return s.robot.points(q)[0][:, s.robot.point_names.index(s.controlled_point)]
+    return s.robot.positions(q)[:, s.robot.point_names.index(s.controlled_point)]
 
 
 def snapshots(res, scene, engine, out, every):
@@ -130,7 +130,7 @@ def snapshots(res, scene, engine, out, every):
                 _draw(ax, sh, facecolor="none", edgecolor="#d08a4a", alpha=a, lw=1)
     ee = _ee(s, _thin(tr.t, tr.q)[1])
     ax.plot(ee[:, 0], ee[:, 1], color="k", lw=0.8, label="end-effector")
-    _limits(ax, np.vstack([ee, s.robot.points(tr.q[idx])[0].reshape(-1, 2), [s.target],
+    _limits(ax, np.vstack([ee, s.robot.positions(tr.q[idx]).reshape(-1, 2), [s.target],
                            _static_extent(scene, qpos[0])]))
     ax.set_title(f"{s.name} ({s.variant}), {engine}: t = 0, {every:g}, ... and {tr.t[-1]:.3g}")
     ax.legend(loc="best", fontsize=8)
@@ -218,7 +218,7 @@ def path(res, scene, out):
         allpts.append(ee)
         # further points the thesis draws (the platform's front point, Figures 5.3, 6.3)
         for name in s.trace:
-            p = s.robot.points(q)[0][:, s.robot.point_names.index(name)]
+            p = s.robot.positions(q)[:, s.robot.point_names.index(name)]
             ax.plot(p[:, 0], p[:, 1], label=f"{name}, {e}", **{**ENGINE_STYLE[e], "lw": 0.8,
                                                               "ls": ":" if e == "physics" else "-."})
             allpts.append(p)

@@ -74,7 +74,7 @@ class LyapmjEnv(gymnasium.Env):
         if self._view is None:
             self._view = render.View(task.scene, self.scenario.q0, *self._size)
         q, _ = task.loop.last
-        pts = self.scenario.robot.points(q[None])[0][0]
+        pts = self.scenario.robot.positions(q[None])[0]
         return self._view.frame(self._env.physics.data.ptr,
                                 lambda v: render.mark_target(v.scn, self.scenario.target), pts.mean(axis=0)).copy()
 

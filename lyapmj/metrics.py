@@ -45,7 +45,7 @@ def _running_rise(V):
 
 
 def _point(scenario, q, name):
-    pos, _ = scenario.robot.points(np.atleast_2d(q))
+    pos = scenario.robot.positions(np.atleast_2d(q))
     return pos[:, scenario.robot.point_names.index(name)]
 
 

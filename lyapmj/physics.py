@@ -29,6 +29,7 @@ from __future__ import annotations
 import copy
 import ctypes
 import math
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -340,6 +341,25 @@ class Scene:
         self.sites = np.array([m.site(p).id if _has(m.site, p) else -1 for p in scenario.robot.point_names])
         # equality rows (closed chains) read by the compiled loop after every step
         self.eq_rows, self.efc_offsets = _equality_rows(self.model, scenario, self)
+        self._spares = threading.local()
+
+    def __getstate__(self):                     # a Scene crosses processes (a run's result): its spares stay
+        return {k: v for k, v in self.__dict__.items() if k != "_spares"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._spares = threading.local()
+
+    def spare(self, purpose: str) -> mujoco.MjData:
+        """An MjData of the model kept for ``purpose`` (a run, the clearance)
+        and reused by the calls of one thread: a fresh one costs 0.4 ms
+        (MuJoCo zeroes the model's arena, 13 MB for these models), which is a
+        tenth of a sweep's run."""
+        d = getattr(self._spares, purpose, None)
+        if d is None:
+            d = mujoco.MjData(self.model)
+            setattr(self._spares, purpose, d)
+        return d
 
     def rebound(self, scenario) -> "Scene":
         """This Scene for another scenario of the same model, names and
@@ -383,7 +403,7 @@ class Scene:
             out[:, a] = np.cos(q[:, i] / 2)
             out[:, a + 3] = np.sin(q[:, i] / 2)
         if self.holds:
-            pts = self.scenario.robot.points(q)[0]
+            pts = self.scenario.robot.positions(q)
             names = self.scenario.robot.point_names
             for hb in self.holds:
                 off = np.asarray(hb.hold.offset)
@@ -399,12 +419,18 @@ class Scene:
         by ``qpos_of`` for the kinematic reference."""
         return traj.physics.qpos if traj.physics is not None else self.qpos_of(traj.q)
 
-    def data_at(self, q, v=None):
+    def data_at(self, q, v=None, into: mujoco.MjData | None = None):
         """MjData at (q, v): every coordinate's joint moving at its rate A(q) v,
         measured velocities set on their joints, servos' references at the current
-        rates, and passive hinges touching the ground rolling without slip."""
+        rates, and passive hinges touching the ground rolling without slip.
+        ``into``: an MjData of the model to reset and use (the same bits as a
+        fresh one, which MuJoCo makes by the same reset)."""
         m = self.model
-        d = mujoco.MjData(m)
+        if into is None:
+            d = mujoco.MjData(m)
+        else:
+            d = into
+            mujoco.mj_resetData(m, d)
         d.qpos[:] = self.qpos_of(q)[0]
         if v is not None:
             v = np.asarray(v, float)
@@ -825,10 +851,7 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
     first); after the run it holds the state where the run ended."""
     scene = scene or Scene(scenario)
     m, tab = scene.model, scenario.controller.tables
-    d = scene.data_at(scenario.q0, scenario.v0)
-    if data is not None:
-        mujoco.mj_copyData(data, m, d)
-        d = data
+    d = scene.data_at(scenario.q0, scenario.v0, into=scene.spare("run") if data is None else data)
     dt = m.opt.timestep
     n = int(round(duration / dt))
     rec = {key: a[0] for key, a in _records(1, n, scene).items()}
@@ -844,7 +867,7 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
                             rec["t"], rec["q"], rec["v"], rec["u"], rec["V"], rec["W"], rec["qpos"], rec["qdot"],
                             rec["tilt"], rec["a_real"], rec["act_force"], rec["eq_viol"], rec["eq_force"],
                             rec["CL"])
-    warned = [mujoco.mjtWarning(i).name for i, w in enumerate(d.warning) if w.number]
+    warned = [mujoco.mjtWarning(i).name for i in np.flatnonzero(d.warning.number)]
     return _trajectory(scene, rec, k, status, warned, said)
 
 
@@ -1014,7 +1037,7 @@ def _clearance(maddr, daddr, dqpos, qpos, pairs, out):
 def clearance(scene: Scene, qpos) -> np.ndarray:
     """Signed distance (N, n_pairs) of every judged pair at each full qpos (N, nq)."""
     m = scene.model
-    d = mujoco.MjData(m)
+    d = scene.spare("clearance")
     qpos = np.ascontiguousarray(qpos, dtype=float)
     out = np.empty((len(qpos), len(scene.pairs)))
     _clearance(m._address, d._address, d.qpos, qpos, scene.pair_ids, out)

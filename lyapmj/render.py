@@ -80,7 +80,7 @@ def _camera(m, scene, q0, width, height):
             pts += [s["center"] - s["radius"], s["center"] + s["radius"]]
         else:
             pts += list(s["ends"])
-    reach = scene.scenario.robot.points(np.asarray(q0)[None])[0][0]
+    reach = scene.scenario.robot.positions(np.asarray(q0)[None])[0]
     pts = np.vstack([np.array(pts), reach])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     cam = mujoco.MjvCamera()
@@ -113,8 +113,9 @@ def _segment(scn, a, b, width, rgba):
     scn.ngeom += 1
 
 
-# 15 frames a second keeps a default video under twice the cost of the physics
-# run it shows on a 2-core CPU (benchmarks/bench.py); --fps 30 for smoother motion.
+# 15 frames a second: a frame costs about 12 ms on a 2-core CPU (Mesa's
+# llvmpipe and the encoder; benchmarks/bench.py), so 40 units of run are a
+# 7-second job; --fps 30 for smoother motion at twice that.
 FPS = 15
 
 
@@ -208,7 +209,7 @@ def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dic
     m = scene.model
     view = View(scene, ph.q[0], width, height, extra_geoms=TRACE_POINTS + 16)
     try:
-        centre = s.robot.points(ph.q)[0].mean(axis=1)
+        centre = s.robot.positions(ph.q).mean(axis=1)
         d, dg = mujoco.MjData(m), mujoco.MjData(m)
 
         # Only the frames written are rendered: one per 1/fps of video, which is
@@ -216,7 +217,7 @@ def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dic
         times = np.arange(ph.t[0], ph.t[-1] + 1e-12, speedup / fps)
         k_phys = np.searchsorted(ph.t, times).clip(0, len(ph.t) - 1)
         ee = s.robot.point_names.index(s.controlled_point)
-        ee_path = s.robot.points(ph.q)[0][:, ee]
+        ee_path = s.robot.positions(ph.q)[:, ee]
         ghost = None if ref is None else scene.qpos_of(np.stack(
             [np.interp(times, ref.t, ref.q[:, i]) for i in range(ref.q.shape[1])], axis=1))
         qpos = scene.qpos_along(ph)

@@ -12,7 +12,7 @@ field.
 
 from __future__ import annotations
 
-import copy
+import functools
 import math
 import re
 import tomllib
@@ -34,6 +34,7 @@ FREE_COMPONENTS = ("", "x", "y", "yaw")     # "joint", "joint:x", ...: a hinge o
 DOC_KEYS = ("source",)                      # where a table's numbers come from: documentation, never read
 
 
+@functools.cache
 def mjcf_dir() -> Path:
     """The MJCF models: shipped as ``lyapmj/mjcf`` in a wheel, ``mjcf/`` in a checkout."""
     here = Path(__file__).resolve().parent
@@ -699,14 +700,22 @@ def _actuation_key(keys):
 def set_path(data: dict, path: str, value) -> dict:
     """A copy of a parsed file with the value at ``path`` replaced (the key
     must exist, or be one of the physics table's actuation keys: a sweep or
-    ``--set`` changes a scenario, it does not extend it)."""
-    out = copy.deepcopy(select_variant(data, None))
-    node, keys = out, path_tokens(path)
+    ``--set`` changes a scenario, it does not extend it). Only the tables and
+    lists along the path are copied; the rest is shared with ``data``, which
+    stays as it was (a sweep changes its parsed file thousands of times:
+    a deep copy each time cost a fifth of a millisecond)."""
+    out = dict(select_variant(data, None))
+    keys = path_tokens(path)
     if _actuation_key(keys):                    # the file may leave these at their defaults
-        out.setdefault("physics", {})[keys[1]] = value
+        out["physics"] = dict(out.get("physics", {}), **{keys[1]: value})
         return out
+    node = out
     for k in keys[:-1]:
-        node = node[_step(node, k, path)]
+        key = _step(node, k, path)
+        child = node[key]
+        if isinstance(child, (dict, list)):
+            child = node[key] = type(child)(child)
+        node = child
     node[_step(node, keys[-1], path)] = value
     return out
 

@@ -20,7 +20,6 @@ chunking, the versions and the machine), ``chunks/chunk-NNNNN.parquet`` and
 
 from __future__ import annotations
 
-import copy
 import functools
 import json
 import math
@@ -258,8 +257,7 @@ def _built(spec: Spec, changes: dict):
     data = _parsed(spec.scenario, spec.variant)
     for p, v in changes.items():
         data = set_path(data, p, v)                 # (a copy: the parsed file stays as read)
-    data = copy.deepcopy(data) if not changes else data
-    data.setdefault("initial", {})["outside_domain"] = True
+    data = dict(data, initial=dict(data.get("initial", {}), outside_domain=True))
     try:
         s = from_dict(data, _origin(spec.scenario))
     except ScenarioError as e:

@@ -54,3 +54,12 @@ def test_bad_alpha_is_refused(alpha, msg):
     s = load("arm-rectangle")
     with pytest.raises(ValueError, match=msg):
         LyapunovController(s.potential, alpha)
+
+
+def test_the_controllers_tables_are_its_potentials_with_its_gains(scen):
+    """The controller copies its potential's tables and writes its gains in:
+    the same arrays as packing the robot and terms again with them."""
+    c = scen.controller
+    packed = c.robot.tables(**c.potential.parts, alpha=c.alpha, kinetic=c.kinetic)
+    assert np.array_equal(c.tables.F, packed.F) and np.array_equal(c.tables.I, packed.I)
+    assert not np.shares_memory(c.tables.F, c.potential.tables.F)

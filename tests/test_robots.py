@@ -23,6 +23,7 @@ def test_points_equal_mujoco_sites(name, variant):
     has_site = scene.sites >= 0
     assert has_site.all(), "every robot point has a site of its name"
     np.testing.assert_allclose(mine, theirs, atol=1e-12)
+    assert np.array_equal(s.robot.positions(q), mine)          # the positions alone: the same numbers
 
 
 @pytest.mark.parametrize("robot", [PlanarArm([3, 2.5, 2]), PlanarArm([1.0, 0.5], base=(0.3, -0.2)),

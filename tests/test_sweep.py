@@ -2,6 +2,7 @@
 table the same for any jobs and chunking, resuming, and bad input refused
 before anything is written."""
 
+import copy
 import json
 import os
 
@@ -195,6 +196,22 @@ def test_a_killed_sweep_leaves_complete_chunks_and_resumes_to_the_same_table(tmp
     full = subprocess.run(args + ["--out", str(tmp_path / "full")], capture_output=True, text=True)
     assert full.returncode == 0, full.stderr
     assert pq.read_table(tmp_path / "killed" / "table.parquet").equals(pq.read_table(tmp_path / "full" / "table.parquet"))
+
+
+def test_a_changed_value_leaves_the_parsed_file_as_read():
+    """set_path copies only what lies along the path: the parsed file, and
+    the scenario built from the copy, leave everything else as read."""
+    data = scenario.read_dict("arm-rectangle")
+    before = copy.deepcopy(data)
+    for path, value in (("gains.alpha.theta1_dot", 40.0), ("avoid.W17.beta", 2e-6), ("avoid[3].beta", 0.02), ("initial.q.theta1", 1.0),
+                        ("physics.force_limit", 100.0), ("target.position[0]", 2.1)):
+        out = scenario.set_path(data, path, value)
+        built = copy.deepcopy(out)
+        assert scenario.get_path(out, path) == value and scenario.get_path(data, path) != value
+        scenario.from_dict(out)
+        assert data == before and out == built                # nothing read was written to
+        scenario.set_path(out, path, scenario.get_path(before, path))
+        assert out == built
 
 
 def test_a_scene_is_rebound_only_where_nothing_it_was_built_from_changed():

@@ -7,6 +7,7 @@ configurations ``q`` of shape ``(B, nq)``:
 * ``velocities``: the names of the velocity coordinates v (``dq/dt = A(q) v``),
 * ``point_names`` and ``points(q) -> (pos, jac)`` with ``pos`` of shape
   ``(B, n_points, 2)`` and ``jac = d pos / d q`` of shape ``(B, n_points, 2, nq)``,
+* ``positions(q) -> pos`` alone, for the paths of points over a run,
 * ``A(q)`` of shape ``(B, nq, nv)``, or ``(1, nq, nv)`` where it does not
   depend on q (it broadcasts).
 
@@ -33,6 +34,8 @@ class Robot(Protocol):
     point_names: tuple[str, ...]
 
     def points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def positions(self, q: np.ndarray) -> np.ndarray: ...
 
     def A(self, q: np.ndarray) -> np.ndarray: ...
 

@@ -80,7 +80,7 @@ class PlanarArm(ChainGeometry):
         """The offset (a, b) in the last link's frame of the point that is at
         ``point`` (world) when the arm is at ``q0``."""
         arm = PlanarArm(links, base)
-        pos, _ = arm.points(np.asarray(q0, float)[None])
+        pos = arm.positions(np.asarray(q0, float)[None])
         joint = pos[0, len(links) - 2] if len(links) > 1 else np.asarray(base, float)  # last joint: elbow n-1
         phi = float(np.sum(q0))
         c, s = np.cos(phi), np.sin(phi)

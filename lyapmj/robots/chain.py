@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..core import A_CONST, A_COS, A_SIN, A_TAN, Tables, geometry
+from ..core import A_CONST, A_COS, A_SIN, A_TAN, Tables, geometry, positions
 
 __all__ = ["Chain", "ChainGeometry", "A_CONST", "A_COS", "A_SIN", "A_TAN"]
 
@@ -55,6 +55,10 @@ class ChainGeometry:
         """pos (B, n_points, 2) and jac = d pos / d q (B, n_points, 2, nq)."""
         pos, jac, _, _, _ = geometry(self._tab(), q)
         return pos, jac
+
+    def positions(self, q):
+        """pos (B, n_points, 2) alone."""
+        return positions(self._tab(), q)
 
     def A(self, q):
         """A(q) (B, nq, nv)."""

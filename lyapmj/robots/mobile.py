@@ -100,7 +100,7 @@ class MobileManipulator(ChainGeometry):
         stands for a given end-effector position (NOTES: the thesis gives only x1, x2)."""
         q = np.array(q, dtype=float).reshape(1, -1)
         q[0, :2] = 0.0
-        return self.points(q)[0][0, 3]
+        return self.positions(q)[0, 3]
 
     def chain(self):
         # Segments from the reference point: the mount along the heading, then
