@@ -374,6 +374,7 @@ class Scene:
             raise ValueError("rebound: the scenario differs in its model, names or physics settings")
         new = copy.copy(self)
         new.scenario = scenario
+        new._spares = self._spares                # (copy drops them, as pickling does): one model, one thread's
         return new
 
     @property
