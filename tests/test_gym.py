@@ -48,6 +48,25 @@ def test_a_rollout_is_the_dm_control_environments_step_for_step():
     assert truncated and not terminated and steps == 200
 
 
+def test_gymnasiums_vector_form_steps_each_copy_as_the_environment_alone():
+    """make_vec (Gymnasium's synchronous vector of copies): each copy's
+    observations and rewards are those of the environment stepped alone."""
+    policy = lyapmj.policy("arm-wall")
+    envs = gymnasium.make_vec("lyapmj/arm-wall", num_envs=2, vectorization_mode="sync", duration=0.05)
+    alone = gymnasium.make("lyapmj/arm-wall", duration=0.05)
+    obs, _ = envs.reset(seed=0)
+    want, _ = alone.reset(seed=0)
+    for _ in range(20):
+        act = np.stack([policy({k: x[i] for k, x in obs.items()}) for i in range(2)])
+        obs, reward, term, trunc, _ = envs.step(act)
+        want, r, t, tr, _ = alone.step(act[0])
+        for k in want:
+            np.testing.assert_array_equal(obs[k][0], want[k])
+            np.testing.assert_array_equal(obs[k][1], want[k])      # the same start, the same policy
+        assert reward[0] == reward[1] == r and not term.any()
+    envs.close()
+
+
 def test_leaving_D_V_terminates():
     """Table 2.2's arm crosses W17 = 0 within its first steps in physics
     (tests/test_physics.py): the episode ends there, terminated, reward 0."""
