@@ -2,7 +2,10 @@
 
 import sys
 
+from . import _kernels
 from .errors import ArgumentError, LyapmjError, ModelMapError, RenderError, ScenarioError
+
+_kernels.keep_whole()              # before any kernel module loads its cache
 
 __version__ = "0.1.0"
 __all__ = ["ArgumentError", "LyapmjError", "ModelMapError", "RenderError", "ScenarioError", "policy"]

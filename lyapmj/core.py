@@ -157,8 +157,8 @@ def points(F, I, t, q, pos, jac, cs):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _buffers(t):
-    """pos, jac and cs for ``points``, E (4, 2) for the ends of a closest pair."""
-    return np.empty((t.npts, 2)), np.empty((t.npts, 2, t.nq)), np.empty((t.nseg, 2)), np.empty((4, 2))
+    """pos, jac and cs for ``points``, E (4 + npts, 2) for ``_terms``."""
+    return np.empty((t.npts, 2)), np.empty((t.npts, 2, t.nq)), np.empty((t.nseg, 2)), np.empty((4 + t.npts, 2))
 
 
 @njit(cache=True, error_model="numpy")
@@ -237,7 +237,7 @@ def _outer_add(H, a, b, w):
 
 @njit(cache=True, error_model="numpy")
 def margins(F, I, t, q, pos, jac, E, W, dW, with_grad):
-    """W (m) in report order and, ``with_grad``, grad W into dW (m, nq); E (4, 2) scratch."""
+    """W (m) in report order and, ``with_grad``, grad W into dW (m, nq); E (4 + npts, 2) scratch."""
     _terms(F, I, t, q, pos, jac, E, W, W, dW, ROWS if with_grad else VALUES)
 
 
@@ -295,12 +295,16 @@ def _terms(F, I, t, q, pos, jac, E, W, gS, dW, mode):
 
     One loop for every use, written out without helpers that take arrays:
     each call that hands on arrays costs reference counts, several times a
-    term's arithmetic. E (4, 2) is scratch for a closest pair's ends: an
-    allocation per call would cost as much as the bounds."""
+    term's arithmetic. E (4 + npts, 2) is scratch: a closest pair's ends, then
+    for SUM each point's share of grad S, taken through the Jacobians once at
+    the end (a term on a point, or a link's end, costs two additions then, not
+    2 nq multiplications); an allocation per call would cost as much as the bounds."""
     n2, nq = 2 * t.npts, t.nq
     S = 1.0
+    Gp = E[4:]                                  # d S / d pos, point by point (SUM)
     if mode == SUM:
         gS[:] = 0.0
+        Gp[:] = 0.0
     for j in range(t.nb):
         f = I[t.b_idx + j]
         x = q[f - n2] if f >= n2 else pos[f >> 1, f & 1]
@@ -314,6 +318,8 @@ def _terms(F, I, t, q, pos, jac, E, W, gS, dW, mode):
         g = gS if mode == SUM else _zeroed(dW[i])
         if f >= n2:
             g[f - n2] += cw
+        elif mode == SUM:
+            Gp[f >> 1, f & 1] += cw
         else:
             for r in range(nq):
                 g[r] += cw * jac[f >> 1, f & 1, r]
@@ -335,8 +341,18 @@ def _terms(F, I, t, q, pos, jac, E, W, gS, dW, mode):
                 continue
             p = I[t.c_pts + 4 * j + n]
             c2 = cw * mv * weight(n, sp, tp)
-            for r in range(nq):
-                g[r] += c2 * (dx * jac[p, 0, r] + dy * jac[p, 1, r])
+            if mode == SUM:
+                Gp[p, 0] += c2 * dx
+                Gp[p, 1] += c2 * dy
+            else:
+                for r in range(nq):
+                    g[r] += c2 * (dx * jac[p, 0, r] + dy * jac[p, 1, r])
+    if mode == SUM:
+        for k in range(t.npts):
+            a0, a1 = Gp[k, 0], Gp[k, 1]
+            if a0 != 0.0 or a1 != 0.0:
+                for r in range(nq):
+                    gS[r] += a0 * jac[k, 0, r] + a1 * jac[k, 1, r]
     return S
 
 
@@ -530,7 +546,7 @@ def _u_one(F, I, q, v, u, S):
 @njit(cache=True, error_model="numpy")
 def flat_size(t):
     """Floats of one flat scratch array for ``flat_work``, W (m) at its head."""
-    return t.m + t.nv + 2 * t.nq + t.nq * t.nv + 2 * t.npts * (1 + t.nq) + 2 * t.nseg + 8
+    return t.m + t.nv + 2 * t.nq + t.nq * t.nv + 2 * t.npts * (1 + t.nq) + 2 * t.nseg + 2 * (4 + t.npts)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -551,8 +567,8 @@ def flat_work(t, S):
     o += 2 * npts * nq
     cs = S[o:o + 2 * nseg].reshape((nseg, 2))
     o += 2 * nseg
-    E = S[o:o + 8].reshape((4, 2))
-    o += 8
+    E = S[o:o + 2 * (4 + npts)].reshape((4 + npts, 2))
+    o += 2 * (4 + npts)
     return v, gP, A, pos, jac, cs, E, S[o:o + nq]
 
 
@@ -572,7 +588,7 @@ class OneState:
 @njit(cache=True, error_model="numpy")
 def _geometry(F, I, Q, pos, jac, A, W, dW, with_margins):
     t = unpack(I)
-    cs, E = np.empty((t.nseg, 2)), np.empty((4, 2))
+    cs, E = np.empty((t.nseg, 2)), np.empty((4 + t.npts, 2))
     for b in range(Q.shape[0]):
         points(F, I, t, Q[b], pos[b], jac[b], cs)
         A_of(F, I, t, Q[b], A[b])
