@@ -60,7 +60,7 @@ KINETIC_CODE = {"quadratic": 0, "abs": 1}
 _FLOAT = ("segT", "segd", "segL", "ptS", "ptLin", "ptB", "acoef",
           "b_s", "b_c", "b_abs", "b_beta", "c_mov", "c_fix", "c_side", "c_r2", "c_beta",
           "f_t", "f_abs", "alpha")
-_INT = ("aent", "b_idx", "b_out", "c_pts", "c_out", "f_idx")
+_INT = ("aent", "b_idx", "b_out", "c_pts", "c_out", "f_idx", "mem_off", "mem", "nz_off", "nz")
 _SIZES = ("nq", "nv", "npts", "nseg", "nb", "nc", "m", "na", "ne", "kinetic")
 
 # sizes, then the offset of every section (floats into F, ints into I)
@@ -76,6 +76,11 @@ class Tables:
         T, delta, L, S, lin, base = chain
         nq, npts, nseg = T.shape[1], S.shape[0], T.shape[0]
         b, c, f = bounds, circles, attraction
+        # sparse forms of S and T for ``points``: each point's segments, each
+        # segment's coordinates (a chain's point lies on a few segments, a
+        # segment's angle sums a few coordinates)
+        mem = [np.flatnonzero(np.asarray(S)[k]) for k in range(npts)]
+        nz = [np.flatnonzero(np.asarray(T)[i]) for i in range(nseg)]
         blocks = {
             "segT": T, "segd": delta, "segL": L, "ptS": S, "ptLin": lin, "ptB": base,
             "acoef": [e[4] for e in a_entries],
@@ -84,6 +89,8 @@ class Tables:
             "f_t": f["t"], "f_abs": f["abs"], "alpha": alpha,
             "aent": [e[:4] for e in a_entries], "b_idx": b["idx"], "b_out": b["out"], "c_pts": c["pts"],
             "c_out": c["out"], "f_idx": f["idx"],
+            "mem_off": np.cumsum([0] + [len(x) for x in mem]), "mem": np.concatenate([[], *mem]),
+            "nz_off": np.cumsum([0] + [len(x) for x in nz]), "nz": np.concatenate([[], *nz]),
         }
         nb, nc = len(b["s"]), len(c["side"])
         sizes = dict(nq=nq, nv=nv, npts=npts, nseg=nseg, nb=nb, nc=nc, m=nb + nc, na=len(f["t"]),
@@ -132,7 +139,8 @@ def points(F, I, t, q, pos, jac, cs):
     nq, ns = t.nq, t.nseg
     for i in range(ns):
         phi = F[t.segd + i]
-        for j in range(nq):
+        for z in range(I[t.nz_off + i], I[t.nz_off + i + 1]):
+            j = I[t.nz + z]
             phi += F[t.segT + i * nq + j] * q[j]
         cs[i, 0] = F[t.segL + i] * math.cos(phi)
         cs[i, 1] = F[t.segL + i] * math.sin(phi)
@@ -144,15 +152,15 @@ def points(F, I, t, q, pos, jac, cs):
                 s += lin * q[j]
                 jac[k, a, j] = lin
             pos[k, a] = s
-        for i in range(ns):
-            if F[t.ptS + k * ns + i] != 0.0:
-                pos[k, 0] += cs[i, 0]
-                pos[k, 1] += cs[i, 1]
-                for j in range(nq):
-                    Tij = F[t.segT + i * nq + j]
-                    if Tij != 0.0:
-                        jac[k, 0, j] -= Tij * cs[i, 1]
-                        jac[k, 1, j] += Tij * cs[i, 0]
+        for e in range(I[t.mem_off + k], I[t.mem_off + k + 1]):
+            i = I[t.mem + e]                    # a segment the point lies on
+            pos[k, 0] += cs[i, 0]
+            pos[k, 1] += cs[i, 1]
+            for z in range(I[t.nz_off + i], I[t.nz_off + i + 1]):
+                j = I[t.nz + z]                 # a coordinate of its angle
+                Tij = F[t.segT + i * nq + j]
+                jac[k, 0, j] -= Tij * cs[i, 1]
+                jac[k, 1, j] += Tij * cs[i, 0]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
