@@ -60,7 +60,7 @@ KINETIC_CODE = {"quadratic": 0, "abs": 1}
 _FLOAT = ("segT", "segd", "segL", "ptS", "ptLin", "ptB", "acoef",
           "b_s", "b_c", "b_abs", "b_beta", "c_mov", "c_fix", "c_side", "c_r2", "c_beta",
           "f_t", "f_abs", "alpha")
-_INT = ("aent", "b_idx", "b_out", "c_pts", "c_out", "f_idx", "mem_off", "mem", "nz_off", "nz")
+_INT = ("aent", "b_idx", "b_out", "c_pts", "c_out", "f_idx", "mem_off", "mem", "nz_off", "nz", "lin_off", "lin")
 _SIZES = ("nq", "nv", "npts", "nseg", "nb", "nc", "m", "na", "ne", "kinetic")
 
 # sizes, then the offset of every section (floats into F, ints into I)
@@ -81,6 +81,9 @@ class Tables:
         # segment's angle sums a few coordinates)
         mem = [np.flatnonzero(np.asarray(S)[k]) for k in range(npts)]
         nz = [np.flatnonzero(np.asarray(T)[i]) for i in range(nseg)]
+        # ... and the coordinates each point moves with linearly (a platform's x, y; none on an arm)
+        lin_rows = np.asarray(lin, dtype=float).reshape(npts * 2, nq)
+        lz = [np.flatnonzero(lin_rows[r]) for r in range(npts * 2)]
         blocks = {
             "segT": T, "segd": delta, "segL": L, "ptS": S, "ptLin": lin, "ptB": base,
             "acoef": [e[4] for e in a_entries],
@@ -91,6 +94,7 @@ class Tables:
             "c_out": c["out"], "f_idx": f["idx"],
             "mem_off": np.cumsum([0] + [len(x) for x in mem]), "mem": np.concatenate([[], *mem]),
             "nz_off": np.cumsum([0] + [len(x) for x in nz]), "nz": np.concatenate([[], *nz]),
+            "lin_off": np.cumsum([0] + [len(x) for x in lz]), "lin": np.concatenate([[], *lz]),
         }
         nb, nc = len(b["s"]), len(c["side"])
         sizes = dict(nq=nq, nv=nv, npts=npts, nseg=nseg, nb=nb, nc=nc, m=nb + nc, na=len(f["t"]),
@@ -144,11 +148,14 @@ def points(F, I, t, q, pos, jac, cs):
             phi += F[t.segT + i * nq + j] * q[j]
         cs[i, 0] = F[t.segL + i] * math.cos(phi)
         cs[i, 1] = F[t.segL + i] * math.sin(phi)
+    jac[:] = 0.0
     for k in range(t.npts):
         for a in range(2):
-            s = F[t.ptB + 2 * k + a]
-            for j in range(nq):
-                lin = F[t.ptLin + (2 * k + a) * nq + j]
+            r = 2 * k + a
+            s = F[t.ptB + r]
+            for z in range(I[t.lin_off + r], I[t.lin_off + r + 1]):
+                j = I[t.lin + z]
+                lin = F[t.ptLin + r * nq + j]
                 s += lin * q[j]
                 jac[k, a, j] = lin
             pos[k, a] = s
