@@ -117,10 +117,14 @@ def state(v: dict) -> str:
 
 
 def _number(key: str, v: dict) -> str:
-    if state(v) == "na" or (key == "time_to_target" and v["value"] is None):
-        return "never" if state(v) != "na" else ""
+    """The number beneath a verdict's mark: none where it does not apply,
+    "never" for a target never settled at, a share as a percentage."""
     x = v["value"]
-    return f"{100 * x:.3g} %" if key == "keeps_intended_contact" else _f(float(x) if x is not None else None, 2)
+    if state(v) == "na":
+        return ""
+    if x is None:
+        return "never" if key == "time_to_target" else "–"
+    return f"{100 * x:.3g} %" if key == "keeps_intended_contact" else _f(float(x), 2)
 
 
 def claims_matrix(all_metrics: list[dict]):
