@@ -40,14 +40,16 @@ class Result:
 
 def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None,
         variant: str | None = None, search: bool = True, drift: bool = True,
-        scene: physics.Scene | None = None, simulated: Trajectory | None = None) -> Result:
+        scene: physics.Scene | None = None, simulated: Trajectory | None = None,
+        for_verdicts_only: bool = False) -> Result:
     """Every physics run gets its kinematic reference beside it, for the drift
     (``drift=False``: not, when only physics is asked for and no drift wanted;
     no verdict depends on it). ``search``: where the target is not reached,
     look for a motion that reaches it (lyapmj.feasibility; seconds per scenario).
     ``scene``: the scenario's Scene, if one is at hand (else it is compiled).
     ``simulated``: the physics run, where it was already stepped (a sweep's
-    batch, ``physics.simulate_batch``), to be judged here."""
+    batch, ``physics.simulate_batch``), to be judged here.
+    ``for_verdicts_only``: metrics without the parts no verdict reads (a sweep's row)."""
     s = load(scenario, variant) if isinstance(scenario, str) else scenario
     T = s.duration if duration is None else duration
     bad = [e for e in engines if e not in ENGINES]
@@ -66,7 +68,8 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
         # both engines judged by one geometry: MuJoCo's signed distances
         if tr.clearance is None:                 # (physics judges its pairs as it steps)
             tr.clearance = physics.clearance(scene, scene.qpos_along(tr))
-        out[e] = metrics.evaluate(scene, tr, reference=ref if e == "physics" else None, duration=T)
+        out[e] = metrics.evaluate(scene, tr, reference=ref if e == "physics" else None, duration=T,
+                                  for_verdicts_only=for_verdicts_only)
     if "kinematic" in out:
         # a verdict that hangs on the reference gets a second, independent integration
         m = out["kinematic"]

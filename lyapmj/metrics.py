@@ -80,11 +80,14 @@ def margin_headroom(traj, names):
             "step_decrease": float(drop[k, i])}
 
 
-def evaluate(scene, traj, reference=None, duration=None) -> dict:
+def evaluate(scene, traj, reference=None, duration=None, for_verdicts_only=False) -> dict:
     """The metrics dict of one run (JSON-ready) of the scene's scenario, then
     its verdicts. ``reference`` is the kinematic trajectory to compare a
     physics run against; ``duration`` the span asked for (default: the
-    scenario's). Each part of the dict comes from one function below."""
+    scenario's). Each part of the dict comes from one function below.
+    ``for_verdicts_only``: leave out the parts no verdict reads (how the
+    engine tracked the commands, the held body's own tilt), as a sweep's row
+    needs only the verdicts and their numbers."""
     s = scene.scenario
     completed = traj.left_domain is None and traj.diverged is None
     m = {"scenario": s.name, "variant": s.variant, "title": s.title, "source": s.source,
@@ -103,7 +106,7 @@ def evaluate(scene, traj, reference=None, duration=None) -> dict:
         m.update(platform_metrics(s, traj, scene))
     if traj.integrator is not None:
         m["integrator"] = dict(traj.integrator)
-    if traj.physics is not None:
+    if traj.physics is not None and not for_verdicts_only:
         for h in scene.holds:
             m["holds"][h.hold.name]["body_tilt_max"] = held_body_tilt(traj, h)
         m.update(tracking_metrics(s, traj))

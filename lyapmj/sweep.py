@@ -276,7 +276,7 @@ def run_point(spec: Spec, run: int, changes: dict, simulated=None, scene=None) -
     W0 = s.potential.values(s.q0[None])[0]
     # (no drift: no column of the table uses it, and no verdict)
     res = experiment.run(s, spec.engines(), spec.duration, search=False, drift=False,
-                         scene=scene or _scene(s), simulated=simulated)
+                         scene=scene or _scene(s), simulated=simulated, for_verdicts_only=True)
     return rows_of(run, changes, res.metrics, bool(len(W0) and not np.all(W0 > 0)))
 
 

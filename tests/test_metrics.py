@@ -98,3 +98,16 @@ def test_every_verdict_is_decided_once_with_its_number():
     assert metrics.verdicts(m2)["time_to_target"]["ok"] is False
     m2["convergence_time"] = metrics.ABOUT * 2.0
     assert metrics.verdicts(m2)["time_to_target"]["ok"] is True
+
+
+@pytest.mark.parametrize("name, variant", [("arm-wall", None), ("dual-arm-bar", "cooperative"), ("carlike-1", "wheeled")])
+def test_the_metrics_for_verdicts_only_decide_the_same_verdicts(name, variant):
+    """A sweep's row reads only the verdicts and their numbers: the metrics
+    left out for it are read by no verdict."""
+    s = scenario.load(name, variant)
+    scene = physics.Scene(s)
+    tr = physics.simulate(s, 0.3, scene)
+    full = metrics.evaluate(scene, tr, duration=0.3)
+    lean = metrics.evaluate(scene, tr, duration=0.3, for_verdicts_only=True)
+    assert lean["verdicts"] == full["verdicts"]
+    assert set(lean) < set(full) and all(lean[k] == full[k] for k in lean if k != "holds")
