@@ -973,13 +973,13 @@ def _simulate_together(scenes, duration, threads):
     b.set_models([sc.model for sc in scenes])
     qpos, qvel, act_state = b.bind("qpos"), b.bind("qvel"), b.bind("act")
     for i, sc in enumerate(scenes):
-        d = sc.data_at(sc.scenario.q0, sc.scenario.v0)
+        d = sc.data_at(sc.scenario.q0, sc.scenario.v0, into=sc.spare("run"))
         qpos[i], qvel[i], act_state[i] = d.qpos, d.qvel, d.act
     ctrl, act_force = b.bind("ctrl"), b.bind("actuator_force")
     gxpos, gxmat = b.bind("geom_xpos"), b.bind("geom_xmat")
     number = b.warning[:, :, 1]                   # mjWarningStat: (lastinfo, number)
     warn0 = number.sum(axis=1).astype(np.int64)
-    scratch = mujoco.MjData(first.model)
+    scratch = first.spare("clearance")
     draws = [_noise(sc, int(n)) for sc, n in zip(scenes, ns)]
     noise = np.zeros((B, max(len(x) for x in draws), len(first.scenario.q0) + len(first.scenario.v0)))
     for i, x in enumerate(draws):

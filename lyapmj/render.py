@@ -274,7 +274,7 @@ def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dic
         view.close()
 
 
-Z_MARKS = 0.31                      # marks drawn just above the 0.3-high obstacles
+Z_MARKS = 0.31                      # marks just above the walls (0.3 high); the circles' domes rise only over the circles
 
 
 def mark_target(scn, target):

@@ -22,19 +22,32 @@ def _yes(b):
     return "yes" if b else "**no**"
 
 
-# the report's column for each verdict that lyapmj.metrics.verdicts decides
-LABELS = {"completed": "run", "reaches_target": "reaches target", "time_to_target": "time to target",
-          "V_non_increasing": "V non-increasing", "contact_free": "contact-free",
-          "keeps_intended_contact": "keeps intended contact", "u_converged": "u -> 0",
-          "drift": "drift from kinematic", "accel": "accel tracking",
-          "no_side_slip": "no side slip", "stays_upright": "stays upright"}
+# Each verdict that lyapmj.metrics.verdicts decides, in the words of every
+# place that shows it: its column in the details table, its mark in the
+# terminal, the thesis's claim it decides in the claims matrix, and what the
+# number beneath that claim's marks is.
+VERDICT_WORDS = {
+    "completed": ("run", "done", "stays in D(V)", "run ends at t"),
+    "reaches_target": ("reaches target", "target", "reaches the target", "final error"),
+    "time_to_target": ("time to target", "time", "in about the claimed time", "time to target"),
+    "V_non_increasing": ("V non-increasing", "V", "V decreases", "largest rise of V"),
+    "contact_free": ("contact-free", "clear", "avoids every obstacle", "min clearance"),
+    "keeps_intended_contact": ("keeps intended contact", "contact", "keeps its contact (wall, bar, floor)",
+                               "touching, % of run"),
+    "u_converged": ("u -> 0", "u->0", "u -> 0", "max |u|, last 10 %"),
+    "no_side_slip": ("no side slip", "no-slip", "no side slip", "lateral slip"),
+    "stays_upright": ("stays upright", "upright", "stays upright", "tilt, rad"),
+}
+# the details table's columns: the verdicts, and physics against the model
+LABELS = {**{k: w[0] for k, w in VERDICT_WORDS.items()}, "drift": "drift from kinematic", "accel": "accel tracking"}
 
 
 def _cell(v):
     """A verdict as a cell: its mark and the number behind it; the detail
     alone where the verdict does not apply or is undecided."""
-    if v["ok"] is None:
-        return v["detail"] if v["detail"].startswith("undecided") else "—"
+    st = state(v)
+    if st in ("undecided", "na"):
+        return v["detail"] if st == "undecided" else "—"
     return f"{_yes(v['ok'])} ({v['detail']})"
 
 
@@ -56,22 +69,16 @@ def verdict_rows(m: dict) -> dict:
 
 
 # a verdict's short name in the terminal's one line per run
-SHORT = {"completed": "done", "reaches_target": "target", "time_to_target": "time", "V_non_increasing": "V",
-         "contact_free": "clear", "keeps_intended_contact": "contact", "u_converged": "u->0",
-         "no_side_slip": "no-slip", "stays_upright": "upright"}
+SHORT = {k: w[1] for k, w in VERDICT_WORDS.items()}
 
 
 def summary_line(m: dict) -> str:
     """One run as one line: scenario, variant, engine and each verdict that
     applies as NAME+ (holds), NAME- (fails) or NAME? (undecided: the
     integrators disagree)."""
-    marks = []
-    for key, short in SHORT.items():
-        v = m["verdicts"][key]
-        if v["ok"] is not None:
-            marks.append(short + ("+" if v["ok"] else "-"))
-        elif v["detail"].startswith("undecided"):
-            marks.append(short + "?")
+    sign = {"ok": "+", "no": "-", "undecided": "?"}
+    marks = [short + sign[state(m["verdicts"][key])] for key, short in SHORT.items()
+             if state(m["verdicts"][key]) != "na"]
     return f"{m['scenario']:20s} {m['variant']:12s} {m['engine']:9s} " + " ".join(marks)
 
 
@@ -88,17 +95,9 @@ INTRO = ("Each thesis scenario run in the kinematic reference and in MuJoCo phys
 
 
 # ------------------------------------------------------ the claims matrix ----
-# The thesis's published claims, one column each: the verdict that decides it
-# (lyapmj.metrics.verdicts), its label, and what the number beneath the marks is.
-CLAIMS = (("completed", "stays in D(V)", "run ends at t"),
-          ("reaches_target", "reaches the target", "final error"),
-          ("time_to_target", "in about the claimed time", "time to target"),
-          ("contact_free", "avoids every obstacle", "min clearance"),
-          ("V_non_increasing", "V decreases", "largest rise of V"),
-          ("u_converged", "u -> 0", "max |u|, last 10 %"),
-          ("keeps_intended_contact", "keeps its contact (wall, bar, floor)", "touching, % of run"),
-          ("no_side_slip", "no side slip", "lateral slip"),
-          ("stays_upright", "stays upright", "tilt, rad"))
+# The thesis's published claims, one column each: (the verdict that decides
+# it, the claim, what the number beneath the marks is).
+CLAIMS = tuple((k, w[2], w[3]) for k, w in VERDICT_WORDS.items())
 MARKS = {"ok": "✅", "no": "❌", "undecided": "❔", "na": "–"}
 ENGINE_NAMES = {"kinematic": "the kinematic reference", "physics": "MuJoCo physics"}
 
