@@ -35,7 +35,10 @@ arithmetic of a margin.
 
 Derivatives are analytic: grad P for the controller, and the Hessian of P
 for the Jacobian of the reference's right-hand side (implicit steps near a
-barrier). tests/test_core.py checks both against finite differences.
+barrier). tests/test_core.py checks both against finite differences. The
+controller builds no Jacobian: it places only the points its terms read,
+gathers d P / d p_k point by point and pulls each back along the point's
+segments once (reverse mode), half the cost of a dual arm's state.
 """
 
 from __future__ import annotations
@@ -60,8 +63,9 @@ KINETIC_CODE = {"quadratic": 0, "abs": 1}
 _FLOAT = ("segT", "segd", "segL", "ptS", "ptLin", "ptB", "acoef",
           "b_s", "b_c", "b_abs", "b_beta", "c_mov", "c_fix", "c_side", "c_r2", "c_beta",
           "f_t", "f_abs", "alpha")
-_INT = ("aent", "b_idx", "b_out", "c_pts", "c_out", "f_idx", "mem_off", "mem", "nz_off", "nz", "lin_off", "lin")
-_SIZES = ("nq", "nv", "npts", "nseg", "nb", "nc", "m", "na", "ne", "kinetic")
+_INT = ("aent", "b_idx", "b_out", "c_pts", "c_out", "f_idx", "mem_off", "mem", "nz_off", "nz", "lin_off", "lin",
+        "use_pt", "use_seg")
+_SIZES = ("nq", "nv", "npts", "nseg", "nb", "nc", "m", "na", "ne", "kinetic", "nup", "nus")
 
 # sizes, then the offset of every section (floats into F, ints into I)
 Tab = namedtuple("Tab", _SIZES + _FLOAT + _INT)
@@ -84,6 +88,12 @@ class Tables:
         # ... and the coordinates each point moves with linearly (a platform's x, y; none on an arm)
         lin_rows = np.asarray(lin, dtype=float).reshape(npts * 2, nq)
         lz = [np.flatnonzero(lin_rows[r]) for r in range(npts * 2)]
+        # the points the potential reads (attracted, bounded or an end of a
+        # distance) and the segments they lie on: the controller's path places
+        # these alone (a dual arm's bounds read coordinates, not its points)
+        feats = [i for i in list(np.ravel(f["idx"])) + list(np.ravel(b["idx"])) if i < 2 * npts]
+        use_pt = sorted({int(i) >> 1 for i in feats} | {int(k) for k in np.ravel(c["pts"])})
+        use_seg = sorted({int(i) for k in use_pt for i in mem[k]})
         blocks = {
             "segT": T, "segd": delta, "segL": L, "ptS": S, "ptLin": lin, "ptB": base,
             "acoef": [e[4] for e in a_entries],
@@ -95,10 +105,11 @@ class Tables:
             "mem_off": np.cumsum([0] + [len(x) for x in mem]), "mem": np.concatenate([[], *mem]),
             "nz_off": np.cumsum([0] + [len(x) for x in nz]), "nz": np.concatenate([[], *nz]),
             "lin_off": np.cumsum([0] + [len(x) for x in lz]), "lin": np.concatenate([[], *lz]),
+            "use_pt": use_pt, "use_seg": use_seg,
         }
         nb, nc = len(b["s"]), len(c["side"])
         sizes = dict(nq=nq, nv=nv, npts=npts, nseg=nseg, nb=nb, nc=nc, m=nb + nc, na=len(f["t"]),
-                     ne=len(a_entries), kinetic=KINETIC_CODE[kinetic])
+                     ne=len(a_entries), kinetic=KINETIC_CODE[kinetic], nup=len(use_pt), nus=len(use_seg))
         head = [sizes[k] for k in _SIZES]
         fl, it = [], []
         fo, io = 0, _NHEAD
@@ -137,32 +148,47 @@ def unpack(I):
 # --------------------------------------------------------------- geometry ----
 
 @njit(cache=True, error_model="numpy", inline="always")
-def points(F, I, t, q, pos, jac, cs):
-    """pos (npts, 2) and jac = d pos / d q (npts, 2, nq) at one q; cs (nseg, 2)
-    gets L_i (cos phi_i, sin phi_i)."""
-    nq, ns = t.nq, t.nseg
-    for i in range(ns):
+def place(F, I, t, q, pos, cs, every):
+    """pos (npts, 2) at one q, and cs (nseg, 2) = L_i (cos phi_i, sin phi_i):
+    ``every`` point, or those the potential reads (``use_pt``, on the
+    segments ``use_seg``; the rest of pos and cs is left as it was)."""
+    nq = t.nq
+    for z in range(t.nseg if every else t.nus):
+        i = z if every else I[t.use_seg + z]
         phi = F[t.segd + i]
-        for z in range(I[t.nz_off + i], I[t.nz_off + i + 1]):
-            j = I[t.nz + z]
-            phi += F[t.segT + i * nq + j] * q[j]
+        for y in range(I[t.nz_off + i], I[t.nz_off + i + 1]):
+            phi += F[t.segT + i * nq + I[t.nz + y]] * q[I[t.nz + y]]
         cs[i, 0] = F[t.segL + i] * math.cos(phi)
         cs[i, 1] = F[t.segL + i] * math.sin(phi)
+    for z in range(t.npts if every else t.nup):
+        k = z if every else I[t.use_pt + z]
+        for a in range(2):
+            r = 2 * k + a
+            s = F[t.ptB + r]
+            for y in range(I[t.lin_off + r], I[t.lin_off + r + 1]):
+                s += F[t.ptLin + r * nq + I[t.lin + y]] * q[I[t.lin + y]]
+            for e in range(I[t.mem_off + k], I[t.mem_off + k + 1]):
+                s += cs[I[t.mem + e], a]           # a segment the point lies on
+            pos[k, a] = s
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def points(F, I, t, q, pos, jac, cs):
+    """Every point's pos (npts, 2) and jac = d pos / d q (npts, 2, nq) at one
+    q; cs as ``place``. For the callers that want the Jacobians themselves
+    (the Hessian, the goals' projections, ``geometry``); the gradients of P
+    and W are pulled back through cs alone (``pull_point``)."""
+    nq = t.nq
+    place(F, I, t, q, pos, cs, True)
     jac[:] = 0.0
     for k in range(t.npts):
         for a in range(2):
             r = 2 * k + a
-            s = F[t.ptB + r]
             for z in range(I[t.lin_off + r], I[t.lin_off + r + 1]):
                 j = I[t.lin + z]
-                lin = F[t.ptLin + r * nq + j]
-                s += lin * q[j]
-                jac[k, a, j] = lin
-            pos[k, a] = s
+                jac[k, a, j] = F[t.ptLin + r * nq + j]
         for e in range(I[t.mem_off + k], I[t.mem_off + k + 1]):
             i = I[t.mem + e]                    # a segment the point lies on
-            pos[k, 0] += cs[i, 0]
-            pos[k, 1] += cs[i, 1]
             for z in range(I[t.nz_off + i], I[t.nz_off + i + 1]):
                 j = I[t.nz + z]                 # a coordinate of its angle
                 Tij = F[t.segT + i * nq + j]
@@ -171,9 +197,31 @@ def points(F, I, t, q, pos, jac, cs):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def pull_point(F, I, t, cs, k, gx, gy, g):
+    """g (nq) += J_k^T (gx, gy), J_k = d p_k / d q, from cs alone: a
+    gradient with respect to a point taken back to the coordinates along
+    the point's segments (reverse mode: no Jacobian is built, and a point
+    nothing pulls on costs nothing)."""
+    nq = t.nq
+    for a in range(2):
+        ga = gx if a == 0 else gy
+        r = 2 * k + a
+        for z in range(I[t.lin_off + r], I[t.lin_off + r + 1]):
+            j = I[t.lin + z]
+            g[j] += F[t.ptLin + r * nq + j] * ga
+    for e in range(I[t.mem_off + k], I[t.mem_off + k + 1]):
+        i = I[t.mem + e]
+        h = cs[i, 0] * gy - cs[i, 1] * gx       # d(L cos phi, L sin phi)/d phi . (gx, gy)
+        for z in range(I[t.nz_off + i], I[t.nz_off + i + 1]):
+            j = I[t.nz + z]
+            g[j] += F[t.segT + i * nq + j] * h
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _buffers(t):
-    """pos, jac and cs for ``points``, E (4 + npts, 2) for ``_terms``."""
-    return np.empty((t.npts, 2)), np.empty((t.npts, 2, t.nq)), np.empty((t.nseg, 2)), np.empty((4 + t.npts, 2))
+    """pos, jac and cs for ``points``; E (4 + 2 npts, 2): a closest pair's
+    ends, then two gradients with respect to the points (``potential``)."""
+    return np.empty((t.npts, 2)), np.empty((t.npts, 2, t.nq)), np.empty((t.nseg, 2)), np.empty((4 + 2 * t.npts, 2))
 
 
 @njit(cache=True, error_model="numpy")
@@ -251,9 +299,10 @@ def _outer_add(H, a, b, w):
 
 
 @njit(cache=True, error_model="numpy")
-def margins(F, I, t, q, pos, jac, E, W, dW, with_grad):
-    """W (m) in report order and, ``with_grad``, grad W into dW (m, nq); E (4 + npts, 2) scratch."""
-    _terms(F, I, t, q, pos, jac, E, W, W, dW, ROWS if with_grad else VALUES)
+def margins(F, I, t, q, pos, cs, E, W, dW, with_grad):
+    """W (m) in report order and, ``with_grad``, grad W into dW (m, nq);
+    pos and cs from ``place`` (or ``points``), E scratch (``_buffers``)."""
+    _terms(F, I, t, q, pos, cs, E, W, W, dW, ROWS if with_grad else VALUES)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -265,11 +314,13 @@ def _share(e, absolute):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def attraction(F, I, t, q, pos, jac, gF):
-    """F and grad F into gF (nq)."""
-    n2, nq = 2 * t.npts, t.nq
+def attraction(F, I, t, q, pos, gF, Gf):
+    """F; grad F's share through the coordinates into gF (nq) and d F / d pos
+    into Gf (npts, 2), for the caller to pull back (``pull_point``)."""
+    n2 = 2 * t.npts
     Fv = 0.0
     gF[:] = 0.0
+    Gf[:] = 0.0
     for j in range(t.na):                       # written out: see _terms
         f = I[t.f_idx + j]
         e = (q[f - n2] if f >= n2 else pos[f >> 1, f & 1]) - F[t.f_t + j]
@@ -278,8 +329,7 @@ def attraction(F, I, t, q, pos, jac, gF):
         if f >= n2:
             gF[f - n2] += w
         else:
-            for i in range(nq):
-                gF[i] += w * jac[f >> 1, f & 1, i]
+            Gf[f >> 1, f & 1] += w
     return Fv
 
 
@@ -302,21 +352,22 @@ def _zeroed(g):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _terms(F, I, t, q, pos, jac, E, W, gS, dW, mode):
+def _terms(F, I, t, q, pos, cs, E, W, gS, dW, mode):
     """Every margin W_i into W (report order), from the points; then by
-    ``mode``: VALUES nothing more; SUM returns S = 1 + sum beta_i / W_i and puts
-    sum beta_i grad W_i / W_i^2 into gS (nq); ROWS puts each grad W_i into
-    dW (m, nq).
+    ``mode``: VALUES nothing more; SUM returns S = 1 + sum beta_i / W_i and
+    puts sum beta_i grad W_i / W_i^2 into gS (nq, its share through the
+    coordinates) and into E[4:4 + npts] (d / d pos, point by point: the caller
+    pulls it back with F's, once); ROWS puts each grad W_i into dW (m, nq).
 
     One loop for every use, written out without helpers that take arrays:
     each call that hands on arrays costs reference counts, several times a
-    term's arithmetic. E (4 + npts, 2) is scratch: a closest pair's ends, then
-    for SUM each point's share of grad S, taken through the Jacobians once at
-    the end (a term on a point, or a link's end, costs two additions then, not
-    2 nq multiplications); an allocation per call would cost as much as the bounds."""
-    n2, nq = 2 * t.npts, t.nq
+    term's arithmetic. E (4 + 2 npts, 2) is scratch: a closest pair's ends,
+    then for SUM each point's share of grad S (a term on a point, or a
+    link's end, costs two additions, not 2 nq multiplications); an
+    allocation per call would cost as much as the bounds."""
+    n2 = 2 * t.npts
     S = 1.0
-    Gp = E[4:]                                  # d S / d pos, point by point (SUM)
+    Gp = E[4:4 + t.npts]                        # d S / d pos, point by point (SUM)
     if mode == SUM:
         gS[:] = 0.0
         Gp[:] = 0.0
@@ -336,8 +387,7 @@ def _terms(F, I, t, q, pos, jac, E, W, gS, dW, mode):
         elif mode == SUM:
             Gp[f >> 1, f & 1] += cw
         else:
-            for r in range(nq):
-                g[r] += cw * jac[f >> 1, f & 1, r]
+            pull_point(F, I, t, cs, f >> 1, cw if (f & 1) == 0 else 0.0, cw if (f & 1) == 1 else 0.0, g)
     for j in range(t.nc):
         _ends(F, I, j, t.c_pts, t.c_mov, t.c_fix, pos, E)
         dx, dy, sp, tp, k, par, crossing = closest(E)
@@ -360,27 +410,28 @@ def _terms(F, I, t, q, pos, jac, E, W, gS, dW, mode):
                 Gp[p, 0] += c2 * dx
                 Gp[p, 1] += c2 * dy
             else:
-                for r in range(nq):
-                    g[r] += c2 * (dx * jac[p, 0, r] + dy * jac[p, 1, r])
-    if mode == SUM:
-        for k in range(t.npts):
-            a0, a1 = Gp[k, 0], Gp[k, 1]
-            if a0 != 0.0 or a1 != 0.0:
-                for r in range(nq):
-                    gS[r] += a0 * jac[k, 0, r] + a1 * jac[k, 1, r]
+                pull_point(F, I, t, cs, p, c2 * dx, c2 * dy, g)
     return S
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def potential(F, I, t, q, pos, jac, cs, E, W, gP, gS):
-    """P; grad P into gP (nq), W into W (m); E and gS (nq) are scratch:
-    grad P = grad F (1 + sum beta/W) - F sum beta grad W / W^2.
+def potential(F, I, t, q, pos, cs, E, W, gP, gS):
+    """P; grad P into gP (nq), W into W (m); pos, cs, E and gS (nq) are
+    scratch: grad P = grad F S - F sum beta grad W / W^2, its points' part
+    pulled back once per point (S d F / d p_k - F d(sum)/d p_k).
     Meaningful only where every W > 0 (callers check W)."""
-    points(F, I, t, q, pos, jac, cs)
-    Fv = attraction(F, I, t, q, pos, jac, gP)
-    S = _terms(F, I, t, q, pos, jac, E, W, gS, jac[0], SUM)       # (no rows of grad W wanted)
+    place(F, I, t, q, pos, cs, False)
+    Gp, Gf = E[4:4 + t.npts], E[4 + t.npts:]
+    Fv = attraction(F, I, t, q, pos, gP, Gf)
+    S = _terms(F, I, t, q, pos, cs, E, W, gS, E, SUM)           # (no rows of grad W wanted)
     for i in range(t.nq):
         gP[i] = gP[i] * S - Fv * gS[i]
+    for z in range(t.nup):
+        k = I[t.use_pt + z]
+        gx = Gf[k, 0] * S - Fv * Gp[k, 0]
+        gy = Gf[k, 1] * S - Fv * Gp[k, 1]
+        if gx != 0.0 or gy != 0.0:
+            pull_point(F, I, t, cs, k, gx, gy, gP)
     return Fv * S
 
 
@@ -416,7 +467,7 @@ def potential_hessian(F, I, t, q):
     dW = np.empty((t.m, nq))
     S = 1.0
     gS = np.zeros(nq)
-    _terms(F, I, t, q, pos, jac, E, W, gS, dW, ROWS)
+    _terms(F, I, t, q, pos, cs, E, W, gS, dW, ROWS)
     HS = np.zeros((nq, nq))
     H8 = np.empty((8, 8))
     Jn = np.zeros((8, nq))                      # d E / d q of the four ends
@@ -466,21 +517,21 @@ def potential_hessian(F, I, t, q):
 @njit(cache=True, error_model="numpy", inline="always")
 def work(t):
     """Scratch for ``control`` and ``rhs``, allocated once per loop, never
-    per state: v (nv), grad P (nq), A (nq, nv), pos, jac, cs, E (``points``
-    and the closest pairs), gS (nq). (Views cut from one flat array would
-    cost a reshape, 60 ns, each per call.)"""
-    pos, jac, cs, E = _buffers(t)
-    return np.empty(t.nv), np.empty(t.nq), np.empty((t.nq, t.nv)), pos, jac, cs, E, np.empty(t.nq)
+    per state: v (nv), grad P (nq), A (nq, nv), pos, cs, E (``place`` and
+    the closest pairs), gS (nq). (Views cut from one flat array would cost a
+    reshape, 60 ns, each per call.)"""
+    pos, _, cs, E = _buffers(t)
+    return np.empty(t.nv), np.empty(t.nq), np.empty((t.nq, t.nv)), pos, cs, E, np.empty(t.nq)
 
 
 @njit(cache=True, error_model="numpy")
-def control(F, I, t, q, v, u, W, gP, A, pos, jac, cs, E, gS):
+def control(F, I, t, q, v, u, W, gP, A, pos, cs, E, gS):
     """u into u (nv), W, grad P, A (nq, nv); returns (V, P); the rest is
     ``work``'s scratch. u = s(v) (-alpha v - A^T grad P), V = K(v) + P.
     The one control of the batch, the one-state call, the reference's
     right-hand side and the physics loop."""
     nq = t.nq
-    P = potential(F, I, t, q, pos, jac, cs, E, W, gP, gS)
+    P = potential(F, I, t, q, pos, cs, E, W, gP, gS)
     A_of(F, I, t, q, A)
     K = 0.0
     absolute = t.kinetic == 1
@@ -501,7 +552,7 @@ def control(F, I, t, q, v, u, W, gP, A, pos, jac, cs, E, gS):
 
 # ``control`` inlined where a state costs about a microsecond or less (a
 # batch's rows, one state from Python, the reference's right-hand side): the
-# call and its 14 arrays' reference counts are a fifth to a third of it there.
+# call and its 13 arrays' reference counts are a fifth to a third of it there.
 # Inlined into the physics loop's four call sites too, it would cost 20 s more
 # of first compilation for a few per cent of a physics step.
 _control_inline = njit(cache=True, error_model="numpy", inline="always")(control.py_func)
@@ -510,10 +561,10 @@ _control_inline = njit(cache=True, error_model="numpy", inline="always")(control
 @njit(cache=True, error_model="numpy")
 def _control_rows(F, I, Q, Vl, P, V, W, U, G, A, lo, hi):
     t = unpack(I)
-    _, gP, _, pos, jac, cs, E, gS = work(t)
+    _, gP, _, pos, cs, E, gS = work(t)
     for b in range(lo, hi):
         Ab = A[b]
-        V[b], P[b] = _control_inline(F, I, t, Q[b], Vl[b], U[b], W[b], gP, Ab, pos, jac, cs, E, gS)
+        V[b], P[b] = _control_inline(F, I, t, Q[b], Vl[b], U[b], W[b], gP, Ab, pos, cs, E, gS)
         for c in range(t.nv):
             s = 0.0
             for r in range(t.nq):
@@ -554,20 +605,20 @@ def _u_one(F, I, q, v, u, S):
     into views here: every array handed to a compiled function from Python
     costs its unboxing, more than the reshapes."""
     t = unpack(I)
-    _, gP, A, pos, jac, cs, E, gS = flat_work(t, S)
-    return _control_inline(F, I, t, q, v, u, S[:t.m], gP, A, pos, jac, cs, E, gS)[0]
+    _, gP, A, pos, cs, E, gS = flat_work(t, S)
+    return _control_inline(F, I, t, q, v, u, S[:t.m], gP, A, pos, cs, E, gS)[0]
 
 
 @njit(cache=True, error_model="numpy")
 def flat_size(t):
     """Floats of one flat scratch array for ``flat_work``, W (m) at its head."""
-    return t.m + t.nv + 2 * t.nq + t.nq * t.nv + 2 * t.npts * (1 + t.nq) + 2 * t.nseg + 2 * (4 + t.npts)
+    return t.m + t.nv + 2 * t.nq + t.nq * t.nv + 2 * t.npts + 2 * t.nseg + 2 * (4 + 2 * t.npts)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def flat_work(t, S):
     """``work`` as views into the flat S (after its first m floats): for the
-    calls from Python, which hand over one array rather than eight."""
+    calls from Python, which hand over one array rather than seven."""
     nq, nv, npts, nseg = t.nq, t.nv, t.npts, t.nseg
     o = t.m
     v = S[o:o + nv]
@@ -578,13 +629,11 @@ def flat_work(t, S):
     o += nq * nv
     pos = S[o:o + 2 * npts].reshape((npts, 2))
     o += 2 * npts
-    jac = S[o:o + 2 * npts * nq].reshape((npts, 2, nq))
-    o += 2 * npts * nq
     cs = S[o:o + 2 * nseg].reshape((nseg, 2))
     o += 2 * nseg
-    E = S[o:o + 2 * (4 + npts)].reshape((4 + npts, 2))
-    o += 2 * (4 + npts)
-    return v, gP, A, pos, jac, cs, E, S[o:o + nq]
+    E = S[o:o + 2 * (4 + 2 * npts)].reshape((4 + 2 * npts, 2))
+    o += 2 * (4 + 2 * npts)
+    return v, gP, A, pos, cs, E, S[o:o + nq]
 
 
 class OneState:
@@ -603,26 +652,26 @@ class OneState:
 @njit(cache=True, error_model="numpy")
 def _geometry(F, I, Q, pos, jac, A, W, dW, with_margins):
     t = unpack(I)
-    cs, E = np.empty((t.nseg, 2)), np.empty((4 + t.npts, 2))
+    _, _, cs, E = _buffers(t)
     for b in range(Q.shape[0]):
         points(F, I, t, Q[b], pos[b], jac[b], cs)
         A_of(F, I, t, Q[b], A[b])
         if with_margins:
-            margins(F, I, t, Q[b], pos[b], jac[b], E, W[b], dW[b], True)
+            margins(F, I, t, Q[b], pos[b], cs, E, W[b], dW[b], True)
 
 
 @njit(cache=True, error_model="numpy")
 def _positions(F, I, Q, pos):
     t = unpack(I)
-    jac, cs = np.empty((t.npts, 2, t.nq)), np.empty((t.nseg, 2))     # one scratch Jacobian for every row
+    cs = np.empty((t.nseg, 2))
     for b in range(Q.shape[0]):
-        points(F, I, t, Q[b], pos[b], jac, cs)
+        place(F, I, t, Q[b], pos[b], cs, True)
 
 
 def positions(tab: Tables, Q):
     """pos (B, npts, 2) alone: a metric's path of a point over a run's
-    thousands of samples needs neither the Jacobians nor A (a third of the
-    cost, and most of the memory, of ``geometry``)."""
+    thousands of samples needs neither the Jacobians nor A (most of the
+    cost and the memory of ``geometry``)."""
     Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
     pos = np.empty((Q.shape[0], tab.npts, 2))
     _positions(tab.F, tab.I, Q, pos)
@@ -645,10 +694,10 @@ def geometry(tab: Tables, Q, with_margins=False):
 @njit(cache=True, error_model="numpy")
 def _margin_row(F, I, Q, W, b):
     t = unpack(I)
-    pos, jac, cs, E = _buffers(t)
+    pos, _, cs, E = _buffers(t)
     dW = np.empty((0, t.nq))
-    points(F, I, t, Q[b], pos, jac, cs)
-    margins(F, I, t, Q[b], pos, jac, E, W[b], dW, False)
+    place(F, I, t, Q[b], pos, cs, False)
+    margins(F, I, t, Q[b], pos, cs, E, W[b], dW, False)
 
 
 @njit(cache=True, error_model="numpy")
@@ -669,7 +718,7 @@ def margin_values(tab: Tables, Q):
 @njit(cache=True, error_model="numpy")
 def _segment_row(F, I, A, B, step, ok, i):
     t = unpack(I)
-    pos, jac, cs, E = _buffers(t)
+    pos, _, cs, E = _buffers(t)
     dW = np.empty((0, t.nq))
     W = np.empty(t.m)
     q = np.empty(t.nq)
@@ -682,8 +731,8 @@ def _segment_row(F, I, A, B, step, ok, i):
         f = k / n
         for j in range(t.nq):
             q[j] = A[i, j] + f * (B[i, j] - A[i, j])
-        points(F, I, t, q, pos, jac, cs)
-        margins(F, I, t, q, pos, jac, E, W, dW, False)
+        place(F, I, t, q, pos, cs, False)
+        margins(F, I, t, q, pos, cs, E, W, dW, False)
         for j in range(t.m):
             if not W[j] > 0:             # NaN included
                 ok[i] = False
@@ -774,7 +823,7 @@ def _goal_row(F, I, G, pts, tgt, iters, step, b):
     _gauss_newton(F, I, t, q, pts, tgt, 30, pos, jac, cs, d)
     for _ in range(iters):
         points(F, I, t, q, pos, jac, cs)
-        margins(F, I, t, q, pos, jac, E, W, dW, True)
+        margins(F, I, t, q, pos, cs, E, W, dW, True)
         g = dW[np.argmin(W)].copy()
         for r in range(len(pts)):
             for a in range(2):
@@ -813,10 +862,14 @@ def goals(tab: Tables, G, pts, tgt, iters, step):
 @njit(cache=True, error_model="numpy")
 def _attraction_batch(F, I, Q, Fv, gF):
     t = unpack(I)
-    pos, jac, cs, _ = _buffers(t)
+    pos, _, cs, E = _buffers(t)
+    Gf = E[4:4 + t.npts]
     for b in range(Q.shape[0]):
-        points(F, I, t, Q[b], pos, jac, cs)
-        Fv[b] = attraction(F, I, t, Q[b], pos, jac, gF[b])
+        place(F, I, t, Q[b], pos, cs, False)
+        Fv[b] = attraction(F, I, t, Q[b], pos, gF[b], Gf)
+        for k in range(t.npts):
+            if Gf[k, 0] != 0.0 or Gf[k, 1] != 0.0:
+                pull_point(F, I, t, cs, k, Gf[k, 0], Gf[k, 1], gF[b])
 
 
 def attraction_batch(tab: Tables, Q):
@@ -829,10 +882,10 @@ def attraction_batch(tab: Tables, Q):
 @njit(cache=True, error_model="numpy")
 def _potential_batch(F, I, Q, P, gP, W):
     t = unpack(I)
-    pos, jac, cs, E = _buffers(t)
+    pos, _, cs, E = _buffers(t)
     gS = np.empty(t.nq)
     for b in range(Q.shape[0]):
-        P[b] = potential(F, I, t, Q[b], pos, jac, cs, E, W[b], gP[b], gS)
+        P[b] = potential(F, I, t, Q[b], pos, cs, E, W[b], gP[b], gS)
 
 
 def potential_batch(tab: Tables, Q):
@@ -905,9 +958,9 @@ def rhs(F, I, t, mode, z, dz, u, W, wk):
     """dz/dt into dz, u and W (wk: ``work``); returns (V, finite, in_domain)."""
     nq, nv = t.nq, t.nv
     q = z[:nq]
-    v, gP, A, pos, jac, cs, E, gS = wk
+    v, gP, A, pos, cs, E, gS = wk
     velocity(mode, z[nq:], v)
-    V, P = _control_inline(F, I, t, q, v, u, W, gP, A, pos, jac, cs, E, gS)
+    V, P = _control_inline(F, I, t, q, v, u, W, gP, A, pos, cs, E, gS)
     for r in range(nq):
         s = 0.0
         for c in range(nv):

@@ -621,8 +621,8 @@ DONE, NONFINITE, LEFT, WARNED = 1, 2, 3, 4
 def _scratch(t):
     """The per-sample scratch of ``_sample``: ``core.work``'s, then A and q at
     the step's end (the base's servos), u at the true state, q, v and W as seen."""
-    _, gP, A, pos, jac, cs, E, gS = core.work(t)
-    return (gP, A, pos, jac, cs, E, gS, np.empty((t.nq, t.nv)), np.empty(t.nq), np.empty(t.nv),
+    _, gP, A, pos, cs, E, gS = core.work(t)
+    return (gP, A, pos, cs, E, gS, np.empty((t.nq, t.nv)), np.empty(t.nq), np.empty(t.nv),
             np.empty(t.nq), np.empty(t.nv), np.empty(t.m))
 
 
@@ -639,7 +639,7 @@ def _sample(F, I, t, wk, k, n, time, dt, qpos, qvel, ctrl, maps, v_int, prev, u_
     from q and v seen through Gaussian noise (``sigma`` times the row
     ``k // period`` of the run's draws ``noise``); V and the margins, which
     the verdicts judge, are always the true state's."""
-    gP, A, pos, jac, cs, E, gS, An, qn, u_true, q_seen, v_seen, W_seen = wk
+    gP, A, pos, cs, E, gS, An, qn, u_true, q_seen, v_seen, W_seen = wk
     qadr, yaw, meas, Cm, act, scale, servo, servo_act, free, vadr = maps
     T, Q, Vl, U, Vv, W, QP, QD, tilt = rec
     nv, nq = t.nv, t.nq
@@ -655,7 +655,7 @@ def _sample(F, I, t, wk, k, n, time, dt, qpos, qvel, ctrl, maps, v_int, prev, u_
         x, y = qpos[a + 1], qpos[a + 2]
         tl = max(tl, math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
     tilt[k] = tl
-    Vv[k], _ = core.control(F, I, t, q, v, u_true, W[k], gP, A, pos, jac, cs, E, gS)
+    Vv[k], _ = core.control(F, I, t, q, v, u_true, W[k], gP, A, pos, cs, E, gS)
     if k % period == 0:
         if sigma > 0:
             j = k // period
@@ -663,7 +663,7 @@ def _sample(F, I, t, wk, k, n, time, dt, qpos, qvel, ctrl, maps, v_int, prev, u_
                 q_seen[i] = q[i] + sigma * noise[j, i]
             for c in range(nv):
                 v_seen[c] = v[c] + sigma * noise[j, nq + c]
-            core.control(F, I, t, q_seen, v_seen, u_cmd, W_seen, gP, A, pos, jac, cs, E, gS)
+            core.control(F, I, t, q_seen, v_seen, u_cmd, W_seen, gP, A, pos, cs, E, gS)
         else:
             u_cmd[:] = u_true
     U[k] = u_cmd
