@@ -49,7 +49,9 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     ``scene``: the scenario's Scene, if one is at hand (else it is compiled).
     ``simulated``: the physics run, where it was already stepped (a sweep's
     batch, ``physics.simulate_batch``), to be judged here.
-    ``for_verdicts_only``: metrics without the parts no verdict reads (a sweep's row)."""
+    ``for_verdicts_only``: metrics without the parts no verdict reads (a
+    sweep's row), physics's far pairs bounded rather than measured
+    (``physics.simulate``'s ``bounded_clearance``)."""
     s = load(scenario, variant) if isinstance(scenario, str) else scenario
     T = s.duration if duration is None else duration
     bad = [e for e in engines if e not in ENGINES]
@@ -63,7 +65,8 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     if "kinematic" in engines:
         trajs["kinematic"] = ref
     if "physics" in engines:
-        trajs["physics"] = simulated if simulated is not None else physics.simulate(s, T, scene)
+        trajs["physics"] = simulated if simulated is not None else \
+            physics.simulate(s, T, scene, bounded_clearance=for_verdicts_only)
     for e, tr in trajs.items():
         # both engines judged by one geometry: MuJoCo's signed distances
         if tr.clearance is None:                 # (physics judges its pairs as it steps)

@@ -389,6 +389,27 @@ class Scene:
     def pair_ids(self):
         return np.array([(p.geom1, p.geom2) for p in self.pairs], dtype=np.int32).reshape(-1, 2)
 
+    @property
+    def pair_bounds(self):
+        """Per judged pair (box, other, counted): the geom ids of a pair whose
+        box's face planes can bound it from below, else (-1, -1) (an intended
+        contact is always measured: its whole path is judged); counted: 1
+        where the pair is not an intended contact (its distance is a
+        candidate for the least clearance)."""
+        box = int(mujoco.mjtGeom.mjGEOM_BOX)
+        unbounded = (int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_HFIELD))   # no bounding sphere
+        t = self.model.geom_type
+        out = np.full((len(self.pairs), 3), -1, np.int32)
+        for j, p in enumerate(self.pairs):
+            out[j, 2] = 0 if p.intended else 1
+            if p.intended:
+                continue
+            if t[p.geom1] == box and t[p.geom2] not in unbounded:
+                out[j, :2] = p.geom1, p.geom2
+            elif t[p.geom2] == box and t[p.geom1] not in unbounded:
+                out[j, :2] = p.geom2, p.geom1
+        return out
+
     def qpos_of(self, q):
         """Full MuJoCo qpos (N, nq) for robot coordinates q (N, ncoords): held
         bodies placed as the thesis assumes (rigidly at the first point plus half
@@ -613,6 +634,35 @@ def _apply(F, I, t, q, v, u, dt, ctrl, meas, act, scale, servo, servo_act, v_int
         v_int[c] += dt * u[c]
 
 
+_CAPSULE, _SPHERE = int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_SPHERE)
+# A bound is kept only this far above what it must exceed: the bound and
+# MuJoCo's distance round differently (a face-plane bound is exact where a
+# face is nearest), and a kept bound must be above the true distance's rival.
+BOUND_SLACK = 1e-9
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _box_bound(xpos, xmat, size, kind, rbound, box, g):
+    """A lower bound on the distance between geom g and the box geom ``box``
+    wherever it is positive: the farthest g lies beyond one of the box's six
+    face planes (a separating plane; g as its capsule's axis and radius, a
+    sphere, or else its bounding sphere). Twenty-odd multiplications, where
+    MuJoCo's capsule-box distance costs a quarter of a physics step."""
+    if kind[g] == _CAPSULE:
+        r, h = size[g, 0], size[g, 1]
+    elif kind[g] == _SPHERE:
+        r, h = size[g, 0], 0.0
+    else:
+        r, h = rbound[g], 0.0
+    lb = -np.inf
+    for i in range(3):                       # the box's axis i: column i of its frame
+        nx, ny, nz = xmat[box, i], xmat[box, 3 + i], xmat[box, 6 + i]
+        c = nx * (xpos[g, 0] - xpos[box, 0]) + ny * (xpos[g, 1] - xpos[box, 1]) + nz * (xpos[g, 2] - xpos[box, 2])
+        e = abs(h * (nx * xmat[g, 2] + ny * xmat[g, 5] + nz * xmat[g, 8]))   # the axis's half extent along n
+        lb = max(lb, abs(c) - e - size[box, i] - r)
+    return lb
+
+
 # how the compiled loop stopped (0: it goes on)
 DONE, NONFINITE, LEFT, WARNED = 1, 2, 3, 4
 
@@ -697,19 +747,24 @@ def _stepped(k, dt, qvel, act_force, meas, Cm, act, scale, v, a_real, f_act):
 @njit(cache=True, error_model="numpy")
 def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
          qadr, yaw, meas, Cm, act, scale, servo, servo_act, free, vadr,
-         v_int, prev, n, eq_rows, efc_offsets, period, sigma, noise, pairs, judge_in_step,
+         v_int, prev, n, eq_rows, efc_offsets, period, sigma, noise, pairs, judge_in_step, bounds, geoms,
          T, Q, Vl, U, Vv, W, QP, QD, tilt, a_real, f_act, eq_viol, eq_force, CL):
     """The closed loop's samples 0 .. n, each read, judged and (but the last)
     stepped; returns (k, status, time) with k the last sample. With
     ``judge_in_step``, every stepped sample's clearance (the judged ``pairs``)
     is taken from the kinematics its own step computed (mj_step's forward pass
     at that state, which the integrator does not touch); the caller judges the
-    last sample."""
+    last sample. ``bounds`` (``Scene.pair_bounds``, or none): a pair a box
+    bounds is measured only where its bound is not above 0 and every
+    distance measured so far of a pair not intended; else the bound is kept
+    (``simulate``'s ``bounded_clearance``). ``geoms``: the geoms' (xpos,
+    xmat, size, type, rbound)."""
     t = core.unpack(I)
     wk = _scratch(t)
     u_cmd = np.zeros(t.nv)
     maps = (qadr, yaw, meas, Cm, act, scale, servo, servo_act, free, vadr)
     rec = (T, Q, Vl, U, Vv, W, QP, QD, tilt)
+    least = np.inf                           # the least distance measured of a pair that is not intended
     for k in range(n + 1):
         status = _sample(F, I, t, wk, k, n, time, dt, qpos, qvel, ctrl, maps, v_int, prev, u_cmd, period, sigma,
                          noise, rec)
@@ -729,7 +784,14 @@ def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
             eq_viol[k], eq_force[k] = _equality(daddr, efc_offsets, eq_rows)
         if judge_in_step:
             for j in range(pairs.shape[0]):
+                if len(bounds) and bounds[j, 0] >= 0:
+                    lb = _box_bound(geoms[0], geoms[1], geoms[2], geoms[3], geoms[4], bounds[j, 0], bounds[j, 1])
+                    if lb > max(least, 0.0) + BOUND_SLACK:
+                        CL[k, j] = lb
+                        continue
                 CL[k, j] = _mj_geomDistance(maddr, daddr, pairs[j, 0], pairs[j, 1], DISTMAX, 0)
+                if len(bounds) and bounds[j, 2]:
+                    least = min(least, CL[k, j])
     return n, DONE, time
 
 
@@ -791,7 +853,9 @@ def _noise(scene, n):
     row (q then v) per computation of u; none without noise. From numpy's
     generator seeded by the run's seed: a run and a batch read the same draws."""
     act, s = scene.actuation, scene.scenario
-    rows = n // act.control_period + 1 if act.obs_noise > 0 else 0
+    if not act.obs_noise > 0:
+        return np.empty((0, len(s.q0) + len(s.v0)))     # (a generator costs more than a short run's step)
+    rows = n // act.control_period + 1
     return np.random.default_rng(act.noise_seed).standard_normal((rows, len(s.q0) + len(s.v0)))
 
 
@@ -846,10 +910,16 @@ class _Warnings:
         mujoco.set_mju_user_warning(self._previous)
 
 
-def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData | None = None) -> Trajectory:
+def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData | None = None,
+             bounded_clearance: bool = False) -> Trajectory:
     """The closed loop from the scenario's initial state for ``duration``.
     ``data``: an MjData of the scene to run in (set to the initial state
-    first); after the run it holds the state where the run ended."""
+    first); after the run it holds the state where the run ended.
+    ``bounded_clearance``: a pair that a box bounds above 0 and above the
+    least distance measured so far keeps its bound, not its distance, at
+    that sample: every pair's contacts, the least clearance and its pair
+    are those of the measured run, but other pairs' minima are bounds from
+    below (a sweep's row, which reads no more)."""
     scene = scene or Scene(scenario)
     m, tab = scene.model, scenario.controller.tables
     d = scene.data_at(scenario.q0, scenario.v0, into=scene.spare("run") if data is None else data)
@@ -865,6 +935,8 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
                             vm.C_meas, vm.act_meas, vm.scale, vm.servo, vm.servo_act, cm.free_quat, cm.vadr,
                             v_int, np.zeros(len(cm.qadr)), n, scene.eq_rows, offsets, act.control_period,
                             act.obs_noise, _noise(scene, n), scene.pair_ids, _judged_in_step(m),
+                            scene.pair_bounds if bounded_clearance else np.zeros((0, 3), np.int32),
+                            (d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound),
                             rec["t"], rec["q"], rec["v"], rec["u"], rec["V"], rec["W"], rec["qpos"], rec["qdot"],
                             rec["tilt"], rec["a_real"], rec["act_force"], rec["eq_viol"], rec["eq_force"],
                             rec["CL"])

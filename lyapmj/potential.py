@@ -198,6 +198,7 @@ class Potential:
                       "attraction": attraction_table(attraction, idx)}
         self.beta = np.array([t.beta for t in self.terms])
         self.tables = robot.tables(**self.parts)
+        robot.share_geometry(self.tables)
 
     def margin_bounds(self, at: dict) -> dict:
         """Upper bounds on the margins that the positions of some points alone

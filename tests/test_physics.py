@@ -174,3 +174,58 @@ def test_runs_stepped_together_in_a_batch_are_the_runs_alone(name, variant, runs
         assert all(b.diverged["reason"].startswith("MuJoCo warning mjWARN_BADQACC: Nan") for b in together[:2])
     if name == "arm-wall":
         assert len(together[4].t) == 2 * len(together[0].t) - 1          # its own time step
+
+
+_SHAPES = """
+<mujoco><worldbody>
+  <body name="box" pos="0 0 0"><freejoint/><geom name="box" type="box" size="0.5 1.5 0.3"/></body>
+  <body name="capsule"><freejoint/><geom name="capsule" type="capsule" size="0.1 0.8"/></body>
+  <body name="sphere"><freejoint/><geom name="sphere" type="sphere" size="0.4"/></body>
+  <body name="cylinder"><freejoint/><geom name="cylinder" type="cylinder" size="0.3 0.6"/></body>
+  <body name="box2"><freejoint/><geom name="box2" type="box" size="0.2 0.7 0.4"/></body>
+</worldbody></mujoco>"""
+
+
+def test_a_box_bounds_every_kind_of_geom_from_below():
+    """The face-plane bound never exceeds MuJoCo's distance (past rounding),
+    at random poses of every kind of geom the scenes hold against a box, and
+    it is MuJoCo's distance where a face of the box is nearest."""
+    m = mujoco.MjModel.from_xml_string(_SHAPES)
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(3)
+    box = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "box")
+    tight = 0
+    for _ in range(400):
+        for b in range(1, m.nbody):
+            a = m.jnt_qposadr[m.body_jntadr[b]]
+            d.qpos[a:a + 3] = rng.uniform(-4, 4, 3) if b > 1 else 0.0
+            qt = rng.standard_normal(4)
+            d.qpos[a + 3:a + 7] = qt / np.linalg.norm(qt)
+        mujoco.mj_kinematics(m, d)
+        for g in range(1, m.ngeom):
+            lb = physics._box_bound.py_func(d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound, box, g)
+            dist = mujoco.mj_geomDistance(m, d, box, g, physics.DISTMAX, None)
+            assert lb <= dist + 1e-12, (m.geom(g).name, lb, dist)
+            tight += lb > 0 and abs(lb - dist) < 1e-12
+    assert tight > 50
+
+
+@pytest.mark.parametrize("name, variant, T", [("arm-wall", None, 2.0), ("arm-rectangle", "whole-body", 2.0),
+                                              ("carlike-1", "wheeled", 1.0), ("dual-arm-bar", "whole-body", 1.0)])
+def test_a_run_that_keeps_bounds_gives_the_verdicts_and_least_clearance_of_the_measured_run(name, variant, T):
+    """``bounded_clearance`` (a sweep's runs): every contact, the least
+    clearance, its pair and every verdict are those of the run whose every
+    pair is measured; a kept bound is never above the distance (past
+    rounding); and bounds were kept (a measured sample has the measured
+    run's bits, a bound other bits)."""
+    from lyapmj import metrics
+    s = scenario.load(name, variant)
+    sc = physics.Scene(s)
+    a, b = physics.simulate(s, T, sc), physics.simulate(s, T, sc, bounded_clearance=True)
+    np.testing.assert_array_equal(a.q, b.q)
+    assert np.all(b.clearance <= a.clearance + 1e-12)
+    ma, mb = (metrics.evaluate(sc, tr, for_verdicts_only=True) for tr in (a, b))
+    assert metrics.least_clearance(ma) == metrics.least_clearance(mb)
+    assert ma["contacts"] == mb["contacts"] and ma["intended_contacts"] == mb["intended_contacts"]
+    assert ma["verdicts"] == mb["verdicts"]
+    assert np.any(b.clearance != a.clearance)

@@ -51,6 +51,13 @@ class ChainGeometry:
             self._geometry_tables = self.tables()
         return self._geometry_tables
 
+    def share_geometry(self, tab: Tables):
+        """Use ``tab`` (tables built from this robot, with any terms) for the
+        robot's own points and A: they read only its chain, and packing the
+        tables again costs as much as a short run's verdicts."""
+        if self._geometry_tables is None:
+            self._geometry_tables = tab
+
     def points(self, q):
         """pos (B, n_points, 2) and jac = d pos / d q (B, n_points, 2, nq)."""
         pos, jac, _, _, _ = geometry(self._tab(), q)
