@@ -50,7 +50,6 @@ from collections import namedtuple
 import numpy as np
 import numba
 from numba import njit, prange
-from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from .closest import closest, congruence, distance_hessian, weight
 
@@ -141,8 +140,14 @@ class Tables:
 
 @njit(cache=True, error_model="numpy")
 def unpack(I):
-    """The sizes and offsets of the packed tables."""
-    return Tab(*to_fixed_tuple(I[:_NHEAD], _NHEAD))
+    """The sizes and offsets of the packed tables. Written out, one index
+    per field: numba's ``to_fixed_tuple`` costs 0.6 us a call, more than a
+    controller's state (a field added to ``Tab`` fails to compile here until
+    its index is)."""
+    return Tab(I[0], I[1], I[2], I[3], I[4], I[5], I[6], I[7], I[8], I[9], I[10], I[11], I[12], I[13], I[14],
+               I[15], I[16], I[17], I[18], I[19], I[20], I[21], I[22], I[23], I[24], I[25], I[26], I[27],
+               I[28], I[29], I[30], I[31], I[32], I[33], I[34], I[35], I[36], I[37], I[38], I[39], I[40],
+               I[41], I[42], I[43], I[44])
 
 
 # --------------------------------------------------------------- geometry ----
