@@ -107,16 +107,17 @@ def render_cost(name="arm-wall"):
 
 def sweep_rate(name, variant, axis, runs, T, jobs, batch=False):
     """(runs per second, physics steps per second) of a physics sweep: the
-    whole of ``sweep.run``. Steps are counted from each row's end time, so
-    runs that end early (a verdict) do not flatter the rate. ``batch``: each
-    chunk's runs stepped together in mujoco.batch.Batch."""
+    whole of ``sweep.run``, with the command's default chunk size. Steps are
+    counted from each row's end time, so runs that end early (a verdict) do
+    not flatter the rate. ``batch``: each chunk's runs stepped together in
+    mujoco.batch.Batch."""
     import pyarrow.parquet as pq
     from lyapmj import sweep
     spec = sweep.Spec(name, variant, vary=(sweep.parse_axis(f"{axis}:{runs}", "--vary"),), duration=T)
     dt = physics.Scene(scenario.load(name, variant)).model.opt.timestep
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        table = sweep.run(spec, Path(tmp) / "sweep", jobs=jobs, chunk_size=max(1, runs // (4 * jobs)), batch=batch)
+        table = sweep.run(spec, Path(tmp) / "sweep", jobs=jobs, batch=batch)
         wall = time.perf_counter() - t0
         steps = sum(round(t / dt) for t in pq.read_table(table)["time_end"].to_pylist())
     return runs / wall, steps / wall
@@ -203,14 +204,25 @@ def main():
     jobs = os.cpu_count() or 1
     for batch in (False, True):                                                  # compile in this process
         sweep_rate("arm-wall", None, "gains.alpha.theta1_dot=60:120", 8, 0.1, 1, batch)
-    rate, steps = sweep_rate("arm-wall", None, "gains.alpha.theta1_dot=60:120", 2048, 2.0, jobs)
-    _, b_steps = sweep_rate("arm-wall", None, "gains.alpha.theta1_dot=60:120", 2048, 2.0, jobs, batch=True)
-    _, open_steps = batch_open_loop("arm-wall", 2048, 2.0, jobs)
-    print(f"\na physics sweep of 2048 arm-wall runs over 2 units (alpha_1 from 60 to 120), {jobs} processes: "
-          f"{rate:.1f} runs/s, {steps / 1e6:.3f} M steps/s; open-loop mujoco.batch.Batch of the same model and "
-          f"state on {jobs} threads: {open_steps / 1e6:.3f} M steps/s: {steps / open_steps:.0%} of it (target >= 50 %)")
+    # the machine's speed drifts by tens of per cent within a minute: the
+    # sweep and the open loop are measured in turns, three times, and each
+    # turn's ratio is given with their median
+    axis = "gains.alpha.theta1_dot=60:120"
+    turns = []
+    for _ in range(3):
+        rate, steps = sweep_rate("arm-wall", None, axis, 2048, 2.0, jobs)
+        _, open_steps = batch_open_loop("arm-wall", 2048, 2.0, jobs)
+        turns.append((rate, steps, open_steps))
+    rate, steps, open_steps = sorted(turns, key=lambda r: r[1] / r[2])[1]
+    _, b_steps = sweep_rate("arm-wall", None, axis, 2048, 2.0, jobs, batch=True)
+    _, b_open = batch_open_loop("arm-wall", 2048, 2.0, jobs)
+    print(f"\na physics sweep of 2048 arm-wall runs over 2 units (alpha_1 from 60 to 120), {jobs} processes, "
+          f"against open-loop mujoco.batch.Batch of the same model and state on {jobs} threads, three turns: "
+          + ", ".join(f"{s_ / 1e6:.3f} against {o / 1e6:.3f} M steps/s ({s_ / o:.0%})" for _, s_, o in turns))
+    print(f"  median: {rate:.1f} runs/s, {steps / 1e6:.3f} M steps/s, {steps / open_steps:.0%} of open loop "
+          f"(target >= 50 %)")
     print(f"  the same sweep with each chunk's runs stepped together in mujoco.batch.Batch (--batch): "
-          f"{b_steps / 1e6:.3f} M steps/s: {b_steps / open_steps:.0%} of open loop, {b_steps / steps:.2f} x the runs alone")
+          f"{b_steps / 1e6:.3f} M steps/s against {b_open / 1e6:.3f}: {b_steps / b_open:.0%} of open loop")
     print("physics sweeps, one process (64 runs over 2 units): runs and steps per second per core")
     for name, variant, axis in (("arm-wall", None, "gains.alpha.theta1_dot=60:120"),
                                 ("dual-arm-bar", "cooperative", "gains.alpha.arm1_theta1_dot=80:120"),

@@ -153,25 +153,35 @@ def unpack(I):
 # --------------------------------------------------------------- geometry ----
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _segment(F, I, t, q, i):
+    """L_i (cos phi_i, sin phi_i) of segment i at q."""
+    phi = F[t.segd + i]
+    for y in range(I[t.nz_off + i], I[t.nz_off + i + 1]):
+        phi += F[t.segT + i * t.nq + I[t.nz + y]] * q[I[t.nz + y]]
+    return F[t.segL + i] * math.cos(phi), F[t.segL + i] * math.sin(phi)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _offset(F, I, t, q, r):
+    """base + Lin q of point coordinate r = 2 k + axis."""
+    s = F[t.ptB + r]
+    for y in range(I[t.lin_off + r], I[t.lin_off + r + 1]):
+        s += F[t.ptLin + r * t.nq + I[t.lin + y]] * q[I[t.lin + y]]
+    return s
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def place(F, I, t, q, pos, cs, every):
     """pos (npts, 2) at one q, and cs (nseg, 2) = L_i (cos phi_i, sin phi_i):
     ``every`` point, or those the potential reads (``use_pt``, on the
     segments ``use_seg``; the rest of pos and cs is left as it was)."""
-    nq = t.nq
     for z in range(t.nseg if every else t.nus):
         i = z if every else I[t.use_seg + z]
-        phi = F[t.segd + i]
-        for y in range(I[t.nz_off + i], I[t.nz_off + i + 1]):
-            phi += F[t.segT + i * nq + I[t.nz + y]] * q[I[t.nz + y]]
-        cs[i, 0] = F[t.segL + i] * math.cos(phi)
-        cs[i, 1] = F[t.segL + i] * math.sin(phi)
+        cs[i, 0], cs[i, 1] = _segment(F, I, t, q, i)
     for z in range(t.npts if every else t.nup):
         k = z if every else I[t.use_pt + z]
         for a in range(2):
-            r = 2 * k + a
-            s = F[t.ptB + r]
-            for y in range(I[t.lin_off + r], I[t.lin_off + r + 1]):
-                s += F[t.ptLin + r * nq + I[t.lin + y]] * q[I[t.lin + y]]
+            s = _offset(F, I, t, q, 2 * k + a)
             for e in range(I[t.mem_off + k], I[t.mem_off + k + 1]):
                 s += cs[I[t.mem + e], a]           # a segment the point lies on
             pos[k, a] = s
@@ -671,6 +681,28 @@ def _positions(F, I, Q, pos):
     cs = np.empty((t.nseg, 2))
     for b in range(Q.shape[0]):
         place(F, I, t, Q[b], pos[b], cs, True)
+
+
+@njit(cache=True, error_model="numpy")
+def _point_path(F, I, Q, k, out):
+    t = unpack(I)
+    for b in range(Q.shape[0]):
+        q = Q[b]
+        x, y = _offset(F, I, t, q, 2 * k), _offset(F, I, t, q, 2 * k + 1)
+        for e in range(I[t.mem_off + k], I[t.mem_off + k + 1]):
+            cx, cy = _segment(F, I, t, q, I[t.mem + e])
+            x += cx
+            y += cy
+        out[b, 0], out[b, 1] = x, y
+
+
+def point_path(tab: Tables, Q, k):
+    """Point k's (x, y) at each row of Q, (B, 2): a run's path of one point
+    (its error to the target, say) costs a third of every point's."""
+    Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
+    out = np.empty((Q.shape[0], 2))
+    _point_path(tab.F, tab.I, Q, int(k), out)
+    return out
 
 
 def positions(tab: Tables, Q):

@@ -45,8 +45,7 @@ def _running_rise(V):
 
 
 def _point(scenario, q, name):
-    pos = scenario.robot.positions(np.atleast_2d(q))
-    return pos[:, scenario.robot.point_names.index(name)]
+    return scenario.robot.point_path(np.atleast_2d(q), name)
 
 
 def _contacts(names, intended, t, dist):

@@ -391,23 +391,24 @@ class Scene:
 
     @property
     def pair_bounds(self):
-        """Per judged pair (box, other, counted): the geom ids of a pair whose
-        box's face planes can bound it from below, else (-1, -1) (an intended
-        contact is always measured: its whole path is judged); counted: 1
-        where the pair is not an intended contact (its distance is a
-        candidate for the least clearance)."""
+        """Per judged pair (how, a, b, counted): how its distance can be
+        bounded from below -- BY_BOX (a is a box, b any finite geom),
+        BY_SPHERES (a and b finite: their bounding spheres) or NOT_BOUNDED (a
+        plane or a height field, or an intended contact, whose whole path is
+        judged); counted: 1 where the pair is not an intended contact (its
+        distance is a candidate for the least clearance)."""
         box = int(mujoco.mjtGeom.mjGEOM_BOX)
-        unbounded = (int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_HFIELD))   # no bounding sphere
+        infinite = (int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_HFIELD))   # no bounding sphere
         t = self.model.geom_type
-        out = np.full((len(self.pairs), 3), -1, np.int32)
+        out = np.zeros((len(self.pairs), 4), np.int32)
         for j, p in enumerate(self.pairs):
-            out[j, 2] = 0 if p.intended else 1
-            if p.intended:
+            g1, g2 = p.geom1, p.geom2
+            out[j, 3] = 0 if p.intended else 1
+            if p.intended or t[g1] in infinite or t[g2] in infinite:
                 continue
-            if t[p.geom1] == box and t[p.geom2] not in unbounded:
-                out[j, :2] = p.geom1, p.geom2
-            elif t[p.geom2] == box and t[p.geom1] not in unbounded:
-                out[j, :2] = p.geom2, p.geom1
+            if t[g2] == box:
+                g1, g2 = g2, g1
+            out[j, :3] = BY_BOX if t[g1] == box else BY_SPHERES, g1, g2
         return out
 
     def qpos_of(self, q):
@@ -639,6 +640,7 @@ _CAPSULE, _SPHERE = int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEO
 # MuJoCo's distance round differently (a face-plane bound is exact where a
 # face is nearest), and a kept bound must be above the true distance's rival.
 BOUND_SLACK = 1e-9
+NOT_BOUNDED, BY_BOX, BY_SPHERES = 0, 1, 2
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -661,6 +663,13 @@ def _box_bound(xpos, xmat, size, kind, rbound, box, g):
         e = abs(h * (nx * xmat[g, 2] + ny * xmat[g, 5] + nz * xmat[g, 8]))   # the axis's half extent along n
         lb = max(lb, abs(c) - e - size[box, i] - r)
     return lb
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _sphere_bound(xpos, rbound, a, b):
+    """A lower bound on the distance between geoms a and b: their bounding spheres'."""
+    dx, dy, dz = xpos[a, 0] - xpos[b, 0], xpos[a, 1] - xpos[b, 1], xpos[a, 2] - xpos[b, 2]
+    return math.sqrt(dx * dx + dy * dy + dz * dz) - rbound[a] - rbound[b]
 
 
 # how the compiled loop stopped (0: it goes on)
@@ -754,8 +763,8 @@ def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
     ``judge_in_step``, every stepped sample's clearance (the judged ``pairs``)
     is taken from the kinematics its own step computed (mj_step's forward pass
     at that state, which the integrator does not touch); the caller judges the
-    last sample. ``bounds`` (``Scene.pair_bounds``, or none): a pair a box
-    bounds is measured only where its bound is not above 0 and every
+    last sample. ``bounds`` (``Scene.pair_bounds``, or none): a pair that
+    can be bounded is measured only where its bound is not above 0 and every
     distance measured so far of a pair not intended; else the bound is kept
     (``simulate``'s ``bounded_clearance``). ``geoms``: the geoms' (xpos,
     xmat, size, type, rbound)."""
@@ -784,13 +793,16 @@ def _run(F, I, maddr, daddr, qpos, qvel, ctrl, act_force, warn, warn0, dt, time,
             eq_viol[k], eq_force[k] = _equality(daddr, efc_offsets, eq_rows)
         if judge_in_step:
             for j in range(pairs.shape[0]):
-                if len(bounds) and bounds[j, 0] >= 0:
-                    lb = _box_bound(geoms[0], geoms[1], geoms[2], geoms[3], geoms[4], bounds[j, 0], bounds[j, 1])
+                how = bounds[j, 0] if len(bounds) else NOT_BOUNDED
+                if how != NOT_BOUNDED:
+                    a, b = bounds[j, 1], bounds[j, 2]
+                    lb = _box_bound(geoms[0], geoms[1], geoms[2], geoms[3], geoms[4], a, b) if how == BY_BOX \
+                        else _sphere_bound(geoms[0], geoms[4], a, b)
                     if lb > max(least, 0.0) + BOUND_SLACK:
                         CL[k, j] = lb
                         continue
                 CL[k, j] = _mj_geomDistance(maddr, daddr, pairs[j, 0], pairs[j, 1], DISTMAX, 0)
-                if len(bounds) and bounds[j, 2]:
+                if len(bounds) and bounds[j, 3]:
                     least = min(least, CL[k, j])
     return n, DONE, time
 
@@ -915,9 +927,9 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
     """The closed loop from the scenario's initial state for ``duration``.
     ``data``: an MjData of the scene to run in (set to the initial state
     first); after the run it holds the state where the run ended.
-    ``bounded_clearance``: a pair that a box bounds above 0 and above the
-    least distance measured so far keeps its bound, not its distance, at
-    that sample: every pair's contacts, the least clearance and its pair
+    ``bounded_clearance``: a pair bounded (by a box's face planes or the
+    bounding spheres) above 0 and above the least distance measured so far
+    keeps its bound, not its distance, at that sample: every pair's contacts, the least clearance and its pair
     are those of the measured run, but other pairs' minima are bounds from
     below (a sweep's row, which reads no more)."""
     scene = scene or Scene(scenario)
@@ -935,7 +947,7 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
                             vm.C_meas, vm.act_meas, vm.scale, vm.servo, vm.servo_act, cm.free_quat, cm.vadr,
                             v_int, np.zeros(len(cm.qadr)), n, scene.eq_rows, offsets, act.control_period,
                             act.obs_noise, _noise(scene, n), scene.pair_ids, _judged_in_step(m),
-                            scene.pair_bounds if bounded_clearance else np.zeros((0, 3), np.int32),
+                            scene.pair_bounds if bounded_clearance else np.zeros((0, 4), np.int32),
                             (d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound),
                             rec["t"], rec["q"], rec["v"], rec["u"], rec["V"], rec["W"], rec["qpos"], rec["qdot"],
                             rec["tilt"], rec["a_real"], rec["act_force"], rec["eq_viol"], rec["eq_force"],

@@ -189,7 +189,8 @@ _SHAPES = """
 def test_a_box_bounds_every_kind_of_geom_from_below():
     """The face-plane bound never exceeds MuJoCo's distance (past rounding),
     at random poses of every kind of geom the scenes hold against a box, and
-    it is MuJoCo's distance where a face of the box is nearest."""
+    it is MuJoCo's distance where a face of the box is nearest; nor does the
+    bounding spheres' bound of any two."""
     m = mujoco.MjModel.from_xml_string(_SHAPES)
     d = mujoco.MjData(m)
     rng = np.random.default_rng(3)
@@ -207,6 +208,9 @@ def test_a_box_bounds_every_kind_of_geom_from_below():
             dist = mujoco.mj_geomDistance(m, d, box, g, physics.DISTMAX, None)
             assert lb <= dist + 1e-12, (m.geom(g).name, lb, dist)
             tight += lb > 0 and abs(lb - dist) < 1e-12
+            for h in range(g):
+                sphere = physics._sphere_bound.py_func(d.geom_xpos, m.geom_rbound, g, h)
+                assert sphere <= mujoco.mj_geomDistance(m, d, g, h, physics.DISTMAX, None) + 1e-12
     assert tight > 50
 
 

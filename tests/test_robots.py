@@ -24,6 +24,8 @@ def test_points_equal_mujoco_sites(name, variant):
     assert has_site.all(), "every robot point has a site of its name"
     np.testing.assert_allclose(mine, theirs, atol=1e-12)
     assert np.array_equal(s.robot.positions(q), mine)          # the positions alone: the same numbers
+    for k, n in enumerate(s.robot.point_names):                 # ... and one point's path alone
+        assert np.array_equal(s.robot.point_path(q, n), mine[:, k])
 
 
 @pytest.mark.parametrize("robot", [PlanarArm([3, 2.5, 2]), PlanarArm([1.0, 0.5], base=(0.3, -0.2)),

@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..core import A_CONST, A_COS, A_SIN, A_TAN, Tables, geometry, positions
+from ..core import A_CONST, A_COS, A_SIN, A_TAN, Tables, geometry, point_path, positions
 
 __all__ = ["Chain", "ChainGeometry", "A_CONST", "A_COS", "A_SIN", "A_TAN"]
 
@@ -66,6 +66,10 @@ class ChainGeometry:
     def positions(self, q):
         """pos (B, n_points, 2) alone."""
         return positions(self._tab(), q)
+
+    def point_path(self, q, name):
+        """The point ``name``'s (x, y) (B, 2) at each row of q."""
+        return point_path(self._tab(), q, self.point_names.index(name))
 
     def A(self, q):
         """A(q) (B, nq, nv)."""
