@@ -586,7 +586,7 @@ _mj_geomDistance = types.ExternalFunction(
     "mj_geomDistance", types.float64(types.intp, types.intp, types.int32, types.int32, types.float64, types.intp))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _read(qpos, qvel, qadr, yaw, meas, Cm, v_int, prev, have_prev, q, v):
     """(q, v) the controller sees: coordinates from qpos (a free joint's yaw
     from its quaternion, on the branch nearest ``prev``), measured velocities
@@ -610,7 +610,7 @@ def _read(qpos, qvel, qadr, yaw, meas, Cm, v_int, prev, have_prev, q, v):
         v[meas[r]] = acc
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _apply(F, I, t, q, v, u, dt, ctrl, meas, act, scale, servo, servo_act, v_int, A, An, qn):
     """u to the actuators: acceleration commands to the measured velocities'
     servos; the planar base's servos get the rates the kinematic model gives at
