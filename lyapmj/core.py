@@ -51,7 +51,7 @@ import numpy as np
 import numba
 from numba import njit, prange
 
-from .closest import CLOSEST_ROWS, CROSSING, DX, DY, K_, PAR, S_, T_, closest_all, congruence, distance_hessian, weight
+from .closest import closest, congruence, distance_hessian, weight
 
 # g of an entry of A(q): A_rc += coef * g(q_arg)
 A_CONST, A_COS, A_SIN, A_TAN = 0, 1, 2, 3
@@ -234,18 +234,9 @@ def pull_point(F, I, t, cs, k, gx, gy, g):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _buffers(t):
-    """pos, jac and cs for ``points``; E (``E_ROWS``, max(nc, npts)): a
-    column per distance term for ``closest_all`` (rows 0 to CLOSEST_ROWS)
-    and its weights (WV, DS, CW), then two gradients with respect to the
-    points (rows GP, GF: x, then y; a column per point)."""
-    return np.empty((t.npts, 2)), np.empty((t.npts, 2, t.nq)), np.empty((t.nseg, 2)), \
-        np.empty((E_ROWS, max(1, t.nc, t.npts)))
-
-
-# E's rows past closest_all's: a distance term's W, its share of S and the
-# weight of its gradient; then d S / d p and d F / d p (x, y), a column per point
-WV, DS, CW, GP, GF = CLOSEST_ROWS, CLOSEST_ROWS + 1, CLOSEST_ROWS + 2, CLOSEST_ROWS + 3, CLOSEST_ROWS + 5
-E_ROWS = CLOSEST_ROWS + 7
+    """pos, jac and cs for ``points``; E (4 + 2 npts, 2): a closest pair's
+    ends, then two gradients with respect to the points (``potential``)."""
+    return np.empty((t.npts, 2)), np.empty((t.npts, 2, t.nq)), np.empty((t.nseg, 2)), np.empty((4 + 2 * t.npts, 2))
 
 
 @njit(cache=True, error_model="numpy")
@@ -304,15 +295,14 @@ def _bound_value(x, s, c, absolute):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _ends(F, I, t, j, pos, E):
-    """The four ends [a, b, c, e] of distance term j into column j of E
-    (rows 0 to 7, ``closest_all``'s): a robot point times its moving flag
-    plus a fixed position."""
+def _ends(F, I, j, cp, cm, cf, pos, E):
+    """The four ends [a, b, c, e] of distance term j into E (4, 2): a robot
+    point times its moving flag plus a fixed position."""
     for n in range(4):
-        p = I[t.c_pts + 4 * j + n]
-        mv = F[t.c_mov + 4 * j + n]
+        p = I[cp + 4 * j + n]
+        mv = F[cm + 4 * j + n]
         for a in range(2):
-            E[2 * n + a, j] = mv * pos[p, a] + F[t.c_fix + 8 * j + 2 * n + a]
+            E[n, a] = mv * pos[p, a] + F[cf + 8 * j + 2 * n + a]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -339,13 +329,13 @@ def _share(e, absolute):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def attraction(F, I, t, q, pos, gF, E):
+def attraction(F, I, t, q, pos, gF, Gf):
     """F; grad F's share through the coordinates into gF (nq) and d F / d pos
-    into E's rows GF, GF + 1, for the caller to pull back (``pull_point``)."""
+    into Gf (npts, 2), for the caller to pull back (``pull_point``)."""
     n2 = 2 * t.npts
     Fv = 0.0
     gF[:] = 0.0
-    E[GF:GF + 2, :t.npts] = 0.0
+    Gf[:] = 0.0
     for j in range(t.na):                       # written out: see _terms
         f = I[t.f_idx + j]
         e = (q[f - n2] if f >= n2 else pos[f >> 1, f & 1]) - F[t.f_t + j]
@@ -354,7 +344,7 @@ def attraction(F, I, t, q, pos, gF, E):
         if f >= n2:
             gF[f - n2] += w
         else:
-            E[GF + (f & 1), f >> 1] += w
+            Gf[f >> 1, f & 1] += w
     return Fv
 
 
@@ -381,23 +371,21 @@ def _terms(F, I, t, q, pos, cs, E, W, gS, dW, mode):
     """Every margin W_i into W (report order), from the points; then by
     ``mode``: VALUES nothing more; SUM returns S = 1 + sum beta_i / W_i and
     puts sum beta_i grad W_i / W_i^2 into gS (nq, its share through the
-    coordinates) and into E's rows GP, GP + 1 (d / d pos, point by point: the
-    caller pulls it back with F's, once); ROWS puts each grad W_i into dW (m, nq).
+    coordinates) and into E[4:4 + npts] (d / d pos, point by point: the caller
+    pulls it back with F's, once); ROWS puts each grad W_i into dW (m, nq).
 
     One loop for every use, written out without helpers that take arrays:
     each call that hands on arrays costs reference counts, several times a
-    term's arithmetic. E (``_buffers``) is scratch: every distance term's
-    ends and closest pair, a column each (``closest_all`` finds them all at
-    once), then for SUM each point's share of grad S (a term on a point, or
-    a link's end, costs two additions, not 2 nq multiplications); an
-    allocation per call would cost as much as the bounds. After the call
-    E's columns hold each distance term's closest pair (``potential_hessian``
-    reads them)."""
+    term's arithmetic. E (4 + 2 npts, 2) is scratch: a closest pair's ends,
+    then for SUM each point's share of grad S (a term on a point, or a
+    link's end, costs two additions, not 2 nq multiplications); an
+    allocation per call would cost as much as the bounds."""
     n2 = 2 * t.npts
     S = 1.0
+    Gp = E[4:4 + t.npts]                        # d S / d pos, point by point (SUM)
     if mode == SUM:
         gS[:] = 0.0
-        E[GP:GP + 2, :t.npts] = 0.0              # d S / d pos, point by point
+        Gp[:] = 0.0
     for j in range(t.nb):
         f = I[t.b_idx + j]
         x = q[f - n2] if f >= n2 else pos[f >> 1, f & 1]
@@ -412,25 +400,20 @@ def _terms(F, I, t, q, pos, cs, E, W, gS, dW, mode):
         if f >= n2:
             g[f - n2] += cw
         elif mode == SUM:
-            E[GP + (f & 1), f >> 1] += cw
+            Gp[f >> 1, f & 1] += cw
         else:
             pull_point(F, I, t, cs, f >> 1, cw if (f & 1) == 0 else 0.0, cw if (f & 1) == 1 else 0.0, g)
     for j in range(t.nc):
-        _ends(F, I, t, j, pos, E)
-    closest_all(E, t.nc)
-    for j in range(t.nc):                       # (columns together, as in closest_all)
-        dx, dy, side = E[DX, j], E[DY, j], F[t.c_side + j]
+        _ends(F, I, j, t.c_pts, t.c_mov, t.c_fix, pos, E)
+        dx, dy, sp, tp, k, par, crossing = closest(E)
+        side = F[t.c_side + j]
         w = 0.5 * side * (dx * dx + dy * dy - F[t.c_r2 + j])
-        E[WV, j] = w
-        E[DS, j], E[CW, j] = _weighting(mode, F[t.c_beta + j], w, side)
-    for j in range(t.nc):
-        dx, dy, sp, tp = E[DX, j], E[DY, j], E[S_, j], E[T_, j]
         i = I[t.c_out + j]
-        W[i] = E[WV, j]
+        W[i] = w
         if mode == VALUES:
             continue
-        S += E[DS, j]
-        cw = E[CW, j]
+        dS, cw = _weighting(mode, F[t.c_beta + j], w, side)
+        S += dS
         g = gS if mode == SUM else _zeroed(dW[i])
         for n in range(4):
             mv = F[t.c_mov + 4 * j + n]
@@ -439,8 +422,8 @@ def _terms(F, I, t, q, pos, cs, E, W, gS, dW, mode):
             p = I[t.c_pts + 4 * j + n]
             c2 = cw * mv * weight(n, sp, tp)
             if mode == SUM:
-                E[GP, p] += c2 * dx
-                E[GP + 1, p] += c2 * dy
+                Gp[p, 0] += c2 * dx
+                Gp[p, 1] += c2 * dy
             else:
                 pull_point(F, I, t, cs, p, c2 * dx, c2 * dy, g)
     return S
@@ -453,14 +436,15 @@ def potential(F, I, t, q, pos, cs, E, W, gP, gS):
     pulled back once per point (S d F / d p_k - F d(sum)/d p_k).
     Meaningful only where every W > 0 (callers check W)."""
     place(F, I, t, q, pos, cs, False)
-    Fv = attraction(F, I, t, q, pos, gP, E)
+    Gp, Gf = E[4:4 + t.npts], E[4 + t.npts:]
+    Fv = attraction(F, I, t, q, pos, gP, Gf)
     S = _terms(F, I, t, q, pos, cs, E, W, gS, E, SUM)           # (no rows of grad W wanted)
     for i in range(t.nq):
         gP[i] = gP[i] * S - Fv * gS[i]
     for z in range(t.nup):
         k = I[t.use_pt + z]
-        gx = E[GF, k] * S - Fv * E[GP, k]
-        gy = E[GF + 1, k] * S - Fv * E[GP + 1, k]
+        gx = Gf[k, 0] * S - Fv * Gp[k, 0]
+        gy = Gf[k, 1] * S - Fv * Gp[k, 1]
         if gx != 0.0 or gy != 0.0:
             pull_point(F, I, t, cs, k, gx, gy, gP)
     return Fv * S
@@ -500,8 +484,8 @@ def potential_hessian(F, I, t, q):
     gS = np.zeros(nq)
     _terms(F, I, t, q, pos, cs, E, W, gS, dW, ROWS)
     HS = np.zeros((nq, nq))
-    H8, E4 = np.empty((8, 8)), np.empty((4, 2))
-    Jn = np.zeros((8, nq))                      # d E4 / d q of the four ends
+    H8 = np.empty((8, 8))
+    Jn = np.zeros((8, nq))                      # d E / d q of the four ends
     HW = np.empty((nq, nq))
     for j in range(t.nb + t.nc):
         HW[:] = 0.0
@@ -516,11 +500,10 @@ def potential_hessian(F, I, t, q):
             c = j - t.nb
             i = I[t.c_out + c]
             beta = F[t.c_beta + c]
-            dx, dy, s, tt = E[DX, c], E[DY, c], E[S_, c], E[T_, c]     # (``_terms`` found the pair)
-            for n in range(4):
-                E4[n, 0], E4[n, 1] = E[2 * n, c], E[2 * n + 1, c]
+            _ends(F, I, c, t.c_pts, t.c_mov, t.c_fix, pos, E)
+            dx, dy, s, tt, k, par, crossing = closest(E)
             side = F[t.c_side + c]
-            distance_hessian(E4, int(E[K_, c]), E[PAR, c], E[CROSSING, c] != 0.0, H8)
+            distance_hessian(E, k, par, crossing, H8)
             Jn[:] = 0.0
             for n in range(4):
                 mv = F[t.c_mov + 4 * c + n]
@@ -644,7 +627,7 @@ def _u_one(F, I, q, v, u, S):
 @njit(cache=True, error_model="numpy")
 def flat_size(t):
     """Floats of one flat scratch array for ``flat_work``, W (m) at its head."""
-    return t.m + t.nv + 2 * t.nq + t.nq * t.nv + 2 * t.npts + 2 * t.nseg + E_ROWS * max(1, t.nc, t.npts)
+    return t.m + t.nv + 2 * t.nq + t.nq * t.nv + 2 * t.npts + 2 * t.nseg + 2 * (4 + 2 * t.npts)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -663,9 +646,8 @@ def flat_work(t, S):
     o += 2 * npts
     cs = S[o:o + 2 * nseg].reshape((nseg, 2))
     o += 2 * nseg
-    ne = max(1, t.nc, npts)
-    E = S[o:o + E_ROWS * ne].reshape((E_ROWS, ne))
-    o += E_ROWS * ne
+    E = S[o:o + 2 * (4 + 2 * npts)].reshape((4 + 2 * npts, 2))
+    o += 2 * (4 + 2 * npts)
     return v, gP, A, pos, cs, E, S[o:o + nq]
 
 
@@ -918,12 +900,13 @@ def goals(tab: Tables, G, pts, tgt, iters, step):
 def _attraction_batch(F, I, Q, Fv, gF):
     t = unpack(I)
     pos, _, cs, E = _buffers(t)
+    Gf = E[4:4 + t.npts]
     for b in range(Q.shape[0]):
         place(F, I, t, Q[b], pos, cs, False)
-        Fv[b] = attraction(F, I, t, Q[b], pos, gF[b], E)
+        Fv[b] = attraction(F, I, t, Q[b], pos, gF[b], Gf)
         for k in range(t.npts):
-            if E[GF, k] != 0.0 or E[GF + 1, k] != 0.0:
-                pull_point(F, I, t, cs, k, E[GF, k], E[GF + 1, k], gF[b])
+            if Gf[k, 0] != 0.0 or Gf[k, 1] != 0.0:
+                pull_point(F, I, t, cs, k, Gf[k, 0], Gf[k, 1], gF[b])
 
 
 def attraction_batch(tab: Tables, Q):
