@@ -232,6 +232,14 @@ def pull_point(F, I, t, cs, k, gx, gy, g):
             g[j] += F[t.segT + i * nq + j] * h
 
 
+@njit(cache=True, error_model="numpy")
+def _pull_row(F, I, t, cs, k, gx, gy, g):
+    """``pull_point`` for a row of grad W (``_terms``' ROWS: the Hessian, the
+    goals): called, not inlined, so that the kernels that inline ``_terms``
+    for its other uses do not compile it again."""
+    pull_point(F, I, t, cs, k, gx, gy, g)
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _buffers(t):
     """pos, jac and cs for ``points``; E (4 + 2 npts, 2): a closest pair's
@@ -402,7 +410,7 @@ def _terms(F, I, t, q, pos, cs, E, W, gS, dW, mode):
         elif mode == SUM:
             Gp[f >> 1, f & 1] += cw
         else:
-            pull_point(F, I, t, cs, f >> 1, cw if (f & 1) == 0 else 0.0, cw if (f & 1) == 1 else 0.0, g)
+            _pull_row(F, I, t, cs, f >> 1, cw if (f & 1) == 0 else 0.0, cw if (f & 1) == 1 else 0.0, g)
     for j in range(t.nc):
         _ends(F, I, j, t.c_pts, t.c_mov, t.c_fix, pos, E)
         dx, dy, sp, tp, k, par, crossing = closest(E)
@@ -425,7 +433,7 @@ def _terms(F, I, t, q, pos, cs, E, W, gS, dW, mode):
                 Gp[p, 0] += c2 * dx
                 Gp[p, 1] += c2 * dy
             else:
-                pull_point(F, I, t, cs, p, c2 * dx, c2 * dy, g)
+                _pull_row(F, I, t, cs, p, c2 * dx, c2 * dy, g)
     return S
 
 
