@@ -636,9 +636,10 @@ def _apply(F, I, t, q, v, u, dt, ctrl, meas, act, scale, servo, servo_act, v_int
 
 
 _CAPSULE, _SPHERE = int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_SPHERE)
-# A bound is kept only this far above what it must exceed: the bound and
-# MuJoCo's distance round differently (a face-plane bound is exact where a
-# face is nearest), and a kept bound must be above the true distance's rival.
+# A bound is kept only where it lies this far above the least distance
+# measured (and 0): the bound and MuJoCo's distance round differently (a
+# face-plane bound is MuJoCo's distance where a face is nearest), and the
+# true distance behind a kept bound must lie above the least for certain.
 BOUND_SLACK = 1e-9
 NOT_BOUNDED, BY_BOX, BY_SPHERES = 0, 1, 2
 
