@@ -247,6 +247,14 @@ def _buffers(t):
     return np.empty((t.npts, 2)), np.empty((t.npts, 2, t.nq)), np.empty((t.nseg, 2)), np.empty((4 + 2 * t.npts, 2))
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _point_grads(t, E):
+    """E's two (npts, 2) gradients with respect to the points, after a
+    closest pair's ends: d S / d pos (``_terms``' SUM) and d F / d pos
+    (``attraction``)."""
+    return E[4:4 + t.npts], E[4 + t.npts:4 + 2 * t.npts]
+
+
 @njit(cache=True, error_model="numpy")
 def point_hessian(F, I, t, cs, k, a, H, w):
     """H (nq, nq) += w * d^2 p_k[a] / dq^2 (cs from ``points``)."""
@@ -379,7 +387,7 @@ def _terms(F, I, t, q, pos, cs, E, W, gS, dW, mode):
     """Every margin W_i into W (report order), from the points; then by
     ``mode``: VALUES nothing more; SUM returns S = 1 + sum beta_i / W_i and
     puts sum beta_i grad W_i / W_i^2 into gS (nq, its share through the
-    coordinates) and into E[4:4 + npts] (d / d pos, point by point: the caller
+    coordinates) and into E's d S / d pos (``_point_grads``, point by point: the caller
     pulls it back with F's, once); ROWS puts each grad W_i into dW (m, nq).
 
     One loop for every use, written out without helpers that take arrays:
@@ -390,7 +398,7 @@ def _terms(F, I, t, q, pos, cs, E, W, gS, dW, mode):
     allocation per call would cost as much as the bounds."""
     n2 = 2 * t.npts
     S = 1.0
-    Gp = E[4:4 + t.npts]                        # d S / d pos, point by point (SUM)
+    Gp, _ = _point_grads(t, E)                  # d S / d pos, point by point (SUM)
     if mode == SUM:
         gS[:] = 0.0
         Gp[:] = 0.0
@@ -444,7 +452,7 @@ def potential(F, I, t, q, pos, cs, E, W, gP, gS):
     pulled back once per point (S d F / d p_k - F d(sum)/d p_k).
     Meaningful only where every W > 0 (callers check W)."""
     place(F, I, t, q, pos, cs, False)
-    Gp, Gf = E[4:4 + t.npts], E[4 + t.npts:]
+    Gp, Gf = _point_grads(t, E)
     Fv = attraction(F, I, t, q, pos, gP, Gf)
     S = _terms(F, I, t, q, pos, cs, E, W, gS, E, SUM)           # (no rows of grad W wanted)
     for i in range(t.nq):
@@ -908,7 +916,7 @@ def goals(tab: Tables, G, pts, tgt, iters, step):
 def _attraction_batch(F, I, Q, Fv, gF):
     t = unpack(I)
     pos, _, cs, E = _buffers(t)
-    Gf = E[4:4 + t.npts]
+    _, Gf = _point_grads(t, E)
     for b in range(Q.shape[0]):
         place(F, I, t, Q[b], pos, cs, False)
         Fv[b] = attraction(F, I, t, Q[b], pos, gF[b], Gf)

@@ -45,7 +45,7 @@ def _running_rise(V):
 
 
 def _point(scenario, q, name):
-    return scenario.robot.point_path(np.atleast_2d(q), name)
+    return scenario.robot.point_path(q, name)
 
 
 def _contacts(names, intended, t, dist):
