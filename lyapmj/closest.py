@@ -34,39 +34,51 @@ def _far(k):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _onto_segment(px, py, ox, oy, fx, fy):
+    """End p projected onto the segment [o, f]: (dx, dy, par, side, d2), d = p
+    minus its projection, par its parameter on [o, f], side the cross product
+    that says which side of the segment's line p lies on."""
+    ux, uy = fx - ox, fy - oy
+    rx, ry = px - ox, py - oy
+    L = ux * ux + uy * uy
+    par = min(1.0, max(0.0, (rx * ux + ry * uy) / (L if L > 0 else 1.0)))
+    dx, dy = rx - par * ux, ry - par * uy
+    return dx, dy, par, ux * ry - uy * rx, dx * dx + dy * dy
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def nearest(ax, ay, bx, by, cx, cy, ex, ey):
+    """``closest`` of the ends given as numbers: the form the core's term loop
+    inlines, so that a block of states keeps every end in registers and the
+    loop over the states vectorises."""
+    d0x, d0y, p0, s0, q0 = _onto_segment(ax, ay, cx, cy, ex, ey)    # k = 0: a onto [c, e]
+    d1x, d1y, p1, s1, q1 = _onto_segment(bx, by, cx, cy, ex, ey)    # k = 1: b onto [c, e]
+    d2x, d2y, p2, s2, q2 = _onto_segment(cx, cy, ax, ay, bx, by)    # k = 2: c onto [a, b]
+    d3x, d3y, p3, s3, q3 = _onto_segment(ex, ey, ax, ay, bx, by)    # k = 3: e onto [a, b]
+    best, kb, bx_, by_, bp = np.inf, 0, 0.0, 0.0, 0.0
+    if q0 < best:
+        best, kb, bx_, by_, bp = q0, 0, d0x, d0y, p0
+    if q1 < best:
+        best, kb, bx_, by_, bp = q1, 1, d1x, d1y, p1
+    if q2 < best:
+        best, kb, bx_, by_, bp = q2, 2, d2x, d2y, p2
+    if q3 < best:
+        best, kb, bx_, by_, bp = q3, 3, d3x, d3y, p3
+    crossing = (s0 * s1 < 0) & (s2 * s3 < 0)
+    sign = 0.0 if crossing else (-1.0 if kb >= 2 else 1.0)
+    s = 0.0 if kb == 0 else 1.0 if kb == 1 else bp
+    tt = 0.0 if kb == 2 else 1.0 if kb == 3 else bp
+    return sign * bx_, sign * by_, s, tt, kb, bp, crossing
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def closest(E):
     """The closest pair p = a + s (b - a), o = c + t (e - c) of the segments
     [a, b] and [c, e] (E = [a, b, c, e]); returns (dx, dy, s, t, k, par, crossing)
     with d = p - o. In the plane, segments that do not cross are closest at an
     end of one of them: the best of four end-to-segment projections (k = which
     end, par its parameter on the other segment). Crossing segments: d = 0."""
-    best, kb = np.inf, 0
-    bx = by = bp = 0.0
-    sides0 = sides1 = sides2 = sides3 = 0.0
-    for k in range(4):
-        o, f = _onto(k), _far(k)
-        ux, uy = E[f, 0] - E[o, 0], E[f, 1] - E[o, 1]
-        rx, ry = E[k, 0] - E[o, 0], E[k, 1] - E[o, 1]
-        L = ux * ux + uy * uy
-        p = min(1.0, max(0.0, (rx * ux + ry * uy) / (L if L > 0 else 1.0)))
-        dx, dy = rx - p * ux, ry - p * uy
-        side = ux * ry - uy * rx
-        if k == 0:
-            sides0 = side
-        elif k == 1:
-            sides1 = side
-        elif k == 2:
-            sides2 = side
-        else:
-            sides3 = side
-        d2 = dx * dx + dy * dy
-        if d2 < best:
-            best, kb, bx, by, bp = d2, k, dx, dy, p
-    crossing = sides0 * sides1 < 0 and sides2 * sides3 < 0
-    sign = 0.0 if crossing else (-1.0 if kb >= 2 else 1.0)
-    s = 0.0 if kb == 0 else 1.0 if kb == 1 else bp
-    tt = 0.0 if kb == 2 else 1.0 if kb == 3 else bp
-    return sign * bx, sign * by, s, tt, kb, bp, crossing
+    return nearest(E[0, 0], E[0, 1], E[1, 0], E[1, 1], E[2, 0], E[2, 1], E[3, 0], E[3, 1])
 
 
 @njit(cache=True, error_model="numpy")

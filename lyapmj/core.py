@@ -50,8 +50,9 @@ from collections import namedtuple
 import numpy as np
 import numba
 from numba import njit, prange
+from numba.extending import overload
 
-from .closest import closest, congruence, distance_hessian, weight
+from .closest import closest, congruence, distance_hessian, nearest, weight
 
 # g of an entry of A(q): A_rc += coef * g(q_arg)
 A_CONST, A_COS, A_SIN, A_TAN = 0, 1, 2, 3
@@ -150,41 +151,192 @@ def unpack(I):
                I[41], I[42], I[43], I[44])
 
 
+# ------------------------------------------------------------------ lanes ----
+# One source, two layouts. The one-state layout holds a state's numbers as
+# they are: q (nq,), pos (npts, 2), cs (nseg, 2), E (rows, 2), W (m,). A
+# block's layout adds a trailing axis of LANES states: q (nq, L), pos
+# (npts, 2, L), ... The kernels below index through at/put/add (a vector's
+# entry i of lane b) and at2/put2/add2 (a matrix's), which numba resolves for
+# each layout when it compiles: in the one-state form every loop over the
+# lanes runs once and folds away, leaving the code as written for one state;
+# in a block's form those loops are innermost, read contiguous memory and
+# vectorise across the states (a whole-body dual arm's 16 closest pairs cost
+# a third). Both do the same arithmetic in the same order, lane by lane, so
+# a block's lane has the bits of the one-state call (tests/test_core.py).
+
+LANES = 16       # states per block of a batch: 4 AVX2 vectors a loop
+
+
+def lanes2(x):
+    """The lanes of a matrix's layout (pos, cs, E): 1 for one state's (npts, 2)."""
+    return 1 if x.ndim == 2 else x.shape[2]
+
+
+def at(x, i, b):
+    return x[i] if x.ndim == 1 else x[i, b]
+
+
+def put(x, i, b, v):
+    if x.ndim == 1:
+        x[i] = v
+    else:
+        x[i, b] = v
+
+
+def add(x, i, b, v):
+    put(x, i, b, at(x, i, b) + v)
+
+
+def at2(x, i, j, b):
+    return x[i, j] if x.ndim == 2 else x[i, j, b]
+
+
+def put2(x, i, j, b, v):
+    if x.ndim == 2:
+        x[i, j] = v
+    else:
+        x[i, j, b] = v
+
+
+def add2(x, i, j, b, v):
+    put2(x, i, j, b, at2(x, i, j, b) + v)
+
+
+def col(x, b):
+    """Lane b's vector (a view): x itself in the one-state layout."""
+    return x if x.ndim == 1 else x[:, b]
+
+
+def mat(x, b):
+    """Lane b's matrix (A (nq, nv)): x itself in the one-state layout."""
+    return x if x.ndim == 2 else x[b]
+
+
+# the compiled forms: one implementation per layout, chosen by the array's rank
+@overload(lanes2)
+def _lanes2(x):
+    if x.ndim == 2:
+        return lambda x: 1
+    return lambda x: x.shape[2]
+
+
+@overload(at)
+def _at(x, i, b):
+    if x.ndim == 1:
+        return lambda x, i, b: x[i]
+    return lambda x, i, b: x[i, b]
+
+
+@overload(put)
+def _put(x, i, b, v):
+    if x.ndim == 1:
+        def one(x, i, b, v):
+            x[i] = v
+        return one
+
+    def block(x, i, b, v):
+        x[i, b] = v
+    return block
+
+
+@overload(add)
+def _add(x, i, b, v):
+    if x.ndim == 1:
+        def one(x, i, b, v):
+            x[i] += v
+        return one
+
+    def block(x, i, b, v):
+        x[i, b] += v
+    return block
+
+
+@overload(at2)
+def _at2(x, i, j, b):
+    if x.ndim == 2:
+        return lambda x, i, j, b: x[i, j]
+    return lambda x, i, j, b: x[i, j, b]
+
+
+@overload(put2)
+def _put2(x, i, j, b, v):
+    if x.ndim == 2:
+        def one(x, i, j, b, v):
+            x[i, j] = v
+        return one
+
+    def block(x, i, j, b, v):
+        x[i, j, b] = v
+    return block
+
+
+@overload(add2)
+def _add2(x, i, j, b, v):
+    if x.ndim == 2:
+        def one(x, i, j, b, v):
+            x[i, j] += v
+        return one
+
+    def block(x, i, j, b, v):
+        x[i, j, b] += v
+    return block
+
+
+@overload(col)
+def _col(x, b):
+    if x.ndim == 1:
+        return lambda x, b: x
+    return lambda x, b: x[:, b]
+
+
+@overload(mat)
+def _mat(x, b):
+    if x.ndim == 2:
+        return lambda x, b: x
+    return lambda x, b: x[b]
+
+
 # --------------------------------------------------------------- geometry ----
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _segment(F, I, t, q, i):
-    """L_i (cos phi_i, sin phi_i) of segment i at q."""
+def _segment(F, I, t, q, i, b):
+    """L_i (cos phi_i, sin phi_i) of segment i at lane b of q."""
     phi = F[t.segd + i]
     for y in range(I[t.nz_off + i], I[t.nz_off + i + 1]):
-        phi += F[t.segT + i * t.nq + I[t.nz + y]] * q[I[t.nz + y]]
+        phi += F[t.segT + i * t.nq + I[t.nz + y]] * at(q, I[t.nz + y], b)
     return F[t.segL + i] * math.cos(phi), F[t.segL + i] * math.sin(phi)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _offset(F, I, t, q, r):
-    """base + Lin q of point coordinate r = 2 k + axis."""
+def _offset(F, I, t, q, r, b):
+    """base + Lin q of point coordinate r = 2 k + axis, at lane b of q."""
     s = F[t.ptB + r]
     for y in range(I[t.lin_off + r], I[t.lin_off + r + 1]):
-        s += F[t.ptLin + r * t.nq + I[t.lin + y]] * q[I[t.lin + y]]
+        s += F[t.ptLin + r * t.nq + I[t.lin + y]] * at(q, I[t.lin + y], b)
     return s
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def place(F, I, t, q, pos, cs, every):
-    """pos (npts, 2) at one q, and cs (nseg, 2) = L_i (cos phi_i, sin phi_i):
-    ``every`` point, or those the potential reads (``use_pt``, on the
-    segments ``use_seg``; the rest of pos and cs is left as it was)."""
+    """pos (npts, 2) and cs (nseg, 2) = L_i (cos phi_i, sin phi_i), either
+    layout: ``every`` point, or those the potential reads (``use_pt``, on
+    the segments ``use_seg``; the rest of pos and cs is left as it was)."""
+    nl = lanes2(pos)
     for z in range(t.nseg if every else t.nus):
         i = z if every else I[t.use_seg + z]
-        cs[i, 0], cs[i, 1] = _segment(F, I, t, q, i)
+        for b in range(nl):
+            c, s = _segment(F, I, t, q, i, b)
+            put2(cs, i, 0, b, c)
+            put2(cs, i, 1, b, s)
     for z in range(t.npts if every else t.nup):
         k = z if every else I[t.use_pt + z]
         for a in range(2):
-            s = _offset(F, I, t, q, 2 * k + a)
+            for b in range(nl):
+                put2(pos, k, a, b, _offset(F, I, t, q, 2 * k + a, b))
             for e in range(I[t.mem_off + k], I[t.mem_off + k + 1]):
-                s += cs[I[t.mem + e], a]           # a segment the point lies on
-            pos[k, a] = s
+                i = I[t.mem + e]                # a segment the point lies on
+                for b in range(nl):
+                    add2(pos, k, a, b, at2(cs, i, a, b))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -212,47 +364,62 @@ def points(F, I, t, q, pos, jac, cs):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def pull_point(F, I, t, cs, k, gx, gy, g):
-    """g (nq) += J_k^T (gx, gy), J_k = d p_k / d q, from cs alone: a
-    gradient with respect to a point taken back to the coordinates along
-    the point's segments (reverse mode: no Jacobian is built, and a point
-    nothing pulls on costs nothing)."""
+def pull_point(F, I, t, cs, k, gk, g):
+    """g (nq) += J_k^T gk, J_k = d p_k / d q, from cs alone, either layout
+    (gk: point k's row of a gradient with respect to the points, (2,) or
+    (2, L)): a gradient with respect to a point taken back to the coordinates
+    along the point's segments (reverse mode: no Jacobian is built). A lane
+    whose gk is 0 is left as it was."""
     nq = t.nq
+    nl = lanes2(cs)
     for a in range(2):
-        ga = gx if a == 0 else gy
         r = 2 * k + a
         for z in range(I[t.lin_off + r], I[t.lin_off + r + 1]):
             j = I[t.lin + z]
-            g[j] += F[t.ptLin + r * nq + j] * ga
+            c = F[t.ptLin + r * nq + j]
+            for b in range(nl):
+                gx, gy = at(gk, 0, b), at(gk, 1, b)
+                old = at(g, j, b)
+                put(g, j, b, old + c * (gx if a == 0 else gy) if (gx != 0.0) | (gy != 0.0) else old)
     for e in range(I[t.mem_off + k], I[t.mem_off + k + 1]):
         i = I[t.mem + e]
-        h = cs[i, 0] * gy - cs[i, 1] * gx       # d(L cos phi, L sin phi)/d phi . (gx, gy)
         for z in range(I[t.nz_off + i], I[t.nz_off + i + 1]):
             j = I[t.nz + z]
-            g[j] += F[t.segT + i * nq + j] * h
+            T = F[t.segT + i * nq + j]
+            for b in range(nl):
+                gx, gy = at(gk, 0, b), at(gk, 1, b)
+                h = at2(cs, i, 0, b) * gy - at2(cs, i, 1, b) * gx     # d(L cos, L sin)/d phi . gk
+                old = at(g, j, b)
+                put(g, j, b, old + T * h if (gx != 0.0) | (gy != 0.0) else old)
 
 
 @njit(cache=True, error_model="numpy")
-def _pull_row(F, I, t, cs, k, gx, gy, g):
+def _pull_row(F, I, t, cs, k, gk, g):
     """``pull_point`` for a row of grad W (``_terms``' ROWS: the Hessian, the
     goals): called, not inlined, so that the kernels that inline ``_terms``
     for its other uses do not compile it again."""
-    pull_point(F, I, t, cs, k, gx, gy, g)
+    pull_point(F, I, t, cs, k, gk, g)
+
+
+# E, the scratch of the terms, row by row: a distance term's (dS, -) and its
+# four ends' gradients; (S, F); (P, V); then two gradients with respect to
+# the points (``_point_grads``)
+_TERM, _SF, _PV, _GRADS = 0, 5, 6, 7
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _buffers(t):
-    """pos, jac and cs for ``points``; E (4 + 2 npts, 2): a closest pair's
-    ends, then two gradients with respect to the points (``potential``)."""
-    return np.empty((t.npts, 2)), np.empty((t.npts, 2, t.nq)), np.empty((t.nseg, 2)), np.empty((4 + 2 * t.npts, 2))
+    """pos, jac and cs for ``points``; E (7 + 2 npts, 2), the terms' scratch
+    (rows as ``_TERM`` ... ``_GRADS`` say)."""
+    return np.empty((t.npts, 2)), np.empty((t.npts, 2, t.nq)), np.empty((t.nseg, 2)), \
+        np.empty((_GRADS + 2 * t.npts, 2))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _point_grads(t, E):
-    """E's two (npts, 2) gradients with respect to the points, after a
-    closest pair's ends: d S / d pos (``_terms``' SUM) and d F / d pos
-    (``attraction``)."""
-    return E[4:4 + t.npts], E[4 + t.npts:4 + 2 * t.npts]
+    """E's two (npts, 2) gradients with respect to the points, either
+    layout: d S / d pos (``_terms``' SUM) and d F / d pos (``attraction``)."""
+    return E[_GRADS:_GRADS + t.npts], E[_GRADS + t.npts:_GRADS + 2 * t.npts]
 
 
 @njit(cache=True, error_model="numpy")
@@ -311,14 +478,20 @@ def _bound_value(x, s, c, absolute):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _ends(F, I, j, cp, cm, cf, pos, E):
-    """The four ends [a, b, c, e] of distance term j into E (4, 2): a robot
-    point times its moving flag plus a fixed position."""
+def _end(F, I, t, j, n):
+    """End n of distance term j: (robot point, its moving flag, the fixed
+    position): the end is mv * pos[point] + fixed."""
+    o = t.c_fix + 8 * j + 2 * n
+    return I[t.c_pts + 4 * j + n], F[t.c_mov + 4 * j + n], F[o], F[o + 1]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _ends(F, I, t, j, pos, E):
+    """The four ends [a, b, c, e] of distance term j into E (4, 2), one state."""
     for n in range(4):
-        p = I[cp + 4 * j + n]
-        mv = F[cm + 4 * j + n]
-        for a in range(2):
-            E[n, a] = mv * pos[p, a] + F[cf + 8 * j + 2 * n + a]
+        p, mv, fx, fy = _end(F, I, t, j, n)
+        E[n, 0] = mv * pos[p, 0] + fx
+        E[n, 1] = mv * pos[p, 1] + fy
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -345,23 +518,28 @@ def _share(e, absolute):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def attraction(F, I, t, q, pos, gF, Gf):
-    """F; grad F's share through the coordinates into gF (nq) and d F / d pos
-    into Gf (npts, 2), for the caller to pull back (``pull_point``)."""
+def attraction(F, I, t, q, pos, gF, E):
+    """F into E's row ``_SF`` (its second column), either layout; grad F's
+    share through the coordinates into gF (nq) and d F / d pos into E's
+    second gradient (``_point_grads``), for the caller to pull back."""
     n2 = 2 * t.npts
-    Fv = 0.0
+    nl = lanes2(pos)
+    _, Gf = _point_grads(t, E)
+    for b in range(nl):
+        put2(E, _SF, 1, b, 0.0)
     gF[:] = 0.0
     Gf[:] = 0.0
     for j in range(t.na):                       # written out: see _terms
         f = I[t.f_idx + j]
-        e = (q[f - n2] if f >= n2 else pos[f >> 1, f & 1]) - F[t.f_t + j]
-        val, w = _share(e, F[t.f_abs + j] != 0.0)
-        Fv += val
-        if f >= n2:
-            gF[f - n2] += w
-        else:
-            Gf[f >> 1, f & 1] += w
-    return Fv
+        tg, absolute = F[t.f_t + j], F[t.f_abs + j] != 0.0
+        k, a = f >> 1, f & 1
+        for b in range(nl):
+            val, w = _share((at(q, f - n2, b) if f >= n2 else at2(pos, k, a, b)) - tg, absolute)
+            add2(E, _SF, 1, b, val)
+            if f >= n2:
+                add(gF, f - n2, b, w)
+            else:
+                add2(Gf, k, a, b, w)
 
 
 VALUES, SUM, ROWS = 0, 1, 2      # what _terms gives besides the margins
@@ -382,88 +560,125 @@ def _zeroed(g):
     return g
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def _terms(F, I, t, q, pos, cs, E, W, gS, dW, mode):
-    """Every margin W_i into W (report order), from the points; then by
-    ``mode``: VALUES nothing more; SUM returns S = 1 + sum beta_i / W_i and
-    puts sum beta_i grad W_i / W_i^2 into gS (nq, its share through the
-    coordinates) and into E's d S / d pos (``_point_grads``, point by point: the caller
-    pulls it back with F's, once); ROWS puts each grad W_i into dW (m, nq).
+    """Every margin W_i into W (report order), from the points, either
+    layout; S = 1 + sum beta_i / W_i into E's row ``_SF``; then by ``mode``:
+    VALUES nothing more; SUM puts sum beta_i grad W_i / W_i^2 into gS (nq,
+    its share through the coordinates) and into E's d S / d pos
+    (``_point_grads``, point by point: the caller pulls it back with F's,
+    once); ROWS (one state) puts each grad W_i into dW (m, nq).
 
     One loop for every use, written out without helpers that take arrays:
     each call that hands on arrays costs reference counts, several times a
-    term's arithmetic. E (4 + 2 npts, 2) is scratch: a closest pair's ends,
-    then for SUM each point's share of grad S (a term on a point, or a
-    link's end, costs two additions, not 2 nq multiplications); an
-    allocation per call would cost as much as the bounds."""
+    term's arithmetic. A term's table entries are read once, before its loop
+    over the lanes, and its lanes write their numbers to E's rows ``_TERM``
+    before they are added up: loops that touch few arrays vectorise. (A term
+    on a point, or a link's end, adds to the point's gradient: two additions,
+    not 2 nq multiplications.)"""
     n2 = 2 * t.npts
-    S = 1.0
+    nl = lanes2(pos)
     Gp, _ = _point_grads(t, E)                  # d S / d pos, point by point (SUM)
+    for b in range(nl):
+        put2(E, _SF, 0, b, 1.0)
     if mode == SUM:
         gS[:] = 0.0
         Gp[:] = 0.0
     for j in range(t.nb):
         f = I[t.b_idx + j]
-        x = q[f - n2] if f >= n2 else pos[f >> 1, f & 1]
-        w, gb = _bound_value(x, F[t.b_s + j], F[t.b_c + j], F[t.b_abs + j] != 0.0)
+        s_, c_, absolute, beta = F[t.b_s + j], F[t.b_c + j], F[t.b_abs + j] != 0.0, F[t.b_beta + j]
         i = I[t.b_out + j]
-        W[i] = w
+        k, a = f >> 1, f & 1
+        for b in range(nl):
+            w, gb = _bound_value(at(q, f - n2, b) if f >= n2 else at2(pos, k, a, b), s_, c_, absolute)
+            put(W, i, b, w)
+            if mode != VALUES:
+                dS, cw = _weighting(mode, beta, w, gb)
+                put2(E, _TERM, 0, b, dS)
+                put2(E, _TERM, 1, b, cw)
         if mode == VALUES:
             continue
-        dS, cw = _weighting(mode, F[t.b_beta + j], w, gb)
-        S += dS
-        g = gS if mode == SUM else _zeroed(dW[i])
-        if f >= n2:
-            g[f - n2] += cw
-        elif mode == SUM:
-            Gp[f >> 1, f & 1] += cw
+        for b in range(nl):
+            add2(E, _SF, 0, b, at2(E, _TERM, 0, b))
+        if mode == SUM:
+            for b in range(nl):
+                if f >= n2:
+                    add(gS, f - n2, b, at2(E, _TERM, 1, b))
+                else:
+                    add2(Gp, k, a, b, at2(E, _TERM, 1, b))
         else:
-            _pull_row(F, I, t, cs, f >> 1, cw if (f & 1) == 0 else 0.0, cw if (f & 1) == 1 else 0.0, g)
+            g = _zeroed(dW[i])
+            cw = at2(E, _TERM, 1, 0)
+            if f >= n2:
+                g[f - n2] += cw
+            else:
+                put2(E, _TERM + 1, 0, 0, cw if a == 0 else 0.0)
+                put2(E, _TERM + 1, 1, 0, cw if a == 1 else 0.0)
+                _pull_row(F, I, t, cs, k, E[_TERM + 1], g)
     for j in range(t.nc):
-        _ends(F, I, j, t.c_pts, t.c_mov, t.c_fix, pos, E)
-        dx, dy, sp, tp, k, par, crossing = closest(E)
-        side = F[t.c_side + j]
-        w = 0.5 * side * (dx * dx + dy * dy - F[t.c_r2 + j])
+        side, r2, beta = F[t.c_side + j], F[t.c_r2 + j], F[t.c_beta + j]
         i = I[t.c_out + j]
-        W[i] = w
+        p0, m0, f0x, f0y = _end(F, I, t, j, 0)
+        p1, m1, f1x, f1y = _end(F, I, t, j, 1)
+        p2, m2, f2x, f2y = _end(F, I, t, j, 2)
+        p3, m3, f3x, f3y = _end(F, I, t, j, 3)
+        mv = (m0, m1, m2, m3)
+        for b in range(nl):
+            dx, dy, sp, tp, _, _, _ = nearest(
+                m0 * at2(pos, p0, 0, b) + f0x, m0 * at2(pos, p0, 1, b) + f0y,
+                m1 * at2(pos, p1, 0, b) + f1x, m1 * at2(pos, p1, 1, b) + f1y,
+                m2 * at2(pos, p2, 0, b) + f2x, m2 * at2(pos, p2, 1, b) + f2y,
+                m3 * at2(pos, p3, 0, b) + f3x, m3 * at2(pos, p3, 1, b) + f3y)
+            w = 0.5 * side * (dx * dx + dy * dy - r2)
+            put(W, i, b, w)
+            if mode != VALUES:
+                dS, cw = _weighting(mode, beta, w, side)
+                put2(E, _TERM, 0, b, dS)
+                for n in range(4):              # each end's gradient
+                    c2 = cw * mv[n] * weight(n, sp, tp)
+                    put2(E, _TERM + 1 + n, 0, b, c2 * dx)
+                    put2(E, _TERM + 1 + n, 1, b, c2 * dy)
         if mode == VALUES:
             continue
-        dS, cw = _weighting(mode, F[t.c_beta + j], w, side)
-        S += dS
+        for b in range(nl):
+            add2(E, _SF, 0, b, at2(E, _TERM, 0, b))
         g = gS if mode == SUM else _zeroed(dW[i])
         for n in range(4):
-            mv = F[t.c_mov + 4 * j + n]
-            if mv == 0.0:
+            if mv[n] == 0.0:
                 continue
             p = I[t.c_pts + 4 * j + n]
-            c2 = cw * mv * weight(n, sp, tp)
             if mode == SUM:
-                Gp[p, 0] += c2 * dx
-                Gp[p, 1] += c2 * dy
+                for a in range(2):
+                    for b in range(nl):
+                        add2(Gp, p, a, b, at2(E, _TERM + 1 + n, a, b))
             else:
-                _pull_row(F, I, t, cs, p, c2 * dx, c2 * dy, g)
-    return S
+                _pull_row(F, I, t, cs, p, E[_TERM + 1 + n], g)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def potential(F, I, t, q, pos, cs, E, W, gP, gS):
-    """P; grad P into gP (nq), W into W (m); pos, cs, E and gS (nq) are
-    scratch: grad P = grad F S - F sum beta grad W / W^2, its points' part
-    pulled back once per point (S d F / d p_k - F d(sum)/d p_k).
+    """P; grad P into gP (nq), W into W (m), either layout; pos, cs, E and gS
+    (nq) are scratch: grad P = grad F S - F sum beta grad W / W^2, its
+    points' part pulled back once per point (S d F / d p_k - F d(sum)/d p_k).
+    P of every lane into E's row ``_PV``; returns the first lane's.
     Meaningful only where every W > 0 (callers check W)."""
+    nl = lanes2(pos)
     place(F, I, t, q, pos, cs, False)
     Gp, Gf = _point_grads(t, E)
-    Fv = attraction(F, I, t, q, pos, gP, Gf)
-    S = _terms(F, I, t, q, pos, cs, E, W, gS, E, SUM)           # (no rows of grad W wanted)
+    attraction(F, I, t, q, pos, gP, E)
+    _terms(F, I, t, q, pos, cs, E, W, gS, E, SUM)           # (no rows of grad W wanted)
     for i in range(t.nq):
-        gP[i] = gP[i] * S - Fv * gS[i]
+        for b in range(nl):
+            put(gP, i, b, at(gP, i, b) * at2(E, _SF, 0, b) - at2(E, _SF, 1, b) * at(gS, i, b))
     for z in range(t.nup):
         k = I[t.use_pt + z]
-        gx = Gf[k, 0] * S - Fv * Gp[k, 0]
-        gy = Gf[k, 1] * S - Fv * Gp[k, 1]
-        if gx != 0.0 or gy != 0.0:
-            pull_point(F, I, t, cs, k, gx, gy, gP)
-    return Fv * S
+        for a in range(2):                       # Gf becomes the point's whole gradient
+            for b in range(nl):
+                put2(Gf, k, a, b, at2(Gf, k, a, b) * at2(E, _SF, 0, b) - at2(E, _SF, 1, b) * at2(Gp, k, a, b))
+        pull_point(F, I, t, cs, k, Gf[k], gP)
+    for b in range(nl):
+        put2(E, _PV, 0, b, at2(E, _SF, 1, b) * at2(E, _SF, 0, b))
+    return at2(E, _PV, 0, 0)
 
 
 @njit(cache=True, error_model="numpy")
@@ -516,7 +731,7 @@ def potential_hessian(F, I, t, q):
             c = j - t.nb
             i = I[t.c_out + c]
             beta = F[t.c_beta + c]
-            _ends(F, I, c, t.c_pts, t.c_mov, t.c_fix, pos, E)
+            _ends(F, I, t, c, pos, E)
             dx, dy, s, tt, k, par, crossing = closest(E)
             side = F[t.c_side + c]
             distance_hessian(E, k, par, crossing, H8)
@@ -557,55 +772,78 @@ def work(t):
 
 @njit(cache=True, error_model="numpy")
 def control(F, I, t, q, v, u, W, gP, A, pos, cs, E, gS):
-    """u into u (nv), W, grad P, A (nq, nv); returns (V, P); the rest is
+    """u into u (nv), W, grad P, A (nq, nv), either layout; returns (V, P)
+    (of the first lane; every lane's into E's row ``_PV``); the rest is
     ``work``'s scratch. u = s(v) (-alpha v - A^T grad P), V = K(v) + P.
     The one control of the batch, the one-state call, the reference's
     right-hand side and the physics loop."""
     nq = t.nq
-    P = potential(F, I, t, q, pos, cs, E, W, gP, gS)
-    A_of(F, I, t, q, A)
-    K = 0.0
+    potential(F, I, t, q, pos, cs, E, W, gP, gS)
     absolute = t.kinetic == 1
-    for c in range(t.nv):
-        G = 0.0
-        for r in range(nq):
-            G += A[r, c] * gP[r]
-        vc = v[c]
-        uc = -F[t.alpha + c] * vc - G
-        if absolute:
-            uc *= abs(vc)
-            K += abs(vc)
-        else:
-            K += 0.5 * vc * vc
-        u[c] = uc
-    return K + P, P
+    for b in range(lanes2(pos)):
+        Ab = mat(A, b)
+        A_of(F, I, t, col(q, b), Ab)
+        K = 0.0
+        for c in range(t.nv):
+            G = 0.0
+            for r in range(nq):
+                G += Ab[r, c] * at(gP, r, b)
+            vc = at(v, c, b)
+            uc = -F[t.alpha + c] * vc - G
+            if absolute:
+                uc *= abs(vc)
+                K += abs(vc)
+            else:
+                K += 0.5 * vc * vc
+            put(u, c, b, uc)
+        put2(E, _PV, 1, b, K + at2(E, _PV, 0, b))
+    return at2(E, _PV, 1, 0), at2(E, _PV, 0, 0)
 
 
-# ``control`` inlined where a state costs about a microsecond or less (a
-# batch's rows, one state from Python, the reference's right-hand side): the
-# call and its 13 arrays' reference counts are a fifth to a third of it there.
-# Inlined into the physics loop's four call sites too, it would cost 20 s more
-# of first compilation for a few per cent of a physics step.
+# ``control`` inlined where a state costs about a microsecond or less (one
+# state from Python, the reference's right-hand side): the call and its 13
+# arrays' reference counts are a fifth to a third of it there. Inlined into
+# the physics loop's four call sites too, it would cost 20 s more of first
+# compilation for a few per cent of a physics step.
 _control_inline = njit(cache=True, error_model="numpy", inline="always")(control.py_func)
 
 
 @njit(cache=True, error_model="numpy")
 def _control_rows(F, I, Q, Vl, P, V, W, U, G, A, lo, hi):
+    """Rows lo .. hi of a batch, LANES states at a time in a block's layout
+    (the last block's spare lanes repeat its states)."""
     t = unpack(I)
-    _, gP, _, pos, cs, E, gS = work(t)
-    for b in range(lo, hi):
-        Ab = A[b]
-        V[b], P[b] = _control_inline(F, I, t, Q[b], Vl[b], U[b], W[b], gP, Ab, pos, cs, E, gS)
-        for c in range(t.nv):
-            s = 0.0
-            for r in range(t.nq):
-                s += Ab[r, c] * gP[r]
-            G[b, c] = s
+    L = LANES
+    nq, nv = t.nq, t.nv
+    q, v, u, Wl, gP, gS, Ab = (np.empty((nq, L)), np.empty((nv, L)), np.empty((nv, L)), np.empty((t.m, L)),
+                               np.empty((nq, L)), np.empty((nq, L)), np.empty((L, nq, nv)))
+    pos, cs, E = np.empty((t.npts, 2, L)), np.empty((t.nseg, 2, L)), np.empty((_GRADS + 2 * t.npts, 2, L))
+    for b0 in range(lo, hi, L):
+        n = min(L, hi - b0)
+        for b in range(L):
+            r = b0 + min(b, n - 1)
+            for j in range(nq):
+                q[j, b] = Q[r, j]
+            for c in range(nv):
+                v[c, b] = Vl[r, c]
+        control(F, I, t, q, v, u, Wl, gP, Ab, pos, cs, E, gS)
+        for b in range(n):
+            r = b0 + b
+            P[r], V[r] = E[_PV, 0, b], E[_PV, 1, b]
+            for i in range(t.m):
+                W[r, i] = Wl[i, b]
+            A[r] = Ab[b]
+            for c in range(nv):
+                U[r, c] = u[c, b]
+                s = 0.0
+                for k in range(nq):
+                    s += Ab[b, k, c] * gP[k, b]
+                G[r, c] = s
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def _control_par(F, I, Q, Vl, P, V, W, U, G, A, chunk):
-    # one block of rows per thread: the scratch is allocated once per block.
+    # one range of rows per thread: the scratch is allocated once per range.
     # (The tables' tuple type cannot cross into a parallel loop's body.)
     n = Q.shape[0]
     for c in prange((n + chunk - 1) // chunk):
@@ -624,7 +862,9 @@ def control_batch(tab: Tables, Q, Vl):
     W, U = np.empty((B, tab.m)), np.empty((B, tab.nv))
     G, A = np.empty((B, tab.nv)), np.empty((B, tab.nq, tab.nv))
     if B >= PARALLEL_FROM:
-        _control_par(tab.F, tab.I, Q, Vl, P, V, W, U, G, A, -(-B // numba.get_num_threads()))
+        # whole blocks per thread
+        per = -(-B // numba.get_num_threads())
+        _control_par(tab.F, tab.I, Q, Vl, P, V, W, U, G, A, -(-per // LANES) * LANES)
     else:
         _control_rows(tab.F, tab.I, Q, Vl, P, V, W, U, G, A, 0, B)
     return {"V": V, "u": U, "G": G, "W": W, "P": P, "A": A}
@@ -643,7 +883,7 @@ def _u_one(F, I, q, v, u, S):
 @njit(cache=True, error_model="numpy")
 def flat_size(t):
     """Floats of one flat scratch array for ``flat_work``, W (m) at its head."""
-    return t.m + t.nv + 2 * t.nq + t.nq * t.nv + 2 * t.npts + 2 * t.nseg + 2 * (4 + 2 * t.npts)
+    return t.m + t.nv + 2 * t.nq + t.nq * t.nv + 2 * t.npts + 2 * t.nseg + 2 * (_GRADS + 2 * t.npts)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -662,8 +902,8 @@ def flat_work(t, S):
     o += 2 * npts
     cs = S[o:o + 2 * nseg].reshape((nseg, 2))
     o += 2 * nseg
-    E = S[o:o + 2 * (4 + 2 * npts)].reshape((4 + 2 * npts, 2))
-    o += 2 * (4 + 2 * npts)
+    E = S[o:o + 2 * (_GRADS + 2 * npts)].reshape((_GRADS + 2 * npts, 2))
+    o += 2 * (_GRADS + 2 * npts)
     return v, gP, A, pos, cs, E, S[o:o + nq]
 
 
@@ -704,9 +944,9 @@ def _point_path(F, I, Q, k, out):
     t = unpack(I)
     for b in range(Q.shape[0]):
         q = Q[b]
-        x, y = _offset(F, I, t, q, 2 * k), _offset(F, I, t, q, 2 * k + 1)
+        x, y = _offset(F, I, t, q, 2 * k, 0), _offset(F, I, t, q, 2 * k + 1, 0)
         for e in range(I[t.mem_off + k], I[t.mem_off + k + 1]):
-            cx, cy = _segment(F, I, t, q, I[t.mem + e])
+            cx, cy = _segment(F, I, t, q, I[t.mem + e], 0)
             x += cx
             y += cy
         out[b, 0], out[b, 1] = x, y
@@ -919,10 +1159,10 @@ def _attraction_batch(F, I, Q, Fv, gF):
     _, Gf = _point_grads(t, E)
     for b in range(Q.shape[0]):
         place(F, I, t, Q[b], pos, cs, False)
-        Fv[b] = attraction(F, I, t, Q[b], pos, gF[b], Gf)
+        attraction(F, I, t, Q[b], pos, gF[b], E)
+        Fv[b] = E[_SF, 1]
         for k in range(t.npts):
-            if Gf[k, 0] != 0.0 or Gf[k, 1] != 0.0:
-                pull_point(F, I, t, cs, k, Gf[k, 0], Gf[k, 1], gF[b])
+            pull_point(F, I, t, cs, k, Gf[k], gF[b])
 
 
 def attraction_batch(tab: Tables, Q):

@@ -46,14 +46,18 @@ def test_jacobian_of_the_reference_matches_finite_differences(scen):
 
 
 def test_one_state_and_any_batch_give_the_same_bits(scen):
+    """A batch runs in blocks of core.LANES states (the lanes of a vectorised
+    loop; the last block's spare lanes repeat its states), over threads from
+    PARALLEL_FROM: each of its rows has the bits of the one-state call."""
     rng = np.random.default_rng(5)
-    q = random_states_in_domain(scen, 300, rng, spread=0.05)    # above PARALLEL_FROM: the threaded path
+    q = random_states_in_domain(scen, 300, rng, spread=0.05)    # above PARALLEL_FROM, not whole blocks
     v = scen.v0 + 0.1 * rng.standard_normal((len(q), len(scen.v0)))
     big = scen.controller.evaluate(q, v)
-    small = scen.controller.evaluate(q[:7], v[:7])
-    np.testing.assert_array_equal(big["u"][:7], small["u"])
-    np.testing.assert_array_equal(big["V"][:7], small["V"])
-    np.testing.assert_array_equal(scen.controller.u_one(q[3], v[3]), big["u"][3])
+    small = scen.controller.evaluate(q[:7], v[:7])              # one block, mostly spare lanes
+    for key in ("u", "V", "G", "W", "P", "A"):
+        np.testing.assert_array_equal(big[key][:7], small[key])
+    one = np.array([scen.controller.u_one(qk, vk) for qk, vk in zip(q, v)])
+    np.testing.assert_array_equal(one, big["u"])
 
 
 def test_under_K_abs_every_rate_keeps_its_sign_in_the_reference():
