@@ -164,7 +164,10 @@ def unpack(I):
 # a third). Both do the same arithmetic in the same order, lane by lane, so
 # a block's lane has the bits of the one-state call (tests/test_core.py).
 
-LANES = 16       # states per block of a batch: 4 AVX2 vectors a loop
+# states per block of a batch: each term's table entries and each loop's
+# set-up are read once for this many states (measured on a whole-body dual
+# arm, one thread: 16 lanes 581 ns a state, 32 541, 64 518)
+LANES = 64
 
 
 def lanes2(x):
@@ -810,10 +813,11 @@ _control_inline = njit(cache=True, error_model="numpy", inline="always")(control
 
 @njit(cache=True, error_model="numpy")
 def _control_rows(F, I, Q, Vl, P, V, W, U, G, A, lo, hi):
-    """Rows lo .. hi of a batch, LANES states at a time in a block's layout
-    (the last block's spare lanes repeat its states)."""
+    """Rows lo .. hi of a batch, LANES states at a time (fewer where there
+    are fewer) in a block's layout; the last block's spare lanes repeat its
+    last state."""
     t = unpack(I)
-    L = LANES
+    L = max(1, min(LANES, hi - lo))
     nq, nv = t.nq, t.nv
     q, v, u, Wl, gP, gS, Ab = (np.empty((nq, L)), np.empty((nv, L)), np.empty((nv, L)), np.empty((t.m, L)),
                                np.empty((nq, L)), np.empty((nq, L)), np.empty((L, nq, nv)))
