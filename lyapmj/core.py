@@ -39,6 +39,11 @@ barrier). tests/test_core.py checks both against finite differences. The
 controller builds no Jacobian: it places only the points its terms read,
 gathers d P / d p_k point by point and pulls each back along the point's
 segments once (reverse mode), half the cost of a dual arm's state.
+
+A batch runs LANES states at a time through the same kernels, in a layout
+with the states on a trailing axis, so that every loop over a block's states
+is innermost and vectorises (the lanes section below); one state is the
+layout without that axis. Both give the same bits.
 """
 
 from __future__ import annotations
@@ -563,7 +568,7 @@ def _zeroed(g):
     return g
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _terms(F, I, t, q, pos, cs, E, W, gS, dW, mode):
     """Every margin W_i into W (report order), from the points, either
     layout; S = 1 + sum beta_i / W_i into E's row ``_SF``; then by ``mode``:
