@@ -210,16 +210,6 @@ def add2(x, i, j, b, v):
     put2(x, i, j, b, at2(x, i, j, b) + v)
 
 
-def col(x, b):
-    """Lane b's vector (a view): x itself in the one-state layout."""
-    return x if x.ndim == 1 else x[:, b]
-
-
-def mat(x, b):
-    """Lane b's matrix (A (nq, nv)): x itself in the one-state layout."""
-    return x if x.ndim == 2 else x[b]
-
-
 # the compiled forms: one implementation per layout, chosen by the array's rank
 @overload(lanes2)
 def _lanes2(x):
@@ -288,20 +278,6 @@ def _add2(x, i, j, b, v):
     def block(x, i, j, b, v):
         x[i, j, b] += v
     return block
-
-
-@overload(col)
-def _col(x, b):
-    if x.ndim == 1:
-        return lambda x, b: x
-    return lambda x, b: x[:, b]
-
-
-@overload(mat)
-def _mat(x, b):
-    if x.ndim == 2:
-        return lambda x, b: x
-    return lambda x, b: x[b]
 
 
 # --------------------------------------------------------------- geometry ----
@@ -452,11 +428,13 @@ def _g(kind, x):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def A_of(F, I, t, q, A):
-    """A (nq, nv) at one q."""
+    """A (nq, nv) at q, either layout (a block's A is (nq, nv, L))."""
     A[:] = 0.0
     for e in range(t.ne):
         r, c, g, x = I[t.aent + 4 * e], I[t.aent + 4 * e + 1], I[t.aent + 4 * e + 2], I[t.aent + 4 * e + 3]
-        A[r, c] += F[t.acoef + e] * _g(g, q[x])
+        coef = F[t.acoef + e]
+        for b in range(lanes2(A)):
+            add2(A, r, c, b, coef * _g(g, at(q, x, b)))
 
 
 @njit(cache=True, error_model="numpy")
@@ -785,26 +763,30 @@ def control(F, I, t, q, v, u, W, gP, A, pos, cs, E, gS):
     ``work``'s scratch. u = s(v) (-alpha v - A^T grad P), V = K(v) + P.
     The one control of the batch, the one-state call, the reference's
     right-hand side and the physics loop."""
-    nq = t.nq
+    nl = lanes2(pos)
     potential(F, I, t, q, pos, cs, E, W, gP, gS)
+    A_of(F, I, t, q, A)
     absolute = t.kinetic == 1
-    for b in range(lanes2(pos)):
-        Ab = mat(A, b)
-        A_of(F, I, t, col(q, b), Ab)
-        K = 0.0
-        for c in range(t.nv):
-            G = 0.0
-            for r in range(nq):
-                G += Ab[r, c] * at(gP, r, b)
+    for b in range(nl):
+        put2(E, _PV, 1, b, 0.0)                 # K, summed velocity by velocity
+    for c in range(t.nv):
+        alpha = F[t.alpha + c]
+        for b in range(nl):
+            put(u, c, b, 0.0)                   # G = A^T grad P, in u until u replaces it
+        for r in range(t.nq):
+            for b in range(nl):
+                add(u, c, b, at2(A, r, c, b) * at(gP, r, b))
+        for b in range(nl):
             vc = at(v, c, b)
-            uc = -F[t.alpha + c] * vc - G
+            uc = -alpha * vc - at(u, c, b)
             if absolute:
                 uc *= abs(vc)
-                K += abs(vc)
+                add2(E, _PV, 1, b, abs(vc))
             else:
-                K += 0.5 * vc * vc
+                add2(E, _PV, 1, b, 0.5 * vc * vc)
             put(u, c, b, uc)
-        put2(E, _PV, 1, b, K + at2(E, _PV, 0, b))
+    for b in range(nl):
+        put2(E, _PV, 1, b, at2(E, _PV, 1, b) + at2(E, _PV, 0, b))
     return at2(E, _PV, 1, 0), at2(E, _PV, 0, 0)
 
 
@@ -824,8 +806,8 @@ def _control_rows(F, I, Q, Vl, P, V, W, U, G, A, lo, hi):
     t = unpack(I)
     L = max(1, min(LANES, hi - lo))
     nq, nv = t.nq, t.nv
-    q, v, u, Wl, gP, gS, Ab = (np.empty((nq, L)), np.empty((nv, L)), np.empty((nv, L)), np.empty((t.m, L)),
-                               np.empty((nq, L)), np.empty((nq, L)), np.empty((L, nq, nv)))
+    q, v, u, Wl, gP, gS, Ab, Gl = (np.empty((nq, L)), np.empty((nv, L)), np.empty((nv, L)), np.empty((t.m, L)),
+                                   np.empty((nq, L)), np.empty((nq, L)), np.empty((nq, nv, L)), np.empty((nv, L)))
     pos, cs, E = np.empty((t.npts, 2, L)), np.empty((t.nseg, 2, L)), np.empty((_GRADS + 2 * t.npts, 2, L))
     for b0 in range(lo, hi, L):
         n = min(L, hi - b0)
@@ -836,18 +818,22 @@ def _control_rows(F, I, Q, Vl, P, V, W, U, G, A, lo, hi):
             for c in range(nv):
                 v[c, b] = Vl[r, c]
         control(F, I, t, q, v, u, Wl, gP, Ab, pos, cs, E, gS)
+        for c in range(nv):                     # G = A^T grad P, as control sums it
+            Gl[c] = 0.0
+            for k in range(nq):
+                for b in range(L):
+                    Gl[c, b] += Ab[k, c, b] * gP[k, b]
         for b in range(n):
             r = b0 + b
             P[r], V[r] = E[_PV, 0, b], E[_PV, 1, b]
             for i in range(t.m):
                 W[r, i] = Wl[i, b]
-            A[r] = Ab[b]
+            for k in range(nq):
+                for c in range(nv):
+                    A[r, k, c] = Ab[k, c, b]
             for c in range(nv):
                 U[r, c] = u[c, b]
-                s = 0.0
-                for k in range(nq):
-                    s += Ab[b, k, c] * gP[k, b]
-                G[r, c] = s
+                G[r, c] = Gl[c, b]
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
