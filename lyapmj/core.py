@@ -166,7 +166,7 @@ def unpack(I):
 # lanes runs once and folds away, leaving the code as written for one state;
 # in a block's form those loops are innermost, read contiguous memory and
 # vectorise across the states (a whole-body dual arm's 16 closest pairs cost
-# a third). Both do the same arithmetic in the same order, lane by lane, so
+# a fifth of what they did one state at a time). Both do the same arithmetic in the same order, lane by lane, so
 # a block's lane has the bits of the one-state call (tests/test_core.py).
 
 # states per block of a batch: each term's table entries and each loop's
