@@ -930,9 +930,10 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
     first); after the run it holds the state where the run ended.
     ``bounded_clearance``: a pair bounded (by a box's face planes or the
     bounding spheres) above 0 and above the least distance measured so far
-    keeps its bound, not its distance, at that sample: every pair's contacts, the least clearance and its pair
-    are those of the measured run, but other pairs' minima are bounds from
-    below (a sweep's row, which reads no more)."""
+    keeps its bound, not its distance, at that sample: every pair's
+    contacts, the least clearance and its pair are those of the measured
+    run, but other pairs' minima are bounds from below (a sweep's row, which
+    reads no more)."""
     scene = scene or Scene(scenario)
     m, tab = scene.model, scenario.controller.tables
     d = scene.data_at(scenario.q0, scenario.v0, into=scene.spare("run") if data is None else data)

@@ -53,7 +53,7 @@ def test_one_state_and_any_batch_give_the_same_bits(scen):
     q = random_states_in_domain(scen, 300, rng, spread=0.05)    # above PARALLEL_FROM, not whole blocks
     v = scen.v0 + 0.1 * rng.standard_normal((len(q), len(scen.v0)))
     big = scen.controller.evaluate(q, v)
-    small = scen.controller.evaluate(q[:7], v[:7])              # one block, mostly spare lanes
+    small = scen.controller.evaluate(q[:7], v[:7])              # one block of 7 lanes
     for key in ("u", "V", "G", "W", "P", "A"):
         np.testing.assert_array_equal(big[key][:7], small[key])
     one = np.array([scen.controller.u_one(qk, vk) for qk, vk in zip(q, v)])
