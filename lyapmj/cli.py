@@ -6,57 +6,63 @@ line on stderr and status 2, with nothing half-written."""
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import math
 import os
 import sys
 from pathlib import Path
 
+from . import outdir
 from .errors import LyapmjError
 from .scenario import builtin_names, load, parse_assignment, show, variant_names
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
-        raise UsageError(message)
+        # "argument --duration: must be ..." as every other error reads: "--duration: must be ..."
+        raise UsageError(message.removeprefix("argument "))
 
 
 class UsageError(Exception):
     pass
 
 
-def _positive(kind, name):
-    """An argparse type: a finite number of ``kind`` > 0, errors naming ``name``."""
+def _positive(kind):
+    """An argparse type: a finite number of ``kind`` > 0 (argparse names the
+    option in its error)."""
+    what = "a whole number" if kind is int else "a number"
+
     def parse(text):
         try:
             val = kind(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: expected a number, got {text!r}") from None
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
         if not (math.isfinite(val) and val > 0):
-            raise argparse.ArgumentTypeError(f"{name}: must be > 0, got {text!r}")
+            raise argparse.ArgumentTypeError(f"must be finite and > 0, got {text!r}")
         return val
     return parse
 
 
-_duration = _positive(float, "--duration")
-_jobs = _positive(int, "--jobs")
+_duration = _positive(float)
+_count = _positive(int)
 
 
 def _size(text):
     try:
         w, h = (int(x) for x in text.lower().split("x"))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--video-size: expected WIDTHxHEIGHT, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
     if not (16 <= w <= 4096 and 16 <= h <= 4096):
-        raise argparse.ArgumentTypeError(f"--video-size: each side from 16 to 4096, got {text!r}")
+        raise argparse.ArgumentTypeError(f"each side from 16 to 4096, got {text!r}")
     return w, h
 
 
 def _video_options(p):
     p.add_argument("--video", action="store_true", help="render DIR/physics/video.mp4 off-screen")
     p.add_argument("--video-size", type=_size, default=(640, 480), help="WIDTHxHEIGHT (default 640x480)")
-    p.add_argument("--fps", type=_positive(int, "--fps"), default=None, help="frames per second (default 15)")
-    p.add_argument("--speedup", type=_positive(float, "--speedup"), default=1.0,
+    p.add_argument("--fps", type=_positive(int), default=None, help="frames per second (default 15)")
+    p.add_argument("--speedup", type=_positive(float), default=1.0,
                    help="run time per video time (default 1: the run's own time scale)")
 
 
@@ -117,7 +123,7 @@ def _parser():
     v = sub.add_parser("validate", help="every built-in scenario, every variant, both engines")
     v.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="built-in names (default: all of them)")
     v.add_argument("--out", default="results", help="output folder (default: results)")
-    v.add_argument("--jobs", type=_jobs, default=os.cpu_count() or 1,
+    v.add_argument("--jobs", type=_count, default=os.cpu_count() or 1,
                    help="runs in parallel processes (default: one per core)")
     v.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
                    help="write the figures of every run (default: yes)")
@@ -143,8 +149,8 @@ def _parser():
                     help="(default physics; the file's [sweep] table may say otherwise)")
     sw.add_argument("--duration", type=_duration, default=None, help="time units (default: the scenario's)")
     sw.add_argument("--out", default=None, help="output folder (default: results/sweeps/SCENARIO-VARIANT)")
-    sw.add_argument("--jobs", type=_jobs, default=os.cpu_count() or 1, help="worker processes (default: one per core)")
-    sw.add_argument("--chunk-size", type=_jobs, default=None, help="runs per chunk file (default 16)")
+    sw.add_argument("--jobs", type=_count, default=os.cpu_count() or 1, help="worker processes (default: one per core)")
+    sw.add_argument("--chunk-size", type=_count, default=None, help="runs per chunk file (default 16)")
     sw.add_argument("--resume", action="store_true", help="finish an interrupted sweep in the same --out")
     sw.add_argument("--batch", action="store_true",
                     help="step each chunk's physics runs together in mujoco.batch.Batch (the same table)")
@@ -166,17 +172,8 @@ def _digest(changes: dict) -> str:
     return hashlib.sha256(json.dumps(changes, sort_keys=True).encode()).hexdigest()[:8]
 
 
-def _check_writable(out: Path):
-    """Refuse an output folder that could not be written, before any run and
-    without creating anything: its nearest existing ancestor must be a
-    writable folder."""
-    p = out.absolute()
-    while not p.exists():
-        p = p.parent
-    if not p.is_dir():
-        raise UsageError(f"--out: cannot write to {str(out)!r}: {str(p)!r} is not a folder")
-    if not os.access(p, os.W_OK | os.X_OK):
-        raise UsageError(f"--out: cannot write to {str(out)!r}: {str(p)!r} is not writable")
+# the errors of a write that the machine, not lyapmj, made fail
+WRITE_FAILURES = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EIO}
 
 
 def main(argv=None) -> int:
@@ -213,10 +210,10 @@ def main(argv=None) -> int:
             # a changed scenario does not overwrite the published one's results
             out = Path(args.out or Path("results") / s.name / (s.variant + (f"-set-{_digest(changes)}" if changes
                                                                             else "")))
-            _check_writable(out)
+            outdir.check(out, "run", outdir.run_key(s))
             video = _video(args)
             engines = experiment.ENGINES if args.engine == "both" else (args.engine,)
-            with _Steps(not args.quiet and sys.stderr.isatty(), 2) as bar:
+            with outdir.lock(out), _Steps(not args.quiet and sys.stderr.isatty(), 2) as bar:
                 res = experiment.run(s, engines, args.duration, search=args.search)
                 bar.step("writing" + (", figures" if args.figures else "") + (", video" if video else ""))
                 experiment.write_result(res, out, figures=args.figures, video=video)
@@ -242,66 +239,83 @@ def main(argv=None) -> int:
             spec.check()
             s = load(args.scenario, args.variant, changes=spec.fixed)
             out = Path(args.out or Path("results") / "sweeps" / f"{s.name}-{s.variant}")
-            _check_writable(out)
-            table = sweep.run(spec, out, jobs=args.jobs, chunk_size=args.chunk_size or sweep.CHUNK_SIZE,
-                              resume=args.resume, progress=not args.quiet and sys.stderr.isatty(), dask=args.dask,
-                              batch=args.batch)
-            if args.figures:
-                from . import sweep_report
-                sweep_report.write(out, table)
+            outdir.check(out, "sweep")
+            with outdir.lock(out):
+                table = sweep.run(spec, out, jobs=args.jobs, chunk_size=args.chunk_size or sweep.CHUNK_SIZE,
+                                  resume=args.resume, progress=not args.quiet and sys.stderr.isatty(),
+                                  dask=args.dask, batch=args.batch)
+                if args.figures:
+                    from . import sweep_report
+                    sweep_report.write(out, table)
             print(sweep.summary(table))
             print(f"wrote {table}" + (f" and {out / 'report.md'}" if args.figures else ""))
             return 0
         if args.cmd == "validate":
             out = Path(args.out)
-            _check_writable(out)
-            video = _video(args)
             known = builtin_names()
             for n in args.scenarios:
                 if n not in known:
                     raise UsageError(f"validate: unknown scenario {n!r} (built-in: {', '.join(known)})")
-            # each process writes its own runs' files and figures; videos are
-            # rendered here, one renderer in one process
-            results = experiment.run_many(experiment.all_cases(args.scenarios or None), duration=args.duration,
-                                          jobs=args.jobs, search=args.search,
-                                          progress=not args.quiet and sys.stderr.isatty(),
-                                          out=out, figures=args.figures)
-            all_m, assets = [], {}
-            for res in results:
-                sub = out / res.scenario.name / res.scenario.variant
-                files = list(res.files)
-                if video is not None:
-                    from . import render
-                    files.append(Path(render.video(res, sub / "physics" / "video.mp4", **video)["path"]))
-                all_m += [res.metrics[e] for e in experiment.ENGINES]
-                rel = [str(f.relative_to(out)) for f in files]
-                assets[(res.scenario.name, res.scenario.variant)] = {
-                    "figures": [f for f in rel if not f.endswith(".mp4")],
-                    "videos": [f for f in rel if f.endswith(".mp4")]}
-            compare = {}
-            if args.figures:
-                from . import figures
-                for name, _, _ in report.comparison(all_m):
-                    runs = [r for r in results if r.scenario.name == name]
-                    compare[name] = [str(f.relative_to(out)) for f in
-                                     figures.clearance_variants(runs, out / name / "figures")]
-            experiment.write_atomic(out / "report.json", json.dumps(experiment.jsonable(all_m), indent=2) + "\n")
-            md = report.markdown(all_m, assets, compare)
-            experiment.write_atomic(out / "report.md", md)
-            experiment.write_atomic(out / "report.html", report.html(all_m, assets, out, compare, args.standalone))
-            if args.json:
-                print(json.dumps(experiment.jsonable(all_m), indent=2))
-            else:
-                print(report.summary(all_m))
-                print(f"wrote {out / 'report.md'} and {out / 'report.html'}")
-            return 0
+            outdir.check(out, "validate")
+            video = _video(args)
+            with outdir.lock(out):
+                return _validate(args, out, video, experiment, report)
     except (UsageError, LyapmjError) as e:      # bad input; anything else is a bug: its traceback
         print(f"lyapmj: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        if e.errno not in WRITE_FAILURES:
+            raise
+        # the disk filled, or the folder went away or read-only, while writing
+        print(f"lyapmj: error: --out: cannot write {e.filename or 'the results'}: {e.strerror}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("lyapmj: interrupted", file=sys.stderr)
         return 130
     return 2
+
+
+def _validate(args, out, video, experiment, report) -> int:
+    """``lyapmj validate``: every case run (in processes), its files written,
+    then the report. The report of an earlier validation in ``out`` goes
+    first: killed mid-way, this one leaves no report that looks finished."""
+    for f in ("report.json", "report.md", "report.html"):
+        (out / f).unlink(missing_ok=True)
+    # each process writes its own runs' files and figures; videos are
+    # rendered here, one renderer in one process
+    results = experiment.run_many(experiment.all_cases(args.scenarios or None), duration=args.duration,
+                                  jobs=args.jobs, search=args.search,
+                                  progress=not args.quiet and sys.stderr.isatty(),
+                                  out=out, figures=args.figures)
+    all_m, assets = [], {}
+    for res in results:
+        sub = out / res.scenario.name / res.scenario.variant
+        files = list(res.files)
+        if video is not None:
+            from . import render
+            files.append(Path(render.video(res, sub / "physics" / "video.mp4", **video)["path"]))
+        all_m += [res.metrics[e] for e in experiment.ENGINES]
+        rel = [str(f.relative_to(out)) for f in files]
+        assets[(res.scenario.name, res.scenario.variant)] = {
+            "figures": [f for f in rel if not f.endswith(".mp4")],
+            "videos": [f for f in rel if f.endswith(".mp4")]}
+    compare = {}
+    if args.figures:
+        from . import figures
+        for name, _, _ in report.comparison(all_m):
+            runs = [r for r in results if r.scenario.name == name]
+            compare[name] = [str(f.relative_to(out)) for f in
+                             figures.clearance_variants(runs, out / name / "figures")]
+    experiment.write_atomic(out / "report.json", json.dumps(experiment.jsonable(all_m), indent=2) + "\n")
+    md = report.markdown(all_m, assets, compare)
+    experiment.write_atomic(out / "report.md", md)
+    experiment.write_atomic(out / "report.html", report.html(all_m, assets, out, compare, args.standalone))
+    if args.json:
+        print(json.dumps(experiment.jsonable(all_m), indent=2))
+    else:
+        print(report.summary(all_m))
+        print(f"wrote {out / 'report.md'} and {out / 'report.html'}")
+    return 0
 
 
 if __name__ == "__main__":

@@ -21,6 +21,8 @@ step, so a rollout with the policy is the physics run of ``lyapmj run``.
   target; 0 whenever the state is outside D(V) (some W_i <= 0).
 * Termination: the episode ends (discount 0) when the state leaves D(V) or
   becomes non-finite, and after the scenario's duration (discount 1).
+* ``Task.violations``: the claims the current state breaks
+  (lyapmj.metrics.STATE_CLAIMS); the Gymnasium environment's ``cost``.
 """
 
 from __future__ import annotations
@@ -103,6 +105,16 @@ class Task(control.Task):
         pos = self.scenario.robot.positions(q[None])[0, self._point]
         e = float(np.linalg.norm(pos - self.scenario.target))
         return 1.0 - min(1.0, e / self.e0)
+
+    def violations(self, physics) -> list[str]:
+        """The claims the current state breaks (lyapmj.metrics.STATE_CLAIMS):
+        outside D(V), a collision, a grip lost, a chassis tipped."""
+        from . import metrics
+        q, v = self.loop.last
+        W = self._margins()
+        V = self.scenario.controller.V(q[None], v[None])[0] if np.all(np.isfinite(W)) else np.nan
+        got = metrics.state_violations(self.scene, q, W, V, physics.data.qpos[None])
+        return [k for k in metrics.STATE_CLAIMS if got[k][0]]
 
     def get_termination(self, physics):
         q, v = self.loop.last

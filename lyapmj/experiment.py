@@ -173,8 +173,10 @@ def write_atomic(path: Path, data: bytes | str):
         with os.fdopen(fd, "wb") as f:
             f.write(data.encode() if isinstance(data, str) else data)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(e, OSError) and e.filename is None:       # (a failed write names no file)
+            raise OSError(e.errno, e.strerror, str(path)) from e
         raise
 
 
@@ -192,14 +194,52 @@ def _npz(arrays: dict) -> bytes:
 def write_result(res: Result, out: Path, figures: bool = True, video: dict | None = None) -> list[Path]:
     """DIR/<engine>/metrics.json and DIR/<engine>/trajectory.npz per engine, the
     figures in DIR/figures/, and with ``video`` (the options of render.video)
-    DIR/physics/video.mp4. Returns the figure and video files."""
+    DIR/physics/video.mp4. Returns the figure and video files.
+
+    Everything is written into a hidden folder beside DIR first and moved
+    into place once all of it is written: a write that fails (a full disk)
+    or a process killed mid-way leaves no file in DIR half-written."""
+    import shutil
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for old in out.parent.glob(f".{out.name}.partial-*"):      # left by a process that was killed
+        if not _alive(int(old.name.rsplit("-", 2)[1])):
+            shutil.rmtree(old, ignore_errors=True)
+    stage = out.parent / f".{out.name}.partial-{os.getpid()}-{secrets.token_hex(4)}"
+    try:
+        files = _write_result(res, stage, figures, video)
+        for f in sorted(p for p in stage.rglob("*") if p.is_file()):
+            dest = out / f.relative_to(stage)
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(f, dest)
+    except OSError as e:
+        # named by where the file was to go
+        name = str(e.filename or "").replace(str(stage), str(out))
+        raise OSError(e.errno, e.strerror, name or str(out)) from e
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return [out / f.relative_to(stage) for f in files]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass
+    return True
+
+
+def _write_result(res: Result, out: Path, figures: bool, video: dict | None) -> list[Path]:
     for engine, m in res.metrics.items():
         write_atomic(out / engine / "metrics.json", json.dumps(jsonable(m), indent=2) + "\n")
         tr = res.trajectories[engine]
         arrays = dict(t=tr.t, q=tr.q, v=tr.v, u=tr.u, V=tr.V, W=tr.W, coords=np.array(res.scenario.robot.coords),
                       margins=np.array(res.scenario.potential.names),
                       **(tr.physics.series() if tr.physics is not None else {}),
-                      **({"clearance": tr.clearance} if tr.clearance is not None else {}))
+                      **({"clearance": tr.clearance} if tr.clearance is not None else {}),
+                      **{f"violation_{k}": x for k, x in (tr.violations or {}).items()})
         write_atomic(out / engine / "trajectory.npz", _npz(arrays))
     files = []
     if figures:

@@ -12,7 +12,10 @@ Each is the dm_control environment of ``lyapmj.env.load`` seen through
 Gymnasium's API: the same observations (a dict of ``q``, ``v``, ``tip``,
 ``margins``), actions (the accelerations u), reward and end: ``terminated``
 where the state leaves D(V) or stops being finite (dm_control's discount 0),
-``truncated`` at the scenario's duration. ``render_mode="rgb_array"`` draws
+``truncated`` at the scenario's duration. ``info["cost"]`` is 1.0 at a step
+whose state breaks a claim one state can break (outside D(V), a collision, a
+grip lost, a chassis tipped; ``info["violations"]`` names them), else 0.0: the
+Safety-Gymnasium convention. ``render_mode="rgb_array"`` draws
 the view of lyapmj's videos (lyapmj.render.View).
 
 The ids are registered when this module is imported, and by ``import lyapmj``
@@ -63,8 +66,9 @@ class LyapmjEnv(gymnasium.Env):
     def step(self, action):
         ts = self._env.step(np.asarray(action, np.float64))
         end = ts.last()
+        broken = self._env.task.violations(self._env.physics)
         return (self._obs(ts), float(ts.reward), bool(end and ts.discount == 0), bool(end and ts.discount != 0),
-                {})
+                {"cost": float(bool(broken)), "violations": broken})
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -37,11 +37,15 @@ ABOUT = 1.5
 SLIP = 0.01
 
 
+def _rise(V):
+    """V above its running minimum, per sample (0 where V is not finite)."""
+    ok = np.isfinite(V)
+    run_min = np.minimum.accumulate(np.where(ok, V, np.inf))
+    return np.where(ok, V - run_min, 0.0)
+
+
 def _running_rise(V):
-    V = V[np.isfinite(V)]
-    if len(V) == 0:
-        return 0.0
-    return float(np.max(V - np.minimum.accumulate(V)))
+    return float(np.max(_rise(V))) if np.isfinite(V).any() else 0.0
 
 
 def _point(scenario, q, name):
@@ -95,14 +99,15 @@ def evaluate(scene, traj, reference=None, duration=None, for_verdicts_only=False
          "time_end": float(traj.t[-1]), "completed": completed}
     if s.changes:
         m["changes"] = dict(s.changes)             # what was set over the scenario file (run --set, a sweep)
+    masks = {}
     m.update(target_metrics(s, traj, completed))
-    m.update(lyapunov_metrics(s, traj))
-    m.update(contact_metrics(scene, traj))
+    m.update(lyapunov_metrics(s, traj, masks))
+    m.update(contact_metrics(scene, traj, masks))
     m.update(motion_metrics(s, traj, completed))
-    if s.holds:
-        m["holds"] = {h.name: hold_metrics(s, traj, h) for h in s.holds}
+    if scene.holds:
+        m["holds"] = {h.hold.name: hold_metrics(scene, traj, h, masks) for h in scene.holds}
     if getattr(s.robot, "platform", None):
-        m.update(platform_metrics(s, traj, scene))
+        m.update(platform_metrics(s, traj, scene, masks))
     if traj.integrator is not None:
         m["integrator"] = dict(traj.integrator)
     if traj.physics is not None and not for_verdicts_only:
@@ -111,8 +116,17 @@ def evaluate(scene, traj, reference=None, duration=None, for_verdicts_only=False
         m.update(tracking_metrics(s, traj))
         if reference is not None:
             m.update(deviation(s, traj, reference))
+    traj.violations = masks
+    m["violations"] = violation_summary(traj.t, masks)
     m["verdicts"] = verdicts(m)
     return m
+
+
+def violation_summary(t, masks) -> dict:
+    """Per claim judged along the run: the first sample time it is violated
+    (None if never) and the share of samples in violation."""
+    return {k: {"first_time": float(t[np.argmax(x)]) if x.any() else None, "fraction": float(np.mean(x))}
+            for k, x in masks.items()}
 
 
 def target_metrics(s, traj, completed) -> dict:
@@ -142,9 +156,60 @@ def target_metrics(s, traj, completed) -> dict:
             "claimed_time": s.claimed_time, "final_q": dict(zip(s.robot.coords, map(float, traj.q[-1])))}
 
 
-def lyapunov_metrics(s, traj) -> dict:
-    """V along the run, how the run ended, and the margins of D(V)."""
+def outside_domain(W, V):
+    """Per sample: outside D(V) (a margin W_i <= 0, or V not finite)."""
+    out = ~np.isfinite(V)
+    if W.shape[1]:
+        out |= ~np.all(W > 0, axis=1)
+    return out
+
+
+def tilt_of(scene, qpos):
+    """Per full state: the largest tilt of a free chassis's z axis from the
+    vertical (rad), from its quaternion (w, x, y, z); 0 without one. The
+    compiled loop records the same as ``platform_tilt``."""
+    tilt = np.zeros(len(qpos))
+    for a in scene.coords.free_quat:
+        x, y = qpos[:, a + 1], qpos[:, a + 2]
+        tilt = np.maximum(tilt, np.arccos(np.clip(1 - 2 * (x * x + y * y), -1.0, 1.0)))
+    return tilt
+
+
+# the claims one state can break on its own: the Gymnasium environment's per-step cost
+STATE_CLAIMS = ("completed", "contact_free", "holds_object", "stays_upright")
+
+
+def state_violations(scene, q, W, V, qpos) -> dict:
+    """Which of STATE_CLAIMS each of N states violates, (N,) bool each, by
+    the tests the verdicts' masks use: outside D(V); a pair not meant to
+    touch penetrating (MuJoCo's distances at the full states qpos); a grip
+    beyond its hold's tolerance; a free chassis tilted past TIPPED."""
+    q, qpos = np.atleast_2d(q), np.atleast_2d(qpos)
+    out = {"completed": outside_domain(np.atleast_2d(W), np.atleast_1d(V)),
+           "contact_free": collides(clearance(scene, qpos), scene.intended)}
+    held = np.zeros(len(q), bool)
+    for hb in scene.holds:
+        held |= np.any(grip_errors(scene, hb, q, qpos) > hb.hold.tolerance, axis=1)
+    out["holds_object"] = held
+    out["stays_upright"] = tilt_of(scene, qpos) > TIPPED
+    return out
+
+
+def V_rises(V):
+    """Per sample: V above its running minimum by more than round-off (V_RISE_TOL of V(0))."""
+    return _rise(V) > V_RISE_TOL * max(abs(float(V[0])), 1.0)
+
+
+def lyapunov_metrics(s, traj, masks=None) -> dict:
+    """V along the run, how the run ended, and the margins of D(V). ``masks``
+    gets the samples outside D(V) and those where V rose."""
+    masks = {} if masks is None else masks
     finite_W = np.where(np.isfinite(traj.W), traj.W, np.inf)
+    end = next((e["time"] for e in (traj.left_domain, traj.diverged) if e is not None), None)
+    # at and after the time it left D(V) or diverged: the reference stops on
+    # the boundary, where W_i is 0 only up to its event's tolerance
+    masks["completed"] = outside_domain(traj.W, traj.V) | (traj.t >= (np.inf if end is None else end))
+    masks["V_non_increasing"] = V_rises(traj.V)
     return {"V_initial": float(traj.V[0]), "V_final": float(traj.V[np.isfinite(traj.V)][-1]),
             "V_monotone": _running_rise(traj.V) <= V_RISE_TOL * max(abs(float(traj.V[0])), 1.0),
             "V_max_increase": _running_rise(traj.V), "left_domain": traj.left_domain, "diverged": traj.diverged,
@@ -152,11 +217,22 @@ def lyapunov_metrics(s, traj) -> dict:
             "margin_headroom": margin_headroom(traj, s.potential.names)}
 
 
-def contact_metrics(scene, traj) -> dict:
+def collides(dist, intended):
+    """Per sample: some pair not meant to touch penetrates (signed distance < 0)."""
+    return np.any(dist[:, ~intended] < 0, axis=1)
+
+
+def contact_metrics(scene, traj, masks=None) -> dict:
     """MuJoCo's signed distance of every judged pair along the run (either
-    engine), the contacts, and how the intended ones were kept."""
+    engine), the contacts, and how the intended ones were kept. ``masks``
+    gets the samples with a collision and those where an intended contact
+    is open."""
+    masks = {} if masks is None else masks
     dist = traj.clearance if traj.clearance is not None else clearance(scene, scene.qpos_along(traj))
     contacts = _contacts(scene.pair_names, scene.intended, traj.t, dist)
+    masks["contact_free"] = collides(dist, scene.intended)
+    if scene.intended.any():
+        masks["keeps_intended_contact"] = np.any(dist[:, scene.intended] > TOUCH, axis=1)
     return {"min_clearance": {n: float(dist[:, j].min()) for j, n in enumerate(scene.pair_names)},
             "contact_free": not any(not c["intended"] for c in contacts), "contacts": contacts,
             # For a contact the scenario intends (the tip on the wall of Table 2.3):
@@ -222,10 +298,13 @@ def with_reference_check(m: dict, check: dict | None) -> dict:
 
 # ---------------------------------------------------------------- verdicts ----
 VERDICTS = ("completed", "reaches_target", "time_to_target", "V_non_increasing", "contact_free",
-            "keeps_intended_contact", "u_converged", "no_side_slip", "stays_upright")
+            "keeps_intended_contact", "holds_object", "u_converged", "no_side_slip", "stays_upright")
+# the verdicts judged at every sample: each also gives when it was first violated and for what share
+ALONG_THE_RUN = ("completed", "V_non_increasing", "contact_free", "keeps_intended_contact", "holds_object",
+                 "no_side_slip", "stays_upright")
 # what a disagreement of the two integrators leaves undecided (the rest are physics-only or do not hang on it)
 HANG_ON_REFERENCE = ("completed", "reaches_target", "time_to_target", "V_non_increasing", "contact_free",
-                     "u_converged")
+                     "holds_object", "u_converged")
 
 
 def _g(x):
@@ -244,12 +323,19 @@ def least_clearance(m: dict):
 
 def verdicts(m: dict) -> dict:
     """Every verdict of a run, decided here and only here: name -> {ok, value,
-    detail}, ok True or False, or None where the verdict does not apply to
-    this run (or is undecided: the detail says which)."""
+    detail, first_violation, violation_fraction}, ok True or False, or None
+    where the verdict does not apply to this run (or is undecided: the detail
+    says which); for a verdict judged along the run (``ALONG_THE_RUN``) the
+    first time a sample violated it and the share of samples that did (None
+    for the others, and where it does not apply)."""
     out = {}
+    along = m.get("violations") or {}
 
     def put(name, ok, value, detail):
-        out[name] = {"ok": None if ok is None else bool(ok), "value": value, "detail": detail}
+        v = along.get(name) if ok is not None or detail.startswith("undecided") else None
+        out[name] = {"ok": None if ok is None else bool(ok), "value": value, "detail": detail,
+                     "first_violation": None if v is None else v["first_time"],
+                     "violation_fraction": None if v is None else v["fraction"]}
 
     ld, dv = m["left_domain"], m["diverged"]
     put("completed", m["completed"], m["time_end"],
@@ -271,6 +357,18 @@ def verdicts(m: dict) -> dict:
                       for p, g in intended.items()))
     else:
         put("keeps_intended_contact", None, None, "no intended contact")
+    holds = m.get("holds") or {}
+    if holds:
+        name, h = max(holds.items(), key=lambda kv: kv[1]["grip_error_max"] / kv[1]["tolerance"])
+        beyond = (f", beyond from t = {_g(h['beyond_from'])} for {100 * h['beyond_fraction']:.3g} % of the run"
+                  if h["beyond_from"] is not None else "")
+        mj = (f"; MuJoCo's equality violation up to {_g(h['equality_violation_max'])}"
+              if "equality_violation_max" in h else "")
+        put("holds_object", all(g["grip_error_max"] <= g["tolerance"] for g in holds.values()), h["grip_error_max"],
+            f"{name}: {h['worst_grip']} up to {_g(h['grip_error_max'])} from its grip, tol {_g(h['tolerance'])}"
+            + beyond + mj)
+    else:
+        put("holds_object", None, None, "nothing held")
     put("u_converged", m["u_converged"], m["u_tail_max"], f"max |u| over the last 10 %: {_g(m['u_tail_max'])}")
     if "lateral_slip_max" in m:
         put("no_side_slip", m["lateral_slip_max"] <= SLIP * max(m["platform_speed_max"], 1e-300),
@@ -289,12 +387,14 @@ def verdicts(m: dict) -> dict:
         other = f"{chk['method']}: {chk['status']} at t = {_g(chk['end_time'])}, error {_g(chk['final_error'])}"
         for k in HANG_ON_REFERENCE:
             v = out[k]
-            mark = "—" if v["ok"] is None else "yes" if v["ok"] else "no"
-            put(k, None, v["value"], f"undecided: the integrators disagree (reference: {mark}, {v['detail']}; {other})")
+            if v["ok"] is None:                  # (nothing held: nothing to leave undecided)
+                continue
+            put(k, None, v["value"], f"undecided: the integrators disagree (reference: {'yes' if v['ok'] else 'no'}, "
+                                     f"{v['detail']}; {other})")
     return out
 
 
-def platform_metrics(s, traj, scene) -> dict:
+def platform_metrics(s, traj, scene, masks=None) -> dict:
     """How a wheeled platform moves against its kinematic model: the velocity of
     its reference point G in its own frame, as the engine moved it, against
     what the velocity coordinates say through A(q) (which has no lateral part):
@@ -309,6 +409,7 @@ def platform_metrics(s, traj, scene) -> dict:
 
     The kinematic reference moves exactly by A(q) v, so its slips are 0 up to
     round-off; physics shows what the servos, wheels and floor make of it."""
+    masks = {} if masks is None else masks
     ix, iy, ith = (s.robot.coords.index(c) for c in s.robot.platform)
     implied = np.matmul(s.robot.A(traj.q), traj.v[:, :, None])[:, :, 0]
     ph = traj.physics
@@ -324,29 +425,69 @@ def platform_metrics(s, traj, scene) -> dict:
         x = x[np.isfinite(x)]
         return float(np.max(np.abs(x))) if len(x) else 0.0
 
+    speed = np.hypot(actual[:, ix], actual[:, iy])
+    masks["no_side_slip"] = np.abs(np.nan_to_num(lateral)) > SLIP * max(peak(speed), 1e-300)
+    can_tilt = bool(ph is not None and scene.coords.is_free())
+    if can_tilt:
+        masks["stays_upright"] = tilt > TIPPED
     out = {"lateral_slip_max": peak(lateral), "longitudinal_slip_max": peak(longitudinal),
            "turning_slip_max": peak(turning), "platform_tilt_max": peak(tilt),
-           "platform_can_tilt": bool(ph is not None and scene.coords.is_free()),
+           "platform_can_tilt": can_tilt,
            "platform_tipped": bool(peak(tilt) > TIPPED),
-           "platform_speed_max": peak(np.hypot(actual[:, ix], actual[:, iy])),
+           "platform_speed_max": peak(speed),
            "platform_travel": float(step.sum())}
     if out["platform_tipped"]:
         out["platform_tipped_time"] = float(traj.t[np.argmax(tilt > TIPPED)])
     return out
 
 
-def hold_metrics(s, traj, h) -> dict:
-    """How far the two points leave the rigid object they hold: the residual
-    |p2 - p1 - offset|, the length error and the tilt of p1 -> p2 against the
-    offset's direction (rad)."""
+def grip_errors(scene, hb, q, qpos):
+    """(N, 2): how far each grip point (the hold's two points, at robot
+    coordinates q) is from where it holds the object, the object placed by
+    the full state qpos: its centre at its rest position plus its slides,
+    its grips half the offset's length before and after it along its own x
+    axis (turned by its hinge). For a kinematic trajectory, whose qpos puts
+    the object at the first point (``Scene.qpos_of``), that is 0 and the
+    hold's residual |p2 - p1 - offset|."""
+    s = scene.scenario
+    centre = hb.rest + qpos[:, hb.qadr[:2]]
+    yaw = qpos[:, hb.qadr[2]]
+    axis = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
+    half = 0.5 * np.linalg.norm(hb.hold.offset)
+    ends = (centre - half * axis, centre + half * axis)
+    return np.stack([np.linalg.norm(s.robot.point_path(q, p) - e, axis=1) for p, e in zip(hb.hold.points, ends)],
+                    axis=1)
+
+
+def hold_metrics(scene, traj, hb, masks=None) -> dict:
+    """Whether the object is held: each grip's distance from where it holds
+    the object (``grip_errors``) against the hold's tolerance, the worst
+    grip, when it first went beyond and for what share of the run; MuJoCo's
+    own equality violation beside it (physics). And how far the two points
+    leave the rigid object they hold: the residual |p2 - p1 - offset|, the
+    length error and the tilt of p1 -> p2 against the offset's direction
+    (rad). ``masks`` gets the samples where a grip is beyond the tolerance."""
+    masks = {} if masks is None else masks
+    s, h = scene.scenario, hb.hold
+    err = grip_errors(scene, hb, traj.q, scene.qpos_along(traj))
+    beyond = np.any(err > h.tolerance, axis=1)
+    masks["holds_object"] = masks["holds_object"] | beyond if "holds_object" in masks else beyond
+    worst = int(np.argmax(err.max(axis=0)))
     p1, p2 = _point(s, traj.q, h.points[0]), _point(s, traj.q, h.points[1])
     off = np.asarray(h.offset)
     rel = p2 - p1
     tilt = np.angle(np.exp(1j * (np.arctan2(rel[:, 1], rel[:, 0]) - np.arctan2(off[1], off[0]))))
-    return {"residual_max": float(np.max(np.linalg.norm(rel - off, axis=1))),
-            "length_error_max": float(np.max(np.abs(np.linalg.norm(rel, axis=1) - np.linalg.norm(off)))),
-            "tilt_max": float(np.max(np.abs(tilt))),
-            "residual_final": float(np.linalg.norm(rel[-1] - off))}
+    out = {"tolerance": h.tolerance, "worst_grip": h.points[worst], "grip_error_max": float(err.max()),
+           "grip_errors_max": {p: float(e) for p, e in zip(h.points, err.max(axis=0))},
+           "beyond_from": float(traj.t[np.argmax(beyond)]) if beyond.any() else None,
+           "beyond_fraction": float(np.mean(beyond)),
+           "residual_max": float(np.max(np.linalg.norm(rel - off, axis=1))),
+           "length_error_max": float(np.max(np.abs(np.linalg.norm(rel, axis=1) - np.linalg.norm(off)))),
+           "tilt_max": float(np.max(np.abs(tilt))),
+           "residual_final": float(np.linalg.norm(rel[-1] - off))}
+    if traj.physics is not None:
+        out["equality_violation_max"] = float(np.max(traj.physics.equality_violation))
+    return out
 
 
 def actuator_power(s, traj) -> dict:

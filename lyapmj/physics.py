@@ -324,7 +324,9 @@ class Scene:
             try:
                 self.model = mujoco.MjModel.from_xml_path(str(scenario.scene))
             except ValueError as e:
-                raise ModelMapError("scene", f"{scenario.scene.name} does not compile: {e}") from None
+                # MuJoCo's own message, on one line
+                said = "; ".join(ln.strip() for ln in str(e).splitlines() if ln.strip())
+                raise ModelMapError("scene", f"MuJoCo refuses {str(scenario.scene)!r}: {said}") from None
             where = scenario.scene.name
         else:
             self.model, where = model, f"the model given (names under {prefix!r})"

@@ -32,8 +32,9 @@ VERDICT_WORDS = {
     "time_to_target": ("time to target", "time", "in about the claimed time", "time to target"),
     "V_non_increasing": ("V non-increasing", "V", "V decreases", "largest rise of V"),
     "contact_free": ("contact-free", "clear", "avoids every obstacle", "min clearance"),
-    "keeps_intended_contact": ("keeps intended contact", "contact", "keeps its contact (wall, bar, floor)",
+    "keeps_intended_contact": ("keeps intended contact", "contact", "keeps its intended contact",
                                "touching, % of run"),
+    "holds_object": ("holds object", "held", "holds the object (its grips)", "worst grip's error"),
     "u_converged": ("u -> 0", "u->0", "u -> 0", "max |u|, last 10 %"),
     "no_side_slip": ("no side slip", "no-slip", "no side slip", "lateral slip"),
     "stays_upright": ("stays upright", "upright", "stays upright", "tilt, rad"),
@@ -198,7 +199,11 @@ def detail_lines(m: dict) -> list[str]:
         lines.append(f"{kind}: {c['geom1']} / {c['geom2']} from t = {_f(c['first_time'])}, "
                      f"depth {_f(c['max_penetration'])}")
     for name, h in (m.get("holds") or {}).items():
-        lines.append(f"{name}: residual up to {_f(h['residual_max'])} (final {_f(h['residual_final'])}), "
+        lines.append(f"{name}: grips " + ", ".join(f"{p} up to {_f(e)}" for p, e in h["grip_errors_max"].items())
+                     + f" from where they hold it (tol {_f(h['tolerance'])}"
+                     + (f", beyond from t = {_f(h['beyond_from'])}, {100 * h['beyond_fraction']:.3g} % of the run)"
+                        if h["beyond_from"] is not None else ")"))
+        lines.append(f"{name}: the points' residual up to {_f(h['residual_max'])} (final {_f(h['residual_final'])}), "
                      f"length error up to {_f(h['length_error_max'])}, tilt up to {_f(h['tilt_max'])} rad"
                      + (f"; the body itself tilts up to {_f(h['body_tilt_max'])} rad" if "body_tilt_max" in h else ""))
     if m.get("equality_violation_max"):

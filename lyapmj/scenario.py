@@ -180,12 +180,16 @@ ACTUATION = tuple(f.name for f in fields(Actuation))
 class Hold:
     """A rigid object two points hold: ``points[1]`` is meant to stay at
     ``points[0] + offset`` (the bar of chapter 4: x3 = x1 + l, x4 = x2). ``body``
-    is the MuJoCo body it is (planar joints: slide x, slide y, hinge z)."""
+    is the MuJoCo body it is (planar joints: slide x, slide y, hinge z), its
+    own x axis running from the first grip to the second. ``tolerance``: how
+    far a grip point may be from where it holds the object while the object
+    still counts as held (the verdict holds_object)."""
 
     name: str
     points: tuple[str, str]
     offset: tuple[float, float]
     body: str
+    tolerance: float
 
 
 @dataclass
@@ -335,12 +339,15 @@ def _read_scene(t: _Table, origin: Path | None) -> Path:
     """A user's file names its model relative to itself; a built-in, and any
     path written "lyapmj:...", inside the models shipped with lyapmj (mjcf/)."""
     rel = t.get("scene", kind=str)
-    if rel.startswith(SHIPPED):
-        scene = mjcf_dir() / rel[len(SHIPPED):]
-    elif origin is not None:
-        scene = (origin.parent / rel).resolve()
+    if rel.startswith(SHIPPED) or origin is None:
+        models = mjcf_dir().resolve()
+        scene = (models / rel.removeprefix(SHIPPED)).resolve()
+        if not scene.is_relative_to(models):
+            raise ScenarioError("scene", f"{rel!r} climbs out of the models shipped with lyapmj")
     else:
-        scene = mjcf_dir() / rel
+        scene = (origin.parent / rel).resolve()
+    if scene.is_dir():
+        raise ScenarioError("scene", f"{rel!r} is a folder, not a model file")
     if not scene.is_file():
         raise ScenarioError("scene", f"model file {rel!r} not found")
     return scene
@@ -490,7 +497,8 @@ def _read_holds(t: _Table, robot):
         pts = ht.get("points", kind=list)
         if len(pts) != 2 or any(not isinstance(p, str) or p not in robot.point_names for p in pts):
             raise ScenarioError(f"hold[{i}].points", f"two point names of the robot {list(robot.point_names)}")
-        holds.append(Hold(ht.get("name", kind=str), tuple(pts), ht.vector("offset", 2), ht.get("body", kind=str)))
+        holds.append(Hold(ht.get("name", kind=str), tuple(pts), ht.vector("offset", 2), ht.get("body", kind=str),
+                          ht.positive("tolerance")))
         ht.done()
     return tuple(holds)
 
@@ -548,17 +556,21 @@ def _read_physics(t: _Table, robot) -> PhysicsSettings:
 
 def _read_actuation(ph: _Table) -> Actuation:
     def whole(key, default, least):
-        val = ph.get(key, default, int)
-        if val < least:
-            raise ScenarioError(ph._f(key), f"must be a whole number >= {least}, got {val}")
+        val = ph.get(key, default)
+        if isinstance(val, bool) or not isinstance(val, int) or val < least:
+            raise ScenarioError(ph._f(key), f"must be a whole number >= {least}, got {val!r}")
         return val
-    noise = ph.num("obs_noise", 0.0)
-    if noise < 0:
-        raise ScenarioError(ph._f("obs_noise"), f"must be >= 0, got {noise}")
+
+    def at_least_0(key, default):
+        val = ph.num(key, default)
+        if val < 0:
+            raise ScenarioError(ph._f(key), f"must be >= 0, got {val}")
+        return val
+    noise = at_least_0("obs_noise", 0.0)
     return Actuation(force_limit=ph.positive("force_limit", None), servo_kv=ph.positive("servo_kv", None),
                      control_period=whole("control_period", 1, 1), timestep=ph.positive("timestep", None),
                      obs_noise=noise, noise_seed=whole("noise_seed", 0, 0),
-                     mass_scale=ph.positive("mass_scale", 1.0), friction_scale=ph.positive("friction_scale", 1.0))
+                     mass_scale=ph.positive("mass_scale", 1.0), friction_scale=at_least_0("friction_scale", 1.0))
 
 
 def _read(path_or_name) -> tuple[str, Path | None]:
@@ -566,20 +578,43 @@ def _read(path_or_name) -> tuple[str, Path | None]:
     file's path (None for a built-in)."""
     p = Path(path_or_name)
     if p.suffix == ".toml":
+        if p.is_dir():
+            raise ScenarioError("scenario", f"{str(p)!r} is a folder, not a scenario file")
         if not p.is_file():
             raise ScenarioError("scenario", f"file {str(p)!r} not found")
-        return p.read_text(), p
+        raw = p.read_bytes()
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise ScenarioError("scenario", f"{str(p)!r} is not UTF-8 text (byte 0x{raw[e.start]:02x} at offset "
+                                            f"{e.start})") from None
+        if not text.strip():
+            raise ScenarioError("scenario", f"{str(p)!r} is empty")
+        return text, p
     names = builtin_names()
     if str(path_or_name) not in names:
         raise ScenarioError("scenario", f"unknown scenario {str(path_or_name)!r} (built-in: {', '.join(names)})")
     return (resources.files("lyapmj.scenarios") / f"{path_or_name}.toml").read_text(), None
 
 
+_AT = re.compile(r"^(.*) \(at line (\d+), column (\d+)\)$")
+
+
 def _parse(text, where: str):
+    """The TOML of a scenario file; its errors say the line and column, and a
+    key given twice is named."""
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(where, f"not valid TOML: {e}") from None
+        m = _AT.match(str(e))
+        if not m:
+            raise ScenarioError(where, f"not valid TOML: {e}") from None
+        why, line, col = m.group(1), int(m.group(2)), int(m.group(3))
+        if why.startswith("Cannot overwrite a value") or why.startswith("Cannot declare"):
+            got = text.splitlines()[line - 1] if line <= len(text.splitlines()) else ""
+            key = got.split("=")[0].strip().strip("[]").strip() if got else "?"
+            why = f"duplicate key {key!r}"
+        raise ScenarioError(where, f"not valid TOML at line {line}, column {col}: {why}") from None
 
 
 def origin(path_or_name) -> Path | None:

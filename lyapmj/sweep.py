@@ -34,7 +34,7 @@ import numpy as np
 from . import __version__
 from .errors import ArgumentError, ScenarioError
 from .experiment import ENGINES, jsonable, write_atomic
-from .metrics import VERDICTS, least_clearance
+from .metrics import ALONG_THE_RUN, VERDICTS, least_clearance
 from .scenario import ACTUATION, Actuation, get_path, read_dict
 
 CHUNK_SIZE = 16
@@ -221,6 +221,8 @@ def manifest(spec: Spec, chunk_size: int) -> dict:
 
 # ------------------------------------------------------------------ rows ----
 VERDICT_COLUMNS = VERDICTS          # every verdict of lyapmj.metrics, one column each
+# per verdict judged along the run: when a sample first violated it, and the share that did
+VIOLATION_COLUMNS = tuple(c for k in ALONG_THE_RUN for c in (f"{k}_first_violation", f"{k}_violation_fraction"))
 
 
 def rows_of(run: int, changes: dict, metrics: dict, outside: bool) -> list[dict]:
@@ -232,6 +234,9 @@ def rows_of(run: int, changes: dict, metrics: dict, outside: bool) -> list[dict]
         pair, least = least_clearance(m)
         row = {"run": run, **changes, "engine": engine, "refused": None}
         row.update({k: m["verdicts"][k]["ok"] for k in VERDICT_COLUMNS})
+        for k in ALONG_THE_RUN:
+            v = m["verdicts"][k]
+            row[f"{k}_first_violation"], row[f"{k}_violation_fraction"] = v["first_violation"], v["violation_fraction"]
         row.update(final_error=m["final_error"], convergence_time=m["convergence_time"],
                    min_clearance=least, min_clearance_pair=pair,
                    left_domain_term=ld["term"] if ld else None, left_domain_time=ld["time"] if ld else None,
@@ -341,7 +346,7 @@ def _table(rows, paths, whole=()):
     import pyarrow as pa
     cols = ["run", *paths, "engine", "refused", *VERDICT_COLUMNS, "final_error", "convergence_time",
             "min_clearance", "min_clearance_pair", "left_domain_term", "left_domain_time", "diverged",
-            "diverged_time", "outside_domain_at_start", "time_end"]
+            "diverged_time", "outside_domain_at_start", "time_end", *VIOLATION_COLUMNS]
     types = {"run": pa.int64(), "engine": pa.string(), "refused": pa.string(), "min_clearance_pair": pa.string(),
              "left_domain_term": pa.string(), "diverged": pa.bool_(), "outside_domain_at_start": pa.bool_(),
              **{c: pa.bool_() for c in VERDICT_COLUMNS}, **{p: pa.int64() for p in whole}}
@@ -505,4 +510,5 @@ def summary(table_path) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["Axis", "Spec", "parse_axis", "run", "run_point", "summary", "outcome", "OUTCOMES", "VERDICT_COLUMNS"]
+__all__ = ["Axis", "Spec", "parse_axis", "run", "run_point", "summary", "outcome", "OUTCOMES", "VERDICT_COLUMNS",
+           "VIOLATION_COLUMNS"]

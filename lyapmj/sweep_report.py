@@ -16,6 +16,7 @@ import numpy as np
 from .experiment import write_atomic
 from .report import render_html, render_markdown
 from .scenario import get_path, number, read_dict
+from .metrics import VERDICTS
 from .sweep import OUTCOMES, outcome
 
 COLORS = ("#7f7f7f", "#bcbd22", "#9467bd", "#d62728", "#2ca02c", "#ff7f0e", "#1f77b4")
@@ -47,6 +48,23 @@ def shares(rows, path, values=None):
         k = sum(outcome(r) == "reached, contact-free" for r, s in zip(rows, sel) if s)
         lo, hi = wilson(k, n)
         out.append({"value": float(v), "runs": n, "reached_contact_free": k, "share": k / n, "low": lo, "high": hi})
+    return out
+
+
+def failure_rates(rows) -> list[dict]:
+    """Per verdict that applies to some run: of the runs it was decided in,
+    how many failed it, the rate with its 95 % Wilson interval, and (for a
+    verdict judged along the run) the mean share of samples in violation."""
+    out = []
+    for k in VERDICTS:
+        decided = [r for r in rows if r.get(k) is not None]
+        if not decided:
+            continue
+        failed = sum(not r[k] for r in decided)
+        lo, hi = wilson(failed, len(decided))
+        frac = [r[f"{k}_violation_fraction"] for r in decided if r.get(f"{k}_violation_fraction") is not None]
+        out.append({"verdict": k, "runs": len(decided), "failed": failed, "rate": failed / len(decided),
+                    "low": lo, "high": hi, "violation_fraction_mean": float(np.mean(frac)) if frac else None})
     return out
 
 
@@ -121,6 +139,16 @@ def write(out: Path, table_path: Path) -> list[Path]:
         lo, hi = wilson(k[OUTCOMES.index("reached, contact-free")], len(er))
         table.append([e, *map(str, k), f"{len(er)} (reached contact-free: {lo:.3g} to {hi:.3g}, 95 %)"])
     doc += [("h", 2, "Outcomes", None), ("table", header, table)]
+    # every claim's failure rate
+    doc.append(("h", 2, "Failure rate per claim", None))
+    doc.append(("p", "Of the runs in which a verdict was decided, those that failed it, with the 95 % Wilson "
+                     "interval; for a claim judged along the run, the mean share of samples in violation."))
+    for e in engines:
+        doc.append(("table", [f"verdict ({e})", "decided", "failed", "rate", "95 % interval", "samples in violation"],
+                    [[f["verdict"], str(f["runs"]), str(f["failed"]), f"{f['rate']:.3g}",
+                      f"{f['low']:.3g} to {f['high']:.3g}",
+                      "—" if f["violation_fraction_mean"] is None else f"{100 * f['violation_fraction_mean']:.3g} %"]
+                     for f in failure_rates([r for r in rows if r["engine"] == e])]))
     # over one axis
     for path in axes:
         doc.append(("h", 2, f"Over {path}", None))

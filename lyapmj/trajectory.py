@@ -46,6 +46,7 @@ class Trajectory:
     physics: PhysicsRecord | None = None   # a physics run's record
     integrator: dict | None = None    # the kinematic reference's account of its integration
     clearance: np.ndarray | None = None    # (N, pairs) MuJoCo's signed distances, once judged
+    violations: dict | None = None         # verdict -> (N,) bool, True where a sample violates it, once judged
 
     def __post_init__(self):
         n = len(self.t)

@@ -219,3 +219,168 @@ def test_results_are_written_with_the_users_umask(tmp_path):
         os.umask(old)
     assert (tmp_path / "metrics.json").stat().st_mode & 0o777 == 0o644
     assert [p.name for p in tmp_path.iterdir()] == ["metrics.json"]        # no temporary left
+
+
+# ------------------------------------------- the command line, every field ----
+def _cli(capsys, *args):
+    """``lyapmj ARGS`` in this process (the same main as the console
+    script): (status, stdout, stderr)."""
+    from lyapmj import cli
+    rc = cli.main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def _refused(capsys, args, says, out):
+    """One line naming the field, status 2, nothing on stdout, ``out`` not created."""
+    rc, stdout, stderr = _cli(capsys, *args)
+    lines = stderr.strip().splitlines()
+    assert rc == 2 and stdout == "" and len(lines) == 1, (rc, stdout, stderr)
+    assert lines[0].startswith("lyapmj: error: ") and says in lines[0], lines[0]
+    assert not out.exists()
+    return lines[0]
+
+
+def _show_with_scene(scene):
+    return scenario.show("arm-wall").replace('scene = "lyapmj:arm3/scene_wall.xml"', f'scene = "{scene}"')
+
+
+BAD_FILES = [
+    ("duplicate key", lambda d: (d / "f.toml").write_text('name = "a"\nname = "b"\n'),
+     "not valid TOML at line 2, column 11: duplicate key 'name'"),
+    ("not UTF-8", lambda d: (d / "f.toml").write_bytes(b'name = "\xff\xfe"\n'),
+     "is not UTF-8 text (byte 0xff at offset 8)"),
+    ("empty", lambda d: (d / "f.toml").write_text("  \n"), "scenario: "),
+    ("a folder", lambda d: (d / "f.toml").mkdir(), "is a folder, not a scenario file"),
+    ("TOML syntax", lambda d: (d / "f.toml").write_text('name = "a\ntitle = 1\n'),
+     "not valid TOML at line 1, column 10: Illegal character"),
+    ("MJCF not XML", lambda d: ((d / "m.xml").write_text("<mujoco><worldbody>"),
+                                (d / "f.toml").write_text(_show_with_scene("m.xml"))),
+     "scene: MuJoCo refuses"),
+    ("MJCF MuJoCo refuses", lambda d: ((d / "m.xml").write_text(
+        '<mujoco><worldbody><geom type="box" size="1"/></worldbody></mujoco>'),
+        (d / "f.toml").write_text(_show_with_scene("m.xml"))), "size 1 must be positive in geom"),
+    ("shipped path climbing out", lambda d: (d / "f.toml").write_text(_show_with_scene("lyapmj:../x.xml")),
+     "scene: 'lyapmj:../x.xml' climbs out of the models shipped with lyapmj"),
+    ("shipped path to a folder", lambda d: (d / "f.toml").write_text(_show_with_scene("lyapmj:arm3")),
+     "scene: 'lyapmj:arm3' is a folder, not a model file"),
+]
+
+
+@pytest.mark.parametrize("what, make, says", BAD_FILES, ids=[c[0] for c in BAD_FILES])
+def test_a_bad_scenario_file_is_one_line(tmp_path, capsys, what, make, says):
+    make(tmp_path)
+    line = _refused(capsys, ["run", tmp_path / "f.toml", "--out", tmp_path / "out"], says, tmp_path / "out")
+    if what == "empty":
+        assert line.endswith("is empty")
+    if what.startswith("MJCF"):
+        assert str(tmp_path / "m.xml") in line              # MuJoCo's message, with the file
+
+
+BAD_VALUES = [
+    (["run", "arm-wall", "--set", "gains.alpha.theta1_dot=nan"], "gains.alpha.theta1_dot: must be finite, got nan"),
+    (["run", "arm-wall", "--set", "initial.q.theta1=-inf"], "initial.q.theta1: must be finite, got -inf"),
+    (["sweep", "arm-wall", "--vary", "gains.alpha.theta1_dot=nan:2:3"], "--vary gains.alpha.theta1_dot LO: must be finite"),
+    (["sweep", "arm-wall", "--vary", "gains.alpha.theta1_dot=1:inf:3"], "--vary gains.alpha.theta1_dot HI: must be finite"),
+    (["sweep", "arm-wall", "--sample", "initial.q.theta1=nan:1", "--samples", "2"],
+     "--sample initial.q.theta1 LO: must be finite"),
+    (["run", "arm-wall", "--duration", "0"], "--duration: must be finite and > 0, got '0'"),
+    (["run", "arm-wall", "--duration", "inf"], "--duration: must be finite and > 0, got 'inf'"),
+    (["validate", "--jobs", "0"], "--jobs: must be finite and > 0, got '0'"),
+    (["sweep", "arm-wall", "--vary", "gains.alpha.theta1_dot=1:2:2", "--chunk-size", "0"],
+     "--chunk-size: must be finite and > 0, got '0'"),
+    (["run", "arm-wall", "--video", "--video-size", "10x10"], "--video-size: each side from 16 to 4096, got '10x10'"),
+    (["run", "arm-wall", "--video", "--video-size", "640x"], "--video-size: expected WIDTHxHEIGHT, got '640x'"),
+    (["run", "arm-wall", "--set", "physics.timestep=0"], "physics.timestep: must be > 0, got 0"),
+    (["run", "arm-wall", "--set", "physics.timestep=-1e-3"], "physics.timestep: must be > 0, got -0.001"),
+    (["run", "arm-wall", "--set", "physics.mass_scale=0"], "physics.mass_scale: must be > 0, got 0"),
+    (["run", "arm-wall", "--set", "physics.friction_scale=-1"], "physics.friction_scale: must be >= 0, got -1"),
+    (["run", "arm-wall", "--set", "physics.servo_kv=0"], "physics.servo_kv: must be > 0, got 0"),
+    (["run", "arm-wall", "--set", "physics.noise_seed=1.5"], "physics.noise_seed: must be a whole number >= 0, got 1.5"),
+    (["run", "arm-wall", "--set", "physics.noise_seed=-1"], "physics.noise_seed: must be a whole number >= 0, got -1"),
+]
+
+
+@pytest.mark.parametrize("args, says", BAD_VALUES, ids=[" ".join(a[2:]) for a, _ in BAD_VALUES])
+def test_a_bad_value_is_one_line_naming_it(tmp_path, capsys, args, says):
+    _refused(capsys, [*args, "--out", tmp_path / "out"], says, tmp_path / "out")
+
+
+def test_friction_scale_zero_is_a_frictionless_model_not_a_mistake():
+    s = scenario.load("arm-wall", changes={"physics.friction_scale": 0})
+    assert s.physics.actuation.friction_scale == 0.0
+    assert not physics.Scene(s).model.geom_friction.any()
+
+
+# ------------------------------------------------------------- the output ----
+def test_an_out_that_is_a_file_or_a_dangling_link_is_refused(tmp_path, capsys):
+    f = tmp_path / "a-file"
+    f.write_text("mine")
+    _refused(capsys, ["run", "arm-wall", "--out", f / "sub"], "is not a folder", f / "sub")
+    _refused(capsys, ["run", "arm-wall", "--out", f], "is not a folder", tmp_path / "nothing")
+    assert f.read_text() == "mine"
+    link = tmp_path / "link"
+    link.symlink_to(tmp_path / "gone")
+    _refused(capsys, ["run", "arm-wall", "--out", link], "is a link to", tmp_path / "gone")
+
+
+def test_an_out_holding_another_commands_results_is_refused_and_left_as_it_was(tmp_path, capsys):
+    """A run refuses a folder with another scenario's run (or the same
+    scenario with other values set), a validation's report or a sweep; a
+    validation and a sweep refuse a run's folder."""
+    import json
+    out = tmp_path / "out"
+    (out / "physics").mkdir(parents=True)
+    theirs = {"scenario": "arm-rectangle", "variant": "thesis"}
+    (out / "physics" / "metrics.json").write_text(json.dumps(theirs))
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    for args in (["run", "arm-wall"], ["validate", "arm-wall"],
+                 ["sweep", "arm-wall", "--vary", "gains.alpha.theta1_dot=1:2:2"]):
+        rc, _, err = _cli(capsys, *args, "--out", out)
+        assert rc == 2 and "holds the run of arm-rectangle (thesis): choose another folder" in err, err
+    (out / "physics" / "metrics.json").write_text(json.dumps(dict(theirs, scenario="arm-wall",
+                                                                  changes={"gains.alpha.theta1_dot": 40})))
+    rc, _, err = _cli(capsys, "run", "arm-wall", "--out", out)
+    assert rc == 2 and "holds the run of arm-wall (thesis; set gains.alpha.theta1_dot=40)" in err
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
+    for marker, what in (("sweep.json", "a sweep"), ("report.json", "a validation report")):
+        other = tmp_path / marker
+        other.mkdir()
+        (other / marker).write_text("{}")
+        rc, _, err = _cli(capsys, "run", "arm-wall", "--out", other)
+        assert rc == 2 and f"holds {what}" in err
+
+
+def test_a_second_command_on_the_same_out_is_refused_while_the_first_writes(tmp_path, capsys):
+    from lyapmj import outdir
+    out = tmp_path / "out"
+    with outdir.lock(out):                   # another command holds it (flock: per open file, in any process)
+        rc, stdout, err = _cli(capsys, "run", "arm-wall", "--duration", "0.01", "--no-figures", "--out", out)
+        assert rc == 2 and stdout == "" and len(err.strip().splitlines()) == 1
+        assert f"is being written by another lyapmj command (process {__import__('os').getpid()})" in err
+        assert [p.name for p in out.iterdir()] == [outdir.LOCK]
+    rc, _, err = _cli(capsys, "run", "arm-wall", "--duration", "0.01", "--no-figures", "--no-search", "--out", out)
+    assert rc == 0, err                       # once it is let go
+
+
+def test_a_write_the_disk_refuses_is_one_line_and_leaves_no_file(tmp_path):
+    """The files a process may write capped at 20 kB (RLIMIT_FSIZE: writes
+    past it fail with EFBIG as on a full disk): one line, status 2, and no
+    result file in the folder, whole or half."""
+    import resource
+    import signal
+    import subprocess
+    import sys
+
+    def small_disk():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "lyapmj.cli", "run", "arm-wall", "--duration", "0.5", "--no-figures",
+                        "--no-search", "--quiet", "--out", str(out)], capture_output=True, text=True,
+                       preexec_fn=small_disk, timeout=600)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert lines[0].startswith(f"lyapmj: error: --out: cannot write {out}") and "File too large" in lines[0]
+    assert [p.name for p in out.iterdir()] == [".lyapmj.lock"]
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]          # no staging folder left beside it

@@ -4,6 +4,7 @@ import json
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 from helpers import lyapmj
 
@@ -16,11 +17,25 @@ REQUIRED = {"scenario", "variant", "engine", "duration", "target_reached", "fina
 PHYSICS_ONLY = {"accel_tracking_error", "max_deviation_from_kinematic"}
 
 
-def test_list_names_every_builtin_scenario():
+# the thesis's eight scenarios (chapters 2 to 6), by the names lyapmj gives them
+THESIS_SCENARIOS = ["arm-moving-obstacle", "arm-rectangle", "arm-wall", "carlike-1", "carlike-2", "diffdrive-1",
+                    "diffdrive-2", "dual-arm-bar"]
+
+
+def test_list_names_every_builtin_scenario_with_its_variants():
+    """Against the thesis's scenarios and the variant tables of the shipped
+    files themselves, read here with tomllib."""
+    import tomllib
+    from importlib import resources
     r = lyapmj("list")
     assert r.returncode == 0
     lines = r.stdout.strip().splitlines()
-    assert [ln.split()[0] for ln in lines] == scenario.builtin_names()
+    assert [ln.split()[0] for ln in lines] == THESIS_SCENARIOS
+    for ln, name in zip(lines, THESIS_SCENARIOS, strict=True):
+        data = tomllib.loads(resources.files("lyapmj.scenarios").joinpath(f"{name}.toml").read_text())
+        variants = [data.get("variant", "thesis"), *data.get("variants", {})]
+        assert ln.endswith(f"variants: {', '.join(variants)}]"), ln
+        assert data["title"] in ln and data["source"] in ln
 
 
 def test_run_writes_metrics_per_engine(tmp_path):
@@ -32,6 +47,13 @@ def test_run_writes_metrics_per_engine(tmp_path):
         assert m["engine"] == engine and m["scenario"] == "arm-wall" and m["variant"] == "thesis"
         assert m["duration"] == 0.2
         assert (PHYSICS_ONLY <= m.keys()) == (engine == "physics")
+        # the trajectory carries, per verdict judged along the run, its per-sample violations
+        tr = np.load(tmp_path / "o" / engine / "trajectory.npz")
+        masks = {k[len("violation_"):]: tr[k] for k in tr.files if k.startswith("violation_")}
+        assert set(masks) == {"completed", "V_non_increasing", "contact_free", "keeps_intended_contact"}
+        for k, x in masks.items():
+            assert x.dtype == bool and x.shape == tr["t"].shape
+            assert m["verdicts"][k]["violation_fraction"] == pytest.approx(x.mean())
 
 
 def test_run_a_variant(tmp_path):
@@ -77,7 +99,7 @@ def test_validate_writes_the_report(tmp_path):
     out = r.stdout.splitlines()
     assert out[-1] == f"wrote {tmp_path / 'report.md'} and {tmp_path / 'report.html'}"
     assert len(out) == len(report) + 2 and out[-2].startswith("(+ holds")
-    for line, m in zip(out, report):
+    for line, m in zip(out, report, strict=False):          # (the last two lines: the key, where)
         assert line.split()[:3] == [m["scenario"], m["variant"], m["engine"]]
         marks = dict((w[:-1], w[-1]) for w in line.split()[3:])
         for k, short in report_mod.SHORT.items():
@@ -221,3 +243,36 @@ def test_view_without_a_display_is_one_line(tmp_path):
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "needs a display" in lines[0], r.stderr
+
+
+def test_a_validation_killed_mid_way_leaves_nothing_that_looks_finished_and_a_rerun_completes(tmp_path):
+    """SIGKILL once the first run's files are in place: no report; every
+    result file there is whole; the rerun finishes every case."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "v"
+    args = [sys.executable, "-m", "lyapmj.cli", "validate", "arm-wall", "arm-rectangle", "dual-arm-bar", "--duration",
+            "0.3", "--no-search", "--no-figures", "--jobs", "1", "--quiet", "--out", str(out)]
+    p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    first = out / "arm-wall" / "thesis" / "physics" / "metrics.json"
+    deadline = time.time() + 300
+    while time.time() < deadline and not first.exists() and p.poll() is None:
+        time.sleep(0.005)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    assert first.exists()
+    assert not any((out / f).exists() for f in ("report.json", "report.md", "report.html"))
+    for f in out.rglob("metrics.json"):
+        if not any(part.startswith(".") for part in f.relative_to(out).parts):
+            json.loads(f.read_text())
+    for f in out.rglob("trajectory.npz"):
+        if not any(part.startswith(".") for part in f.relative_to(out).parts):
+            assert len(np.load(f)["t"]) > 0
+    r = subprocess.run(args, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    runs = json.loads((out / "report.json").read_text())
+    assert len(runs) == 2 * sum(len(scenario.variant_names(n)) for n in ("arm-wall", "arm-rectangle", "dual-arm-bar"))
+    assert not [p for p in out.rglob(".*.partial-*")]           # the killed run's staging cleared

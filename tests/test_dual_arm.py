@@ -79,3 +79,30 @@ def test_the_contact_free_verdict_names_the_closest_pair_that_is_not_held(both):
         pair, d = min(free.items(), key=lambda kv: kv[1])
         cell = verdict_rows(m)["contact-free"]
         assert cell.startswith("yes") and pair in cell and f"{d:.3g}" in cell
+
+
+def test_touching_is_not_holding(both):
+    """The thesis's V does not drive arm 2 along with the bar: in physics both
+    tips keep touching it while the bar slides out of their grips. The
+    contact verdict says touching; the verdict that the bar is held reads the
+    grips, and says no."""
+    p = both["thesis"]["physics"]
+    assert p["verdicts"]["keeps_intended_contact"]["ok"] is True
+    h = p["verdicts"]["holds_object"]
+    assert h["ok"] is False and h["value"] > p["holds"]["bar"]["tolerance"]
+    assert h["first_violation"] is not None and h["violation_fraction"] > 0.5
+    # MuJoCo's own measure of the same grips: each connect row is a component of a grip's gap
+    assert p["holds"]["bar"]["equality_violation_max"] <= h["value"] * (1 + 1e-9) + 1e-3
+    assert both["thesis"]["kinematic"]["verdicts"]["holds_object"]["ok"] is False
+    # the video's caption and the claims matrix say so
+    from lyapmj import render, report
+    assert "held-" in render.verdict_caption(p).split() and "contact+" in render.verdict_caption(p).split()
+    cols, rows = report.claims_matrix(list(both["thesis"].values()))
+    at = [label for label, _ in cols].index(report.VERDICT_WORDS["holds_object"][2])
+    assert [mark for mark, _, _ in rows[0][3][at]] == ["no", "no"]
+
+
+def test_the_cooperative_variant_holds_the_bar_in_both_engines(both):
+    for m in both["cooperative"].values():
+        h = m["verdicts"]["holds_object"]
+        assert h["ok"] is True and h["first_violation"] is None and h["violation_fraction"] == 0.0

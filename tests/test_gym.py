@@ -93,3 +93,36 @@ def test_rgb_array_is_the_video_view():
     img = g.render()
     assert img.shape == (120, 160, 3) and img.dtype == np.uint8 and img.std() > 0
     g.close()
+
+
+def test_the_cost_is_one_exactly_where_the_run_breaks_a_claim_a_state_can_break():
+    """The Safety-Gymnasium convention: info["cost"] 1 at a step whose state
+    breaks a claim (here: the bar slides out of the grips of the thesis's
+    dual arm), 0 elsewhere; step for step the masks of the same physics run
+    judged by lyapmj.metrics."""
+    from lyapmj import experiment, metrics
+    T = 0.3
+    g = gymnasium.make("lyapmj/dual-arm-bar", duration=T)
+    policy = lyapmj.policy("dual-arm-bar")
+    obs, _ = g.reset(seed=0)
+    costs, broken = [], []
+    while True:
+        obs, _, terminated, truncated, info = g.step(policy(obs))
+        assert info["cost"] in (0.0, 1.0) and info["cost"] == float(bool(info["violations"]))
+        costs.append(info["cost"])
+        broken.append(set(info["violations"]))
+        if terminated or truncated:
+            break
+    run = experiment.run("dual-arm-bar", engines=("physics",), duration=T, search=False, drift=False)
+    masks = run.trajectories["physics"].violations
+    want = np.any([masks[k] for k in metrics.STATE_CLAIMS if k in masks], axis=0)[1:]
+    assert len(costs) == len(want)
+    np.testing.assert_array_equal(costs, want.astype(float))
+    assert 0 < sum(costs) < len(costs) and all(b <= {"holds_object"} for b in broken)
+    # the arm on its wall breaks none
+    g = gymnasium.make("lyapmj/arm-wall", duration=0.05)
+    policy = lyapmj.policy("arm-wall")
+    obs, _ = g.reset(seed=0)
+    for _ in range(50):
+        obs, _, _, _, info = g.step(policy(obs))
+        assert info == {"cost": 0.0, "violations": []}

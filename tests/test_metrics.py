@@ -75,29 +75,25 @@ def test_fixed_step_headroom_is_the_least_margin_over_its_one_step_decrease():
     assert margin_headroom(Trajectory("kinematic", t, z, z, z, np.zeros(5), W), ("W1", "W2")) is None
 
 
-def test_every_verdict_is_decided_once_with_its_number():
-    """metrics.verdicts: every verdict of the report, ok true/false where it
-    applies and null where it does not, each agreeing with the number behind it."""
+def test_every_verdict_is_decided_once_in_one_shape():
+    """metrics.verdicts: every verdict of the report, each with its mark
+    (true, false, or null where it does not apply), its number, a detail, and
+    for the verdicts judged along the run when and how often they failed.
+    Each verdict both ways: tests/test_verdicts.py."""
     s = scenario.load("arm-wall")
     sc = physics.Scene(s)
     t = np.linspace(0, 1, 11)
     q = np.repeat(s.q0[None], 11, axis=0)
-    m = metrics.evaluate(sc, _traj(s, t, q))
-    V = m["verdicts"]
-    assert set(V) == set(metrics.VERDICTS)
-    assert all(set(v) == {"ok", "value", "detail"} and v["detail"] for v in V.values())
-    assert V["reaches_target"] == {"ok": False, "value": m["final_error"], "detail": V["reaches_target"]["detail"]}
-    assert V["time_to_target"]["ok"] is False and V["time_to_target"]["value"] is None      # never moved
-    assert V["V_non_increasing"]["ok"] is True and V["completed"]["ok"] is True
-    # the tip on the wall of Table 2.3 is intended: judged apart, here as touching or not
-    assert V["keeps_intended_contact"]["ok"] is (min(g["touching_fraction"] for g in
-                                                     m["intended_contacts"].values()) >= metrics.KEPT)
-    assert V["no_side_slip"]["ok"] is None and V["stays_upright"]["ok"] is None        # an arm: no platform
-    # a claimed time is met by settling within ABOUT of it, not after
-    m2 = dict(m, convergence_time=metrics.ABOUT * 2.0 + 0.1, claimed_time=2.0)
-    assert metrics.verdicts(m2)["time_to_target"]["ok"] is False
-    m2["convergence_time"] = metrics.ABOUT * 2.0
-    assert metrics.verdicts(m2)["time_to_target"]["ok"] is True
+    V = metrics.evaluate(sc, _traj(s, t, q))["verdicts"]
+    assert tuple(V) == metrics.VERDICTS
+    assert set(metrics.ALONG_THE_RUN) < set(metrics.VERDICTS)
+    for k, v in V.items():
+        assert set(v) == {"ok", "value", "detail", "first_violation", "violation_fraction"} and v["detail"], k
+        assert v["ok"] in (True, False, None)
+    # the arm never moved: the tip is where it started, its distance to the target stands
+    tip = s.robot.positions(s.q0[None])[0, s.robot.point_names.index(s.controlled_point)]
+    assert V["reaches_target"]["ok"] is False
+    assert V["reaches_target"]["value"] == pytest.approx(float(np.hypot(*(tip - s.target))), rel=1e-12)
 
 
 @pytest.mark.parametrize("name, variant", [("arm-wall", None), ("dual-arm-bar", "cooperative"), ("carlike-1", "wheeled")])

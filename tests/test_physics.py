@@ -163,7 +163,8 @@ def test_runs_stepped_together_in_a_batch_are_the_runs_alone(name, variant, runs
     ss = [_changed(name, variant, ch) for ch in runs]
     T = 0.6
     together = physics.simulate_batch(ss, T)
-    for s, b in zip(ss, together):
+    assert len(together) == len(ss)
+    for s, b in zip(ss, together, strict=True):
         a = physics.simulate(s, T)
         for f in ("t", "q", "v", "u", "V", "W", "clearance"):
             np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)

@@ -95,10 +95,37 @@ def test_the_verdict_sentence_sorts_each_claim_by_the_engines_it_holds_in():
     assert report.verdict_sentence([_run("kinematic")]) == "No claim applies."
 
 
+def test_the_report_shows_every_verdict_of_metrics():
+    """Pinned to metrics.VERDICTS: a verdict added there and not to the
+    report (its column, its mark, its claim) fails here."""
+    from lyapmj import metrics
+    assert tuple(report.VERDICT_WORDS) == metrics.VERDICTS
+    assert all(len(w) == 4 and all(w) for w in report.VERDICT_WORDS.values())
+    assert [k for k, _, _ in report.CLAIMS] == list(metrics.VERDICTS)
+    assert list(report.SHORT) == list(metrics.VERDICTS) and len(set(report.SHORT.values())) == len(report.SHORT)
+
+
 def test_the_details_keep_every_verdict_of_every_run(validated):
+    """Each cell: the run's mark (yes, **no**, or a dash where the verdict
+    does not apply), then the verdict's own detail."""
+    from lyapmj import metrics
     runs = json.loads((validated / "report.json").read_text())
     details = (validated / "report.md").read_text().split("\n## Details\n")[1]
-    table = [_cells(ln) for ln in details.split("\n### ")[0].splitlines() if ln.startswith("|")][2:]
+    table = [_cells(ln) for ln in details.split("\n### ")[0].splitlines() if ln.startswith("|")]
+    header, table = table[0], table[2:]
+    assert header == ["scenario", "variant", "engine", *(report.VERDICT_WORDS[k][0] for k in metrics.VERDICTS),
+                      "drift from kinematic", "accel tracking"]
     assert [r[:3] for r in table] == [[m["scenario"], m["variant"], m["engine"]] for m in runs]
-    for r, m in zip(table, runs):
-        assert r[3:] == [c.replace("|", "\\|") for c in report.verdict_rows(m).values()]
+    for r, m in zip(table, runs, strict=True):
+        cells = dict(zip(metrics.VERDICTS, r[3:3 + len(metrics.VERDICTS)], strict=True))
+        for k, cell in cells.items():
+            v = m["verdicts"][k]
+            detail = v["detail"].replace("|", "\\|")
+            if k == "completed":
+                assert cell == detail
+            elif v["ok"] is None:
+                assert cell == (detail if v["detail"].startswith("undecided") else "—"), (k, cell)
+            else:
+                assert cell == f"{'yes' if v['ok'] else '**no**'} ({detail})", (k, cell)
+        drift = m.get("max_deviation_from_kinematic")
+        assert r[-2] == ("—" if drift is None else f"{drift:.3g}")

@@ -11,7 +11,7 @@ import pyarrow.parquet as pq
 import pytest
 from helpers import lyapmj
 
-from lyapmj import ArgumentError, experiment, scenario, sweep
+from lyapmj import ArgumentError, experiment, metrics, scenario, sweep
 
 
 def _spec(**kw):
@@ -63,10 +63,17 @@ def test_a_row_is_the_run_with_those_values_set(tmp_path, name, variant, axis):
     rows = pq.read_table(sweep.run(s, tmp_path, chunk_size=1)).to_pylist()
     i = int(np.random.default_rng(len(name)).integers(s.n_runs))
     res = experiment.run(scenario.load(name, variant, changes=s.point(i)), duration=0.1, search=False)
-    for r in (r for r in rows if r["run"] == i):
+    assert len(rows) == 2 * s.n_runs and [r["run"] for r in rows] == [k for k in range(s.n_runs) for _ in "ab"]
+    mine = [r for r in rows if r["run"] == i]
+    assert [r["engine"] for r in mine] == ["kinematic", "physics"]
+    for r in mine:
         m = res.metrics[r["engine"]]
         assert r["final_error"] == m["final_error"] and r["time_end"] == m["time_end"]
         assert all(r[k] == m["verdicts"][k]["ok"] for k in sweep.VERDICT_COLUMNS)
+        for k in metrics.ALONG_THE_RUN:
+            v = m["verdicts"][k]
+            assert (r[f"{k}_first_violation"], r[f"{k}_violation_fraction"]) == (v["first_violation"],
+                                                                                v["violation_fraction"])
 
 
 def test_the_command_line_run_set_gives_the_row(tmp_path):
@@ -248,3 +255,55 @@ set = { "gains.alpha.theta2_dot" = 70 }
     (tmp_path / "bad.toml").write_text(text.replace("duration = 0.05", "colour = 1"))
     bad = lyapmj("sweep", str(tmp_path / "bad.toml"), "--out", str(tmp_path / "bad"))
     assert bad.returncode == 2 and "sweep.colour: unknown key" in bad.stderr and not (tmp_path / "bad").exists()
+
+
+def test_the_failure_rate_of_each_claim_counts_the_runs_it_was_decided_in():
+    """Ten runs: contact-free failed in 3 of them, with 20 % of their samples
+    in violation each; stays upright decided in none (an arm)."""
+    from lyapmj import sweep_report
+    rows = [{k: None for k in metrics.VERDICTS} | {"contact_free": i >= 3,
+                                                   "contact_free_violation_fraction": 0.2 if i < 3 else 0.0,
+                                                   "completed": True, "completed_violation_fraction": 0.0}
+            for i in range(10)]
+    got = {f["verdict"]: f for f in sweep_report.failure_rates(rows)}
+    assert set(got) == {"completed", "contact_free"}
+    cf = got["contact_free"]
+    assert (cf["runs"], cf["failed"], cf["rate"]) == (10, 3, 0.3)
+    assert (cf["low"], cf["high"]) == sweep_report.wilson(3, 10)
+    assert cf["violation_fraction_mean"] == pytest.approx(0.06)
+    assert got["completed"]["failed"] == 0 and got["completed"]["low"] == 0.0
+
+
+def test_a_worker_killed_mid_sweep_has_its_chunk_run_again_once(tmp_path):
+    """A Dask worker dies while running chunk 1: the scheduler runs that chunk
+    again elsewhere, the table equals the sweep run locally, and no run has a
+    row twice."""
+    import distributed
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class KillOnce(WorkerPlugin):
+        """Kills its worker's process (no clean-up, as SIGKILL or a lost
+        machine would) when the task of chunk ``chunk`` starts executing
+        there, once across the cluster (the marker file says it did)."""
+
+        def __init__(self, chunk, marker):
+            self.chunk, self.marker = chunk, str(marker)
+
+        def transition(self, key, start, finish, **kw):
+            if finish == "executing" and str(key).endswith(f"chunk-{self.chunk:05d}"):
+                try:
+                    os.close(os.open(self.marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+                except FileExistsError:
+                    return
+                os._exit(1)
+
+    s = _spec()
+    local = pq.read_table(sweep.run(s, tmp_path / "local", chunk_size=2))
+    marker = tmp_path / "killed"
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cl, distributed.Client(cl) as client:
+        client.register_plugin(KillOnce(1, marker))
+        remote = pq.read_table(sweep.run(s, tmp_path / "dask", chunk_size=2, dask=cl.scheduler_address))
+    assert marker.exists()                              # a worker did die on chunk 1
+    assert remote["run"].to_pylist() == local["run"].to_pylist() == sorted(local["run"].to_pylist())
+    assert remote.num_rows == s.n_runs and remote.equals(local)
