@@ -39,7 +39,7 @@ def _positive(kind):
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
         if not (math.isfinite(val) and val > 0):
-            raise argparse.ArgumentTypeError(f"must be finite and > 0, got {text!r}")
+            raise argparse.ArgumentTypeError(f"must be {'>= 1' if kind is int else 'finite and > 0'}, got {text!r}")
         return val
     return parse
 

@@ -211,7 +211,7 @@ def lyapunov_metrics(s, traj, masks=None) -> dict:
     masks["completed"] = outside_domain(traj.W, traj.V) | (traj.t >= (np.inf if end is None else end))
     masks["V_non_increasing"] = V_rises(traj.V)
     return {"V_initial": float(traj.V[0]), "V_final": float(traj.V[np.isfinite(traj.V)][-1]),
-            "V_monotone": _running_rise(traj.V) <= V_RISE_TOL * max(abs(float(traj.V[0])), 1.0),
+            "V_monotone": not masks["V_non_increasing"].any(),
             "V_max_increase": _running_rise(traj.V), "left_domain": traj.left_domain, "diverged": traj.diverged,
             "min_margin": {n: float(finite_W[:, i].min()) for i, n in enumerate(s.potential.names)},
             "margin_headroom": margin_headroom(traj, s.potential.names)}
@@ -234,7 +234,7 @@ def contact_metrics(scene, traj, masks=None) -> dict:
     if scene.intended.any():
         masks["keeps_intended_contact"] = np.any(dist[:, scene.intended] > TOUCH, axis=1)
     return {"min_clearance": {n: float(dist[:, j].min()) for j, n in enumerate(scene.pair_names)},
-            "contact_free": not any(not c["intended"] for c in contacts), "contacts": contacts,
+            "contact_free": not masks["contact_free"].any(), "contacts": contacts,
             # For a contact the scenario intends (the tip on the wall of Table 2.3):
             # how far the pair ever separates, and for what share of the run it touches.
             "intended_contacts": {n: {"max_gap": float(dist[:, j].max()),
