@@ -1,4 +1,4 @@
-"""lyapmj list | show SCENARIO | run SCENARIO | validate | view SCENARIO.
+"""lyapmj list | show SCENARIO | run SCENARIO | validate | sweep SCENARIO | view SCENARIO.
 
 Exit status 0 when the runs completed, whatever the verdicts; otherwise one
 line on stderr and status 2, with nothing half-written."""
@@ -99,44 +99,60 @@ class _Steps:
             self.bar.close()
 
 
+def _scenario_arg(p, variant_help="one of the scenario's variants (default: its own, 'thesis')"):
+    p.add_argument("scenario", help="a built-in name or a .toml file")
+    p.add_argument("--variant", default=None, help=variant_help)
+
+
+def _run_options(p, *, out_help, figures_help, duration_help="time units (default: the scenario's)"):
+    """The options every command that runs has: duration, output, figures, progress."""
+    p.add_argument("--duration", type=_duration, default=None, help=duration_help)
+    p.add_argument("--out", default=None, help=out_help)
+    p.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True, help=figures_help)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _search_option(p):
+    p.add_argument("--search", action=argparse.BooleanOptionalAction, default=True,
+                   help="where a target is not reached, search for a motion that reaches it (default: yes)")
+
+
+def _jobs_option(p, what):
+    p.add_argument("--jobs", type=_count, default=os.cpu_count() or 1, help=f"{what} (default: one per core)")
+
+
 def _parser():
     p = _Parser(prog="lyapmj", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
     sub.add_parser("list", help="the built-in scenarios, one line each")
     sh = sub.add_parser("show", help="print a built-in scenario as a file to start from")
     sh.add_argument("scenario", help="a built-in name (see lyapmj list)")
+
     r = sub.add_parser("run", help="run one scenario")
-    r.add_argument("scenario", help="a built-in name or a .toml file")
-    r.add_argument("--variant", default=None, help="one of the scenario's variants (default: its own, 'thesis')")
+    _scenario_arg(r)
     r.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                    help="change one value of the scenario, by its key path as `lyapmj show` prints the file "
                         "(initial.q.theta1=pi/3, gains.alpha.theta1_dot=50, avoid[16].beta=1e-3); repeatable")
     r.add_argument("--engine", choices=["kinematic", "physics", "both"], default="both")
-    r.add_argument("--duration", type=_duration, default=None, help="time units (default: the scenario's)")
-    r.add_argument("--out", default=None, help="output folder (default: results/SCENARIO/VARIANT)")
-    r.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
-                   help="write the figures (PNG and SVG) of the run (default: yes)")
+    _run_options(r, out_help="output folder (default: results/SCENARIO/VARIANT)",
+                 figures_help="write the figures (PNG and SVG) of the run (default: yes)")
     _video_options(r)
-    r.add_argument("--search", action=argparse.BooleanOptionalAction, default=True,
-                   help="if the target is not reached, search for a motion that reaches it (default: yes)")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    _search_option(r)
+
     v = sub.add_parser("validate", help="every built-in scenario, every variant, both engines")
     v.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="built-in names (default: all of them)")
-    v.add_argument("--out", default="results", help="output folder (default: results)")
-    v.add_argument("--jobs", type=_count, default=os.cpu_count() or 1,
-                   help="runs in parallel processes (default: one per core)")
-    v.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
-                   help="write the figures of every run (default: yes)")
+    _run_options(v, out_help="output folder (default: results)", figures_help="write the figures of every run "
+                 "(default: yes)", duration_help="override every scenario's duration (a quick check; verdicts "
+                 "then judge that span)")
+    _jobs_option(v, "runs in parallel processes")
     _video_options(v)
-    v.add_argument("--search", action=argparse.BooleanOptionalAction, default=True,
-                   help="where a target is not reached, search for a motion that reaches it (default: yes)")
-    v.add_argument("--quiet", action="store_true", help="no progress bar")
+    _search_option(v)
     v.add_argument("--json", action="store_true", help="print report.json's rows (for scripts) instead of a line per run")
     v.add_argument("--standalone", action="store_true",
                    help="report.html as one file, figures and videos inside it (default: linked beside it)")
+
     sw = sub.add_parser("sweep", help="one scenario over a grid or a random sample of changed values")
-    sw.add_argument("scenario", help="a built-in name or a .toml file")
-    sw.add_argument("--variant", default=None, help="one of the scenario's variants (default: its own)")
+    _scenario_arg(sw, "one of the scenario's variants (default: its own)")
     sw.add_argument("--vary", action="append", default=[], metavar="PATH=LO:HI:N",
                     help="a grid axis over a key path (initial.q.theta1=-1:1:21); the axes' product is run")
     sw.add_argument("--sample", action="append", default=[], metavar="PATH=LO:HI",
@@ -147,23 +163,18 @@ def _parser():
     sw.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
     sw.add_argument("--engine", choices=["kinematic", "physics", "both"], default=None,
                     help="(default physics; the file's [sweep] table may say otherwise)")
-    sw.add_argument("--duration", type=_duration, default=None, help="time units (default: the scenario's)")
-    sw.add_argument("--out", default=None, help="output folder (default: results/sweeps/SCENARIO-VARIANT)")
-    sw.add_argument("--jobs", type=_count, default=os.cpu_count() or 1, help="worker processes (default: one per core)")
+    _run_options(sw, out_help="output folder (default: results/sweeps/SCENARIO-VARIANT)",
+                 figures_help="write the maps, shares and report.md, report.html (default: yes)")
+    _jobs_option(sw, "worker processes")
     sw.add_argument("--chunk-size", type=_count, default=None, help="runs per chunk file (default 16)")
     sw.add_argument("--resume", action="store_true", help="finish an interrupted sweep in the same --out")
     sw.add_argument("--batch", action="store_true",
                     help="step each chunk's physics runs together in mujoco.batch.Batch (the same table)")
     sw.add_argument("--dask", default=None, metavar="ADDRESS",
                     help="send the chunks to a dask.distributed scheduler (tcp://host:8786) instead of --jobs")
-    sw.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
-                    help="write the maps, shares and report.md, report.html (default: yes)")
-    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+
     w = sub.add_parser("view", help="dm_control's interactive viewer with the controller running (needs a display)")
-    w.add_argument("scenario", help="a built-in name or a .toml file")
-    w.add_argument("--variant", default=None, help="one of the scenario's variants")
-    v.add_argument("--duration", type=_duration, default=None,
-                   help="override every scenario's duration (a quick check; verdicts then judge that span)")
+    _scenario_arg(w, "one of the scenario's variants")
     return p
 
 
@@ -176,90 +187,118 @@ def _digest(changes: dict) -> str:
 WRITE_FAILURES = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EIO}
 
 
+def cmd_list(args) -> int:
+    for name in builtin_names():
+        s = load(name)
+        print(f"{name:22s} {s.title}  [{s.source}; variants: {', '.join(variant_names(name))}]")
+    return 0
+
+
+def cmd_show(args) -> int:
+    print(show(args.scenario), end="")
+    return 0
+
+
+def cmd_view(args) -> int:
+    s = load(args.scenario, args.variant)      # a bad file is refused before any window
+    try:
+        from . import env
+    except ImportError as e:
+        raise UsageError(f"view: {str(e).splitlines()[0]}") from None
+    env.view(s)
+    return 0
+
+
+def cmd_run(args) -> int:
+    from . import experiment, report
+    changes = dict(parse_assignment(a) for a in args.set)
+    s = load(args.scenario, args.variant, changes=changes)
+    # a changed scenario does not overwrite the published one's results
+    out = Path(args.out or Path("results") / s.name / (s.variant + (f"-set-{_digest(changes)}" if changes else "")))
+    outdir.check(out, "run", outdir.run_key(s))
+    video = _video(args)
+    engines = experiment.ENGINES if args.engine == "both" else (args.engine,)
+    with outdir.lock(out), _Steps(not args.quiet and sys.stderr.isatty(), 2) as bar:
+        res = experiment.run(s, engines, args.duration, search=args.search)
+        bar.step("writing" + (", figures" if args.figures else "") + (", video" if video else ""))
+        experiment.write_result(res, out, figures=args.figures, video=video)
+        bar.step("done")
+    for e, m in res.metrics.items():
+        print(f"{s.name} ({s.variant}) [{e}] " + "; ".join(f"{k}: {v}" for k, v in report.verdict_rows(m).items()))
+    print(f"wrote {out}")
+    return 0
+
+
+def _sweep_spec(args):
+    """The sweep the command line asks for: its axes and values, over the
+    file's own [sweep] table where the command line gives no axis."""
+    from . import sweep
+    kw = sweep.from_file(args.scenario, args.variant) if not (args.vary or args.sample) else {}
+    given = {"vary": tuple(sweep.parse_axis(a, "--vary") for a in args.vary),
+             "sample": tuple(sweep.parse_axis(a, "--sample") for a in args.sample),
+             "samples": args.samples, "seed": args.seed, "engine": args.engine, "duration": args.duration,
+             "fixed": dict(parse_assignment(a) for a in args.set)}
+    kw.update({k: v for k, v in given.items() if v not in (None, (), {})})
+    spec = sweep.Spec(args.scenario, args.variant, **kw)
+    spec.check()
+    return spec
+
+
+def cmd_sweep(args) -> int:
+    from . import sweep
+    if args.scenario.endswith(".toml"):
+        # a file by its absolute path: workers (and a --resume from elsewhere) find it
+        args.scenario = str(Path(args.scenario).resolve())
+    spec = _sweep_spec(args)
+    s = load(args.scenario, args.variant, changes=spec.fixed)
+    out = Path(args.out or Path("results") / "sweeps" / f"{s.name}-{s.variant}")
+    outdir.check(out, "sweep")
+    with outdir.lock(out):
+        table = sweep.run(spec, out, jobs=args.jobs, chunk_size=args.chunk_size or sweep.CHUNK_SIZE,
+                          resume=args.resume, progress=not args.quiet and sys.stderr.isatty(), dask=args.dask,
+                          batch=args.batch)
+        if args.figures:
+            from . import sweep_report
+            sweep_report.write(out, table)
+    print(sweep.summary(table))
+    print(f"wrote {table}" + (f" and {out / 'report.md'}" if args.figures else ""))
+    return 0
+
+
+def cmd_validate(args) -> int:
+    from . import experiment, report
+    out = Path(args.out or "results")
+    known = builtin_names()
+    for n in args.scenarios:
+        if n not in known:
+            raise UsageError(f"validate: unknown scenario {n!r} (built-in: {', '.join(known)})")
+    all_m = experiment.validate(out, args.scenarios or None, duration=args.duration, jobs=args.jobs,
+                                search=args.search, figures=args.figures, video=_video(args),
+                                standalone=args.standalone, progress=not args.quiet and sys.stderr.isatty())
+    if args.json:
+        print(json.dumps(experiment.jsonable(all_m), indent=2))
+    else:
+        print(report.summary(all_m))
+        print(f"wrote {out / 'report.md'} and {out / 'report.html'}")
+    return 0
+
+
+COMMANDS = {"list": cmd_list, "show": cmd_show, "view": cmd_view, "run": cmd_run, "sweep": cmd_sweep,
+            "validate": cmd_validate}
+
+
 def main(argv=None) -> int:
     try:
         # MuJoCo probes its OpenGL backend (MUJOCO_GL) when imported; a broken
         # one fails there, and deserves one line, not a traceback.
-        from . import experiment, report
+        from . import experiment  # noqa: F401
     except Exception as e:  # noqa: BLE001
         print(f"lyapmj: error: cannot import MuJoCo (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}): "
               f"{type(e).__name__}: {e}", file=sys.stderr)
         return 2
     try:
         args = _parser().parse_args(argv)
-        if args.cmd == "list":
-            for name in builtin_names():
-                s = load(name)
-                variants = ", ".join(variant_names(name))
-                print(f"{name:22s} {s.title}  [{s.source}; variants: {variants}]")
-            return 0
-        if args.cmd == "view":
-            s = load(args.scenario, args.variant)      # a bad file is refused before any window
-            try:
-                from . import env
-            except ImportError as e:
-                raise UsageError(f"view: {str(e).splitlines()[0]}") from None
-            env.view(s)
-            return 0
-        if args.cmd == "show":
-            print(show(args.scenario), end="")
-            return 0
-        if args.cmd == "run":
-            changes = dict(parse_assignment(a) for a in args.set)
-            s = load(args.scenario, args.variant, changes=changes)
-            # a changed scenario does not overwrite the published one's results
-            out = Path(args.out or Path("results") / s.name / (s.variant + (f"-set-{_digest(changes)}" if changes
-                                                                            else "")))
-            outdir.check(out, "run", outdir.run_key(s))
-            video = _video(args)
-            engines = experiment.ENGINES if args.engine == "both" else (args.engine,)
-            with outdir.lock(out), _Steps(not args.quiet and sys.stderr.isatty(), 2) as bar:
-                res = experiment.run(s, engines, args.duration, search=args.search)
-                bar.step("writing" + (", figures" if args.figures else "") + (", video" if video else ""))
-                experiment.write_result(res, out, figures=args.figures, video=video)
-                bar.step("done")
-            for e, m in res.metrics.items():
-                print(f"{s.name} ({s.variant}) [{e}] "
-                      + "; ".join(f"{k}: {v}" for k, v in report.verdict_rows(m).items()))
-            print(f"wrote {out}")
-            return 0
-        if args.cmd == "sweep":
-            from . import sweep
-            if args.scenario.endswith(".toml"):
-                # a file by its absolute path: workers (and a --resume from elsewhere) find it
-                args.scenario = str(Path(args.scenario).resolve())
-            # the file's own [sweep] table, where the command line gives no axis
-            kw = sweep.from_file(args.scenario, args.variant) if not (args.vary or args.sample) else {}
-            given = {"vary": tuple(sweep.parse_axis(a, "--vary") for a in args.vary),
-                     "sample": tuple(sweep.parse_axis(a, "--sample") for a in args.sample),
-                     "samples": args.samples, "seed": args.seed, "engine": args.engine, "duration": args.duration,
-                     "fixed": dict(parse_assignment(a) for a in args.set)}
-            kw.update({k: v for k, v in given.items() if v not in (None, (), {})})
-            spec = sweep.Spec(args.scenario, args.variant, **kw)
-            spec.check()
-            s = load(args.scenario, args.variant, changes=spec.fixed)
-            out = Path(args.out or Path("results") / "sweeps" / f"{s.name}-{s.variant}")
-            outdir.check(out, "sweep")
-            with outdir.lock(out):
-                table = sweep.run(spec, out, jobs=args.jobs, chunk_size=args.chunk_size or sweep.CHUNK_SIZE,
-                                  resume=args.resume, progress=not args.quiet and sys.stderr.isatty(),
-                                  dask=args.dask, batch=args.batch)
-                if args.figures:
-                    from . import sweep_report
-                    sweep_report.write(out, table)
-            print(sweep.summary(table))
-            print(f"wrote {table}" + (f" and {out / 'report.md'}" if args.figures else ""))
-            return 0
-        if args.cmd == "validate":
-            out = Path(args.out)
-            known = builtin_names()
-            for n in args.scenarios:
-                if n not in known:
-                    raise UsageError(f"validate: unknown scenario {n!r} (built-in: {', '.join(known)})")
-            outdir.check(out, "validate")
-            video = _video(args)
-            with outdir.lock(out):
-                return _validate(args, out, video, experiment, report)
+        return COMMANDS[args.cmd](args)
     except (UsageError, LyapmjError) as e:      # bad input; anything else is a bug: its traceback
         print(f"lyapmj: error: {e}", file=sys.stderr)
         return 2
@@ -272,50 +311,6 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("lyapmj: interrupted", file=sys.stderr)
         return 130
-    return 2
-
-
-def _validate(args, out, video, experiment, report) -> int:
-    """``lyapmj validate``: every case run (in processes), its files written,
-    then the report. The report of an earlier validation in ``out`` goes
-    first: killed mid-way, this one leaves no report that looks finished."""
-    for f in ("report.json", "report.md", "report.html"):
-        (out / f).unlink(missing_ok=True)
-    # each process writes its own runs' files and figures; videos are
-    # rendered here, one renderer in one process
-    results = experiment.run_many(experiment.all_cases(args.scenarios or None), duration=args.duration,
-                                  jobs=args.jobs, search=args.search,
-                                  progress=not args.quiet and sys.stderr.isatty(),
-                                  out=out, figures=args.figures)
-    all_m, assets = [], {}
-    for res in results:
-        sub = out / res.scenario.name / res.scenario.variant
-        files = list(res.files)
-        if video is not None:
-            from . import render
-            files.append(Path(render.video(res, sub / "physics" / "video.mp4", **video)["path"]))
-        all_m += [res.metrics[e] for e in experiment.ENGINES]
-        rel = [str(f.relative_to(out)) for f in files]
-        assets[(res.scenario.name, res.scenario.variant)] = {
-            "figures": [f for f in rel if not f.endswith(".mp4")],
-            "videos": [f for f in rel if f.endswith(".mp4")]}
-    compare = {}
-    if args.figures:
-        from . import figures
-        for name, _, _ in report.comparison(all_m):
-            runs = [r for r in results if r.scenario.name == name]
-            compare[name] = [str(f.relative_to(out)) for f in
-                             figures.clearance_variants(runs, out / name / "figures")]
-    experiment.write_atomic(out / "report.json", json.dumps(experiment.jsonable(all_m), indent=2) + "\n")
-    md = report.markdown(all_m, assets, compare)
-    experiment.write_atomic(out / "report.md", md)
-    experiment.write_atomic(out / "report.html", report.html(all_m, assets, out, compare, args.standalone))
-    if args.json:
-        print(json.dumps(experiment.jsonable(all_m), indent=2))
-    else:
-        print(report.summary(all_m))
-        print(f"wrote {out / 'report.md'} and {out / 'report.html'}")
-    return 0
 
 
 if __name__ == "__main__":

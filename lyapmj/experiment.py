@@ -125,6 +125,58 @@ def _run_case(case, duration, search=True, out=None, figures=True):
     return res
 
 
+def validate(out: str | Path = "results", names=None, *, duration=None, jobs=1, search=True, figures=True,
+             video: dict | None = None, standalone=False, progress=False) -> list[dict]:
+    """``lyapmj validate``: every built-in scenario (or those ``names``) in
+    every variant and both engines, each run's files under
+    ``out/<scenario>/<variant>/`` (written by the ``jobs`` processes that run
+    them), with ``video`` (render.video's options) a video of every physics
+    run, the figures comparing a scenario's variants, then report.json,
+    report.md and report.html. Returns every run's metrics, in the report's
+    order. The report of an earlier validation in ``out`` goes first: killed
+    mid-way, this one leaves no report that looks finished."""
+    from . import outdir, report
+    out = Path(out)
+    outdir.check(out, "validate")
+    if video is not None:
+        from .render import check
+        check()                                  # before anything runs
+    with outdir.lock(out):
+        for f in ("report.json", "report.md", "report.html"):
+            (out / f).unlink(missing_ok=True)
+        results = run_many(all_cases(names), duration=duration, jobs=jobs, search=search, progress=progress,
+                           out=out, figures=figures)
+        all_m = [res.metrics[e] for res in results for e in ENGINES]
+        assets = {(res.scenario.name, res.scenario.variant): _assets(res, out, video) for res in results}
+        compare = _comparison_figures(results, all_m, out) if figures else {}
+        write_atomic(out / "report.json", json.dumps(jsonable(all_m), indent=2) + "\n")
+        write_atomic(out / "report.md", report.markdown(all_m, assets, compare))
+        write_atomic(out / "report.html", report.html(all_m, assets, out, compare, standalone))
+    return all_m
+
+
+def _assets(res: Result, out: Path, video: dict | None) -> dict:
+    """One case's figures and (rendered here, one renderer in one process)
+    video, as paths relative to the report."""
+    files = list(res.files)
+    if video is not None:
+        from . import render
+        sub = out / res.scenario.name / res.scenario.variant
+        files.append(Path(render.video(res, sub / "physics" / "video.mp4", **video)["path"]))
+    rel = [str(f.relative_to(out)) for f in files]
+    return {"figures": [f for f in rel if not f.endswith(".mp4")], "videos": [f for f in rel if f.endswith(".mp4")]}
+
+
+def _comparison_figures(results, all_m, out: Path) -> dict:
+    """Per scenario with several variants to compare: its clearance figures."""
+    from . import figures, report
+    compare = {}
+    for name, _, _ in report.comparison(all_m):
+        runs = [r for r in results if r.scenario.name == name]
+        compare[name] = [str(f.relative_to(out)) for f in figures.clearance_variants(runs, out / name / "figures")]
+    return compare
+
+
 def all_cases(names=None):
     """Every built-in scenario in every variant it defines."""
     return [(n, v) for n in (names or builtin_names()) for v in variant_names(n)]

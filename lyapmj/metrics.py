@@ -321,6 +321,90 @@ def least_clearance(m: dict):
     return min(judged.items(), key=lambda kv: kv[1]) if judged else (None, None)
 
 
+# Each verdict decided from the run's metrics m by one function: (ok, value,
+# detail), ok None where it does not apply.
+def _completed(m):
+    ld, dv = m["left_domain"], m["diverged"]
+    return m["completed"], m["time_end"], ("completed" if m["completed"] else
+                                           f"left D(V) at t = {_g(ld['time'])} ({ld['term']})" if ld
+                                           else f"diverged at t = {_g(dv['time'])}")
+
+
+def _reaches_target(m):
+    return m["target_reached"], m["final_error"], f"error {_g(m['final_error'])}, tol {_g(m['tolerance'])}"
+
+
+def _time_to_target(m):
+    conv, claimed = m["convergence_time"], m.get("claimed_time")
+    return (conv is not None and (claimed is None or conv <= ABOUT * claimed), conv,
+            f"never, claimed ~{_g(claimed)}" if conv is None else f"{_g(conv)}, claimed ~{_g(claimed)}")
+
+
+def _V_non_increasing(m):
+    return m["V_monotone"], m["V_max_increase"], f"max rise {_g(m['V_max_increase'])}"
+
+
+def _contact_free(m):
+    pair, worst = least_clearance(m)
+    return m["contact_free"], worst, f"min clearance {_g(worst)} at {pair or '—'}"
+
+
+def _keeps_intended_contact(m):
+    intended = m.get("intended_contacts") or {}
+    if not intended:
+        return None, None, "no intended contact"
+    return (all(g["touching_fraction"] >= KEPT for g in intended.values()),
+            min(g["touching_fraction"] for g in intended.values()),
+            "; ".join(f"{p}: touching {100 * g['touching_fraction']:.3g} % of the run, gap up to {_g(g['max_gap'])}"
+                      for p, g in intended.items()))
+
+
+def _holds_object(m):
+    holds = m.get("holds") or {}
+    if not holds:
+        return None, None, "nothing held"
+    name, h = max(holds.items(), key=lambda kv: kv[1]["grip_error_max"] / kv[1]["tolerance"])
+    beyond = (f", beyond from t = {_g(h['beyond_from'])} for {100 * h['beyond_fraction']:.3g} % of the run"
+              if h["beyond_from"] is not None else "")
+    mj = (f"; MuJoCo's equality violation up to {_g(h['equality_violation_max'])}"
+          if "equality_violation_max" in h else "")
+    return (all(g["grip_error_max"] <= g["tolerance"] for g in holds.values()), h["grip_error_max"],
+            f"{name}: {h['worst_grip']} up to {_g(h['grip_error_max'])} from its grip, tol {_g(h['tolerance'])}"
+            + beyond + mj)
+
+
+def _u_converged(m):
+    return m["u_converged"], m["u_tail_max"], f"max |u| over the last 10 %: {_g(m['u_tail_max'])}"
+
+
+def _no_side_slip(m):
+    if "lateral_slip_max" not in m:
+        return None, None, "no platform"
+    return (m["lateral_slip_max"] <= SLIP * max(m["platform_speed_max"], 1e-300), m["lateral_slip_max"],
+            f"lateral {_g(m['lateral_slip_max'])} at peak speed {_g(m['platform_speed_max'])}")
+
+
+def _stays_upright(m):
+    if not m.get("platform_can_tilt"):
+        return None, None, "no tilting joint"
+    return (not m["platform_tipped"], m["platform_tilt_max"], f"tilt up to {_g(m['platform_tilt_max'])} rad"
+            + (f", over at t = {_g(m['platform_tipped_time'])}" if m["platform_tipped"] else ""))
+
+
+DECIDE = {"completed": _completed, "reaches_target": _reaches_target, "time_to_target": _time_to_target,
+          "V_non_increasing": _V_non_increasing, "contact_free": _contact_free,
+          "keeps_intended_contact": _keeps_intended_contact, "holds_object": _holds_object,
+          "u_converged": _u_converged, "no_side_slip": _no_side_slip, "stays_upright": _stays_upright}
+
+
+def _entry(ok, value, detail, along):
+    """A verdict's record; ``along``: its first violation and share, for a
+    verdict judged along the run that applies (else None)."""
+    return {"ok": None if ok is None else bool(ok), "value": value, "detail": detail,
+            "first_violation": None if along is None else along["first_time"],
+            "violation_fraction": None if along is None else along["fraction"]}
+
+
 def verdicts(m: dict) -> dict:
     """Every verdict of a run, decided here and only here: name -> {ok, value,
     detail, first_violation, violation_fraction}, ok True or False, or None
@@ -328,59 +412,11 @@ def verdicts(m: dict) -> dict:
     says which); for a verdict judged along the run (``ALONG_THE_RUN``) the
     first time a sample violated it and the share of samples that did (None
     for the others, and where it does not apply)."""
-    out = {}
     along = m.get("violations") or {}
-
-    def put(name, ok, value, detail):
-        v = along.get(name) if ok is not None or detail.startswith("undecided") else None
-        out[name] = {"ok": None if ok is None else bool(ok), "value": value, "detail": detail,
-                     "first_violation": None if v is None else v["first_time"],
-                     "violation_fraction": None if v is None else v["fraction"]}
-
-    ld, dv = m["left_domain"], m["diverged"]
-    put("completed", m["completed"], m["time_end"],
-        "completed" if m["completed"] else f"left D(V) at t = {_g(ld['time'])} ({ld['term']})" if ld
-        else f"diverged at t = {_g(dv['time'])}")
-    put("reaches_target", m["target_reached"], m["final_error"],
-        f"error {_g(m['final_error'])}, tol {_g(m['tolerance'])}")
-    conv, claimed = m["convergence_time"], m.get("claimed_time")
-    put("time_to_target", conv is not None and (claimed is None or conv <= ABOUT * claimed), conv,
-        f"never, claimed ~{_g(claimed)}" if conv is None else f"{_g(conv)}, claimed ~{_g(claimed)}")
-    put("V_non_increasing", m["V_monotone"], m["V_max_increase"], f"max rise {_g(m['V_max_increase'])}")
-    intended = m.get("intended_contacts") or {}
-    pair, worst = least_clearance(m)
-    put("contact_free", m["contact_free"], worst, f"min clearance {_g(worst)} at {pair or '—'}")
-    if intended:
-        put("keeps_intended_contact", all(g["touching_fraction"] >= KEPT for g in intended.values()),
-            min(g["touching_fraction"] for g in intended.values()),
-            "; ".join(f"{p}: touching {100 * g['touching_fraction']:.3g} % of the run, gap up to {_g(g['max_gap'])}"
-                      for p, g in intended.items()))
-    else:
-        put("keeps_intended_contact", None, None, "no intended contact")
-    holds = m.get("holds") or {}
-    if holds:
-        name, h = max(holds.items(), key=lambda kv: kv[1]["grip_error_max"] / kv[1]["tolerance"])
-        beyond = (f", beyond from t = {_g(h['beyond_from'])} for {100 * h['beyond_fraction']:.3g} % of the run"
-                  if h["beyond_from"] is not None else "")
-        mj = (f"; MuJoCo's equality violation up to {_g(h['equality_violation_max'])}"
-              if "equality_violation_max" in h else "")
-        put("holds_object", all(g["grip_error_max"] <= g["tolerance"] for g in holds.values()), h["grip_error_max"],
-            f"{name}: {h['worst_grip']} up to {_g(h['grip_error_max'])} from its grip, tol {_g(h['tolerance'])}"
-            + beyond + mj)
-    else:
-        put("holds_object", None, None, "nothing held")
-    put("u_converged", m["u_converged"], m["u_tail_max"], f"max |u| over the last 10 %: {_g(m['u_tail_max'])}")
-    if "lateral_slip_max" in m:
-        put("no_side_slip", m["lateral_slip_max"] <= SLIP * max(m["platform_speed_max"], 1e-300),
-            m["lateral_slip_max"], f"lateral {_g(m['lateral_slip_max'])} at peak speed {_g(m['platform_speed_max'])}")
-    else:
-        put("no_side_slip", None, None, "no platform")
-    if m.get("platform_can_tilt"):
-        put("stays_upright", not m["platform_tipped"], m["platform_tilt_max"],
-            f"tilt up to {_g(m['platform_tilt_max'])} rad"
-            + (f", over at t = {_g(m['platform_tipped_time'])}" if m["platform_tipped"] else ""))
-    else:
-        put("stays_upright", None, None, "no tilting joint")
+    out = {}
+    for k in VERDICTS:
+        ok, value, detail = DECIDE[k](m)
+        out[k] = _entry(ok, value, detail, along.get(k) if ok is not None else None)
     chk = m.get("reference_check")
     if chk and not chk["agree"]:
         # two integrators of one flow disagree: the numbers are the methods', not the scheme's
@@ -389,8 +425,8 @@ def verdicts(m: dict) -> dict:
             v = out[k]
             if v["ok"] is None:                  # (nothing held: nothing to leave undecided)
                 continue
-            put(k, None, v["value"], f"undecided: the integrators disagree (reference: {'yes' if v['ok'] else 'no'}, "
-                                     f"{v['detail']}; {other})")
+            out[k] = _entry(None, v["value"], f"undecided: the integrators disagree (reference: "
+                                              f"{'yes' if v['ok'] else 'no'}, {v['detail']}; {other})", along.get(k))
     return out
 
 

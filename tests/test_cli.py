@@ -276,3 +276,17 @@ def test_a_validation_killed_mid_way_leaves_nothing_that_looks_finished_and_a_re
     runs = json.loads((out / "report.json").read_text())
     assert len(runs) == 2 * sum(len(scenario.variant_names(n)) for n in ("arm-wall", "arm-rectangle", "dual-arm-bar"))
     assert not [p for p in out.rglob(".*.partial-*")]           # the killed run's staging cleared
+
+
+def test_validate_is_a_library_call_the_command_line_makes(tmp_path):
+    """experiment.validate, as a notebook calls it: the report's rows, in the
+    report's order, and the same verdicts as `lyapmj validate`."""
+    from lyapmj import experiment
+    got = experiment.validate(tmp_path / "lib", ["arm-wall"], duration=0.05, search=False, figures=False)
+    assert json.loads((tmp_path / "lib" / "report.json").read_text()) == experiment.jsonable(got)
+    assert [(m["scenario"], m["variant"], m["engine"]) for m in got] == [("arm-wall", "thesis", "kinematic"),
+                                                                       ("arm-wall", "thesis", "physics")]
+    r = lyapmj("validate", "arm-wall", "--duration", "0.05", "--no-search", "--no-figures", "--json",
+               "--out", str(tmp_path / "cli"))
+    assert r.returncode == 0, r.stderr
+    assert [m["verdicts"] for m in json.loads(r.stdout)] == [m["verdicts"] for m in experiment.jsonable(got)]

@@ -86,7 +86,7 @@ def test_every_verdict_is_decided_once_in_one_shape():
     q = np.repeat(s.q0[None], 11, axis=0)
     V = metrics.evaluate(sc, _traj(s, t, q))["verdicts"]
     assert tuple(V) == metrics.VERDICTS
-    assert set(metrics.ALONG_THE_RUN) < set(metrics.VERDICTS)
+    assert set(metrics.ALONG_THE_RUN) < set(metrics.VERDICTS) and tuple(metrics.DECIDE) == metrics.VERDICTS
     for k, v in V.items():
         assert set(v) == {"ok", "value", "detail", "first_violation", "violation_fraction"} and v["detail"], k
         assert v["ok"] in (True, False, None)
