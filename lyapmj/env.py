@@ -1,5 +1,5 @@
 """A dm_control environment for any scenario, and the Lyapunov controller as
-its policy.
+its policy::
 
     env = lyapmj.env.load("arm-wall")           # or a .toml file, or a Scenario
     policy = lyapmj.policy("arm-wall")

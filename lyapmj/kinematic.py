@@ -23,7 +23,7 @@ A step of either method is accepted only if
 * no margin loses more than ``MARGIN_DROP`` of its value in one step, so a
   step cannot jump across a thin barrier between two positive samples.
 
-With K = sum |v_j| (section 2.6.1) every rate keeps its sign in the exact
+With K = sum ``|v_j|`` (section 2.6.1) every rate keeps its sign in the exact
 flow (u_j vanishes with v_j); the reference integrates v_j = s_j exp(w_j)
 there, so no step can change one (lyapmj.core.rhs).
 
@@ -406,7 +406,7 @@ def _drive(F, I, mode, state, y, fy, duration, rtol, atol, h_max, h_min, max_ste
 
 
 def sign_modes(controller, v0):
-    """How each velocity is integrated: 0 as v; with K = sum |v_j|, +1 or -1 as
+    """How each velocity is integrated: 0 as v; with K = sum ``|v_j|``, +1 or -1 as
     v_j = s_j exp(w_j), or 2 when it starts at 0 and stays there."""
     if controller.kinetic != "abs":
         return np.zeros(len(v0), np.int64)

@@ -484,7 +484,7 @@ def grip_errors(scene, hb, q, qpos):
     its grips half the offset's length before and after it along its own x
     axis (turned by its hinge). For a kinematic trajectory, whose qpos puts
     the object at the first point (``Scene.qpos_of``), that is 0 and the
-    hold's residual |p2 - p1 - offset|."""
+    hold's residual ``|p2 - p1 - offset|``."""
     s = scene.scenario
     centre = hb.rest + qpos[:, hb.qadr[:2]]
     yaw = qpos[:, hb.qadr[2]]
@@ -500,7 +500,7 @@ def hold_metrics(scene, traj, hb, masks=None) -> dict:
     the object (``grip_errors``) against the hold's tolerance, the worst
     grip, when it first went beyond and for what share of the run; MuJoCo's
     own equality violation beside it (physics). And how far the two points
-    leave the rigid object they hold: the residual |p2 - p1 - offset|, the
+    leave the rigid object they hold: the residual ``|p2 - p1 - offset|``, the
     length error and the tilt of p1 -> p2 against the offset's direction
     (rad). ``masks`` gets the samples where a grip is beyond the tolerance."""
     masks = {} if masks is None else masks

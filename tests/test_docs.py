@@ -1,0 +1,32 @@
+"""The documentation says what the code does: the verdict table of
+docs/metrics.md lists every verdict of lyapmj.metrics, in its order, with the
+thresholds the code uses; the README's pictures and links exist."""
+
+import re
+from pathlib import Path
+
+from lyapmj import metrics
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_the_verdict_table_is_the_codes():
+    text = (ROOT / "docs" / "metrics.md").read_text()
+    table = text.split("## The verdicts")[1].split("\n\n")[1]
+    rows = [ln for ln in table.splitlines() if ln.startswith("| `")]
+    assert [ln.split("`")[1] for ln in rows] == list(metrics.VERDICTS)
+    along = {ln.split("`")[1] for ln in rows if ln.rstrip(" |").endswith("yes")}
+    assert along == set(metrics.ALONG_THE_RUN)
+    # every threshold the table names, at the value the code has
+    cited = re.findall(r"`([A-Z_]+)` = ([0-9.e+-]+)( %)?", table)
+    assert {name for name, _, _ in cited} == {"ABOUT", "V_RISE_TOL", "TOUCH", "KEPT", "TAIL", "U_SETTLED", "SLIP",
+                                              "TIPPED"}
+    for name, value, pct in cited:
+        assert float(value) / (100 if pct else 1) == getattr(metrics, name), name
+
+
+def test_the_readmes_pictures_and_links_are_there():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 200
+    links = re.findall(r"\]\(((?:docs|mjcf)/[^)#]+)", text)
+    assert links and all((ROOT / f).is_file() for f in links), [f for f in links if not (ROOT / f).is_file()]
