@@ -43,3 +43,9 @@ def keep_whole(root: Path = HERE) -> bool:
     except OSError:
         return False
     return True
+
+
+def cold(root: Path = HERE) -> bool:
+    """No compiled kernel of lyapmj's is cached under ``root`` (a fresh
+    install, or a cache just dropped): the next command compiles them."""
+    return not any(root.rglob("__pycache__/*.nbi"))

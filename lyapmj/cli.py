@@ -13,7 +13,7 @@ import os
 import sys
 from pathlib import Path
 
-from . import outdir
+from . import _kernels, outdir
 from .errors import LyapmjError
 from .scenario import builtin_names, load, parse_assignment, show, variant_names
 
@@ -187,6 +187,18 @@ def _digest(changes: dict) -> str:
 WRITE_FAILURES = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EIO}
 
 
+_COLD = []          # whether the kernels were compiled when this command started
+
+
+def _say_if_compiling():
+    """One line on stderr where the kernels were not compiled when the
+    command started: it waits for the compiler (once after an install).
+    Said once its input is checked, so that a refusal stays one line."""
+    if _COLD and _COLD[0]:
+        print("lyapmj: compiling the kernels, once after an install (a few minutes on two cores; "
+              "later commands load them)", file=sys.stderr)
+
+
 def cmd_list(args) -> int:
     for name in builtin_names():
         s = load(name)
@@ -218,6 +230,7 @@ def cmd_run(args) -> int:
     outdir.check(out, "run", outdir.run_key(s))
     video = _video(args)
     engines = experiment.ENGINES if args.engine == "both" else (args.engine,)
+    _say_if_compiling()
     with outdir.lock(out), _Steps(not args.quiet and sys.stderr.isatty(), 2) as bar:
         res = experiment.run(s, engines, args.duration, search=args.search)
         bar.step("writing" + (", figures" if args.figures else "") + (", video" if video else ""))
@@ -253,6 +266,7 @@ def cmd_sweep(args) -> int:
     s = load(args.scenario, args.variant, changes=spec.fixed)
     out = Path(args.out or Path("results") / "sweeps" / f"{s.name}-{s.variant}")
     outdir.check(out, "sweep")
+    _say_if_compiling()
     with outdir.lock(out):
         table = sweep.run(spec, out, jobs=args.jobs, chunk_size=args.chunk_size or sweep.CHUNK_SIZE,
                           resume=args.resume, progress=not args.quiet and sys.stderr.isatty(), dask=args.dask,
@@ -272,8 +286,11 @@ def cmd_validate(args) -> int:
     for n in args.scenarios:
         if n not in known:
             raise UsageError(f"validate: unknown scenario {n!r} (built-in: {', '.join(known)})")
+    video = _video(args)
+    outdir.check(out, "validate")
+    _say_if_compiling()
     all_m = experiment.validate(out, args.scenarios or None, duration=args.duration, jobs=args.jobs,
-                                search=args.search, figures=args.figures, video=_video(args),
+                                search=args.search, figures=args.figures, video=video,
                                 standalone=args.standalone, progress=not args.quiet and sys.stderr.isatty())
     if args.json:
         print(json.dumps(experiment.jsonable(all_m), indent=2))
@@ -296,6 +313,7 @@ def main(argv=None) -> int:
         print(f"lyapmj: error: cannot import MuJoCo (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}): "
               f"{type(e).__name__}: {e}", file=sys.stderr)
         return 2
+    _COLD[:] = [_kernels.cold()]              # (loading a scenario compiles some of them)
     try:
         args = _parser().parse_args(argv)
         return COMMANDS[args.cmd](args)
