@@ -130,25 +130,7 @@ def write(out: Path, table_path: Path) -> list[Path]:
                                                                            f"{spec['seed']})")
                              for a in spec["vary"] + spec["sample"])
                  + (f"; duration {spec['duration']:g}" if spec["duration"] else "") + ".")]
-    # the counts
-    header = ["engine", *OUTCOMES, "all"]
-    table = []
-    for e in engines:
-        er = [r for r in rows if r["engine"] == e]
-        k = [sum(outcome(r) == o for r in er) for o in OUTCOMES]
-        lo, hi = wilson(k[OUTCOMES.index("reached, contact-free")], len(er))
-        table.append([e, *map(str, k), f"{len(er)} (reached contact-free: {lo:.3g} to {hi:.3g}, 95 %)"])
-    doc += [("h", 2, "Outcomes", None), ("table", header, table)]
-    # every claim's failure rate
-    doc.append(("h", 2, "Failure rate per claim", None))
-    doc.append(("p", "Of the runs in which a verdict was decided, those that failed it, with the 95 % Wilson "
-                     "interval; for a claim judged along the run, the mean share of samples in violation."))
-    for e in engines:
-        doc.append(("table", [f"verdict ({e})", "decided", "failed", "rate", "95 % interval", "samples in violation"],
-                    [[f["verdict"], str(f["runs"]), str(f["failed"]), f"{f['rate']:.3g}",
-                      f"{f['low']:.3g} to {f['high']:.3g}",
-                      "—" if f["violation_fraction_mean"] is None else f"{100 * f['violation_fraction_mean']:.3g} %"]
-                     for f in failure_rates([r for r in rows if r["engine"] == e])]))
+    doc += _outcomes(rows, engines) + _failures(rows, engines)
     # over one axis
     for path in axes:
         doc.append(("h", 2, f"Over {path}", None))
@@ -195,6 +177,32 @@ def write(out: Path, table_path: Path) -> list[Path]:
     # one file: a sweep's few maps are small, and the page is what gets passed on
     write_atomic(out / "report.html", render_html(doc, out, f"Sweep of {name}", standalone=True))
     return files + [out / "report.md", out / "report.html"]
+
+
+def _outcomes(rows, engines) -> list:
+    """The report's counts: every run as one outcome class, per engine."""
+    header = ["engine", *OUTCOMES, "all"]
+    table = []
+    for e in engines:
+        er = [r for r in rows if r["engine"] == e]
+        k = [sum(outcome(r) == o for r in er) for o in OUTCOMES]
+        lo, hi = wilson(k[OUTCOMES.index("reached, contact-free")], len(er))
+        table.append([e, *map(str, k), f"{len(er)} (reached contact-free: {lo:.3g} to {hi:.3g}, 95 %)"])
+    return [("h", 2, "Outcomes", None), ("table", header, table)]
+
+
+def _failures(rows, engines) -> list:
+    """The report's failure rate of every claim, per engine."""
+    doc = [("h", 2, "Failure rate per claim", None),
+           ("p", "Of the runs in which a verdict was decided, those that failed it, with the 95 % Wilson "
+                 "interval; for a claim judged along the run, the mean share of samples in violation.")]
+    for e in engines:
+        doc.append(("table", [f"verdict ({e})", "decided", "failed", "rate", "95 % interval", "samples in violation"],
+                    [[f["verdict"], str(f["runs"]), str(f["failed"]), f"{f['rate']:.3g}",
+                      f"{f['low']:.3g} to {f['high']:.3g}",
+                      "—" if f["violation_fraction_mean"] is None else f"{100 * f['violation_fraction_mean']:.3g} %"]
+                     for f in failure_rates([r for r in rows if r["engine"] == e])]))
+    return doc
 
 
 def _slug(text):
