@@ -147,9 +147,9 @@ class Tables:
 @njit(cache=True, error_model="numpy")
 def unpack(I):
     """The sizes and offsets of the packed tables. Written out, one index
-    per field: numba's ``to_fixed_tuple`` costs 0.6 us a call, more than a
-    controller's state (a field added to ``Tab`` fails to compile here until
-    its index is)."""
+    per field: numba's ``to_fixed_tuple`` costs more a call than a
+    controller's whole state (a field added to ``Tab`` fails to compile here
+    until its index is)."""
     return Tab(I[0], I[1], I[2], I[3], I[4], I[5], I[6], I[7], I[8], I[9], I[10], I[11], I[12], I[13], I[14],
                I[15], I[16], I[17], I[18], I[19], I[20], I[21], I[22], I[23], I[24], I[25], I[26], I[27],
                I[28], I[29], I[30], I[31], I[32], I[33], I[34], I[35], I[36], I[37], I[38], I[39], I[40],
@@ -165,13 +165,12 @@ def unpack(I):
 # each layout when it compiles: in the one-state form every loop over the
 # lanes runs once and folds away, leaving the code as written for one state;
 # in a block's form those loops are innermost, read contiguous memory and
-# vectorise across the states (a whole-body dual arm's 16 closest pairs cost
-# a fifth of what they did one state at a time). Both do the same arithmetic in the same order, lane by lane, so
+# vectorise across the states. Both do the same arithmetic in the same order, lane by lane, so
 # a block's lane has the bits of the one-state call (tests/test_core.py).
 
 # states per block of a batch: each term's table entries and each loop's
-# set-up are read once for this many states (measured on a whole-body dual
-# arm, one thread: 16 lanes 581 ns a state, 32 541, 64 518)
+# set-up are read once for this many states (the fastest of the block sizes
+# tried on the whole-body dual arm; benchmarks/bench.py measures the batch)
 LANES = 64
 
 
@@ -751,7 +750,7 @@ def work(t):
     """Scratch for ``control`` and ``rhs``, allocated once per loop, never
     per state: v (nv), grad P (nq), A (nq, nv), pos, cs, E (``place`` and
     the closest pairs), gS (nq). (Views cut from one flat array would cost a
-    reshape, 60 ns, each per call.)"""
+    reshape each per call.)"""
     pos, _, cs, E = _buffers(t)
     return np.empty(t.nv), np.empty(t.nq), np.empty((t.nq, t.nv)), pos, cs, E, np.empty(t.nq)
 

@@ -354,9 +354,8 @@ class Scene:
 
     def spare(self, purpose: str) -> mujoco.MjData:
         """An MjData of the model kept for ``purpose`` (a run, the clearance)
-        and reused by the calls of one thread: a fresh one costs 0.4 ms
-        (MuJoCo zeroes the model's arena, 13 MB for these models), which is a
-        tenth of a sweep's run."""
+        and reused by the calls of one thread: making a fresh one zeroes the
+        model's whole arena, a sizeable share of a short sweep run."""
         d = getattr(self._spares, purpose, None)
         if d is None:
             d = mujoco.MjData(self.model)

@@ -113,9 +113,9 @@ def _segment(scn, a, b, width, rgba):
     scn.ngeom += 1
 
 
-# 15 frames a second: a frame costs about 12 ms on a 2-core CPU (Mesa's
-# llvmpipe and the encoder; benchmarks/bench.py), so 40 units of run are a
-# 7-second job; --fps 30 for smoother motion at twice that.
+# 15 frames a second: drawing a frame on a CPU (Mesa's llvmpipe) and encoding
+# it are what a video costs (benchmarks/bench.py measures it against the run);
+# --fps 30 for smoother motion at twice that.
 FPS = 15
 
 
