@@ -187,14 +187,14 @@ def _digest(changes: dict) -> str:
 WRITE_FAILURES = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EIO}
 
 
-_COLD = []          # whether the kernels were compiled when this command started
+_COLD = [False]     # [0]: the kernels were not compiled when this command started (set by main)
 
 
 def _say_if_compiling():
     """One line on stderr where the kernels were not compiled when the
     command started: it waits for the compiler (once after an install).
     Said once its input is checked, so that a refusal stays one line."""
-    if _COLD and _COLD[0]:
+    if _COLD[0]:
         print("lyapmj: compiling the kernels, once after an install (a few minutes on two cores; "
               "later commands load them)", file=sys.stderr)
 
@@ -313,7 +313,7 @@ def main(argv=None) -> int:
         print(f"lyapmj: error: cannot import MuJoCo (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}): "
               f"{type(e).__name__}: {e}", file=sys.stderr)
         return 2
-    _COLD[:] = [_kernels.cold()]              # (loading a scenario compiles some of them)
+    _COLD[0] = _kernels.cold()                # (loading a scenario compiles some of them)
     try:
         args = _parser().parse_args(argv)
         return COMMANDS[args.cmd](args)

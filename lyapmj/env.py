@@ -111,9 +111,8 @@ class Task(control.Task):
         outside D(V), a collision, a grip lost, a chassis tipped."""
         from . import metrics
         q, v = self.loop.last
-        W = self._margins()
-        V = self.scenario.controller.V(q[None], v[None])[0] if np.all(np.isfinite(W)) else np.nan
-        got = metrics.state_violations(self.scene, q, W, V, physics.data.qpos[None])
+        V = self.scenario.controller.V(q[None], v[None])[0]
+        got = metrics.state_violations(self.scene, q, self._margins(), V, physics.data.qpos[None])
         return [k for k in metrics.STATE_CLAIMS if got[k][0]]
 
     def get_termination(self, physics):

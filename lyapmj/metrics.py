@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .physics import clearance
+from .physics import chassis_tilt, clearance
 
 # ------------------------------------------------------------ thresholds ----
 # Every threshold a verdict uses, in one place.
@@ -45,7 +45,7 @@ def _rise(V):
 
 
 def _running_rise(V):
-    return float(np.max(_rise(V))) if np.isfinite(V).any() else 0.0
+    return float(np.max(_rise(V)))
 
 
 def _point(scenario, q, name):
@@ -166,13 +166,9 @@ def outside_domain(W, V):
 
 def tilt_of(scene, qpos):
     """Per full state: the largest tilt of a free chassis's z axis from the
-    vertical (rad), from its quaternion (w, x, y, z); 0 without one. The
-    compiled loop records the same as ``platform_tilt``."""
-    tilt = np.zeros(len(qpos))
-    for a in scene.coords.free_quat:
-        x, y = qpos[:, a + 1], qpos[:, a + 2]
-        tilt = np.maximum(tilt, np.arccos(np.clip(1 - 2 * (x * x + y * y), -1.0, 1.0)))
-    return tilt
+    vertical (rad), as the closed loop records it (``platform_tilt``)."""
+    qpos = np.ascontiguousarray(np.atleast_2d(qpos), dtype=float)
+    return np.array([chassis_tilt(row, scene.coords.free_quat) for row in qpos])
 
 
 # the claims one state can break on its own: the Gymnasium environment's per-step cost
@@ -189,7 +185,7 @@ def state_violations(scene, q, W, V, qpos) -> dict:
            "contact_free": collides(clearance(scene, qpos), scene.intended)}
     held = np.zeros(len(q), bool)
     for hb in scene.holds:
-        held |= np.any(grip_errors(scene, hb, q, qpos) > hb.hold.tolerance, axis=1)
+        held |= grip_lost(grip_errors(scene, hb, q, qpos), hb.hold)
     out["holds_object"] = held
     out["stays_upright"] = tilt_of(scene, qpos) > TIPPED
     return out
@@ -495,6 +491,11 @@ def grip_errors(scene, hb, q, qpos):
                     axis=1)
 
 
+def grip_lost(err, hold):
+    """Per sample: some grip of ``hold`` beyond its tolerance (``err`` from ``grip_errors``)."""
+    return np.any(err > hold.tolerance, axis=1)
+
+
 def hold_metrics(scene, traj, hb, masks=None) -> dict:
     """Whether the object is held: each grip's distance from where it holds
     the object (``grip_errors``) against the hold's tolerance, the worst
@@ -506,7 +507,7 @@ def hold_metrics(scene, traj, hb, masks=None) -> dict:
     masks = {} if masks is None else masks
     s, h = scene.scenario, hb.hold
     err = grip_errors(scene, hb, traj.q, scene.qpos_along(traj))
-    beyond = np.any(err > h.tolerance, axis=1)
+    beyond = grip_lost(err, h)
     masks["holds_object"] = masks["holds_object"] | beyond if "holds_object" in masks else beyond
     worst = int(np.argmax(err.max(axis=0)))
     p1, p2 = _point(s, traj.q, h.points[0]), _point(s, traj.q, h.points[1])

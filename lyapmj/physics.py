@@ -687,6 +687,18 @@ def _scratch(t):
             np.empty(t.nq), np.empty(t.nv), np.empty(t.m))
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def chassis_tilt(qpos, free):
+    """The largest tilt (rad) from the vertical of the z axis of a free
+    chassis whose quaternion (w, x, y, z) starts at each qpos address in
+    ``free``; 0 with none. The closed loop records it at every sample."""
+    tl = 0.0
+    for a in free:
+        x, y = qpos[a + 1], qpos[a + 2]
+        tl = max(tl, math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
+    return tl
+
+
 # inlined where it is called: a call would cost a reference count on every
 # array it is given, each step (and numba inlines at most 32 arguments, so
 # the maps and the records come as tuples)
@@ -711,11 +723,7 @@ def _sample(F, I, t, wk, k, n, time, dt, qpos, qvel, ctrl, maps, v_int, prev, u_
     QP[k] = qpos
     for i in range(nq):
         QD[k, i] = qvel[vadr[i]]
-    tl = 0.0
-    for a in free:                      # the quaternion (w, x, y, z) of a free chassis
-        x, y = qpos[a + 1], qpos[a + 2]
-        tl = max(tl, math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
-    tilt[k] = tl
+    tilt[k] = chassis_tilt(qpos, free)
     Vv[k], _ = core.control(F, I, t, q, v, u_true, W[k], gP, A, pos, cs, E, gS)
     if k % period == 0:
         if sigma > 0:

@@ -231,13 +231,14 @@ def _cli(capsys, *args):
     return rc, out, err
 
 
-def _refused(capsys, args, says, out):
-    """One line naming the field, status 2, nothing on stdout, ``out`` not created."""
+def _refused(capsys, args, says, out=None):
+    """One line naming the field, status 2, nothing on stdout, ``out`` (if
+    given) not created."""
     rc, stdout, stderr = _cli(capsys, *args)
     lines = stderr.strip().splitlines()
     assert rc == 2 and stdout == "" and len(lines) == 1, (rc, stdout, stderr)
     assert lines[0].startswith("lyapmj: error: ") and says in lines[0], lines[0]
-    assert not out.exists()
+    assert out is None or not out.exists()
     return lines[0]
 
 
@@ -317,7 +318,7 @@ def test_an_out_that_is_a_file_or_a_dangling_link_is_refused(tmp_path, capsys):
     f = tmp_path / "a-file"
     f.write_text("mine")
     _refused(capsys, ["run", "arm-wall", "--out", f / "sub"], "is not a folder", f / "sub")
-    _refused(capsys, ["run", "arm-wall", "--out", f], "is not a folder", tmp_path / "nothing")
+    _refused(capsys, ["run", "arm-wall", "--out", f], "is not a folder")     # (the file is kept, below)
     assert f.read_text() == "mine"
     link = tmp_path / "link"
     link.symlink_to(tmp_path / "gone")
