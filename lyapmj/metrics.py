@@ -44,10 +44,6 @@ def _rise(V):
     return np.where(ok, V - run_min, 0.0)
 
 
-def _running_rise(V):
-    return float(np.max(_rise(V)))
-
-
 def _point(scenario, q, name):
     return scenario.robot.point_path(q, name)
 
@@ -125,8 +121,11 @@ def evaluate(scene, traj, reference=None, duration=None, for_verdicts_only=False
 def violation_summary(t, masks) -> dict:
     """Per claim judged along the run: the first sample time it is violated
     (None if never) and the share of samples in violation."""
-    return {k: {"first_time": float(t[np.argmax(x)]) if x.any() else None, "fraction": float(np.mean(x))}
-            for k, x in masks.items()}
+    out = {}
+    for k, x in masks.items():
+        n = int(np.count_nonzero(x))
+        out[k] = {"first_time": float(t[np.argmax(x)]) if n else None, "fraction": n / len(x)}
+    return out
 
 
 def target_metrics(s, traj, completed) -> dict:
@@ -191,11 +190,6 @@ def state_violations(scene, q, W, V, qpos) -> dict:
     return out
 
 
-def V_rises(V):
-    """Per sample: V above its running minimum by more than round-off (V_RISE_TOL of V(0))."""
-    return _rise(V) > V_RISE_TOL * max(abs(float(V[0])), 1.0)
-
-
 def lyapunov_metrics(s, traj, masks=None) -> dict:
     """V along the run, how the run ended, and the margins of D(V). ``masks``
     gets the samples outside D(V) and those where V rose."""
@@ -204,11 +198,15 @@ def lyapunov_metrics(s, traj, masks=None) -> dict:
     end = next((e["time"] for e in (traj.left_domain, traj.diverged) if e is not None), None)
     # at and after the time it left D(V) or diverged: the reference stops on
     # the boundary, where W_i is 0 only up to its event's tolerance
-    masks["completed"] = outside_domain(traj.W, traj.V) | (traj.t >= (np.inf if end is None else end))
-    masks["V_non_increasing"] = V_rises(traj.V)
+    masks["completed"] = outside_domain(traj.W, traj.V)
+    if end is not None:
+        masks["completed"] |= traj.t >= end
+    rise = _rise(traj.V)
+    # a rise above the running minimum beyond round-off (V_RISE_TOL of V(0))
+    masks["V_non_increasing"] = rise > V_RISE_TOL * max(abs(float(traj.V[0])), 1.0)
     return {"V_initial": float(traj.V[0]), "V_final": float(traj.V[np.isfinite(traj.V)][-1]),
             "V_monotone": not masks["V_non_increasing"].any(),
-            "V_max_increase": _running_rise(traj.V), "left_domain": traj.left_domain, "diverged": traj.diverged,
+            "V_max_increase": float(rise.max()), "left_domain": traj.left_domain, "diverged": traj.diverged,
             "min_margin": {n: float(finite_W[:, i].min()) for i, n in enumerate(s.potential.names)},
             "margin_headroom": margin_headroom(traj, s.potential.names)}
 
