@@ -5,7 +5,8 @@
 1. closed-loop physics (controller + step) against a bare ``mj_step`` of the
    same model from the same state, per step, on every kind of built-in scene;
 2. the controller u for one state on every built-in, and per state for a
-   batch of 1024;
+   batch of 1024 (no command batches u: the physics loop and the reference
+   call it state by state);
 3. the kinematic reference against a naive baseline written here in plain
    numpy, independent of lyapmj's classes: P of Table 3.2 as one function of
    (q, c), its gradient by central differences, scipy's LSODA at the
@@ -169,7 +170,7 @@ def main():
         print(f"  {kind:26s} bare {bare * 1e6:7.2f} us, closed loop {loop * 1e6:7.2f} us "
               f"({len(tr.t) - 1} steps): {loop / bare:5.2f} x")
 
-    print("\nthe controller u (targets: <= 3 us for one state, <= 0.3 us per state at 1024):")
+    print("\nthe controller u (target: <= 3 us for one state; a batch is the one-state kernel in a compiled loop):")
     rng = np.random.default_rng(0)
     for name in scenario.builtin_names():
         for variant in scenario.variant_names(name):

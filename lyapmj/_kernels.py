@@ -1,16 +1,23 @@
-"""The compiled kernels' cache kept whole.
+"""The compiled kernels: their cache kept whole, and built once, at install.
 
 numba's ``cache=True`` keys a compiled function by its own source file alone,
-but lyapmj's kernels inline one another across files (the physics loop
-inlines the core's control, the core inlines the closest pair): after an edit
-of core.py, the cached physics loop would still run the old core. So where any
-file that defines kernels has changed since the cache was written, every
-cached kernel of lyapmj's goes, and each compiles again on first use. An
-installed copy changes only as a whole (its files are all rewritten), so this
-matters where the code is edited; a folder that cannot be written is left."""
+but lyapmj's kernels call one another across files (the physics loop runs the
+core's control, the core the closest pair), and the caller's compiled code
+holds its callees': after an edit of the core, the cached physics loop would
+still run the old core. So where any file that defines kernels differs from
+the one the cache was written for (its bytes, numba's version, this CPU),
+every cached kernel of lyapmj's goes, and each compiles again on first use.
+
+``pip install .`` builds the wheel with every kernel already compiled into
+``__pycache__`` (setup.py runs ``compile_all`` on the copy it packs): numba
+keys its cache by the source's bytes, not its path or time, so the installed
+copy loads them, and a first command waits for no compiler. Where the
+installed copy meets another numba or another CPU, the stamp differs, the
+cache goes, and the kernels compile on first use as they would without it."""
 
 from __future__ import annotations
 
+import hashlib
 import re
 from pathlib import Path
 
@@ -24,14 +31,24 @@ def kernel_sources(root: Path = HERE) -> list[Path]:
     return sorted(p for p in root.rglob("*.py") if _USES_NUMBA.search(p.read_text(encoding="utf-8")))
 
 
+def stamp(root: Path = HERE) -> str:
+    """What the cache was compiled for: numba's version, the CPU, and each
+    kernel file's bytes (not its time: an install rewrites every file)."""
+    import numba
+    from llvmlite import binding
+    lines = [f"numba {numba.__version__}", f"cpu {binding.get_host_cpu_name()}"]
+    lines += [f"{p.relative_to(root).as_posix()} {hashlib.sha256(p.read_bytes()).hexdigest()}"
+              for p in kernel_sources(root)]
+    return "\n".join(lines)
+
+
 def keep_whole(root: Path = HERE) -> bool:
-    """Drop every cached kernel under ``root`` if a kernel file changed since
-    the cache was written; True where it did."""
-    stamp = "\n".join(f"{p.relative_to(root)} {p.stat().st_mtime_ns} {p.stat().st_size}"
-                      for p in kernel_sources(root))
+    """Drop every cached kernel under ``root`` if the stamp differs from the
+    one the cache was written with; True where it did."""
+    now = stamp(root)
     mark = root / "__pycache__" / STAMP
     try:
-        if mark.read_text() == stamp:
+        if mark.read_text() == now:
             return False
     except OSError:
         pass
@@ -39,13 +56,41 @@ def keep_whole(root: Path = HERE) -> bool:
         for f in root.rglob("__pycache__/*.nb[ic]"):
             f.unlink(missing_ok=True)
         mark.parent.mkdir(exist_ok=True)
-        mark.write_text(stamp)
+        mark.write_text(now)
     except OSError:
         return False
     return True
 
 
 def cold(root: Path = HERE) -> bool:
-    """No compiled kernel of lyapmj's is cached under ``root`` (a fresh
-    install, or a cache just dropped): the next command compiles them."""
+    """No compiled kernel of lyapmj's is cached under ``root`` (a cache just
+    dropped, or a copy not built by an install): the next command compiles."""
     return not any(root.rglob("__pycache__/*.nbi"))
+
+
+def compile_all() -> None:
+    """Compile every kernel a command uses, in the types it uses them with,
+    by running what the commands run, briefly: every built-in scenario in
+    every variant and both engines (with the feasibility search), a sweep's
+    batch of physics runs, the batched controller, the one-state controller
+    and the environments' loop. (The results are dropped.)"""
+    import numpy as np
+    from . import experiment, physics
+    from .scenario import load
+    for name, variant in experiment.all_cases():
+        experiment.run(name, variant=variant, duration=0.3, search=True)
+        experiment.run(name, variant=variant, duration=0.3, engines=("physics",), drift=False,
+                       for_verdicts_only=True)
+    s = load("arm-wall")
+    physics.simulate_batch([s, s], 0.3)
+    c = s.controller
+    for n in (1, 2):
+        c.evaluate(np.tile(s.q0, (n, 1)), np.tile(s.v0, (n, 1)))
+    c.u_one(s.q0, s.v0)
+    scene = physics.Scene(s)
+    loop, d = physics.Loop(scene, s.v0), scene.data_at(s.q0, s.v0)
+    q, v = loop.read(d)
+    loop.apply(d, q, v, c.u_one(q, v))
+
+if __name__ == "__main__":
+    compile_all()

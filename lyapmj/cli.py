@@ -192,11 +192,12 @@ _COLD = [False]     # [0]: the kernels were not compiled when this command start
 
 def _say_if_compiling():
     """One line on stderr where the kernels were not compiled when the
-    command started: it waits for the compiler (once after an install).
+    command started (a checkout after an edit, or an install meeting another
+    numba or CPU than it was built on): it waits for the compiler, once.
     Said once its input is checked, so that a refusal stays one line."""
     if _COLD[0]:
-        print("lyapmj: compiling the kernels, once after an install (a few minutes on two cores; "
-              "later commands load them)", file=sys.stderr)
+        print("lyapmj: compiling the kernels, once (about 3 minutes on two cores; later commands load them)",
+              file=sys.stderr)
 
 
 def cmd_list(args) -> int:

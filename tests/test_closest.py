@@ -1,4 +1,4 @@
-"""The closest pair of two planar segments (lyapmj.closest), on its own:
+"""The closest pair of two planar segments (lyapmj.core.closest), on its own:
 the distance against a brute-force search, the envelope gradient and the
 Hessian of 1/2 |d|^2 against finite differences, crossing segments at 0."""
 
@@ -7,7 +7,7 @@ import pytest
 from numba import njit
 
 from helpers import fd_gradient
-from lyapmj import closest as cp
+from lyapmj.core import closest as cp
 
 
 @njit

@@ -46,14 +46,13 @@ def test_jacobian_of_the_reference_matches_finite_differences(scen):
 
 
 def test_one_state_and_any_batch_give_the_same_bits(scen):
-    """A batch runs in blocks of core.LANES states (the lanes of a vectorised
-    loop; the last block's spare lanes repeat its states), over threads from
-    PARALLEL_FROM: each of its rows has the bits of the one-state call."""
+    """Each row of a batch has the bits of the same state alone, in a batch of
+    its own and through the one-state call."""
     rng = np.random.default_rng(5)
-    q = random_states_in_domain(scen, 300, rng, spread=0.05)    # above PARALLEL_FROM, not whole blocks
+    q = random_states_in_domain(scen, 300, rng, spread=0.05)
     v = scen.v0 + 0.1 * rng.standard_normal((len(q), len(scen.v0)))
     big = scen.controller.evaluate(q, v)
-    small = scen.controller.evaluate(q[:7], v[:7])              # one block of 7 lanes
+    small = scen.controller.evaluate(q[:7], v[:7])
     for key in ("u", "V", "G", "W", "P", "A"):
         np.testing.assert_array_equal(big[key][:7], small[key])
     one = np.array([scen.controller.u_one(qk, vk) for qk, vk in zip(q, v)])

@@ -1,7 +1,9 @@
 """The compiled kernels' cache is dropped whole when any kernel file changes
-(numba keys each function by its own file, and the kernels inline across files)."""
+(numba keys each function by its own file, and the kernels call across files),
+and kept where only the files' times change (an install rewrites them all)."""
 
 import os
+import shutil
 
 from lyapmj import _kernels
 
@@ -27,4 +29,31 @@ def test_a_changed_kernel_file_drops_every_cached_kernel_and_nothing_else_does(t
     assert not _kernels.keep_whole(tmp_path) and all(f.exists() for f in cached)      # not a kernel file
     st = (tmp_path / "robots" / "arm.py").stat()
     os.utime(tmp_path / "robots" / "arm.py", ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    assert not _kernels.keep_whole(tmp_path) and all(f.exists() for f in cached)      # a new time, same bytes
+    (tmp_path / "robots" / "arm.py").write_text("import numba  # edited\n")
     assert _kernels.keep_whole(tmp_path) and not any(f.exists() for f in cached)      # one kernel file: all go
+
+
+def test_a_copy_of_the_package_keeps_its_cache(tmp_path):
+    """An install: the same files, written anew elsewhere, with the cache the build left."""
+    built = tmp_path / "build" / "pkg"
+    built.mkdir(parents=True)
+    (built / "core.py").write_text("from numba import njit\n")
+    assert _kernels.keep_whole(built)
+    (built / "__pycache__" / "core.f-1.py311.nbi").write_text("compiled")
+    installed = tmp_path / "site-packages" / "pkg"
+    shutil.copytree(built, installed)            # new times, same bytes
+    assert not _kernels.cold(installed)
+    assert not _kernels.keep_whole(installed) and (installed / "__pycache__" / "core.f-1.py311.nbi").exists()
+
+
+def test_a_command_that_will_compile_says_so_in_one_line_and_a_refusal_does_not(monkeypatch, capsys, tmp_path):
+    from lyapmj import cli
+    monkeypatch.setattr(cli._kernels, "cold", lambda: True)
+    assert cli.main(["run", "no-such-scenario"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "compiling" not in err
+    assert cli.main(["run", "arm-wall", "--engine", "kinematic", "--duration", "0.05", "--no-figures", "--quiet",
+                     "--out", str(tmp_path / "o")]) == 0
+    said = [line for line in capsys.readouterr().err.splitlines() if line]
+    assert len(said) == 1 and said[0].startswith("lyapmj: compiling the kernels") and "minutes" in said[0]

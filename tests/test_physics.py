@@ -205,12 +205,12 @@ def test_a_box_bounds_every_kind_of_geom_from_below():
             d.qpos[a + 3:a + 7] = qt / np.linalg.norm(qt)
         mujoco.mj_kinematics(m, d)
         for g in range(1, m.ngeom):
-            lb = physics._box_bound.py_func(d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound, box, g)
+            lb = physics.distance._box_bound.py_func(d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound, box, g)
             dist = mujoco.mj_geomDistance(m, d, box, g, physics.DISTMAX, None)
             assert lb <= dist + 1e-12, (m.geom(g).name, lb, dist)
             tight += lb > 0 and abs(lb - dist) < 1e-12
             for h in range(g):
-                sphere = physics._sphere_bound.py_func(d.geom_xpos, m.geom_rbound, g, h)
+                sphere = physics.distance._sphere_bound.py_func(d.geom_xpos, m.geom_rbound, g, h)
                 assert sphere <= mujoco.mj_geomDistance(m, d, g, h, physics.DISTMAX, None) + 1e-12
     assert tight > 50
 

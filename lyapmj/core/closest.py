@@ -1,6 +1,6 @@
 """The closest pair of two planar segments, and its derivatives: the geometry
 of every distance margin (a point or a link against a centre, a point,
-another link or the bar). Compiled, inlined into the core's term loop.
+another link or the bar). Compiled; the margins call it for every distance.
 
 Ends are given as E (4, 2) = [a, b, c, e]: the segments [a, b] (the robot's
 link; a point where a = b) and [c, e] (the obstacle; a centre where c = e).
@@ -48,9 +48,8 @@ def _onto_segment(px, py, ox, oy, fx, fy):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def nearest(ax, ay, bx, by, cx, cy, ex, ey):
-    """``closest`` of the ends given as numbers: the form the core's term loop
-    inlines, so that a block of states keeps every end in registers and the
-    loop over the states vectorises."""
+    """``closest`` of the ends given as numbers: the form the margins' term
+    loops inline, which keeps every end in a register."""
     d0x, d0y, p0, s0, q0 = _onto_segment(ax, ay, cx, cy, ex, ey)    # k = 0: a onto [c, e]
     d1x, d1y, p1, s1, q1 = _onto_segment(bx, by, cx, cy, ex, ey)    # k = 1: b onto [c, e]
     d2x, d2y, p2, s2, q2 = _onto_segment(cx, cy, ax, ay, bx, by)    # k = 2: c onto [a, b]
@@ -69,6 +68,12 @@ def nearest(ax, ay, bx, by, cx, cy, ex, ey):
     s = 0.0 if kb == 0 else 1.0 if kb == 1 else bp
     tt = 0.0 if kb == 2 else 1.0 if kb == 3 else bp
     return sign * bx_, sign * by_, s, tt, kb, bp, crossing
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def nearest_of(x):
+    """``nearest`` of the ends as one tuple x = (a.x, a.y, b.x, b.y, c.x, c.y, e.x, e.y)."""
+    return nearest(x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7])
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -1,0 +1,192 @@
+"""Runs of one model stepped together in one mujoco.batch.Batch (a sweep's chunk)."""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+import mujoco
+import numpy as np
+from numba import njit
+
+from .. import core
+from .loop import (WARNED, Mj, Rec, Run, State, _judged_in_step, _noise, _records, _sample, _scratch, _stepped,
+                   _trajectory, _Warnings, maps_of, simulate)
+from .mjc import DISTMAX, _mj_geomDistance
+from ..trajectory import Trajectory
+from .scene import Scene
+
+# A sweep's runs of one model can step together in one mujoco.batch.Batch:
+# the compiled ``_tick`` reads every run's state from the batch's live
+# arrays, records and judges it (the same ``_sample`` and ``_stepped`` as
+# ``_run``) and writes its controls; the batch then steps the runs still
+# going. Each run keeps its own model (its actuation), so a run in a batch is
+# the run alone, state for state.
+
+# the batch's side of MuJoCo: each run's model, the scratch MjData where a
+# run's pairs are judged (its geoms' frames copied in), each run's geom
+# frames and warning counters, and the pairs judged
+Together = namedtuple("Together", "models scratch sxpos sxmat gxpos gxmat warn warn0 pairs")
+# where each run is: its time, how it stopped (0: going on) and its last sample
+Progress = namedtuple("Progress", "time status end")
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _rec_of(rec, b):
+    """Run b's records."""
+    return Rec(rec.t[b], rec.q[b], rec.v[b], rec.u[b], rec.V[b], rec.W[b], rec.qpos[b], rec.qdot[b], rec.tilt[b],
+               rec.a_real[b], rec.act_force[b], rec.eq_viol[b], rec.eq_force[b], rec.CL[b])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _end_of_step(k, b, tog, mj_b, maps, rec_b, dt):
+    """Run b's step k - 1 as it ended: False where MuJoCo warned; else its
+    accelerations and forces, and its pairs' clearance from the kinematics
+    that step computed."""
+    w = 0
+    for i in range(tog.warn.shape[1]):
+        w += tog.warn[b, i]
+    if w != tog.warn0[b]:
+        return False
+    _stepped(k - 1, dt, mj_b, maps, rec_b.v[k - 1], rec_b)
+    pairs = tog.pairs
+    for j in range(pairs.shape[0]):
+        for g in (pairs[j, 0], pairs[j, 1]):
+            tog.sxpos[g] = tog.gxpos[b, g]
+            tog.sxmat[g] = tog.gxmat[b, g]
+        rec_b.CL[k - 1, j] = _mj_geomDistance(tog.models[b], tog.scratch, pairs[j, 0], pairs[j, 1], DISTMAX, 0)
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _tick(k, F, I, tog, mj, maps, run, state, rec, prog):
+    """Step k of a batch (every record with a leading axis of runs, F one
+    row per run): for every run still going, the end of its step k - 1, then
+    its sample k. Returns the runs to step now."""
+    t = core.unpack(I)
+    wk = _scratch(t)
+    go = np.empty(len(prog.status), np.int64)
+    ng = 0
+    for b in range(len(prog.status)):
+        if prog.status[b]:
+            continue
+        mj_b = Mj(mj.qpos[b], mj.qvel[b], mj.ctrl[b], mj.act_force[b])
+        rec_b = _rec_of(rec, b)
+        if k > 0:
+            prog.time[b] += run.dt[b]
+            if not _end_of_step(k, b, tog, mj_b, maps, rec_b, run.dt[b]):
+                prog.status[b], prog.end[b] = WARNED, k - 1
+                continue
+        st = _sample(F[b], I, t, wk, k, prog.time[b], Run(run.n[b], run.dt[b], run.period[b], run.sigma[b],
+                     run.noise[b]), mj_b, maps, State(state.v_int[b], state.prev[b], state.u_cmd[b]), rec_b)
+        if st:
+            prog.status[b], prog.end[b] = st, k
+        else:
+            go[ng] = b
+            ng += 1
+    return go[:ng]
+
+
+def _batch_key(scene):
+    """What the runs of one batch share: the model's layout and names, how
+    the scenario meets it and the controller's structure (its integer table);
+    each run may differ in its numbers (gains, targets, initial state,
+    actuation). None where a run cannot join a batch: closed chains (the
+    batch does not give the equality rows' forces) and Runge-Kutta (whose
+    forward passes are at other states than the samples)."""
+    m, s = scene.model, scene.scenario
+    if scene.eq_rows or not _judged_in_step(m):
+        return None
+    cm, vm = scene.coords, scene.velocities
+    parts = (cm.qadr, cm.yaw, cm.free_quat, cm.vadr, vm.meas_idx, vm.C_meas, vm.act_meas, vm.scale, vm.servo,
+             vm.servo_act, scene.pair_ids, s.controller.tables.I)
+    return (str(s.scene), m.nq, m.nv, m.na, m.nu, m.ngeom, len(s.controller.tables.F),
+            tuple(np.ascontiguousarray(a).tobytes() for a in parts))
+
+
+def simulate_batch(scenarios, duration, scenes=None, threads=1) -> list[Trajectory]:
+    """``simulate`` for each scenario: the runs that share a model and a
+    controller structure (``_batch_key``) step together in one
+    mujoco.batch.Batch on ``threads`` threads, the others alone. Each
+    Trajectory equals the one ``simulate`` gives, state for state.
+    ``duration`` None: each scenario's own."""
+    scenes = list(scenes) if scenes is not None else [Scene(s) for s in scenarios]
+    out = [None] * len(scenes)
+    groups = {}
+    for i, sc in enumerate(scenes):
+        groups.setdefault(_batch_key(sc), []).append(i)
+    for key, ids in groups.items():
+        if key is None or len(ids) == 1:
+            for i in ids:
+                sc = scenes[i]
+                out[i] = simulate(sc.scenario, sc.scenario.duration if duration is None else duration, sc)
+        else:
+            for i, tr in zip(ids, _simulate_together([scenes[i] for i in ids], duration, threads)):
+                out[i] = tr
+    return out
+
+
+def _simulate_together(scenes, duration, threads):
+    from mujoco.batch import Batch, SimulationError
+    B = len(scenes)
+    first = scenes[0]
+    ns = np.array([int(round((sc.scenario.duration if duration is None else duration) / sc.model.opt.timestep))
+                   for sc in scenes], np.int64)
+    N = int(ns.max())
+    rec = _records(B, N, first)
+    b = Batch(first.model, B, nthread=threads)
+    b.set_models([sc.model for sc in scenes])
+    qpos, qvel, act_state = b.bind("qpos"), b.bind("qvel"), b.bind("act")
+    for i, sc in enumerate(scenes):
+        d = sc.data_at(sc.scenario.q0, sc.scenario.v0, into=sc.spare("run"))
+        qpos[i], qvel[i], act_state[i] = d.qpos, d.qvel, d.act
+    ctrl, act_force = b.bind("ctrl"), b.bind("actuator_force")
+    gxpos, gxmat = b.bind("geom_xpos"), b.bind("geom_xmat")
+    number = b.warning[:, :, 1]                   # mjWarningStat: (lastinfo, number)
+    warn0 = number.sum(axis=1).astype(np.int64)
+    scratch = first.spare("clearance")
+    draws = [_noise(sc, int(n)) for sc, n in zip(scenes, ns)]
+    noise = np.zeros((B, max(len(x) for x in draws), len(first.scenario.q0) + len(first.scenario.v0)))
+    for i, x in enumerate(draws):
+        noise[i, :len(x)] = x
+    F = np.stack([sc.scenario.controller.tables.F for sc in scenes])
+    status, end = np.zeros(B, np.int64), np.zeros(B, np.int64)
+    nq, nv = len(first.scenario.q0), len(first.scenario.v0)
+    tog = Together(np.array([sc.model._address for sc in scenes], np.int64), scratch._address, scratch.geom_xpos,
+                   scratch.geom_xmat, gxpos, gxmat, number, warn0, first.pair_ids)
+    run = Run(ns, np.array([sc.model.opt.timestep for sc in scenes]),
+              np.array([sc.actuation.control_period for sc in scenes], np.int64),
+              np.array([sc.actuation.obs_noise for sc in scenes]), noise)
+    state = State(np.stack([np.asarray(sc.scenario.v0, float) for sc in scenes]), np.zeros((B, nq)),
+                  np.zeros((B, nv)))
+    prog = Progress(np.zeros(B), status, end)
+    args = (F, first.scenario.controller.tables.I, tog, Mj(qpos, qvel, ctrl, act_force), maps_of(first), run, state,
+            Rec(**rec), prog)
+    said_by = [[] for _ in range(B)]
+    with _Warnings() as said:
+        for k in range(N + 1):
+            go = _tick(k, *args)
+            if said:
+                # MuJoCo's text names no run: it is a run's where that run
+                # alone warned, or where every run that warned was told the same
+                warned = np.flatnonzero((status == WARNED) & (end == k - 1))
+                if len(warned) == 1 or len(set(said)) == 1:
+                    for i in warned:
+                        said_by[i] += said[:1] if len(warned) > 1 else said
+                said.clear()
+            if not len(go):
+                break
+            try:
+                b.step(go)
+            except SimulationError as e:
+                # an error of MuJoCo's own ends those runs where their last step began
+                for i in e.ids:
+                    status[i], end[i] = WARNED, k
+                    said_by[i].append(b.error(int(i)))
+    out = []
+    for i, sc in enumerate(scenes):
+        warned = [mujoco.mjtWarning(w).name for w in np.flatnonzero(number[i])]
+        out.append(_trajectory(sc, {key: a[i] for key, a in rec.items()}, int(end[i]), int(status[i]),
+                               warned, said_by[i]))
+    return out
+
+

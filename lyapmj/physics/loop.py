@@ -1,0 +1,416 @@
+"""The compiled closed loop: at every step the controller reads q, v, its u
+goes to the actuators, MuJoCo steps; ``simulate`` runs it, ``Loop`` gives the
+dm_control environment the same compiled read and apply, so both are the same
+loop, state for state."""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import mujoco
+import numpy as np
+from numba import njit
+
+from .. import core
+from ..trajectory import PhysicsRecord, Trajectory
+from .distance import BOUND_SLACK, BY_BOX, NOT_BOUNDED, _box_bound, _sphere_bound, clearance
+from .mjc import DISTMAX, _equality, _mj_geomDistance, _mj_step
+from .scene import Scene
+
+# The compiled loop's records: each stage of the loop reads the few it needs.
+# MuJoCo's model and data by address, its warning counters, and where its
+# equality rows' arrays are (closed chains)
+Native = namedtuple("Native", "model data warn warn0 eq_rows efc_offsets")
+# MuJoCo's live arrays of one run
+Mj = namedtuple("Mj", "qpos qvel ctrl act_force")
+# how the robot meets the model (``Scene.maps``): its coordinates' qpos
+# addresses (and which are a free joint's yaw), the measured velocities, their
+# actuators and scales, the servoed coordinates, the free chassis, qvel addresses
+Maps = namedtuple("Maps", "qadr yaw meas Cm act scale servo servo_act free vadr")
+# the run as asked for: its last sample n, the timestep, u computed every
+# ``period`` steps from q and v seen through noise (sigma times the draws)
+Run = namedtuple("Run", "n dt period sigma noise")
+# the loop's own state: the internal velocities, the last q read (a yaw's
+# branch), the u held between computations
+State = namedtuple("State", "v_int prev u_cmd")
+# the geom pairs judged as the run steps, and the bounds that skip far ones
+Judge = namedtuple("Judge", "pairs in_step bounds geoms")
+# what a run records at its samples 0 .. n (``_records``)
+Rec = namedtuple("Rec", "t q v u V W qpos qdot tilt a_real act_force eq_viol eq_force CL")
+# a sample's scratch: ``core.work``'s, then A and q at the step's end (the
+# base's servos), u at the true state, q, v and W as seen
+Scratch = namedtuple("Scratch", "gP A pos cs G gS An qn u_true q_seen v_seen W_seen")
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _read(qpos, qvel, maps, v_int, prev, have_prev, q, v):
+    """(q, v) the controller sees: coordinates from qpos (a free joint's yaw
+    from its quaternion, on the branch nearest ``prev``), measured velocities
+    C qvel, the others the loop's own."""
+    qadr, meas, Cm = maps.qadr, maps.meas, maps.Cm
+    for i in range(len(qadr)):
+        if maps.yaw[i]:                     # qadr: the quaternion (w, x, y, z)
+            a = qadr[i]
+            w, x, y, z = qpos[a], qpos[a + 1], qpos[a + 2], qpos[a + 3]
+            qi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+            if have_prev:
+                d = qi - prev[i]
+                qi = prev[i] + (d - 2 * math.pi * round(d / (2 * math.pi)))
+            q[i] = qi
+        else:
+            q[i] = qpos[qadr[i]]
+    v[:] = v_int
+    for r in range(len(meas)):
+        acc = 0.0
+        for j in range(len(qvel)):
+            acc += Cm[r, j] * qvel[j]
+        v[meas[r]] = acc
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _apply(F, I, t, q, v, u, dt, ctrl, maps, v_int, wk):
+    """u to the actuators: acceleration commands to the measured velocities'
+    servos; the planar base's servos get the rates the kinematic model gives at
+    the end of this step (the velocity implicit integration moves them with);
+    the internal velocities integrate u. wk: ``_scratch``'s."""
+    meas, scale, servo = maps.meas, maps.scale, maps.servo
+    A, An, qn = wk.A, wk.An, wk.qn
+    for r in range(len(meas)):
+        ctrl[maps.act[r]] = u[meas[r]] / scale[meas[r]]
+    if len(servo):
+        core.A_of(F, I, t, q, A)
+        for i in range(t.nq):
+            acc = 0.0
+            for c in range(t.nv):
+                acc += A[i, c] * v[c]
+            qn[i] = q[i] + dt * acc
+        core.A_of(F, I, t, qn, An)
+        for r in range(len(servo)):
+            acc = 0.0
+            for c in range(t.nv):
+                acc += An[servo[r], c] * (v[c] + dt * u[c])
+            ctrl[maps.servo_act[r]] = acc
+    for c in range(t.nv):
+        v_int[c] += dt * u[c]
+
+
+# how the compiled loop stopped (0: it goes on)
+DONE, NONFINITE, LEFT, WARNED = 1, 2, 3, 4
+
+
+@njit(cache=True, error_model="numpy")
+def _scratch(t):
+    """A ``Scratch`` for the tables' sizes."""
+    _, gP, A, pos, cs, G, gS = core.work(t)
+    return Scratch(gP, A, pos, cs, G, gS, np.empty((t.nq, t.nv)), np.empty(t.nq), np.empty(t.nv),
+                   np.empty(t.nq), np.empty(t.nv), np.empty(t.m))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def chassis_tilt(qpos, free):
+    """The largest tilt (rad) from the vertical of the z axis of a free
+    chassis whose quaternion (w, x, y, z) starts at each qpos address in
+    ``free``; 0 with none. The closed loop records it at every sample."""
+    tl = 0.0
+    for a in free:
+        x, y = qpos[a + 1], qpos[a + 2]
+        tl = max(tl, math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
+    return tl
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _seen(q, v, run, j, q_seen, v_seen):
+    """q and v as the controller sees them at its j-th computation: through
+    Gaussian noise, ``sigma`` times the run's draws' row j."""
+    nq = len(q)
+    for i in range(nq):
+        q_seen[i] = q[i] + run.sigma * run.noise[j, i]
+    for c in range(len(v)):
+        v_seen[c] = v[c] + run.sigma * run.noise[j, nq + c]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _record(k, time, mj, maps, rec):
+    """Sample k's time, full qpos, the coordinates' rates and the chassis's tilt."""
+    rec.t[k] = time
+    rec.qpos[k] = mj.qpos
+    for i in range(len(maps.vadr)):
+        rec.qdot[k, i] = mj.qvel[maps.vadr[i]]
+    rec.tilt[k] = chassis_tilt(mj.qpos, maps.free)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _judged(t, k, rec):
+    """How sample k ends the run, if it does (0: it goes on): a non-finite
+    state makes V non-finite, so V and u cover it; a margin at or below 0
+    leaves D(V); the last sample is done."""
+    usum = 0.0
+    for c in range(t.nv):
+        usum += rec.u[k, c]
+    if not (math.isfinite(rec.V[k]) and math.isfinite(usum)):
+        return NONFINITE
+    for i in range(t.m):
+        if rec.W[k, i] <= 0:
+            return LEFT
+    return 0
+
+
+# inlined where it is called: a call would cost a reference count on every
+# array it is given, each step
+@njit(cache=True, error_model="numpy", inline="always")
+def _sample(F, I, t, wk, k, time, run, mj, maps, state, rec):
+    """Sample k of a closed loop: read and record it, judge it and, where the
+    run goes on (0 returned; else how it stopped), send u to the actuators.
+    u is computed every ``run.period`` samples and held in ``state.u_cmd``
+    between, from q and v as seen (``_seen``); V and the margins, which the
+    verdicts judge, are always the true state's."""
+    q, v, u_cmd = rec.q[k], rec.v[k], state.u_cmd
+    _read(mj.qpos, mj.qvel, maps, state.v_int, state.prev, k > 0, q, v)
+    state.prev[:] = q
+    _record(k, time, mj, maps, rec)
+    rec.V[k], _ = core.control(F, I, t, q, v, wk.u_true, rec.W[k], wk.gP, wk.A, wk.pos, wk.cs, wk.G, wk.gS)
+    if k % run.period == 0:
+        if run.sigma > 0:
+            _seen(q, v, run, k // run.period, wk.q_seen, wk.v_seen)
+            core.control(F, I, t, wk.q_seen, wk.v_seen, u_cmd, wk.W_seen, wk.gP, wk.A, wk.pos, wk.cs, wk.G, wk.gS)
+        else:
+            u_cmd[:] = wk.u_true
+    rec.u[k] = u_cmd
+    status = _judged(t, k, rec)
+    if status:
+        return status
+    if k == run.n:
+        return DONE
+    _apply(F, I, t, q, v, rec.u[k], run.dt, mj.ctrl, maps, state.v_int, wk)
+    return 0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _stepped(k, dt, mj, maps, v, rec):
+    """After sample k's step: the accelerations the measured velocities got
+    and their actuators' forces."""
+    meas, Cm, qvel = maps.meas, maps.Cm, mj.qvel
+    for r in range(len(meas)):
+        acc = 0.0
+        for j in range(len(qvel)):
+            acc += Cm[r, j] * qvel[j]
+        rec.a_real[k, meas[r]] = (acc - v[meas[r]]) / dt
+        rec.act_force[k, meas[r]] = mj.act_force[maps.act[r]] / maps.scale[meas[r]]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _warned(native):
+    """MuJoCo has counted a warning since the run began (it resets a state it finds unstable)."""
+    w = 0
+    for i in range(len(native.warn)):
+        w += native.warn[i]
+    return w != native.warn0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _clearances(native, judge, k, least, CL):
+    """Sample k's clearance of every judged pair, from the kinematics its own
+    step computed (mj_step's forward pass at that state, which the integrator
+    does not touch); a pair whose bound is above 0 and above the least
+    distance measured so far of a pair not intended keeps its bound. Returns
+    the new least."""
+    bounds, geoms = judge.bounds, judge.geoms
+    for j in range(judge.pairs.shape[0]):
+        how = bounds[j, 0] if len(bounds) else NOT_BOUNDED
+        if how != NOT_BOUNDED:
+            a, b = bounds[j, 1], bounds[j, 2]
+            lb = _box_bound(geoms[0], geoms[1], geoms[2], geoms[3], geoms[4], a, b) if how == BY_BOX \
+                else _sphere_bound(geoms[0], geoms[4], a, b)
+            if lb > max(least, 0.0) + BOUND_SLACK:
+                CL[k, j] = lb
+                continue
+        CL[k, j] = _mj_geomDistance(native.model, native.data, judge.pairs[j, 0], judge.pairs[j, 1], DISTMAX, 0)
+        if len(bounds) and bounds[j, 3]:
+            least = min(least, CL[k, j])
+    return least
+
+
+@njit(cache=True, error_model="numpy")
+def _run(F, I, time, native, mj, maps, run, state, judge, rec):
+    """The closed loop's samples 0 .. run.n, each read, judged and (but the
+    last) stepped; returns (k, status, time) with k the last sample. With
+    ``judge.in_step``, every stepped sample's clearance is taken as it steps
+    (``_clearances``); the caller judges the last sample. ``judge.bounds``
+    (``Scene.pair_bounds``, or none): which pairs may keep a bound
+    (``simulate``'s ``bounded_clearance``). ``judge.geoms``: the geoms'
+    (xpos, xmat, size, type, rbound)."""
+    t = core.unpack(I)
+    wk = _scratch(t)
+    least = np.inf                           # the least distance measured of a pair that is not intended
+    for k in range(run.n + 1):
+        status = _sample(F, I, t, wk, k, time, run, mj, maps, state, rec)
+        if status:
+            return k, status, time
+        _mj_step(native.model, native.data)
+        time += run.dt
+        if _warned(native):
+            return k, WARNED, time           # the run ends at the last good sample
+        _stepped(k, run.dt, mj, maps, rec.v[k], rec)
+        if native.eq_rows:
+            rec.eq_viol[k], rec.eq_force[k] = _equality(native.data, native.efc_offsets, native.eq_rows)
+        if judge.in_step:
+            least = _clearances(native, judge, k, least, rec.CL)
+    return run.n, DONE, time
+
+
+class Loop:
+    """A closed loop's interface to one MjData: ``read`` gives the (q, v) the
+    controller sees; ``apply`` sends its u (acceleration commands to the
+    measured velocities' servos, the internal velocities' own integration, the
+    planar base's servo references). The dm_control environment (lyapmj.env)
+    steps through it; ``simulate`` runs the same compiled read and apply."""
+
+    def __init__(self, scene: Scene, v0):
+        self.scene, self.robot = scene, scene.scenario.robot
+        self.dt = scene.model.opt.timestep
+        self.v_int = np.asarray(v0, float).copy()    # the internal velocities' own state
+        self.q = None
+        self.last = None
+        tab = scene.scenario.controller.tables
+        self._tab, self._t = tab, core.unpack(tab.I)
+        self._maps, self._wk = maps_of(scene), _scratch(self._t)
+
+    def read(self, d):
+        """(q, v) at d's state; call once per step (a free joint's yaw is
+        unwrapped against the previous reading)."""
+        q, v = np.empty(len(self._maps.qadr)), np.empty(len(self.v_int))
+        prev = self.q if self.q is not None else q
+        _read(d.qpos, d.qvel, self._maps, self.v_int, prev, self.q is not None, q, v)
+        self.q = q
+        self.last = (q, v)
+        return q, v
+
+    def apply(self, d, q, v, u):
+        _apply(self._tab.F, self._tab.I, self._t, np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
+               np.ascontiguousarray(u, float), self.dt, d.ctrl, self._maps, self.v_int, self._wk)
+
+
+def maps_of(scene) -> Maps:
+    """How the scene's robot meets its model, as the compiled loop reads it."""
+    cm, vm = scene.coords, scene.velocities
+    return Maps(cm.qadr, cm.yaw, vm.meas_idx, vm.C_meas, vm.act_meas, vm.scale, vm.servo, vm.servo_act,
+                cm.free_quat, cm.vadr)
+
+
+def _records(runs, n, scene):
+    """What ``runs`` runs of a scene record at their samples 0 .. n (a leading axis of runs)."""
+    s, m = scene.scenario, scene.model
+    nq, nv, nm = len(s.q0), len(s.v0), len(s.potential.names)
+    return dict(t=np.empty((runs, n + 1)), q=np.empty((runs, n + 1, nq)), v=np.empty((runs, n + 1, nv)),
+                u=np.zeros((runs, n + 1, nv)), V=np.empty((runs, n + 1)), W=np.empty((runs, n + 1, nm)),
+                qpos=np.empty((runs, n + 1, m.nq)),
+                qdot=np.empty((runs, n + 1, nq)),            # the coordinates' rates as MuJoCo moves them
+                tilt=np.zeros((runs, n + 1)),
+                a_real=np.full((runs, n + 1, nv), np.nan),   # internal velocities have none
+                act_force=np.zeros((runs, n + 1, nv)),
+                eq_viol=np.zeros((runs, n + 1)),   # largest |violation| of an equality row (closed chains)
+                eq_force=np.zeros((runs, n + 1)),  # norm of the equality constraint forces
+                CL=np.empty((runs, n + 1, len(scene.pairs))))
+
+
+def _noise(scene, n):
+    """The observation noise's standard normal draws of a run of n steps, a
+    row (q then v) per computation of u; none without noise. From numpy's
+    generator seeded by the run's seed: a run and a batch read the same draws."""
+    act, s = scene.actuation, scene.scenario
+    if not act.obs_noise > 0:
+        return np.empty((0, len(s.q0) + len(s.v0)))     # (a generator costs more than a short run's step)
+    rows = n // act.control_period + 1
+    return np.random.default_rng(act.noise_seed).standard_normal((rows, len(s.q0) + len(s.v0)))
+
+
+def _judged_in_step(m):
+    # Runge-Kutta evaluates the forward pass at other states: there the pairs are judged afterwards
+    return int(m.opt.integrator) != int(mujoco.mjtIntegrator.mjINT_RK4)
+
+
+def _trajectory(scene, rec, k, status, warned, said):
+    """The Trajectory of a run that stopped at sample k with ``status`` (its
+    records ``rec``; ``warned``: the kinds of MuJoCo warning it raised,
+    ``said``: their text)."""
+    m, names = scene.model, scene.scenario.potential.names
+    t, W = rec["t"], rec["W"]
+    dt = m.opt.timestep
+    left = diverged = None
+    if status == NONFINITE:
+        diverged = {"time": float(t[k]), "reason": "non-finite state, V or u"}
+    elif status == LEFT:
+        i = int(np.argmin(W[k]))
+        where = "initial state outside D(V)" if k == 0 else "the physics state left D(V)"
+        left = {"term": names[i], "time": float(t[k]), "reason": f"{where}: {names[i]} = {W[k, i]:.6g} <= 0"}
+    elif status == WARNED:
+        diverged = {"time": float(t[k] + dt), "reason": f"MuJoCo warning {', '.join(warned)}"
+                    + (f": {said[0]}" if said else "")}
+    end = k + 1
+    CL = rec["CL"]
+    if _judged_in_step(m):                       # the last sample was not stepped: judged here
+        CL[k] = clearance(scene, rec["qpos"][k:end])[0]
+    else:
+        CL = clearance(scene, rec["qpos"][:end])
+    r = {key: a[:end] for key, a in rec.items()}
+    return Trajectory(
+        engine="physics", t=r["t"], q=r["q"], v=r["v"], u=r["u"], V=r["V"], W=r["W"],
+        left_domain=left, diverged=diverged, clearance=CL[:end],
+        physics=PhysicsRecord(a_real=r["a_real"], qpos=r["qpos"], qdot=r["qdot"], platform_tilt=r["tilt"],
+                              actuator_force=r["act_force"], equality_violation=r["eq_viol"],
+                              equality_force=r["eq_force"], timestep=dt,
+                              integrator=mujoco.mjtIntegrator(m.opt.integrator).name))
+
+
+class _Warnings:
+    """MuJoCo's warnings, while a loop runs, as text for the verdict's reason
+    instead of lines on stderr; the user's handler is put back after."""
+
+    def __enter__(self):
+        self.said, self._previous = [], mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(self.said.append)
+        return self.said
+
+    def __exit__(self, *exc):
+        mujoco.set_mju_user_warning(self._previous)
+
+
+def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData | None = None,
+             bounded_clearance: bool = False) -> Trajectory:
+    """The closed loop from the scenario's initial state for ``duration``.
+    ``data``: an MjData of the scene to run in (set to the initial state
+    first); after the run it holds the state where the run ended.
+    ``bounded_clearance``: a pair bounded (by a box's face planes or the
+    bounding spheres) above 0 and above the least distance measured so far
+    keeps its bound, not its distance, at that sample: every pair's
+    contacts, the least clearance and its pair are those of the measured
+    run, but other pairs' minima are bounds from below (a sweep's row, which
+    reads no more)."""
+    scene = scene or Scene(scenario)
+    m, tab = scene.model, scenario.controller.tables
+    d = scene.data_at(scenario.q0, scenario.v0, into=scene.spare("run") if data is None else data)
+    dt = m.opt.timestep
+    n = int(round(duration / dt))
+    rec = {key: a[0] for key, a in _records(1, n, scene).items()}
+    nq, nv = len(scenario.q0), len(scenario.v0)
+    state = State(np.asarray(scenario.v0, float).copy(), np.zeros(nq), np.zeros(nv))
+    native = Native(m._address, d._address, d.warning.number, _warnings(d), scene.eq_rows,
+                    scene.efc_offsets if scene.eq_rows else np.zeros(2, np.int64))
+    act = scene.actuation
+    run = Run(n, dt, act.control_period, act.obs_noise, _noise(scene, n))
+    judge = Judge(scene.pair_ids, _judged_in_step(m),
+                  scene.pair_bounds if bounded_clearance else np.zeros((0, 4), np.int32),
+                  (d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound))
+    with _Warnings() as said:
+        k, status, _ = _run(tab.F, tab.I, float(d.time), native, Mj(d.qpos, d.qvel, d.ctrl, d.actuator_force),
+                            maps_of(scene), run, state, judge, Rec(**rec))
+    warned = [mujoco.mjtWarning(i).name for i in np.flatnonzero(d.warning.number)]
+    return _trajectory(scene, rec, k, status, warned, said)
+
+
+
+def _warnings(d):
+    return int(d.warning.number.sum())
+
+
