@@ -1,7 +1,7 @@
 """The wheel carries lyapmj's kernels compiled for the machine that builds it.
 
 Everything else about the package is in pyproject.toml. After the package's
-files are copied into the build folder, ``python -m lyapmj._kernels`` runs
+files are copied into the build folder, ``lyapmj._kernels.compile_all`` runs
 there and leaves numba's cache beside them (``__pycache__/*.nbi, *.nbc``), so
 the installed package's first command loads its kernels rather than waiting
 minutes for the compiler. Set ``LYAPMJ_NO_PREBUILD=1`` to skip it (the kernels
@@ -24,7 +24,8 @@ class BuildPy(build_py):
         lib = Path(self.build_lib).resolve()
         print("lyapmj: compiling the kernels into the wheel (a few minutes on two cores)", file=sys.stderr)
         env = dict(os.environ, PYTHONPATH=str(lib))
-        done = subprocess.run([sys.executable, "-m", "lyapmj._kernels"], cwd=lib, env=env)
+        done = subprocess.run([sys.executable, "-c", "from lyapmj._kernels import compile_all; compile_all()"],
+                              cwd=lib, env=env)
         if done.returncode != 0:
             # a wheel without its kernels still works: they compile on first use
             print("lyapmj: warning: the kernels did not compile at install; they will on first use",

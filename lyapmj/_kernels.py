@@ -91,6 +91,3 @@ def compile_all() -> None:
     loop, d = physics.Loop(scene, s.v0), scene.data_at(s.q0, s.v0)
     q, v = loop.read(d)
     loop.apply(d, q, v, c.u_one(q, v))
-
-if __name__ == "__main__":
-    compile_all()

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
@@ -145,10 +146,29 @@ def _norm(e, y0, y1, rtol, atol):
     return math.sqrt(s / len(e))
 
 
+# The driver's records. The right-hand side: the tables, their sizes and
+# offsets, the scratch of ``core.rhs`` and how each velocity is integrated.
+Rhs = namedtuple("Rhs", "F I t wk mode")
+# the run's bounds: its end, the tolerances, the step's range, the most steps
+Tol = namedtuple("Tol", "duration rtol atol h_max h_min max_steps")
+# a step's end as an attempt left it: y, f(y), u and W there
+Trial = namedtuple("Trial", "y f u W")
+# the samples handed back: time, state, u, V, W
+Out = namedtuple("Out", "t y u V W")
+# what the driver carries from one call to the next, and its counts
+CARRIED = np.dtype([
+    ("time", np.float64), ("h", np.float64),            # where the run is, and its next step
+    ("method", np.int64), ("spell", np.int64),          # 0 explicit, 1 implicit; implicit steps since the switch
+    ("last_fail", np.int64), ("last_term", np.int64),   # why the last step was refused, and the margin it hit
+    ("switches", np.int64),                             # changes of method
+    ("accepted", np.int64, (2,)), ("rejected", np.int64, (2,)),    # steps per method
+    ("evaluations", np.int64), ("jacobians", np.int64)])
+
+
 @njit(cache=True, error_model="numpy", inline="always")
-def _eval(F, I, t, mode, z, dz, u, W, wk):
+def _eval(rhs, z, dz, u, W):
     """f at z; returns (V, why) with why OK, DOMAIN or NONFINITE."""
-    V, finite, inside = core.rhs(F, I, t, mode, z, dz, u, W, wk)
+    V, finite, inside = core.rhs(rhs.F, rhs.I, rhs.t, rhs.mode, z, dz, u, W, rhs.wk)
     if not inside:
         return V, DOMAIN
     if not finite:
@@ -157,7 +177,7 @@ def _eval(F, I, t, mode, z, dz, u, W, wk):
 
 
 @njit(cache=True, error_model="numpy")
-def _dopri(F, I, t, wk, mode, y, h, f0, rtol, atol, y_new, f_new, u_new, W_new, K, ys, e):
+def _dopri(rhs, y, h, f0, tol, trial, K, ys, e):
     """One explicit attempt; returns (why, err, V_new, evaluations). K (7, n),
     ys, e (n): scratch."""
     n = len(y)
@@ -169,22 +189,22 @@ def _dopri(F, I, t, wk, mode, y, h, f0, rtol, atol, y_new, f_new, u_new, W_new, 
             for j in range(s):
                 acc += _DP_A[s, j] * K[j, i]
             ys[i] = y[i] + h * acc
-        V, why = _eval(F, I, t, mode, ys, K[s], u_new, W_new, wk)
+        V, why = _eval(rhs, ys, K[s], trial.u, trial.W)
         if why != OK:
             return why, np.inf, V, s
-    y_new[:] = ys                       # FSAL: the 7th stage is at y_new
-    f_new[:] = K[6]
+    trial.y[:] = ys                     # FSAL: the 7th stage is at the step's end
+    trial.f[:] = K[6]
     e[:] = 0.0
     for j in range(7):
         for i in range(n):
             e[i] += h * _DP_E[j] * K[j, i]
-    return OK, _norm(e, y, y_new, rtol, atol), V, 6
+    return OK, _norm(e, y, trial.y, tol.rtol, tol.atol), V, 6
 
 
 @njit(cache=True, error_model="numpy")
-def _radau(F, I, t, wk, mode, y, h, f0, J, rtol, atol, y_new, f_new, u_new, W_new, retry):
-    """One implicit attempt; returns (why, err, V_new, evaluations)."""
-    n = len(y)
+def _collocation_matrix(h, J):
+    """I - h (A x J) of the simplified Newton iteration, LU-factored: (M, pivots)."""
+    n = J.shape[0]
     M = np.empty((3 * n, 3 * n))
     for a in range(3):
         for b in range(3):
@@ -194,31 +214,65 @@ def _radau(F, I, t, wk, mode, y, h, f0, J, rtol, atol, y_new, f_new, u_new, W_ne
             if a == b:
                 for i in range(n):
                     M[a * n + i, a * n + i] += 1.0
-    piv = _lu(M)
-    if piv[0] < 0:
-        return NEWTON, np.inf, 0.0, 0
-    scale = np.empty(n)
-    for i in range(n):
-        scale[i] = atol + rtol * abs(y[i])
-    tol = max(10 * 2.220446049250313e-16 / rtol, min(0.03, rtol ** 0.5))
-    Z = np.zeros(3 * n)
-    Zt = np.empty(3 * n)
-    Fz = np.empty((3, n))
+    return M, _lu(M)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _residual(h, Fz, Z, r):
+    """r = h (A x I) F(Z) - Z, the residual of the collocation equations."""
+    n = Fz.shape[1]
     for a in range(3):
-        Fz[a] = f0                        # Z = 0: every stage at y
-    r = np.empty(3 * n)
-    norm_old = -1.0
-    converged = False
-    V = 0.0
-    nev = 0
-    for it in range(1, _NEWTON_MAXITER + 1):
-        # residual of Z = h (A x I) F(Z)
+        for i in range(n):
+            acc = 0.0
+            for b in range(3):
+                acc += _RA[a, b] * Fz[b, i]
+            r[a * n + i] = h * acc - Z[a * n + i]
+
+
+@njit(cache=True, error_model="numpy")
+def _stages_inside(rhs, y, Z, dZ, Zt, Fz, trial):
+    """Newton's update Z + lam dZ, halved until every stage lies in D(V) (its
+    linearisation can overshoot into a barrier the solution stays clear of);
+    the last stage is the step's end, its u and W left in ``trial``. Returns
+    (why, lam, V, evaluations)."""
+    n = len(y)
+    lam, why, V, nev = 1.0, DOMAIN, 0.0, 0
+    for _ in range(_BACKTRACK):
+        for i in range(3 * n):
+            Zt[i] = Z[i] + lam * dZ[i]
         for a in range(3):
             for i in range(n):
-                acc = 0.0
-                for b in range(3):
-                    acc += _RA[a, b] * Fz[b, i]
-                r[a * n + i] = h * acc - Z[a * n + i]
+                trial.y[i] = y[i] + Zt[a * n + i]
+            V, why = _eval(rhs, trial.y, Fz[a], trial.u, trial.W)
+            nev += 1
+            if why != OK:
+                break
+        if why == OK:
+            break
+        lam *= 0.5
+    return why, lam, V, nev
+
+
+@njit(cache=True, error_model="numpy")
+def _newton(rhs, y, h, f0, J, tol, trial, Z, Fz):
+    """The collocation stages Z by simplified Newton iterations from Z = 0;
+    returns (why, V at the end, evaluations), why NEWTON where they do not
+    converge."""
+    n = len(y)
+    M, piv = _collocation_matrix(h, J)
+    if piv[0] < 0:
+        return NEWTON, 0.0, 0
+    scale = np.empty(n)
+    for i in range(n):
+        scale[i] = tol.atol + tol.rtol * abs(y[i])
+    eps = max(10 * 2.220446049250313e-16 / tol.rtol, min(0.03, tol.rtol ** 0.5))
+    Z[:] = 0.0
+    for a in range(3):
+        Fz[a] = f0                        # Z = 0: every stage at y
+    Zt, r = np.empty(3 * n), np.empty(3 * n)
+    norm_old, V, nev = -1.0, 0.0, 0
+    for it in range(1, _NEWTON_MAXITER + 1):
+        _residual(h, Fz, Z, r)
         dZ = _solve(M, piv, r)
         nrm = 0.0
         for a in range(3):
@@ -228,181 +282,193 @@ def _radau(F, I, t, wk, mode, y, h, f0, J, rtol, atol, y_new, f_new, u_new, W_ne
         rate = -1.0
         if norm_old > 0:
             rate = nrm / norm_old
-            if rate >= 1 or rate ** (_NEWTON_MAXITER - it + 1) / (1 - rate) * nrm > tol:
+            if rate >= 1 or rate ** (_NEWTON_MAXITER - it + 1) / (1 - rate) * nrm > eps:
                 break
-        # Newton's linearisation can overshoot into a barrier that the solution
-        # stays clear of: halve the update until every stage lies in D(V)
-        lam = 1.0
-        why = DOMAIN
-        for _ in range(_BACKTRACK):
-            for i in range(3 * n):
-                Zt[i] = Z[i] + lam * dZ[i]
-            for a in range(3):
-                for i in range(n):
-                    y_new[i] = y[i] + Zt[a * n + i]
-                # the last stage is the end point: its u and W stay in u_new, W_new
-                V, why = _eval(F, I, t, mode, y_new, Fz[a], u_new, W_new, wk)
-                nev += 1
-                if why != OK:
-                    break
-            if why == OK:
-                break
-            lam *= 0.5
+        why, lam, V, k = _stages_inside(rhs, y, Z, dZ, Zt, Fz, trial)
+        nev += k
         if why != OK:
-            return why, np.inf, V, nev
+            return why, V, nev
         Z[:] = Zt
-        if lam == 1.0 and (nrm == 0.0 or (rate >= 0 and rate / (1 - rate) * nrm < tol)):
-            converged = True
-            break
+        if lam == 1.0 and (nrm == 0.0 or (rate >= 0 and rate / (1 - rate) * nrm < eps)):
+            return OK, V, nev
         norm_old = nrm if lam == 1.0 else -1.0     # a damped update says nothing of the rate
-    if not converged:
-        return NEWTON, np.inf, V, nev
-    f_new[:] = Fz[2]                    # y_new = y + Z_3 (c = 1), evaluated last
-    # error estimate: (gamma / h - J)^-1 (f0 + sum_a E_a Z_a / h)
+    return NEWTON, V, nev
+
+
+@njit(cache=True, error_model="numpy")
+def _radau(rhs, y, h, f0, J, tol, trial, retry):
+    """One implicit attempt; returns (why, err, V_new, evaluations)."""
+    n = len(y)
+    Z, Fz = np.empty(3 * n), np.empty((3, n))
+    why, V, nev = _newton(rhs, y, h, f0, J, tol, trial, Z, Fz)
+    if why != OK:
+        return why, np.inf, V, nev
+    trial.f[:] = Fz[2]                  # the end y + Z_3 (c = 1), evaluated last
+    why, err, k = _radau_error(rhs, y, h, f0, J, tol, trial, Z, retry)
+    return why, err, V, nev + k
+
+
+@njit(cache=True, error_model="numpy")
+def _radau_error(rhs, y, h, f0, J, tol, trial, Z, retry):
+    """The error estimate of RADAU5: (gamma / h - J)^-1 (f0 + sum_a E_a Z_a / h);
+    after a rejection one more solve damps its stiff components (Hairer and
+    Wanner II, IV.8, (8.21)). Returns (why, err, evaluations)."""
+    n = len(y)
     Me = -J.copy()
     for i in range(n):
         Me[i, i] += _R_GAMMA / h
     pe = _lu(Me)
     if pe[0] < 0:
-        return NEWTON, np.inf, V, nev
+        return NEWTON, np.inf, 0
     ze = np.empty(n)
     for i in range(n):
         ze[i] = f0[i] + (_R_E[0] * Z[i] + _R_E[1] * Z[n + i] + _R_E[2] * Z[2 * n + i]) / h
     err = _solve(Me, pe, ze)
-    nrm = _norm(err, y, y_new, rtol, atol)
-    if retry and nrm > 1:
-        # after a rejection, one more solve damps the stiff components of the
-        # estimate (Hairer and Wanner II, IV.8, (8.21))
-        fe = np.empty(n)
-        ue = np.empty(len(u_new))
-        We = np.empty(len(W_new))
-        _, why = _eval(F, I, t, mode, y + err, fe, ue, We, wk)
-        nev += 1
-        if why == OK:
-            for i in range(n):
-                ze[i] = fe[i] + (ze[i] - f0[i])
-            nrm = _norm(_solve(Me, pe, ze), y, y_new, rtol, atol)
-    return OK, nrm, V, nev
+    nrm = _norm(err, y, trial.y, tol.rtol, tol.atol)
+    if not (retry and nrm > 1):
+        return OK, nrm, 0
+    fe, ue, We = np.empty(n), np.empty(len(trial.u)), np.empty(len(trial.W))
+    _, why = _eval(rhs, y + err, fe, ue, We)
+    if why == OK:
+        for i in range(n):
+            ze[i] = fe[i] + (ze[i] - f0[i])
+        nrm = _norm(_solve(Me, pe, ze), y, trial.y, tol.rtol, tol.atol)
+    return OK, nrm, 1
 
 
 @njit(cache=True, error_model="numpy")
-def _drive(F, I, mode, state, y, fy, duration, rtol, atol, h_max, h_min, max_steps,
-           T_out, Y_out, U_out, V_out, W_out, stats):
-    """Integrate from the carried ``state`` = [t, h, method, spell, last_fail,
-    last_term, switches] until the end, a failure, or full buffers;
-    returns (status, samples written). ``stats``: accepted and rejected steps
-    per method, f evaluations, Jacobians."""
+def _attempt(rhs, c, y, fy, h, tol, trial, J, scratch, retry):
+    """One step of the method in use from y; returns (why, err, V, the method
+    that made it). A short implicit step that fails (Newton lost in an impact
+    on a barrier, faster than any linearisation) is tried by the explicit
+    method before it is shortened."""
+    K, ys, e = scratch
+    if c.method == 0:
+        why, err, V, nev = _dopri(rhs, y, h, fy, tol, trial, K, ys, e)
+        c.evaluations += nev
+        return why, err, V, 0
+    why, err, V, nev = _radau(rhs, y, h, fy, J, tol, trial, retry)
+    c.evaluations += nev
+    if (why != OK or err > 1.0) and h < SWITCH_H:
+        c.rejected[1] += 1
+        why, err, V, nev = _dopri(rhs, y, h, fy, tol, trial, K, ys, e)
+        c.evaluations += nev
+        return why, err, V, 0
+    return why, err, V, 1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _dropped(trial, W0):
+    """The first margin that loses more than MARGIN_DROP of its value in the step, or -1."""
+    for i in range(len(W0)):
+        if not trial.W[i] > (1.0 - MARGIN_DROP) * W0[i]:
+            return i
+    return -1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _least(W):
+    """The margin nearest 0 (where a step left D(V))."""
+    j = 0
+    for i in range(len(W)):
+        if W[i] < W[j]:
+            j = i
+    return j
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _accepted(c, err, used, tol):
+    """After an accepted step: the next step's length, and the explicit
+    method tried again after SPELL implicit steps."""
+    if used == 0:
+        factor = 5.0 if err == 0 else min(5.0, max(0.2, 0.9 * err ** -0.2))
+    else:
+        factor = 10.0 if err == 0 else min(10.0, max(0.2, 0.9 * err ** -0.25))
+    c.h = min(tol.h_max, c.h * factor)
+    c.last_fail = OK
+    if c.method == 1:
+        c.spell += 1
+        if c.spell >= SPELL:
+            c.method, c.spell = 0, 0
+            c.switches += 1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _refused(c, why, err, used):
+    """After a refused step: a shorter one; True where the explicit method
+    goes on implicitly (the flow is stiff here: the Jacobian is due)."""
+    c.rejected[used] += 1
+    if why != OK:
+        c.last_fail = why
+        c.h *= 0.25 if why != NEWTON else 0.5
+    else:
+        c.h *= max(0.2, 0.9 * err ** (-0.2 if used == 0 else -0.25))
+    if c.method == 0 and c.h < SWITCH_H:
+        c.method, c.spell = 1, 0
+        c.switches += 1
+        c.h = max(c.h, SWITCH_H)
+        return True
+    return False
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _stop(c, k, tol, out):
+    """Why the driver stops before its next step (RUNNING: it does not)."""
+    if c.time >= tol.duration - 1e-12:
+        return DONE
+    if k >= len(out.t):
+        return FULL
+    if c.accepted[0] + c.accepted[1] >= tol.max_steps:
+        return TOO_MANY
+    return RUNNING
+
+
+@njit(cache=True, error_model="numpy")
+def _drive(F, I, mode, carried, y, fy, tol, out):
+    """Integrate from y (f(y) in fy), as ``carried`` says where the run is,
+    until the end, a failure, or full buffers ``out``; returns (status,
+    samples written)."""
     t = core.unpack(I)
-    n = len(y)
-    nv, m = t.nv, t.m
-    wk = core.work(t)
-    time, h, method, spell = state[0], state[1], int(state[2]), int(state[3])
-    last_fail, last_term = int(state[4]), int(state[5])
-    y_new = np.empty(n)
-    f_new = np.empty(n)
-    u_new = np.empty(nv)
-    W_new = np.empty(m)
-    u0 = np.empty(nv)
-    W0 = np.empty(m)
-    J = np.empty((n, n))
-    K = np.empty((7, n))
-    ys, e = np.empty(n), np.empty(n)
-    have_J = False
-    retry = False
-    k = 0
-    # the margins at y (for the drop rule)
-    _eval(F, I, t, mode, y, fy, u0, W0, wk)
-    stats[4] += 1
-    status = RUNNING
+    n, c = len(y), carried[0]
+    rhs = Rhs(F, I, t, core.work(t), mode)
+    trial = Trial(np.empty(n), np.empty(n), np.empty(t.nv), np.empty(t.m))
+    J, scratch = np.empty((n, n)), (np.empty((7, n)), np.empty(n), np.empty(n))
+    W0 = np.empty(t.m)
+    _eval(rhs, y, fy, np.empty(t.nv), W0)         # the margins at y (for the drop rule)
+    c.evaluations += 1
+    have_J, retry, k = False, False, 0
     while True:
-        if time >= duration - 1e-12:
-            status = DONE
-            break
-        if k >= len(T_out):
-            status = FULL
-            break
-        if stats[0] + stats[2] >= max_steps:
-            status = TOO_MANY
-            break
-        h = min(h, duration - time)
-        used = method
-        if method == 0:
-            why, err, V, nev = _dopri(F, I, t, wk, mode, y, h, fy, rtol, atol, y_new, f_new, u_new, W_new, K, ys, e)
-            stats[4] += nev
-        else:
-            if not have_J:
-                core.rhs_jacobian(F, I, t, mode, y, J)
-                stats[5] += 1
-                have_J = True
-            why, err, V, nev = _radau(F, I, t, wk, mode, y, h, fy, J, rtol, atol, y_new, f_new, u_new, W_new,
-                                      retry)
-            stats[4] += nev
-            if (why != OK or err > 1.0) and h < SWITCH_H:
-                # a short implicit step that fails (Newton lost in an impact on
-                # a barrier, faster than any linearisation): the explicit
-                # method tries the same step before it is shortened
-                stats[3] += 1
-                used = 0
-                why, err, V, nev = _dopri(F, I, t, wk, mode, y, h, fy, rtol, atol, y_new, f_new, u_new, W_new, K,
-                                          ys, e)
-                stats[4] += nev
+        status = _stop(c, k, tol, out)
+        if status != RUNNING:
+            return status, k
+        c.h = min(c.h, tol.duration - c.time)
+        h = c.h
+        if c.method == 1 and not have_J:
+            core.rhs_jacobian(F, I, t, mode, y, J)
+            c.jacobians += 1
+            have_J = True
+        why, err, V, used = _attempt(rhs, c, y, fy, h, tol, trial, J, scratch, retry)
         if why == OK and err <= 1.0:
-            for i in range(m):
-                if not W_new[i] > (1.0 - MARGIN_DROP) * W0[i]:
-                    why = DROP
-                    last_term = i
-                    break
+            i = _dropped(trial, W0)
+            if i >= 0:
+                why, c.last_term = DROP, i
         elif why == DOMAIN:
-            last_term = 0
-            for i in range(m):
-                if W_new[i] < W_new[last_term]:
-                    last_term = i
+            c.last_term = _least(trial.W)
         if why == OK and err <= 1.0:
-            time += h
-            y[:] = y_new
-            fy[:] = f_new
-            W0[:] = W_new
-            stats[2 * used] += 1
-            T_out[k] = time
-            Y_out[k] = y
-            U_out[k] = u_new
-            V_out[k] = V
-            W_out[k] = W_new
+            c.time += h
+            y[:], fy[:], W0[:] = trial.y, trial.f, trial.W
+            c.accepted[used] += 1
+            out.t[k], out.y[k], out.u[k], out.V[k], out.W[k] = c.time, y, trial.u, V, trial.W
             k += 1
-            have_J = False
-            retry = False
-            if used == 0:
-                factor = 5.0 if err == 0 else min(5.0, max(0.2, 0.9 * err ** -0.2))
-            else:
-                factor = 10.0 if err == 0 else min(10.0, max(0.2, 0.9 * err ** -0.25))
-            h = min(h_max, h * factor)
-            last_fail = OK
-            if method == 1:
-                spell += 1
-                if spell >= SPELL:
-                    method, spell = 0, 0
-                    state[6] += 1
+            have_J, retry = False, False
+            _accepted(c, err, used, tol)
             continue
-        stats[2 * used + 1] += 1
         retry = True
-        if why != OK:
-            last_fail = why
-            h *= 0.25 if why != NEWTON else 0.5
-        else:
-            h *= max(0.2, 0.9 * err ** (-0.2 if used == 0 else -0.25))
-        if method == 0 and h < SWITCH_H:
-            # too short for the explicit method: the flow is stiff here
-            method, spell = 1, 0
-            state[6] += 1
-            h = max(h, SWITCH_H)
+        if _refused(c, why, err, used):
             have_J = False
             continue
-        if h < h_min:
-            status = FAILED
-            break
-    state[0], state[1], state[2], state[3] = time, h, method, spell
-    state[4], state[5] = last_fail, last_term
-    return status, k
+        if c.h < tol.h_min:
+            return FAILED, k
 
 
 def sign_modes(controller, v0):
@@ -443,8 +509,10 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
     rec_t, rec_y, rec_u, rec_V, rec_W = [np.array([0.0])], [y[None].copy()], [u0[None]], [np.array([V0])], \
         [W0[None]]
     left = diverged = None
-    stats = np.zeros(6, np.int64)
-    state = np.array([0.0, min(h_max, 1e-3), 0, 0, OK, 0, 0])
+    carried = np.zeros(1, CARRIED)
+    c = carried[0]
+    c["h"], c["last_fail"] = min(h_max, 1e-3), OK
+    tol = Tol(float(duration), rtol, atol, h_max, h_min, max_steps)
     status = RUNNING
     if not inside:
         i = int(np.argmin(W0))
@@ -454,31 +522,31 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
         diverged = {"time": 0.0, "reason": "non-finite V or u at the initial state"}
     else:
         while True:
-            bufs = (np.empty(CHUNK), np.empty((CHUNK, n)), np.empty((CHUNK, nv)), np.empty(CHUNK),
-                    np.empty((CHUNK, m)))
+            out = Out(np.empty(CHUNK), np.empty((CHUNK, n)), np.empty((CHUNK, nv)), np.empty(CHUNK),
+                      np.empty((CHUNK, m)))
             with np.errstate(all="ignore"):
-                status, k = _drive(tab.F, tab.I, mode, state, y, fy, float(duration), rtol, atol, h_max, h_min,
-                                   max_steps, *bufs, stats)
-            for lst, b in zip((rec_t, rec_y, rec_u, rec_V, rec_W), bufs):
+                status, k = _drive(tab.F, tab.I, mode, carried, y, fy, tol, out)
+            for lst, b in zip((rec_t, rec_y, rec_u, rec_V, rec_W), out):
                 lst.append(b[:k])
             if status != FULL:
                 break
-        t_end = float(state[0])
         if status == TOO_MANY:
-            diverged = {"time": t_end, "reason": f"the reference needed more than {max_steps} steps "
-                                                 f"(step {state[1]:.3g}): too stiff to integrate"}
+            diverged = {"time": float(c["time"]), "reason": f"the reference needed more than {max_steps} steps "
+                                                           f"(step {c['h']:.3g}): too stiff to integrate"}
     t = np.concatenate(rec_t)
     Y = np.concatenate(rec_y)
     Wr = np.concatenate(rec_W).reshape(len(t), m)
     if status == FAILED:
-        left, diverged = _verdict_fail(int(state[4]), int(state[5]), names, t[-1], Wr[-1], Wr[0])
-    account = {"method": "Dormand-Prince 5(4) and Radau IIA 5, domain-aware" if state[6] else
-             "Dormand-Prince 5(4), domain-aware",
-             "rtol": rtol, "atol": atol, "steps": int(stats[0] + stats[2]), "rejected": int(stats[1] + stats[3]),
-             "methods": {METHODS[0]: {"accepted": int(stats[0]), "rejected": int(stats[1])},
-                         METHODS[1]: {"accepted": int(stats[2]), "rejected": int(stats[3])}},
-             "switches": int(state[6]), "rhs_evaluations": int(stats[4]), "jacobians": int(stats[5]),
-             "coordinates": "v" if not mode.any() else "v_j = s_j exp(w_j): every rate keeps its sign"}
+        left, diverged = _verdict_fail(int(c["last_fail"]), int(c["last_term"]), names, t[-1], Wr[-1], Wr[0])
+    acc, rej = c["accepted"], c["rejected"]
+    account = {"method": "Dormand-Prince 5(4) and Radau IIA 5, domain-aware" if c["switches"] else
+               "Dormand-Prince 5(4), domain-aware",
+               "rtol": rtol, "atol": atol, "steps": int(acc.sum()), "rejected": int(rej.sum()),
+               "methods": {METHODS[0]: {"accepted": int(acc[0]), "rejected": int(rej[0])},
+                           METHODS[1]: {"accepted": int(acc[1]), "rejected": int(rej[1])}},
+               "switches": int(c["switches"]), "rhs_evaluations": int(c["evaluations"]),
+               "jacobians": int(c["jacobians"]),
+               "coordinates": "v" if not mode.any() else "v_j = s_j exp(w_j): every rate keeps its sign"}
     return Trajectory(
         engine="kinematic", t=t, q=Y[:, :nq], v=core.velocities(mode, Y[:, nq:]),
         u=np.concatenate(rec_u), V=np.concatenate(rec_V), W=Wr,

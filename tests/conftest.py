@@ -39,3 +39,17 @@ def validated(tmp_path_factory):
     r = lyapmj("validate", "--duration", "0.3", "--video", "--no-search", "--out", str(out))
     assert r.returncode == 0, r.stderr
     return out
+
+
+def pytest_collection_modifyitems(items):
+    """Under pytest-xdist, the tests that share an expensive fixture run on one
+    worker, so that it is made once: the tests of the validation
+    (``validated``) together, and a module's tests that share a module's
+    fixture together."""
+    for item in items:
+        defs = getattr(item, "_fixtureinfo", None)
+        defs = defs.name2fixturedefs if defs else {}
+        if "validated" in defs:
+            item.add_marker(pytest.mark.xdist_group("validated"))
+        elif any(d.scope == "module" for ds in defs.values() for d in ds):
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
