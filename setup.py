@@ -23,7 +23,8 @@ class BuildPy(build_py):
             return
         lib = Path(self.build_lib).resolve()
         print("lyapmj: compiling the kernels into the wheel (a few minutes on two cores)", file=sys.stderr)
-        env = dict(os.environ, PYTHONPATH=str(lib))
+        # before the build environment's own paths (pip's isolation puts them on PYTHONPATH)
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (str(lib), os.environ.get("PYTHONPATH")) if p))
         done = subprocess.run([sys.executable, "-c", "from lyapmj._kernels import compile_all; compile_all()"],
                               cwd=lib, env=env)
         if done.returncode != 0:
