@@ -72,10 +72,11 @@ def compile_all() -> None:
     """Compile every kernel a command uses, in the types it uses them with,
     by running what the commands run, briefly: every built-in scenario in
     every variant and both engines (with the feasibility search), a sweep's
-    batch of physics runs, the batched controller, the one-state controller
-    and the environments' loop. (The results are dropped.)"""
+    batch of physics runs, the batched controller, the one-state controller,
+    the potential's calls from Python, the environments' loop and their
+    per-state cost. (The results are dropped.)"""
     import numpy as np
-    from . import experiment, physics
+    from . import experiment, metrics, physics
     from .scenario import load
     for name, variant in experiment.all_cases():
         experiment.run(name, variant=variant, duration=0.3, search=True)
@@ -87,7 +88,11 @@ def compile_all() -> None:
     for n in (1, 2):
         c.evaluate(np.tile(s.q0, (n, 1)), np.tile(s.v0, (n, 1)))
     c.u_one(s.q0, s.v0)
+    for fn in (s.potential.evaluate, s.potential.hessian, s.potential.attraction, s.potential.margins,
+               s.potential.values, s.potential.features):
+        fn(s.q0[None])
     scene = physics.Scene(s)
+    metrics.tilt_of(scene, scene.qpos_of(s.q0[None]))
     loop, d = physics.Loop(scene, s.v0), scene.data_at(s.q0, s.v0)
     q, v = loop.read(d)
     loop.apply(d, q, v, c.u_one(q, v))

@@ -23,13 +23,13 @@ DURATION = 0.3
 
 
 def states(s, rng):
-    """q near q0 with every margin > 0, and v near v0."""
-    qs = []
+    """q near q0 with every margin > 0 (the first STATES of rounds of 256
+    draws), and v near v0."""
+    qs = np.empty((0, len(s.q0)))
     while len(qs) < STATES:
-        q = s.q0 + 0.02 * rng.standard_normal(len(s.q0))
-        if np.all(s.potential.values(q[None])[0] > 0):
-            qs.append(q)
-    return np.array(qs), s.v0 + 0.1 * rng.standard_normal((STATES, len(s.v0)))
+        q = s.q0 + 0.02 * rng.standard_normal((256, len(s.q0)))
+        qs = np.concatenate([qs, q[np.all(s.potential.values(q) > 0, axis=1)]])
+    return qs[:STATES], s.v0 + 0.1 * rng.standard_normal((STATES, len(s.v0)))
 
 
 def outputs(s) -> dict:
