@@ -187,5 +187,10 @@ def _size(shape, sizes):
         if d == "*":
             return None
         # a dimension is a number, a size's name, or an expression in them ("2 * npts + 1")
-        n *= eval(d, {"__builtins__": {}}, sizes) if isinstance(d, str) else d
+        n *= eval(_DIMS[d], {"__builtins__": {}}, sizes) if isinstance(d, str) else d
     return n
+
+
+# each declared dimension compiled once (a scenario's tables are packed once per run)
+_DIMS = {d: compile(d, "<dimension>", "eval") for _, shape, _ in TABLES.values() for d in shape
+         if isinstance(d, str) and d != "*"}
