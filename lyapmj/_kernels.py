@@ -75,7 +75,6 @@ def compile_all() -> None:
     batch of physics runs, the batched controller, the one-state controller,
     the potential's calls from Python, the environments' loop and their
     per-state cost. (The results are dropped.)"""
-    import numpy as np
     from . import experiment, metrics, physics
     from .scenario import load
     for name, variant in experiment.all_cases():
@@ -85,8 +84,7 @@ def compile_all() -> None:
     s = load("arm-wall")
     physics.simulate_batch([s, s], 0.3)
     c = s.controller
-    for n in (1, 2):
-        c.evaluate(np.tile(s.q0, (n, 1)), np.tile(s.v0, (n, 1)))
+    c.evaluate(s.q0[None], s.v0[None])
     c.u_one(s.q0, s.v0)
     for fn in (s.potential.evaluate, s.potential.hessian, s.potential.attraction, s.potential.margins,
                s.potential.values, s.potential.features):

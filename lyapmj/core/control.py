@@ -45,10 +45,10 @@ def control(F, I, t, q, v, u, W, gP, A, pos, cs, G, gS):
     return K + P, P
 
 
-# The same law inlined where one state costs about a microsecond (the
-# reference's right-hand side, one state from Python): there a call and the
-# reference counts of its 13 arrays are a fifth to a third of the cost. The
-# physics loop and the batch call it.
+# The same law inlined where a state is cheap (the reference's right-hand
+# side, one state from Python): there a call, with a reference count for each
+# of its 13 arrays, is a sizeable share of the cost. The physics loop and the
+# batch call it.
 control_inlined = njit(cache=True, error_model="numpy", inline="always")(control.py_func)
 
 

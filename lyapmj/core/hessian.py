@@ -61,9 +61,12 @@ def ends_into(F, I, t, j, pos, E):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _margin_hessian(F, I, t, pos, jac, cs, j, HW, E, H8, Jn):
-    """Hess W of margin j (bounds first, then distances) into HW (zeroed
-    here); returns (its place, beta). E (4, 2), H8 (8, 8), Jn (8, nq) scratch."""
+def _margin_hessian(F, I, t, chain, j, scratch):
+    """Hess W of margin j (bounds first, then distances) into scratch's HW
+    (zeroed here); returns (its place, beta). chain: (pos, jac, cs) from
+    ``points``; scratch: HW (nq, nq), E (4, 2), H8 (8, 8), Jn (8, nq)."""
+    pos, jac, cs = chain
+    HW, E, H8, Jn = scratch
     n2 = 2 * t.npts
     HW[:] = 0.0
     if j < t.nb:
@@ -103,9 +106,9 @@ def potential_hessian(F, I, t, q):
     margin_rows(F, I, t, q, pos, cs, W, dW)
     S = 1.0
     gS, HS, HW = np.zeros(nq), np.zeros((nq, nq)), np.empty((nq, nq))
-    E, H8, Jn = np.empty((4, 2)), np.empty((8, 8)), np.zeros((8, nq))
+    scratch = (HW, np.empty((4, 2)), np.empty((8, 8)), np.zeros((8, nq)))
     for j in range(t.nb + t.nc):
-        i, beta = _margin_hessian(F, I, t, pos, jac, cs, j, HW, E, H8, Jn)
+        i, beta = _margin_hessian(F, I, t, (pos, jac, cs), j, scratch)
         w, gW = W[i], dW[i]
         S += beta / w
         gS -= beta / (w * w) * gW

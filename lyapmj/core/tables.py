@@ -125,14 +125,13 @@ class Tables:
         T, delta, L, S, lin, base = chain
         nq, npts, nseg = T.shape[1], S.shape[0], T.shape[0]
         b, c, f = bounds, circles, attraction
-        mem = [np.flatnonzero(np.asarray(S)[k]) for k in range(npts)]
+        mem_off, mem_idx = _sparse(np.asarray(S))
         # the points the potential reads (attracted, bounded or an end of a
         # distance) and the segments they lie on: the controller's path places
         # these alone (a dual arm's bounds read coordinates, not its points)
         feats = [i for i in list(np.ravel(f["idx"])) + list(np.ravel(b["idx"])) if i < 2 * npts]
         use_pt = sorted({int(i) >> 1 for i in feats} | {int(k) for k in np.ravel(c["pts"])})
-        use_seg = sorted({int(i) for k in use_pt for i in mem[k]})
-        mem_off, mem_idx = _sparse(np.asarray(S))
+        use_seg = sorted({int(i) for k in use_pt for i in mem_idx[mem_off[k]:mem_off[k + 1]]})
         nz_off, nz_idx = _sparse(np.asarray(T))
         lin_off, lin_idx = _sparse(np.asarray(lin, dtype=float).reshape(npts * 2, nq))
         tables = {
