@@ -150,7 +150,7 @@ def validate_times():
         env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "cache"))
         for _ in range(2):
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "lyapmj.cli", "validate", "--out", str(Path(tmp) / "out"),
+            subprocess.run([sys.executable, "-P", "-m", "lyapmj.cli", "validate", "--out", str(Path(tmp) / "out"),
                             "--quiet"], env=env, check=True, stdout=subprocess.DEVNULL)
             out.append(time.perf_counter() - t0)
     return out

@@ -12,8 +12,10 @@ from lyapmj import scenario
 
 
 def lyapmj(*args, cwd=None, env=None):
-    """``lyapmj ARGS`` in a fresh process, as a user runs it (a CompletedProcess)."""
-    return subprocess.run([sys.executable, "-m", "lyapmj.cli", *args], capture_output=True,
+    """``lyapmj ARGS`` in a fresh process, as a user runs it (a CompletedProcess).
+    ``-P``: the installed lyapmj, not the checkout that is the working directory
+    (whose kernels an install did not compile)."""
+    return subprocess.run([sys.executable, "-P", "-m", "lyapmj.cli", *args], capture_output=True,
                           text=True, cwd=cwd, env=env, timeout=600)
 
 

@@ -377,7 +377,7 @@ def test_a_write_the_disk_refuses_is_one_line_and_leaves_no_file(tmp_path):
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
     out = tmp_path / "out"
-    r = subprocess.run([sys.executable, "-m", "lyapmj.cli", "run", "arm-wall", "--duration", "0.5", "--no-figures",
+    r = subprocess.run([sys.executable, "-P", "-m", "lyapmj.cli", "run", "arm-wall", "--duration", "0.5", "--no-figures",
                         "--no-search", "--quiet", "--out", str(out)], capture_output=True, text=True,
                        preexec_fn=small_disk, timeout=600)
     lines = r.stderr.strip().splitlines()

@@ -254,7 +254,7 @@ def test_a_validation_killed_mid_way_leaves_nothing_that_looks_finished_and_a_re
     import time
 
     out = tmp_path / "v"
-    args = [sys.executable, "-m", "lyapmj.cli", "validate", "arm-wall", "arm-rectangle", "dual-arm-bar", "--duration",
+    args = [sys.executable, "-P", "-m", "lyapmj.cli", "validate", "arm-wall", "arm-rectangle", "dual-arm-bar", "--duration",
             "0.3", "--no-search", "--no-figures", "--jobs", "1", "--quiet", "--out", str(out)]
     p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     first = out / "arm-wall" / "thesis" / "physics" / "metrics.json"

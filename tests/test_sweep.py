@@ -186,7 +186,7 @@ def test_a_killed_sweep_leaves_complete_chunks_and_resumes_to_the_same_table(tmp
     import subprocess
     import sys
     import time
-    args = [sys.executable, "-m", "lyapmj.cli", "sweep", "arm-wall", "--vary", "gains.alpha.theta1_dot=20:120:12",
+    args = [sys.executable, "-P", "-m", "lyapmj.cli", "sweep", "arm-wall", "--vary", "gains.alpha.theta1_dot=20:120:12",
             "--duration", "0.5", "--jobs", "1", "--chunk-size", "1", "--no-figures", "--quiet"]
     p = subprocess.Popen(args + ["--out", str(tmp_path / "killed")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     chunks = tmp_path / "killed" / "chunks"
