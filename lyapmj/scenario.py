@@ -6,14 +6,14 @@ alpha, the MuJoCo scene, and the intended contacts. Numbers may be written as
 multiples of pi the way the thesis prints them (``"pi/3"``, ``"-2pi/3"``).
 Nothing in a file is executed.
 
-Every mistake is refused with one ``ScenarioError`` whose message names the
-field.
+Every key is declared in ``lyapmj.schema`` (its type, default and meaning)
+and read through that declaration. Every mistake is refused with one
+``ScenarioError`` whose message names the field.
 """
 
 from __future__ import annotations
 
 import functools
-import math
 import re
 import tomllib
 from dataclasses import dataclass, field, fields
@@ -22,16 +22,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .controller import KINETIC, LyapunovController
+from .controller import LyapunovController
 from .errors import LyapmjError, ScenarioError
 from .potential import AXES, Attraction, Bound, Circle, Potential
+from .schema import Section, Table, Vector
 from .robots import Composite, MobileManipulator, PlanarArm, PointMass
 
 __all__ = ["Scenario", "ScenarioError", "load", "read_dict", "from_dict", "show", "builtin_names",
            "variant_names", "select_variant", "get_path", "set_path", "parse_assignment"]
 
 FREE_COMPONENTS = ("", "x", "y", "yaw")     # "joint", "joint:x", ...: a hinge or slide, or part of a free joint
-DOC_KEYS = ("source",)                      # where a table's numbers come from: documentation, never read
 
 
 @functools.cache
@@ -42,87 +42,6 @@ def mjcf_dir() -> Path:
         if cand.is_dir():
             return cand
     raise LyapmjError("mjcf", "the models are not installed beside the lyapmj package")
-
-
-_PI = re.compile(r"^\s*([+-]?)\s*(\d*\.?\d*)\s*pi\s*(?:/\s*(\d+\.?\d*))?\s*$")
-
-
-def number(x, field_name: str) -> float:
-    """A finite float from a TOML number or a pi multiple like "-2pi/3"."""
-    if isinstance(x, bool):
-        raise ScenarioError(field_name, f"expected a number, got {x!r}")
-    if isinstance(x, (int, float)):
-        val = float(x)
-    elif isinstance(x, str) and (m := _PI.match(x)):
-        sign = -1.0 if m.group(1) == "-" else 1.0
-        k = float(m.group(2)) if m.group(2) not in ("", ".") else 1.0
-        den = float(m.group(3)) if m.group(3) else 1.0
-        if den == 0:
-            raise ScenarioError(field_name, f"division by zero in {x!r}")
-        val = sign * k * math.pi / den
-    else:
-        raise ScenarioError(field_name, f"expected a number or a multiple of pi like 'pi/3', got {x!r}")
-    if not math.isfinite(val):
-        raise ScenarioError(field_name, f"must be finite, got {x!r}")
-    return val
-
-
-class _Table:
-    """A TOML table read key by key; leftover keys are refused by ``done()``.
-    Documentation keys (``DOC_KEYS``) may stand in any table: they must be text
-    and are otherwise not read."""
-
-    def __init__(self, data, where: str):
-        if not isinstance(data, dict):
-            raise ScenarioError(where, "expected a table")
-        self.data, self.where, self.used = data, where, set()
-        for k in DOC_KEYS:
-            if k in data and where:             # (the top level's source is the scenario's own)
-                self.get(k, kind=str)
-
-    def _f(self, key):
-        return f"{self.where}.{key}" if self.where else key
-
-    def _lookup(self, key, default):
-        """(present, value); a key with no default must be present."""
-        self.used.add(key)
-        if key in self.data:
-            return True, self.data[key]
-        if default is ...:
-            raise ScenarioError(self._f(key), "missing")
-        return False, default
-
-    def get(self, key, default=..., kind=None):
-        present, val = self._lookup(key, default)
-        if present and kind is not None and (not isinstance(val, kind) or (isinstance(val, bool) and kind is not bool)):
-            raise ScenarioError(self._f(key), f"wrong type {type(val).__name__}")
-        return val
-
-    def num(self, key, default=...):
-        present, val = self._lookup(key, default)
-        return number(val, self._f(key)) if present else val
-
-    def positive(self, key, default=...):
-        val = self.num(key, default)
-        if val is not None and val <= 0:
-            raise ScenarioError(self._f(key), f"must be > 0, got {val}")
-        return val
-
-    def vector(self, key, n, default=...):
-        present, val = self._lookup(key, default)
-        if not present:
-            return val
-        if not isinstance(val, list) or len(val) != n:
-            raise ScenarioError(self._f(key), f"expected a list of {n} numbers")
-        return tuple(number(x, f"{self._f(key)}[{i}]") for i, x in enumerate(val))
-
-    def table(self, key, default=...):
-        return _Table(self.get(key, default, dict), self._f(key))
-
-    def done(self):
-        extra = sorted(set(self.data) - self.used)
-        if extra:
-            raise ScenarioError(self._f(extra[0]), "unknown key")
 
 
 @dataclass(frozen=True)
@@ -226,53 +145,58 @@ class Scenario:
         return self.controller.potential
 
 
-def _named_vector(t: _Table, key: str, names, positive=False, placed=()):
+def _named_vector(t: Section, key: str, names, placed=()):
     """One value per named coordinate, e.g. q = { theta1 = "pi/3", ... }.
     ``placed`` coordinates are computed elsewhere and must not be given."""
-    tab = t.table(key)
     for n in placed:
-        if n in tab.data:
-            raise ScenarioError(tab._f(n), "follows from the robot's end_effector; do not give it")
-    vals = [0.0 if n in placed else tab.positive(n) if positive else tab.num(n) for n in names]
-    tab.done()
-    return np.array(vals)
+        if n in t.read(key):
+            raise ScenarioError(f"{t.at(key)}.{n}", "follows from the robot's end_effector; do not give it")
+    vals = t.each(key, [n for n in names if n not in placed])
+    return np.array([0.0 if n in placed else vals[n] for n in names])
 
 
-def _avoid_term(t: _Table) -> Bound | Circle:
-    name = t.get("name", kind=str)
-    beta = t.positive("beta")
-    if "circle" in t.data and "segment" in t.data:
-        raise ScenarioError(t.where, "give either circle or segment")
-    if "circle" in t.data:
-        t.used.add("circle")
-        c = t.data["circle"]
-        center = c if isinstance(c, str) else t.vector("circle", 2)
-        # with "to", the margin is the whole link from point to "to" (its closest point)
-        return Circle(name, beta, t.get("point", kind=str), center, t.positive("radius"),
-                      inside=t.get("inside", False, bool), offset=t.vector("offset", 2, (0.0, 0.0)),
-                      to=t.get("to", None, str))
-    if "segment" in t.data:
-        # two capsules: the link from point to "to" and the segment between two
-        # other points (another arm's link, the bar); radius = the sum of their radii
-        seg = t.get("segment", kind=list)
-        if len(seg) != 2 or not all(isinstance(x, str) for x in seg):
-            raise ScenarioError(t._f("segment"), "expected two point names")
-        return Circle(name, beta, t.get("point", kind=str), seg[0], t.positive("radius"),
-                      to=t.get("to", None, str), center_to=seg[1])
-    keys = [k for k in ("coord", "abs", "point") if k in t.data]
+def _circle_term(t: Section, name, beta) -> Circle:
+    c = t.read("circle")
+    center = c if isinstance(c, str) else Vector(2).read(c, t.at("circle"))
+    # with "to", the margin is the whole link from point to "to" (its closest point)
+    return Circle(name, beta, _required(t, "point"), center, _required(t, "radius"), inside=t.read("inside"),
+                  offset=t.read("offset"), to=t.read("to"))
+
+
+def _segment_term(t: Section, name, beta) -> Circle:
+    # two capsules: the link from point to "to" and the segment between two
+    # other points (another arm's link, the bar); radius = the sum of their radii
+    seg = t.read("segment")
+    return Circle(name, beta, _required(t, "point"), seg[0], _required(t, "radius"), to=t.read("to"),
+                  center_to=seg[1])
+
+
+def _bound_term(t: Section, name, beta) -> Bound:
+    keys = [k for k in ("coord", "abs", "point") if t.has(k)]
     if len(keys) != 1:
         raise ScenarioError(t.where, "give exactly one of coord, abs, point (with axis), circle or segment")
-    feat = t.get(keys[0], kind=str)
+    feat = t.read(keys[0])
     if keys[0] == "point":
-        axis = t.get("axis", kind=str)
-        if axis not in AXES:
-            raise ScenarioError(t._f("axis"), f"must be 'x' or 'y', got {axis!r}")
-        feat = f"{feat}.{axis}"
-    sides = [k for k in ("above", "below") if k in t.data]
+        feat = f"{feat}.{_required(t, 'axis')}"
+    sides = [k for k in ("above", "below") if t.has(k)]
     if len(sides) != 1:
         raise ScenarioError(t.where, "give exactly one of above or below")
-    c = t.num(sides[0])
-    return Bound(name, beta, feat, +1 if sides[0] == "above" else -1, c, absolute=keys[0] == "abs")
+    return Bound(name, beta, feat, +1 if sides[0] == "above" else -1, t.read(sides[0]), absolute=keys[0] == "abs")
+
+
+def _required(t: Section, key):
+    """A key that is optional in its section but needed by the form of this entry."""
+    if not t.has(key):
+        raise ScenarioError(t.at(key), "missing")
+    return t.read(key)
+
+
+def _avoid_term(t: Section) -> Bound | Circle:
+    name, beta = t.read("name"), t.read("beta")
+    if t.has("circle") and t.has("segment"):
+        raise ScenarioError(t.where, "give either circle or segment")
+    form = _circle_term if t.has("circle") else _segment_term if t.has("segment") else _bound_term
+    return form(t, name, beta)
 
 
 def _check_geometry(parts, potential, controlled, target):
@@ -322,23 +246,18 @@ class _Head:
     kinetic: str
 
 
-def _read_head(t: _Table) -> _Head:
-    duration = t.positive("duration")
-    kinetic = t.get("kinetic", "quadratic", str)
-    if kinetic not in KINETIC:
-        raise ScenarioError("kinetic", f"{kinetic!r} is not one of {KINETIC}")
-    return _Head(name=t.get("name", kind=str), title=t.get("title", kind=str), source=t.get("source", kind=str),
-                 variant=t.get("variant", "thesis", str), notes=t.get("notes", "", str),
-                 claim=t.get("claim", "", str), duration=duration,
-                 tolerance=t.positive("tolerance"), claimed_time=t.positive("claimed_time", None),
-                 # how often the snapshot figure draws the robot (the thesis's own figure cadence)
-                 snapshot_every=t.positive("snapshot_every", duration / 20), kinetic=kinetic)
+def _read_head(t: Section) -> _Head:
+    duration = t.read("duration")
+    return _Head(name=t.read("name"), title=t.read("title"), source=t.read("source"), variant=t.read("variant"),
+                 notes=t.read("notes"), claim=t.read("claim"), duration=duration, tolerance=t.read("tolerance"),
+                 claimed_time=t.read("claimed_time"), snapshot_every=t.read("snapshot_every", derived=duration / 20),
+                 kinetic=t.read("kinetic"))
 
 
-def _read_scene(t: _Table, origin: Path | None) -> Path:
+def _read_scene(t: Section, origin: Path | None) -> Path:
     """A user's file names its model relative to itself; a built-in, and any
     path written "lyapmj:...", inside the models shipped with lyapmj (mjcf/)."""
-    rel = t.get("scene", kind=str)
+    rel = t.read("scene")
     if rel.startswith(SHIPPED) or origin is None:
         models = mjcf_dir().resolve()
         scene = (models / rel.removeprefix(SHIPPED)).resolve()
@@ -353,41 +272,35 @@ def _read_scene(t: _Table, origin: Path | None) -> Path:
     return scene
 
 
-def _links(rt: _Table):
-    return [number(x, f"{rt.where}.links[{j}]") for j, x in enumerate(rt.get("links", kind=list))]
-
-
-def _planar_arm(rt: _Table):
+def _planar_arm(rt: Section):
     # The thesis's (x1, x2) where it is not the tip: the point of the last link
     # that is there at the initial configuration (Tables 2.2 and 3.2 print an
     # x1, x2 that the printed angles do not give).
-    arm = PlanarArm(_links(rt), rt.vector("base", 2, (0.0, 0.0)), rt.get("prefix", "", str), where=rt.where)
-    return arm, rt.vector("end_effector", 2, None)
+    arm = PlanarArm(rt.read("links"), rt.read("base"), rt.read("prefix"), where=rt.where)
+    return arm, rt.read("end_effector")
 
 
-def _point_mass(rt: _Table):
-    return PointMass(rt.get("name", kind=str)), None
+def _point_mass(rt: Section):
+    return PointMass(rt.read("name")), None
 
 
-def _mobile_manipulator(rt: _Table):
+def _mobile_manipulator(rt: Section):
     # The thesis gives the end-effector (x1, x2), not the platform: the
     # platform stands where the angles put that end-effector.
-    part = MobileManipulator(_links(rt), rt.get("drive", kind=str), rt.get("turning", kind=str), rt.num("mount"),
-                             rt.positive("axle", None), rt.positive("wheelbase", None), where=rt.where)
-    return part, rt.vector("end_effector", 2, None)
+    part = MobileManipulator(rt.read("links"), rt.read("drive"), rt.read("turning"), rt.read("mount"),
+                             rt.read("axle"), rt.read("wheelbase"), where=rt.where)
+    return part, rt.read("end_effector")
 
 
 ROBOTS = {"planar_arm": _planar_arm, "point_mass": _point_mass, "mobile_manipulator": _mobile_manipulator}
 """robot kind -> reader of its [[robot]] table: (part, end-effector position or None)."""
 
 
-def _read_robots(t: _Table):
+def _read_robots(t: Section):
     parts, effectors = [], []
-    for i, r in enumerate(t.get("robot", kind=list)):
-        rt = _Table(r, f"robot[{i}]")
-        kind = rt.get("kind", kind=str)
-        if kind not in ROBOTS:
-            raise ScenarioError(f"robot[{i}].kind", f"{kind!r} is not one of {sorted(ROBOTS)}")
+    for rt in t.read("robot"):
+        kind = rt.read("kind")
+        rt.also(f"robot.{kind}")
         part, at = ROBOTS[kind](rt)
         rt.done()
         parts.append(part)
@@ -415,63 +328,57 @@ def place_end_effectors(parts, q0, effectors):
     return out, q
 
 
-def _read_initial(t: _Table, parts, effectors):
+def _read_initial(t: Section, parts, effectors):
     """q0, v0 and whether a start outside D(V) is to be judged rather than refused."""
-    init = t.table("initial")
+    init = t.read("initial")
     robot = _compose(parts)
     placed = {c for p, at in zip(parts, effectors) if at is not None for c in p.placed_coords}
     q0 = _named_vector(init, "q", robot.coords, placed=placed)
     v0 = _named_vector(init, "v", robot.velocities)
     # A thesis table may start outside D(V) (Table 2.2 taken literally); a file
     # says so to have that judged rather than refused.
-    outside_ok = init.get("outside_domain", False, bool)
+    outside_ok = init.read("outside_domain")
     init.done()
     return q0, v0, outside_ok
 
 
-def _read_gains(t: _Table, robot):
-    gains = t.table("gains")
-    alpha = _named_vector(gains, "alpha", robot.velocities, positive=True)
+def _read_gains(t: Section, robot):
+    gains = t.read("gains")
+    alpha = _named_vector(gains, "alpha", robot.velocities)
     gains.done()
     return alpha
 
 
-def _read_attractions(t: _Table):
+def _read_attractions(t: Section):
     attract = []
-    for i, a in enumerate(t.get("attract", kind=list)):
-        at = _Table(a, f"attract[{i}]")
-        axes = at.get("axes", ["x", "y"], list)
+    for at in t.read("attract"):
+        axes = at.read("axes")
         if not axes or any(ax not in AXES for ax in axes):
-            raise ScenarioError(f"attract[{i}].axes", "a list of 'x' and/or 'y'")
-        norm = at.get("norm", "quadratic", str)
-        if norm not in ("quadratic", "abs"):
-            raise ScenarioError(f"attract[{i}].norm", f"'quadratic' or 'abs', got {norm!r}")
-        attract.append(Attraction(at.get("point", kind=str), at.vector("target", 2),
-                                  tuple(AXES[ax] for ax in axes), norm))
+            raise ScenarioError(at.at("axes"), "a list of 'x' and/or 'y'")
+        attract.append(Attraction(at.read("point"), at.read("target"), tuple(AXES[ax] for ax in axes),
+                                  at.read("norm")))
         at.done()
     return attract
 
 
-def _read_avoid(t: _Table):
+def _read_avoid(t: Section):
     terms = []
-    for i, a in enumerate(t.get("avoid", [], list)):
-        at = _Table(a, f"avoid[{i}]")
+    for at in t.read("avoid"):
         terms.append(_avoid_term(at))
         at.done()
     return terms
 
 
-def _read_target(t: _Table, robot):
+def _read_target(t: Section, robot):
     """The controlled point and its published target; further points whose
     targets the thesis claims are reached (the second arm of chapter 4), judged
     although V may not attract them."""
-    tt = t.table("target")
-    controlled = tt.get("point", kind=str)
-    target = np.array(tt.vector("position", 2))
+    tt = t.read("target")
+    controlled = tt.read("point")
+    target = np.array(tt.read("position"))
     others = {}
-    for i, o in enumerate(tt.get("others", [], list)):
-        ot = _Table(o, f"target.others[{i}]")
-        others[ot.get("point", kind=str)] = np.array(ot.vector("position", 2))
+    for ot in tt.read("others"):
+        others[ot.read("point")] = np.array(ot.read("position"))
         ot.done()
     tt.done()
     for field_name, n in [("target.point", controlled)] + [(f"target.others[{i}].point", n)
@@ -481,70 +388,64 @@ def _read_target(t: _Table, robot):
     return controlled, target, others
 
 
-def _read_trace(t: _Table, robot):
+def _read_trace(t: Section, robot):
     # the thesis's "front point of the platform" of Figures 5.3 and 6.3
-    trace = t.get("trace", [], list)
+    trace = t.read("trace")
     for i, n in enumerate(trace):
-        if not isinstance(n, str) or n not in robot.point_names:
+        if n not in robot.point_names:
             raise ScenarioError(f"trace[{i}]", f"unknown point {n!r} (robot has {list(robot.point_names)})")
     return tuple(trace)
 
 
-def _read_holds(t: _Table, robot):
+def _read_holds(t: Section, robot):
     holds = []
-    for i, h in enumerate(t.get("hold", [], list)):
-        ht = _Table(h, f"hold[{i}]")
-        pts = ht.get("points", kind=list)
-        if len(pts) != 2 or any(not isinstance(p, str) or p not in robot.point_names for p in pts):
-            raise ScenarioError(f"hold[{i}].points", f"two point names of the robot {list(robot.point_names)}")
-        holds.append(Hold(ht.get("name", kind=str), tuple(pts), ht.vector("offset", 2), ht.get("body", kind=str),
-                          ht.positive("tolerance")))
+    for ht in t.read("hold"):
+        pts = ht.read("points")
+        if any(p not in robot.point_names for p in pts):
+            raise ScenarioError(ht.at("points"), f"two point names of the robot {list(robot.point_names)}")
+        holds.append(Hold(ht.read("name"), tuple(pts), ht.read("offset"), ht.read("body"), ht.read("tolerance")))
         ht.done()
     return tuple(holds)
 
 
-def _read_q_map(ph: _Table, robot):
+def _read_q_map(ph: Section, robot):
     """coordinate -> (joint, component): a hinge or slide ("name"), or x, y,
     yaw of a free joint ("name:x"); default the joint named like the coordinate."""
-    if "q" not in ph.data:
+    if not ph.has("q"):
+        ph.read("q")
         return {}
-    qt, qmap = ph.table("q"), {}
-    for c in robot.coords:
-        j = qt.get(c, c, str)
-        joint, _, comp = j.partition(":")
+    qmap = {}
+    for c, j in ph.each("q", robot.coords, default=None).items():
+        joint, _, comp = (j or c).partition(":")
         if not joint or comp not in FREE_COMPONENTS:
             raise ScenarioError(f"physics.q.{c}", f"a joint name, or 'name:x', 'name:y', 'name:yaw' "
                                                   f"of a free joint, got {j!r}")
         qmap[c] = (joint, comp)
-    qt.done()
     return qmap
 
 
-def _read_v_map(ph: _Table, robot):
+def _read_v_map(ph: Section, robot):
     """velocity -> ("joint" | "tendon", name, scale) or ("internal",)."""
-    if "v" not in ph.data:
+    if not ph.has("v"):
+        ph.read("v")
         return {}
-    vt, vmap = ph.table("v"), {}
-    for c in robot.velocities:
-        if c not in vt.data:
-            raise ScenarioError(f"physics.v.{c}", "missing")
-        if vt.data[c] == "internal":
-            vt.used.add(c)
+    vmap = {}
+    for c, given in ph.each("v", robot.velocities).items():
+        if given == "internal":
             vmap[c] = ("internal",)
             continue
-        e = vt.table(c)
-        kinds = [k for k in ("joint", "tendon") if k in e.data]
+        e = Table("physics.v.VELOCITY").read(given, f"physics.v.{c}")
+        kinds = [k for k in ("joint", "tendon") if e.has(k)]
         if len(kinds) != 1:
             raise ScenarioError(f"physics.v.{c}", "'internal' or a table with one of joint, tendon")
-        vmap[c] = (kinds[0], e.get(kinds[0], kind=str), e.positive("scale", 1.0))
+        vmap[c] = (kinds[0], e.read(kinds[0]), e.read("scale"))
         e.done()
-    vt.done()
     return vmap
 
 
-def _read_physics(t: _Table, robot) -> PhysicsSettings:
-    ph = t.table("physics")
-    contacts = ph.get("intended_contacts", [], list)
+def _read_physics(t: Section, robot) -> PhysicsSettings:
+    ph = t.read("physics")
+    contacts = ph.read("intended_contacts")
     for i, c in enumerate(contacts):
         if not (isinstance(c, list) and len(c) == 2 and all(isinstance(g, str) for g in c)):
             raise ScenarioError(f"physics.intended_contacts[{i}]", "a [geom, geom] name pair")
@@ -554,23 +455,8 @@ def _read_physics(t: _Table, robot) -> PhysicsSettings:
     return out
 
 
-def _read_actuation(ph: _Table) -> Actuation:
-    def whole(key, default, least):
-        val = ph.get(key, default)
-        if isinstance(val, bool) or not isinstance(val, int) or val < least:
-            raise ScenarioError(ph._f(key), f"must be a whole number >= {least}, got {val!r}")
-        return val
-
-    def at_least_0(key, default):
-        val = ph.num(key, default)
-        if val < 0:
-            raise ScenarioError(ph._f(key), f"must be >= 0, got {val}")
-        return val
-    noise = at_least_0("obs_noise", 0.0)
-    return Actuation(force_limit=ph.positive("force_limit", None), servo_kv=ph.positive("servo_kv", None),
-                     control_period=whole("control_period", 1, 1), timestep=ph.positive("timestep", None),
-                     obs_noise=noise, noise_seed=whole("noise_seed", 0, 0),
-                     mass_scale=ph.positive("mass_scale", 1.0), friction_scale=at_least_0("friction_scale", 1.0))
+def _read_actuation(ph: Section) -> Actuation:
+    return Actuation(**{key: ph.read(key) for key in ACTUATION})
 
 
 def _read(path_or_name) -> tuple[str, Path | None]:
@@ -796,7 +682,7 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     """A Scenario from one parsed file (its own variant; ``[variants]`` are not
     applied: see ``read_dict``). ``origin``: the file, for a relative scene path.
     The model itself is not opened here (``load`` checks it)."""
-    t = _Table(select_variant(data, None), "")
+    t = Section(select_variant(data, None), "", "")
     head = _read_head(t)
     scene = _read_scene(t, origin)
     parts, effectors = _read_robots(t)
@@ -810,7 +696,7 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     trace = _read_trace(t, robot)
     holds = _read_holds(t, robot)
     physics = _read_physics(t, robot)
-    t.get("sweep", {}, dict)                    # a file's own sweeps: read by lyapmj.sweep
+    t.read("sweep")                             # a file's own sweeps: read by lyapmj.sweep
     t.done()
 
     controller = LyapunovController(Potential(robot, attract, terms), alpha, head.kinetic)

@@ -36,6 +36,7 @@ from .errors import ArgumentError, ScenarioError
 from .experiment import ENGINES, jsonable, write_atomic
 from .metrics import ALONG_THE_RUN, VERDICTS, least_clearance
 from .scenario import ACTUATION, Actuation, get_path, read_dict
+from .schema import Section
 
 CHUNK_SIZE = 16
 MAX_RUNS = 10_000_000            # a grid beyond this is refused with its size
@@ -56,7 +57,8 @@ class Axis:
 
 def parse_axis(text: str, option: str) -> Axis:
     """``PATH=LO:HI:N`` (``--vary``) or ``PATH=LO:HI`` (``--sample``)."""
-    from .scenario import number, parse_value
+    from .scenario import parse_value
+    from .schema import number
     path, eq, rng = text.partition("=")
     m = _RANGE.match(rng) if eq else None
     grid = option == "--vary"
@@ -171,39 +173,23 @@ def _draws(seed, n, d):
     return _DRAWS[key]
 
 
-SWEEP_KEYS = {"vary", "sample", "samples", "seed", "engine", "duration", "set"}
-
-
 def from_file(scenario: str, variant: str | None = None) -> dict:
     """The ``[sweep]`` table of a scenario file, as the keyword arguments of
     ``Spec`` (axes parsed): ``vary = ["PATH=LO:HI:N", ...]``, ``sample =
     ["PATH=LO:HI", ...]``, ``samples``, ``seed``, ``engine``, ``duration`` and
-    ``set = { PATH = VALUE }``. Empty where the file has none."""
-    from .scenario import number
-    table = read_dict(scenario, variant).get("sweep", {})
-    extra = sorted(set(table) - SWEEP_KEYS)
-    if extra:
-        raise ScenarioError(f"sweep.{extra[0]}", "unknown key")
-    out = {}
-    for key, option in (("vary", "--vary"), ("sample", "--sample")):
-        axes = table.get(key, [])
-        if not isinstance(axes, list) or not all(isinstance(a, str) for a in axes):
-            raise ScenarioError(f"sweep.{key}", f"a list of {'PATH=LO:HI:N' if key == 'vary' else 'PATH=LO:HI'}")
-        if axes:
-            out[key] = tuple(parse_axis(a, option) for a in axes)
-    for key in ("samples", "seed"):
-        if key in table:
-            if not isinstance(table[key], int) or isinstance(table[key], bool):
-                raise ScenarioError(f"sweep.{key}", f"a whole number, got {table[key]!r}")
-            out[key] = table[key]
-    if "engine" in table:
-        out["engine"] = str(table["engine"])
-    if "duration" in table:
-        out["duration"] = number(table["duration"], "sweep.duration")
-    if "set" in table:
-        if not isinstance(table["set"], dict):
-            raise ScenarioError("sweep.set", "a table of PATH = VALUE")
-        out["fixed"] = dict(table["set"])
+    ``set = { PATH = VALUE }`` (declared in ``lyapmj.schema``). Empty where the
+    file has none."""
+    return from_table(read_dict(scenario, variant).get("sweep", {}))
+
+
+def from_table(table) -> dict:
+    """``from_file`` of a parsed ``[sweep]`` table."""
+    t = Section(table, "sweep", "sweep")
+    out = {key: tuple(parse_axis(a, f"--{key}") for a in t.read(key)) for key in ("vary", "sample") if t.has(key)}
+    out |= {key: t.read(key) for key in ("samples", "seed", "engine", "duration") if t.has(key)}
+    if t.has("set"):
+        out["fixed"] = dict(t.read("set"))
+    t.done()
     return out
 
 

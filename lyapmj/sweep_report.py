@@ -15,7 +15,8 @@ import numpy as np
 
 from .experiment import write_atomic
 from .report import render_html, render_markdown
-from .scenario import get_path, number, read_dict
+from .scenario import get_path, read_dict
+from .schema import number
 from .metrics import VERDICTS
 from .sweep import OUTCOMES, outcome
 

@@ -9,7 +9,8 @@ import pytest
 from helpers import builtin_dict
 
 from lyapmj import scenario
-from lyapmj.scenario import ScenarioError, from_dict, number
+from lyapmj.scenario import ScenarioError, from_dict
+from lyapmj.schema import number
 
 
 @pytest.mark.parametrize("text, value", [("pi/3", math.pi / 3), ("-2pi/3", -2 * math.pi / 3),
@@ -80,8 +81,8 @@ def test_a_bad_value_names_its_field(path, value, field):
 
 
 @pytest.mark.parametrize("path, value, field", [
-    (("avoid", 20, "segment"), ["elbow2"], "avoid[20].segment: expected two point names"),
-    (("avoid", 20, "segment"), "elbow2", "avoid[20].segment: wrong type"),
+    (("avoid", 20, "segment"), ["elbow2"], "avoid[20].segment: expected a list of 2 point names"),
+    (("avoid", 20, "segment"), "elbow2", "avoid[20].segment: expected a list of 2 point names"),
     (("avoid", 20, "segment"), ["elbow2", "knee"], "avoid[20].segment: unknown point 'knee'"),
     (("avoid", 20, "circle"), [1, 1], "avoid[20]: give either circle or segment"),
     (("avoid", 18, "to"), "knee", "avoid[18].to: unknown point 'knee'"),

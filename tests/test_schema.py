@@ -1,0 +1,129 @@
+"""The scenario file's declared keys are exactly what the readers read: every
+declared key is read (a bad value there is refused as that key, not as an
+unknown one), every undeclared key is refused, and the defaults the code keeps
+elsewhere agree with the declaration. The documentation's reference is printed
+from the same declaration."""
+
+import copy
+
+import pytest
+
+from lyapmj import controller, scenario, schema, sweep
+from lyapmj.errors import ScenarioError
+from lyapmj.schema import SECTIONS, PerName, Table, Tables
+
+
+def _instances(data, section="", path=()):
+    """(section, key path, table) of every table of a parsed file that a section declares."""
+    yield section, path, data
+    for k in SECTIONS[section]:
+        val = data.get(k.name)
+        if isinstance(k.type, Table) and isinstance(val, dict):
+            yield from _instances(val, k.type.section, path + (k.name,))
+        if isinstance(k.type, Tables) and isinstance(val, list):
+            for i, e in enumerate(val):
+                yield from _instances(e, k.type.section, path + (k.name, i))
+                if k.type.section == "robot":
+                    yield from _instances(e, f"robot.{e['kind']}", path + (k.name, i))
+    if section == "physics":
+        for n, e in data.get("v", {}).items():
+            if isinstance(e, dict):
+                yield from _instances(e, "physics.v.VELOCITY", path + ("v", n))
+
+
+def _field(path):
+    return "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in path).lstrip(".")
+
+
+def _files():
+    for name in scenario.builtin_names():
+        for variant in scenario.variant_names(name):
+            data = scenario.read_dict(name, variant)
+            yield f"{name}/{variant}", data | {"sweep": data.get("sweep", {})}
+
+
+def _where_declared():
+    """Every declared (section, key): a file and the path of a table of that
+    section, one that gives the key where any built-in does."""
+    found = {}
+    for label, data in _files():
+        for section, path, table in _instances(data):
+            for k in SECTIONS[section]:
+                have = found.get((section, k.name))
+                if have is None or (k.name in table and not have[3]):
+                    found[(section, k.name)] = (label, data, path, k.name in table)
+    return found
+
+
+WHERE = _where_declared()
+DECLARED = [(s, k.name) for s, ks in SECTIONS.items() for k in ks]
+
+
+def _read(data):
+    """What the readers make of a parsed file: the scenario, and its sweep."""
+    scenario.from_dict(data)
+    sweep.from_table(data.get("sweep", {}))
+
+
+def _bad_value(key):
+    # a number where a table is expected, a table where anything else is
+    return 7 if isinstance(key.type, (Table, PerName)) or getattr(key.type, "kind", None) is dict else {"bad": 1}
+
+
+def _set(data, path, value):
+    out = copy.deepcopy(data)
+    node = out
+    for p in path[:-1]:
+        node = node[p]
+    node[path[-1]] = value
+    return out
+
+
+def test_every_declared_section_appears_in_a_builtin():
+    assert {s for s, _ in WHERE} == set(SECTIONS)
+
+
+@pytest.mark.parametrize("section, key", DECLARED, ids=[f"{s or 'top'}.{k}" for s, k in DECLARED])
+def test_a_declared_key_is_read(section, key):
+    """A bad value is refused as that key: its reader read it. (Were it
+    declared and never read, the file would be refused for an unknown key.)"""
+    label, data, path, _ = WHERE[(section, key)]
+    decl = {k.name: k for k in SECTIONS[section]}[key]
+    with pytest.raises(ScenarioError) as e:
+        _read(_set(data, path + (key,), _bad_value(decl)))
+    assert e.value.field.startswith(_field(path + (key,))), (label, str(e.value))
+    assert e.value.detail != "unknown key", (label, str(e.value))
+
+
+@pytest.mark.parametrize("section", list(SECTIONS), ids=lambda s: s or "top")
+def test_an_undeclared_key_is_refused(section):
+    label, data, path, _ = WHERE[(section, SECTIONS[section][0].name)]
+    with pytest.raises(ScenarioError, match=r": unknown key$") as e:
+        _read(_set(data, path + ("colour",), 1.0))
+    assert e.value.field == _field(path + ("colour",)), label
+
+
+def test_the_code_s_own_defaults_and_choices_agree_with_the_declaration():
+    physics = {k.name: k for k in SECTIONS["physics"]}
+    assert scenario.Actuation() == scenario.Actuation(**{f: physics[f].default for f in scenario.ACTUATION})
+    kinds = {k.name: k for k in SECTIONS["robot"]}["kind"].type.options
+    assert set(kinds) == set(scenario.ROBOTS) and all(f"robot.{k}" in SECTIONS for k in kinds)
+    assert {k.name: k for k in SECTIONS[""]}["kinetic"].type.options == controller.KINETIC
+
+
+def test_a_reader_cannot_read_an_undeclared_key():
+    t = schema.Section({}, "initial", "initial")
+    with pytest.raises(KeyError):
+        t.read("colour")
+
+
+def test_the_reference_lists_every_declared_key_once_per_section():
+    text = schema.reference()
+    for section, keys in SECTIONS.items():
+        body = text.split(f"## {schema._anchor(section)[0].upper()}{schema._anchor(section)[1:]}\n", 1)[1]
+        body = body.split("\n## ", 1)[0]
+        rows = [line.split(" | ")[0].removeprefix("| ") for line in body.splitlines() if line.startswith("| `")]
+        assert rows == [f"`{k.name}`" for k in keys], section
+    assert all(row.count(" | ") == 3 for row in text.splitlines() if row.startswith("| `")), \
+        "a cell holds an unescaped |"
+
