@@ -74,51 +74,34 @@ def _goals(s, g, iters=100, step=0.02):
     return g[(np.abs(e).max(axis=1) < 1e-9) & _valid(s, g)]
 
 
-def search(s, scene, seed: int = 0) -> dict:
-    """A witness path (waypoints in q) from the initial state to a configuration
-    on the judged target, inside D(V); its minimum MuJoCo clearance over the
-    judged pairs that are not intended contacts, sampled every STEP / 10."""
+def _nodes(s, q0, rng):
+    """Up to SAMPLES configurations in D(V) within pi of the start, and how many were drawn.
+    D(V) may be a small part of the box: they are drawn in batches until enough."""
+    box = (q0 - np.pi, q0 + np.pi)
+    nodes, drawn = [], 0
+    while sum(map(len, nodes)) < SAMPLES and drawn < MAX_DRAWS:
+        x = rng.uniform(*box, (50_000, len(q0)))
+        drawn += len(x)
+        nodes.append(x[_valid(s, x)])
+    return np.vstack(nodes)[:SAMPLES], drawn
+
+
+def _sign_fixed(s):
+    """The coordinates whose sign no motion in D(V) changes: |f| > 0 margins
+    (the singular configurations of (2.4), (2.6)) fix the sign of f throughout
+    a connected part of D(V)."""
+    return [s.robot.coords.index(t.feature) for t in s.potential.terms if isinstance(t, Bound)
+            and t.absolute and t.side > 0 and t.c == 0 and t.feature in s.robot.coords]
+
+
+def _roadmap(s, pts, fixed):
+    """The valid edges (i, j) between near neighbours, and the shortest
+    distances and predecessors from node 0 over them."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import dijkstra
     from scipy.spatial import cKDTree
 
-    from .physics import clearance
-
-    q0 = np.asarray(s.q0, float)
-    nq = len(q0)
-    A = s.robot.A(q0[None])[0]
-    if A.shape != (nq, nq) or not np.allclose(A, np.eye(nq)):
-        return {"searched": False, "why": "dq/dt = A(q) v is constrained: a straight path in q is not a motion"}
-    if not _valid(s, q0[None])[0]:
-        return {"searched": False, "why": "the initial state is outside D(V)"}
-    rng = np.random.default_rng(seed)
-    box = (q0 - np.pi, q0 + np.pi)
-    # D(V) may be a small part of the box: sample in batches until SAMPLES nodes
-    nodes, drawn = [], 0
-    while sum(map(len, nodes)) < SAMPLES and drawn < MAX_DRAWS:
-        x = rng.uniform(*box, (50_000, nq))
-        drawn += len(x)
-        nodes.append(x[_valid(s, x)])
-    nodes = np.vstack(nodes)[:SAMPLES]
-    goals = _goals(s, nodes.copy())
-    # |f| > 0 margins (the singular configurations of (2.4), (2.6)) fix the sign
-    # of f throughout a connected part of D(V): goals of another sign cannot be reached
-    fixed = [s.robot.coords.index(t.feature) for t in s.potential.terms if isinstance(t, Bound)
-             and t.absolute and t.side > 0 and t.c == 0 and t.feature in s.robot.coords]
-    same = (np.sign(goals[:, fixed]) == np.sign(q0[fixed])).all(axis=1)
-    out = {"searched": True, "drawn": drawn, "valid_nodes": int(len(nodes)), "goal_nodes": int(len(goals)),
-           "goal_nodes_start_signs": int(same.sum()),
-           "sign_fixed": [s.robot.coords[i] for i in fixed],
-           "found": False, "box": "within pi of the initial coordinates"}
-    if not same.any():
-        out["why"] = (f"no configuration on the target in the start's part of D(V) "
-                      f"(signs of {', '.join(out['sign_fixed']) or '-'} as at the start) among {len(nodes)} attempts; "
-                      f"{len(goals)} of another sign")
-        return out
-    goals = goals[same]
-    pts = np.vstack([q0[None], goals, nodes])
-    tree = cKDTree(pts)
-    _, nb = tree.query(pts, k=min(NEIGHBOURS + 1, len(pts)))
+    _, nb = cKDTree(pts).query(pts, k=min(NEIGHBOURS + 1, len(pts)))
     i = np.repeat(np.arange(len(pts)), nb.shape[1] - 1)
     j = nb[:, 1:].ravel()
     keep = i < j
@@ -130,31 +113,71 @@ def search(s, scene, seed: int = 0) -> dict:
     w = np.linalg.norm(pts[i] - pts[j], axis=1)
     G = coo_matrix((w, (i, j)), shape=(len(pts),) * 2).tocsr()
     dist, pred = dijkstra(G, directed=False, indices=0, return_predecessors=True)
+    return len(i), dist, pred
+
+
+def _verified(s, scene, way) -> dict:
+    """The path checked with MuJoCo's geometry, not the margins that built it,
+    every STEP / 10: its least margin and clearance."""
+    from .physics import clearance
+
+    dense = np.vstack([np.linspace(a, b, max(2, int(np.ceil(np.abs(b - a).max() / (STEP / 10))) + 1))
+                       for a, b in zip(way[:-1], way[1:])])
+    free = ~scene.intended
+    dmin = clearance(scene, scene.qpos_of(dense))[:, free] if free.any() else np.zeros((len(dense), 0))
+    worst = int(np.argmin(dmin.min(axis=0))) if dmin.size else None
+    return {"min_margin": float(s.potential.margins(dense)[0].min()),
+            "min_clearance": float(dmin.min()) if dmin.size else None,
+            "min_clearance_pair": str(np.array(scene.pair_names)[free][worst]) if worst is not None else None}
+
+
+def _unsearchable(s, q0):
+    A = s.robot.A(q0[None])[0]
+    if A.shape != (len(q0),) * 2 or not np.allclose(A, np.eye(len(q0))):
+        return "dq/dt = A(q) v is constrained: a straight path in q is not a motion"
+    if not _valid(s, q0[None])[0]:
+        return "the initial state is outside D(V)"
+    return None
+
+
+def search(s, scene, seed: int = 0) -> dict:
+    """A witness path (waypoints in q) from the initial state to a configuration
+    on the judged target, inside D(V); its minimum MuJoCo clearance over the
+    judged pairs that are not intended contacts, sampled every STEP / 10."""
+    q0 = np.asarray(s.q0, float)
+    if why := _unsearchable(s, q0):
+        return {"searched": False, "why": why}
+    nodes, drawn = _nodes(s, q0, np.random.default_rng(seed))
+    goals = _goals(s, nodes.copy())
+    fixed = _sign_fixed(s)
+    same = (np.sign(goals[:, fixed]) == np.sign(q0[fixed])).all(axis=1)
+    out = {"searched": True, "drawn": drawn, "valid_nodes": int(len(nodes)), "goal_nodes": int(len(goals)),
+           "goal_nodes_start_signs": int(same.sum()), "sign_fixed": [s.robot.coords[i] for i in fixed],
+           "found": False, "box": "within pi of the initial coordinates"}
+    if not same.any():
+        out["why"] = (f"no configuration on the target in the start's part of D(V) "
+                      f"(signs of {', '.join(out['sign_fixed']) or '-'} as at the start) among {len(nodes)} attempts; "
+                      f"{len(goals)} of another sign")
+        return out
+    goals = goals[same]
+    pts = np.vstack([q0[None], goals, nodes])
+    out["edges"], dist, pred = _roadmap(s, pts, fixed)
     gi = 1 + np.arange(len(goals))
     reach = gi[np.isfinite(dist[gi])]
-    out["edges"] = int(len(i))
     if not len(reach):
         out["why"] = (f"the start and the {len(goals)} goal configurations with its signs are not connected "
-                      f"by {len(i)} valid edges among {len(nodes)} valid nodes")
+                      f"by {out['edges']} valid edges among {len(nodes)} valid nodes")
         return out
     k = reach[np.argmin(dist[reach])]
     path = [k]
     while path[-1] != 0:
         path.append(pred[path[-1]])
     way = pts[path[::-1]]
-    # verify with MuJoCo's geometry, not the margins that built the path
-    dense = np.vstack([np.linspace(a, b, max(2, int(np.ceil(np.abs(b - a).max() / (STEP / 10))) + 1))
-                       for a, b in zip(way[:-1], way[1:])])
-    free = ~scene.intended
-    dmin = clearance(scene, scene.qpos_of(dense))[:, free] if free.any() else np.zeros((len(dense), 0))
-    worst = int(np.argmin(dmin.min(axis=0))) if dmin.size else None
-    min_margin = float(s.potential.margins(dense)[0].min())
-    if not min_margin > 0:
-        out["why"] = f"the roadmap's path leaves D(V) between its checks (min margin {min_margin:.3g})"
+    checked = _verified(s, scene, way)
+    if not checked["min_margin"] > 0:
+        out["why"] = f"the roadmap's path leaves D(V) between its checks (min margin {checked['min_margin']:.3g})"
         return out
-    out.update(found=True, waypoints=way.tolist(), length=float(dist[k]), min_margin=min_margin,
-               min_clearance=float(dmin.min()) if dmin.size else None,
-               min_clearance_pair=str(np.array(scene.pair_names)[free][worst]) if worst is not None else None)
+    out.update(found=True, waypoints=way.tolist(), length=float(dist[k]), **checked)
     out["contact_free"] = bool(out["min_clearance"] is None or out["min_clearance"] > 0)
     return out
 

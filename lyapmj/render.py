@@ -129,7 +129,7 @@ class View:
 
     def __init__(self, scene, q0, width=640, height=480, extra_geoms=16):
         m = self.model = scene.model
-        self.scene = scene
+        self.scene, self.width, self.height = scene, width, height
         m.vis.global_.offwidth, m.vis.global_.offheight = max(width, m.vis.global_.offwidth), \
             max(height, m.vis.global_.offheight)
         # No multisampling, coarser tessellation: on a CPU (Mesa llvmpipe) these
@@ -199,79 +199,91 @@ def video(res, out: Path, *, width=640, height=480, fps=FPS, speedup=1.0) -> dic
     timings. The kinematic reference, when present, is the ghost."""
     if not (width > 0 and height > 0 and fps > 0 and speedup > 0):
         raise ArgumentError("video", "width, height, fps and speed-up must be > 0")
-    s = res.scenario
     ph = res.trajectories.get("physics")
     if ph is None:
         raise ArgumentError("video", "the run has no physics trajectory")
-    ref = res.trajectories.get("kinematic")
     mediapy = _ffmpeg()
-    scene = res.scene
-    m = scene.model
-    view = View(scene, ph.q[0], width, height, extra_geoms=TRACE_POINTS + 16)
+    view = View(res.scene, ph.q[0], width, height, extra_geoms=TRACE_POINTS + 16)
     try:
-        centre = s.robot.positions(ph.q).mean(axis=1)
-        d, dg = mujoco.MjData(m), mujoco.MjData(m)
-
-        # Only the frames written are rendered: one per 1/fps of video, which is
-        # speedup/fps of run time.
-        times = np.arange(ph.t[0], ph.t[-1] + 1e-12, speedup / fps)
-        k_phys = np.searchsorted(ph.t, times).clip(0, len(ph.t) - 1)
-        ee = s.robot.point_names.index(s.controlled_point)
-        ee_path = s.robot.positions(ph.q)[:, ee]
-        ghost = None if ref is None else scene.qpos_of(np.stack(
-            [np.interp(times, ref.t, ref.q[:, i]) for i in range(ref.q.shape[1])], axis=1))
-        qpos = scene.qpos_along(ph)
-        trace_idx = np.unique(np.linspace(0, len(ph.t) - 1, TRACE_POINTS).astype(int))
         out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")
-        frames = []
-
-        def decorate(f, k):
-            def add(v):
-                scn = v.scn
-                if ghost is not None:
-                    n0 = scn.ngeom
-                    dg.qpos[:] = ghost[f]
-                    mujoco.mj_kinematics(m, dg)
-                    mujoco.mjv_addGeoms(m, dg, v.opt, v.pert, mujoco.mjtCatBit.mjCAT_DYNAMIC, scn)
-                    for g in scn.geoms[n0:scn.ngeom]:
-                        g.rgba[:3] = 0.2, 0.8, 0.3
-                        g.rgba[3] = GHOST_ALPHA
-                mark_target(scn, s.target)
-                past = trace_idx[trace_idx <= k]
-                pts = np.vstack([ee_path[past], ee_path[k:k + 1]])
-                for a, b in zip(pts[:-1], pts[1:]):
-                    if np.any(a != b):
-                        _segment(scn, [*a, Z_MARKS], [*b, Z_MARKS], 2.0, [0.05, 0.05, 0.05, 1])
-            return add
-
-        # each frame says what it shows: the run, its time, a key; the verdicts over the last second
-        G = mujoco.mjtGridPos
-        title = f"{s.name} / {s.variant} / physics"
-        key = ("key", "blue: the physics body\n" + ("green ghost: the kinematic reference\n" if ghost is not None
-                                                    else "") + "red: the target\nblack: the end-effector's trace")
-        m_phys = res.metrics.get("physics")
-        verdict = None if m_phys is None else verdict_caption(m_phys)
-        last_second = times[-1] - speedup * 1.0
         poster = out.with_name(out.stem + "-poster.png")
-        with mediapy.VideoWriter(tmp, shape=(height, width), fps=fps) as writer:
-            for f, k in enumerate(k_phys):
-                d.qpos[:] = qpos[k]
-                mujoco.mj_kinematics(m, d)
-                text = [(G.mjGRID_TOPLEFT, f"{title}\nt = {ph.t[k]:.2f}", ""), (G.mjGRID_BOTTOMLEFT, *key)]
-                if verdict is not None and times[f] >= last_second:
-                    text.append((G.mjGRID_TOPRIGHT, verdict, ""))
-                image = view.frame(d, decorate(f, k), centre[k], text)
-                writer.add_image(image)
-                frames.append(int(k))
-        os.replace(tmp, out)
+        frames, image = _write_frames(res, view, mediapy, out, fps, speedup)
         # the last frame beside the video, for the report and anyone who does not play it
         mediapy.write_image(poster.with_name(f".{poster.name}"), image, fmt="png")
         os.replace(poster.with_name(f".{poster.name}"), poster)
-        return {"path": str(out), "poster": str(poster), "frames": len(frames), "width": width, "height": height,
+        return {"path": str(out), "poster": str(poster), "frames": frames, "width": width, "height": height,
                 "fps": fps, "speedup": speedup, "backend": view.backend}
     finally:
         view.close()
+
+
+def _write_frames(res, view, mediapy, out, fps, speedup):
+    """The frames of the physics run, one per 1/fps of video (speedup/fps of run
+    time: only the frames written are rendered), to a temporary file renamed
+    to ``out``; how many, and the last."""
+    s, scene, ph = res.scenario, res.scene, res.trajectories["physics"]
+    times = np.arange(ph.t[0], ph.t[-1] + 1e-12, speedup / fps)
+    k_phys = np.searchsorted(ph.t, times).clip(0, len(ph.t) - 1)
+    ghost = _ghost(scene, res.trajectories.get("kinematic"), times)
+    decorate = _decorator(scene.model, s, ghost, s.robot.positions(ph.q)[:, s.robot.point_names.index(
+        s.controlled_point)], np.unique(np.linspace(0, len(ph.t) - 1, TRACE_POINTS).astype(int)))
+    title, key, verdict = _captions(res, ghost is not None)
+    centre = s.robot.positions(ph.q).mean(axis=1)
+    qpos, d = scene.qpos_along(ph), mujoco.MjData(scene.model)
+    G = mujoco.mjtGridPos
+    tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")
+    with mediapy.VideoWriter(tmp, shape=(view.height, view.width), fps=fps) as writer:
+        for f, k in enumerate(k_phys):
+            d.qpos[:] = qpos[k]
+            mujoco.mj_kinematics(scene.model, d)
+            text = [(G.mjGRID_TOPLEFT, f"{title}\nt = {ph.t[k]:.2f}", ""), (G.mjGRID_BOTTOMLEFT, *key)]
+            if verdict is not None and times[f] >= times[-1] - speedup * 1.0:   # the verdicts over the last second
+                text.append((G.mjGRID_TOPRIGHT, verdict, ""))
+            image = view.frame(d, decorate(f, k), centre[k], text)
+            writer.add_image(image)
+    os.replace(tmp, out)
+    return len(k_phys), image
+
+
+def _ghost(scene, ref, times):
+    """The kinematic reference's qpos at the video's times, or None."""
+    return None if ref is None else scene.qpos_of(np.stack(
+        [np.interp(times, ref.t, ref.q[:, i]) for i in range(ref.q.shape[1])], axis=1))
+
+
+def _captions(res, ghost: bool):
+    """Each frame says what it shows: the run, a key, and the verdicts."""
+    s = res.scenario
+    key = ("key", "blue: the physics body\n" + ("green ghost: the kinematic reference\n" if ghost else "")
+           + "red: the target\nblack: the end-effector's trace")
+    m_phys = res.metrics.get("physics")
+    return f"{s.name} / {s.variant} / physics", key, None if m_phys is None else verdict_caption(m_phys)
+
+
+def _decorator(m, s, ghost, ee_path, trace_idx):
+    """decorate(f, k): what frame f (physics sample k) draws over the body: the
+    reference's ghost, the target, the end-effector's trace so far."""
+    dg = mujoco.MjData(m)
+
+    def decorate(f, k):
+        def add(v):
+            scn = v.scn
+            if ghost is not None:
+                n0 = scn.ngeom
+                dg.qpos[:] = ghost[f]
+                mujoco.mj_kinematics(m, dg)
+                mujoco.mjv_addGeoms(m, dg, v.opt, v.pert, mujoco.mjtCatBit.mjCAT_DYNAMIC, scn)
+                for g in scn.geoms[n0:scn.ngeom]:
+                    g.rgba[:3] = 0.2, 0.8, 0.3
+                    g.rgba[3] = GHOST_ALPHA
+            mark_target(scn, s.target)
+            past = trace_idx[trace_idx <= k]
+            pts = np.vstack([ee_path[past], ee_path[k:k + 1]])
+            for a, b in zip(pts[:-1], pts[1:]):
+                if np.any(a != b):
+                    _segment(scn, [*a, Z_MARKS], [*b, Z_MARKS], 2.0, [0.05, 0.05, 0.05, 1])
+        return add
+    return decorate
 
 
 Z_MARKS = 0.31                      # marks just above the walls (0.3 high); the circles' domes rise only over the circles

@@ -7,6 +7,7 @@ import base64
 import html as _html
 import math
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 
@@ -447,77 +448,111 @@ def html(all_metrics: list[dict], assets: dict | None = None, root: Path | None 
     return render_html(document(all_metrics, assets, compare), root, TITLE, standalone)
 
 
+@dataclass(frozen=True)
+class _Page:
+    """Where a page's figures and videos come from: linked relative to ``root``,
+    or (``standalone``) inside the page as data URIs."""
+    root: Path | None
+    standalone: bool
+
+    def src(self, f, mime):
+        if not self.standalone:
+            return _html.escape(f)
+        return f"data:{mime};base64,{base64.b64encode((self.root / f).read_bytes()).decode()}"
+
+    def img(self, f, alt):
+        e = _html.escape
+        return f"<img alt='{e(alt)}' title='{e(f)}' src='{self.src(f, 'image/png')}'>"
+
+
+def _text(t):
+    return _html.escape(str(t)).replace("**no**", "<b>no</b>").replace("*(beyond the thesis)*", "(beyond the thesis)")
+
+
+def _mark(st, detail):
+    return f"<span class='mark {st}' title='{_html.escape(detail)}'>{GLYPHS[st]}</span>"
+
+
+def _heading_html(b, page):
+    anchor = f" id='{_html.escape(b[3])}'" if b[3] else ""
+    return f"<h{b[1]}{anchor}>{_text(b[2])}</h{b[1]}>"
+
+
+def _key_html(b, page):
+    glyphs = {st: f"<span class='mark {st}'>{g}</span>" for st, g in GLYPHS.items()}
+    return f"<p class='key'>{key(b[1], glyphs)}</p>"
+
+
+def _table_html(b, page):
+    return ("<table><tr>" + "".join(f"<th>{_text(h)}</th>" for h in b[1]) + "</tr>"
+            + "".join("<tr>" + "".join(f"<td>{_text(c)}</td>" for c in r) + "</tr>" for r in b[2]) + "</table>")
+
+
+def _matrix_html(b, page):
+    e = _html.escape
+    columns, rows = b[1], b[2]
+    head = "".join(f"<th>{e(c)}<br><small>{e(w)}</small></th>" for c, w in columns)
+    body = []
+    for i, (name, variant, beyond, cells) in enumerate(rows):
+        tds = "".join("<td>" + "".join(_mark(st, d) for st, _, d in c)
+                      + (f"<div class='num'>{' · '.join(e(n or '–') for _, n, _ in c)}</div>"
+                         if any(n for _, n, _ in c) else "") + "</td>" for c in cells)
+        span = sum(1 for r in rows if r[0] == name)
+        first = i == 0 or rows[i - 1][0] != name      # rows come grouped by scenario
+        body.append("<tr>" + (f"<td class='name' rowspan={span}><a href='#{e(name)}'>{e(name)}</a></td>"
+                              if first else "")
+                    + f"<td class='name'><a href='#{e(name)}-{e(variant)}'>{e(variant)}</a>"
+                    + (" <span class='beyond'>beyond the thesis</span>" if beyond else "") + f"</td>{tds}</tr>")
+    return (f"<table class='claims' id='claims'><tr><th>scenario</th><th>variant</th>{head}</tr>"
+            + "".join(body) + "</table>")
+
+
+def _list_html(b, page):
+    items = (re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", _text(ln)) for ln in b[1])
+    return "<ul>" + "".join(f"<li>{ln}</li>" for ln in items) + "</ul>"
+
+
+def _gallery_html(b, page):
+    figs = []
+    for f, caption, link in b[1]:
+        pic = page.img(f, caption)
+        if link and not page.standalone:           # standalone, the video plays in the details
+            pic = f"<a href='{_html.escape(link)}'>{pic}</a>"
+        figs.append(f"<figure>{pic}<figcaption>{_html.escape(caption)}</figcaption></figure>")
+    return "<div class='gallery'>" + "".join(figs) + "</div>"
+
+
+def _video_html(b, page):
+    e = _html.escape
+    link = "" if page.standalone else f": <a href='{e(b[1])}'>{e(b[1])}</a>"
+    return (f"<p>{_text(b[2])}{link}</p><video controls preload='metadata' width='640' "
+            f"poster='{page.src(poster_of(b[1]), 'image/png')}' src='{page.src(b[1], 'video/mp4')}'></video>")
+
+
+# block kind -> its HTML; a table, list, figures or gallery block with no entries draws nothing
+_HTML = {
+    "h": _heading_html,
+    "p": lambda b, page: f"<p>{_text(b[1])}</p>",
+    "key": _key_html,
+    "i": lambda b, page: f"<p><i>{_text(b[1])}</i></p>",
+    "table": _table_html,
+    "matrix": _matrix_html,
+    "list": _list_html,
+    "figures": lambda b, page: "<div class='figs'>" + "".join(page.img(f, Path(f).stem) for f in b[1]) + "</div>",
+    "gallery": _gallery_html,
+    "video": _video_html,
+}
+_EMPTY_DRAWS_NOTHING = ("table", "list", "figures", "gallery")
+
+
 def render_html(doc: list[tuple], root: Path | None, title: str, standalone: bool = False) -> str:
     """A document as one page. Figures and videos are linked relative to the
     page, which lies in ``root``; ``standalone`` puts them inside the page as
     data URIs (one file to send, megabytes larger)."""
-    e = _html.escape
-
-    def text(t):
-        return e(str(t)).replace("**no**", "<b>no</b>").replace("*(beyond the thesis)*", "(beyond the thesis)")
-
-    def src(f, mime):
-        if not standalone:
-            return e(f)
-        return f"data:{mime};base64,{base64.b64encode((root / f).read_bytes()).decode()}"
-
-    def img(f, alt, width=None):
-        return f"<img alt='{e(alt)}' title='{e(f)}'{f' width={width}' if width else ''} src='{src(f, 'image/png')}'>"
-
-    def mark(st, detail):
-        return f"<span class='mark {st}' title='{e(detail)}'>{GLYPHS[st]}</span>"
-
+    e, page = _html.escape, _Page(root, standalone)
     out = ["<!doctype html><html lang='en'><head><meta charset='utf-8'>", f"<title>{e(title)}</title>",
            f"<style>{_STYLE}</style></head><body>"]
-    for b in doc:
-        kind = b[0]
-        if kind == "h":
-            anchor = f" id='{e(b[3])}'" if b[3] else ""
-            out.append(f"<h{b[1]}{anchor}>{text(b[2])}</h{b[1]}>")
-        elif kind == "p":
-            out.append(f"<p>{text(b[1])}</p>")
-        elif kind == "key":
-            glyphs = {st: f"<span class='mark {st}'>{g}</span>" for st, g in GLYPHS.items()}
-            out.append(f"<p class='key'>{key(b[1], glyphs)}</p>")
-        elif kind == "i":
-            out.append(f"<p><i>{text(b[1])}</i></p>")
-        elif kind == "table" and b[1]:
-            out.append("<table><tr>" + "".join(f"<th>{text(h)}</th>" for h in b[1]) + "</tr>"
-                       + "".join("<tr>" + "".join(f"<td>{text(c)}</td>" for c in r) + "</tr>" for r in b[2])
-                       + "</table>")
-        elif kind == "matrix":
-            columns, rows = b[1], b[2]
-            head = "".join(f"<th>{e(c)}<br><small>{e(w)}</small></th>" for c, w in columns)
-            body = []
-            for i, (name, variant, beyond, cells) in enumerate(rows):
-                tds = "".join("<td>" + "".join(mark(st, d) for st, _, d in c)
-                              + (f"<div class='num'>{' · '.join(e(n or '–') for _, n, _ in c)}</div>"
-                                 if any(n for _, n, _ in c) else "") + "</td>" for c in cells)
-                span = sum(1 for r in rows if r[0] == name)
-                first = i == 0 or rows[i - 1][0] != name      # rows come grouped by scenario
-                body.append("<tr>" + (f"<td class='name' rowspan={span}><a href='#{e(name)}'>{e(name)}</a></td>"
-                                      if first else "")
-                            + f"<td class='name'><a href='#{e(name)}-{e(variant)}'>{e(variant)}</a>"
-                            + (" <span class='beyond'>beyond the thesis</span>" if beyond else "")
-                            + f"</td>{tds}</tr>")
-            out.append(f"<table class='claims' id='claims'><tr><th>scenario</th><th>variant</th>{head}</tr>"
-                       + "".join(body) + "</table>")
-        elif kind == "list" and b[1]:
-            items = (re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", text(ln)) for ln in b[1])
-            out.append("<ul>" + "".join(f"<li>{ln}</li>" for ln in items) + "</ul>")
-        elif kind == "figures" and b[1]:
-            out.append("<div class='figs'>" + "".join(img(f, Path(f).stem) for f in b[1]) + "</div>")
-        elif kind == "gallery" and b[1]:
-            figs = []
-            for f, caption, link in b[1]:
-                pic = img(f, caption)
-                if link and not standalone:           # standalone, the video plays in the details
-                    pic = f"<a href='{e(link)}'>{pic}</a>"
-                figs.append(f"<figure>{pic}<figcaption>{e(caption)}</figcaption></figure>")
-            out.append("<div class='gallery'>" + "".join(figs) + "</div>")
-        elif kind == "video":
-            link = "" if standalone else f": <a href='{e(b[1])}'>{e(b[1])}</a>"
-            out.append(f"<p>{text(b[2])}{link}</p><video controls preload='metadata' width='640' "
-                       f"poster='{src(poster_of(b[1]), 'image/png')}' src='{src(b[1], 'video/mp4')}'></video>")
+    out += [_HTML[b[0]](b, page) for b in doc
+            if b[0] in _HTML and not (b[0] in _EMPTY_DRAWS_NOTHING and not b[1])]
     out.append("</body></html>")
     return "\n".join(out) + "\n"

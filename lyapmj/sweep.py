@@ -356,6 +356,7 @@ def run(spec: Spec, out: Path, *, jobs: int = 1, chunk_size: int = CHUNK_SIZE, r
     process writes each chunk once, when its result arrives). ``batch``: step
     each chunk's physics runs together in mujoco.batch.Batch (the same table;
     slower per run on the CPUs measured, see benchmarks/bench.py)."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
     if chunk_size < 1:
         raise ArgumentError("--chunk-size", f"must be >= 1, got {chunk_size}")
@@ -363,17 +364,7 @@ def run(spec: Spec, out: Path, *, jobs: int = 1, chunk_size: int = CHUNK_SIZE, r
     out = Path(out)
     _check_room(out, spec)
     man = manifest(spec, chunk_size)
-    old = out / "sweep.json"
-    if old.exists():
-        if not resume:
-            raise ArgumentError("--out", f"{out} holds a sweep already: --resume it, or choose another folder")
-        prev = json.loads(old.read_text())
-        for key in ("spec", "runs", "chunk_size"):
-            if prev.get(key) != jsonable(man[key]):
-                raise ArgumentError("--resume", f"the sweep in {out} differs in {key}: "
-                                                f"{_first_difference(prev.get(key), jsonable(man[key]))}")
-    else:
-        write_atomic(old, json.dumps(jsonable(man), indent=2) + "\n")
+    _claim(out, man, resume)
     paths = [a.path for a in (*spec.vary, *spec.sample)] + [p for p in spec.fixed]
     whole = {a.path for a in (*spec.vary, *spec.sample) if a.whole} | {p for p, v in spec.fixed.items() if _is_whole(v)}
     todo = [k for k in range(man["chunks"]) if not _chunk_path(out, k).exists()]
@@ -391,26 +382,48 @@ def run(spec: Spec, out: Path, *, jobs: int = 1, chunk_size: int = CHUNK_SIZE, r
     try:
         if dask is not None:
             _on_dask(dask, spec, todo, chunk_size, done, batch)
-        elif jobs <= 1 or len(todo) <= 1:
-            for k in todo:
-                done(k, run_chunk(spec, k, chunk_size, batch))
         else:
-            from concurrent.futures import ProcessPoolExecutor, as_completed
-            pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)))
-            try:
-                futures = {pool.submit(run_chunk, spec, k, chunk_size, batch): k for k in todo}
-                for f in as_completed(futures):
-                    done(futures[f], f.result())
-            finally:
-                # on Ctrl-C or an error, the chunks not started are dropped, not run first
-                pool.shutdown(wait=True, cancel_futures=True)
+            _on_this_machine(spec, todo, chunk_size, done, batch, jobs)
     finally:
         if bar:
             bar.close()
-    import pyarrow as pa
     table = pa.concat_tables([pq.read_table(_chunk_path(out, k)) for k in range(man["chunks"])])
     write_atomic(out / "table.parquet", _parquet_bytes(table))
     return out / "table.parquet"
+
+
+def _claim(out: Path, man: dict, resume: bool):
+    """Write the sweep's manifest into ``out``, or, resuming, check that the
+    sweep there is this one."""
+    old = out / "sweep.json"
+    if not old.exists():
+        write_atomic(old, json.dumps(jsonable(man), indent=2) + "\n")
+        return
+    if not resume:
+        raise ArgumentError("--out", f"{out} holds a sweep already: --resume it, or choose another folder")
+    prev = json.loads(old.read_text())
+    for key in ("spec", "runs", "chunk_size"):
+        if prev.get(key) != jsonable(man[key]):
+            raise ArgumentError("--resume", f"the sweep in {out} differs in {key}: "
+                                            f"{_first_difference(prev.get(key), jsonable(man[key]))}")
+
+
+def _on_this_machine(spec, todo, chunk_size, done, batch, jobs):
+    """The chunks ``todo`` in this process, or in ``jobs`` worker processes;
+    ``done(k, rows)`` as each arrives."""
+    if jobs <= 1 or len(todo) <= 1:
+        for k in todo:
+            done(k, run_chunk(spec, k, chunk_size, batch))
+        return
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)))
+    try:
+        futures = {pool.submit(run_chunk, spec, k, chunk_size, batch): k for k in todo}
+        for f in as_completed(futures):
+            done(futures[f], f.result())
+    finally:
+        # on Ctrl-C or an error, the chunks not started are dropped, not run first
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 ROW_BYTES = 400         # a row in Parquet, chunk and table together, generously

@@ -111,73 +111,88 @@ def write(out: Path, table_path: Path) -> list[Path]:
     """Figures and report.md, report.html of the sweep in ``out``; returns the files."""
     import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import pyarrow.parquet as pq
     out = Path(out)
     man = json.loads((out / "sweep.json").read_text())
     spec = man["spec"]
     rows = pq.read_table(table_path).to_pylist()
-    axes = [a["path"] for a in spec["vary"] + spec["sample"]]
-    grid_values = {a["path"]: np.linspace(a["lo"], a["hi"], a["n"]).tolist() for a in spec["vary"]}
-    published = _published(man)
     engines = list(dict.fromkeys(r["engine"] for r in rows))
-    figs, files = out / "figures", []
-    figs.mkdir(parents=True, exist_ok=True)
+    (out / "figures").mkdir(parents=True, exist_ok=True)
     name = f"{spec['scenario']} ({spec['variant'] or 'its own variant'})"
-    doc = [("h", 1, f"Sweep of {name}", None),
-           ("p", f"{man['runs']} runs, each `lyapmj run --set` with the values of its row, over "
-                 + ", ".join(f"{a['path']} from {a['lo']:g} to {a['hi']:g}"
-                             + (f" ({a['n']} values)" if a.get("n") else f" ({spec['samples']} samples, seed "
-                                                                           f"{spec['seed']})")
-                             for a in spec["vary"] + spec["sample"])
-                 + (f"; duration {spec['duration']:g}" if spec["duration"] else "") + ".")]
+    doc = [("h", 1, f"Sweep of {name}", None), ("p", _what_ran(man))]
     doc += _outcomes(rows, engines) + _failures(rows, engines)
-    # over one axis
-    for path in axes:
-        doc.append(("h", 2, f"Over {path}", None))
-        fig, ax = plt.subplots(figsize=(6.5, 3.6))
-        for e in engines:
-            sh = shares([r for r in rows if r["engine"] == e], path, grid_values.get(path))
-            x = [s["value"] for s in sh]
-            ax.plot(x, [s["share"] for s in sh], "o-", label=e)
-            ax.fill_between(x, [s["low"] for s in sh], [s["high"] for s in sh], alpha=0.2)
-            doc.append(("table", [f"{path} ({e})", "runs", "reached, contact-free", "share", "95 % interval"],
-                        [[f"{s['value']:.4g}", str(s["runs"]), str(s["reached_contact_free"]), f"{s['share']:.3g}",
-                          f"{s['low']:.3g} to {s['high']:.3g}"] for s in sh]))
-        if path in published:
-            ax.axvline(published[path], color="k", ls="--", lw=1, label="published")
-        ax.set_xlabel(path)
-        ax.set_ylabel("reached, contact-free (share)")
-        ax.set_ylim(-0.05, 1.05)
-        ax.legend(fontsize=8)
-        f = figs / f"share_{_slug(path)}.png"
-        fig.savefig(f, dpi=110, bbox_inches="tight")
-        plt.close(fig)
-        files.append(f)
-        doc.append(("figures", [str(f.relative_to(out))]))
-    # maps over the first two axes
-    if len(axes) >= 2:
-        px, py = axes[0], axes[1]
-        doc.append(("h", 2, f"Maps over {px} and {py}", None))
-        maps = []
-        for e in engines:
-            er = [r for r in rows if r["engine"] == e]
-            for what in ("outcome", "convergence time", "least clearance"):
-                fig, ax = plt.subplots(figsize=(6.0, 4.8))
-                _map(ax, er, px, py, what, published)
-                ax.set_title(f"{what}, {e}", fontsize=10)
-                f = figs / f"map_{_slug(what)}_{e}.png"
-                fig.savefig(f, dpi=110, bbox_inches="tight")
-                plt.close(fig)
-                files.append(f)
-                maps.append(str(f.relative_to(out)))
-        doc.append(("figures", maps))
+    files = []
+    for path in [a["path"] for a in spec["vary"] + spec["sample"]]:
+        doc += _over_one_axis(out, man, rows, engines, path, files)
+    doc += _maps(out, man, rows, engines, files)
     doc.append(("p", "The table: table.parquet (one row per run and engine); the spec, versions and machine: "
                      "sweep.json."))
     write_atomic(out / "report.md", render_markdown(doc))
     # one file: a sweep's few maps are small, and the page is what gets passed on
     write_atomic(out / "report.html", render_html(doc, out, f"Sweep of {name}", standalone=True))
     return files + [out / "report.md", out / "report.html"]
+
+
+def _what_ran(man) -> str:
+    spec = man["spec"]
+    return (f"{man['runs']} runs, each `lyapmj run --set` with the values of its row, over "
+            + ", ".join(f"{a['path']} from {a['lo']:g} to {a['hi']:g}"
+                        + (f" ({a['n']} values)" if a.get("n") else f" ({spec['samples']} samples, seed "
+                                                                      f"{spec['seed']})")
+                        for a in spec["vary"] + spec["sample"])
+            + (f"; duration {spec['duration']:g}" if spec["duration"] else "") + ".")
+
+
+def _saved(fig, out, name, files) -> str:
+    import matplotlib.pyplot as plt
+    f = out / "figures" / name
+    fig.savefig(f, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    files.append(f)
+    return str(f.relative_to(out))
+
+
+def _over_one_axis(out, man, rows, engines, path, files) -> list:
+    """The share reached and contact-free over one axis, per engine: a table each and one figure."""
+    import matplotlib.pyplot as plt
+    spec, published = man["spec"], _published(man)
+    grid = {a["path"]: np.linspace(a["lo"], a["hi"], a["n"]).tolist() for a in spec["vary"]}
+    doc = [("h", 2, f"Over {path}", None)]
+    fig, ax = plt.subplots(figsize=(6.5, 3.6))
+    for e in engines:
+        sh = shares([r for r in rows if r["engine"] == e], path, grid.get(path))
+        x = [s["value"] for s in sh]
+        ax.plot(x, [s["share"] for s in sh], "o-", label=e)
+        ax.fill_between(x, [s["low"] for s in sh], [s["high"] for s in sh], alpha=0.2)
+        doc.append(("table", [f"{path} ({e})", "runs", "reached, contact-free", "share", "95 % interval"],
+                    [[f"{s['value']:.4g}", str(s["runs"]), str(s["reached_contact_free"]), f"{s['share']:.3g}",
+                      f"{s['low']:.3g} to {s['high']:.3g}"] for s in sh]))
+    if path in published:
+        ax.axvline(published[path], color="k", ls="--", lw=1, label="published")
+    ax.set_xlabel(path)
+    ax.set_ylabel("reached, contact-free (share)")
+    ax.set_ylim(-0.05, 1.05)
+    ax.legend(fontsize=8)
+    return doc + [("figures", [_saved(fig, out, f"share_{_slug(path)}.png", files)])]
+
+
+def _maps(out, man, rows, engines, files) -> list:
+    """Maps over the first two axes, per engine: outcome, convergence time, least clearance."""
+    import matplotlib.pyplot as plt
+    spec = man["spec"]
+    axes = [a["path"] for a in spec["vary"] + spec["sample"]]
+    if len(axes) < 2:
+        return []
+    px, py = axes[0], axes[1]
+    maps = []
+    for e in engines:
+        er = [r for r in rows if r["engine"] == e]
+        for what in ("outcome", "convergence time", "least clearance"):
+            fig, ax = plt.subplots(figsize=(6.0, 4.8))
+            _map(ax, er, px, py, what, _published(man))
+            ax.set_title(f"{what}, {e}", fontsize=10)
+            maps.append(_saved(fig, out, f"map_{_slug(what)}_{e}.png", files))
+    return [("h", 2, f"Maps over {px} and {py}", None), ("figures", maps)]
 
 
 def _outcomes(rows, engines) -> list:
