@@ -496,61 +496,69 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
     stiff to integrate in reasonable time), not with hours of computing.
     """
     q0, v0 = np.asarray(q0, float), np.asarray(v0, float)
-    nq, nv = len(q0), len(v0)
-    tab = controller.tables
-    names = controller.potential.names
+    tab, names = controller.tables, controller.potential.names
     mode = sign_modes(controller, v0)
     y = np.concatenate([q0, to_state(mode, v0)])
-    n, m = len(y), len(names)
-    fy = np.empty(n)
-    u0, W0 = np.empty(nv), np.empty(m)
-    with np.errstate(all="ignore"):
-        V0, finite, inside = core.rhs_one(tab.F, tab.I, mode, y, fy, u0, W0, core.rhs_scratch(tab))
-    rec_t, rec_y, rec_u, rec_V, rec_W = [np.array([0.0])], [y[None].copy()], [u0[None]], [np.array([V0])], \
-        [W0[None]]
-    left = diverged = None
+    first, left, diverged = _first_sample(tab, mode, y, names)
     carried = np.zeros(1, CARRIED)
     c = carried[0]
     c["h"], c["last_fail"] = min(h_max, 1e-3), OK
-    tol = Tol(float(duration), rtol, atol, h_max, h_min, max_steps)
-    status = RUNNING
-    if not inside:
-        i = int(np.argmin(W0))
-        left = {"term": names[i], "time": 0.0,
-                "reason": f"initial state outside D(V): {names[i]} = {W0[i]:.6g} <= 0"}
-    elif not finite:
-        diverged = {"time": 0.0, "reason": "non-finite V or u at the initial state"}
-    else:
-        while True:
-            out = Out(np.empty(CHUNK), np.empty((CHUNK, n)), np.empty((CHUNK, nv)), np.empty(CHUNK),
-                      np.empty((CHUNK, m)))
-            with np.errstate(all="ignore"):
-                status, k = _drive(tab.F, tab.I, mode, carried, y, fy, tol, out)
-            for lst, b in zip((rec_t, rec_y, rec_u, rec_V, rec_W), out):
-                lst.append(b[:k])
-            if status != FULL:
-                break
+    status, samples = RUNNING, [first]
+    if left is None and diverged is None:
+        status = _run_on(tab, mode, carried, y, Tol(float(duration), rtol, atol, h_max, h_min, max_steps), samples)
         if status == TOO_MANY:
             diverged = {"time": float(c["time"]), "reason": f"the reference needed more than {max_steps} steps "
                                                            f"(step {c['h']:.3g}): too stiff to integrate"}
-    t = np.concatenate(rec_t)
-    Y = np.concatenate(rec_y)
-    Wr = np.concatenate(rec_W).reshape(len(t), m)
+    t, Y, U, V, Wr = (np.concatenate(col) for col in zip(*samples))
+    Wr = Wr.reshape(len(t), len(names))
     if status == FAILED:
         left, diverged = _verdict_fail(int(c["last_fail"]), int(c["last_term"]), names, t[-1], Wr[-1], Wr[0])
+    nq = len(q0)
+    return Trajectory(engine="kinematic", t=t, q=Y[:, :nq], v=core.velocities(mode, Y[:, nq:]), u=U, V=V, W=Wr,
+                      left_domain=left, diverged=diverged, integrator=_account(c, mode, rtol, atol))
+
+
+def _first_sample(tab, mode, y, names):
+    """The sample at t = 0 (t, y, u, V, W, each with a leading axis of one), and
+    the verdict where the run cannot start: outside D(V), or not finite."""
+    u0, W0 = np.empty(len(mode)), np.empty(len(names))
+    with np.errstate(all="ignore"):
+        V0, finite, inside = core.rhs_one(tab.F, tab.I, mode, y, np.empty(len(y)), u0, W0, core.rhs_scratch(tab))
+    first = (np.array([0.0]), y[None].copy(), u0[None], np.array([V0]), W0[None])
+    if not inside:
+        i = int(np.argmin(W0))
+        return first, {"term": names[i], "time": 0.0,
+                       "reason": f"initial state outside D(V): {names[i]} = {W0[i]:.6g} <= 0"}, None
+    if not finite:
+        return first, None, {"time": 0.0, "reason": "non-finite V or u at the initial state"}
+    return first, None, None
+
+
+def _run_on(tab, mode, carried, y, tol, samples):
+    """The compiled driver, CHUNK samples at a time, until it stops; its samples
+    appended to ``samples``; its status."""
+    n, nv, m = len(y), len(mode), int(tab.m)
+    fy = np.empty(n)
+    while True:
+        out = Out(np.empty(CHUNK), np.empty((CHUNK, n)), np.empty((CHUNK, nv)), np.empty(CHUNK), np.empty((CHUNK, m)))
+        with np.errstate(all="ignore"):
+            status, k = _drive(tab.F, tab.I, mode, carried, y, fy, tol, out)
+        samples.append(tuple(b[:k] for b in out))
+        if status != FULL:
+            return status
+
+
+def _account(c, mode, rtol, atol) -> dict:
+    """How the reference was integrated: methods, steps, evaluations."""
     acc, rej = c["accepted"], c["rejected"]
-    account = {"method": "Dormand-Prince 5(4) and Radau IIA 5, domain-aware" if c["switches"] else
-               "Dormand-Prince 5(4), domain-aware",
-               "rtol": rtol, "atol": atol, "steps": int(acc.sum()), "rejected": int(rej.sum()),
-               "methods": {METHODS[0]: {"accepted": int(acc[0]), "rejected": int(rej[0])},
-                           METHODS[1]: {"accepted": int(acc[1]), "rejected": int(rej[1])}},
-               "switches": int(c["switches"]), "rhs_evaluations": int(c["evaluations"]),
-               "jacobians": int(c["jacobians"]),
-               "coordinates": "v" if not mode.any() else "v_j = s_j exp(w_j): every rate keeps its sign"}
-    return Trajectory(
-        engine="kinematic", t=t, q=Y[:, :nq], v=core.velocities(mode, Y[:, nq:]),
-        u=np.concatenate(rec_u), V=np.concatenate(rec_V), W=Wr,
-        left_domain=left, diverged=diverged, integrator=account)
+    return {"method": "Dormand-Prince 5(4) and Radau IIA 5, domain-aware" if c["switches"] else
+            "Dormand-Prince 5(4), domain-aware",
+            "rtol": rtol, "atol": atol, "steps": int(acc.sum()), "rejected": int(rej.sum()),
+            "methods": {METHODS[0]: {"accepted": int(acc[0]), "rejected": int(rej[0])},
+                        METHODS[1]: {"accepted": int(acc[1]), "rejected": int(rej[1])}},
+            "switches": int(c["switches"]), "rhs_evaluations": int(c["evaluations"]),
+            "jacobians": int(c["jacobians"]),
+            "coordinates": "v" if not mode.any() else "v_j = s_j exp(w_j): every rate keeps its sign"}
 
 
 def _verdict_fail(why, term, names, t, W, W0):
@@ -606,15 +614,43 @@ def second_opinion(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, times=
     right-hand side and analytic Jacobian): end time, final state, smallest
     margins, and where it left D(V) if it did. D(V) is checked on LSODA's own
     interpolant at ``times`` (the reference's samples) and every ``GRID``."""
-    from scipy.integrate import odeint
     tab = controller.tables
     q0, v0 = np.asarray(q0, float), np.asarray(v0, float)
-    nq, nv, m = len(q0), len(v0), tab.m
-    names = controller.potential.names
+    nq, m, names = len(q0), tab.m, controller.potential.names
     mode = sign_modes(controller, v0)
-    S = core.rhs_scratch(tab)
-    u, W = np.empty(nv), np.empty(m)
-    n = nq + nv
+    head = {"method": SECOND, "rtol": rtol, "atol": atol}
+    W0 = core.potential_batch(tab, q0[None])[2][0]
+    if m and not np.all(W0 > 0):
+        i = int(np.argmin(W0))
+        return head | {"status": "left D(V)", "end_time": 0.0, "final_q": q0.tolist(), "final_v": v0.tolist(),
+                       "min_margin": {nm: float(W0[j]) for j, nm in enumerate(names)},
+                       "left_domain": {"term": names[i], "time": 0.0, "reason": "the initial state is outside D(V)"},
+                       "steps": 0, "rhs_evaluations": 0}
+    grid = np.arange(0.0, duration, GRID)
+    t_all = np.unique(np.concatenate([grid, [duration], [] if times is None else np.asarray(times, float)]))
+    t_all = t_all[(t_all >= 0) & (t_all <= duration)]
+    Z, info = _lsoda(tab, mode, np.concatenate([q0, to_state(mode, v0)]), t_all, rtol, atol)
+    Wd = core.potential_batch(tab, Z[:, :nq])[2]
+    out = _outside(Z, Wd, info, t_all, m)
+    end = int(np.argmax(out)) - 1 if out.any() else len(Z) - 1
+    left = None
+    if out.any() and m and np.isfinite(Wd[end + 1]).all() and (Wd[end + 1] <= 0).any():
+        i = int(np.argmin(Wd[end + 1]))
+        left = {"term": names[i], "time": float(t_all[end + 1]), "reason": "LSODA's solution leaves D(V)"}
+    end = max(end, 0)
+    zf = Z[end]
+    return head | {"status": "completed" if not out.any() else "left D(V)" if left else f"failed: {info['message']}",
+                   "end_time": float(t_all[end]),
+                   "final_q": zf[:nq].tolist(), "final_v": core.velocities(mode, zf[nq:])[0].tolist(),
+                   "min_margin": {nm: float(Wd[:end + 1, i].min()) for i, nm in enumerate(names)},
+                   "left_domain": left, "steps": int(info["nst"][-1]), "rhs_evaluations": int(info["nfe"][-1])}
+
+
+def _lsoda(tab, mode, z0, t_all, rtol, atol):
+    """odeint's solution at ``t_all`` from z0, with the compiled right-hand side and Jacobian."""
+    from scipy.integrate import odeint
+    n, S = len(z0), core.rhs_scratch(tab)
+    u, W = np.empty(len(mode)), np.empty(tab.m)
 
     def f(t, z):
         dz = np.empty(n)
@@ -626,41 +662,18 @@ def second_opinion(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, times=
         _jac_one(tab.F, tab.I, mode, z, J)
         return J
 
-    W0 = core.potential_batch(tab, q0[None])[2][0]
-    if m and not np.all(W0 > 0):
-        i = int(np.argmin(W0))
-        return {"method": SECOND, "rtol": rtol, "atol": atol,
-                "status": "left D(V)", "end_time": 0.0, "final_q": q0.tolist(), "final_v": v0.tolist(),
-                "min_margin": {nm: float(W0[j]) for j, nm in enumerate(names)},
-                "left_domain": {"term": names[i], "time": 0.0, "reason": "the initial state is outside D(V)"},
-                "steps": 0, "rhs_evaluations": 0}
-    grid = np.arange(0.0, duration, GRID)
-    t_all = np.unique(np.concatenate([grid, [duration], [] if times is None else np.asarray(times, float)]))
-    t_all = t_all[(t_all >= 0) & (t_all <= duration)]
-    z0 = np.concatenate([q0, to_state(mode, v0)])
     with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore")           # a failure is reported with its message below
-        Z, info = odeint(f, z0, t_all, Dfun=jac, rtol=rtol, atol=atol, tfirst=True, full_output=True,
-                         mxstep=MAX_STEPS, printmessg=False)
-    ok = info["message"] == "Integration successful."
-    Wd = core.potential_batch(tab, Z[:, :nq])[2]
+        warnings.simplefilter("ignore")           # a failure is reported with its message by the caller
+        return odeint(f, z0, t_all, Dfun=jac, rtol=rtol, atol=atol, tfirst=True, full_output=True,
+                      mxstep=MAX_STEPS, printmessg=False)
+
+
+def _outside(Z, Wd, info, t_all, m):
+    """Which samples are outside D(V), not finite, or past where odeint stopped
+    (it fills the times it did not reach with its last state)."""
     out = ((Wd <= 0).any(axis=1) | ~np.isfinite(Wd).all(axis=1)) if m else np.zeros(len(Z), bool)
     out |= ~np.isfinite(Z).all(axis=1)
-    if not ok:
-        # odeint fills the times it did not reach with its last state: find them
+    if info["message"] != "Integration successful.":
         reached = np.flatnonzero(info["tcur"] >= t_all[1:] - 1e-12) if len(t_all) > 1 else np.zeros(0, int)
         out[(reached[-1] + 2 if len(reached) else 1):] = True
-    end = int(np.argmax(out)) - 1 if out.any() else len(Z) - 1
-    left = None
-    if out.any() and m and np.isfinite(Wd[end + 1]).all() and (Wd[end + 1] <= 0).any():
-        i = int(np.argmin(Wd[end + 1]))
-        left = {"term": names[i], "time": float(t_all[end + 1]), "reason": "LSODA's solution leaves D(V)"}
-    end = max(end, 0)
-    zf = Z[end]
-    return {"method": SECOND, "rtol": rtol, "atol": atol,
-            "status": "completed" if not out.any() else "left D(V)" if left else
-                      f"failed: {info['message']}",
-            "end_time": float(t_all[end]),
-            "final_q": zf[:nq].tolist(), "final_v": core.velocities(mode, zf[nq:])[0].tolist(),
-            "min_margin": {nm: float(Wd[:end + 1, i].min()) for i, nm in enumerate(names)},
-            "left_domain": left, "steps": int(info["nst"][-1]), "rhs_evaluations": int(info["nfe"][-1])}
+    return out

@@ -8,7 +8,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .control import control, work
+from .control import Work, control, work
 from .geometry import offset, place, points, pull_point, segment
 from .hessian import potential_hessian
 from .kinematics import A_of
@@ -161,9 +161,9 @@ def attraction_batch(tab: Tables, Q):
 @njit(cache=True, error_model="numpy")
 def _potential_batch(F, I, Q, P, gP, W):
     t = unpack(I)
-    _, _, _, pos, cs, G, gS = work(t)
+    wk = work(t)
     for b in range(Q.shape[0]):
-        P[b] = potential(F, I, t, Q[b], pos, cs, G, W[b], gP[b], gS)
+        P[b] = potential(F, I, t, Q[b], wk.pos, wk.cs, wk.G, W[b], gP[b], wk.gS)
 
 
 def potential_batch(tab: Tables, Q):
@@ -194,9 +194,11 @@ def hessian_batch(tab: Tables, Q):
 @njit(cache=True, error_model="numpy")
 def _control_batch(F, I, Q, Vl, P, V, W, U, G, A):
     t = unpack(I)
-    _, gP, _, pos, cs, Gs, gS = work(t)
+    wk = work(t)
+    gP = wk.gP
     for b in range(Q.shape[0]):
-        V[b], P[b] = control(F, I, t, Q[b], Vl[b], U[b], W[b], gP, A[b], pos, cs, Gs, gS)
+        # A(q) straight into its row of the output
+        V[b], P[b] = control(F, I, t, Q[b], Vl[b], U[b], W[b], Work(wk.v, gP, A[b], wk.pos, wk.cs, wk.G, wk.gS))
         for c in range(t.nv):                   # G = A^T grad P, as control sums it
             Gc = 0.0
             for r in range(t.nq):

@@ -5,6 +5,8 @@ reference's right-hand side and the physics loop."""
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 from numba import njit
 
@@ -13,20 +15,26 @@ from .potential import potential
 from .tables import Tables, unpack
 
 
+# Scratch for ``control`` and ``reference.rhs``, allocated once per loop,
+# never per state: v (nv), grad P (nq), A (nq, nv), pos (npts, 2), cs (nseg,
+# 2), G (2, npts, 2: the points' gradients), gS (nq). ``control`` leaves
+# grad P in gP and A(q) in A.
+Work = namedtuple("Work", "v gP A pos cs G gS")
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def work(t):
-    """Scratch for ``control`` and ``reference.rhs``, allocated once per loop,
-    never per state: v (nv), grad P (nq), A (nq, nv), pos (npts, 2), cs
-    (nseg, 2), G (2, npts, 2: the points' gradients), gS (nq)."""
-    return (np.empty(t.nv), np.empty(t.nq), np.empty((t.nq, t.nv)), np.empty((t.npts, 2)),
-            np.empty((t.nseg, 2)), np.empty((2, t.npts, 2)), np.empty(t.nq))
+    """A ``Work`` for the tables' sizes."""
+    return Work(np.empty(t.nv), np.empty(t.nq), np.empty((t.nq, t.nv)), np.empty((t.npts, 2)),
+                np.empty((t.nseg, 2)), np.empty((2, t.npts, 2)), np.empty(t.nq))
 
 
 @njit(cache=True, error_model="numpy")
-def control(F, I, t, q, v, u, W, gP, A, pos, cs, G, gS):
-    """u into u (nv), W (m), grad P (nq), A (nq, nv); returns (V, P). The
-    rest is ``work``'s scratch."""
-    P = potential(F, I, t, q, pos, cs, G, W, gP, gS)
+def control(F, I, t, q, v, u, W, wk):
+    """u into u (nv), W (m), grad P into wk.gP (nq), A(q) into wk.A (nq, nv);
+    returns (V, P)."""
+    gP, A = wk.gP, wk.A
+    P = potential(F, I, t, q, wk.pos, wk.cs, wk.G, W, gP, wk.gS)
     A_of(F, I, t, q, A)
     absolute = t.kinetic == 1
     K = 0.0                                     # summed velocity by velocity
@@ -47,7 +55,7 @@ def control(F, I, t, q, v, u, W, gP, A, pos, cs, G, gS):
 
 # The same law inlined where a state is cheap (the reference's right-hand
 # side, one state from Python): there a call, with a reference count for each
-# of its 13 arrays, is a sizeable share of the cost. The physics loop and the
+# of its arrays, is a sizeable share of the cost. The physics loop and the
 # batch call it.
 control_inlined = njit(cache=True, error_model="numpy", inline="always")(control.py_func)
 
@@ -76,7 +84,7 @@ def flat_work(t, S):
     o += 2 * nseg
     G = S[o:o + 4 * npts].reshape((2, npts, 2))
     o += 4 * npts
-    return v, gP, A, pos, cs, G, S[o:o + nq]
+    return Work(v, gP, A, pos, cs, G, S[o:o + nq])
 
 
 @njit(cache=True, error_model="numpy")
@@ -85,8 +93,7 @@ def _u_one(F, I, q, v, u, S):
     into views here: every array handed to a compiled function from Python
     costs its unboxing, more than the reshapes."""
     t = unpack(I)
-    _, gP, A, pos, cs, G, gS = flat_work(t, S)
-    return control_inlined(F, I, t, q, v, u, S[:t.m], gP, A, pos, cs, G, gS)[0]
+    return control_inlined(F, I, t, q, v, u, S[:t.m], flat_work(t, S))[0]
 
 
 class OneState:

@@ -60,8 +60,10 @@ def _target_jacobian(jac, pts, J):
 
 
 @njit(cache=True, error_model="numpy")
-def _gauss_newton(F, I, t, q, pts, tgt, iters, pos, jac, cs, d):
-    """q moved onto the targets: minimum-norm steps dq = -J^T (J J^T + mu)^-1 e."""
+def _gauss_newton(F, I, t, q, goal, iters, pos, jac, cs, d):
+    """q moved onto the targets (points ``goal[0]`` at ``goal[1]``): minimum-norm
+    steps dq = -J^T (J J^T + mu)^-1 e."""
+    pts, tgt = goal
     k = 2 * len(pts)
     J = np.empty((k, t.nq))
     e = np.empty(k)
@@ -103,13 +105,13 @@ def _goal_row(F, I, G, pts, tgt, iters, step, b):
     d = np.empty(t.nq)
     J = np.empty((2 * len(pts), t.nq))
     q = G[b]
-    _gauss_newton(F, I, t, q, pts, tgt, 30, pos, jac, cs, d)
+    _gauss_newton(F, I, t, q, (pts, tgt), 30, pos, jac, cs, d)
     for _ in range(iters):
         points(F, I, t, q, pos, jac, cs)
         margin_rows(F, I, t, q, pos, cs, W, dW)
         _target_jacobian(jac, pts, J)
         _spread(q, dW[np.argmin(W)].copy(), J, d, step)
-        _gauss_newton(F, I, t, q, pts, tgt, 3, pos, jac, cs, d)
+        _gauss_newton(F, I, t, q, (pts, tgt), 3, pos, jac, cs, d)
 
 
 @njit(cache=True, error_model="numpy")

@@ -59,9 +59,9 @@ def rhs(F, I, t, mode, z, dz, u, W, wk):
     """dz/dt into dz, u and W (wk: ``control.work``); returns (V, finite, in_domain)."""
     nq, nv = t.nq, t.nv
     q = z[:nq]
-    v, gP, A, pos, cs, G, gS = wk
+    v, gP, A = wk.v, wk.gP, wk.A
     velocity(mode, z[nq:], v)
-    V, _ = control_inlined(F, I, t, q, v, u, W, gP, A, pos, cs, G, gS)
+    V, _ = control_inlined(F, I, t, q, v, u, W, wk)
     for r in range(nq):
         s = 0.0
         for c in range(nv):

@@ -76,7 +76,8 @@ def _tick(k, F, I, tog, mj, maps, run, state, rec, prog):
             if not _end_of_step(k, b, tog, mj_b, maps, rec_b, run.dt[b]):
                 prog.status[b], prog.end[b] = WARNED, k - 1
                 continue
-        st = _sample(F[b], I, t, wk, k, prog.time[b], Run(run.n[b], run.dt[b], run.period[b], run.sigma[b],
+        rec_b.t[k] = prog.time[b]
+        st = _sample(F[b], I, t, wk, k, Run(run.n[b], run.dt[b], run.period[b], run.sigma[b],
                      run.noise[b]), mj_b, maps, State(state.v_int[b], state.prev[b], state.u_cmd[b]), rec_b)
         if st:
             prog.status[b], prog.end[b] = st, k
@@ -126,49 +127,62 @@ def simulate_batch(scenarios, duration, scenes=None, threads=1) -> list[Trajecto
 
 
 def _simulate_together(scenes, duration, threads):
-    from mujoco.batch import Batch, SimulationError
-    B = len(scenes)
+    from mujoco.batch import Batch
     first = scenes[0]
     ns = np.array([int(round((sc.scenario.duration if duration is None else duration) / sc.model.opt.timestep))
                    for sc in scenes], np.int64)
-    N = int(ns.max())
-    rec = _records(B, N, first)
-    b = Batch(first.model, B, nthread=threads)
+    rec = _records(len(scenes), int(ns.max()), first)
+    b = Batch(first.model, len(scenes), nthread=threads)
     b.set_models([sc.model for sc in scenes])
     qpos, qvel, act_state = b.bind("qpos"), b.bind("qvel"), b.bind("act")
     for i, sc in enumerate(scenes):
         d = sc.data_at(sc.scenario.q0, sc.scenario.v0, into=sc.spare("run"))
         qpos[i], qvel[i], act_state[i] = d.qpos, d.qvel, d.act
-    ctrl, act_force = b.bind("ctrl"), b.bind("actuator_force")
-    gxpos, gxmat = b.bind("geom_xpos"), b.bind("geom_xmat")
     number = b.warning[:, :, 1]                   # mjWarningStat: (lastinfo, number)
-    warn0 = number.sum(axis=1).astype(np.int64)
+    args = _tick_records(b, scenes, ns, rec, Mj(qpos, qvel, b.bind("ctrl"), b.bind("actuator_force")), number)
+    said_by = _step_together(b, args, int(ns.max()))
+    prog = args[-1]
+    return [_trajectory(sc, {key: a[i] for key, a in rec.items()}, int(prog.end[i]), int(prog.status[i]),
+                        [mujoco.mjtWarning(w).name for w in np.flatnonzero(number[i])], said_by[i])
+            for i, sc in enumerate(scenes)]
+
+
+def _tick_records(b, scenes, ns, rec, mj, number):
+    """The arguments of ``_tick`` after the sample index: the runs' controller
+    tables and the records of the batch, the MuJoCo arrays, the maps, the
+    runs, their state, the recorder and the progress."""
+    first = scenes[0]
+    B, nq, nv = len(scenes), len(first.scenario.q0), len(first.scenario.v0)
     scratch = first.spare("clearance")
     draws = [_noise(sc, int(n)) for sc, n in zip(scenes, ns)]
-    noise = np.zeros((B, max(len(x) for x in draws), len(first.scenario.q0) + len(first.scenario.v0)))
+    noise = np.zeros((B, max(len(x) for x in draws), nq + nv))
     for i, x in enumerate(draws):
         noise[i, :len(x)] = x
-    F = np.stack([sc.scenario.controller.tables.F for sc in scenes])
-    status, end = np.zeros(B, np.int64), np.zeros(B, np.int64)
-    nq, nv = len(first.scenario.q0), len(first.scenario.v0)
     tog = Together(np.array([sc.model._address for sc in scenes], np.int64), scratch._address, scratch.geom_xpos,
-                   scratch.geom_xmat, gxpos, gxmat, number, warn0, first.pair_ids)
+                   scratch.geom_xmat, b.bind("geom_xpos"), b.bind("geom_xmat"), number,
+                   number.sum(axis=1).astype(np.int64), first.pair_ids)
     run = Run(ns, np.array([sc.model.opt.timestep for sc in scenes]),
               np.array([sc.actuation.control_period for sc in scenes], np.int64),
               np.array([sc.actuation.obs_noise for sc in scenes]), noise)
     state = State(np.stack([np.asarray(sc.scenario.v0, float) for sc in scenes]), np.zeros((B, nq)),
                   np.zeros((B, nv)))
-    prog = Progress(np.zeros(B), status, end)
-    args = (F, first.scenario.controller.tables.I, tog, Mj(qpos, qvel, ctrl, act_force), maps_of(first), run, state,
-            Rec(**rec), prog)
-    said_by = [[] for _ in range(B)]
+    return (np.stack([sc.scenario.controller.tables.F for sc in scenes]), first.scenario.controller.tables.I, tog,
+            mj, maps_of(first), run, state, Rec(**rec), Progress(np.zeros(B), np.zeros(B, np.int64),
+                                                              np.zeros(B, np.int64)))
+
+
+def _step_together(b, args, N):
+    """Sample and step every run still going until none is; what MuJoCo said to each."""
+    from mujoco.batch import SimulationError
+    prog = args[-1]
+    said_by = [[] for _ in prog.status]
     with _Warnings() as said:
         for k in range(N + 1):
             go = _tick(k, *args)
             if said:
                 # MuJoCo's text names no run: it is a run's where that run
                 # alone warned, or where every run that warned was told the same
-                warned = np.flatnonzero((status == WARNED) & (end == k - 1))
+                warned = np.flatnonzero((prog.status == WARNED) & (prog.end == k - 1))
                 if len(warned) == 1 or len(set(said)) == 1:
                     for i in warned:
                         said_by[i] += said[:1] if len(warned) > 1 else said
@@ -180,13 +194,8 @@ def _simulate_together(scenes, duration, threads):
             except SimulationError as e:
                 # an error of MuJoCo's own ends those runs where their last step began
                 for i in e.ids:
-                    status[i], end[i] = WARNED, k
+                    prog.status[i], prog.end[i] = WARNED, k
                     said_by[i].append(b.error(int(i)))
-    out = []
-    for i, sc in enumerate(scenes):
-        warned = [mujoco.mjtWarning(w).name for w in np.flatnonzero(number[i])]
-        out.append(_trajectory(sc, {key: a[i] for key, a in rec.items()}, int(end[i]), int(status[i]),
-                               warned, said_by[i]))
-    return out
+    return said_by
 
 

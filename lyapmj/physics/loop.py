@@ -40,7 +40,7 @@ Judge = namedtuple("Judge", "pairs in_step bounds geoms")
 Rec = namedtuple("Rec", "t q v u V W qpos qdot tilt a_real act_force eq_viol eq_force CL")
 # a sample's scratch: ``core.work``'s, then A and q at the step's end (the
 # base's servos), u at the true state, q, v and W as seen
-Scratch = namedtuple("Scratch", "gP A pos cs G gS An qn u_true q_seen v_seen W_seen")
+Scratch = namedtuple("Scratch", "work An qn u_true q_seen v_seen W_seen")
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -69,13 +69,13 @@ def _read(qpos, qvel, maps, v_int, prev, have_prev, q, v):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _apply(F, I, t, q, v, u, dt, ctrl, maps, v_int, wk):
+def _apply(F, I, t, q, v, u, dt, ctrl, maps, wk):
     """u to the actuators: acceleration commands to the measured velocities'
     servos; the planar base's servos get the rates the kinematic model gives at
-    the end of this step (the velocity implicit integration moves them with);
-    the internal velocities integrate u. wk: ``_scratch``'s."""
+    the end of this step (the velocity implicit integration moves them with).
+    wk: ``_scratch``'s."""
     meas, scale, servo = maps.meas, maps.scale, maps.servo
-    A, An, qn = wk.A, wk.An, wk.qn
+    A, An, qn = wk.work.A, wk.An, wk.qn
     for r in range(len(meas)):
         ctrl[maps.act[r]] = u[meas[r]] / scale[meas[r]]
     if len(servo):
@@ -91,7 +91,12 @@ def _apply(F, I, t, q, v, u, dt, ctrl, maps, v_int, wk):
             for c in range(t.nv):
                 acc += An[servo[r], c] * (v[c] + dt * u[c])
             ctrl[maps.servo_act[r]] = acc
-    for c in range(t.nv):
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _integrated(v_int, u, dt):
+    """The internal velocities (the controller's own, which no joint has) integrate u."""
+    for c in range(len(v_int)):
         v_int[c] += dt * u[c]
 
 
@@ -102,8 +107,7 @@ DONE, NONFINITE, LEFT, WARNED = 1, 2, 3, 4
 @njit(cache=True, error_model="numpy")
 def _scratch(t):
     """A ``Scratch`` for the tables' sizes."""
-    _, gP, A, pos, cs, G, gS = core.work(t)
-    return Scratch(gP, A, pos, cs, G, gS, np.empty((t.nq, t.nv)), np.empty(t.nq), np.empty(t.nv),
+    return Scratch(core.work(t), np.empty((t.nq, t.nv)), np.empty(t.nq), np.empty(t.nv),
                    np.empty(t.nq), np.empty(t.nv), np.empty(t.m))
 
 
@@ -131,9 +135,8 @@ def _seen(q, v, run, j, q_seen, v_seen):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _record(k, time, mj, maps, rec):
-    """Sample k's time, full qpos, the coordinates' rates and the chassis's tilt."""
-    rec.t[k] = time
+def _record(k, mj, maps, rec):
+    """Sample k's full qpos, the coordinates' rates and the chassis's tilt."""
     rec.qpos[k] = mj.qpos
     for i in range(len(maps.vadr)):
         rec.qdot[k, i] = mj.qvel[maps.vadr[i]]
@@ -159,21 +162,22 @@ def _judged(t, k, rec):
 # inlined where it is called: a call would cost a reference count on every
 # array it is given, each step
 @njit(cache=True, error_model="numpy", inline="always")
-def _sample(F, I, t, wk, k, time, run, mj, maps, state, rec):
-    """Sample k of a closed loop: read and record it, judge it and, where the
-    run goes on (0 returned; else how it stopped), send u to the actuators.
+def _sample(F, I, t, wk, k, run, mj, maps, state, rec):
+    """Sample k of a closed loop (its time recorded by the caller): read and
+    record it, judge it and, where the run goes on (0 returned; else how it
+    stopped), send u to the actuators.
     u is computed every ``run.period`` samples and held in ``state.u_cmd``
     between, from q and v as seen (``_seen``); V and the margins, which the
     verdicts judge, are always the true state's."""
     q, v, u_cmd = rec.q[k], rec.v[k], state.u_cmd
     _read(mj.qpos, mj.qvel, maps, state.v_int, state.prev, k > 0, q, v)
     state.prev[:] = q
-    _record(k, time, mj, maps, rec)
-    rec.V[k], _ = core.control(F, I, t, q, v, wk.u_true, rec.W[k], wk.gP, wk.A, wk.pos, wk.cs, wk.G, wk.gS)
+    _record(k, mj, maps, rec)
+    rec.V[k], _ = core.control(F, I, t, q, v, wk.u_true, rec.W[k], wk.work)
     if k % run.period == 0:
         if run.sigma > 0:
             _seen(q, v, run, k // run.period, wk.q_seen, wk.v_seen)
-            core.control(F, I, t, wk.q_seen, wk.v_seen, u_cmd, wk.W_seen, wk.gP, wk.A, wk.pos, wk.cs, wk.G, wk.gS)
+            core.control(F, I, t, wk.q_seen, wk.v_seen, u_cmd, wk.W_seen, wk.work)
         else:
             u_cmd[:] = wk.u_true
     rec.u[k] = u_cmd
@@ -182,7 +186,8 @@ def _sample(F, I, t, wk, k, time, run, mj, maps, state, rec):
         return status
     if k == run.n:
         return DONE
-    _apply(F, I, t, q, v, rec.u[k], run.dt, mj.ctrl, maps, state.v_int, wk)
+    _apply(F, I, t, q, v, rec.u[k], run.dt, mj.ctrl, maps, wk)
+    _integrated(state.v_int, rec.u[k], run.dt)
     return 0
 
 
@@ -244,7 +249,8 @@ def _run(F, I, time, native, mj, maps, run, state, judge, rec):
     wk = _scratch(t)
     least = np.inf                           # the least distance measured of a pair that is not intended
     for k in range(run.n + 1):
-        status = _sample(F, I, t, wk, k, time, run, mj, maps, state, rec)
+        rec.t[k] = time
+        status = _sample(F, I, t, wk, k, run, mj, maps, state, rec)
         if status:
             return k, status, time
         _mj_step(native.model, native.data)
@@ -287,8 +293,17 @@ class Loop:
         return q, v
 
     def apply(self, d, q, v, u):
-        _apply(self._tab.F, self._tab.I, self._t, np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
-               np.ascontiguousarray(u, float), self.dt, d.ctrl, self._maps, self.v_int, self._wk)
+        _apply_one(self._tab.F, self._tab.I, self._t, np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
+                   np.ascontiguousarray(u, float), self.dt, d.ctrl, self._maps, (self.v_int, self._wk))
+
+
+@njit(cache=True, error_model="numpy")
+def _apply_one(F, I, t, q, v, u, dt, ctrl, maps, own):
+    """``_apply`` and ``_integrated`` called from Python (own: the internal
+    velocities and the scratch)."""
+    v_int, wk = own
+    _apply(F, I, t, q, v, u, dt, ctrl, maps, wk)
+    _integrated(v_int, u, dt)
 
 
 def maps_of(scene) -> Maps:
