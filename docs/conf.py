@@ -13,12 +13,3 @@ html_theme = "alabaster"
 nitpicky = False
 autodoc_inherit_docstrings = False      # a base class's docstrings document the base
 
-# The scenario-file reference is printed from the readers' own declaration of
-# the keys (lyapmj.schema), at every build, so that it cannot drift from them.
-from pathlib import Path  # noqa: E402
-
-from lyapmj import schema  # noqa: E402
-
-_page = Path(__file__).with_name("scenario-file.md")
-if not _page.exists() or _page.read_text() != schema.reference():
-    _page.write_text(schema.reference())

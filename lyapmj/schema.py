@@ -5,7 +5,9 @@ entry, ...) is a list of ``Key``: its name, its type, its default and what it
 means. The readers of ``lyapmj.scenario`` and ``lyapmj.sweep`` read a section
 only through ``Section.read``, which takes the type and the default from here,
 so a key cannot be read that is not declared, and the reference in the
-documentation (``reference()``) is this table, printed.
+documentation (docs/scenario-file.md) is this table, printed by
+``python -m lyapmj.schema > docs/scenario-file.md`` (a test fails where the
+page and the declaration differ).
 """
 
 from __future__ import annotations
@@ -489,7 +491,7 @@ def reference() -> str:
     out = ["# Scenario file reference", "",
            "Every key a scenario file may hold, section by section: its type, its default (\"required\" "
            "where it has none) and what it means. The page is printed from the readers' own declaration "
-           "(`lyapmj.schema.SECTIONS`), so it lists exactly what they read. Any table may also hold a "
+           "(`lyapmj.schema.SECTIONS`, by `python -m lyapmj.schema`), so it lists exactly what they read. Any table may also hold a "
            "`source` (text): where its numbers come from, never read. A number may be written as a "
            "multiple of pi (`\"pi/3\"`, `\"-2pi/3\"`). A table `[variants.NAME]` holds any of the top level's keys: "
            "variant NAME is the file with them merged over it (a top-level table key by key).", ""]
@@ -499,3 +501,7 @@ def reference() -> str:
                 + " |" for k in keys]
         out.append("")
     return "\n".join(out)
+
+
+if __name__ == "__main__":
+    print(reference(), end="")

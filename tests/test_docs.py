@@ -1,11 +1,12 @@
 """The documentation says what the code does: the verdict table of
 docs/metrics.md lists every verdict of lyapmj.metrics, in its order, with the
-thresholds the code uses; the README's pictures and links exist."""
+thresholds the code uses; the scenario-file reference is the readers' own
+declaration of the keys, printed; the README's pictures and links exist."""
 
 import re
 from pathlib import Path
 
-from lyapmj import metrics
+from lyapmj import metrics, schema
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -23,6 +24,11 @@ def test_the_verdict_table_is_the_codes():
                                               "TIPPED"}
     for name, value, pct in cited:
         assert float(value) / (100 if pct else 1) == getattr(metrics, name), name
+
+
+def test_the_scenario_file_reference_is_the_declaration_printed():
+    page = (ROOT / "docs" / "scenario-file.md").read_text()
+    assert page == schema.reference(), "stale: python -m lyapmj.schema > docs/scenario-file.md"
 
 
 def test_the_readmes_pictures_and_links_are_there():
