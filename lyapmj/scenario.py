@@ -80,7 +80,12 @@ class Actuation:
       the controller reads (the verdicts judge the true state), seeded by
       ``noise_seed``;
     * ``mass_scale``, ``friction_scale``: every body's mass and inertia, every
-      geom's friction, times this."""
+      geom's friction, times this;
+    * ``obs_delay``: the controller reads q and v as measured this many physics
+      steps ago (the first measurement until then);
+    * ``act_delay``: the actuators get u as computed this many physics steps
+      ago (no command, u = 0, until then). Both are delay lines of whole
+      steps, apart from ``control_period``'s hold."""
 
     force_limit: float | None = None
     servo_kv: float | None = None
@@ -90,6 +95,8 @@ class Actuation:
     noise_seed: int = 0
     mass_scale: float = 1.0
     friction_scale: float = 1.0
+    obs_delay: int = 0
+    act_delay: int = 0
 
 
 ACTUATION = tuple(f.name for f in fields(Actuation))

@@ -369,6 +369,10 @@ SECTIONS: dict[str, list[Key]] = {
         Key("noise_seed", Whole(0), "the noise's seed", 0),
         Key("mass_scale", POSITIVE, "every body's mass and inertia, times this", 1.0),
         Key("friction_scale", Number(least=0), "every geom's friction, times this", 1.0),
+        Key("obs_delay", Whole(0), "the controller reads q and v (its own internal velocities included) as "
+                                   "measured this many physics steps ago (the first measurement until then)", 0),
+        Key("act_delay", Whole(0), "the actuators get u as computed this many physics steps ago (u = 0 until "
+                                   "then)", 0),
     ],
     "physics.v.VELOCITY": [
         Key("joint", Text(), "v = scale times this joint's rate; its actuator, named alike, takes u / scale",

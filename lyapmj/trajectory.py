@@ -24,6 +24,8 @@ class PhysicsRecord:
     actuator_force: np.ndarray      # (N, nv) the force of each measured velocity's actuator
     equality_violation: np.ndarray  # (N,) largest |violation| of an equality row (closed chains)
     equality_force: np.ndarray      # (N,) norm of the equality constraint forces
+    computed_u: np.ndarray          # (N, nv) u as the controller computed it (u, the commanded, is this
+    #                                 physics.act_delay steps later)
     timestep: float
     integrator: str                 # MuJoCo's integrator, by name
 
@@ -38,7 +40,7 @@ class Trajectory:
     t: np.ndarray               # (N,)
     q: np.ndarray               # (N, nq)
     v: np.ndarray               # (N, nv)
-    u: np.ndarray               # (N, nv) commanded accelerations
+    u: np.ndarray               # (N, nv) the accelerations commanded to the actuators
     V: np.ndarray               # (N,)
     W: np.ndarray               # (N, m) avoidance margins, in the potential's order
     left_domain: dict | None = None   # {"term", "time", "reason"} when the run left D(V)

@@ -65,5 +65,6 @@ def physics_record(n, nv, timestep=1e-3, **series):
     synthetic physics trajectories whose answers are known."""
     from lyapmj.trajectory import PhysicsRecord
     base = dict(a_real=np.zeros((n, nv)), qpos=np.zeros((n, 1)), qdot=np.zeros((n, nv)), platform_tilt=np.zeros(n),
-                actuator_force=np.zeros((n, nv)), equality_violation=np.zeros(n), equality_force=np.zeros(n))
+                actuator_force=np.zeros((n, nv)), equality_violation=np.zeros(n), equality_force=np.zeros(n),
+                computed_u=np.zeros((n, nv)))
     return PhysicsRecord(**(base | series), timestep=timestep, integrator="test")

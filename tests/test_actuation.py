@@ -1,12 +1,12 @@
 """Real actuation over the model's ideal one (scenario physics.force_limit,
-servo_kv, control_period, timestep, obs_noise, mass_scale, friction_scale):
-each does what it says, and the ideal one changes nothing."""
+servo_kv, control_period, timestep, obs_noise, mass_scale, friction_scale,
+obs_delay, act_delay): each does what it says, and the ideal one changes nothing."""
 
 import mujoco
 import numpy as np
 import pytest
 
-from lyapmj import physics, scenario
+from lyapmj import core, physics, scenario
 
 
 def _run(changes, name="arm-wall", T=0.2):
@@ -20,8 +20,10 @@ def test_the_ideal_actuation_changes_nothing():
     m0 = mujoco.MjModel.from_xml_path(str(s.scene))
     for f in ("actuator_gainprm", "actuator_biasprm", "actuator_forcerange", "body_mass", "geom_friction"):
         np.testing.assert_array_equal(getattr(scene.model, f), getattr(m0, f))
-    _, _, same = _run({"physics.obs_noise": 0.0, "physics.control_period": 1})
+    _, _, same = _run({"physics.obs_noise": 0.0, "physics.control_period": 1, "physics.obs_delay": 0,
+                       "physics.act_delay": 0})
     np.testing.assert_array_equal(same.q, tr.q)
+    np.testing.assert_array_equal(tr.physics.computed_u, tr.u)
 
 
 def test_a_force_limit_caps_every_actuator_the_loop_drives():
@@ -67,7 +69,49 @@ def test_masses_and_friction_are_scaled():
     assert tr.diverged is None
 
 
+def _u_at(s, tr, rows):
+    """u as the controller computes it at the true states of the given samples."""
+    return core.control_batch(s.controller.tables, tr.q[rows], tr.v[rows])["u"]
+
+
+@pytest.mark.parametrize("name", ["arm-wall", "diffdrive-1"])
+@pytest.mark.parametrize("k", [1, 6])
+def test_an_observation_delay_of_k_steps_computes_u_from_the_state_k_steps_before(name, k):
+    s, _, tr = _run({"physics.obs_delay": k}, name=name)
+    j = np.arange(len(tr.t))
+    np.testing.assert_array_equal(tr.physics.computed_u, _u_at(s, tr, np.maximum(j - k, 0)))
+    np.testing.assert_array_equal(tr.u, tr.physics.computed_u)
+
+
+@pytest.mark.parametrize("name", ["arm-wall", "diffdrive-1"])
+@pytest.mark.parametrize("k", [1, 6])
+def test_an_actuation_delay_of_k_steps_sends_each_u_k_steps_later(name, k):
+    s, _, tr = _run({"physics.act_delay": k}, name=name)
+    np.testing.assert_array_equal(tr.physics.computed_u, _u_at(s, tr, np.arange(len(tr.t))))
+    np.testing.assert_array_equal(tr.u[k:], tr.physics.computed_u[:-k])
+    np.testing.assert_array_equal(tr.u[:k], 0.0)
+
+
+def test_delays_compose_with_the_control_period():
+    p, ko, ka = 4, 3, 2
+    s, _, tr = _run({"physics.control_period": p, "physics.obs_delay": ko, "physics.act_delay": ka})
+    j = np.arange(len(tr.t))
+    np.testing.assert_array_equal(tr.physics.computed_u, _u_at(s, tr, np.maximum(j - j % p - ko, 0)))
+    np.testing.assert_array_equal(tr.u[ka:], tr.physics.computed_u[:-ka])
+
+
+def test_the_delayed_command_is_the_one_that_moves_the_arm():
+    """The servos track the u they are sent: the realised accelerations follow
+    the delayed command, not the one just computed."""
+    k = 25
+    _, _, tr = _run({"physics.act_delay": k}, T=0.5)
+    a = tr.physics.a_real[k:-1]
+    assert np.abs(a - tr.u[k:-1]).max() < 0.1 * np.abs(a - tr.physics.computed_u[k:-1]).max()
+
+
 @pytest.mark.parametrize("key, value, says", [("control_period", 0, "whole number >= 1"),
+                                             ("obs_delay", -1, "whole number >= 0"),
+                                             ("act_delay", 2.5, "whole number >= 0"),
                                              ("obs_noise", -1.0, "must be >= 0"), ("force_limit", 0, "> 0")])
 def test_bad_actuation_is_refused_naming_the_field(key, value, says):
     with pytest.raises(scenario.ScenarioError, match=f"^physics.{key}: .*{says}"):

@@ -149,9 +149,10 @@ def _changed(name, variant, changes):
     # an arm, its runs differing in gains, sensing, control period, force limit, time step and masses
     ("arm-wall", None, [{}, {"gains.alpha.theta1_dot": 120}, {"physics.obs_noise": 0.01, "physics.noise_seed": 3,
                                                                "physics.control_period": 4},
-                        {"physics.force_limit": 5.0}, {"physics.timestep": 5e-4}, {"physics.mass_scale": 1.5}]),
+                        {"physics.force_limit": 5.0}, {"physics.timestep": 5e-4}, {"physics.mass_scale": 1.5},
+                        {"physics.obs_delay": 3, "physics.act_delay": 5}, {"physics.act_delay": 2}]),
     ("arm-rectangle", "whole-body", [{}, {"initial.q.theta1": 1.1}]),
-    ("diffdrive-1", "thesis", [{}, {"gains.alpha.theta1_dot": 40}]),         # the planar base
+    ("diffdrive-1", "thesis", [{}, {"gains.alpha.theta1_dot": 40}, {"physics.act_delay": 4}]),   # the planar base
     ("carlike-1", "wheeled", [{}, {"physics.obs_noise": 1e-3}]),             # wheels
     ("diffdrive-1", "wheeled", [{}, {}, {"gains.alpha.theta1_dot": 1}]),     # MuJoCo gives up on the first two
     ("dual-arm-bar", "cooperative", [{}, {"gains.alpha.arm1_theta1_dot": 80}]),   # a closed chain: stepped alone

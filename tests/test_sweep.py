@@ -57,6 +57,7 @@ def test_the_table_is_the_same_for_any_jobs_and_chunking_stepped_alone_or_in_a_b
     ("dual-arm-bar", "cooperative", "gains.alpha.arm1_theta1_dot=80:120:2"),   # the closed chain
     ("diffdrive-1", "thesis", "target.position[0]=2.5:3:2"),                  # the planar base
     ("carlike-1", "wheeled", "gains.alpha.theta1_dot=50:100:2"),              # wheels
+    ("arm-wall", None, "physics.act_delay=0:8:2"),                            # a delay line, in whole steps
 ])
 def test_a_row_is_the_run_with_those_values_set(tmp_path, name, variant, axis):
     s = sweep.Spec(name, variant, vary=(sweep.parse_axis(axis, "--vary"),), engine="both", duration=0.1)

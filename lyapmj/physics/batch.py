@@ -33,8 +33,8 @@ Progress = namedtuple("Progress", "time status end")
 @njit(cache=True, error_model="numpy", inline="always")
 def _rec_of(rec, b):
     """Run b's records."""
-    return Rec(rec.t[b], rec.q[b], rec.v[b], rec.u[b], rec.V[b], rec.W[b], rec.qpos[b], rec.qdot[b], rec.tilt[b],
-               rec.a_real[b], rec.act_force[b], rec.eq_viol[b], rec.eq_force[b], rec.CL[b])
+    return Rec(rec.t[b], rec.q[b], rec.v[b], rec.u[b], rec.u_cmd[b], rec.V[b], rec.W[b], rec.qpos[b], rec.qdot[b],
+               rec.tilt[b], rec.a_real[b], rec.act_force[b], rec.eq_viol[b], rec.eq_force[b], rec.CL[b])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -77,8 +77,9 @@ def _tick(k, F, I, tog, mj, maps, run, state, rec, prog):
                 prog.status[b], prog.end[b] = WARNED, k - 1
                 continue
         rec_b.t[k] = prog.time[b]
-        st = _sample(F[b], I, t, wk, k, Run(run.n[b], run.dt[b], run.period[b], run.sigma[b],
-                     run.noise[b]), mj_b, maps, State(state.v_int[b], state.prev[b], state.u_cmd[b]), rec_b)
+        st = _sample(F[b], I, t, wk, k, Run(run.n[b], run.dt[b], run.period[b], run.sigma[b], run.noise[b],
+                                            run.obs_delay[b], run.act_delay[b]), mj_b, maps,
+                     State(state.v_int[b], state.prev[b], state.u_cmd[b], state.obs_line[b], state.act_line[b]), rec_b)
         if st:
             prog.status[b], prog.end[b] = st, k
         else:
@@ -161,11 +162,14 @@ def _tick_records(b, scenes, ns, rec, mj, number):
     tog = Together(np.array([sc.model._address for sc in scenes], np.int64), scratch._address, scratch.geom_xpos,
                    scratch.geom_xmat, b.bind("geom_xpos"), b.bind("geom_xmat"), number,
                    number.sum(axis=1).astype(np.int64), first.pair_ids)
-    run = Run(ns, np.array([sc.model.opt.timestep for sc in scenes]),
-              np.array([sc.actuation.control_period for sc in scenes], np.int64),
-              np.array([sc.actuation.obs_noise for sc in scenes]), noise)
+    act = [sc.actuation for sc in scenes]
+    obs_delay = np.array([a.obs_delay for a in act], np.int64)
+    act_delay = np.array([a.act_delay for a in act], np.int64)
+    run = Run(ns, np.array([sc.model.opt.timestep for sc in scenes]), np.array([a.control_period for a in act], np.int64),
+              np.array([a.obs_noise for a in act]), noise, obs_delay, act_delay)
     state = State(np.stack([np.asarray(sc.scenario.v0, float) for sc in scenes]), np.zeros((B, nq)),
-                  np.zeros((B, nv)))
+                  np.zeros((B, nv)), np.zeros((B, obs_delay.max() + 1, nq + nv)),
+                  np.zeros((B, act_delay.max() + 1, nv)))
     return (np.stack([sc.scenario.controller.tables.F for sc in scenes]), first.scenario.controller.tables.I, tog,
             mj, maps_of(first), run, state, Rec(**rec), Progress(np.zeros(B), np.zeros(B, np.int64),
                                                               np.zeros(B, np.int64)))

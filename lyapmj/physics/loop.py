@@ -30,14 +30,16 @@ Mj = namedtuple("Mj", "qpos qvel ctrl act_force")
 Maps = namedtuple("Maps", "qadr yaw meas Cm act scale servo servo_act free vadr")
 # the run as asked for: its last sample n, the timestep, u computed every
 # ``period`` steps from q and v seen through noise (sigma times the draws)
-Run = namedtuple("Run", "n dt period sigma noise")
+# as measured ``obs_delay`` steps before, and sent ``act_delay`` steps later
+Run = namedtuple("Run", "n dt period sigma noise obs_delay act_delay")
 # the loop's own state: the internal velocities, the last q read (a yaw's
-# branch), the u held between computations
-State = namedtuple("State", "v_int prev u_cmd")
+# branch), the u held between computations, the delay lines (ring buffers of
+# the measured (q, v) and of the computed u, a row per step)
+State = namedtuple("State", "v_int prev u_cmd obs_line act_line")
 # the geom pairs judged as the run steps, and the bounds that skip far ones
 Judge = namedtuple("Judge", "pairs in_step bounds geoms")
 # what a run records at its samples 0 .. n (``_records``)
-Rec = namedtuple("Rec", "t q v u V W qpos qdot tilt a_real act_force eq_viol eq_force CL")
+Rec = namedtuple("Rec", "t q v u u_cmd V W qpos qdot tilt a_real act_force eq_viol eq_force CL")
 # a sample's scratch: ``core.work``'s, then A and q at the step's end (the
 # base's servos), u at the true state, q, v and W as seen
 Scratch = namedtuple("Scratch", "work An qn u_true q_seen v_seen W_seen")
@@ -124,14 +126,46 @@ def chassis_tilt(qpos, free):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _seen(q, v, run, j, q_seen, v_seen):
-    """q and v as the controller sees them at its j-th computation: through
-    Gaussian noise, ``sigma`` times the run's draws' row j."""
-    nq = len(q)
+def _measured(k, q, v, run, line):
+    """Sample k's (q, v) joins the observation's delay line; returns the row
+    measured ``run.obs_delay`` samples before (the first, until then)."""
+    d, nq = run.obs_delay, len(q)
+    r = k % (d + 1)
     for i in range(nq):
-        q_seen[i] = q[i] + run.sigma * run.noise[j, i]
+        line[r, i] = q[i]
     for c in range(len(v)):
-        v_seen[c] = v[c] + run.sigma * run.noise[j, nq + c]
+        line[r, nq + c] = v[c]
+    return line[max(k - d, 0) % (d + 1)]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _seen(z, run, j, q_seen, v_seen):
+    """The measured z = (q, v) as the controller sees it at its j-th
+    computation: through Gaussian noise, ``sigma`` times the run's draws' row j
+    (a run without noise has no draws)."""
+    nq, nv = len(q_seen), len(v_seen)
+    q_seen[:] = z[:nq]
+    v_seen[:] = z[nq:nq + nv]
+    if run.sigma > 0:
+        for i in range(nq):
+            q_seen[i] += run.sigma * run.noise[j, i]
+        for c in range(nv):
+            v_seen[c] += run.sigma * run.noise[j, nq + c]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _sent(k, u_cmd, run, line, u):
+    """The u the actuators get at sample k: the command computed
+    ``run.act_delay`` samples before (none, u = 0, until then)."""
+    d = run.act_delay
+    if d == 0:
+        u[:] = u_cmd
+        return
+    line[k % (d + 1)] = u_cmd
+    if k >= d:
+        u[:] = line[(k - d) % (d + 1)]
+    else:
+        u[:] = 0.0
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -167,20 +201,24 @@ def _sample(F, I, t, wk, k, run, mj, maps, state, rec):
     record it, judge it and, where the run goes on (0 returned; else how it
     stopped), send u to the actuators.
     u is computed every ``run.period`` samples and held in ``state.u_cmd``
-    between, from q and v as seen (``_seen``); V and the margins, which the
-    verdicts judge, are always the true state's."""
+    between, from q and v as seen (``_seen``) of the measurement
+    ``run.obs_delay`` samples before, and sent ``run.act_delay`` samples
+    later (``_sent``); V and the margins, which the verdicts judge, are always
+    the true state's."""
     q, v, u_cmd = rec.q[k], rec.v[k], state.u_cmd
     _read(mj.qpos, mj.qvel, maps, state.v_int, state.prev, k > 0, q, v)
     state.prev[:] = q
     _record(k, mj, maps, rec)
     rec.V[k], _ = core.control(F, I, t, q, v, wk.u_true, rec.W[k], wk.work)
-    if k % run.period == 0:
-        if run.sigma > 0:
-            _seen(q, v, run, k // run.period, wk.q_seen, wk.v_seen)
+    if run.sigma > 0 or run.obs_delay > 0:
+        z = _measured(k, q, v, run, state.obs_line)
+        if k % run.period == 0:
+            _seen(z, run, k // run.period, wk.q_seen, wk.v_seen)
             core.control(F, I, t, wk.q_seen, wk.v_seen, u_cmd, wk.W_seen, wk.work)
-        else:
-            u_cmd[:] = wk.u_true
-    rec.u[k] = u_cmd
+    elif k % run.period == 0:
+        u_cmd[:] = wk.u_true
+    rec.u_cmd[k] = u_cmd
+    _sent(k, u_cmd, run, state.act_line, rec.u[k])
     status = _judged(t, k, rec)
     if status:
         return status
@@ -318,7 +356,8 @@ def _records(runs, n, scene):
     s, m = scene.scenario, scene.model
     nq, nv, nm = len(s.q0), len(s.v0), len(s.potential.names)
     return dict(t=np.empty((runs, n + 1)), q=np.empty((runs, n + 1, nq)), v=np.empty((runs, n + 1, nv)),
-                u=np.zeros((runs, n + 1, nv)), V=np.empty((runs, n + 1)), W=np.empty((runs, n + 1, nm)),
+                u=np.zeros((runs, n + 1, nv)), u_cmd=np.zeros((runs, n + 1, nv)), V=np.empty((runs, n + 1)),
+                W=np.empty((runs, n + 1, nm)),
                 qpos=np.empty((runs, n + 1, m.nq)),
                 qdot=np.empty((runs, n + 1, nq)),            # the coordinates' rates as MuJoCo moves them
                 tilt=np.zeros((runs, n + 1)),
@@ -374,7 +413,7 @@ def _trajectory(scene, rec, k, status, warned, said):
         left_domain=left, diverged=diverged, clearance=CL[:end],
         physics=PhysicsRecord(a_real=r["a_real"], qpos=r["qpos"], qdot=r["qdot"], platform_tilt=r["tilt"],
                               actuator_force=r["act_force"], equality_violation=r["eq_viol"],
-                              equality_force=r["eq_force"], timestep=dt,
+                              equality_force=r["eq_force"], computed_u=r["u_cmd"], timestep=dt,
                               integrator=mujoco.mjtIntegrator(m.opt.integrator).name))
 
 
@@ -409,11 +448,12 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
     n = int(round(duration / dt))
     rec = {key: a[0] for key, a in _records(1, n, scene).items()}
     nq, nv = len(scenario.q0), len(scenario.v0)
-    state = State(np.asarray(scenario.v0, float).copy(), np.zeros(nq), np.zeros(nv))
+    act = scene.actuation
+    state = State(np.asarray(scenario.v0, float).copy(), np.zeros(nq), np.zeros(nv),
+                  np.zeros((act.obs_delay + 1, nq + nv)), np.zeros((act.act_delay + 1, nv)))
     native = Native(m._address, d._address, d.warning.number, _warnings(d), scene.eq_rows,
                     scene.efc_offsets if scene.eq_rows else np.zeros(2, np.int64))
-    act = scene.actuation
-    run = Run(n, dt, act.control_period, act.obs_noise, _noise(scene, n))
+    run = Run(n, dt, act.control_period, act.obs_noise, _noise(scene, n), act.obs_delay, act.act_delay)
     judge = Judge(scene.pair_ids, _judged_in_step(m),
                   scene.pair_bounds if bounded_clearance else np.zeros((0, 4), np.int32),
                   (d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound))
