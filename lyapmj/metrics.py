@@ -79,6 +79,16 @@ def margin_headroom(traj, names):
             "step_decrease": float(drop[k, i])}
 
 
+def disturbance_metrics(s, traj) -> dict:
+    """What the run met: each disturbance with the seed its draws came from
+    (set it as the entry's ``seed`` to replay the run bit for bit), and when
+    the last ends; the reference applies none of them yet."""
+    seeds = traj.disturbed["seeds"] if traj.disturbed else [None] * len(s.disturbances)
+    return {"applied": traj.disturbed is not None,
+            "entries": [{"on": d.on, "shape": d.shape, "seed": seed} for d, seed in zip(s.disturbances, seeds)],
+            "last_end": traj.disturbed["last_end"] if traj.disturbed else None}
+
+
 def evaluate(scene, traj, reference=None, duration=None, for_verdicts_only=False) -> dict:
     """The metrics dict of one run (JSON-ready) of the scene's scenario, then
     its verdicts. ``reference`` is the kinematic trajectory to compare a
@@ -95,6 +105,8 @@ def evaluate(scene, traj, reference=None, duration=None, for_verdicts_only=False
          "time_end": float(traj.t[-1]), "completed": completed}
     if s.changes:
         m["changes"] = dict(s.changes)             # what was set over the scenario file (run --set, a sweep)
+    if s.disturbances:
+        m["disturbances"] = disturbance_metrics(s, traj)
     masks = {}
     m.update(target_metrics(s, traj, completed))
     m.update(lyapunov_metrics(s, traj, masks))

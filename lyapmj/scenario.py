@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import disturbance
 from .controller import LyapunovController
 from .errors import LyapmjError, ScenarioError
 from .potential import AXES, Attraction, Bound, Circle, Potential
@@ -142,6 +143,7 @@ class Scenario:
     other_targets: dict = field(default_factory=dict)   # point -> (2,) judged, not attracted
     trace: tuple = ()                                   # further points whose paths are drawn
     changes: dict = field(default_factory=dict)         # key path -> value set over the file (run --set, a sweep)
+    disturbances: tuple = ()                            # lyapmj.disturbance.Disturbance, in the file's order
 
     @property
     def robot(self):
@@ -413,6 +415,14 @@ def _read_holds(t: Section, robot):
         holds.append(Hold(ht.read("name"), tuple(pts), ht.read("offset"), ht.read("body"), ht.read("tolerance")))
         ht.done()
     return tuple(holds)
+
+
+def _read_disturbances(t: Section, robot):
+    entries = t.read("disturbance")
+    out = disturbance.read(entries, robot)
+    for e in entries:
+        e.done()
+    return out
 
 
 def _read_q_map(ph: Section, robot):
@@ -702,6 +712,7 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     controlled, target, others = _read_target(t, robot)
     trace = _read_trace(t, robot)
     holds = _read_holds(t, robot)
+    disturbances = _read_disturbances(t, robot)
     physics = _read_physics(t, robot)
     t.read("sweep")                             # a file's own sweeps: read by lyapmj.sweep
     t.done()
@@ -714,7 +725,7 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
                     controlled_point=controlled, target=target, q0=q0, v0=v0,
                     controller=controller, physics=physics, notes=head.notes, claim=head.claim,
                     attract=attract, snapshot_every=head.snapshot_every, holds=holds,
-                    other_targets=others, trace=trace)
+                    other_targets=others, trace=trace, disturbances=disturbances)
 
 
 def _check_start(potential, q0, outside_ok):

@@ -16,6 +16,7 @@ import math
 import re
 from dataclasses import dataclass
 
+from .disturbance import ON, SHAPES
 from .errors import ScenarioError
 from .robots.mobile import MODELS
 
@@ -267,6 +268,8 @@ SECTIONS: dict[str, list[Key]] = {
         Key("target", Table("target"), "the point judged and its target"),
         Key("trace", Texts("point names"), "further points whose paths the figures draw", []),
         Key("hold", Tables("hold"), "rigid objects held by two points, judged by their grip", []),
+        Key("disturbance", Tables("disturbance"), "what the robot meets: on its observation, its action, the "
+                                                  "generalized forces or a body (lyapmj.disturbance)", []),
         Key("physics", Table("physics"), "what the scenario says of its MuJoCo model"),
         Key("sweep", Table("sweep"), "the file's own sweep (`lyapmj sweep FILE`)", {}),
     ],
@@ -348,6 +351,33 @@ SECTIONS: dict[str, list[Key]] = {
         Key("body", Text(), "the MuJoCo body the object is (slide x, slide y, hinge z)"),
         Key("tolerance", POSITIVE, "how far a grip may be from where it holds the object while it still "
                                    "counts as held"),
+    ],
+    "disturbance": [
+        Key("on", Choice(ON), "what it disturbs: the q and v the controller reads, the u the actuators get, "
+                              "generalized forces on coordinates (physics only), or a push on a body (physics only)"),
+        Key("shape", Choice(SHAPES), "its shape in time s(t): 1 on [start, start + duration) (`impulse`), 1 from "
+                                     "start (`step`), U(-1, 1) or N(0, 1) per physics step and coordinate, "
+                                     "sin(2 pi frequency (t - start) + phase) (`periodic`)"),
+        Key("amplitude", Number(), "the disturbance is amplitude s(t) (not for a push)", None),
+        Key("coords", Texts("coordinate or velocity names"), "which: for `observation` the robot's coordinates "
+                                                             "and velocities, for `action` its velocities, for "
+                                                             "`force` its coordinates (not for a push)",
+            Derived("all of them")),
+        Key("start", Number(least=0), "when it starts", 0.0),
+        Key("duration", POSITIVE, "how long it lasts (an impulse needs one)", Derived("to the end of the run")),
+        Key("decay", POSITIVE, "`impulse`: s(t) = exp(-(t - start) / decay) while it lasts", None),
+        Key("frequency", POSITIVE, "`periodic`: cycles per unit of time", None),
+        Key("phase", Number(), "`periodic`: its phase", Derived("drawn from the seed, once per run")),
+        Key("body", Text(), "`push`: the MuJoCo body pushed", None),
+        Key("force", Vector(3), "`push`: its force (world frame), times s(t)", (0.0, 0.0, 0.0)),
+        Key("torque", Vector(3), "`push`: its torque (world frame), times s(t)", (0.0, 0.0, 0.0)),
+        Key("point", Vector(3), "`push`: where the force acts, in the body's frame", Derived("the body's centre "
+                                                                                           "of mass")),
+        Key("every", POSITIVE, "`push`: it repeats with this period from its start", None),
+        Key("random_start", Vector(2), "`push`: its start drawn in [lo, hi] from the seed", None),
+        Key("seed", Whole(0), "its random draws' seed (written to metrics.json)", Derived("from "
+                                                                                           "physics.noise_seed and "
+                                                                                           "the entry's index")),
     ],
     "physics": [
         Key("intended_contacts", Free("list of [geom, geom] name pairs", list),

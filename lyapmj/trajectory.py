@@ -49,6 +49,7 @@ class Trajectory:
     integrator: dict | None = None    # the kinematic reference's account of its integration
     clearance: np.ndarray | None = None    # (N, pairs) MuJoCo's signed distances, once judged
     violations: dict | None = None         # verdict -> (N,) bool, True where a sample violates it, once judged
+    disturbed: dict | None = None          # {"seeds", "last_end"} of a disturbed run (lyapmj.disturbance)
 
     def __post_init__(self):
         n = len(self.t)

@@ -10,7 +10,7 @@ from numba import njit
 
 from .. import core
 from .loop import (WARNED, Mj, Rec, Run, State, _judged_in_step, _noise, _records, _sample, _scratch, _stepped,
-                   _trajectory, _Warnings, maps_of, simulate)
+                   _trajectory, _Warnings, maps_of, signals_of, simulate)
 from .mjc import DISTMAX, _mj_geomDistance
 from ..trajectory import Trajectory
 from .scene import Scene
@@ -69,7 +69,8 @@ def _tick(k, F, I, tog, mj, maps, run, state, rec, prog):
     for b in range(len(prog.status)):
         if prog.status[b]:
             continue
-        mj_b = Mj(mj.qpos[b], mj.qvel[b], mj.ctrl[b], mj.act_force[b])
+        mj_b = Mj(mj.qpos[b], mj.qvel[b], mj.ctrl[b], mj.act_force[b], mj.qfrc[b], mj.xfrc[b], mj.xpos[b],
+                  mj.xmat[b], mj.xipos[b])
         rec_b = _rec_of(rec, b)
         if k > 0:
             prog.time[b] += run.dt[b]
@@ -78,7 +79,9 @@ def _tick(k, F, I, tog, mj, maps, run, state, rec, prog):
                 continue
         rec_b.t[k] = prog.time[b]
         st = _sample(F[b], I, t, wk, k, Run(run.n[b], run.dt[b], run.period[b], run.sigma[b], run.noise[b],
-                                            run.obs_delay[b], run.act_delay[b]), mj_b, maps,
+                                            run.obs_delay[b], run.act_delay[b], run.d_obs[b], run.d_act[b],
+                                            run.d_qfrc[b], run.d_push[b], run.push_body[b], run.push_point[b],
+                                            run.push_com[b]), mj_b, maps,
                      State(state.v_int[b], state.prev[b], state.u_cmd[b], state.obs_line[b], state.act_line[b]), rec_b)
         if st:
             prog.status[b], prog.end[b] = st, k
@@ -101,7 +104,9 @@ def _batch_key(scene):
     cm, vm = scene.coords, scene.velocities
     parts = (cm.qadr, cm.yaw, cm.free_quat, cm.vadr, vm.meas_idx, vm.C_meas, vm.act_meas, vm.scale, vm.servo,
              vm.servo_act, scene.pair_ids, s.controller.tables.I)
-    return (str(s.scene), m.nq, m.nv, m.na, m.nu, m.ngeom, len(s.controller.tables.F),
+    # the kinds of disturbance and the pushed bodies: a run without one adds nothing, not a zero
+    kinds = tuple(sorted({d.on for d in s.disturbances})), scene.pushed.tobytes()
+    return (str(s.scene), m.nq, m.nv, m.na, m.nu, m.ngeom, len(s.controller.tables.F), kinds,
             tuple(np.ascontiguousarray(a).tobytes() for a in parts))
 
 
@@ -140,15 +145,37 @@ def _simulate_together(scenes, duration, threads):
         d = sc.data_at(sc.scenario.q0, sc.scenario.v0, into=sc.spare("run"))
         qpos[i], qvel[i], act_state[i] = d.qpos, d.qvel, d.act
     number = b.warning[:, :, 1]                   # mjWarningStat: (lastinfo, number)
-    args = _tick_records(b, scenes, ns, rec, Mj(qpos, qvel, b.bind("ctrl"), b.bind("actuator_force")), number)
+    mj = Mj(qpos, qvel, *(b.bind(f) for f in ("ctrl", "actuator_force", "qfrc_applied", "xfrc_applied", "xpos", "xmat",
+                                             "xipos")))
+    sigs = [signals_of(sc, int(n)) for sc, n in zip(scenes, ns)]
+    args = _tick_records(b, scenes, ns, rec, mj, number, sigs)
     said_by = _step_together(b, args, int(ns.max()))
     prog = args[-1]
     return [_trajectory(sc, {key: a[i] for key, a in rec.items()}, int(prog.end[i]), int(prog.status[i]),
-                        [mujoco.mjtWarning(w).name for w in np.flatnonzero(number[i])], said_by[i])
+                        [mujoco.mjtWarning(w).name for w in np.flatnonzero(number[i])], said_by[i], sigs[i])
             for i, sc in enumerate(scenes)]
 
 
-def _tick_records(b, scenes, ns, rec, mj, number):
+def _stacked(arrays, rows):
+    """Per-run arrays of one kind with a leading axis of runs, each padded to
+    ``rows`` rows; none with rows where no run has any."""
+    if not any(len(a) for a in arrays):
+        return np.zeros((len(arrays), 0, *arrays[0].shape[1:]))
+    out = np.zeros((len(arrays), rows, *arrays[0].shape[1:]))
+    for i, a in enumerate(arrays):
+        out[i, :len(a)] = a
+    return out
+
+
+def _signals_together(sigs, rows):
+    """The runs' disturbances as the batch's Run fields (their kinds and pushed
+    bodies are the same in one batch: ``_batch_key``)."""
+    return (_stacked([s.obs for s in sigs], rows), _stacked([s.act for s in sigs], rows),
+            _stacked([s.qfrc for s in sigs], rows), _stacked([s.push for s in sigs], rows),
+            np.stack([s.bodies for s in sigs]), np.stack([s.points for s in sigs]), np.stack([s.at_com for s in sigs]))
+
+
+def _tick_records(b, scenes, ns, rec, mj, number, sigs):
     """The arguments of ``_tick`` after the sample index: the runs' controller
     tables and the records of the batch, the MuJoCo arrays, the maps, the
     runs, their state, the recorder and the progress."""
@@ -166,7 +193,7 @@ def _tick_records(b, scenes, ns, rec, mj, number):
     obs_delay = np.array([a.obs_delay for a in act], np.int64)
     act_delay = np.array([a.act_delay for a in act], np.int64)
     run = Run(ns, np.array([sc.model.opt.timestep for sc in scenes]), np.array([a.control_period for a in act], np.int64),
-              np.array([a.obs_noise for a in act]), noise, obs_delay, act_delay)
+              np.array([a.obs_noise for a in act]), noise, obs_delay, act_delay, *_signals_together(sigs, int(ns.max()) + 1))
     state = State(np.stack([np.asarray(sc.scenario.v0, float) for sc in scenes]), np.zeros((B, nq)),
                   np.zeros((B, nv)), np.zeros((B, obs_delay.max() + 1, nq + nv)),
                   np.zeros((B, act_delay.max() + 1, nv)))

@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from .. import core
+from .. import core, disturbance
 from ..trajectory import PhysicsRecord, Trajectory
 from .distance import BOUND_SLACK, BY_BOX, NOT_BOUNDED, _box_bound, _sphere_bound, clearance
 from .mjc import DISTMAX, _equality, _mj_geomDistance, _mj_step
@@ -22,16 +22,19 @@ from .scene import Scene
 # MuJoCo's model and data by address, its warning counters, and where its
 # equality rows' arrays are (closed chains)
 Native = namedtuple("Native", "model data warn warn0 eq_rows efc_offsets")
-# MuJoCo's live arrays of one run
-Mj = namedtuple("Mj", "qpos qvel ctrl act_force")
+# MuJoCo's live arrays of one run: the state, the actuators, the applied
+# forces, the bodies' poses and centres of mass (a push's point)
+Mj = namedtuple("Mj", "qpos qvel ctrl act_force qfrc xfrc xpos xmat xipos")
 # how the robot meets the model (``Scene.maps``): its coordinates' qpos
 # addresses (and which are a free joint's yaw), the measured velocities, their
 # actuators and scales, the servoed coordinates, the free chassis, qvel addresses
 Maps = namedtuple("Maps", "qadr yaw meas Cm act scale servo servo_act free vadr")
 # the run as asked for: its last sample n, the timestep, u computed every
 # ``period`` steps from q and v seen through noise (sigma times the draws)
-# as measured ``obs_delay`` steps before, and sent ``act_delay`` steps later
-Run = namedtuple("Run", "n dt period sigma noise obs_delay act_delay")
+# as measured ``obs_delay`` steps before, and sent ``act_delay`` steps later;
+# its disturbances (lyapmj.disturbance.Signals), a row per step
+Run = namedtuple("Run", "n dt period sigma noise obs_delay act_delay d_obs d_act d_qfrc d_push push_body "
+                        "push_point push_com")
 # the loop's own state: the internal velocities, the last q read (a yaw's
 # branch), the u held between computations, the delay lines (ring buffers of
 # the measured (q, v) and of the computed u, a row per step)
@@ -135,6 +138,9 @@ def _measured(k, q, v, run, line):
         line[r, i] = q[i]
     for c in range(len(v)):
         line[r, nq + c] = v[c]
+    if len(run.d_obs):                          # the observation's disturbance, as it is measured
+        for i in range(nq + len(v)):
+            line[r, i] += run.d_obs[k, i]
     return line[max(k - d, 0) % (d + 1)]
 
 
@@ -160,12 +166,40 @@ def _sent(k, u_cmd, run, line, u):
     d = run.act_delay
     if d == 0:
         u[:] = u_cmd
-        return
-    line[k % (d + 1)] = u_cmd
-    if k >= d:
-        u[:] = line[(k - d) % (d + 1)]
     else:
-        u[:] = 0.0
+        line[k % (d + 1)] = u_cmd
+        if k >= d:
+            u[:] = line[(k - d) % (d + 1)]
+        else:
+            u[:] = 0.0
+    if len(run.d_act):                          # the action's disturbance, at the actuators
+        for c in range(len(u)):
+            u[c] += run.d_act[k, c]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _pushed(k, run, mj):
+    """Sample k's generalized forces and pushes into qfrc_applied and
+    xfrc_applied. A push at a point acts at the body's centre of mass with
+    the torque of its lever arm, the point placed by the last forward pass
+    (the pose at the previous sample)."""
+    if len(run.d_qfrc):
+        mj.qfrc[:] = run.d_qfrc[k]
+    for p in range(len(run.push_body)):
+        mj.xfrc[run.push_body[p]] = 0.0
+    for p in range(len(run.push_body)):
+        b, w = run.push_body[p], run.d_push[k, p]
+        f, xfrc = w[:3], mj.xfrc[b]
+        for i in range(6):
+            xfrc[i] += w[i]
+        if not run.push_com[p]:
+            pt, R, x, c = run.push_point[p], mj.xmat[b], mj.xpos[b], mj.xipos[b]
+            r0 = x[0] - c[0] + R[0] * pt[0] + R[1] * pt[1] + R[2] * pt[2]     # the lever arm, world frame
+            r1 = x[1] - c[1] + R[3] * pt[0] + R[4] * pt[1] + R[5] * pt[2]
+            r2 = x[2] - c[2] + R[6] * pt[0] + R[7] * pt[1] + R[8] * pt[2]
+            xfrc[3] += r1 * f[2] - r2 * f[1]
+            xfrc[4] += r2 * f[0] - r0 * f[2]
+            xfrc[5] += r0 * f[1] - r1 * f[0]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -210,7 +244,7 @@ def _sample(F, I, t, wk, k, run, mj, maps, state, rec):
     state.prev[:] = q
     _record(k, mj, maps, rec)
     rec.V[k], _ = core.control(F, I, t, q, v, wk.u_true, rec.W[k], wk.work)
-    if run.sigma > 0 or run.obs_delay > 0:
+    if run.sigma > 0 or run.obs_delay > 0 or len(run.d_obs):
         z = _measured(k, q, v, run, state.obs_line)
         if k % run.period == 0:
             _seen(z, run, k // run.period, wk.q_seen, wk.v_seen)
@@ -226,6 +260,7 @@ def _sample(F, I, t, wk, k, run, mj, maps, state, rec):
         return DONE
     _apply(F, I, t, q, v, rec.u[k], run.dt, mj.ctrl, maps, wk)
     _integrated(state.v_int, rec.u[k], run.dt)
+    _pushed(k, run, mj)
     return 0
 
 
@@ -336,12 +371,30 @@ class Loop:
 
 
 @njit(cache=True, error_model="numpy")
+def _pushed_one(k, run, mj):
+    """``_pushed`` called alone from Python (its test against MuJoCo's mj_applyFT)."""
+    _pushed(k, run, mj)
+
+
+@njit(cache=True, error_model="numpy")
 def _apply_one(F, I, t, q, v, u, dt, ctrl, maps, own):
     """``_apply`` and ``_integrated`` called from Python (own: the internal
     velocities and the scratch)."""
     v_int, wk = own
     _apply(F, I, t, q, v, u, dt, ctrl, maps, wk)
     _integrated(v_int, u, dt)
+
+
+def mj_of(d) -> Mj:
+    """An MjData's live arrays, as the compiled loop reads and writes them."""
+    return Mj(d.qpos, d.qvel, d.ctrl, d.actuator_force, d.qfrc_applied, d.xfrc_applied, d.xpos, d.xmat, d.xipos)
+
+
+def signals_of(scene, n) -> disturbance.Signals:
+    """The scene's disturbances over a run of n steps (seeded by the run's noise seed)."""
+    s, m = scene.scenario, scene.model
+    return disturbance.signals(s.disturbances, n, m.opt.timestep, len(s.q0), len(s.v0), scene.coords.vadr, m.nv,
+                               scene.pushed, scene.actuation.noise_seed)
 
 
 def maps_of(scene) -> Maps:
@@ -384,10 +437,10 @@ def _judged_in_step(m):
     return int(m.opt.integrator) != int(mujoco.mjtIntegrator.mjINT_RK4)
 
 
-def _trajectory(scene, rec, k, status, warned, said):
+def _trajectory(scene, rec, k, status, warned, said, sig):
     """The Trajectory of a run that stopped at sample k with ``status`` (its
     records ``rec``; ``warned``: the kinds of MuJoCo warning it raised,
-    ``said``: their text)."""
+    ``said``: their text; ``sig``: its disturbances)."""
     m, names = scene.model, scene.scenario.potential.names
     t, W = rec["t"], rec["W"]
     dt = m.opt.timestep
@@ -411,6 +464,7 @@ def _trajectory(scene, rec, k, status, warned, said):
     return Trajectory(
         engine="physics", t=r["t"], q=r["q"], v=r["v"], u=r["u"], V=r["V"], W=r["W"],
         left_domain=left, diverged=diverged, clearance=CL[:end],
+        disturbed=None if not scene.scenario.disturbances else {"seeds": sig.seeds, "last_end": sig.last_end},
         physics=PhysicsRecord(a_real=r["a_real"], qpos=r["qpos"], qdot=r["qdot"], platform_tilt=r["tilt"],
                               actuator_force=r["act_force"], equality_violation=r["eq_viol"],
                               equality_force=r["eq_force"], computed_u=r["u_cmd"], timestep=dt,
@@ -453,15 +507,17 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
                   np.zeros((act.obs_delay + 1, nq + nv)), np.zeros((act.act_delay + 1, nv)))
     native = Native(m._address, d._address, d.warning.number, _warnings(d), scene.eq_rows,
                     scene.efc_offsets if scene.eq_rows else np.zeros(2, np.int64))
-    run = Run(n, dt, act.control_period, act.obs_noise, _noise(scene, n), act.obs_delay, act.act_delay)
+    sig = signals_of(scene, n)
+    run = Run(n, dt, act.control_period, act.obs_noise, _noise(scene, n), act.obs_delay, act.act_delay,
+              sig.obs, sig.act, sig.qfrc, sig.push, sig.bodies, sig.points, sig.at_com)
     judge = Judge(scene.pair_ids, _judged_in_step(m),
                   scene.pair_bounds if bounded_clearance else np.zeros((0, 4), np.int32),
                   (d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound))
     with _Warnings() as said:
-        k, status, _ = _run(tab.F, tab.I, float(d.time), native, Mj(d.qpos, d.qvel, d.ctrl, d.actuator_force),
-                            maps_of(scene), run, state, judge, Rec(**rec))
+        k, status, _ = _run(tab.F, tab.I, float(d.time), native, mj_of(d), maps_of(scene), run, state, judge,
+                            Rec(**rec))
     warned = [mujoco.mjtWarning(i).name for i in np.flatnonzero(d.warning.number)]
-    return _trajectory(scene, rec, k, status, warned, said)
+    return _trajectory(scene, rec, k, status, warned, said, sig)
 
 
 

@@ -307,6 +307,9 @@ class Scene:
         actuate(self.model, self.velocities, self.actuation)
         self.pairs = judged_pairs(self.model, intended, where)
         self.holds = held_bodies(m, scenario, where)
+        # the bodies the scenario's pushes act on, in their order
+        self.pushed = np.array([_id(m.body, d.body, f"disturbance[{i}].body", "body", where)
+                                for i, d in enumerate(scenario.disturbances) if d.on == "push"], np.int64)
         self.sites = np.array([m.site(p).id if _has(m.site, p) else -1 for p in scenario.robot.point_names])
         # equality rows (closed chains) read by the compiled loop after every step
         self.eq_rows, self.efc_offsets = _equality_rows(self.model, scenario, self)
@@ -336,6 +339,7 @@ class Scene:
         the scenario differs in anything the Scene was built from."""
         old = self.scenario
         same = (scenario.scene == old.scene and scenario.physics == old.physics and scenario.holds == old.holds
+                and [d.body for d in scenario.disturbances] == [d.body for d in old.disturbances]
                 and scenario.robot.coords == old.robot.coords and scenario.robot.velocities == old.robot.velocities
                 and scenario.robot.point_names == old.robot.point_names)
         if not same:

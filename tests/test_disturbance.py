@@ -1,0 +1,196 @@
+"""Disturbances (lyapmj.disturbance): each shape is the function it is
+declared to be, seeded draws replay, and the compiled loop applies each kind
+where theory puts it: on what the controller reads, on what the actuators
+get, as generalized forces, as a push whose lever arm is MuJoCo's own."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from lyapmj import core, disturbance, physics, scenario
+from lyapmj.errors import ModelMapError, ScenarioError
+from lyapmj.physics import loop
+
+
+def _disturbed(entries, name="arm-wall", variant=None, **changes):
+    data = scenario.read_dict(name, variant) | {"disturbance": entries}
+    for p, v in changes.items():
+        data = scenario.set_path(data, p, v)
+    return scenario.from_dict(data, scenario.origin(name))
+
+
+def _signals(s, T):
+    scene = physics.Scene(s)
+    return scene, loop.signals_of(scene, int(round(T / scene.model.opt.timestep)))
+
+
+def _u_at(s, q, v):
+    return core.control_batch(s.controller.tables, q, v)["u"]
+
+
+T = 0.2
+
+
+# ------------------------------------------------------------ the shapes ----
+
+def _one(**entry):
+    return _disturbed([{"on": "action", "amplitude": 1.0, **entry}]).disturbances[0]
+
+
+def test_an_impulse_is_one_on_its_window_and_decays_as_declared():
+    t = np.arange(0, 1, 0.001)
+    s = disturbance.shape(_one(shape="impulse", start=0.2, duration=0.1), t, 2, None, 0.2)
+    assert np.array_equal(s[:, 0], ((t >= 0.2) & (t < 0.2 + 0.1)).astype(float)) and np.array_equal(s[:, 0], s[:, 1])
+    s = disturbance.shape(_one(shape="impulse", start=0.2, duration=0.1, decay=0.05), t, 1, None, 0.2)[:, 0]
+    on = (t >= 0.2) & (t < 0.2 + 0.1)
+    np.testing.assert_allclose(s[on], np.exp(-(t[on] - 0.2) / 0.05), rtol=1e-15)
+    assert not s[~on].any()
+
+
+def test_a_step_and_a_periodic_disturbance_are_their_functions():
+    t = np.arange(0, 2, 0.01)
+    assert np.array_equal(disturbance.shape(_one(shape="step", start=0.5), t, 1, None, 0.5)[:, 0], (t >= 0.5) * 1.0)
+    s = disturbance.shape(_one(shape="periodic", frequency=3.0, phase=0.4), t, 1, None, 0.0)[:, 0]
+    np.testing.assert_allclose(s, np.sin(2 * np.pi * 3.0 * t + 0.4), rtol=0, atol=1e-15)
+    # without a phase, one drawn from the seed: fixed for a run, another for another seed
+    a, b, c = (disturbance.shape(_one(shape="periodic", frequency=3.0), t, 1, np.random.default_rng(k), 0.0)
+               for k in (1, 1, 2))
+    assert np.array_equal(a, b) and not np.array_equal(a, c) and np.abs(a).max() <= 1
+
+
+def test_noise_is_seeded_bounded_and_inside_its_window():
+    t = np.arange(0, 1, 0.001)
+    u = disturbance.shape(_one(shape="uniform", start=0.1, duration=0.5), t, 3, np.random.default_rng(0), 0.1)
+    on = (t >= 0.1) & (t < 0.6)
+    assert np.abs(u[on]).max() <= 1 and np.abs(u[on]).max() > 0.99 and not u[~on].any()
+    w1 = disturbance.shape(_one(shape="white_noise"), t, 2, np.random.default_rng(7), 0.0)
+    w2 = disturbance.shape(_one(shape="white_noise"), t, 2, np.random.default_rng(7), 0.0)
+    assert np.array_equal(w1, w2) and abs(w1.std() - 1) < 0.05 and abs(w1.mean()) < 0.05
+
+
+def test_a_seed_left_out_is_derived_from_the_run_and_replays_when_given():
+    entries = [{"on": "observation", "shape": "white_noise", "amplitude": 1e-3}]
+    s = _disturbed(entries)
+    a = physics.simulate(s, T)
+    seed = a.disturbed["seeds"][0]
+    assert seed == disturbance.seeds(s.disturbances, s.physics.actuation.noise_seed)[0]
+    b = physics.simulate(_disturbed([entries[0] | {"seed": seed}]), T)
+    c = physics.simulate(_disturbed(entries, **{"physics.noise_seed": 1}), T)
+    np.testing.assert_array_equal(a.q, b.q)
+    assert not np.array_equal(a.q, c.q)
+
+
+# ------------------------------------------------------- in the loop -------
+
+def test_an_action_disturbance_is_added_to_what_the_actuators_get():
+    s = _disturbed([{"on": "action", "shape": "step", "amplitude": 0.3, "coords": ["theta2_dot"], "start": 0.05}])
+    tr = physics.simulate(s, T)
+    _, sig = _signals(s, T)
+    np.testing.assert_array_equal(tr.u, tr.physics.computed_u + sig.act[:len(tr.t)])
+    assert (sig.act[:, 1] == 0.3 * (np.arange(len(sig.act)) * physics.Scene(s).model.opt.timestep >= 0.05)).all()
+    np.testing.assert_array_equal(tr.physics.computed_u, _u_at(s, tr.q, tr.v))
+
+
+@pytest.mark.parametrize("delay", [0, 4])
+def test_an_observation_disturbance_is_what_the_controller_reads(delay):
+    s = _disturbed([{"on": "observation", "shape": "uniform", "amplitude": 2e-3}], **{"physics.obs_delay": delay})
+    tr = physics.simulate(s, T)
+    _, sig = _signals(s, T)
+    nq = len(s.q0)
+    j = np.maximum(np.arange(len(tr.t)) - delay, 0)
+    seen = np.hstack([tr.q, tr.v])[j] + sig.obs[j]
+    np.testing.assert_array_equal(tr.physics.computed_u, _u_at(s, seen[:, :nq], seen[:, nq:]))
+    np.testing.assert_allclose(tr.W, s.potential.values(tr.q), rtol=1e-12, atol=1e-12)    # judged: the true state
+
+
+def test_a_disturbed_run_is_the_undisturbed_one_until_it_starts():
+    s = _disturbed([{"on": "push", "shape": "impulse", "body": "link3", "force": [20, 0, 0], "start": 0.1,
+                     "duration": 0.02}])
+    a, b = physics.simulate(s, T), physics.simulate(scenario.load("arm-wall"), T)
+    k = int(np.argmax(a.t >= 0.1))
+    np.testing.assert_array_equal(a.q[:k + 1], b.q[:k + 1])        # the push acts in step k
+    assert not np.array_equal(a.q[k + 1], b.q[k + 1])
+
+
+def test_a_torque_on_the_first_link_is_the_generalized_force_on_its_joint():
+    """xfrc_applied's torque about z on link 1 and qfrc_applied on theta1
+    are the same force: the same motion, to rounding."""
+    tau = 200.0                   # the velocity servos are stiff: a small torque barely moves the arm
+    a = physics.simulate(_disturbed([{"on": "force", "shape": "step", "amplitude": tau, "coords": ["theta1"]}]), T)
+    b = physics.simulate(_disturbed([{"on": "push", "shape": "step", "body": "link1", "torque": [0, 0, tau]}]), T)
+    c = physics.simulate(scenario.load("arm-wall"), T)
+    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-12)
+    assert np.abs(a.q - c.q).max() > 1e-7
+
+
+def test_a_push_at_a_point_is_mujocos_force_at_that_point():
+    """The wrench the loop writes at the centre of mass (the force and the
+    lever arm's torque) gives the generalized force of mj_applyFT at the point."""
+    pt, f, tq = np.array([0.4, 0.1, 0.0]), np.array([3.0, -2.0, 1.0]), np.array([0.0, 0.2, -0.1])
+    s = _disturbed([{"on": "push", "shape": "step", "body": "link3", "force": f.tolist(), "torque": tq.tolist(),
+                     "point": pt.tolist()}])
+    scene, sig = _signals(s, T)
+    m, d = scene.model, scene.data_at(s.q0 + 0.3, s.v0)
+    run = loop.Run(1, m.opt.timestep, 1, 0.0, np.zeros((0, 6)), 0, 0, sig.obs, sig.act, sig.qfrc, sig.push,
+                   sig.bodies, sig.points, sig.at_com)
+    loop._pushed_one(5, run, loop.mj_of(d))
+    b = int(sig.bodies[0])
+    mine, theirs = np.zeros(m.nv), np.zeros(m.nv)
+    mujoco.mj_applyFT(m, d, d.xfrc_applied[b, :3].copy(), d.xfrc_applied[b, 3:].copy(), d.xipos[b].copy(), b, mine)
+    at = d.xpos[b] + d.xmat[b].reshape(3, 3) @ pt
+    mujoco.mj_applyFT(m, d, f, tq, at, b, theirs)
+    np.testing.assert_allclose(mine, theirs, rtol=1e-12, atol=1e-12)
+    assert np.abs(theirs).max() > 0.1
+
+
+def test_pushes_repeat_and_a_random_start_is_seeded():
+    s = _disturbed([{"on": "push", "shape": "impulse", "body": "link2", "force": [1, 0, 0], "duration": 0.01,
+                     "every": 0.05, "random_start": [0.0, 0.02], "seed": 3}])
+    scene, sig = _signals(s, T)
+    dt = scene.model.opt.timestep
+    on = np.flatnonzero(sig.push[:, 0, 0])
+    starts = on[np.diff(on, prepend=-10) > 1] * dt
+    first = np.random.default_rng(3).uniform(0.0, 0.02)
+    np.testing.assert_allclose(starts, first + 0.05 * np.arange(len(starts)), atol=dt)
+    assert len(starts) == 4 and sig.last_end is None
+
+
+def test_disturbed_runs_stepped_together_are_the_runs_alone():
+    push = {"on": "push", "shape": "impulse", "body": "link3", "duration": 0.05, "start": 0.05, "point": [0.3, 0, 0]}
+    noise = {"on": "observation", "shape": "white_noise", "amplitude": 1e-3}
+    ss = [_disturbed([push | {"force": [f, 0, 0]}, noise | {"seed": k}]) for k, f in enumerate((5.0, 15.0, 30.0))]
+    together = physics.simulate_batch(ss, T)
+    for s, b in zip(ss, together, strict=True):
+        a = physics.simulate(s, T)
+        for f in ("t", "q", "v", "u", "V", "W", "clearance"):
+            np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+        np.testing.assert_array_equal(a.physics.computed_u, b.physics.computed_u)
+        assert a.disturbed == b.disturbed
+    assert not np.array_equal(together[0].q, together[2].q)
+
+
+# ------------------------------------------------------------ bad input ----
+
+@pytest.mark.parametrize("entry, says", [
+    ({"on": "gravity", "shape": "step", "amplitude": 1}, "disturbance[0].on: must be one of"),
+    ({"on": "action", "shape": "pulse", "amplitude": 1}, "disturbance[0].shape: must be one of"),
+    ({"on": "action", "shape": "impulse", "amplitude": 1}, "disturbance[0].duration: an impulse needs a duration"),
+    ({"on": "action", "shape": "impulse", "amplitude": 1, "duration": -0.1}, "disturbance[0].duration: must be > 0"),
+    ({"on": "action", "shape": "step"}, "disturbance[0].amplitude: missing"),
+    ({"on": "action", "shape": "step", "amplitude": 1, "coords": ["theta1"]},
+     "disturbance[0].coords: 'theta1' is not one of"),
+    ({"on": "force", "shape": "step", "amplitude": 1, "body": "link1"}, "disturbance[0].body: only for on = 'push'"),
+    ({"on": "push", "shape": "step", "force": [1, 0, 0]}, "disturbance[0].body: missing"),
+    ({"on": "push", "shape": "step", "body": "link1", "amplitude": 2}, "disturbance[0].amplitude: a push has"),
+    ({"on": "action", "shape": "step", "amplitude": 1, "start": -1}, "disturbance[0].start: must be >= 0"),
+    ({"on": "action", "shape": "step", "amplitude": 1, "colour": 1}, "disturbance[0].colour: unknown key"),
+])
+def test_a_bad_disturbance_is_refused_naming_its_field(entry, says):
+    with pytest.raises(ScenarioError, match="^" + says.replace("[", r"\[").replace("]", r"\]")):
+        _disturbed([entry])
+
+
+def test_a_push_on_a_body_the_model_lacks_is_refused_by_the_model_check():
+    s = _disturbed([{"on": "push", "shape": "step", "body": "link9", "force": [1, 0, 0]}])
+    with pytest.raises(ModelMapError, match=r"^disturbance\[0\].body: no body 'link9'"):
+        physics.Scene(s)
