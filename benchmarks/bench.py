@@ -3,7 +3,9 @@
     python benchmarks/bench.py [--validate]
 
 1. closed-loop physics (controller + step) against a bare ``mj_step`` of the
-   same model from the same state, per step, on every kind of built-in scene;
+   same model from the same state, per step, on every kind of built-in scene,
+   undisturbed and with a push on a body and white noise on what the
+   controller reads;
 2. the controller u for one state on every built-in, and per state for a
    batch of 1024 (no command batches u: the physics loop and the reference
    call it state by state);
@@ -169,6 +171,15 @@ def main():
         kind = f"{name}/{s.variant}"
         print(f"  {kind:26s} bare {bare * 1e6:7.2f} us, closed loop {loop * 1e6:7.2f} us "
               f"({len(tr.t) - 1} steps): {loop / bare:5.2f} x")
+        # the same with a push on a link at a point and white noise on what the controller reads
+        site = scene.sites[s.robot.point_names.index(s.controlled_point)]        # the end effector's body
+        body = scene.model.body(int(scene.model.site_bodyid[site])).name
+        dist = [{"on": "push", "shape": "impulse", "body": body, "force": [2.0, 0, 0], "start": 0.5, "duration": 0.1,
+                 "point": [0.1, 0, 0]}, {"on": "observation", "shape": "white_noise", "amplitude": 1e-4}]
+        sd = scenario.from_dict(scenario.read_dict(name, variant) | {"disturbance": dist}, scenario.origin(name))
+        loop_d, tr_d = closed_loop(sd, physics.Scene(sd), T)
+        print(f"  {'':26s} with a push and white noise {loop_d * 1e6:7.2f} us ({len(tr_d.t) - 1} steps): "
+              f"{loop_d / bare:5.2f} x, {loop_d / loop:5.2f} x the undisturbed loop")
 
     print("\nthe controller u (target: <= 3 us for one state; a batch is the one-state kernel in a compiled loop):")
     rng = np.random.default_rng(0)
