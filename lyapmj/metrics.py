@@ -105,10 +105,10 @@ def evaluate(scene, traj, reference=None, duration=None, for_verdicts_only=False
          "time_end": float(traj.t[-1]), "completed": completed}
     if s.changes:
         m["changes"] = dict(s.changes)             # what was set over the scenario file (run --set, a sweep)
-    if s.disturbances:
-        m["disturbances"] = disturbance_metrics(s, traj)
     masks = {}
     m.update(target_metrics(s, traj, completed))
+    if s.disturbances:
+        m["disturbances"] = disturbance_metrics(s, traj)
     m.update(lyapunov_metrics(s, traj, masks))
     m.update(contact_metrics(scene, traj, masks))
     m.update(motion_metrics(s, traj, completed))
@@ -304,7 +304,7 @@ def with_reference_check(m: dict, check: dict | None) -> dict:
 
 # ---------------------------------------------------------------- verdicts ----
 VERDICTS = ("completed", "reaches_target", "time_to_target", "V_non_increasing", "contact_free",
-            "keeps_intended_contact", "holds_object", "u_converged", "no_side_slip", "stays_upright")
+            "keeps_intended_contact", "holds_object", "u_converged", "no_side_slip", "stays_upright", "recovers")
 # the verdicts judged at every sample: each also gives when it was first violated and for what share
 ALONG_THE_RUN = ("completed", "V_non_increasing", "contact_free", "keeps_intended_contact", "holds_object",
                  "no_side_slip", "stays_upright")
@@ -397,10 +397,28 @@ def _stays_upright(m):
             + (f", over at t = {_g(m['platform_tipped_time'])}" if m["platform_tipped"] else ""))
 
 
+def _recovers(m):
+    d = m.get("disturbances")
+    if not d or not d["applied"] or d["last_end"] is None:
+        return None, None, ("undisturbed" if not d else "not applied in this engine" if not d["applied"]
+                            else "a disturbance lasts to the end")
+    end = d["last_end"]
+    if not m["completed"]:
+        return False, None, f"the run ended at t = {_g(m['time_end'])} (the last disturbance ends at {_g(end)})"
+    if end >= m["time_end"]:
+        return None, None, f"the last disturbance ends at t = {_g(end)}, after the run"
+    conv = m["convergence_time"]
+    if conv is None:
+        return False, None, f"not back within the tolerance {_g(m['tolerance'])} after t = {_g(end)}"
+    took = max(conv - end, 0.0)
+    return True, took, f"back within the tolerance after {_g(took)}, the last disturbance ending at t = {_g(end)}"
+
+
 DECIDE = {"completed": _completed, "reaches_target": _reaches_target, "time_to_target": _time_to_target,
           "V_non_increasing": _V_non_increasing, "contact_free": _contact_free,
           "keeps_intended_contact": _keeps_intended_contact, "holds_object": _holds_object,
-          "u_converged": _u_converged, "no_side_slip": _no_side_slip, "stays_upright": _stays_upright}
+          "u_converged": _u_converged, "no_side_slip": _no_side_slip, "stays_upright": _stays_upright,
+          "recovers": _recovers}
 
 
 def _entry(ok, value, detail, along):

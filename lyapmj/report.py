@@ -39,6 +39,7 @@ VERDICT_WORDS = {
     "u_converged": ("u -> 0", "u->0", "u -> 0", "max |u|, last 10 %"),
     "no_side_slip": ("no side slip", "no-slip", "no side slip", "lateral slip"),
     "stays_upright": ("stays upright", "upright", "stays upright", "tilt, rad"),
+    "recovers": ("recovers", "recovers", "recovers after the disturbances", "time to recover"),
 }
 # the details table's columns: the verdicts, and physics against the model
 LABELS = {**{k: w[0] for k, w in VERDICT_WORDS.items()}, "drift": "drift from kinematic", "accel": "accel tracking"}

@@ -194,3 +194,30 @@ def test_a_push_on_a_body_the_model_lacks_is_refused_by_the_model_check():
     s = _disturbed([{"on": "push", "shape": "step", "body": "link9", "force": [1, 0, 0]}])
     with pytest.raises(ModelMapError, match=r"^disturbance\[0\].body: no body 'link9'"):
         physics.Scene(s)
+
+
+# ------------------------------------------------------------ recovers ----
+
+def _judged(entries, T):
+    from lyapmj import experiment
+    s = _disturbed(entries, name="carlike-1")
+    return experiment.run(s, duration=T, search=False).metrics
+
+
+def test_recovers_reads_the_error_after_the_last_disturbance_ends():
+    kick = {"on": "action", "shape": "impulse", "amplitude": 200.0, "coords": ["v"], "duration": 0.1}
+    back = _judged([kick | {"start": 3.0}], 8.0)
+    ph = back["physics"]
+    v = ph["verdicts"]["recovers"]
+    assert v["ok"] is True and v["value"] == max(ph["convergence_time"] - 3.1, 0.0) and v["value"] > 0
+    assert ph["disturbances"]["last_end"] == 3.1 and ph["disturbances"]["applied"] is True
+    # the reference applies no disturbance: nothing to recover from there
+    assert back["kinematic"]["verdicts"]["recovers"]["ok"] is None
+    late = _judged([kick | {"start": 7.85}], 8.0)["physics"]["verdicts"]["recovers"]
+    assert late["ok"] is False and late["detail"].startswith("not back within the tolerance")
+
+
+def test_recovers_applies_only_where_every_disturbance_ends_in_the_run():
+    noise = {"on": "observation", "shape": "white_noise", "amplitude": 1e-4}
+    assert _judged([noise], 1.0)["physics"]["verdicts"]["recovers"]["ok"] is None
+    assert _judged([], 0.5)["physics"]["verdicts"]["recovers"]["detail"] == "undisturbed"
