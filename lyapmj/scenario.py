@@ -626,6 +626,8 @@ def get_path(data: dict, path: str):
     keys = path_tokens(path)
     if _actuation_key(keys):
         return node.get("physics", {}).get(keys[1], getattr(Actuation(), keys[1]))
+    if keys == ["disturbance"]:
+        return node.get("disturbance", [])
     for k in keys:
         node = node[_step(node, k, path)]
     return node
@@ -637,8 +639,9 @@ def _actuation_key(keys):
 
 def set_path(data: dict, path: str, value) -> dict:
     """A copy of a parsed file with the value at ``path`` replaced (the key
-    must exist, or be one of the physics table's actuation keys: a sweep or
-    ``--set`` changes a scenario, it does not extend it). Only the tables and
+    must exist, or be one of the physics table's actuation keys, or the whole
+    ``disturbance`` list: a sweep or ``--set`` changes a scenario, it does
+    not extend it otherwise). Only the tables and
     lists along the path are copied; the rest is shared with ``data``, which
     stays as it was (a sweep changes its parsed file thousands of times:
     a deep copy each time cost a fifth of a millisecond)."""
@@ -646,6 +649,9 @@ def set_path(data: dict, path: str, value) -> dict:
     keys = path_tokens(path)
     if _actuation_key(keys):                    # the file may leave these at their defaults
         out["physics"] = dict(out.get("physics", {}), **{keys[1]: value})
+        return out
+    if keys == ["disturbance"]:                 # the file may have none: --set gives the list whole
+        out["disturbance"] = value
         return out
     node = out
     for k in keys[:-1]:

@@ -35,7 +35,7 @@ from . import __version__
 from .errors import ArgumentError, ScenarioError
 from .experiment import ENGINES, jsonable, write_atomic
 from .metrics import ALONG_THE_RUN, VERDICTS, least_clearance
-from .scenario import ACTUATION, Actuation, get_path, read_dict
+from .scenario import ACTUATION, Actuation, get_path, read_dict, set_path
 from .schema import Section
 
 CHUNK_SIZE = 16
@@ -117,8 +117,12 @@ class Spec:
         if dup:
             raise ArgumentError("--vary", f"{sorted(dup)[0]} is an axis twice")
         data = read_dict(self.scenario, self.variant)
-        for p in (*paths, *self.fixed):
+        for p in self.fixed:
             get_path(data, p)                    # the scenario has it, or ScenarioError naming it
+        for p, v in self.fixed.items():          # (an axis may vary what a --set gives: a disturbance)
+            data = set_path(data, p, v)
+        for p in (*paths, *self.fixed):
+            get_path(data, p)
             if self.engine == "kinematic" and p.split(".")[0] == "physics" and p.split(".")[-1] in ACTUATION:
                 raise ArgumentError(p, "a physics axis: not with --engine kinematic")
         if self.n_runs > MAX_RUNS:
@@ -328,15 +332,19 @@ def _chunk_path(out: Path, k: int) -> Path:
     return out / "chunks" / f"chunk-{k:05d}.parquet"
 
 
-def _table(rows, paths, whole=()):
+def _table(rows, paths, whole=(), text=()):
+    """The rows as an Arrow table; ``whole``: integer columns; ``text``: columns
+    of values that are lists or tables (a whole disturbance list set over the
+    file), kept as their JSON."""
     import pyarrow as pa
     cols = ["run", *paths, "engine", "refused", *VERDICT_COLUMNS, "final_error", "convergence_time",
             "min_clearance", "min_clearance_pair", "left_domain_term", "left_domain_time", "diverged",
             "diverged_time", "outside_domain_at_start", "time_end", *VIOLATION_COLUMNS]
     types = {"run": pa.int64(), "engine": pa.string(), "refused": pa.string(), "min_clearance_pair": pa.string(),
              "left_domain_term": pa.string(), "diverged": pa.bool_(), "outside_domain_at_start": pa.bool_(),
-             **{c: pa.bool_() for c in VERDICT_COLUMNS}, **{p: pa.int64() for p in whole}}
-    return pa.table({c: pa.array([r.get(c) for r in rows], type=types.get(c, pa.float64())) for c in cols})
+             **{c: pa.bool_() for c in VERDICT_COLUMNS}, **{p: pa.int64() for p in whole}, **{p: pa.string() for p in text}}
+    return pa.table({c: pa.array([json.dumps(r.get(c)) if c in text else r.get(c) for r in rows],
+                                 type=types.get(c, pa.float64())) for c in cols})
 
 
 def _parquet_bytes(table) -> bytes:
@@ -374,8 +382,10 @@ def run(spec: Spec, out: Path, *, jobs: int = 1, chunk_size: int = CHUNK_SIZE, r
         bar = tqdm(total=spec.n_runs, initial=spec.n_runs - _runs_in(todo, chunk_size, spec.n_runs),
                    desc="runs", unit="run")
 
+    text = {p for p, v in spec.fixed.items() if isinstance(v, (list, dict))}
+
     def done(k, rows):
-        write_atomic(_chunk_path(out, k), _parquet_bytes(_table(rows, paths, whole)))
+        write_atomic(_chunk_path(out, k), _parquet_bytes(_table(rows, paths, whole, text)))
         if bar:
             bar.update(_runs_in([k], chunk_size, spec.n_runs))
 

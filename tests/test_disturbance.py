@@ -221,3 +221,19 @@ def test_recovers_applies_only_where_every_disturbance_ends_in_the_run():
     noise = {"on": "observation", "shape": "white_noise", "amplitude": 1e-4}
     assert _judged([noise], 1.0)["physics"]["verdicts"]["recovers"]["ok"] is None
     assert _judged([], 0.5)["physics"]["verdicts"]["recovers"]["detail"] == "undisturbed"
+
+
+def test_a_sweep_varies_a_disturbance_that_set_gives(tmp_path):
+    import pyarrow.parquet as pq
+
+    from lyapmj import sweep
+    push = [{"on": "push", "shape": "impulse", "body": "link3", "force": [0.0, 0, 0], "start": 0.05, "duration": 0.05}]
+    spec = sweep.Spec("arm-wall", None, vary=(sweep.parse_axis("disturbance[0].force[0]=0:400:2", "--vary"),),
+                      engine="physics", duration=0.2, fixed={"disturbance": push})
+    rows = pq.read_table(sweep.run(spec, tmp_path / "s")).to_pylist()
+    assert [r["disturbance[0].force[0]"] for r in rows] == [0.0, 400.0]
+    from lyapmj import experiment
+    s = _disturbed([push[0] | {"force": [400.0, 0, 0]}])
+    m = experiment.run(s, ("physics",), 0.2, search=False).metrics["physics"]
+    assert rows[1]["final_error"] == m["final_error"] and rows[1]["time_end"] == m["time_end"]
+    assert rows[0]["final_error"] != rows[1]["final_error"]

@@ -35,11 +35,20 @@ def _field(path):
     return "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in path).lstrip(".")
 
 
+# No built-in is disturbed: a file that gives every key of a disturbance, in the forms that read them
+DISTURBED = [{"on": "push", "shape": "impulse", "body": "link3", "force": [1, 0, 0], "torque": [0, 0, 0.1],
+              "point": [0.1, 0, 0], "start": 0.1, "duration": 0.05, "decay": 0.01, "every": 0.5,
+              "random_start": [0, 0.1], "seed": 3},
+             {"on": "action", "shape": "periodic", "amplitude": 0.1, "coords": ["theta1_dot"], "frequency": 1.0,
+              "phase": 0.2}]
+
+
 def _files():
     for name in scenario.builtin_names():
         for variant in scenario.variant_names(name):
             data = scenario.read_dict(name, variant)
             yield f"{name}/{variant}", data | {"sweep": data.get("sweep", {})}
+    yield "arm-wall, disturbed", scenario.read_dict("arm-wall") | {"disturbance": DISTURBED, "sweep": {}}
 
 
 def _where_declared():
@@ -79,7 +88,7 @@ def _set(data, path, value):
     return out
 
 
-def test_every_declared_section_appears_in_a_builtin():
+def test_every_declared_section_appears_in_a_file():
     assert {s for s, _ in WHERE} == set(SECTIONS)
 
 
