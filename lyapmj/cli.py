@@ -121,6 +121,43 @@ def _jobs_option(p, what):
     p.add_argument("--jobs", type=_count, default=os.cpu_count() or 1, help=f"{what} (default: one per core)")
 
 
+def _sweep_parser(sub):
+    sw = sub.add_parser("sweep", help="one scenario over a grid or a random sample of changed values")
+    _scenario_arg(sw, "one of the scenario's variants (default: its own)")
+    sw.add_argument("--vary", action="append", default=[], metavar="PATH=LO:HI:N",
+                    help="a grid axis over a key path (initial.q.theta1=-1:1:21); the axes' product is run")
+    sw.add_argument("--sample", action="append", default=[], metavar="PATH=LO:HI",
+                    help="a sampled axis: --samples N uniform points (depending on --seed alone)")
+    # (options left out take the file's [sweep] table, else lyapmj.sweep.Spec's defaults)
+    sw.add_argument("--samples", type=int, default=None, help="points of the sample (with --sample)")
+    sw.add_argument("--seed", type=int, default=None, help="the sample's seed (default 0)")
+    sw.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
+    sw.add_argument("--engine", choices=["kinematic", "physics", "both"], default=None,
+                    help="(default physics; the file's [sweep] table may say otherwise)")
+    _run_options(sw, out_help="output folder (default: results/sweeps/SCENARIO-VARIANT)",
+                 figures_help="write the maps, shares and report.md, report.html (default: yes)")
+    _jobs_option(sw, "worker processes")
+    sw.add_argument("--chunk-size", type=_count, default=None, help="runs per chunk file (default 16)")
+    sw.add_argument("--resume", action="store_true", help="finish an interrupted sweep in the same --out")
+    sw.add_argument("--batch", action="store_true",
+                    help="step each chunk's physics runs together in mujoco.batch.Batch (the same table)")
+    sw.add_argument("--dask", default=None, metavar="ADDRESS",
+                    help="send the chunks to a dask.distributed scheduler (tcp://host:8786) instead of --jobs")
+
+
+def _falsify_parser(sub):
+    f = sub.add_parser("falsify", help="the smallest change along an axis under which a claim fails")
+    _scenario_arg(f, "one of the scenario's variants (default: its own)")
+    f.add_argument("--claim", required=True, metavar="VERDICT", help="the verdict to break (contact_free, ...)")
+    f.add_argument("--vary", action="append", default=[], metavar="PATH=LO:HI",
+                   help="the axis searched, from LO (where the claim holds) towards HI; one axis")
+    f.add_argument("--budget", type=_count, default=12, help="runs at most (default 12)")
+    f.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
+    f.add_argument("--engine", choices=["kinematic", "physics"], default="physics")
+    _run_options(f, out_help="output folder (default: results/falsify/SCENARIO-VARIANT-CLAIM)",
+                 figures_help="(no figures yet)")
+
+
 def _parser():
     p = _Parser(prog="lyapmj", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
@@ -151,27 +188,8 @@ def _parser():
     v.add_argument("--standalone", action="store_true",
                    help="report.html as one file, figures and videos inside it (default: linked beside it)")
 
-    sw = sub.add_parser("sweep", help="one scenario over a grid or a random sample of changed values")
-    _scenario_arg(sw, "one of the scenario's variants (default: its own)")
-    sw.add_argument("--vary", action="append", default=[], metavar="PATH=LO:HI:N",
-                    help="a grid axis over a key path (initial.q.theta1=-1:1:21); the axes' product is run")
-    sw.add_argument("--sample", action="append", default=[], metavar="PATH=LO:HI",
-                    help="a sampled axis: --samples N uniform points (depending on --seed alone)")
-    # (options left out take the file's [sweep] table, else lyapmj.sweep.Spec's defaults)
-    sw.add_argument("--samples", type=int, default=None, help="points of the sample (with --sample)")
-    sw.add_argument("--seed", type=int, default=None, help="the sample's seed (default 0)")
-    sw.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
-    sw.add_argument("--engine", choices=["kinematic", "physics", "both"], default=None,
-                    help="(default physics; the file's [sweep] table may say otherwise)")
-    _run_options(sw, out_help="output folder (default: results/sweeps/SCENARIO-VARIANT)",
-                 figures_help="write the maps, shares and report.md, report.html (default: yes)")
-    _jobs_option(sw, "worker processes")
-    sw.add_argument("--chunk-size", type=_count, default=None, help="runs per chunk file (default 16)")
-    sw.add_argument("--resume", action="store_true", help="finish an interrupted sweep in the same --out")
-    sw.add_argument("--batch", action="store_true",
-                    help="step each chunk's physics runs together in mujoco.batch.Batch (the same table)")
-    sw.add_argument("--dask", default=None, metavar="ADDRESS",
-                    help="send the chunks to a dask.distributed scheduler (tcp://host:8786) instead of --jobs")
+    _sweep_parser(sub)
+    _falsify_parser(sub)
 
     w = sub.add_parser("view", help="dm_control's interactive viewer with the controller running (needs a display)")
     _scenario_arg(w, "one of the scenario's variants")
@@ -280,6 +298,28 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_falsify(args) -> int:
+    from . import falsify
+    if len(args.vary) != 1:
+        raise UsageError("falsify: give exactly one --vary PATH=LO:HI (several axes: not yet)")
+    if args.scenario.endswith(".toml"):
+        args.scenario = str(Path(args.scenario).resolve())
+    search = falsify.Search(args.scenario, args.variant, args.claim, falsify.parse_axis(args.vary[0]),
+                            engine=args.engine, duration=args.duration, budget=args.budget,
+                            fixed=dict(parse_assignment(a) for a in args.set))
+    search.check()
+    s = load(args.scenario, args.variant, changes=search.fixed)
+    out = Path(args.out or Path("results") / "falsify" / f"{s.name}-{s.variant}-{args.claim}")
+    outdir.check(out, "falsify")
+    _say_if_compiling()
+    with outdir.lock(out):
+        res = falsify.run(search)
+        falsify.write(search, res, out)
+    print(falsify.sentence(res))
+    print(f"wrote {out}")
+    return 0
+
+
 def cmd_validate(args) -> int:
     from . import experiment, report
     out = Path(args.out or "results")
@@ -301,7 +341,7 @@ def cmd_validate(args) -> int:
     return 0
 
 
-COMMANDS = {"list": cmd_list, "show": cmd_show, "view": cmd_view, "run": cmd_run, "sweep": cmd_sweep,
+COMMANDS = {"list": cmd_list, "show": cmd_show, "view": cmd_view, "run": cmd_run, "sweep": cmd_sweep, "falsify": cmd_falsify,
             "validate": cmd_validate}
 
 

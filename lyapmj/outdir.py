@@ -51,9 +51,11 @@ def _run_of(m: dict) -> str:
 
 def holds(out: Path) -> tuple[str, str] | None:
     """What lyapmj results ``out`` holds: ("run", its key), ("validate", ""),
-    ("sweep", ""), or None (nothing of lyapmj's)."""
+    ("sweep", ""), ("falsify", ""), or None (nothing of lyapmj's)."""
     if (out / "sweep.json").is_file():
         return "sweep", ""
+    if (out / "falsify.json").is_file():
+        return "falsify", ""
     if (out / "report.json").is_file():
         return "validate", ""
     for e in ENGINES:
@@ -66,7 +68,7 @@ def holds(out: Path) -> tuple[str, str] | None:
     return None
 
 
-WHAT = {"sweep": "a sweep", "validate": "a validation report"}
+WHAT = {"sweep": "a sweep", "validate": "a validation report", "falsify": "a falsification"}
 
 
 def check(out: Path, kind: str, key: str = ""):

@@ -1,0 +1,100 @@
+"""The falsifier (lyapmj falsify): it brackets the boundary of a claim along
+an axis as bisection does, its counterexample replays to the same failure,
+and a bad request is one line, status 2, nothing written."""
+
+import json
+
+import pyarrow.parquet as pq
+import pytest
+from helpers import lyapmj
+
+from lyapmj import falsify
+
+KICK = 'disturbance=[{on = "action", shape = "impulse", coords = ["v"], amplitude = 0, start = 1.0, duration = 0.1}]'
+
+
+def _search(threshold, lo=0.0, hi=1.0, budget=12, path="gains.alpha.theta1_dot"):
+    """A search whose claim holds exactly below ``threshold`` (no run)."""
+    s = falsify.Search("arm-wall", None, "contact_free", falsify.parse_axis(f"{path}={lo}:{hi}"), budget=budget)
+
+    def judge(search, spec, x, history):
+        holds = bool(x < threshold) if lo <= hi else bool(x > threshold)
+        history.append({"run": len(history), "value": x, "holds": holds})
+        return holds
+    return s, judge
+
+
+@pytest.mark.parametrize("threshold", [0.013, 0.37, 0.5, 0.9871])
+def test_the_search_brackets_the_boundary_within_its_budget(monkeypatch, threshold):
+    s, judge = _search(threshold)
+    monkeypatch.setattr(falsify, "_judge", judge)
+    res = falsify.run(s)
+    assert res["found"] and res["runs"] <= s.budget
+    assert res["holds_up_to"] < threshold <= res["fails_at"]
+    # LO, HI, a scan of (budget - 2) // 3 points, then halving: the bracket shrinks as bisection does
+    scan = (s.budget - 2) // 3
+    assert res["fails_at"] - res["holds_up_to"] <= (1 / (scan + 1)) / 2 ** (s.budget - 2 - scan) * (1 + 1e-9)
+
+
+def test_the_search_goes_towards_negative_values_and_says_where_none_is_found(monkeypatch):
+    s, judge = _search(-0.6, lo=0.0, hi=-1.0)
+    monkeypatch.setattr(falsify, "_judge", judge)
+    res = falsify.run(s)
+    assert res["fails_at"] <= -0.6 < res["holds_up_to"]
+    s, judge = _search(2.0)
+    monkeypatch.setattr(falsify, "_judge", judge)
+    res = falsify.run(s)
+    assert not res["found"] and res["runs"] == 2 and "up to 1, the largest value tried" in falsify.sentence(res)
+
+
+def test_a_claim_that_fails_at_lo_is_its_own_counterexample(monkeypatch):
+    s, judge = _search(-1.0)
+    monkeypatch.setattr(falsify, "_judge", judge)
+    res = falsify.run(s)
+    assert res["found"] and res["holds_up_to"] is None and res["fails_at"] == 0.0 and res["runs"] == 1
+
+
+def test_a_falsification_finds_a_kick_that_breaks_reaching_and_its_file_replays_it(tmp_path):
+    out = tmp_path / "f"
+    r = lyapmj("falsify", "carlike-1", "--claim", "reaches_target", "--set", KICK, "--vary",
+               "disturbance[0].amplitude=0:100000", "--duration", "6", "--budget", "9", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    res = json.loads((out / "falsify.json").read_text())
+    hist = pq.read_table(out / "history.parquet").to_pylist()
+    assert res["found"] and len(hist) == res["runs"] <= 9
+    assert {h["value"]: h["holds"] for h in hist}[res["holds_up_to"]] is True
+    assert {h["value"]: h["holds"] for h in hist}[res["fails_at"]] is False
+    assert "breaks it" in r.stdout and (out / "report.md").read_text().count("| ") >= len(hist)
+    rerun = lyapmj("run", str(out / "counterexample.toml"), "--engine", "physics", "--no-figures", "--out",
+                   str(tmp_path / "replay"))
+    assert rerun.returncode == 0, rerun.stderr
+    m = json.loads((tmp_path / "replay" / "physics" / "metrics.json").read_text())
+    assert m["verdicts"]["reaches_target"]["ok"] is False
+    assert m["final_error"] == [h for h in hist if h["value"] == res["fails_at"]][0]["final_error"]
+
+
+def test_a_whole_axis_is_searched_in_whole_steps(monkeypatch):
+    s = falsify.Search("arm-wall", None, "contact_free", falsify.parse_axis("physics.act_delay=0:40"), budget=20)
+
+    def judge(search, spec, x, history):
+        assert x == int(x)
+        history.append({"run": len(history), "value": x, "holds": x < 13})
+        return x < 13
+    monkeypatch.setattr(falsify, "_judge", judge)
+    res = falsify.run(s)
+    assert (res["holds_up_to"], res["fails_at"]) == (12, 13)
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--claim", "survives", "--vary", "gains.alpha.theta1_dot=1:100"], "--claim: 'survives' is not a verdict"),
+    (["--claim", "contact_free", "--vary", "gains.alpha.omega=1:100"], "gains.alpha.omega"),
+    (["--claim", "contact_free", "--vary", "gains.alpha.theta1_dot=1:100", "--vary", "initial.q.theta1=0:1"],
+     "give exactly one --vary"),
+    (["--claim", "contact_free", "--vary", "gains.alpha.theta1_dot=1:100", "--budget", "2"], "--budget: at least 3"),
+    (["--claim", "contact_free", "--vary", "gains.alpha.theta1_dot=1"], "expected PATH=LO:HI"),
+])
+def test_a_bad_falsification_is_one_line_and_writes_nothing(tmp_path, args, says):
+    r = lyapmj("falsify", "arm-wall", *args, "--out", str(tmp_path / "f"))
+    assert r.returncode == 2 and says in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not (tmp_path / "f").exists()
+
