@@ -299,6 +299,19 @@ BAD_VALUES = [
     (["run", "arm-wall", "--set", "physics.servo_kv=0"], "physics.servo_kv: must be > 0, got 0"),
     (["run", "arm-wall", "--set", "physics.noise_seed=1.5"], "physics.noise_seed: must be a whole number >= 0, got 1.5"),
     (["run", "arm-wall", "--set", "physics.noise_seed=-1"], "physics.noise_seed: must be a whole number >= 0, got -1"),
+    (["run", "arm-wall", "--set", "physics.obs_delay=-2"], "physics.obs_delay: must be a whole number >= 0, got -2"),
+    (["run", "arm-wall", "--set", 'disturbance=[{on = "gravity", shape = "step", amplitude = 1}]'],
+     "disturbance[0].on: must be one of 'observation', 'action', 'force', 'push', got 'gravity'"),
+    (["run", "arm-wall", "--set", 'disturbance=[{on = "push", shape = "kick", body = "link3"}]'],
+     "disturbance[0].shape: must be one of"),
+    (["run", "arm-wall", "--set", 'disturbance=[{on = "push", shape = "step", body = "link9"}]'],
+     "disturbance[0].body: no body 'link9'"),
+    (["run", "arm-wall", "--set", 'disturbance=[{on = "force", shape = "step", amplitude = 1, coords = ["x"]}]'],
+     "disturbance[0].coords: 'x' is not one of"),
+    (["run", "arm-wall", "--set",
+      'disturbance=[{on = "action", shape = "impulse", amplitude = 1, duration = -1}]'],
+     "disturbance[0].duration: must be > 0, got -1"),
+    (["falsify", "arm-wall", "--claim", "contact_free", "--vary", "physics.colour=0:1"], "physics.colour"),
 ]
 
 
