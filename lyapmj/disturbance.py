@@ -30,7 +30,10 @@ not given). ``on``:
   centre of mass where not given); ``every``: repeated with this period from
   its start; ``random_start = [lo, hi]``: the start drawn from the seed.
 
-Forces and pushes exist only in physics: the kinematic reference has no masses.
+Forces and pushes exist only in physics: the kinematic reference has no
+masses. The reference applies the observation and action disturbances, the
+same rows held over the same physics steps, where its velocities are plain v
+(lyapmj.kinematic.integrate's ``signals``).
 """
 
 from __future__ import annotations

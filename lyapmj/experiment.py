@@ -61,7 +61,11 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
         raise ArgumentError("duration", f"must be finite and > 0, got {T}")
     scene = scene if scene is not None and scene.scenario is s else physics.Scene(s)
     trajs, out = {}, {}
-    ref = kinematic.integrate(s.controller, s.q0, s.v0, T) if drift or "kinematic" in engines else None
+    # the reference meets the run's observation and action disturbances, sampled on physics's steps
+    dt = scene.model.opt.timestep
+    sig = physics.signals_of(scene, int(round(T / dt))) if s.disturbances else None
+    ref = kinematic.integrate(s.controller, s.q0, s.v0, T, signals=sig, dt=dt) \
+        if drift or "kinematic" in engines else None
     if "kinematic" in engines:
         trajs["kinematic"] = ref
     if "physics" in engines:
@@ -76,7 +80,8 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     if "kinematic" in out:
         # a verdict that hangs on the reference gets a second, independent integration
         m = out["kinematic"]
-        why = kinematic.needs_check(ref, T, m["final_error"], s.tolerance)
+        # (LSODA integrates the undisturbed flow: no second opinion of a disturbed reference)
+        why = kinematic.needs_check(ref, T, m["final_error"], s.tolerance) if ref.disturbed is None else None
         metrics.with_reference_check(m, metrics.reference_check(
             s, ref, m, kinematic.second_opinion(s.controller, s.q0, s.v0, T, times=ref.t), why) if why else None)
     # whether anything could reach the target: a fact of the scenario, not of an engine

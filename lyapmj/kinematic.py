@@ -148,7 +148,12 @@ def _norm(e, y0, y1, rtol, atol):
 
 # The driver's records. The right-hand side: the tables, their sizes and
 # offsets, the scratch of ``core.rhs`` and how each velocity is integrated.
-Rhs = namedtuple("Rhs", "F I t wk mode")
+Rhs = namedtuple("Rhs", "F I t wk mode dist")
+# the disturbances the reference applies (lyapmj.disturbance.Signals' observation
+# and action rows, piecewise constant over physics steps of dt): the steps
+# where a row changes (``breaks``), the interval in force (``at``) and its rows
+# (``shift`` on z, ``act`` on u), and scratch for u at the state as seen
+Dist = namedtuple("Dist", "on dt obs act_rows breaks at shift act z2 dz2 u2 W2")
 # the run's bounds: its end, the tolerances, the step's range, the most steps
 Tol = namedtuple("Tol", "duration rtol atol h_max h_min max_steps")
 # a step's end as an attempt left it: y, f(y), u and W there
@@ -169,11 +174,54 @@ CARRIED = np.dtype([
 def _eval(rhs, z, dz, u, W):
     """f at z; returns (V, why) with why OK, DOMAIN or NONFINITE."""
     V, finite, inside = core.rhs(rhs.F, rhs.I, rhs.t, rhs.mode, z, dz, u, W, rhs.wk)
+    if rhs.dist.on:
+        finite = _disturbed(rhs, z, dz, u) and finite
     if not inside:
         return V, DOMAIN
     if not finite:
         return V, NONFINITE
     return V, OK
+
+
+@njit(cache=True, error_model="numpy")
+def _disturbed(rhs, z, dz, u):
+    """The interval's disturbances over f at z (the margins and V stay the true
+    state's): u computed at the state as seen (z + shift), then the action's
+    row added, as the accelerations dz/dt of the velocities (plain v: the
+    sign-keeping coordinates take no disturbance). Returns whether u is finite."""
+    d, nq = rhs.dist, rhs.t.nq
+    if len(d.obs):
+        for i in range(len(z)):
+            d.z2[i] = z[i] + d.shift[i]
+        core.rhs(rhs.F, rhs.I, rhs.t, rhs.mode, d.z2, d.dz2, d.u2, d.W2, rhs.wk)
+        u[:] = d.u2
+    ok = True
+    for c in range(len(u)):
+        if len(d.act_rows):
+            u[c] += d.act[c]
+        dz[nq + c] = u[c]
+        ok = ok and math.isfinite(u[c])
+    return ok
+
+
+@njit(cache=True, error_model="numpy")
+def _interval(rhs, c, y, fy):
+    """Where the run enters another interval of its disturbances: their rows
+    set, and f(y) evaluated again under them (the last step's f was the last
+    interval's). Returns the time the interval ends (inf: the rows do not
+    change again), which no step crosses."""
+    d = rhs.dist
+    g = int(math.floor(c.time / d.dt + 1e-6))
+    if g != d.at[0]:
+        d.at[0] = g
+        if len(d.obs):
+            d.shift[:] = d.obs[min(g, len(d.obs) - 1)]
+        if len(d.act_rows):
+            d.act[:] = d.act_rows[min(g, len(d.act_rows) - 1)]
+        _eval(rhs, y, fy, np.empty(rhs.t.nv), np.empty(rhs.t.m))
+        c.evaluations += 1
+    j = np.searchsorted(d.breaks, g, side="right")
+    return d.breaks[j] * d.dt if j < len(d.breaks) else np.inf
 
 
 @njit(cache=True, error_model="numpy")
@@ -424,13 +472,14 @@ def _stop(c, k, tol, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _drive(F, I, mode, carried, y, fy, tol, out):
+def _drive(F, I, mode, dist, carried, y, fy, tol, out):
     """Integrate from y (f(y) in fy), as ``carried`` says where the run is,
-    until the end, a failure, or full buffers ``out``; returns (status,
-    samples written)."""
+    under the disturbances ``dist``, until the end, a failure, or full buffers
+    ``out``; returns (status, samples written)."""
     t = core.unpack(I)
     n, c = len(y), carried[0]
-    rhs = Rhs(F, I, t, core.work(t), mode)
+    rhs = Rhs(F, I, t, core.work(t), mode, dist)
+    dist.at[0] = -1
     trial = Trial(np.empty(n), np.empty(n), np.empty(t.nv), np.empty(t.m))
     J, scratch = np.empty((n, n)), (np.empty((7, n)), np.empty(n), np.empty(n))
     W0 = np.empty(t.m)
@@ -442,6 +491,8 @@ def _drive(F, I, mode, carried, y, fy, tol, out):
         if status != RUNNING:
             return status, k
         c.h = min(c.h, tol.duration - c.time)
+        if dist.on:
+            c.h = max(min(c.h, _interval(rhs, c, y, fy) - c.time), 1e-15)
         h = c.h
         if c.method == 1 and not have_J:
             core.rhs_jacobian(F, I, t, mode, y, J)
@@ -488,24 +539,30 @@ def to_state(mode, v):
 # ------------------------------------------------------------ the driver ----
 
 def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01, h_min=H_MIN,
-              max_steps=MAX_STEPS):
+              max_steps=MAX_STEPS, signals=None, dt=None):
     """Integrate from (q0, v0) for ``duration``; returns a Trajectory.
 
     ``h_max`` also bounds the spacing of the recorded samples. More than
     ``max_steps`` accepted steps end the run with a verdict (the system is too
     stiff to integrate in reasonable time), not with hours of computing.
+    ``signals``: the run's disturbances (lyapmj.disturbance.Signals, rows per
+    physics step of ``dt``): the observation's and the action's are applied,
+    piecewise constant over those steps, where the velocities are plain v
+    (not for K = sum |v_j|, whose sign-keeping coordinates take none).
     """
     q0, v0 = np.asarray(q0, float), np.asarray(v0, float)
     tab, names = controller.tables, controller.potential.names
     mode = sign_modes(controller, v0)
     y = np.concatenate([q0, to_state(mode, v0)])
-    first, left, diverged = _first_sample(tab, mode, y, names)
+    dist = _dist(tab, mode, signals, dt)
+    first, left, diverged = _first_sample(tab, mode, y, names, dist)
     carried = np.zeros(1, CARRIED)
     c = carried[0]
     c["h"], c["last_fail"] = min(h_max, 1e-3), OK
     status, samples = RUNNING, [first]
     if left is None and diverged is None:
-        status = _run_on(tab, mode, carried, y, Tol(float(duration), rtol, atol, h_max, h_min, max_steps), samples)
+        status = _run_on(tab, (mode, dist), carried, y, Tol(float(duration), rtol, atol, h_max, h_min, max_steps),
+                         samples)
         if status == TOO_MANY:
             diverged = {"time": float(c["time"]), "reason": f"the reference needed more than {max_steps} steps "
                                                            f"(step {c['h']:.3g}): too stiff to integrate"}
@@ -515,15 +572,39 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
         left, diverged = _verdict_fail(int(c["last_fail"]), int(c["last_term"]), names, t[-1], Wr[-1], Wr[0])
     nq = len(q0)
     return Trajectory(engine="kinematic", t=t, q=Y[:, :nq], v=core.velocities(mode, Y[:, nq:]), u=U, V=V, W=Wr,
-                      left_domain=left, diverged=diverged, integrator=_account(c, mode, rtol, atol))
+                      left_domain=left, diverged=diverged, integrator=_account(c, mode, rtol, atol),
+                      disturbed={"seeds": signals.seeds, "last_end": signals.last_end} if dist.on else None)
 
 
-def _first_sample(tab, mode, y, names):
+def applies(mode, signals) -> bool:
+    """Whether the reference applies these disturbances: an observation's or
+    an action's, on plain velocities."""
+    return signals is not None and (len(signals.obs) > 0 or len(signals.act) > 0) and not np.any(mode)
+
+
+def _dist(tab, mode, signals, dt):
+    """The driver's ``Dist`` for the signals (off where it applies none)."""
+    n, nv = int(tab.nq) + len(mode), len(mode)
+    on = applies(mode, signals)
+    obs = signals.obs if on else np.zeros((0, n))
+    act = signals.act if on else np.zeros((0, nv))
+    rows = [r for r in (obs, act) if len(r)]
+    changed = np.zeros(max((len(r) for r in rows), default=0), bool)
+    for r in rows:
+        changed[1:] |= np.any(r[1:] != r[:-1], axis=1)
+    return Dist(on, float(dt or 1.0), np.ascontiguousarray(obs, float), np.ascontiguousarray(act, float),
+                np.flatnonzero(changed).astype(np.int64), np.full(1, -1, np.int64), np.zeros(n), np.zeros(nv),
+                np.empty(n), np.empty(n), np.empty(nv), np.empty(int(tab.m)))
+
+
+def _first_sample(tab, mode, y, names, dist):
     """The sample at t = 0 (t, y, u, V, W, each with a leading axis of one), and
     the verdict where the run cannot start: outside D(V), or not finite."""
     u0, W0 = np.empty(len(mode)), np.empty(len(names))
     with np.errstate(all="ignore"):
         V0, finite, inside = core.rhs_one(tab.F, tab.I, mode, y, np.empty(len(y)), u0, W0, core.rhs_scratch(tab))
+        if dist.on:
+            finite = _at_start(tab.F, tab.I, mode, dist, y, u0) and finite
     first = (np.array([0.0]), y[None].copy(), u0[None], np.array([V0]), W0[None])
     if not inside:
         i = int(np.argmin(W0))
@@ -534,15 +615,16 @@ def _first_sample(tab, mode, y, names):
     return first, None, None
 
 
-def _run_on(tab, mode, carried, y, tol, samples):
+def _run_on(tab, how, carried, y, tol, samples):
     """The compiled driver, CHUNK samples at a time, until it stops; its samples
-    appended to ``samples``; its status."""
+    appended to ``samples``; its status. ``how``: (mode, dist)."""
+    mode, dist = how
     n, nv, m = len(y), len(mode), int(tab.m)
     fy = np.empty(n)
     while True:
         out = Out(np.empty(CHUNK), np.empty((CHUNK, n)), np.empty((CHUNK, nv)), np.empty(CHUNK), np.empty((CHUNK, m)))
         with np.errstate(all="ignore"):
-            status, k = _drive(tab.F, tab.I, mode, carried, y, fy, tol, out)
+            status, k = _drive(tab.F, tab.I, mode, dist, carried, y, fy, tol, out)
         samples.append(tuple(b[:k] for b in out))
         if status != FULL:
             return status
@@ -559,6 +641,20 @@ def _account(c, mode, rtol, atol) -> dict:
             "switches": int(c["switches"]), "rhs_evaluations": int(c["evaluations"]),
             "jacobians": int(c["jacobians"]),
             "coordinates": "v" if not mode.any() else "v_j = s_j exp(w_j): every rate keeps its sign"}
+
+
+@njit(cache=True, error_model="numpy")
+def _at_start(F, I, mode, dist, y, u):
+    """u at t = 0 under the disturbances' first rows; whether it is finite."""
+    t = core.unpack(I)
+    rhs = Rhs(F, I, t, core.work(t), mode, dist)
+    if len(dist.obs):
+        dist.shift[:] = dist.obs[0]
+    if len(dist.act_rows):
+        dist.act[:] = dist.act_rows[0]
+    dz, W = np.empty(len(y)), np.empty(t.m)
+    core.rhs(F, I, t, mode, y, dz, u, W, rhs.wk)
+    return _disturbed(rhs, y, dz, u)
 
 
 def _verdict_fail(why, term, names, t, W, W0):

@@ -81,11 +81,16 @@ def margin_headroom(traj, names):
 
 def disturbance_metrics(s, traj) -> dict:
     """What the run met: each disturbance with the seed its draws came from
-    (set it as the entry's ``seed`` to replay the run bit for bit), and when
-    the last ends; the reference applies none of them yet."""
+    (set it as the entry's ``seed`` to replay the run bit for bit), whether
+    this engine applied it (the reference: an observation's or an action's,
+    on plain velocities; forces and pushes need masses), and when the last
+    ends. ``applied``: every entry was."""
     seeds = traj.disturbed["seeds"] if traj.disturbed else [None] * len(s.disturbances)
-    return {"applied": traj.disturbed is not None,
-            "entries": [{"on": d.on, "shape": d.shape, "seed": seed} for d, seed in zip(s.disturbances, seeds)],
+    here = [traj.disturbed is not None and (traj.physics is not None or d.on in ("observation", "action"))
+            for d in s.disturbances]
+    return {"applied": all(here),
+            "entries": [{"on": d.on, "shape": d.shape, "seed": seed, "applied": a}
+                        for d, seed, a in zip(s.disturbances, seeds, here)],
             "last_end": traj.disturbed["last_end"] if traj.disturbed else None}
 
 

@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from lyapmj import core, disturbance, physics, scenario
+from lyapmj import core, disturbance, kinematic, physics, scenario
 from lyapmj.errors import ModelMapError, ScenarioError
 from lyapmj.physics import loop
 
@@ -211,8 +211,8 @@ def test_recovers_reads_the_error_after_the_last_disturbance_ends():
     v = ph["verdicts"]["recovers"]
     assert v["ok"] is True and v["value"] == max(ph["convergence_time"] - 3.1, 0.0) and v["value"] > 0
     assert ph["disturbances"]["last_end"] == 3.1 and ph["disturbances"]["applied"] is True
-    # the reference applies no disturbance: nothing to recover from there
-    assert back["kinematic"]["verdicts"]["recovers"]["ok"] is None
+    # the reference meets the same kick, and recovers from it too
+    assert back["kinematic"]["verdicts"]["recovers"]["ok"] is True
     late = _judged([kick | {"start": 7.85}], 8.0)["physics"]["verdicts"]["recovers"]
     assert late["ok"] is False and late["detail"].startswith("not back within the tolerance")
 
@@ -237,3 +237,60 @@ def test_a_sweep_varies_a_disturbance_that_set_gives(tmp_path):
     m = experiment.run(s, ("physics",), 0.2, search=False).metrics["physics"]
     assert rows[1]["final_error"] == m["final_error"] and rows[1]["time_end"] == m["time_end"]
     assert rows[0]["final_error"] != rows[1]["final_error"]
+
+
+# ------------------------------------------------------- the reference ----
+
+def _reference(entries, name="carlike-1", T=1.0):
+    s = _disturbed(entries, name=name)
+    scene = physics.Scene(s)
+    dt = scene.model.opt.timestep
+    sig = physics.signals_of(scene, int(round(T / dt)))
+    return s, kinematic.integrate(s.controller, s.q0, s.v0, T, signals=sig, dt=dt), dt
+
+
+def test_the_reference_applies_an_action_disturbance_to_the_u_it_integrates():
+    s, ref, dt = _reference([{"on": "action", "shape": "step", "amplitude": 0.7, "coords": ["v"], "start": 0.3}])
+    before, after = ref.t < 0.3 - 1e-9, ref.t > 0.3 + dt
+    law = _u_at(s, ref.q, ref.v)
+    np.testing.assert_allclose(ref.u[before], law[before], rtol=1e-12, atol=1e-12)
+    shifted = law[after].copy()
+    shifted[:, s.robot.velocities.index("v")] += 0.7
+    np.testing.assert_allclose(ref.u[after], shifted, rtol=1e-12, atol=1e-12)
+    assert ref.disturbed is not None and after.sum() > 10
+
+
+def test_the_reference_computes_u_at_the_state_as_seen():
+    s, ref, dt = _reference([{"on": "observation", "shape": "step", "amplitude": 0.05, "coords": ["theta1"],
+                              "start": 0.2}])
+    after = ref.t > 0.2 + dt
+    q = ref.q[after].copy()
+    q[:, s.robot.coords.index("theta1")] += 0.05
+    np.testing.assert_allclose(ref.u[after], _u_at(s, q, ref.v[after]), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(ref.W, s.potential.values(ref.q), rtol=1e-12, atol=1e-12)    # the true state's
+
+
+def test_the_reference_and_physics_meet_the_same_kick():
+    from lyapmj import experiment
+    kick = {"on": "action", "shape": "impulse", "amplitude": 50.0, "coords": ["v"], "duration": 0.1, "start": 0.5}
+    calm = experiment.run(_disturbed([], name="carlike-1"), duration=2.0, search=False).metrics
+    hit = experiment.run(_disturbed([kick], name="carlike-1"), duration=2.0, search=False).metrics
+    assert hit["kinematic"]["disturbances"]["applied"] and hit["physics"]["disturbances"]["applied"]
+    # the kick's effect on the error is the same in both engines
+    effect = {e: hit[e]["final_error"] - calm[e]["final_error"] for e in ("kinematic", "physics")}
+    assert abs(effect["kinematic"]) > 1e-3
+    assert abs(effect["physics"] - effect["kinematic"]) < 0.2 * abs(effect["kinematic"])
+
+
+def test_what_the_reference_cannot_apply_it_leaves_out_and_says_so():
+    from lyapmj import experiment
+    push = {"on": "push", "shape": "impulse", "body": "link3", "force": [50, 0, 0], "duration": 0.05, "start": 0.1}
+    noise = {"on": "observation", "shape": "white_noise", "amplitude": 1e-3}
+    for entries in ([push], [noise]):          # a push needs masses; arm-wall's |v| coordinates take no noise
+        s, ref, _ = _reference(entries, name="arm-wall", T=0.5)
+        plain = kinematic.integrate(s.controller, s.q0, s.v0, 0.5)
+        np.testing.assert_array_equal(ref.q, plain.q)
+        assert ref.disturbed is None
+    m = experiment.run(_disturbed([push], name="arm-wall"), duration=0.3, search=False).metrics
+    assert m["kinematic"]["disturbances"]["entries"][0]["applied"] is False
+    assert m["physics"]["disturbances"]["entries"][0]["applied"] is True
