@@ -170,6 +170,7 @@ class Signals:
     points: np.ndarray      # (pushes, 3) in the body's frame
     at_com: np.ndarray      # (pushes,) bool: no point given
     seeds: list             # each entry's seed, in order
+    dt: float               # the physics step the rows are sampled at
     last_end: float | None  # when the last disturbance ends (None: none, or one goes on for ever)
 
 
@@ -203,5 +204,5 @@ def signals(disturbances, n: int, dt: float, nq: int, nv: int, dofs, model_nv: i
     return Signals(obs=obs, act=act, qfrc=qfrc,
                    push=np.stack(pushes, axis=1) if pushes else np.zeros((n + 1, 0, 6)),
                    bodies=np.asarray(bodies, np.int64).reshape(-1), points=np.array(points, float).reshape(-1, 3),
-                   at_com=np.array(at_com, bool), seeds=ss,
+                   at_com=np.array(at_com, bool), seeds=ss, dt=float(dt),
                    last_end=None if not ends or None in ends else float(max(ends)))

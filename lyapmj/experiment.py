@@ -64,7 +64,7 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     # the reference meets the run's observation and action disturbances, sampled on physics's steps
     dt = scene.model.opt.timestep
     sig = physics.signals_of(scene, int(round(T / dt))) if s.disturbances else None
-    ref = kinematic.integrate(s.controller, s.q0, s.v0, T, signals=sig, dt=dt) \
+    ref = kinematic.integrate(s.controller, s.q0, s.v0, T, signals=sig) \
         if drift or "kinematic" in engines else None
     if "kinematic" in engines:
         trajs["kinematic"] = ref

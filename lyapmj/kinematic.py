@@ -539,22 +539,22 @@ def to_state(mode, v):
 # ------------------------------------------------------------ the driver ----
 
 def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01, h_min=H_MIN,
-              max_steps=MAX_STEPS, signals=None, dt=None):
+              max_steps=MAX_STEPS, signals=None):
     """Integrate from (q0, v0) for ``duration``; returns a Trajectory.
 
     ``h_max`` also bounds the spacing of the recorded samples. More than
     ``max_steps`` accepted steps end the run with a verdict (the system is too
     stiff to integrate in reasonable time), not with hours of computing.
     ``signals``: the run's disturbances (lyapmj.disturbance.Signals, rows per
-    physics step of ``dt``): the observation's and the action's are applied,
-    piecewise constant over those steps, where the velocities are plain v
-    (not for K = sum |v_j|, whose sign-keeping coordinates take none).
+    physics step): the observation's and the action's are applied, piecewise
+    constant over those steps, where the velocities are plain v (not for
+    K = ``sum |v_j|``, whose sign-keeping coordinates take none).
     """
     q0, v0 = np.asarray(q0, float), np.asarray(v0, float)
     tab, names = controller.tables, controller.potential.names
     mode = sign_modes(controller, v0)
     y = np.concatenate([q0, to_state(mode, v0)])
-    dist = _dist(tab, mode, signals, dt)
+    dist = _dist(tab, mode, signals)
     first, left, diverged = _first_sample(tab, mode, y, names, dist)
     carried = np.zeros(1, CARRIED)
     c = carried[0]
@@ -582,7 +582,7 @@ def applies(mode, signals) -> bool:
     return signals is not None and (len(signals.obs) > 0 or len(signals.act) > 0) and not np.any(mode)
 
 
-def _dist(tab, mode, signals, dt):
+def _dist(tab, mode, signals):
     """The driver's ``Dist`` for the signals (off where it applies none)."""
     n, nv = int(tab.nq) + len(mode), len(mode)
     on = applies(mode, signals)
@@ -592,7 +592,7 @@ def _dist(tab, mode, signals, dt):
     changed = np.zeros(max((len(r) for r in rows), default=0), bool)
     for r in rows:
         changed[1:] |= np.any(r[1:] != r[:-1], axis=1)
-    return Dist(on, float(dt or 1.0), np.ascontiguousarray(obs, float), np.ascontiguousarray(act, float),
+    return Dist(on, float(signals.dt) if on else 1.0, np.ascontiguousarray(obs, float), np.ascontiguousarray(act, float),
                 np.flatnonzero(changed).astype(np.int64), np.full(1, -1, np.int64), np.zeros(n), np.zeros(nv),
                 np.empty(n), np.empty(n), np.empty(nv), np.empty(int(tab.m)))
 

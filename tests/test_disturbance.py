@@ -246,7 +246,7 @@ def _reference(entries, name="carlike-1", T=1.0):
     scene = physics.Scene(s)
     dt = scene.model.opt.timestep
     sig = physics.signals_of(scene, int(round(T / dt)))
-    return s, kinematic.integrate(s.controller, s.q0, s.v0, T, signals=sig, dt=dt), dt
+    return s, kinematic.integrate(s.controller, s.q0, s.v0, T, signals=sig), dt
 
 
 def test_the_reference_applies_an_action_disturbance_to_the_u_it_integrates():
