@@ -1,0 +1,114 @@
+"""How far each claim that holds in physics survives what a real robot meets:
+for every thesis scenario, one falsification (lyapmj.falsify) per claim and
+per axis. The axes:
+
+* ``push``: a push along x on the end effector's body, 0.05 long at a
+  quarter of the run, from 0 to ``PUSH_MAX``;
+* ``obs_delay``: the controller reads q and v this many physics steps late,
+  from 0 to ``DELAY_MAX``;
+* ``obs_noise``: white noise of this standard deviation per physics step on
+  every q and v the controller reads, from 0 to ``NOISE_MAX``.
+
+``study`` writes each search's folder, ``robustness.json`` and
+``robustness.md`` (the smallest break found per claim and axis, linked to its
+counterexample).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from . import falsify, physics
+from .experiment import write_atomic
+from .scenario import builtin_names, load
+
+PUSH_MAX = 1000.0      # N: beyond what the arms' servos are built for
+DELAY_MAX = 200        # physics steps
+NOISE_MAX = 0.1        # per step, in the coordinates' own units
+AXES = ("push", "obs_delay", "obs_noise")
+# the claims a falsification may break: those judged of a physics run as a whole
+CLAIMS = ("completed", "reaches_target", "V_non_increasing", "contact_free", "keeps_intended_contact",
+          "holds_object", "no_side_slip", "stays_upright")
+
+
+def _end_effector_body(scene) -> str:
+    s = scene.scenario
+    site = scene.sites[s.robot.point_names.index(s.controlled_point)]
+    return scene.model.body(int(scene.model.site_bodyid[site])).name
+
+
+def axis(name: str, scene, duration: float):
+    """(the values set over the scenario, the axis PATH=LO:HI) of one robustness axis."""
+    if name == "push":
+        push = {"on": "push", "shape": "impulse", "body": _end_effector_body(scene), "force": [0.0, 0.0, 0.0],
+                "start": duration / 4, "duration": 0.05}
+        return {"disturbance": [push]}, f"disturbance[0].force[0]=0:{PUSH_MAX:g}"
+    if name == "obs_delay":
+        return {}, f"physics.obs_delay=0:{DELAY_MAX}"
+    if name == "obs_noise":
+        return ({"disturbance": [{"on": "observation", "shape": "white_noise", "amplitude": 0.0}]},
+                f"disturbance[0].amplitude=0:{NOISE_MAX:g}")
+    raise ValueError(f"no robustness axis {name!r}")
+
+
+def claims_that_hold(name: str, variant: str | None, duration: float) -> list[str]:
+    """The claims that hold of the scenario's undisturbed physics run."""
+    from . import experiment
+    m = experiment.run(load(name, variant), ("physics",), duration, search=False, drift=False).metrics["physics"]
+    return [c for c in CLAIMS if m["verdicts"][c]["ok"] is True]
+
+
+def study(out: Path, names=None, axes=AXES, budget: int = 8, duration: float | None = None) -> dict:
+    """Every thesis scenario (``names``: some), every claim that holds, every axis."""
+    out = Path(out)
+    rows = []
+    for name in names or builtin_names():
+        s = load(name)
+        T = s.duration if duration is None else duration
+        scene = physics.Scene(s)
+        for claim in claims_that_hold(name, None, T):
+            for ax in axes:
+                rows.append(_one(out, s, scene, claim, ax, budget, T))
+    write_atomic(out / "robustness.json", json.dumps(rows, indent=2) + "\n")
+    write_atomic(out / "robustness.md", table(rows))
+    return {"rows": rows}
+
+
+def _one(out, s, scene, claim, ax, budget, T) -> dict:
+    fixed, text = axis(ax, scene, T)
+    search = falsify.Search(s.name, None, claim, falsify.parse_axis(text), duration=T, fixed=fixed, budget=budget)
+    res = falsify.run(search)
+    where = out / s.name / f"{claim}-{ax}"
+    falsify.write(search, res, where)
+    return {"scenario": s.name, "variant": s.variant, "claim": claim, "axis": ax, "path": search.axis.path,
+            "found": res["found"], "holds_up_to": res["holds_up_to"], "fails_at": res["fails_at"],
+            "hi": search.axis.hi, "runs": res["runs"], "folder": str(where.relative_to(out)),
+            "sentence": falsify.sentence(res)}
+
+
+def table(rows) -> str:
+    """The robustness table: per scenario and claim, the smallest break found on each axis."""
+    axes = list(dict.fromkeys(r["axis"] for r in rows))
+    lines = ["# Robustness of the thesis's claims in physics", "",
+             "Per claim that holds in a scenario's undisturbed physics run, the smallest change found on each "
+             "axis that breaks it (lyapmj falsify: LO, HI, a scan, then bisection), linked to its "
+             "counterexample; \"holds to HI\" where none was found.", "",
+             "| scenario | claim | " + " | ".join(axes) + " |", "|---|---|" + "---|" * len(axes)]
+    keys = list(dict.fromkeys((r["scenario"], r["claim"]) for r in rows))
+    for sc, claim in keys:
+        cells = []
+        for ax in axes:
+            r = next((r for r in rows if (r["scenario"], r["claim"], r["axis"]) == (sc, claim, ax)), None)
+            cells.append("—" if r is None else _cell(r))
+        lines.append(f"| {sc} | {claim} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _cell(r) -> str:
+    if not r["found"]:
+        return f"holds to {r['hi']:g} ({r['runs']} runs)"
+    if r["holds_up_to"] is None:
+        return f"[fails at 0]({r['folder']}/counterexample.toml)"
+    return (f"holds to {r['holds_up_to']:g}, [breaks at {r['fails_at']:g}]({r['folder']}/counterexample.toml) "
+            f"({r['runs']} runs)")
