@@ -154,6 +154,7 @@ def _falsify_parser(sub):
     f.add_argument("--budget", type=_count, default=12, help="runs at most (default 12)")
     f.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
     f.add_argument("--engine", choices=["kinematic", "physics"], default="physics")
+    _jobs_option(f, "processes for the scan (the result is the same for any)")
     _run_options(f, out_help="output folder (default: results/falsify/SCENARIO-VARIANT-CLAIM)",
                  figures_help="(no figures yet)")
 
@@ -305,7 +306,7 @@ def cmd_falsify(args) -> int:
     if args.scenario.endswith(".toml"):
         args.scenario = str(Path(args.scenario).resolve())
     search = falsify.Search(args.scenario, args.variant, args.claim, falsify.parse_axis(args.vary[0]),
-                            engine=args.engine, duration=args.duration, budget=args.budget,
+                            engine=args.engine, duration=args.duration, budget=args.budget, jobs=args.jobs,
                             fixed=dict(parse_assignment(a) for a in args.set))
     search.check()
     s = load(args.scenario, args.variant, changes=search.fixed)

@@ -8,9 +8,10 @@ as ``|x - LO|`` on that axis. The search:
 1. judges LO (the claim must hold there: else LO itself is the counterexample)
    and HI (where the claim holds at HI too, none is found and HI is the largest
    change tried);
-2. scans a third of the budget's runs evenly over (LO, HI) and keeps the first
-   that fails, so that a failure nearer LO than a later boundary is not missed
-   between two scanned points only when it is narrower than the scan's step;
+2. scans a third of the budget's runs evenly over (LO, HI) (all of them, in
+   ``jobs`` processes) and keeps the first that fails, so that a failure
+   nearer LO than a later boundary is missed only where it is narrower than
+   the scan's step;
 3. bisects between the last value that held and the first that failed.
 
 Every run is a sweep's point (``sweep.run_point``): the same scenario, the
@@ -44,6 +45,7 @@ class Search:
     duration: float | None = None
     fixed: dict = field(default_factory=dict)
     budget: int = 12
+    jobs: int = 1                       # processes for the scan (the result is the same for any)
 
     def check(self):
         if self.claim not in VERDICTS:
@@ -77,13 +79,30 @@ def parse_axis(text: str):
     return replace(a, lo=a.hi, hi=a.lo)
 
 
-def _judge(search: Search, spec, x, history) -> bool | None:
-    """The claim's verdict at x on the axis (True, False or None), its row kept in ``history``."""
+def _row(search: Search, spec, i, x) -> dict:
+    """Run i, at x on the axis: its sweep row, with the value and whether the claim held."""
     from . import sweep
     changes = dict(search.fixed) | {search.axis.path: spec.vary[0].value(x)}
-    row = sweep.run_point(spec, len(history), changes)[0]
-    history.append(row | {"value": float(spec.vary[0].value(x)), "holds": row.get(search.claim)})
-    return row.get(search.claim)
+    row = sweep.run_point(spec, i, changes)[0]
+    return row | {"value": float(spec.vary[0].value(x)), "holds": row.get(search.claim)}
+
+
+def _judge(search: Search, spec, x, history) -> bool | None:
+    """The claim's verdict at x on the axis (True, False or None), its row kept in ``history``."""
+    history.append(_row(search, spec, len(history), x))
+    return history[-1]["holds"]
+
+
+def _scan(search: Search, spec, xs, history) -> list:
+    """The verdicts at every x of the scan, in order, in ``search.jobs`` processes."""
+    if search.jobs <= 1 or len(xs) <= 1:
+        return [_judge(search, spec, x, history) for x in xs]
+    from concurrent.futures import ProcessPoolExecutor
+    with ProcessPoolExecutor(max_workers=min(search.jobs, len(xs))) as pool:
+        rows = list(pool.map(_row, [search] * len(xs), [spec] * len(xs), range(len(history), len(history) + len(xs)),
+                             xs))
+    history.extend(rows)
+    return [r["holds"] for r in rows]
 
 
 def run(search: Search) -> dict:
@@ -98,13 +117,10 @@ def run(search: Search) -> dict:
     if _judge(search, spec, hi, history) is not False:
         return _result(search, history, hi, None)
     good, bad = lo, hi
-    scan = max(1, (search.budget - 2) // 3)
-    for x in np.linspace(lo, hi, scan + 2)[1:-1]:
-        if whole:
-            x = float(round(x))
-            if x in (good, bad):
-                continue
-        if _judge(search, spec, x, history) is False:
+    xs = [float(round(x)) if whole else float(x) for x in np.linspace(lo, hi, max(1, (search.budget - 2) // 3) + 2)]
+    xs = [x for x in dict.fromkeys(xs[1:-1]) if x not in (lo, hi)]
+    for x, holds in zip(xs, _scan(search, spec, xs, history)):
+        if holds is False:
             bad = x
             break
         good = x

@@ -98,3 +98,16 @@ def test_a_bad_falsification_is_one_line_and_writes_nothing(tmp_path, args, says
     assert r.returncode == 2 and says in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert not (tmp_path / "f").exists()
 
+
+
+def test_the_scan_in_processes_gives_the_same_search(tmp_path):
+    runs = {}
+    for jobs in (1, 2):
+        out = tmp_path / f"j{jobs}"
+        r = lyapmj("falsify", "carlike-1", "--claim", "reaches_target", "--set", KICK, "--vary",
+                   "disturbance[0].amplitude=0:100000", "--duration", "3", "--budget", "8", "--jobs", str(jobs),
+                   "--out", str(out))
+        assert r.returncode == 0, r.stderr
+        runs[jobs] = (json.loads((out / "falsify.json").read_text()), pq.read_table(out / "history.parquet"))
+    assert runs[1][0] == runs[2][0]
+    assert runs[1][1].equals(runs[2][1])
