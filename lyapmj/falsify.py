@@ -46,6 +46,9 @@ class Search:
     fixed: dict = field(default_factory=dict)
     budget: int = 12
     jobs: int = 1                       # processes for the scan (the result is the same for any)
+    # the runs already made at each value of this axis, with these settings: every
+    # verdict is in a run's row, so searches of several claims share them (a study)
+    rows: dict = field(default_factory=dict, compare=False, repr=False)
 
     def check(self):
         if self.claim not in VERDICTS:
@@ -79,30 +82,38 @@ def parse_axis(text: str):
     return replace(a, lo=a.hi, hi=a.lo)
 
 
-def _row(search: Search, spec, i, x) -> dict:
-    """Run i, at x on the axis: its sweep row, with the value and whether the claim held."""
+def _row(search: Search, spec, x) -> dict:
+    """The sweep row of the run at x on the axis."""
     from . import sweep
     changes = dict(search.fixed) | {search.axis.path: spec.vary[0].value(x)}
-    row = sweep.run_point(spec, i, changes)[0]
-    return row | {"value": float(spec.vary[0].value(x)), "holds": row.get(search.claim)}
+    return sweep.run_point(spec, 0, changes)[0]
+
+
+def _entry(search: Search, spec, history, x) -> dict:
+    """History's next entry: the row at x (run now, or already in ``search.rows``),
+    the value, and whether the claim held."""
+    v = float(spec.vary[0].value(x))
+    if v not in search.rows:
+        search.rows[v] = _row(search, spec, x)
+    return search.rows[v] | {"run": len(history), "value": v, "holds": search.rows[v].get(search.claim)}
 
 
 def _judge(search: Search, spec, x, history) -> bool | None:
     """The claim's verdict at x on the axis (True, False or None), its row kept in ``history``."""
-    history.append(_row(search, spec, len(history), x))
+    history.append(_entry(search, spec, history, x))
     return history[-1]["holds"]
 
 
 def _scan(search: Search, spec, xs, history) -> list:
-    """The verdicts at every x of the scan, in order, in ``search.jobs`` processes."""
-    if search.jobs <= 1 or len(xs) <= 1:
-        return [_judge(search, spec, x, history) for x in xs]
-    from concurrent.futures import ProcessPoolExecutor
-    with ProcessPoolExecutor(max_workers=min(search.jobs, len(xs))) as pool:
-        rows = list(pool.map(_row, [search] * len(xs), [spec] * len(xs), range(len(history), len(history) + len(xs)),
-                             xs))
-    history.extend(rows)
-    return [r["holds"] for r in rows]
+    """The verdicts at every x of the scan, in order; the runs not made yet in
+    ``search.jobs`` processes."""
+    todo = [x for x in xs if float(spec.vary[0].value(x)) not in search.rows]
+    if search.jobs > 1 and len(todo) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+        with ProcessPoolExecutor(max_workers=min(search.jobs, len(todo))) as pool:
+            for x, row in zip(todo, pool.map(_row, [search] * len(todo), [spec] * len(todo), todo)):
+                search.rows[float(spec.vary[0].value(x))] = row
+    return [_judge(search, spec, x, history) for x in xs]
 
 
 def run(search: Search) -> dict:

@@ -151,7 +151,7 @@ def _norm(e, y0, y1, rtol, atol):
 Rhs = namedtuple("Rhs", "F I t wk mode dist")
 # the disturbances the reference applies (lyapmj.disturbance.Signals' observation
 # and action rows, piecewise constant over physics steps of dt): the steps
-# where a row changes (``breaks``), the interval in force (``at``) and its rows
+# where a row changes (``breaks``), the interval between breaks in force (``at``) and its rows
 # (``shift`` on z, ``act`` on u), and scratch for u at the state as seen
 Dist = namedtuple("Dist", "on dt obs act_rows breaks at shift act z2 dz2 u2 W2")
 # the run's bounds: its end, the tolerances, the step's range, the most steps
@@ -206,21 +206,21 @@ def _disturbed(rhs, z, dz, u):
 
 @njit(cache=True, error_model="numpy")
 def _interval(rhs, c, y, fy):
-    """Where the run enters another interval of its disturbances: their rows
-    set, and f(y) evaluated again under them (the last step's f was the last
-    interval's). Returns the time the interval ends (inf: the rows do not
-    change again), which no step crosses."""
+    """Where the run enters another interval of constant disturbances (between
+    two breaks): their rows set, and f(y) evaluated again under them (the last
+    step's f was the last interval's). Returns the time the interval ends
+    (inf: the rows do not change again), which no step crosses."""
     d = rhs.dist
     g = int(math.floor(c.time / d.dt + 1e-6))
-    if g != d.at[0]:
-        d.at[0] = g
+    j = np.searchsorted(d.breaks, g, side="right")
+    if j != d.at[0]:
+        d.at[0] = j
         if len(d.obs):
             d.shift[:] = d.obs[min(g, len(d.obs) - 1)]
         if len(d.act_rows):
             d.act[:] = d.act_rows[min(g, len(d.act_rows) - 1)]
-        _eval(rhs, y, fy, np.empty(rhs.t.nv), np.empty(rhs.t.m))
+        _eval(rhs, y, fy, d.u2, d.W2)           # (u and W there are not kept)
         c.evaluations += 1
-    j = np.searchsorted(d.breaks, g, side="right")
     return d.breaks[j] * d.dt if j < len(d.breaks) else np.inf
 
 

@@ -23,7 +23,7 @@ from . import falsify, physics
 from .experiment import write_atomic
 from .scenario import builtin_names, load
 
-PUSH_MAX = 1000.0      # N: beyond what the arms' servos are built for
+PUSH_MAX = 1000.0      # N; the ideal velocity servos reject far more (a softer robot: a lower physics.servo_kv)
 DELAY_MAX = 200        # physics steps
 NOISE_MAX = 0.1        # per step, in the coordinates' own units
 AXES = ("push", "obs_delay", "obs_noise")
@@ -67,17 +67,20 @@ def study(out: Path, names=None, axes=AXES, budget: int = 8, duration: float | N
         s = load(name)
         T = s.duration if duration is None else duration
         scene = physics.Scene(s)
-        for claim in claims_that_hold(name, None, T):
-            for ax in axes:
-                rows.append(_one(out, s, scene, claim, ax, budget, T))
+        held = claims_that_hold(name, None, T)
+        for ax in axes:
+            runs = {}                           # one axis's runs serve every claim's search
+            rows += [_one(out, s, scene, claim, ax, budget, T, runs) for claim in held]
+    rows.sort(key=lambda r: (r["scenario"], CLAIMS.index(r["claim"]), list(axes).index(r["axis"])))
     write_atomic(out / "robustness.json", json.dumps(rows, indent=2) + "\n")
     write_atomic(out / "robustness.md", table(rows))
     return {"rows": rows}
 
 
-def _one(out, s, scene, claim, ax, budget, T) -> dict:
+def _one(out, s, scene, claim, ax, budget, T, runs) -> dict:
     fixed, text = axis(ax, scene, T)
-    search = falsify.Search(s.name, None, claim, falsify.parse_axis(text), duration=T, fixed=fixed, budget=budget)
+    search = falsify.Search(s.name, None, claim, falsify.parse_axis(text), duration=T, fixed=fixed, budget=budget,
+                            rows=runs)
     res = falsify.run(search)
     where = out / s.name / f"{claim}-{ax}"
     falsify.write(search, res, where)
