@@ -9,6 +9,10 @@ per axis. The axes:
 * ``obs_noise``: white noise of this standard deviation per physics step on
   every q and v the controller reads, from 0 to ``NOISE_MAX``.
 
+The thesis has no disturbances: the axes and their ranges are this study's
+choice (a push far beyond a link's weight, a delay of a fifth of a time unit
+at the models' step of 1e-3, noise of a tenth of a radian).
+
 ``study`` writes each search's folder, ``robustness.json`` and
 ``robustness.md`` (the smallest break found per claim and axis, linked to its
 counterexample).
