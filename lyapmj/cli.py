@@ -146,15 +146,20 @@ def _sweep_parser(sub):
 
 
 def _falsify_parser(sub):
-    f = sub.add_parser("falsify", help="the smallest change along an axis under which a claim fails")
+    f = sub.add_parser("falsify", help="the smallest change of one or several values under which a claim fails")
     _scenario_arg(f, "one of the scenario's variants (default: its own)")
     f.add_argument("--claim", required=True, metavar="VERDICT", help="the verdict to break (contact_free, ...)")
     f.add_argument("--vary", action="append", default=[], metavar="PATH=LO:HI",
-                   help="the axis searched, from LO (where the claim holds) towards HI; one axis")
-    f.add_argument("--budget", type=_count, default=12, help="runs at most (default 12)")
+                   help="an axis searched, from LO (where the claim holds) towards HI; several: CMA-ES")
+    f.add_argument("--budget", type=_count, default=None, help="runs at most (default 12 on one axis, 40 on several)")
+    f.add_argument("--norm", default="2", metavar="1|2|inf",
+                   help="several axes: the norm of the change scaled to each axis's range (default 2)")
+    f.add_argument("--seed", type=int, default=0, help="several axes: the optimiser's seed (default 0)")
     f.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
     f.add_argument("--engine", choices=["kinematic", "physics"], default="physics")
-    _jobs_option(f, "processes for the scan (the result is the same for any)")
+    _jobs_option(f, "processes for a scan or a generation (the result is the same for any)")
+    f.add_argument("--dask", default=None, metavar="ADDRESS",
+                   help="make a scan's or a generation's runs on a dask.distributed scheduler instead of --jobs")
     _run_options(f, out_help="output folder (default: results/falsify/SCENARIO-VARIANT-CLAIM)",
                  figures_help="(no figures yet)")
 
@@ -185,6 +190,9 @@ def _parser():
     _jobs_option(v, "runs in parallel processes")
     _video_options(v)
     _search_option(v)
+    v.add_argument("--robustness", type=_count, nargs="?", const=8, default=None, metavar="BUDGET",
+                   help="also falsify every claim that holds in physics on a push, an observation delay and "
+                        "white observation noise, BUDGET runs a search (default 8); a table in the report")
     v.add_argument("--json", action="store_true", help="print report.json's rows (for scripts) instead of a line per run")
     v.add_argument("--standalone", action="store_true",
                    help="report.html as one file, figures and videos inside it (default: linked beside it)")
@@ -301,12 +309,11 @@ def cmd_sweep(args) -> int:
 
 def cmd_falsify(args) -> int:
     from . import falsify
-    if len(args.vary) != 1:
-        raise UsageError("falsify: give exactly one --vary PATH=LO:HI (several axes: not yet)")
     if args.scenario.endswith(".toml"):
         args.scenario = str(Path(args.scenario).resolve())
-    search = falsify.Search(args.scenario, args.variant, args.claim, falsify.parse_axis(args.vary[0]),
+    search = falsify.Search(args.scenario, args.variant, args.claim, tuple(map(falsify.parse_axis, args.vary)),
                             engine=args.engine, duration=args.duration, budget=args.budget, jobs=args.jobs,
+                            dask=args.dask, seed=args.seed, norm=args.norm,
                             fixed=dict(parse_assignment(a) for a in args.set))
     search.check()
     s = load(args.scenario, args.variant, changes=search.fixed)
@@ -333,7 +340,8 @@ def cmd_validate(args) -> int:
     _say_if_compiling()
     all_m = experiment.validate(out, args.scenarios or None, duration=args.duration, jobs=args.jobs,
                                 search=args.search, figures=args.figures, video=video,
-                                standalone=args.standalone, progress=not args.quiet and sys.stderr.isatty())
+                                standalone=args.standalone, progress=not args.quiet and sys.stderr.isatty(),
+                                robustness=args.robustness)
     if args.json:
         print(json.dumps(experiment.jsonable(all_m), indent=2))
     else:

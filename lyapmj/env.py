@@ -43,12 +43,30 @@ from dm_control.rl import control  # noqa: E402
 from dm_env import specs  # noqa: E402
 
 from . import physics as lyphysics  # noqa: E402
-from .errors import RenderError  # noqa: E402
+from .errors import RenderError, ScenarioError  # noqa: E402
 from .scenario import Scenario, load as load_scenario  # noqa: E402
 
 
 def _scenario(scenario, variant=None) -> Scenario:
     return load_scenario(scenario, variant) if not isinstance(scenario, Scenario) else scenario
+
+
+# what the closed loop of lyapmj run adds between the state and the actuators,
+# which an environment leaves to its policy: each step's action is the policy's
+_LOOP_ONLY = {"physics.obs_noise": lambda a: a.obs_noise != 0, "physics.obs_delay": lambda a: a.obs_delay != 0,
+              "physics.act_delay": lambda a: a.act_delay != 0, "physics.control_period": lambda a: a.control_period != 1}
+
+
+def _refuse_loop_only(s: Scenario):
+    """A scenario whose disturbances, noise, delays or held control the
+    environment would silently drop is refused, naming the field."""
+    if s.disturbances:
+        raise ScenarioError("disturbance", "not applied in an environment (its policy gives each step's action): "
+                                           "run the scenario with lyapmj run, or drop the list")
+    for key, set_here in _LOOP_ONLY.items():
+        if set_here(s.physics.actuation):
+            raise ScenarioError(key, "not applied in an environment (its policy gives each step's action): "
+                                     "run the scenario with lyapmj run, or leave it at its default")
 
 
 class Task(control.Task):
@@ -127,6 +145,7 @@ def load(scenario, variant: str | None = None, duration: float | None = None) ->
     """A dm_control ``control.Environment`` for a built-in name, a .toml file or
     a Scenario; ``duration`` defaults to the scenario's."""
     s = _scenario(scenario, variant)
+    _refuse_loop_only(s)
     scene = lyphysics.Scene(s)
     phys = dm_mujoco.Physics.from_model(wrapper.MjModel(scene.model))
     return control.Environment(phys, Task(s, scene), time_limit=s.duration if duration is None else duration,

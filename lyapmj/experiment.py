@@ -131,18 +131,24 @@ def _run_case(case, duration, search=True, out=None, figures=True):
 
 
 def validate(out: str | Path = "results", names=None, *, duration=None, jobs=1, search=True, figures=True,
-             video: dict | None = None, standalone=False, progress=False) -> list[dict]:
+             video: dict | None = None, standalone=False, progress=False, robustness: int | None = None) -> list[dict]:
     """``lyapmj validate``: every built-in scenario (or those ``names``) in
     every variant and both engines, each run's files under
     ``out/<scenario>/<variant>/`` (written by the ``jobs`` processes that run
     them), with ``video`` (render.video's options) a video of every physics
     run, the figures comparing a scenario's variants, then report.json,
-    report.md and report.html. Returns every run's metrics, in the report's
-    order. The report of an earlier validation in ``out`` goes first: killed
-    mid-way, this one leaves no report that looks finished."""
+    report.md and report.html. ``robustness``: a budget per search of the
+    robustness study (lyapmj.robustness) of every scenario validated, in
+    ``out/robustness``, its table in the report. Returns every run's
+    metrics, in the report's order. The report of an earlier validation in
+    ``out`` goes first: killed mid-way, this one leaves no report that looks
+    finished."""
     from . import outdir, report
     out = Path(out)
     outdir.check(out, "validate")
+    if robustness is not None and robustness < 3:
+        from .errors import ArgumentError
+        raise ArgumentError("--robustness", f"a search needs at least 3 runs (LO, HI and one between), got {robustness}")
     if video is not None:
         from .render import check
         check()                                  # before anything runs
@@ -154,10 +160,23 @@ def validate(out: str | Path = "results", names=None, *, duration=None, jobs=1, 
         all_m = [res.metrics[e] for res in results for e in ENGINES]
         assets = {(res.scenario.name, res.scenario.variant): _assets(res, out, video) for res in results}
         compare = _comparison_figures(results, all_m, out) if figures else {}
+        rob = None if robustness is None else _robustness(results, out, duration, robustness)
         write_atomic(out / "report.json", json.dumps(jsonable(all_m), indent=2) + "\n")
-        write_atomic(out / "report.md", report.markdown(all_m, assets, compare))
-        write_atomic(out / "report.html", report.html(all_m, assets, out, compare, standalone))
+        write_atomic(out / "report.md", report.markdown(all_m, assets, compare, rob))
+        write_atomic(out / "report.html", report.html(all_m, assets, out, compare, standalone, rob))
     return all_m
+
+
+def _robustness(results, out: Path, duration, budget: int) -> list[dict]:
+    """The robustness study of the scenarios validated, from the claims that
+    held in their own variant's physics runs here."""
+    from . import robustness
+    from .scenario import load
+    names = list(dict.fromkeys(r.scenario.name for r in results))
+    own = {n: load(n).variant for n in names}
+    held = {r.scenario.name: robustness.holding(r.metrics["physics"]) for r in results
+            if r.scenario.variant == own[r.scenario.name]}
+    return robustness.study(out / "robustness", names, budget=budget, duration=duration, held=held)["rows"]
 
 
 def _assets(res: Result, out: Path, video: dict | None) -> dict:

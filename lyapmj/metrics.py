@@ -168,7 +168,7 @@ def target_metrics(s, traj, completed) -> dict:
     final_errors.update(others)
     return {"target": s.target.tolist(), "controlled_point": s.controlled_point, "tolerance": s.tolerance,
             "target_reached": bool(completed and below[-1] and all(e <= s.tolerance for e in others.values())),
-            "final_error": float(err[-1]), "final_errors": final_errors, "convergence_time": conv,
+            "final_error": float(err[-1]), "final_errors": final_errors, "other_targets": list(others), "convergence_time": conv,
             "claimed_time": s.claimed_time, "final_q": dict(zip(s.robot.coords, map(float, traj.q[-1])))}
 
 
@@ -262,7 +262,7 @@ def motion_metrics(s, traj, completed) -> dict:
     names = s.robot.velocities
     return {"peak_speed": {n: float(np.max(np.abs(traj.v[:, i]))) for i, n in enumerate(names)},
             "peak_accel": {n: float(np.max(np.abs(accel[:, i]))) for i, n in enumerate(names)},
-            "u_tail_max": float(np.max(np.abs(traj.u[tail]))),
+            "u_tail_max": float(np.max(np.abs(traj.u[tail]))), "u_peak": float(np.max(np.abs(traj.u))),
             "u_converged": bool(completed and np.max(np.abs(traj.u[tail])) <= U_SETTLED * np.max(np.abs(traj.u))),
             "samples": int(len(t))}
 
@@ -426,10 +426,91 @@ DECIDE = {"completed": _completed, "reaches_target": _reaches_target, "time_to_t
           "recovers": _recovers}
 
 
-def _entry(ok, value, detail, along):
+# ----------------------------------------------------------------- margins ----
+# Each verdict's margin: a number read from the same metrics that is positive
+# where the verdict holds and negative where it fails (0 at the edge), scaled
+# by the verdict's threshold where it has one. It says how far a run is from
+# breaking the claim, so that a search (lyapmj.falsify) can descend it; the
+# verdict itself still decides.
+def _m_completed(m):
+    if m["completed"]:
+        return min(m["min_margin"].values(), default=1.0)            # the least W_i over the run
+    # the share of the span not run, below the least W_i it reached
+    return min(min(m["min_margin"].values(), default=0.0), 0.0) - (1.0 - m["time_end"] / m["duration"])
+
+
+def _m_reaches_target(m):
+    if not m["completed"]:
+        return min(_m_completed(m), 0.0)
+    errs = [m["final_error"]] + [m["final_errors"][n] for n in m["other_targets"]]
+    return min((m["tolerance"] - e) / m["tolerance"] for e in errs)
+
+
+def _m_time_to_target(m):
+    conv, claimed = m["convergence_time"], m.get("claimed_time")
+    if conv is None:
+        return (m["tolerance"] - m["final_error"]) / m["tolerance"]
+    by = ABOUT * claimed if claimed is not None else m["duration"]
+    return (by - conv) / by
+
+
+def _m_V_non_increasing(m):
+    tol = V_RISE_TOL * max(abs(m["V_initial"]), 1.0)
+    return (tol - m["V_max_increase"]) / tol
+
+
+def _m_contact_free(m):
+    return least_clearance(m)[1]
+
+
+def _m_keeps_intended_contact(m):
+    intended = m.get("intended_contacts") or {}
+    return min(g["touching_fraction"] for g in intended.values()) - KEPT if intended else None
+
+
+def _m_holds_object(m):
+    holds = (m.get("holds") or {}).values()
+    return min(1.0 - g["grip_error_max"] / g["tolerance"] for g in holds) if holds else None
+
+
+def _m_u_converged(m):
+    if not m["completed"]:
+        return min(_m_completed(m), 0.0)
+    settled = U_SETTLED * m["u_peak"]
+    return (settled - m["u_tail_max"]) / settled if settled > 0 else 0.0
+
+
+def _m_no_side_slip(m):
+    if "lateral_slip_max" not in m:
+        return None
+    allowed = SLIP * max(m["platform_speed_max"], 1e-300)
+    return (allowed - m["lateral_slip_max"]) / allowed
+
+
+def _m_stays_upright(m):
+    return (TIPPED - m["platform_tilt_max"]) / TIPPED if m.get("platform_can_tilt") else None
+
+
+def _m_recovers(m):
+    ok, took, _ = _recovers(m)
+    if ok is None:
+        return None
+    if not m["completed"]:
+        return min(_m_completed(m), 0.0)
+    if not ok:
+        return (m["tolerance"] - m["final_error"]) / m["tolerance"]
+    after = m["time_end"] - m["disturbances"]["last_end"]     # the share of the time after it spent settled
+    return (after - took) / after
+
+
+MARGIN = {k: globals()[f"_m_{k}"] for k in DECIDE}
+
+
+def _entry(ok, value, detail, along, margin=None):
     """A verdict's record; ``along``: its first violation and share, for a
     verdict judged along the run that applies (else None)."""
     return {"ok": None if ok is None else bool(ok), "value": value, "detail": detail,
+            "margin": None if ok is None or margin is None else float(margin),
             "first_violation": None if along is None else along["first_time"],
             "violation_fraction": None if along is None else along["fraction"]}
 
@@ -445,7 +526,8 @@ def verdicts(m: dict) -> dict:
     out = {}
     for k in VERDICTS:
         ok, value, detail = DECIDE[k](m)
-        out[k] = _entry(ok, value, detail, along.get(k) if ok is not None else None)
+        out[k] = _entry(ok, value, detail, along.get(k) if ok is not None else None,
+                        MARGIN[k](m) if ok is not None else None)
     chk = m.get("reference_check")
     if chk and not chk["agree"]:
         # two integrators of one flow disagree: the numbers are the methods', not the scheme's

@@ -325,16 +325,22 @@ def key(all_metrics: list[dict], marks: dict = MARKS) -> str:
             "Rows marked beyond the thesis are corrections or extensions, not the published scheme.")
 
 
-def document(all_metrics: list[dict], assets: dict | None = None, compare: dict | None = None) -> list[tuple]:
+def document(all_metrics: list[dict], assets: dict | None = None, compare: dict | None = None,
+             robustness: list[dict] | None = None) -> list[tuple]:
     """``assets``: (scenario, variant) -> {"figures": [...], "videos": [...]}, paths
-    relative to the report; ``compare``: scenario -> figures of its variants side by side.
-    First the claims matrix; then, per scenario, the thesis's claim, each
+    relative to the report; ``compare``: scenario -> figures of its variants side by side;
+    ``robustness``: the rows of a robustness study in the folder ``robustness``.
+    First the claims matrix (and the robustness table); then, per scenario, the thesis's claim, each
     variant's verdict in a sentence, its key figure and its video's poster;
     then the details: every verdict's number, every run's numbers and figures."""
     assets, compare = assets or {}, compare or {}
     groups = _groups(all_metrics)
     doc = [("h", 1, TITLE, None), ("p", INTRO), ("key", all_metrics),
            ("matrix", *claims_matrix(all_metrics))]
+    if robustness is not None:
+        from . import robustness as study
+        doc += [("h", 2, "Robustness in physics", "robustness"), ("p", study.INTRO),
+                ("table", *study.cells(robustness, "robustness/"))]
 
     doc.append(("h", 2, "The scenarios", None))
     by_name = {}
@@ -377,14 +383,17 @@ def document(all_metrics: list[dict], assets: dict | None = None, compare: dict 
     return doc
 
 
-def markdown(all_metrics: list[dict], assets: dict | None = None, compare: dict | None = None) -> str:
+def markdown(all_metrics: list[dict], assets: dict | None = None, compare: dict | None = None,
+             robustness: list[dict] | None = None) -> str:
     """The report as Markdown (figures linked)."""
-    return render_markdown(document(all_metrics, assets, compare))
+    return render_markdown(document(all_metrics, assets, compare, robustness))
 
 
 def render_markdown(doc: list[tuple]) -> str:
     """A document (see ``document``) as Markdown, figures linked."""
     def cell(c):
+        if isinstance(c, tuple):                 # (text, link)
+            return f"[{cell(c[0])}]({c[1]})"
         return str(c).replace("|", "\\|")      # a "|" in a cell (geom pairs, |u|) must not split the table
 
     lines = []
@@ -443,10 +452,10 @@ GLYPHS = {"ok": "✓", "no": "✗", "undecided": "?", "na": "–"}
 
 
 def html(all_metrics: list[dict], assets: dict | None = None, root: Path | None = None,
-         compare: dict | None = None, standalone: bool = False) -> str:
+         compare: dict | None = None, standalone: bool = False, robustness: list[dict] | None = None) -> str:
     """The same document as a page, figures and videos linked relative to it
     (in ``root``), or with ``standalone`` all of them inside it."""
-    return render_html(document(all_metrics, assets, compare), root, TITLE, standalone)
+    return render_html(document(all_metrics, assets, compare, robustness), root, TITLE, standalone)
 
 
 @dataclass(frozen=True)
@@ -486,7 +495,12 @@ def _key_html(b, page):
 
 def _table_html(b, page):
     return ("<table><tr>" + "".join(f"<th>{_text(h)}</th>" for h in b[1]) + "</tr>"
-            + "".join("<tr>" + "".join(f"<td>{_text(c)}</td>" for c in r) + "</tr>" for r in b[2]) + "</table>")
+            + "".join("<tr>" + "".join(f"<td>{_td(c)}</td>" for c in r) + "</tr>" for r in b[2]) + "</table>")
+
+
+def _td(c):
+    """A cell's text, or (text, link) as a link."""
+    return f"<a href='{_html.escape(c[1])}'>{_text(c[0])}</a>" if isinstance(c, tuple) else _text(c)
 
 
 def _matrix_html(b, page):

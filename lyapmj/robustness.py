@@ -60,21 +60,29 @@ def claims_that_hold(name: str, variant: str | None, duration: float) -> list[st
     """The claims that hold of the scenario's undisturbed physics run."""
     from . import experiment
     m = experiment.run(load(name, variant), ("physics",), duration, search=False, drift=False).metrics["physics"]
+    return holding(m)
+
+
+def holding(m: dict) -> list[str]:
+    """The claims that hold of a physics run's metrics."""
     return [c for c in CLAIMS if m["verdicts"][c]["ok"] is True]
 
 
-def study(out: Path, names=None, axes=AXES, budget: int = 8, duration: float | None = None) -> dict:
-    """Every thesis scenario (``names``: some), every claim that holds, every axis."""
+def study(out: Path, names=None, axes=AXES, budget: int = 8, duration: float | None = None, held=None) -> dict:
+    """Every thesis scenario (``names``: some), every claim that holds, every
+    axis; ``held``: name -> the claims that hold, where already judged (a
+    validation's physics runs of each scenario's own variant)."""
     out = Path(out)
     rows = []
     for name in names or builtin_names():
         s = load(name)
         T = s.duration if duration is None else duration
         scene = physics.Scene(s)
-        held = claims_that_hold(name, None, T)
+        claims = (held or {}).get(name)
+        claims = claims_that_hold(name, None, T) if claims is None else [c for c in CLAIMS if c in claims]
         for ax in axes:
             runs = {}                           # one axis's runs serve every claim's search
-            rows += [_one(out, s, scene, claim, ax, budget, T, runs) for claim in held]
+            rows += [_one(out, s, scene, claim, ax, budget, T, runs) for claim in claims]
     rows.sort(key=lambda r: (r["scenario"], CLAIMS.index(r["claim"]), list(axes).index(r["axis"])))
     write_atomic(out / "robustness.json", json.dumps(rows, indent=2) + "\n")
     write_atomic(out / "robustness.md", table(rows))
@@ -94,28 +102,36 @@ def _one(out, s, scene, claim, ax, budget, T, runs) -> dict:
             "sentence": falsify.sentence(res)}
 
 
-def table(rows) -> str:
-    """The robustness table: per scenario and claim, the smallest break found on each axis."""
+INTRO = ("Per claim that holds in a scenario's undisturbed physics run, the smallest change found on each axis "
+         "that breaks it (lyapmj falsify: LO, HI, a scan, then bisection), linked to its counterexample; "
+         "\"holds to HI\" where none was found.")
+
+
+def cells(rows, prefix: str = "") -> tuple[list, list]:
+    """(header, rows) of the robustness table: per scenario and claim, the
+    smallest break found on each axis; a break is (text, its counterexample's
+    path with ``prefix``)."""
     axes = list(dict.fromkeys(r["axis"] for r in rows))
-    lines = ["# Robustness of the thesis's claims in physics", "",
-             "Per claim that holds in a scenario's undisturbed physics run, the smallest change found on each "
-             "axis that breaks it (lyapmj falsify: LO, HI, a scan, then bisection), linked to its "
-             "counterexample; \"holds to HI\" where none was found.", "",
-             "| scenario | claim | " + " | ".join(axes) + " |", "|---|---|" + "---|" * len(axes)]
+    at = {(r["scenario"], r["claim"], r["axis"]): r for r in rows}
     keys = list(dict.fromkeys((r["scenario"], r["claim"]) for r in rows))
-    for sc, claim in keys:
-        cells = []
-        for ax in axes:
-            r = next((r for r in rows if (r["scenario"], r["claim"], r["axis"]) == (sc, claim, ax)), None)
-            cells.append("—" if r is None else _cell(r))
-        lines.append(f"| {sc} | {claim} | " + " | ".join(cells) + " |")
+    return (["scenario", "claim", *axes],
+            [[sc, claim, *("—" if (sc, claim, ax) not in at else _cell(at[sc, claim, ax], prefix) for ax in axes)]
+             for sc, claim in keys])
+
+
+def table(rows) -> str:
+    """The robustness table as Markdown."""
+    header, body = cells(rows)
+    lines = ["# Robustness of the thesis's claims in physics", "", INTRO, "",
+             "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(c if isinstance(c, str) else f"[{c[0]}]({c[1]})" for c in r) + " |" for r in body]
     return "\n".join(lines) + "\n"
 
 
-def _cell(r) -> str:
+def _cell(r, prefix):
     if not r["found"]:
         return f"holds to {r['hi']:g} ({r['runs']} runs)"
+    link = f"{prefix}{r['folder']}/counterexample.toml"
     if r["holds_up_to"] is None:
-        return f"[fails at 0]({r['folder']}/counterexample.toml)"
-    return (f"holds to {r['holds_up_to']:g}, [breaks at {r['fails_at']:g}]({r['folder']}/counterexample.toml) "
-            f"({r['runs']} runs)")
+        return "fails at 0", link
+    return f"holds to {r['holds_up_to']:g}, breaks at {r['fails_at']:g} ({r['runs']} runs)", link

@@ -211,6 +211,8 @@ def manifest(spec: Spec, chunk_size: int) -> dict:
 
 # ------------------------------------------------------------------ rows ----
 VERDICT_COLUMNS = VERDICTS          # every verdict of lyapmj.metrics, one column each
+# per verdict: its margin (positive where it holds, negative where it fails; see lyapmj.metrics)
+MARGIN_COLUMNS = tuple(f"{k}_margin" for k in VERDICTS)
 # per verdict judged along the run: when a sample first violated it, and the share that did
 VIOLATION_COLUMNS = tuple(c for k in ALONG_THE_RUN for c in (f"{k}_first_violation", f"{k}_violation_fraction"))
 
@@ -224,6 +226,7 @@ def rows_of(run: int, changes: dict, metrics: dict, outside: bool) -> list[dict]
         pair, least = least_clearance(m)
         row = {"run": run, **changes, "engine": engine, "refused": None}
         row.update({k: m["verdicts"][k]["ok"] for k in VERDICT_COLUMNS})
+        row.update({f"{k}_margin": m["verdicts"][k]["margin"] for k in VERDICT_COLUMNS})
         for k in ALONG_THE_RUN:
             v = m["verdicts"][k]
             row[f"{k}_first_violation"], row[f"{k}_violation_fraction"] = v["first_violation"], v["violation_fraction"]
@@ -339,7 +342,7 @@ def _table(rows, paths, whole=(), text=()):
     import pyarrow as pa
     cols = ["run", *paths, "engine", "refused", *VERDICT_COLUMNS, "final_error", "convergence_time",
             "min_clearance", "min_clearance_pair", "left_domain_term", "left_domain_time", "diverged",
-            "diverged_time", "outside_domain_at_start", "time_end", *VIOLATION_COLUMNS]
+            "diverged_time", "outside_domain_at_start", "time_end", *VIOLATION_COLUMNS, *MARGIN_COLUMNS]
     types = {"run": pa.int64(), "engine": pa.string(), "refused": pa.string(), "min_clearance_pair": pa.string(),
              "left_domain_term": pa.string(), "diverged": pa.bool_(), "outside_domain_at_start": pa.bool_(),
              **{c: pa.bool_() for c in VERDICT_COLUMNS}, **{p: pa.int64() for p in whole}, **{p: pa.string() for p in text}}
@@ -520,4 +523,4 @@ def summary(table_path) -> str:
 
 
 __all__ = ["Axis", "Spec", "parse_axis", "run", "run_point", "summary", "outcome", "OUTCOMES", "VERDICT_COLUMNS",
-           "VIOLATION_COLUMNS"]
+           "MARGIN_COLUMNS", "VIOLATION_COLUMNS"]

@@ -97,3 +97,18 @@ def test_every_builtin_and_variant_steps_as_an_environment(case):
         steps += 1
     # the episode ran until its time limit, or ended early because the state left D(V)
     assert steps == round(0.02 / env.physics.timestep()) or ts.observation["margins"].min() <= 0
+
+
+@pytest.mark.parametrize("changes, field", [
+    ({"disturbance": [{"on": "observation", "shape": "white_noise", "amplitude": 1e-3}]}, "disturbance"),
+    ({"physics.obs_delay": 3}, "physics.obs_delay"),
+    ({"physics.act_delay": 2}, "physics.act_delay"),
+    ({"physics.obs_noise": 1e-3}, "physics.obs_noise"),
+    ({"physics.control_period": 4}, "physics.control_period"),
+])
+def test_what_only_the_closed_loop_applies_is_refused_by_an_environment_naming_the_field(changes, field):
+    """The policy gives each step's action: a disturbance, a delay, noise or a
+    held control would be dropped without a word, so it is refused."""
+    s = scenario.load("arm-wall", changes=changes)
+    with pytest.raises(lyapmj.errors.ScenarioError, match=f"^{field}: not applied in an environment"):
+        lyapmj.env.load(s)

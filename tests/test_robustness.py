@@ -3,6 +3,8 @@ its table linked to counterexamples that exist, its numbers those of the searche
 
 import json
 
+from helpers import lyapmj
+
 from lyapmj import robustness
 
 
@@ -22,3 +24,28 @@ def test_the_study_falsifies_every_claim_that_holds_on_every_axis(tmp_path):
             assert f"{r['folder']}/counterexample.toml" in md
     assert md.count("\n| carlike-1 |") == len(held)
     assert json.loads((out / "robustness.json").read_text()) == res["rows"]
+
+
+def test_validate_robustness_puts_the_table_in_the_report_linked_to_counterexamples_that_exist(tmp_path):
+    out = tmp_path / "v"
+    r = lyapmj("validate", "carlike-1", "--duration", "3", "--no-figures", "--no-search", "--robustness", "4",
+               "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    rows = json.loads((out / "robustness" / "robustness.json").read_text())
+    m = [m for m in json.loads((out / "report.json").read_text())
+         if (m["variant"], m["engine"]) == ("thesis", "physics")][0]
+    assert {r["claim"] for r in rows} == set(robustness.holding(m))      # the validation's own runs' claims
+    assert {r["axis"] for r in rows} == set(robustness.AXES)
+    md, page = (out / "report.md").read_text(), (out / "report.html").read_text()
+    assert "## Robustness in physics" in md and "Robustness in physics" in page
+    for r in rows:
+        if r["found"]:
+            link = f"robustness/{r['folder']}/counterexample.toml"
+            assert (out / link).is_file() and f"]({link})" in md and f"href='{link}'" in page
+    assert md.count("\n| carlike-1 |") >= len({r["claim"] for r in rows})
+
+
+def test_validate_refuses_a_robustness_budget_too_small_before_running(tmp_path):
+    r = lyapmj("validate", "carlike-1", "--robustness", "2", "--out", str(tmp_path / "v"))
+    assert r.returncode == 2 and "--robustness: a search needs at least 3 runs" in r.stderr
+    assert not (tmp_path / "v").exists()

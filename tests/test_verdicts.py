@@ -41,9 +41,23 @@ def _still(s, n=11):
 
 
 def _judge(scene, tr, **over):
-    """The verdicts of a trajectory, with metrics overridden by ``over``."""
+    """The verdicts of a trajectory, with metrics overridden by ``over``; on
+    the way, every verdict's margin is checked against it (each test of a
+    verdict both ways tests its margin both ways)."""
     m = metrics.evaluate(scene, tr)
-    return metrics.verdicts(dict(m, **over)) if over else m["verdicts"], m
+    v = metrics.verdicts(dict(m, **over)) if over else m["verdicts"]
+    _margins_agree(v)
+    return v, m
+
+
+def _margins_agree(verdicts):
+    """A margin is positive where its verdict holds, negative where it fails
+    (0 at the edge), and None where the verdict does not apply."""
+    for k, v in verdicts.items():
+        if v["ok"] is None:
+            assert v["margin"] is None, k
+        else:
+            assert np.isfinite(v["margin"]) and (v["margin"] >= 0 if v["ok"] else v["margin"] <= 0), (k, v)
 
 
 @pytest.fixture(scope="module")
@@ -173,7 +187,9 @@ def test_contact_free_fails_while_the_tip_is_inside_the_circle(rect):
     s = rect.scenario
     t = np.array([0.0, 1.0, 2.0])
     inside = [np.pi / 3, -np.pi / 3, 2.534]               # link 3 through the circle of Table 2.2
-    V, m = _judge(rect, _kin(rect, t, np.array([s.q0, inside, s.q0])))
+    # (a run through the circle leaves D(V) there: its margin W_circle is negative)
+    left = {"time": 1.0, "term": "circle", "reason": "test"}
+    V, m = _judge(rect, _kin(rect, t, np.array([s.q0, inside, s.q0]), left_domain=left))
     v = V["contact_free"]
     assert v["ok"] is False and v["value"] < 0 and "circle" in v["detail"]
     assert v["first_violation"] == 1.0 and v["violation_fraction"] == pytest.approx(1 / 3)
@@ -249,8 +265,8 @@ def test_holds_object_in_physics_reads_the_bar_against_both_grips(bar):
 
 def test_holds_object_does_not_apply_where_nothing_is_held(wall):
     V, _ = _judge(wall, _kin(wall, *_still(wall.scenario)))
-    assert V["holds_object"] == {"ok": None, "value": None, "detail": "nothing held", "first_violation": None,
-                                 "violation_fraction": None}
+    assert V["holds_object"] == {"ok": None, "value": None, "detail": "nothing held", "margin": None,
+                                 "first_violation": None, "violation_fraction": None}
 
 
 # ---------------------------------------------------------- u_converged ----
@@ -361,3 +377,22 @@ def test_the_masks_of_a_run_are_its_verdicts_sample_by_sample(bar):
             assert V[k]["ok"] is (not mask.any()), k
     for k in set(metrics.VERDICTS) - set(metrics.ALONG_THE_RUN):
         assert V[k]["first_violation"] is None and V[k]["violation_fraction"] is None
+
+
+def test_a_margin_is_the_deciding_number_against_its_threshold(wall, rect):
+    """The margins descend to the verdicts' edges: the target's error against
+    the tolerance, the least clearance itself, V's rise against V_RISE_TOL."""
+    s = rect.scenario
+    t, q = _still(s)
+    v, m = _judge(rect, _kin(rect, t, q))
+    assert v["reaches_target"]["margin"] == pytest.approx((m["tolerance"] - m["final_error"]) / m["tolerance"])
+    assert v["contact_free"]["margin"] == metrics.least_clearance(m)[1]
+    V = np.ones(len(t))
+    V[5] += 3 * metrics.V_RISE_TOL                              # a rise of three times the threshold
+    v, _ = _judge(rect, _kin(rect, t, q, V=V))
+    assert v["V_non_increasing"]["ok"] is False
+    assert v["V_non_increasing"]["margin"] == pytest.approx(-2.0)
+    # a run cut short: completed's margin is below minus the share of the span not run
+    v, _ = _judge(wall, _kin(wall, t, q, left_domain={"time": 0.5, "term": "W1", "reason": "test"}),
+                  completed=False, time_end=0.5, duration=2.0)
+    assert v["completed"]["margin"] <= -0.75
