@@ -25,7 +25,10 @@ A step of either method is accepted only if
 
 With K = sum ``|v_j|`` (section 2.6.1) every rate keeps its sign in the exact
 flow (u_j vanishes with v_j); the reference integrates v_j = s_j exp(w_j)
-there, so no step can change one (lyapmj.core.rhs).
+there, so no step can change one (lyapmj.core.rhs). Over an interval where a
+disturbance reads v_j wrong or adds to u_j, u_j no longer vanishes with v_j and
+its sign may change: there v_j is integrated as itself, and back in the
+sign-keeping coordinates once the disturbance leaves it alone.
 
 When no step of at least ``h_min`` can be accepted by either method, the run
 ends with a verdict naming the term (or the non-finite value), the time and
@@ -187,8 +190,10 @@ def _eval(rhs, z, dz, u, W):
 def _disturbed(rhs, z, dz, u):
     """The interval's disturbances over f at z (the margins and V stay the true
     state's): u computed at the state as seen (z + shift), then the action's
-    row added, as the accelerations dz/dt of the velocities (plain v: the
-    sign-keeping coordinates take no disturbance). Returns whether u is finite."""
+    row added, as the accelerations dz/dt of the plain velocities. A rate in
+    sign-keeping coordinates is one the interval leaves alone (``_coordinates``):
+    only q is seen wrong, so its dw/dt = u_j / v_j is the rate's at the state
+    as seen. Returns whether u is finite."""
     d, nq = rhs.dist, rhs.t.nq
     if len(d.obs):
         for i in range(len(z)):
@@ -199,9 +204,32 @@ def _disturbed(rhs, z, dz, u):
     for c in range(len(u)):
         if len(d.act_rows):
             u[c] += d.act[c]
-        dz[nq + c] = u[c]
+        if rhs.mode[c] == 0:
+            dz[nq + c] = u[c]
+        elif len(d.obs):
+            dz[nq + c] = d.dz2[nq + c]
         ok = ok and math.isfinite(u[c])
     return ok
+
+
+@njit(cache=True, error_model="numpy")
+def _coordinates(t, mode, y, d):
+    """With K = sum ``|v_j|``, under the interval's rows: each rate they read
+    wrong or push (u_j no longer vanishes with v_j) integrated as plain v, each
+    they leave alone in the sign-keeping coordinates (exact there again); y
+    converted where a rate changes coordinates."""
+    if t.kinetic != 1:
+        return
+    nq = t.nq
+    for c in range(t.nv):
+        hit = (len(d.obs) > 0 and d.shift[nq + c] != 0.0) or (len(d.act_rows) > 0 and d.act[c] != 0.0)
+        w = y[nq + c]
+        if hit and mode[c] != 0:
+            y[nq + c] = 0.0 if mode[c] == 2 else mode[c] * math.exp(w)
+            mode[c] = 0
+        elif not hit and mode[c] == 0:
+            mode[c] = 1 if w > 0 else -1 if w < 0 else 2
+            y[nq + c] = 0.0 if w == 0 else math.log(abs(w))
 
 
 @njit(cache=True, error_model="numpy")
@@ -219,6 +247,7 @@ def _interval(rhs, c, y, fy):
             d.shift[:] = d.obs[min(g, len(d.obs) - 1)]
         if len(d.act_rows):
             d.act[:] = d.act_rows[min(g, len(d.act_rows) - 1)]
+        _coordinates(rhs.t, rhs.mode, y, d)
         _eval(rhs, y, fy, d.u2, d.W2)           # (u and W there are not kept)
         c.evaluations += 1
     return d.breaks[j] * d.dt if j < len(d.breaks) else np.inf
@@ -510,6 +539,7 @@ def _drive(F, I, mode, dist, carried, y, fy, tol, out):
             y[:], fy[:], W0[:] = trial.y, trial.f, trial.W
             c.accepted[used] += 1
             out.t[k], out.y[k], out.u[k], out.V[k], out.W[k] = c.time, y, trial.u, V, trial.W
+            core.velocity(mode, y[t.nq:], out.y[k, t.nq:])       # the samples hold v
             k += 1
             have_J, retry = False, False
             _accepted(c, err, used, tol)
@@ -547,8 +577,8 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
     stiff to integrate in reasonable time), not with hours of computing.
     ``signals``: the run's disturbances (lyapmj.disturbance.Signals, rows per
     physics step): the observation's and the action's are applied, piecewise
-    constant over those steps, where the velocities are plain v (not for
-    K = ``sum |v_j|``, whose sign-keeping coordinates take none).
+    constant over those steps (with K = ``sum |v_j|``, a rate they read wrong or
+    push integrated as plain v over those steps).
     """
     q0, v0 = np.asarray(q0, float), np.asarray(v0, float)
     tab, names = controller.tables, controller.potential.names
@@ -571,21 +601,39 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
     if status == FAILED:
         left, diverged = _verdict_fail(int(c["last_fail"]), int(c["last_term"]), names, t[-1], Wr[-1], Wr[0])
     nq = len(q0)
-    return Trajectory(engine="kinematic", t=t, q=Y[:, :nq], v=core.velocities(mode, Y[:, nq:]), u=U, V=V, W=Wr,
-                      left_domain=left, diverged=diverged, integrator=_account(c, mode, rtol, atol),
+    if dist.on and diverged is not None and status in (FAILED, TOO_MANY):
+        diverged = _disturbed_end(controller, Y[-1, :nq], dist, diverged)
+    return Trajectory(engine="kinematic", t=t, q=Y[:, :nq], v=Y[:, nq:], u=U, V=V, W=Wr,
+                      left_domain=left, diverged=diverged,
+                      integrator=_account(c, rtol, atol, _coordinates_used(controller, dist.on)),
                       disturbed={"seeds": signals.seeds, "last_end": signals.last_end} if dist.on else None)
 
 
-def applies(mode, signals) -> bool:
+def _disturbed_end(controller, q, dist, diverged) -> dict:
+    """Why a disturbed reference could not go on: the system's where the
+    controller read a state outside D(V) (u is not defined there, as in
+    physics); else its integrator gave up (``gave_up``: the verdicts that hang
+    on the reference are undecided, for LSODA's second opinion integrates the
+    undisturbed flow)."""
+    if len(dist.obs):
+        W = controller.potential.margins((q + dist.shift[:len(q)])[None])[0][0]
+        if W.size and W.min() <= 0:
+            i, names = int(np.argmin(W)), controller.potential.names
+            return {"time": diverged["time"], "reason": f"the controller read a state outside D(V) ({names[i]} = "
+                                                        f"{W[i]:.3g} as seen): u is not defined there"}
+    return diverged | {"gave_up": True}
+
+
+def applies(signals) -> bool:
     """Whether the reference applies these disturbances: an observation's or
-    an action's, on plain velocities."""
-    return signals is not None and (len(signals.obs) > 0 or len(signals.act) > 0) and not np.any(mode)
+    an action's (forces and pushes need masses)."""
+    return signals is not None and (len(signals.obs) > 0 or len(signals.act) > 0)
 
 
 def _dist(tab, mode, signals):
     """The driver's ``Dist`` for the signals (off where it applies none)."""
     n, nv = int(tab.nq) + len(mode), len(mode)
-    on = applies(mode, signals)
+    on = applies(signals)
     obs = signals.obs if on else np.zeros((0, n))
     act = signals.act if on else np.zeros((0, nv))
     rows = [r for r in (obs, act) if len(r)]
@@ -605,7 +653,9 @@ def _first_sample(tab, mode, y, names, dist):
         V0, finite, inside = core.rhs_one(tab.F, tab.I, mode, y, np.empty(len(y)), u0, W0, core.rhs_scratch(tab))
         if dist.on:
             finite = _at_start(tab.F, tab.I, mode, dist, y, u0) and finite
-    first = (np.array([0.0]), y[None].copy(), u0[None], np.array([V0]), W0[None])
+    nq = len(y) - len(mode)
+    first = (np.array([0.0]), np.concatenate([y[:nq], core.velocities(mode, y[nq:])[0]])[None], u0[None],
+             np.array([V0]), W0[None])
     if not inside:
         i = int(np.argmin(W0))
         return first, {"term": names[i], "time": 0.0,
@@ -630,7 +680,15 @@ def _run_on(tab, how, carried, y, tol, samples):
             return status
 
 
-def _account(c, mode, rtol, atol) -> dict:
+def _coordinates_used(controller, disturbed) -> str:
+    if controller.kinetic != "abs":
+        return "v"
+    return ("v_j = s_j exp(w_j): every rate keeps its sign" if not disturbed else
+            "v_j = s_j exp(w_j) (the rate keeps its sign) where no disturbance reads v_j wrong or adds to u_j; "
+            "v_j itself where one does")
+
+
+def _account(c, rtol, atol, coordinates) -> dict:
     """How the reference was integrated: methods, steps, evaluations."""
     acc, rej = c["accepted"], c["rejected"]
     return {"method": "Dormand-Prince 5(4) and Radau IIA 5, domain-aware" if c["switches"] else
@@ -640,7 +698,7 @@ def _account(c, mode, rtol, atol) -> dict:
                         METHODS[1]: {"accepted": int(acc[1]), "rejected": int(rej[1])}},
             "switches": int(c["switches"]), "rhs_evaluations": int(c["evaluations"]),
             "jacobians": int(c["jacobians"]),
-            "coordinates": "v" if not mode.any() else "v_j = s_j exp(w_j): every rate keeps its sign"}
+            "coordinates": coordinates}
 
 
 @njit(cache=True, error_model="numpy")
@@ -652,6 +710,7 @@ def _at_start(F, I, mode, dist, y, u):
         dist.shift[:] = dist.obs[0]
     if len(dist.act_rows):
         dist.act[:] = dist.act_rows[0]
+    _coordinates(t, mode, y, dist)
     dz, W = np.empty(len(y)), np.empty(t.m)
     core.rhs(F, I, t, mode, y, dz, u, W, rhs.wk)
     return _disturbed(rhs, y, dz, u)

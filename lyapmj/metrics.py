@@ -528,6 +528,14 @@ def verdicts(m: dict) -> dict:
         ok, value, detail = DECIDE[k](m)
         out[k] = _entry(ok, value, detail, along.get(k) if ok is not None else None,
                         MARGIN[k](m) if ok is not None else None)
+    dv = m.get("diverged") or {}
+    if dv.get("gave_up"):
+        # a disturbed reference whose integrator gave up: no second opinion integrates that flow
+        for k in HANG_ON_REFERENCE:
+            v = out[k]
+            if v["ok"] is not None:
+                out[k] = _entry(None, v["value"], f"undecided: the disturbed reference's integrator gave up at "
+                                                  f"t = {_g(dv['time'])} ({dv['reason']})", along.get(k))
     chk = m.get("reference_check")
     if chk and not chk["agree"]:
         # two integrators of one flow disagree: the numbers are the methods', not the scheme's

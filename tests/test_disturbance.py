@@ -285,12 +285,66 @@ def test_the_reference_and_physics_meet_the_same_kick():
 def test_what_the_reference_cannot_apply_it_leaves_out_and_says_so():
     from lyapmj import experiment
     push = {"on": "push", "shape": "impulse", "body": "link3", "force": [50, 0, 0], "duration": 0.05, "start": 0.1}
-    noise = {"on": "observation", "shape": "white_noise", "amplitude": 1e-3}
-    for entries in ([push], [noise]):          # a push needs masses; arm-wall's |v| coordinates take no noise
-        s, ref, _ = _reference(entries, name="arm-wall", T=0.5)
-        plain = kinematic.integrate(s.controller, s.q0, s.v0, 0.5)
-        np.testing.assert_array_equal(ref.q, plain.q)
-        assert ref.disturbed is None
+    s, ref, _ = _reference([push], name="arm-wall", T=0.5)          # a push needs masses
+    plain = kinematic.integrate(s.controller, s.q0, s.v0, 0.5)
+    np.testing.assert_array_equal(ref.q, plain.q)
+    assert ref.disturbed is None
     m = experiment.run(_disturbed([push], name="arm-wall"), duration=0.3, search=False).metrics
     assert m["kinematic"]["disturbances"]["entries"][0]["applied"] is False
     assert m["physics"]["disturbances"]["entries"][0]["applied"] is True
+
+
+# With K = sum |v_j| (arm-wall) the reference keeps each rate's sign in its own
+# coordinates; a rate a disturbance reads wrong or pushes goes plain over it.
+def test_a_disturbance_of_zero_leaves_the_sign_keeping_reference_bit_for_bit():
+    zero = {"on": "observation", "shape": "step", "amplitude": 0.0, "coords": ["theta1_dot"], "start": 0.0}
+    s, ref, _ = _reference([zero], name="arm-wall", T=1.0)
+    plain = kinematic.integrate(s.controller, s.q0, s.v0, 1.0)
+    assert ref.disturbed is not None
+    np.testing.assert_array_equal(ref.q, plain.q)
+    np.testing.assert_array_equal(ref.v, plain.v)
+
+
+def test_on_arm_wall_an_action_on_a_rate_is_integrated_from_where_it_starts():
+    step = {"on": "action", "shape": "step", "amplitude": 0.5, "coords": ["theta1_dot"], "start": 0.5}
+    s, ref, dt = _reference([step], name="arm-wall", T=1.0)
+    plain = kinematic.integrate(s.controller, s.q0, s.v0, 1.0)
+    before, after = ref.t < 0.5 - 1e-9, ref.t > 0.5 + dt
+    np.testing.assert_array_equal(ref.q[before], plain.q[:before.sum()])        # the same steps up to it
+    law = _u_at(s, ref.q, ref.v)
+    law[:, 0] += 0.5
+    np.testing.assert_allclose(ref.u[after], law[after], rtol=1e-12, atol=1e-12)
+    assert "v_j itself where one does" in ref.integrator["coordinates"]
+
+
+def test_on_arm_wall_a_misread_angle_keeps_every_rates_sign():
+    step = {"on": "observation", "shape": "step", "amplitude": 1e-3, "coords": ["theta2"], "start": 0.3}
+    s, ref, dt = _reference([step], name="arm-wall", T=1.0)
+    after = ref.t > 0.3 + dt
+    q = ref.q[after].copy()
+    q[:, 1] += 1e-3
+    np.testing.assert_allclose(ref.u[after], _u_at(s, q, ref.v[after]), rtol=1e-10, atol=1e-12)
+    assert all(len(set(np.sign(ref.v[:, j]))) == 1 for j in range(ref.v.shape[1]))     # u_j still vanishes with v_j
+
+
+def test_a_disturbed_reference_whose_integrator_gives_up_leaves_its_verdicts_undecided():
+    """Pushed into the wall the reference is too stiff for a small step budget:
+    that is the method's limit, not the scheme's (no second opinion integrates
+    a disturbed flow)."""
+    from lyapmj import metrics
+    step = {"on": "action", "shape": "step", "amplitude": 0.5, "coords": ["theta1_dot"], "start": 0.5}
+    s = _disturbed([step], name="arm-wall")
+    scene, sig = _signals(s, 8.0)
+    ref = kinematic.integrate(s.controller, s.q0, s.v0, 8.0, signals=sig, max_steps=8000)
+    assert ref.diverged["gave_up"] is True and "more than 8000 steps" in ref.diverged["reason"]
+    ref.clearance = physics.clearance(scene, scene.qpos_along(ref))
+    v = metrics.evaluate(scene, ref, duration=8.0)["verdicts"]
+    for k in ("completed", "reaches_target", "V_non_increasing"):
+        assert v[k]["ok"] is None and "integrator gave up" in v[k]["detail"], k
+
+
+def test_a_controller_reading_a_state_outside_D_V_ends_the_reference_as_the_system_s():
+    noise = {"on": "observation", "shape": "white_noise", "amplitude": 1e-4}
+    s, ref, _ = _reference([noise], name="arm-wall", T=3.0)
+    assert ref.diverged is not None and "gave_up" not in ref.diverged
+    assert ref.diverged["reason"].startswith("the controller read a state outside D(V) (W5 = ")
