@@ -5,7 +5,7 @@
 1. closed-loop physics (controller + step) against a bare ``mj_step`` of the
    same model from the same state, per step, on every kind of built-in scene,
    undisturbed and with a push on a body and white noise on what the
-   controller reads;
+   controller reads, and with the other controllers (apf, cbf-qp);
 2. the controller u for one state on every built-in, and per state for a
    batch of 1024 (no command batches u: the physics loop and the reference
    call it state by state);
@@ -180,6 +180,13 @@ def main():
         loop_d, tr_d = closed_loop(sd, physics.Scene(sd), T)
         print(f"  {'':26s} with a push and white noise {loop_d * 1e6:7.2f} us ({len(tr_d.t) - 1} steps): "
               f"{loop_d / bare:5.2f} x, {loop_d / loop:5.2f} x the undisturbed loop")
+        # the other controllers on the same scene (targets: apf <= the thesis's ratio, cbf-qp <= 5 x)
+        for other in ("apf", "cbf-qp"):
+            so = scenario.from_dict(scenario.read_dict(name, variant) | {"controller": {"kind": other}},
+                                    scenario.origin(name))
+            loop_o, tr_o = closed_loop(so, physics.Scene(so), T)
+            print(f"  {'':26s} controller {other:7s} {loop_o * 1e6:7.2f} us ({len(tr_o.t) - 1} steps): "
+                  f"{loop_o / bare:5.2f} x")
 
     print("\nthe controller u (target: <= 3 us for one state; a batch is the one-state kernel in a compiled loop):")
     rng = np.random.default_rng(0)

@@ -112,6 +112,20 @@ def _run_options(p, *, out_help, figures_help, duration_help="time units (defaul
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _controller_option(p):
+    p.add_argument("--controller", default=None, metavar="NAME",
+                   help="the controller judged: lbcs (the thesis's, the default) or apf (an artificial potential "
+                        "field); as --set controller.kind=NAME")
+
+
+def _changes(args) -> dict:
+    """The values set over the scenario file: --set's, then --controller's."""
+    changes = dict(parse_assignment(a) for a in args.set)
+    if args.controller is not None:
+        changes["controller.kind"] = args.controller
+    return changes
+
+
 def _search_option(p):
     p.add_argument("--search", action=argparse.BooleanOptionalAction, default=True,
                    help="where a target is not reached, search for a motion that reaches it (default: yes)")
@@ -124,6 +138,7 @@ def _jobs_option(p, what):
 def _sweep_parser(sub):
     sw = sub.add_parser("sweep", help="one scenario over a grid or a random sample of changed values")
     _scenario_arg(sw, "one of the scenario's variants (default: its own)")
+    _controller_option(sw)
     sw.add_argument("--vary", action="append", default=[], metavar="PATH=LO:HI:N",
                     help="a grid axis over a key path (initial.q.theta1=-1:1:21); the axes' product is run")
     sw.add_argument("--sample", action="append", default=[], metavar="PATH=LO:HI",
@@ -148,6 +163,7 @@ def _sweep_parser(sub):
 def _falsify_parser(sub):
     f = sub.add_parser("falsify", help="the smallest change of one or several values under which a claim fails")
     _scenario_arg(f, "one of the scenario's variants (default: its own)")
+    _controller_option(f)
     f.add_argument("--claim", required=True, metavar="VERDICT", help="the verdict to break (contact_free, ...)")
     f.add_argument("--vary", action="append", default=[], metavar="PATH=LO:HI",
                    help="an axis searched, from LO (where the claim holds) towards HI; several: CMA-ES")
@@ -173,6 +189,7 @@ def _parser():
 
     r = sub.add_parser("run", help="run one scenario")
     _scenario_arg(r)
+    _controller_option(r)
     r.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                    help="change one value of the scenario, by its key path as `lyapmj show` prints the file "
                         "(initial.q.theta1=pi/3, gains.alpha.theta1_dot=50, avoid[16].beta=1e-3); repeatable")
@@ -251,10 +268,12 @@ def cmd_view(args) -> int:
 
 def cmd_run(args) -> int:
     from . import experiment, report
-    changes = dict(parse_assignment(a) for a in args.set)
+    changes = _changes(args)
     s = load(args.scenario, args.variant, changes=changes)
     # a changed scenario does not overwrite the published one's results
-    out = Path(args.out or Path("results") / s.name / (s.variant + (f"-set-{_digest(changes)}" if changes else "")))
+    sets = {k: v for k, v in changes.items() if k != "controller.kind"}
+    out = Path(args.out or Path("results") / s.name / (s.variant + (f"-{args.controller}" if args.controller else "")
+                                                       + (f"-set-{_digest(sets)}" if sets else "")))
     outdir.check(out, "run", outdir.run_key(s))
     video = _video(args)
     engines = experiment.ENGINES if args.engine == "both" else (args.engine,)
@@ -278,7 +297,7 @@ def _sweep_spec(args):
     given = {"vary": tuple(sweep.parse_axis(a, "--vary") for a in args.vary),
              "sample": tuple(sweep.parse_axis(a, "--sample") for a in args.sample),
              "samples": args.samples, "seed": args.seed, "engine": args.engine, "duration": args.duration,
-             "fixed": dict(parse_assignment(a) for a in args.set)}
+             "fixed": _changes(args)}
     kw.update({k: v for k, v in given.items() if v not in (None, (), {})})
     spec = sweep.Spec(args.scenario, args.variant, **kw)
     spec.check()
@@ -313,8 +332,7 @@ def cmd_falsify(args) -> int:
         args.scenario = str(Path(args.scenario).resolve())
     search = falsify.Search(args.scenario, args.variant, args.claim, tuple(map(falsify.parse_axis, args.vary)),
                             engine=args.engine, duration=args.duration, budget=args.budget, jobs=args.jobs,
-                            dask=args.dask, seed=args.seed, norm=args.norm,
-                            fixed=dict(parse_assignment(a) for a in args.set))
+                            dask=args.dask, seed=args.seed, norm=args.norm, fixed=_changes(args))
     search.check()
     s = load(args.scenario, args.variant, changes=search.fixed)
     out = Path(args.out or Path("results") / "falsify" / f"{s.name}-{s.variant}-{args.claim}")

@@ -14,6 +14,16 @@ so that dV/dt = -sum_j alpha_j v_j^2 <= 0 for both kinetic terms in the thesis:
 
 The controller never looks at what kind of robot it drives: all it uses is
 the potential and A(q). Inputs carry a leading batch axis.
+
+The same law descends another potential where a scenario's ``[controller]``
+says so (``CONTROLLERS``): ``lbcs``, the thesis's P; ``apf``, Khatib's
+artificial potential field U = k_att F + sum_i eta/2 (1/rho_i - 1/rho0)^2 on
+the same attraction and margins (lyapmj.core.apf), with K = 1/2 |v|^2 and the
+scenario's alpha as its damping, so that only the potential differs. V is
+then K + U: each controller is judged on its own Lyapunov function.
+``cbf-qp`` filters the attraction's u_nom = -alpha v - A^T grad F through a
+QP with one exponential barrier condition per margin (lyapmj.core.cbf); its
+V is K + F, the nominal's.
 """
 
 from __future__ import annotations
@@ -24,10 +34,12 @@ from . import core
 from .errors import ScenarioError
 
 KINETIC = ("quadratic", "abs")
+# the controllers a scenario's [controller] kind names: its gains, in the core's order
+CONTROLLERS = {"lbcs": (), "apf": ("k_att", "eta", "rho0"), "cbf-qp": ("p",)}
 
 
 class LyapunovController:
-    def __init__(self, potential, alpha, kinetic: str = "quadratic"):
+    def __init__(self, potential, alpha, kinetic: str = "quadratic", kind: str = "lbcs", gains=None):
         self.potential = potential
         self.robot = potential.robot
         self.alpha = np.asarray(alpha, dtype=float)
@@ -38,9 +50,14 @@ class LyapunovController:
             raise ScenarioError("gains.alpha", "every value must be finite and > 0")
         if kinetic not in KINETIC:
             raise ScenarioError("kinetic", f"{kinetic!r} is not one of {KINETIC}")
-        self.kinetic = kinetic
-        # the compiled core's tables: robot, terms, gains
-        self.tables = potential.tables.with_gains(self.alpha, kinetic)
+        if kind not in CONTROLLERS:
+            raise ScenarioError("controller.kind", f"{kind!r} is not one of {tuple(CONTROLLERS)}")
+        self.kind, self.gains = kind, dict(gains or {})
+        self.kinetic = kinetic if kind == "lbcs" else "quadratic"
+        # the compiled core's tables: robot, terms, gains, the potential descended
+        self.tables = potential.tables.with_gains(self.alpha, self.kinetic)
+        if kind != "lbcs":
+            self.tables = self.tables.with_law(kind, [self.gains[g] for g in CONTROLLERS[kind]])
         self._one = core.OneState(self.tables)
 
     def K(self, v):
@@ -61,3 +78,11 @@ class LyapunovController:
 
     def V(self, q, v):
         return self.evaluate(q, v)["V"]
+
+    def why_undefined(self, q, v) -> str | None:
+        """Why u is not a number at a finite state (q (nq,), v (nv,)), if this
+        law says so (a CBF-QP without a solution); None otherwise."""
+        if self.kind == "cbf-qp" and np.all(np.isfinite(q)) and np.all(np.isfinite(v)) \
+                and not np.all(np.isfinite(self.u_one(q, v))):
+            return "the CBF-QP has no solution: its barrier conditions conflict"
+        return None

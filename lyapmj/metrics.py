@@ -106,7 +106,8 @@ def evaluate(scene, traj, reference=None, duration=None, for_verdicts_only=False
     completed = traj.left_domain is None and traj.diverged is None
     m = {"scenario": s.name, "variant": s.variant, "title": s.title, "source": s.source,
          "claim": " ".join(s.claim.split()), "notes": " ".join(s.notes.split()),
-         "engine": traj.engine, "duration": s.duration if duration is None else duration,
+         "engine": traj.engine, "controller": {"kind": s.controller.kind, **s.controller.gains},
+         "duration": s.duration if duration is None else duration,
          "time_end": float(traj.t[-1]), "completed": completed}
     if s.changes:
         m["changes"] = dict(s.changes)             # what was set over the scenario file (run --set, a sweep)

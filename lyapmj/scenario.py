@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from . import disturbance
-from .controller import LyapunovController
+from .controller import CONTROLLERS, LyapunovController
 from .errors import LyapmjError, ScenarioError
 from .potential import AXES, Attraction, Bound, Circle, Potential
-from .schema import Section, Table, Vector
+from .schema import SECTIONS, Section, Table, Vector
 from .robots import Composite, MobileManipulator, PlanarArm, PointMass
 
 __all__ = ["Scenario", "ScenarioError", "load", "read_dict", "from_dict", "show", "builtin_names",
@@ -358,6 +358,18 @@ def _read_gains(t: Section, robot):
     return alpha
 
 
+def _read_controller(t: Section):
+    """(kind, its gains by name) of the ``[controller]`` table."""
+    ct = t.read("controller")
+    kind = ct.read("kind")
+    gains = {}
+    if CONTROLLERS[kind]:
+        ct.also(f"controller.{kind}")
+        gains = {g: ct.read(g) for g in CONTROLLERS[kind]}
+    ct.done()
+    return kind, gains
+
+
 def _read_attractions(t: Section):
     attract = []
     for at in t.read("attract"):
@@ -626,8 +638,10 @@ def get_path(data: dict, path: str):
     keys = path_tokens(path)
     if _actuation_key(keys):
         return node.get("physics", {}).get(keys[1], getattr(Actuation(), keys[1]))
-    if keys == ["disturbance"]:
-        return node.get("disturbance", [])
+    if _controller_key(keys):
+        return node.get("controller", {}).get(keys[1], _CONTROLLER_KEYS[keys[1]])
+    if keys in (["disturbance"], ["controller"]):
+        return node.get(keys[0], [] if keys[0] == "disturbance" else {})
     for k in keys:
         node = node[_step(node, k, path)]
     return node
@@ -637,11 +651,21 @@ def _actuation_key(keys):
     return len(keys) == 2 and keys[0] == "physics" and keys[1] in ACTUATION
 
 
+# every key of a [controller] table, of any kind, with its default
+_CONTROLLER_KEYS = {k.name: k.default for sec in ["controller"] + [f"controller.{c}" for c in CONTROLLERS
+                                                                  if CONTROLLERS[c]] for k in SECTIONS[sec]}
+
+
+def _controller_key(keys):
+    return len(keys) == 2 and keys[0] == "controller" and keys[1] in _CONTROLLER_KEYS
+
+
 def set_path(data: dict, path: str, value) -> dict:
     """A copy of a parsed file with the value at ``path`` replaced (the key
-    must exist, or be one of the physics table's actuation keys, or the whole
-    ``disturbance`` list: a sweep or ``--set`` changes a scenario, it does
-    not extend it otherwise). Only the tables and
+    must exist, or be one of the physics table's actuation keys, a key of the
+    ``controller`` table, or the whole ``disturbance`` list or ``controller``
+    table: a sweep or ``--set`` changes a scenario, it does not extend it
+    otherwise). Only the tables and
     lists along the path are copied; the rest is shared with ``data``, which
     stays as it was (a sweep changes its parsed file thousands of times:
     a deep copy each time cost a fifth of a millisecond)."""
@@ -650,8 +674,11 @@ def set_path(data: dict, path: str, value) -> dict:
     if _actuation_key(keys):                    # the file may leave these at their defaults
         out["physics"] = dict(out.get("physics", {}), **{keys[1]: value})
         return out
-    if keys == ["disturbance"]:                 # the file may have none: --set gives the list whole
-        out["disturbance"] = value
+    if _controller_key(keys):                   # (so may these)
+        out["controller"] = dict(out.get("controller", {}), **{keys[1]: value})
+        return out
+    if keys in (["disturbance"], ["controller"]):   # the file may have none: --set gives it whole
+        out[keys[0]] = value
         return out
     node = out
     for k in keys[:-1]:
@@ -720,10 +747,11 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     holds = _read_holds(t, robot)
     disturbances = _read_disturbances(t, robot)
     physics = _read_physics(t, robot)
+    kind, gains = _read_controller(t)
     t.read("sweep")                             # a file's own sweeps: read by lyapmj.sweep
     t.done()
 
-    controller = LyapunovController(Potential(robot, attract, terms), alpha, head.kinetic)
+    controller = LyapunovController(Potential(robot, attract, terms), alpha, head.kinetic, kind, gains)
     _check_geometry(parts, controller.potential, controlled, target)
     _check_start(controller.potential, q0, outside_ok)
     return Scenario(name=head.name, title=head.title, source=head.source, variant=head.variant, scene=scene,

@@ -271,7 +271,27 @@ SECTIONS: dict[str, list[Key]] = {
         Key("disturbance", Tables("disturbance"), "what the robot meets: on its observation, its action, the "
                                                   "generalized forces or a body (lyapmj.disturbance)", []),
         Key("physics", Table("physics"), "what the scenario says of its MuJoCo model"),
+        Key("controller", Table("controller"), "the controller judged: the thesis's unless it says otherwise", {}),
         Key("sweep", Table("sweep"), "the file's own sweep (`lyapmj sweep FILE`)", {}),
+    ],
+    "controller": [
+        Key("kind", Choice(("lbcs", "apf", "cbf-qp")), "`\"lbcs\"`: the thesis's, u = s(v) (-alpha v - A^T grad P); "
+            "`\"apf\"`: Khatib's artificial potential field U = k_att F + sum_i eta/2 (1/rho_i - 1/rho0)^2 on "
+            "the same attraction and margins (rho_i: W_i's clearance), u = -alpha v - A^T grad U; `\"cbf-qp\"`: "
+            "u = argmin |u - u_nom|^2, u_nom = -alpha v - A^T grad F, subject to an exponential barrier condition "
+            "of relative degree two per margin W_i; the keys below for its kind", "lbcs"),
+    ],
+    "controller.cbf-qp": [
+        Key("p", POSITIVE, "where both poles of each barrier's dynamics lie, at -p (k1 = 2 p, k0 = p^2 in "
+                           "d2W/dt2 + k1 dW/dt + k0 W >= 0; reconstruction: the thesis has no barrier "
+                           "functions of this kind)", 2.0),
+    ],
+    "controller.apf": [
+        Key("k_att", POSITIVE, "the attraction's gain on the thesis's F (reconstruction: F as the thesis weighs "
+                               "it)", 1.0),
+        Key("eta", POSITIVE, "the repulsion's gain (reconstruction: the thesis has no such field)", 1.0),
+        Key("rho0", POSITIVE, "the influence distance: a margin repels within it, in the margin's own units "
+                              "(reconstruction: half the shortest link of the thesis's arms, l3 = 1 of Table 2.3)", 0.5),
     ],
     "robot": [
         Key("kind", Choice(("planar_arm", "point_mass", "mobile_manipulator")),

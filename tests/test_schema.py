@@ -25,6 +25,8 @@ def _instances(data, section="", path=()):
                 yield from _instances(e, k.type.section, path + (k.name, i))
                 if k.type.section == "robot":
                     yield from _instances(e, f"robot.{e['kind']}", path + (k.name, i))
+    if section == "controller" and f"controller.{data.get('kind')}" in SECTIONS:
+        yield from _instances(data, f"controller.{data['kind']}", path)
     if section == "physics":
         for n, e in data.get("v", {}).items():
             if isinstance(e, dict):
@@ -49,6 +51,11 @@ def _files():
             data = scenario.read_dict(name, variant)
             yield f"{name}/{variant}", data | {"sweep": data.get("sweep", {})}
     yield "arm-wall, disturbed", scenario.read_dict("arm-wall") | {"disturbance": DISTURBED, "sweep": {}}
+    # nor does any built-in name another controller: one that gives every key of each
+    yield "arm-rectangle, apf", scenario.read_dict("arm-rectangle") | {
+        "controller": {"kind": "apf", "k_att": 1.0, "eta": 1.0, "rho0": 0.5}, "sweep": {}}
+    yield "arm-rectangle, cbf-qp", scenario.read_dict("arm-rectangle") | {
+        "controller": {"kind": "cbf-qp", "p": 2.0}, "sweep": {}}
 
 
 def _where_declared():
@@ -118,6 +125,10 @@ def test_the_code_s_own_defaults_and_choices_agree_with_the_declaration():
     kinds = {k.name: k for k in SECTIONS["robot"]}["kind"].type.options
     assert set(kinds) == set(scenario.ROBOTS) and all(f"robot.{k}" in SECTIONS for k in kinds)
     assert {k.name: k for k in SECTIONS[""]}["kinetic"].type.options == controller.KINETIC
+    kinds = {k.name: k for k in SECTIONS["controller"]}["kind"].type.options
+    assert set(kinds) == set(controller.CONTROLLERS)
+    for kind, gains in controller.CONTROLLERS.items():
+        assert tuple(k.name for k in SECTIONS.get(f"controller.{kind}", [])) == gains
 
 
 def test_a_reader_cannot_read_an_undeclared_key():

@@ -10,6 +10,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from .cbf import cbf_control
 from .kinematics import A_of
 from .potential import potential
 from .tables import Tables, unpack
@@ -32,7 +33,9 @@ def work(t):
 @njit(cache=True, error_model="numpy")
 def control(F, I, t, q, v, u, W, wk):
     """u into u (nv), W (m), grad P into wk.gP (nq), A(q) into wk.A (nq, nv);
-    returns (V, P)."""
+    returns (V, P). A CBF-QP's law (``t.law`` 2) is its own (lyapmj.core.cbf)."""
+    if t.law == 2:
+        return cbf_control(F, I, t, q, v, u, W, wk)
     gP, A = wk.gP, wk.A
     P = potential(F, I, t, q, wk.pos, wk.cs, wk.G, W, gP, wk.gS)
     A_of(F, I, t, q, A)

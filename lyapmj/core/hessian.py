@@ -7,6 +7,11 @@ right-hand side (implicit steps near a barrier).
 
 W and grad W from ``margins.margin_rows``; Hess W from the chain's second
 derivatives and, for a distance, the closest pair's (``closest.distance_hessian``).
+For the artificial potential field (``apf``), U = k_att F + sum phi(rho_i):
+
+    Hess U = k_att Hess F + sum (phi_WW grad W grad W^T + phi_W Hess W),
+
+phi_W and phi_WW its derivatives in W (``apf.term_weights``).
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .apf import clearance, gains, phi, term_weights
 from .closest import closest, congruence, distance_hessian, weight
 from .geometry import point_hessian, points
 from .margins import bound_value, ends, margin_rows
@@ -104,9 +110,14 @@ def potential_hessian(F, I, t, q):
     Fv = _attraction_hessian(F, I, t, pos, jac, cs, q, gF, HF)
     W, dW = np.empty(t.m), np.empty((t.m, nq))
     margin_rows(F, I, t, q, pos, cs, W, dW)
-    S = 1.0
-    gS, HS, HW = np.zeros(nq), np.zeros((nq, nq)), np.empty((nq, nq))
+    HW = np.empty((nq, nq))
     scratch = (HW, np.empty((4, 2)), np.empty((8, 8)), np.zeros((8, nq)))
+    if t.law == 1:
+        return _field_hessian(F, I, t, (pos, jac, cs), (Fv, gF, HF), (W, dW), scratch)
+    if t.law == 2:                               # a CBF-QP's potential: the attraction alone
+        return Fv, gF, HF, W
+    S = 1.0
+    gS, HS = np.zeros(nq), np.zeros((nq, nq))
     for j in range(t.nb + t.nc):
         i, beta = _margin_hessian(F, I, t, (pos, jac, cs), j, scratch)
         w, gW = W[i], dW[i]
@@ -119,3 +130,35 @@ def potential_hessian(F, I, t, q):
     _outer_add(HP, gF, gS, 1.0)
     _outer_add(HP, gS, gF, 1.0)
     return Fv * S, gP, HP, W
+
+
+@njit(cache=True, error_model="numpy")
+def _field_hessian(F, I, t, chain, att, rows, scratch):
+    """U, grad U, Hess U, W of the artificial potential field."""
+    Fv, gF, HF = att
+    W, dW = rows
+    k, _, _ = gains(F, t)
+    U, gU, HU = k * Fv, k * gF, k * HF
+    HW = scratch[0]
+    for j in range(t.nb + t.nc):
+        i, _ = _margin_hessian(F, I, t, chain, j, scratch)
+        from_grad, from_hess = term_weights(F, t, j, W[i])
+        if from_grad == 0.0 and from_hess == 0.0:
+            continue                              # beyond rho0
+        _outer_add(HU, dW[i], dW[i], from_grad)
+        HU += from_hess * HW
+        gU += from_hess * dW[i]
+    U += _repulsion_value(F, I, t, W)
+    return U, gU, HU, W
+
+
+@njit(cache=True, error_model="numpy")
+def _repulsion_value(F, I, t, W):
+    """sum phi(rho_i) from the margins W."""
+    _, eta, rho0 = gains(F, t)
+    R = 0.0
+    for j in range(t.nb + t.nc):
+        i = I[t.b_out + j] if j < t.nb else I[t.c_out + j - t.nb]
+        rho = W[i] if j < t.nb else clearance(F, t, j - t.nb, W[i])[0]
+        R += phi(rho, eta, rho0)[0]
+    return R

@@ -1,5 +1,6 @@
 """The potential of Ali (2006) eq. (2.9), P = F S, S = 1 + sum_i beta_i / W_i,
-and its gradient.
+and its gradient; or, where the tables' law says so, Khatib's artificial
+potential field U = k_att F + sum_i phi(rho_i) on the same terms (``apf``).
 
 F attracts: the sum over attracted features of 1/2 e^2 or |e|, e = X_f - target.
 grad P = S grad F + F grad S; the points' parts of both are gathered point by
@@ -11,8 +12,9 @@ from __future__ import annotations
 
 from numba import njit
 
+from .apf import gains, repulsion
 from .geometry import place, pull_point
-from .margins import barrier
+from .margins import barrier, margin_values
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -50,6 +52,14 @@ def potential(F, I, t, q, pos, cs, G, W, gP, gS):
     place(F, I, t, q, pos, cs, False)
     Gp, Gf = G[0], G[1]                          # d(1 - S)/d pos and d F / d pos
     Fv = attraction(F, I, t, q, pos, gP, Gf)
+    if t.law == 1:
+        return _field(F, I, t, q, pos, cs, W, gP, gS, Gp, Gf, Fv)
+    if t.law == 2:                               # a CBF-QP's: the attraction alone (its nominal's)
+        margin_values(F, I, t, q, pos, W)
+        for z in range(t.nup):
+            k = I[t.use_pt + z]
+            pull_point(F, I, t, cs, k, Gf[k, 0], Gf[k, 1], gP)
+        return Fv
     S = barrier(F, I, t, q, pos, W, gS, Gp)
     for i in range(t.nq):
         gP[i] = gP[i] * S - Fv * gS[i]
@@ -59,3 +69,17 @@ def potential(F, I, t, q, pos, cs, G, W, gP, gS):
             Gf[k, a] = Gf[k, a] * S - Fv * Gp[k, a]
         pull_point(F, I, t, cs, k, Gf[k, 0], Gf[k, 1], gP)
     return Fv * S
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _field(F, I, t, q, pos, cs, W, gU, gR, Gp, Gf, Fv):
+    """U = k_att F + sum phi(rho_i), returned, from F's parts (gU and Gf hold
+    grad F's); grad U into gU."""
+    k, _, _ = gains(F, t)
+    R = repulsion(F, I, t, q, pos, W, gR, Gp)
+    for i in range(t.nq):
+        gU[i] = k * gU[i] + gR[i]
+    for z in range(t.nup):
+        p = I[t.use_pt + z]
+        pull_point(F, I, t, cs, p, k * Gf[p, 0] + Gp[p, 0], k * Gf[p, 1] + Gp[p, 1], gU)
+    return k * Fv + R

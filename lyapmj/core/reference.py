@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .control import control_inlined, flat_size, flat_work
+from .control import control_inlined, flat_size, flat_work, work
 from .hessian import potential_hessian
 from .kinematics import A_of, dA_terms
 from .tables import Tables, unpack
@@ -104,7 +104,11 @@ def _dG(F, I, t, q, v, gP, HP, A, dAv):
 
 @njit(cache=True, error_model="numpy")
 def rhs_jacobian(F, I, t, mode, z, J):
-    """d(dz/dt)/dz into J (n, n), from the analytic Hessian of P."""
+    """d(dz/dt)/dz into J (n, n), from the analytic Hessian of P (a CBF-QP's
+    law, piecewise smooth in its active set: central differences)."""
+    if t.law == 2:
+        _differenced(F, I, t, mode, z, J)
+        return
     nq, nv = t.nq, t.nv
     q = z[:nq]
     v = np.empty(nv)
@@ -118,6 +122,23 @@ def rhs_jacobian(F, I, t, mode, z, J):
     J[:nq, :nq] = dAv
     for c in range(nv):
         _jacobian_row(F, t, mode, c, v, A, gP, dG, J)
+
+
+@njit(cache=True, error_model="numpy")
+def _differenced(F, I, t, mode, z, J):
+    """d(dz/dt)/dz by central differences of ``rhs``."""
+    n = len(z)
+    zz, f1, f0 = z.copy(), np.empty(n), np.empty(n)
+    u, W, wk = np.empty(t.nv), np.empty(t.m), work(t)
+    for j in range(n):
+        h = 1e-7 * max(1.0, abs(z[j]))
+        zz[j] = z[j] + h
+        rhs(F, I, t, mode, zz, f1, u, W, wk)
+        zz[j] = z[j] - h
+        rhs(F, I, t, mode, zz, f0, u, W, wk)
+        zz[j] = z[j]
+        for i in range(n):
+            J[i, j] = (f1[i] - f0[i]) / (2.0 * h)
 
 
 @njit(cache=True, error_model="numpy", inline="always")

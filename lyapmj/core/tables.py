@@ -28,6 +28,10 @@ from numba.extending import intrinsic
 # g of an entry of A(q): A_rc += coef * g(q_arg)
 A_CONST, A_COS, A_SIN, A_TAN = 0, 1, 2, 3
 KINETIC_CODE = {"quadratic": 0, "abs": 1}
+# the control law: u = s(v) (-alpha v - A^T grad P) descending the thesis's
+# P = F S (eq. (2.9)) or Khatib's artificial potential field k F + sum phi(rho_i),
+# or the attraction's u filtered by a CBF-QP (lyapmj.core.cbf)
+LAW_CODE = {"lbcs": 0, "apf": 1, "cbf-qp": 2}
 
 # The sizes, each an integer of the header.
 SIZES = {
@@ -43,6 +47,7 @@ SIZES = {
     "kinetic": "the kinetic term: 0 quadratic, 1 sum of |v_j|",
     "nup": "points the potential reads",
     "nus": "segments those points lie on",
+    "law": "the law: 0 the thesis's (P = F S), 1 an artificial potential field, 2 a CBF-QP",
 }
 
 # The tables, in the order they are packed: name -> (kind, shape, meaning).
@@ -86,6 +91,8 @@ TABLES = {
     "lin": ("i", ("*",), "the coordinates each point coordinate moves with"),
     "use_pt": ("i", ("nup",), "the points the potential reads"),
     "use_seg": ("i", ("nus",), "the segments they lie on"),
+    # last, so that another law's gains are a copy, not a packing (``with_law``)
+    "law_g": ("f", ("*",), "the law's own gains, in lyapmj.controller.CONTROLLERS's order"),
 }
 
 # sizes, then the offset of every table (floats into F, ints into I)
@@ -143,11 +150,12 @@ class Tables:
             "c_pts": c["pts"], "c_out": c["out"],
             "f_t": f["t"], "f_abs": f["abs"], "f_idx": f["idx"], "alpha": alpha,
             "mem_off": mem_off, "mem": mem_idx, "nz_off": nz_off, "nz": nz_idx, "lin_off": lin_off, "lin": lin_idx,
-            "use_pt": use_pt, "use_seg": use_seg,
+            "use_pt": use_pt, "use_seg": use_seg, "law_g": [],
         }
         nb, nc = len(b["s"]), len(c["side"])
         sizes = dict(nq=nq, nv=nv, npts=npts, nseg=nseg, nb=nb, nc=nc, m=nb + nc, na=len(f["t"]),
-                     ne=len(a_entries), kinetic=KINETIC_CODE[kinetic], nup=len(use_pt), nus=len(use_seg))
+                     ne=len(a_entries), kinetic=KINETIC_CODE[kinetic], nup=len(use_pt), nus=len(use_seg),
+                     law=LAW_CODE["lbcs"])
         head = [sizes[k] for k in SIZES]
         blocks = {"f": [], "i": []}
         ends = {"f": 0, "i": HEAD}
@@ -176,6 +184,16 @@ class Tables:
         at = self.head().alpha
         out.F[at:at + self.nv] = np.asarray(alpha, dtype=float)
         out.I[Tab._fields.index("kinetic")] = KINETIC_CODE[kinetic]
+        return out
+
+    def with_law(self, law: str, gains) -> "Tables":
+        """These tables with another potential (``LAW_CODE``) and its gains:
+        law_g is the last float table, so only F's tail changes."""
+        out = copy.copy(self)
+        at = self.head().law_g
+        out.F = np.concatenate([self.F[:at], np.asarray(gains, dtype=float), np.zeros(1)])
+        out.I = self.I.copy()
+        out.I[Tab._fields.index("law")] = LAW_CODE[law]
         return out
 
 

@@ -446,7 +446,8 @@ def _trajectory(scene, rec, k, status, warned, said, sig):
     dt = m.opt.timestep
     left = diverged = None
     if status == NONFINITE:
-        diverged = {"time": float(t[k]), "reason": "non-finite state, V or u"}
+        why = scene.scenario.controller.why_undefined(rec["q"][k], rec["v"][k])
+        diverged = {"time": float(t[k]), "reason": why or "non-finite state, V or u"}
     elif status == LEFT:
         i = int(np.argmin(W[k]))
         where = "initial state outside D(V)" if k == 0 else "the physics state left D(V)"

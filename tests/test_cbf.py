@@ -1,0 +1,116 @@
+"""The CBF-QP safety filter (`[controller] kind = "cbf-qp"`): its QP solver
+meets the KKT conditions and agrees with quadprog on random problems, the
+law's u is the minimiser of |u - u_nom|^2 under barrier conditions built
+here apart from the core (finite-difference Hessians of the margins), those
+conditions hold at every accepted step of the kinematic reference, and a QP
+without a solution ends a run with a verdict that says so."""
+
+import numpy as np
+import pytest
+
+from helpers import random_states_in_domain
+
+from lyapmj import core, kinematic, scenario
+from lyapmj.controller import LyapunovController
+from lyapmj.core.qp import solve
+from lyapmj.potential import Attraction, Circle, Potential
+from lyapmj.robots import PointMass
+
+CASES = [("arm-rectangle", "thesis"), ("arm-rectangle", "whole-body"), ("dual-arm-bar", "whole-body"),
+         ("diffdrive-1", "thesis")]
+
+
+def test_the_qp_meets_its_kkt_conditions_and_agrees_with_quadprog():
+    quadprog = pytest.importorskip("quadprog")
+    rng = np.random.default_rng(0)
+    solved = infeasible = 0
+    for _ in range(400):
+        n, m = int(rng.integers(2, 9)), int(rng.integers(1, 25))
+        G, h, x0 = rng.standard_normal((m, n)), 2 * rng.standard_normal(m), rng.standard_normal(n)
+        x, lam = np.empty(n), np.empty(m)
+        status = solve(G, h, x0, x, lam)
+        try:
+            ref = quadprog.solve_qp(np.eye(n), x0, G.T, h)[0]
+        except ValueError:                          # "constraints are inconsistent, no solution"
+            ref = None
+        if status == 0:
+            solved += 1
+            scale = 1 + np.abs(lam).max()
+            assert np.abs(x - x0 - G.T @ lam).max() <= 1e-9 * scale                # stationarity
+            assert (G @ x - h).min() >= -1e-9 * (1 + np.abs(h).max())              # primal feasibility
+            assert lam.min() >= 0 and np.abs(lam * (G @ x - h)).max() <= 1e-8 * scale * (1 + np.abs(h).max())
+            assert ref is not None and np.abs(ref - x).max() <= 1e-6
+        else:
+            infeasible += 1
+            assert status == 1 and ref is None
+    assert solved > 100 and infeasible > 10
+
+
+def _cbf(case, p=2.0):
+    data = scenario.read_dict(*case) | {"controller": {"kind": "cbf-qp", "p": p}}
+    return scenario.from_dict(data, scenario.origin(case[0]))
+
+
+def _conditions(s, q, v, h=1e-6):
+    """(G, b, u_nom) of the barrier conditions G u >= b at (q, v), built from
+    the potential's margins and gradients, the robot's A(q) and finite
+    differences (not the core's Hessians)."""
+    c, p = s.controller, s.controller.gains["p"]
+    W, dW = (x[0] for x in s.potential.margins(q[None]))
+    A = s.robot.A(q[None])[0]
+    qd = A @ v
+    dWp = s.potential.margins((q + h * qd)[None])[1][0]
+    dWm = s.potential.margins((q - h * qd)[None])[1][0]
+    Ap, Am = s.robot.A((q + h * qd)[None])[0], s.robot.A((q - h * qd)[None])[0]
+    curv = ((dWp - dWm) / (2 * h)) @ qd + dW @ ((Ap - Am) / (2 * h) @ v)     # d/dt (grad W) . A v, v fixed
+    G = dW @ A
+    b = -curv - 2 * p * (dW @ qd) - p * p * W
+    gF = core.attraction_batch(c.tables, q[None])[1][0]
+    return G, b, -c.alpha * v - A.T @ gF
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: f"{c[0]}/{c[1]}")
+def test_u_is_the_least_change_of_u_nom_that_meets_every_barrier_condition(case):
+    quadprog = pytest.importorskip("quadprog")
+    s = _cbf(case)
+    rng = np.random.default_rng(3)
+    compared = 0
+    for q in random_states_in_domain(s, 8, rng):
+        v = rng.uniform(-1, 1, len(s.v0))
+        G, b, u_nom = _conditions(s, q, v)
+        u = s.controller.u_one(q, v)
+        try:
+            ref = quadprog.solve_qp(np.eye(len(v)), u_nom, G.T, b)[0]
+        except ValueError:                           # no solution: neither has the law
+            assert np.all(np.isnan(u)) and "no solution" in s.controller.why_undefined(q, v)
+            continue
+        np.testing.assert_allclose(u, ref, rtol=1e-5, atol=1e-5 * (1 + np.abs(ref).max()))
+        compared += 1
+    assert compared >= 2
+
+
+def test_the_barrier_conditions_hold_at_every_accepted_step_of_the_reference():
+    s = _cbf(("arm-rectangle", "thesis"))
+    ref = kinematic.integrate(s.controller, s.q0, s.v0, 6.0)
+    assert ref.diverged is None and len(ref.t) > 100
+    worst = 0.0
+    for q, v, u in zip(ref.q[::5], ref.v[::5], ref.u[::5]):
+        G, b, _ = _conditions(s, q, v)
+        worst = min(worst, float(np.min((G @ u - b) / (1 + np.abs(b)))))
+    assert worst >= -1e-5
+    assert np.all(ref.W > 0)
+
+
+def test_a_qp_without_a_solution_is_said_so():
+    """A point in the lens of two discs it must stay inside, moving fast
+    across their line of centres: both barrier conditions ask for more
+    acceleration away from each centre than the other allows."""
+    robot = PointMass("p")
+    terms = [Circle("in1", 1.0, "p", (-0.5, 0.0), 1.0, inside=True), Circle("in2", 1.0, "p", (0.5, 0.0), 1.0,
+                                                                           inside=True)]
+    c = LyapunovController(Potential(robot, [Attraction("p", (0.0, 0.5))], terms), [1.0, 1.0], "quadratic",
+                           "cbf-qp", {"p": 2.0})
+    assert np.all(np.isnan(c.u_one(np.zeros(2), np.array([0.0, 10.0]))))
+    assert "no solution" in c.why_undefined(np.zeros(2), np.array([0.0, 10.0]))
+    assert np.all(np.isfinite(c.u_one(np.zeros(2), np.array([0.0, 0.1])))) and c.why_undefined(
+        np.zeros(2), np.array([0.0, 0.1])) is None
