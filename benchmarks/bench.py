@@ -1,11 +1,13 @@
 """Speed of lyapmj, measured as ratios in one run (not a test).
 
-    python benchmarks/bench.py [--validate]
+    python benchmarks/bench.py [--validate | --closed-loop]
 
 1. closed-loop physics (controller + step) against a bare ``mj_step`` of the
    same model from the same state, per step, on every kind of built-in scene,
    undisturbed and with a push on a body and white noise on what the
-   controller reads, and with the other controllers (apf, cbf-qp);
+   controller reads; and each controller (lbcs, apf, cbf-qp) against a bare
+   ``mj_step`` from the states of its own motion (``--closed-loop``: this
+   section alone);
 2. the controller u for one state on every built-in, and per state for a
    batch of 1024 (no command batches u: the physics loop and the reference
    call it state by state);
@@ -59,7 +61,25 @@ def bare_step(scene, n):
 
 def closed_loop(s, scene, T):
     t, tr = best_of(lambda: physics.simulate(s, T, scene))
-    return t / (len(tr.t) - 1), tr
+    return t / max(len(tr.t) - 1, 1), tr
+
+
+def bare_along(scene, tr, every=4):
+    """A bare mj_step from the states a run went through (every ``every``-th
+    sample, each stepped once): the physics' own cost along that motion, for
+    a controller whose motion differs (contacts cost MuJoCo more). The
+    velocities are the record's where it holds the model's whole qvel, else 0."""
+    m, d = scene.model, scene.data_at(scene.scenario.q0, scene.scenario.v0)
+    qpos, qvel = tr.physics.qpos[::every], tr.physics.qdot[::every]
+    if qvel.shape[1] != m.nv:
+        qvel = np.zeros((len(qpos), m.nv))
+
+    def go():
+        for a, b in zip(qpos, qvel):
+            d.qpos[:], d.qvel[:] = a, b
+            mujoco.mj_step(m, d)
+    t, _ = best_of(go)
+    return t / len(qpos)
 
 
 # --------------------------------------------------- the naive baseline ----
@@ -180,14 +200,24 @@ def main():
         loop_d, tr_d = closed_loop(sd, physics.Scene(sd), T)
         print(f"  {'':26s} with a push and white noise {loop_d * 1e6:7.2f} us ({len(tr_d.t) - 1} steps): "
               f"{loop_d / bare:5.2f} x, {loop_d / loop:5.2f} x the undisturbed loop")
-        # the other controllers on the same scene (targets: apf <= the thesis's ratio, cbf-qp <= 5 x)
-        for other in ("apf", "cbf-qp"):
+        # every controller against a bare step along its own motion (targets: apf <= the thesis's
+        # ratio, cbf-qp <= 5 x)
+        print(f"  {'':26s} against a bare step along each controller's own motion:")
+        for other in ("lbcs", "apf", "cbf-qp"):
             so = scenario.from_dict(scenario.read_dict(name, variant) | {"controller": {"kind": other}},
                                     scenario.origin(name))
-            loop_o, tr_o = closed_loop(so, physics.Scene(so), T)
-            print(f"  {'':26s} controller {other:7s} {loop_o * 1e6:7.2f} us ({len(tr_o.t) - 1} steps): "
-                  f"{loop_o / bare:5.2f} x")
+            sc = physics.Scene(so)
+            loop_o, tr_o = closed_loop(so, sc, T)
+            if len(tr_o.t) < 100:
+                print(f"  {'':28s}{other:7s} ends after {len(tr_o.t) - 1} steps: "
+                      f"{(tr_o.diverged or tr_o.left_domain or {}).get('reason')}")
+                continue
+            bare_o = bare_along(sc, tr_o)
+            print(f"  {'':28s}{other:7s} bare {bare_o * 1e6:7.2f} us, closed loop {loop_o * 1e6:7.2f} us "
+                  f"({len(tr_o.t) - 1} steps): {loop_o / bare_o:5.2f} x")
 
+    if "--closed-loop" in sys.argv:
+        return
     print("\nthe controller u (target: <= 3 us for one state; a batch is the one-state kernel in a compiled loop):")
     rng = np.random.default_rng(0)
     for name in scenario.builtin_names():

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +55,11 @@ def _many(Gs, bs, u0s, reps, x, lam):
     return fails
 
 
+def failures(got, ref):
+    return sum((g is None) != (r is None) or (g is not None and np.abs(g - r).max() > 1e-6)
+               for g, r in zip(got, ref))
+
+
 def timed(fn, probs):
     t0 = time.perf_counter()
     out = [fn(*p) for p in probs]
@@ -65,28 +71,30 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--states", type=int, default=200)
     a = ap.parse_args()
+    warnings.simplefilter("ignore")                   # (the libraries' notes on sparse matrices and infeasibility)
     print(f"qpsolvers {qpsolvers.__version__}; {a.states} states per scene")
     print("| scene (unknowns x conditions) | solver | time per solve | failures |")
     print("|---|---|---|---|")
     for case in SCENES:
         probs = problems(case, a.states)
         n, m = len(probs[0][2]), len(probs[0][1])
-        label = f"{case[0]}/{case[1]} ({n} x {m})"
         _, ref = timed(lambda G, b, u0: qpsolvers.solve_qp(np.eye(len(u0)), -u0, -G, -b, solver="quadprog"), probs)
+        label = f"{case[0]}/{case[1]} ({n} x {m}; {sum(r is None for r in ref)} infeasible)"
         for lib in LIBRARIES:
-            kw = {"eps_abs": 1e-9, "eps_rel": 1e-9} if lib == "osqp" else {}
+            # each at tolerances near quadprog's exact active-set answer
+            kw = {"osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9}, "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0},
+                  "clarabel": {"tol_feas": 1e-9, "tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9}}.get(lib, {})
             fn = lambda G, b, u0, lib=lib, kw=kw: qpsolvers.solve_qp(np.eye(len(u0)), -u0, -G, -b, solver=lib, **kw)  # noqa: E731
             timed(fn, probs[:5])                                          # (warm up)
             t, got = timed(fn, probs)
-            bad = sum(g is None or (r is not None and np.abs(g - r).max() > 1e-6) for g, r in zip(got, ref))
-            print(f"| {label} | {lib} (from Python) | {t * 1e6:.1f} us | {bad} |", flush=True)
+            print(f"| {label} | {lib} (from Python) | {t * 1e6:.1f} us | {failures(got, ref)} |", flush=True)
 
         def own(G, b, u0):
             x, lam = np.empty(len(u0)), np.empty(len(b))
             return x if solve(G, b, u0, x, lam) == 0 else None
         timed(own, probs[:5])
         t, got = timed(own, probs)
-        bad = sum(g is None or (r is not None and np.abs(g - r).max() > 1e-6) for g, r in zip(got, ref))
+        bad = failures(got, ref)
         print(f"| {label} | lyapmj.core.qp (from Python) | {t * 1e6:.1f} us | {bad} |")
         Gs, bs, u0s = (np.array([p[i] for p in probs]) for i in range(3))
         x, lam = np.empty(n), np.empty(m)

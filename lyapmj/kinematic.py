@@ -744,7 +744,9 @@ def _verdict_fail(why, term, names, t, W, W0):
 CHECK_MARGIN = 1e-3    # a margin below this fraction of its start
 CHECK_NEAR = 0.2       # a final error within 20 % of the tolerance
 GRID = 1e-3            # D(V) checked on the dense output at least this often
-SECOND = "LSODA (ODEPACK, via scipy's odeint), analytic Jacobian"
+SECOND = "LSODA (ODEPACK, via scipy's odeint), the core's Jacobian"
+# the second opinion's budget of right-hand side evaluations, all output times together
+SECOND_EVALUATIONS = 10 * MAX_STEPS
 
 
 def needs_check(traj, duration, final_error, tolerance) -> list[str]:
@@ -802,13 +804,23 @@ def second_opinion(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, times=
 
 
 def _lsoda(tab, mode, z0, t_all, rtol, atol):
-    """odeint's solution at ``t_all`` from z0, with the compiled right-hand side and Jacobian."""
+    """odeint's solution at ``t_all`` from z0, with the compiled right-hand
+    side and Jacobian. Its step budget is per output time; the right-hand
+    side's evaluations are bounded in all (``SECOND_EVALUATIONS``): past
+    them it returns no number and LSODA stops, so that a flow it crawls
+    through (a law that chatters at a barrier) ends instead of running for
+    hours. info["exhausted"] says so."""
     from scipy.integrate import odeint
     n, S = len(z0), core.rhs_scratch(tab)
     u, W = np.empty(len(mode)), np.empty(tab.m)
+    count = [0]
 
     def f(t, z):
         dz = np.empty(n)
+        count[0] += 1
+        if count[0] > SECOND_EVALUATIONS:
+            dz[:] = np.nan
+            return dz
         core.rhs_one(tab.F, tab.I, mode, z, dz, u, W, S)
         return dz
 
@@ -819,8 +831,12 @@ def _lsoda(tab, mode, z0, t_all, rtol, atol):
 
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore")           # a failure is reported with its message by the caller
-        return odeint(f, z0, t_all, Dfun=jac, rtol=rtol, atol=atol, tfirst=True, full_output=True,
-                      mxstep=MAX_STEPS, printmessg=False)
+        Z, info = odeint(f, z0, t_all, Dfun=jac, rtol=rtol, atol=atol, tfirst=True, full_output=True,
+                         mxstep=MAX_STEPS, printmessg=False)
+    info["exhausted"] = count[0] > SECOND_EVALUATIONS
+    if info["exhausted"]:
+        info["message"] = f"more than {SECOND_EVALUATIONS} right-hand side evaluations: too stiff to integrate"
+    return Z, info
 
 
 def _outside(Z, Wd, info, t_all, m):

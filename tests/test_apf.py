@@ -125,3 +125,14 @@ def test_an_unknown_controller_on_the_command_line_is_one_line_and_writes_nothin
     r = lyapmj("run", "arm-wall", "--controller", "pid", "--out", str(tmp_path / "r"))
     assert r.returncode == 2 and "controller.kind" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "r").exists()
+
+
+def test_the_field_is_finite_where_a_grip_sits_at_its_centre():
+    """dual-arm-bar's grips start exactly where they hold the bar (d = 0):
+    the clearance r - |d| has a kink there, and the field takes its
+    subgradient 0, not 0 times infinity."""
+    s = scenario.load("dual-arm-bar", "whole-body", changes={"controller.kind": "apf"})
+    ev = s.controller.evaluate(s.q0[None], s.v0[None])
+    assert np.all(np.isfinite(ev["u"])) and np.isfinite(ev["V"][0])
+    _, _, H = core.hessian_batch(s.controller.tables, s.q0[None])
+    assert np.all(np.isfinite(H))

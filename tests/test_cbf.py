@@ -21,7 +21,7 @@ CASES = [("arm-rectangle", "thesis"), ("arm-rectangle", "whole-body"), ("dual-ar
 
 
 def test_the_qp_meets_its_kkt_conditions_and_agrees_with_quadprog():
-    quadprog = pytest.importorskip("quadprog")
+    import quadprog                                  # part of the test extra
     rng = np.random.default_rng(0)
     solved = infeasible = 0
     for _ in range(400):
@@ -71,7 +71,7 @@ def _conditions(s, q, v, h=1e-6):
 
 @pytest.mark.parametrize("case", CASES, ids=lambda c: f"{c[0]}/{c[1]}")
 def test_u_is_the_least_change_of_u_nom_that_meets_every_barrier_condition(case):
-    quadprog = pytest.importorskip("quadprog")
+    import quadprog                                  # part of the test extra
     s = _cbf(case)
     rng = np.random.default_rng(3)
     compared = 0

@@ -39,9 +39,13 @@ def phi(rho, eta, rho0):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def clearance(F, t, j, w):
-    """Distance j's (rho, drho/dW, d^2 rho/dW^2) from its W."""
+    """Distance j's (rho, drho/dW, d^2 rho/dW^2) from its W. At d = 0 (a
+    point at the centre it must stay near) rho has a kink: its subgradient 0
+    is taken, as sign(0) = 0 for the bounds."""
     side = F[t.c_side + j]
     d = math.sqrt(max(F[t.c_r2 + j] + 2.0 * side * w, 0.0))
+    if d == 0.0:
+        return -side * math.sqrt(F[t.c_r2 + j]), 0.0, 0.0
     return side * (d - math.sqrt(F[t.c_r2 + j])), 1.0 / d, -side / (d * d * d)
 
 
