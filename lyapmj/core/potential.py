@@ -53,7 +53,7 @@ def potential(F, I, t, q, pos, cs, G, W, gP, gS):
     Gp, Gf = G[0], G[1]                          # d(1 - S)/d pos and d F / d pos
     Fv = attraction(F, I, t, q, pos, gP, Gf)
     if t.law == 1:
-        return _field(F, I, t, q, pos, cs, W, gP, gS, Gp, Gf, Fv)
+        return _field(F, I, t, q, (pos, cs), W, (gP, gS, Gp, Gf), Fv)
     if t.law == 2:                               # a CBF-QP's: the attraction alone (its nominal's)
         margin_values(F, I, t, q, pos, W)
         for z in range(t.nup):
@@ -72,9 +72,12 @@ def potential(F, I, t, q, pos, cs, G, W, gP, gS):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _field(F, I, t, q, pos, cs, W, gU, gR, Gp, Gf, Fv):
-    """U = k_att F + sum phi(rho_i), returned, from F's parts (gU and Gf hold
-    grad F's); grad U into gU."""
+def _field(F, I, t, q, chain, W, grads, Fv):
+    """U = k_att F + sum phi(rho_i), returned, from F's parts (gU and Gf of
+    ``grads`` hold grad F's; gR and Gp are scratch); grad U into gU.
+    ``chain``: (pos, cs)."""
+    pos, cs = chain
+    gU, gR, Gp, Gf = grads
     k, _, _ = gains(F, t)
     R = repulsion(F, I, t, q, pos, W, gR, Gp)
     for i in range(t.nq):

@@ -71,6 +71,26 @@ def _directions(G, act, k, npv, z, r, M, y):
 
 
 @njit(cache=True, error_model="numpy")
+def _most_violated(G, h, x, act, k):
+    """The inactive constraint violated most (relative to 1 + |h_j|), or -1."""
+    m, n = G.shape
+    p, worst = -1, -TOL
+    for j in range(m):
+        s = -h[j]
+        for c in range(n):
+            s += G[j, c] * x[c]
+        s /= 1.0 + abs(h[j])
+        if s < worst:
+            inactive = True
+            for a in range(k):
+                if act[a] == j:
+                    inactive = False
+            if inactive:
+                p, worst = j, s
+    return p
+
+
+@njit(cache=True, error_model="numpy")
 def solve(G, h, x0, x, lam):
     """x (n) and the multipliers lam (m) of the QP; the status."""
     m, n = G.shape
@@ -81,20 +101,7 @@ def solve(G, h, x0, x, lam):
     z, r = np.empty(n), np.empty(n + 1)
     M, y = np.empty((n + 1, n + 1)), np.empty(n + 1)
     for _ in range(10 * (m + n) + 10):
-        # the most violated constraint
-        p, worst = -1, -TOL
-        for j in range(m):
-            s = -h[j]
-            for c in range(n):
-                s += G[j, c] * x[c]
-            scale = 1.0 + abs(h[j])
-            if s / scale < worst:
-                inactive = True
-                for a in range(k):
-                    if act[a] == j:
-                        inactive = False
-                if inactive:
-                    p, worst = j, s / scale
+        p = _most_violated(G, h, x, act, k)
         if p < 0:
             return 0
         npv = G[p]
