@@ -32,8 +32,8 @@ not given). ``on``:
 
 Forces and pushes exist only in physics: the kinematic reference has no
 masses. The reference applies the observation and action disturbances, the
-same rows held over the same physics steps, where its velocities are plain v
-(lyapmj.kinematic.integrate's ``signals``).
+same rows held over the same physics steps (lyapmj.kinematic.integrate's
+``signals``).
 """
 
 from __future__ import annotations

@@ -280,19 +280,22 @@ def _optimised(search: Search, spec, history, optimiser=None) -> dict:
         widest = max((e for e in history if e["holds"]), key=lambda e: e["change"], default=history[0])
         return _result(search, history, _point(spec, [widest[a.path] for a in search.axes]), None)
     worst = min(failed, key=lambda e: e["change"])
+    base = np.array(lo)
     far = np.array([worst[a.path] for a in search.axes])
-    good, bad = 0.0, 1.0                 # along the ray lo + t (far - lo)
+
+    def on_ray(t):                       # the point lo + t (far - lo), whole axes rounded
+        return _point(spec, base + t * (far - base))
+    good, bad = 0.0, 1.0
     while len(history) < search.budget:
         mid = (good + bad) / 2
-        p = _point(spec, np.array(lo) + mid * (far - np.array(lo)))
-        if p in (_point(spec, np.array(lo) + t * (far - np.array(lo))) for t in (good, bad)):
+        p = on_ray(mid)
+        if p in (on_ray(good), on_ray(bad)):
             break                        # whole axes: the ray has no point between
         if _judge(search, spec, np.array(p), history) is False:
             bad = mid
         else:
             good = mid
-    at = [_point(spec, np.array(lo) + t * (far - np.array(lo))) for t in (good, bad)]
-    return _result(search, history, at[0], at[1])
+    return _result(search, history, on_ray(good), on_ray(bad))
 
 
 def run(search: Search, optimiser=None) -> dict:

@@ -82,8 +82,8 @@ def margin_headroom(traj, names):
 def disturbance_metrics(s, traj) -> dict:
     """What the run met: each disturbance with the seed its draws came from
     (set it as the entry's ``seed`` to replay the run bit for bit), whether
-    this engine applied it (the reference: an observation's or an action's,
-    on plain velocities; forces and pushes need masses), and when the last
+    this engine applied it (the reference: an observation's or an action's;
+    forces and pushes need masses), and when the last
     ends. ``applied``: every entry was."""
     seeds = traj.disturbed["seeds"] if traj.disturbed else [None] * len(s.disturbances)
     here = [traj.disturbed is not None and (traj.physics is not None or d.on in ("observation", "action"))
