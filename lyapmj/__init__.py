@@ -8,7 +8,15 @@ from .errors import ArgumentError, LyapmjError, ModelMapError, RenderError, Scen
 _kernels.keep_whole()              # before any kernel module loads its cache
 
 __version__ = "0.1.0"
-__all__ = ["ArgumentError", "LyapmjError", "ModelMapError", "RenderError", "ScenarioError", "policy"]
+__all__ = ["ArgumentError", "Controller", "LyapmjError", "ModelMapError", "RenderError", "ScenarioError", "policy"]
+
+
+def __getattr__(name):
+    # lyapmj.Controller, the protocol a user's controller subclasses: the core only when asked for
+    if name == "Controller":
+        from .controller import Controller
+        return Controller
+    raise AttributeError(f"module 'lyapmj' has no attribute {name!r}")
 
 
 def policy(scenario, variant=None):

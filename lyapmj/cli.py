@@ -114,8 +114,9 @@ def _run_options(p, *, out_help, figures_help, duration_help="time units (defaul
 
 def _controller_option(p):
     p.add_argument("--controller", default=None, metavar="NAME",
-                   help="the controller judged: lbcs (the thesis's, the default) or apf (an artificial potential "
-                        "field); as --set controller.kind=NAME")
+                   help="the controller judged: lbcs (the thesis's, the default), cbf-qp (a control-barrier-function "
+                        "filter), apf (an artificial potential field), or a user's module:Class or file.py:Class; "
+                        "as --set controller.kind=NAME")
 
 
 def _changes(args) -> dict:
@@ -214,6 +215,20 @@ def _parser():
     v.add_argument("--standalone", action="store_true",
                    help="report.html as one file, figures and videos inside it (default: linked beside it)")
 
+    v.add_argument("--controllers", default=None, metavar="LIST",
+                   help="judge these controllers too, as rows of each scenario in the claims matrix "
+                        "(lbcs,cbf-qp,apf or module:Class; the thesis's first), with a figure of their paths")
+
+    c = sub.add_parser("compare", help="one scenario with several controllers side by side")
+    _scenario_arg(c)
+    c.add_argument("--controllers", default=",".join(("lbcs", "cbf-qp", "apf")), metavar="LIST",
+                   help="comma-separated: lbcs, cbf-qp, apf, module:Class, file.py:Class (default: lbcs,cbf-qp,apf)")
+    c.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                   help="change one value of the scenario for every controller (as lyapmj run --set); repeatable")
+    _run_options(c, out_help="output folder (default: results/compare/SCENARIO/VARIANT)",
+                 figures_help="write every run's figures and the paths' figure (default: yes)")
+    _search_option(c)
+
     _sweep_parser(sub)
     _falsify_parser(sub)
 
@@ -267,12 +282,12 @@ def cmd_view(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from . import experiment, report
+    from . import compare, experiment, report
     changes = _changes(args)
     s = load(args.scenario, args.variant, changes=changes)
     # a changed scenario does not overwrite the published one's results
     sets = {k: v for k, v in changes.items() if k != "controller.kind"}
-    out = Path(args.out or Path("results") / s.name / (s.variant + (f"-{args.controller}" if args.controller else "")
+    out = Path(args.out or Path("results") / s.name / (s.variant + (f"-{compare.folder(args.controller)}" if args.controller else "")
                                                        + (f"-set-{_digest(sets)}" if sets else "")))
     outdir.check(out, "run", outdir.run_key(s))
     video = _video(args)
@@ -346,20 +361,42 @@ def cmd_falsify(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    from . import compare
+    controllers = compare.parse(args.controllers)
+    changes = dict(parse_assignment(a) for a in args.set)
+    built = compare.scenarios(args.scenario, controllers, args.variant, changes)   # each refused before anything runs
+    s = built[0]
+    out = Path(args.out or Path("results") / "compare" / s.name / s.variant)
+    outdir.check(out, "compare")
+    _say_if_compiling()
+    with outdir.lock(out), _Steps(not args.quiet and sys.stderr.isatty(), len(built) + 1) as bar:
+        results = compare.run_built(built, duration=args.duration, search=args.search,
+                                    each=lambda kind: bar.step(f"{kind} done"))
+        compare.write(results, out, figures=args.figures)
+        bar.step("done")
+    print(compare.table(results), end="")
+    print(f"wrote {out}")
+    return 0
+
+
 def cmd_validate(args) -> int:
-    from . import experiment, report
+    from . import compare, experiment, report
     out = Path(args.out or "results")
     known = builtin_names()
     for n in args.scenarios:
         if n not in known:
             raise UsageError(f"validate: unknown scenario {n!r} (built-in: {', '.join(known)})")
+    controllers = compare.parse(args.controllers) if args.controllers else None
+    for n in (args.scenarios or known) if controllers else ():
+        compare.scenarios(n, controllers)                   # a controller that does not build: refused here
     video = _video(args)
     outdir.check(out, "validate")
     _say_if_compiling()
     all_m = experiment.validate(out, args.scenarios or None, duration=args.duration, jobs=args.jobs,
                                 search=args.search, figures=args.figures, video=video,
                                 standalone=args.standalone, progress=not args.quiet and sys.stderr.isatty(),
-                                robustness=args.robustness)
+                                robustness=args.robustness, controllers=controllers)
     if args.json:
         print(json.dumps(experiment.jsonable(all_m), indent=2))
     else:
@@ -369,7 +406,7 @@ def cmd_validate(args) -> int:
 
 
 COMMANDS = {"list": cmd_list, "show": cmd_show, "view": cmd_view, "run": cmd_run, "sweep": cmd_sweep, "falsify": cmd_falsify,
-            "validate": cmd_validate}
+            "validate": cmd_validate, "compare": cmd_compare}
 
 
 def main(argv=None) -> int:

@@ -129,7 +129,7 @@ class Task(control.Task):
         outside D(V), a collision, a grip lost, a chassis tipped."""
         from . import metrics
         q, v = self.loop.last
-        V = self.scenario.controller.V(q[None], v[None])[0]
+        V = self.scenario.controller.V(q, v)
         got = metrics.state_violations(self.scene, q, self._margins(), V, physics.data.qpos[None])
         return [k for k in metrics.STATE_CLAIMS if got[k][0]]
 
@@ -162,11 +162,15 @@ def view(scenario, variant: str | None = None):
 
 
 def policy(scenario, variant: str | None = None):
-    """The scenario's Lyapunov controller as a policy: u(q, v) of a dm_control
-    time step, or of an observation (the Gymnasium environment's)."""
+    """The scenario's controller as a policy: u of a dm_control time step, or
+    of an observation (the Gymnasium environment's), counting time in the
+    environment's steps from the first call."""
     s = _scenario(scenario, variant)
+    dt, calls = float(lyphysics.Scene(s).model.opt.timestep), [0]
 
     def act(time_step):
         o = getattr(time_step, "observation", time_step)
-        return s.controller.u_one(np.asarray(o["q"], float), np.asarray(o["v"], float))
+        t = calls[0] * dt
+        calls[0] += 1
+        return s.controller.u(t, np.asarray(o["q"], float), np.asarray(o["v"], float))
     return act

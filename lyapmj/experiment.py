@@ -32,6 +32,7 @@ class Result:
     trajectories: dict[str, Trajectory]
     metrics: dict[str, dict]
     files: list = field(default_factory=list)     # what write_result wrote, where run_many wrote it
+    cost: dict | None = None                      # the physics run's cost per control step (lyapmj.compare.cost)
 
     @property
     def scenario(self) -> Scenario:
@@ -93,10 +94,13 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
 
 
 def run_many(cases, duration=None, jobs=1, progress=False, search=True, out=None, figures=True) -> list[Result]:
-    """Several (scenario, variant) cases, in ``jobs`` processes; results in the
-    order given. Each run is deterministic, so the order of execution changes
-    nothing. With ``out``, each process also writes its runs' files (and
-    figures) under ``out/<scenario>/<variant>/`` (``Result.files``).
+    """Several (scenario, variant) cases, or (scenario, variant, controller),
+    in ``jobs`` processes; results in the order given. Each run is
+    deterministic, so the order of execution changes nothing. With ``out``,
+    each process also writes its runs' files (and figures) under
+    ``out/<scenario>/<variant>/`` (``-<controller>`` after the variant for
+    another controller than the thesis's: ``Result.files``). A case with its
+    controller named also gets its cost (lyapmj.compare.cost).
     ``progress`` shows a bar on stderr."""
     cases = list(cases)
     bar = None
@@ -123,15 +127,29 @@ def run_many(cases, duration=None, jobs=1, progress=False, search=True, out=None
 
 
 def _run_case(case, duration, search=True, out=None, figures=True):
-    name, variant = case
-    res = run(name, duration=duration, variant=variant, search=search)
+    from . import compare
+    name, variant, *controller = case
+    other = controller and controller[0] != "lbcs"
+    res = run(load(name, variant, changes={"controller.kind": controller[0]} if other else None), duration=duration,
+              search=search)
+    if controller:
+        res.cost = compare.cost(res)
     if out is not None:
-        res.files = write_result(res, Path(out) / name / res.scenario.variant, figures=figures)
+        res.files = write_result(res, Path(out) / name / folder(res), figures=figures)
     return res
 
 
+def folder(res: Result) -> str:
+    """A case's folder under its scenario's: its variant, and its controller
+    where that is not the thesis's."""
+    from .compare import folder as named
+    kind = res.scenario.controller.kind
+    return res.scenario.variant + ("" if kind == "lbcs" else f"-{named(kind)}")
+
+
 def validate(out: str | Path = "results", names=None, *, duration=None, jobs=1, search=True, figures=True,
-             video: dict | None = None, standalone=False, progress=False, robustness: int | None = None) -> list[dict]:
+             video: dict | None = None, standalone=False, progress=False, robustness: int | None = None,
+             controllers=None) -> list[dict]:
     """``lyapmj validate``: every built-in scenario (or those ``names``) in
     every variant and both engines, each run's files under
     ``out/<scenario>/<variant>/`` (written by the ``jobs`` processes that run
@@ -139,7 +157,10 @@ def validate(out: str | Path = "results", names=None, *, duration=None, jobs=1, 
     run, the figures comparing a scenario's variants, then report.json,
     report.md and report.html. ``robustness``: a budget per search of the
     robustness study (lyapmj.robustness) of every scenario validated, in
-    ``out/robustness``, its table in the report. Returns every run's
+    ``out/robustness``, its table in the report. ``controllers``: judge each
+    case with each of these (lyapmj.compare.parse's list), rows of its
+    scenario in the claims matrix, with their paths' figure and their cost
+    per control step. Returns every run's
     metrics, in the report's order. The report of an earlier validation in
     ``out`` goes first: killed mid-way, this one leaves no report that looks
     finished."""
@@ -155,15 +176,20 @@ def validate(out: str | Path = "results", names=None, *, duration=None, jobs=1, 
     with outdir.lock(out):
         for f in ("report.json", "report.md", "report.html"):
             (out / f).unlink(missing_ok=True)
-        results = run_many(all_cases(names), duration=duration, jobs=jobs, search=search, progress=progress,
+        cases = [c + (k,) for c in all_cases(names) for k in controllers] if controllers else all_cases(names)
+        results = run_many(cases, duration=duration, jobs=jobs, search=search, progress=progress,
                            out=out, figures=figures)
         all_m = [res.metrics[e] for res in results for e in ENGINES]
-        assets = {(res.scenario.name, res.scenario.variant): _assets(res, out, video) for res in results}
-        compare = _comparison_figures(results, all_m, out) if figures else {}
-        rob = None if robustness is None else _robustness(results, out, duration, robustness)
+        assets = {(res.scenario.name, report.row_of(res.metrics["physics"])): _assets(res, out, video)
+                  for res in results}
+        thesis = [r for r in results if r.scenario.controller.kind == "lbcs"]
+        compare = _comparison_figures(thesis, [m for m in all_m if m["controller"]["kind"] == "lbcs"], out) \
+            if figures else {}
+        rob = None if robustness is None else _robustness(thesis, out, duration, robustness)
+        side = _controllers_side_by_side(results, out, figures) if controllers else None
         write_atomic(out / "report.json", json.dumps(jsonable(all_m), indent=2) + "\n")
-        write_atomic(out / "report.md", report.markdown(all_m, assets, compare, rob))
-        write_atomic(out / "report.html", report.html(all_m, assets, out, compare, standalone, rob))
+        write_atomic(out / "report.md", report.markdown(all_m, assets, compare, rob, side))
+        write_atomic(out / "report.html", report.html(all_m, assets, out, compare, standalone, rob, side))
     return all_m
 
 
@@ -179,13 +205,31 @@ def _robustness(results, out: Path, duration, budget: int) -> list[dict]:
     return robustness.study(out / "robustness", names, budget=budget, duration=duration, held=held)["rows"]
 
 
+def _controllers_side_by_side(results, out: Path, figures: bool) -> dict:
+    """The report's controllers: per scenario the paths' figure of each of its
+    variants, and every run's cost per control step."""
+    from . import figures as fig
+    from . import report
+    by = {}
+    for r in results:
+        by.setdefault((r.scenario.name, r.scenario.variant), []).append(r)
+    drawn = {}
+    for (name, variant), rs in by.items():
+        if figures and len(rs) > 1:
+            paths = fig.controller_paths(rs, out / name / "figures", f"controllers-{variant}")
+            drawn.setdefault(name, []).extend(str(f.relative_to(out)) for f in paths)
+    cost = [(r.scenario.name, report.row_of(r.metrics["physics"]), r.cost["step_us"], r.cost["ratio"])
+            for r in results if r.cost]
+    return {"figures": drawn, "cost": cost}
+
+
 def _assets(res: Result, out: Path, video: dict | None) -> dict:
     """One case's figures and (rendered here, one renderer in one process)
     video, as paths relative to the report."""
     files = list(res.files)
     if video is not None:
         from . import render
-        sub = out / res.scenario.name / res.scenario.variant
+        sub = out / res.scenario.name / folder(res)
         files.append(Path(render.video(res, sub / "physics" / "video.mp4", **video)["path"]))
     rel = [str(f.relative_to(out)) for f in files]
     return {"figures": [f for f in rel if not f.endswith(".mp4")], "videos": [f for f in rel if f.endswith(".mp4")]}

@@ -267,3 +267,30 @@ def clearance_variants(results, out: Path) -> list[Path]:
     ax.legend(fontsize=7)
     ax.set_title(f"{results[0].scenario.name}: least clearance, variants side by side")
     return _save(fig, out, "clearance_variants")
+
+
+def controller_paths(results, out: Path, name: str = "controllers") -> list[Path]:
+    """One scenario's runs with several controllers (one variant): every
+    controller's end-effector path over the scene, each in its colour
+    (dashed: kinematic, solid: physics; x: where the physics run ended)."""
+    first = results[0]
+    s, scene = first.scenario, first.scene
+    fig, ax = plt.subplots(figsize=(6.4, 6.0))
+    tr0 = next(iter(first.trajectories.values()))
+    qpos0 = scene.qpos_of(tr0.q[0])[0]
+    _workspace(ax, scene, qpos0, s)
+    allpts = [[s.target]]
+    colors = plt.cm.tab10(np.arange(len(results)) % 10)
+    for res, c in zip(results, colors):
+        kind = res.scenario.controller.kind
+        for e, tr in res.trajectories.items():
+            ee = _ee(res.scenario, _thin(tr.t, tr.q)[1])
+            ax.plot(ee[:, 0], ee[:, 1], color=c, label=f"{kind}, {e}", **ENGINE_STYLE[e])
+            if e == "physics":
+                ax.plot(ee[-1, 0], ee[-1, 1], "x", color=c, ms=7)
+            allpts.append(ee)
+    ax.plot(*_ee(s, tr0.q[:1])[0], "o", color="k", ms=4, label="start")
+    _limits(ax, np.vstack(allpts + [_static_extent(scene, qpos0)]))
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    ax.set_title(f"{s.name} ({s.variant}): the end-effector's path, controller by controller")
+    return _save(fig, out, name)

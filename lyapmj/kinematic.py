@@ -580,6 +580,10 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
     constant over those steps (with K = ``sum |v_j|``, a rate they read wrong or
     push integrated as plain v over those steps).
     """
+    if not controller.compiled:                 # a law in Python: scipy's integrators
+        from . import python_reference
+        return python_reference.integrate(controller, q0, v0, duration, rtol=rtol, atol=atol, h_max=h_max,
+                                          max_steps=max_steps, signals=signals)
     q0, v0 = np.asarray(q0, float), np.asarray(v0, float)
     tab, names = controller.tables, controller.potential.names
     mode = sign_modes(controller, v0)
@@ -786,7 +790,12 @@ def second_opinion(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, times=
     grid = np.arange(0.0, duration, GRID)
     t_all = np.unique(np.concatenate([grid, [duration], [] if times is None else np.asarray(times, float)]))
     t_all = t_all[(t_all >= 0) & (t_all <= duration)]
-    Z, info = _lsoda(tab, mode, np.concatenate([q0, to_state(mode, v0)]), t_all, rtol, atol)
+    if controller.compiled:
+        Z, info = _lsoda(tab, mode, np.concatenate([q0, to_state(mode, v0)]), t_all, rtol, atol)
+    else:
+        from . import python_reference
+        Z, info = python_reference.second_opinion(controller, q0, v0, duration, rtol=rtol, atol=atol, times=t_all)
+        head["method"] = "LSODA (ODEPACK, via scipy's odeint), the law in Python"
     Wd = core.potential_batch(tab, Z[:, :nq])[2]
     out = _outside(Z, Wd, info, t_all, m)
     end = int(np.argmax(out)) - 1 if out.any() else len(Z) - 1

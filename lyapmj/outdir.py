@@ -51,11 +51,13 @@ def _run_of(m: dict) -> str:
 
 def holds(out: Path) -> tuple[str, str] | None:
     """What lyapmj results ``out`` holds: ("run", its key), ("validate", ""),
-    ("sweep", ""), ("falsify", ""), or None (nothing of lyapmj's)."""
+    ("sweep", ""), ("falsify", ""), ("compare", ""), or None (nothing of lyapmj's)."""
     if (out / "sweep.json").is_file():
         return "sweep", ""
     if (out / "falsify.json").is_file():
         return "falsify", ""
+    if (out / "compare.json").is_file():
+        return "compare", ""
     if (out / "report.json").is_file():
         return "validate", ""
     for e in ENGINES:
@@ -68,7 +70,8 @@ def holds(out: Path) -> tuple[str, str] | None:
     return None
 
 
-WHAT = {"sweep": "a sweep", "validate": "a validation report", "falsify": "a falsification"}
+WHAT = {"sweep": "a sweep", "validate": "a validation report", "falsify": "a falsification",
+        "compare": "a comparison of controllers"}
 
 
 def check(out: Path, kind: str, key: str = ""):

@@ -82,7 +82,7 @@ def summary_line(m: dict) -> str:
     sign = {"ok": "+", "no": "-", "undecided": "?"}
     marks = [short + sign[state(m["verdicts"][key])] for key, short in SHORT.items()
              if state(m["verdicts"][key]) != "na"]
-    return f"{m['scenario']:20s} {m['variant']:12s} {m['engine']:9s} " + " ".join(marks)
+    return f"{m['scenario']:20s} {row_of(m).replace(' · ', '·'):12s} {m['engine']:9s} " + " ".join(marks)
 
 
 def summary(all_metrics: list[dict]) -> str:
@@ -256,7 +256,8 @@ def comparison(all_metrics: list[dict]) -> list[tuple[str, list[str], list[list[
     variant and engine side by side, one row per verdict and per judged pair."""
     by = {}
     for m in all_metrics:
-        by.setdefault(m["scenario"], []).append(m)
+        if row_of(m) == m["variant"]:           # the thesis's controller: its variants side by side
+            by.setdefault(m["scenario"], []).append(m)
     out = []
     for name, ms in by.items():
         if not any(m["variant"] == "whole-body" for m in ms):
@@ -295,11 +296,23 @@ def _path_cell(p):
 
 
 def _groups(all_metrics):
-    """(scenario, variant) -> its metrics, in report order."""
+    """(scenario, row) -> its metrics, in report order (``row_of``)."""
     out = {}
     for m in all_metrics:
-        out.setdefault((m["scenario"], m["variant"]), []).append(m)
+        out.setdefault((m["scenario"], row_of(m)), []).append(m)
     return out
+
+
+def row_of(m: dict) -> str:
+    """A run's row of its scenario: its variant, and its controller where that
+    is not the thesis's (``thesis · cbf-qp``): beyond the thesis."""
+    kind = m.get("controller", {}).get("kind", "lbcs")
+    return m["variant"] if kind == "lbcs" else f"{m['variant']} · {kind}"
+
+
+def anchor(name: str, row: str) -> str:
+    """The report's anchor of a scenario's row."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", f"{name}-{row}").strip("-")
 
 
 # ------------------------------------------------------------ the document ----
@@ -309,6 +322,13 @@ def _groups(all_metrics):
 # metrics) (how to read the matrix),
 # ("list", items), ("figures", paths), ("gallery", [(image, caption, link)]),
 # ("video", path, caption). Cell text may mark a failed verdict as **no**.
+
+CONTROLLERS_INTRO = (
+    "Every controller is judged by the same verdicts, in the claims matrix above: a row per variant and "
+    "controller, the thesis's (lbcs) first; a row with another controller is beyond the thesis. Each is judged "
+    "on its own Lyapunov function (docs/controllers.md). The cost of each control step in physics, timed on a "
+    "second run of the same motion, is set against a bare mj_step along that controller's own motion "
+    "(this machine, this run: the numbers vary with the load).")
 
 # The figure that stands for a run beside the claims: the thesis's own kind of
 # figure (the robot drawn along its motion), as physics moved it.
@@ -326,10 +346,13 @@ def key(all_metrics: list[dict], marks: dict = MARKS) -> str:
 
 
 def document(all_metrics: list[dict], assets: dict | None = None, compare: dict | None = None,
-             robustness: list[dict] | None = None) -> list[tuple]:
+             robustness: list[dict] | None = None, controllers: dict | None = None) -> list[tuple]:
     """``assets``: (scenario, variant) -> {"figures": [...], "videos": [...]}, paths
     relative to the report; ``compare``: scenario -> figures of its variants side by side;
-    ``robustness``: the rows of a robustness study in the folder ``robustness``.
+    ``robustness``: the rows of a robustness study in the folder ``robustness``;
+    ``controllers``: where several controllers ran, {"figures": scenario ->
+    their paths' figures, "cost": [(scenario, row, µs per control step, ×
+    bare mj_step)]}.
     First the claims matrix (and the robustness table); then, per scenario, the thesis's claim, each
     variant's verdict in a sentence, its key figure and its video's poster;
     then the details: every verdict's number, every run's numbers and figures."""
@@ -341,6 +364,10 @@ def document(all_metrics: list[dict], assets: dict | None = None, compare: dict 
         from . import robustness as study
         doc += [("h", 2, "Robustness in physics", "robustness"), ("p", study.INTRO),
                 ("table", *study.cells(robustness, "robustness/"))]
+    if controllers:
+        doc += [("h", 2, "Controllers side by side", "controllers"), ("p", CONTROLLERS_INTRO),
+                ("table", ["scenario", "row", "µs per control step", "× bare mj_step"],
+                 [[n, r, f"{us:.3g}", f"{x:.2f}"] for n, r, us, x in controllers["cost"]])]
 
     doc.append(("h", 2, "The scenarios", None))
     by_name = {}
@@ -359,6 +386,8 @@ def document(all_metrics: list[dict], assets: dict | None = None, compare: dict 
                       for f in got.get("figures", []) if Path(f).stem == KEY_FIGURE and f.endswith(".png")]
             shown += [(poster_of(x), f"{v}: the video's last frame (click to play)", x) for x in got.get("videos", [])]
         doc.append(("gallery", shown))
+        if controllers:
+            doc.append(("figures", [f for f in controllers["figures"].get(name, []) if f.endswith(".png")]))
 
     doc += [("h", 2, "Details", "details"),
             ("p", "Every verdict with the number behind it, one row per run."),
@@ -371,7 +400,7 @@ def document(all_metrics: list[dict], assets: dict | None = None, compare: dict 
                 ("table", header, rows),
                 ("figures", [f for f in compare.get(name, []) if f.endswith(".png")])]
     for (name, variant), ms in groups.items():
-        doc += [("h", 3, f"{name} ({variant})", f"{name}-{variant}"), ("i", ms[0].get("source", ""))]
+        doc += [("h", 3, f"{name} ({variant})", anchor(name, variant)), ("i", ms[0].get("source", ""))]
         if ms[0].get("notes"):
             doc.append(("p", ms[0]["notes"]))
         for m in ms:
@@ -384,9 +413,9 @@ def document(all_metrics: list[dict], assets: dict | None = None, compare: dict 
 
 
 def markdown(all_metrics: list[dict], assets: dict | None = None, compare: dict | None = None,
-             robustness: list[dict] | None = None) -> str:
+             robustness: list[dict] | None = None, controllers: dict | None = None) -> str:
     """The report as Markdown (figures linked)."""
-    return render_markdown(document(all_metrics, assets, compare, robustness))
+    return render_markdown(document(all_metrics, assets, compare, robustness, controllers))
 
 
 def render_markdown(doc: list[tuple]) -> str:
@@ -452,10 +481,11 @@ GLYPHS = {"ok": "✓", "no": "✗", "undecided": "?", "na": "–"}
 
 
 def html(all_metrics: list[dict], assets: dict | None = None, root: Path | None = None,
-         compare: dict | None = None, standalone: bool = False, robustness: list[dict] | None = None) -> str:
+         compare: dict | None = None, standalone: bool = False, robustness: list[dict] | None = None,
+         controllers: dict | None = None) -> str:
     """The same document as a page, figures and videos linked relative to it
     (in ``root``), or with ``standalone`` all of them inside it."""
-    return render_html(document(all_metrics, assets, compare, robustness), root, TITLE, standalone)
+    return render_html(document(all_metrics, assets, compare, robustness, controllers), root, TITLE, standalone)
 
 
 @dataclass(frozen=True)
@@ -516,7 +546,7 @@ def _matrix_html(b, page):
         first = i == 0 or rows[i - 1][0] != name      # rows come grouped by scenario
         body.append("<tr>" + (f"<td class='name' rowspan={span}><a href='#{e(name)}'>{e(name)}</a></td>"
                               if first else "")
-                    + f"<td class='name'><a href='#{e(name)}-{e(variant)}'>{e(variant)}</a>"
+                    + f"<td class='name'><a href='#{e(anchor(name, variant))}'>{e(variant)}</a>"
                     + (" <span class='beyond'>beyond the thesis</span>" if beyond else "") + f"</td>{tds}</tr>")
     return (f"<table class='claims' id='claims'><tr><th>scenario</th><th>variant</th>{head}</tr>"
             + "".join(body) + "</table>")

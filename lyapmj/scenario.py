@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from . import disturbance
-from .controller import CONTROLLERS, LyapunovController
+from .controller import CONTROLLERS, Controller, build
 from .errors import LyapmjError, ScenarioError
 from .potential import AXES, Attraction, Bound, Circle, Potential
 from .schema import SECTIONS, Section, Table, Vector
@@ -133,7 +133,7 @@ class Scenario:
     target: np.ndarray                            # (2,) published (p1, p2)
     q0: np.ndarray
     v0: np.ndarray
-    controller: LyapunovController
+    controller: Controller
     physics: PhysicsSettings
     notes: str = ""
     claim: str = ""                                     # what the thesis says of it, in its own words
@@ -363,7 +363,7 @@ def _read_controller(t: Section):
     ct = t.read("controller")
     kind = ct.read("kind")
     gains = {}
-    if CONTROLLERS[kind]:
+    if CONTROLLERS.get(kind):
         ct.also(f"controller.{kind}")
         gains = {g: ct.read(g) for g in CONTROLLERS[kind]}
     ct.done()
@@ -751,7 +751,7 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     t.read("sweep")                             # a file's own sweeps: read by lyapmj.sweep
     t.done()
 
-    controller = LyapunovController(Potential(robot, attract, terms), alpha, head.kinetic, kind, gains)
+    controller = build(kind, Potential(robot, attract, terms), alpha, head.kinetic, gains)
     _check_geometry(parts, controller.potential, controlled, target)
     _check_start(controller.potential, q0, outside_ok)
     return Scenario(name=head.name, title=head.title, source=head.source, variant=head.variant, scene=scene,

@@ -65,6 +65,21 @@ class Text:
 
 
 @dataclass(frozen=True)
+class ControllerKind:
+    """A built-in controller's name, or a user's class as ``module:Class`` or ``file.py:Class``."""
+    options: tuple
+
+    @property
+    def doc(self):
+        return " or ".join(f'`"{o}"`' for o in self.options) + ' or `"module:Class"`'
+
+    def read(self, val, f):
+        if Text().read(val, f) not in self.options and ":" not in val:
+            raise ScenarioError(f, f"must be one of {', '.join(map(repr, self.options))} or module:Class, got {val!r}")
+        return val
+
+
+@dataclass(frozen=True)
 class Flag:
     doc = "true or false"
 
@@ -275,11 +290,12 @@ SECTIONS: dict[str, list[Key]] = {
         Key("sweep", Table("sweep"), "the file's own sweep (`lyapmj sweep FILE`)", {}),
     ],
     "controller": [
-        Key("kind", Choice(("lbcs", "apf", "cbf-qp")), "`\"lbcs\"`: the thesis's, u = s(v) (-alpha v - A^T grad P); "
+        Key("kind", ControllerKind(("lbcs", "apf", "cbf-qp")), "`\"lbcs\"`: the thesis's, u = s(v) (-alpha v - A^T grad P); "
             "`\"apf\"`: Khatib's artificial potential field U = k_att F + sum_i eta/2 (1/rho_i - 1/rho0)^2 on "
             "the same attraction and margins (rho_i: W_i's clearance), u = -alpha v - A^T grad U; `\"cbf-qp\"`: "
             "u = argmin |u - u_nom|^2, u_nom = -alpha v - A^T grad F, subject to an exponential barrier condition "
-            "of relative degree two per margin W_i; the keys below for its kind", "lbcs"),
+            "of relative degree two per margin W_i; the keys below for its kind; `\"module:Class\"` or `\"file.py:Class\"`: "
+            "a user's subclass of lyapmj.Controller (docs/controllers.md)", "lbcs"),
     ],
     "controller.cbf-qp": [
         Key("p", POSITIVE, "where both poles of each barrier's dynamics lie, at -p (k1 = 2 p, k0 = p^2 in "

@@ -311,9 +311,9 @@ def _parsed(scenario, variant):
 def run_chunk(spec: Spec, k: int, chunk_size: int, batch: bool = False) -> list[dict]:
     """The rows of chunk k, each run judged as ``lyapmj run`` judges it.
     Each physics run is stepped by the compiled closed loop of ``lyapmj run``
-    or, with ``batch``, the chunk's runs step together in mujoco.batch.Batch
-    (``physics.simulate_batch``; each run state for state what it is alone,
-    so the rows are the same)."""
+    or, with ``batch``, the chunk's runs of a compiled law step together in
+    mujoco.batch.Batch (``physics.simulate_batch``; each run state for state
+    what it is alone, so the rows are the same)."""
     from . import physics
     lo, hi = k * chunk_size, min(spec.n_runs, (k + 1) * chunk_size)
     points = [(i, spec.point(i)) for i in range(lo, hi)]
@@ -321,7 +321,8 @@ def run_chunk(spec: Spec, k: int, chunk_size: int, batch: bool = False) -> list[
     scenes = [None if isinstance(s, str) else _scene(s) for s in built]
     simulated = [None] * len(points)
     if batch and "physics" in spec.engines():
-        ran = [j for j, sc in enumerate(scenes) if sc is not None]
+        # (a law in Python steps alone: the batch runs compiled laws)
+        ran = [j for j, sc in enumerate(scenes) if sc is not None and sc.scenario.controller.compiled]
         for j, tr in zip(ran, physics.simulate_batch([scenes[j].scenario for j in ran], spec.duration,
                                                      [scenes[j] for j in ran])):
             simulated[j] = tr

@@ -57,7 +57,7 @@ def test_sensing_noise_is_seeded_and_the_verdicts_judge_the_true_state():
     np.testing.assert_array_equal(a.q, b.q)
     assert not np.array_equal(a.q, c.q)
     np.testing.assert_allclose(a.W, s.potential.values(a.q), rtol=1e-12, atol=1e-12)    # margins of the true q
-    np.testing.assert_allclose(a.V, s.controller.V(a.q, a.v), rtol=1e-12)
+    np.testing.assert_allclose(a.V, s.controller.evaluate(a.q, a.v)["V"], rtol=1e-12)
 
 
 def test_masses_and_friction_are_scaled():

@@ -85,8 +85,8 @@ def test_dV_dt_is_minus_alpha_v_squared(apf):
     q = _states(apf, 5, 4)
     v = np.random.default_rng(5).uniform(-1, 1, size=(len(q), len(apf.v0)))
     # (states as near as 1e-3 to a barrier, where the field's third derivative is ~ rho^-5: a short time step)
-    np.testing.assert_allclose(dV_dt_numeric(c, q, v, c.u(q, v), h=1e-7), -(c.alpha * v * v).sum(axis=1),
-                               rtol=1e-4, atol=1e-6 * np.max(np.abs(c.V(q, v))))
+    np.testing.assert_allclose(dV_dt_numeric(c, q, v, c.evaluate(q, v)["u"], h=1e-7), -(c.alpha * v * v).sum(axis=1),
+                               rtol=1e-4, atol=1e-6 * np.max(np.abs(c.evaluate(q, v)["V"])))
 
 
 def test_V_never_rises_along_the_field_s_reference():

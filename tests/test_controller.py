@@ -12,8 +12,8 @@ def dV_dt_numeric(c, q, v, u, h=1e-6):
     """d/dt V(q + t A v, v + t u) at t = 0, by central differences in time."""
     A = np.broadcast_to(c.robot.A(q), (len(q),) + c.robot.A(q).shape[1:])
     dq = np.einsum("bqv,bv->bq", A, v)
-    Vp = c.V(q + h * dq, v + h * u)
-    Vm = c.V(q - h * dq, v - h * u)
+    Vp = c.evaluate(q + h * dq, v + h * u)["V"]
+    Vm = c.evaluate(q - h * dq, v - h * u)["V"]
     return (Vp - Vm) / (2 * h)
 
 
@@ -23,10 +23,10 @@ def test_dV_dt_is_minus_alpha_v_squared(scen):
     # velocities away from 0: the abs kinetic term of arm-wall is smooth there
     v = rng.uniform(0.2, 1.0, size=(len(q), len(scen.v0))) * rng.choice([-1, 1], size=(len(q), len(scen.v0)))
     c = scen.controller
-    u = c.u(q, v)
+    u = c.evaluate(q, v)["u"]
     expect = -(c.alpha * v * v).sum(axis=1)
     got = dV_dt_numeric(c, q, v, u)
-    np.testing.assert_allclose(got, expect, rtol=1e-5, atol=1e-6 * np.max(np.abs(c.V(q, v))))
+    np.testing.assert_allclose(got, expect, rtol=1e-5, atol=1e-6 * np.max(np.abs(c.evaluate(q, v)["V"])))
 
 
 def test_u_is_minus_alpha_v_minus_A_transpose_grad_P(scen):
@@ -37,7 +37,7 @@ def test_u_is_minus_alpha_v_minus_A_transpose_grad_P(scen):
     A = np.broadcast_to(c.robot.A(q), (len(q),) + c.robot.A(q).shape[1:])
     G = np.einsum("bqv,bq->bv", A, gradP)
     s = np.abs(v) if c.kinetic == "abs" else 1.0
-    np.testing.assert_allclose(c.u(q, v), s * (-c.alpha * v - G), rtol=1e-12)
+    np.testing.assert_allclose(c.evaluate(q, v)["u"], s * (-c.alpha * v - G), rtol=1e-12)
 
 
 def test_abs_kinetic_keeps_the_sign_of_each_rate():
@@ -45,7 +45,7 @@ def test_abs_kinetic_keeps_the_sign_of_each_rate():
     from lyapmj.scenario import load
     s = load("arm-wall")
     v = np.array([[0.0, 0.2, -0.1]])
-    assert s.controller.u(s.q0[None], v)[0, 0] == 0.0
+    assert s.controller.evaluate(s.q0[None], v)["u"][0, 0] == 0.0
 
 
 @pytest.mark.parametrize("alpha, msg", [([1, 2], "need 3"), ([1, 0, 1], "> 0"), ([1, np.inf, 1], "finite")])

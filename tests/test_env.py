@@ -43,8 +43,8 @@ def test_a_policy_rollout_is_the_physics_run_and_has_its_verdicts(name, variant,
     np.testing.assert_array_equal(np.array([o["margins"] for o in obs]), ref.W)
     # the verdicts of lyapmj run (the rows that need no physics-only series)
     t = np.arange(len(q)) * env.physics.timestep()
-    V = s.controller.V(q, v)
-    u = np.vstack([acts, s.controller.u(q[-1:], v[-1:])])
+    V = s.controller.evaluate(q, v)["V"]
+    u = np.vstack([acts, s.controller.evaluate(q[-1:], v[-1:])["u"]])
     mine = Trajectory("physics", t, q, v, u, V, np.array([o["margins"] for o in obs]))
     scene = physics.Scene(s)
     ref.physics = ref.clearance = None                    # judge both from the same fields

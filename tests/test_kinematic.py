@@ -32,7 +32,7 @@ def test_agrees_with_scipy_dop853_on_a_smooth_run():
 
     def f(t, y):
         q, v = y[None, :nq], y[None, nq:]
-        return np.concatenate([v[0], s.controller.u(q, v)[0]])   # A = I here
+        return np.concatenate([v[0], s.controller.evaluate(q, v)["u"][0]])   # A = I here
 
     ref = solve_ivp(f, (0, T), np.concatenate([s.q0, s.v0]), method="DOP853", rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(np.concatenate([tr.q[-1], tr.v[-1]]), ref.y[:, -1], rtol=1e-6, atol=1e-6)

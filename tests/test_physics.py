@@ -100,7 +100,7 @@ def test_the_compiled_loop_is_the_python_loop_step_for_step():
         q, v = loop.read(d)
         np.testing.assert_array_equal(d.qpos, tr.physics.qpos[k])
         np.testing.assert_array_equal(v, tr.v[k])
-        u = s.controller.u(q[None], v[None])[0]
+        u = s.controller.evaluate(q[None], v[None])["u"][0]
         np.testing.assert_array_equal(u, tr.u[k])
         loop.apply(d, q, v, u)
         mujoco.mj_step(sc.model, d)

@@ -97,9 +97,9 @@ def _batch_key(scene):
     each run may differ in its numbers (gains, targets, initial state,
     actuation). None where a run cannot join a batch: closed chains (the
     batch does not give the equality rows' forces) and Runge-Kutta (whose
-    forward passes are at other states than the samples)."""
+    forward passes are at other states than the samples), and a law in Python."""
     m, s = scene.model, scene.scenario
-    if scene.eq_rows or not _judged_in_step(m):
+    if scene.eq_rows or not _judged_in_step(m) or not s.controller.compiled:
         return None
     cm, vm = scene.coords, scene.velocities
     parts = (cm.qadr, cm.yaw, cm.free_quat, cm.vadr, vm.meas_idx, vm.C_meas, vm.act_meas, vm.scale, vm.servo,

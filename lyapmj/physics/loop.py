@@ -227,41 +227,68 @@ def _judged(t, k, rec):
     return 0
 
 
-# inlined where it is called: a call would cost a reference count on every
-# array it is given, each step
 @njit(cache=True, error_model="numpy", inline="always")
-def _sample(F, I, t, wk, k, run, mj, maps, state, rec):
-    """Sample k of a closed loop (its time recorded by the caller): read and
-    record it, judge it and, where the run goes on (0 returned; else how it
-    stopped), send u to the actuators.
-    u is computed every ``run.period`` samples and held in ``state.u_cmd``
-    between, from q and v as seen (``_seen``) of the measurement
-    ``run.obs_delay`` samples before, and sent ``run.act_delay`` samples
-    later (``_sent``); V and the margins, which the verdicts judge, are always
-    the true state's."""
-    q, v, u_cmd = rec.q[k], rec.v[k], state.u_cmd
+def _observed(F, I, t, wk, k, run, mj, maps, state, rec):
+    """Sample k read, recorded, its true V and margins taken; whether u is
+    computed at it (every ``run.period`` samples), and then (q, v) as the
+    controller sees them in ``wk.q_seen``, ``wk.v_seen``: from the
+    measurement ``run.obs_delay`` samples before, through noise (``_seen``).
+    The true state's u is in ``wk.u_true``."""
+    q, v = rec.q[k], rec.v[k]
     _read(mj.qpos, mj.qvel, maps, state.v_int, state.prev, k > 0, q, v)
     state.prev[:] = q
     _record(k, mj, maps, rec)
     rec.V[k], _ = core.control(F, I, t, q, v, wk.u_true, rec.W[k], wk.work)
-    if run.sigma > 0 or run.obs_delay > 0 or len(run.d_obs):
+    due = k % run.period == 0
+    if _sees_other(run):
         z = _measured(k, q, v, run, state.obs_line)
-        if k % run.period == 0:
+        if due:
             _seen(z, run, k // run.period, wk.q_seen, wk.v_seen)
-            core.control(F, I, t, wk.q_seen, wk.v_seen, u_cmd, wk.W_seen, wk.work)
-    elif k % run.period == 0:
-        u_cmd[:] = wk.u_true
-    rec.u_cmd[k] = u_cmd
-    _sent(k, u_cmd, run, state.act_line, rec.u[k])
+    elif due:
+        wk.q_seen[:] = q
+        wk.v_seen[:] = v
+    return due
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _sees_other(run):
+    """Whether the controller sees another state than the true one."""
+    return run.sigma > 0 or run.obs_delay > 0 or len(run.d_obs) > 0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _acted(F, I, t, wk, k, run, mj, maps, state, rec):
+    """Sample k's computed u (``state.u_cmd``) recorded and sent ``run.act_delay``
+    samples later (``_sent``); the sample judged and, where the run goes on
+    (0 returned; else how it stopped), u applied to the actuators."""
+    rec.u_cmd[k] = state.u_cmd
+    _sent(k, state.u_cmd, run, state.act_line, rec.u[k])
     status = _judged(t, k, rec)
     if status:
         return status
     if k == run.n:
         return DONE
-    _apply(F, I, t, q, v, rec.u[k], run.dt, mj.ctrl, maps, wk)
+    _apply(F, I, t, rec.q[k], rec.v[k], rec.u[k], run.dt, mj.ctrl, maps, wk)
     _integrated(state.v_int, rec.u[k], run.dt)
     _pushed(k, run, mj)
     return 0
+
+
+# inlined where it is called: a call would cost a reference count on every
+# array it is given, each step
+@njit(cache=True, error_model="numpy", inline="always")
+def _sample(F, I, t, wk, k, run, mj, maps, state, rec):
+    """Sample k of a closed loop whose law is compiled (its time recorded by
+    the caller): read and record it, compute u where it is due, judge it and,
+    where the run goes on (0 returned; else how it stopped), send u to the
+    actuators. u is held in ``state.u_cmd`` between computations; V and the
+    margins, which the verdicts judge, are always the true state's."""
+    if _observed(F, I, t, wk, k, run, mj, maps, state, rec):
+        if _sees_other(run):
+            core.control(F, I, t, wk.q_seen, wk.v_seen, state.u_cmd, wk.W_seen, wk.work)
+        else:
+            state.u_cmd[:] = wk.u_true
+    return _acted(F, I, t, wk, k, run, mj, maps, state, rec)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -309,6 +336,20 @@ def _clearances(native, judge, k, least, CL):
     return least
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _step(native, mj, maps, run, judge, rec, k, least):
+    """MuJoCo steps sample k; (WARNED or 0, the new least distance measured)."""
+    _mj_step(native.model, native.data)
+    if _warned(native):
+        return WARNED, least                 # the run ends at the last good sample
+    _stepped(k, run.dt, mj, maps, rec.v[k], rec)
+    if native.eq_rows:
+        rec.eq_viol[k], rec.eq_force[k] = _equality(native.data, native.efc_offsets, native.eq_rows)
+    if judge.in_step:
+        least = _clearances(native, judge, k, least, rec.CL)
+    return 0, least
+
+
 @njit(cache=True, error_model="numpy")
 def _run(F, I, time, native, mj, maps, run, state, judge, rec):
     """The closed loop's samples 0 .. run.n, each read, judged and (but the
@@ -326,16 +367,68 @@ def _run(F, I, time, native, mj, maps, run, state, judge, rec):
         status = _sample(F, I, t, wk, k, run, mj, maps, state, rec)
         if status:
             return k, status, time
-        _mj_step(native.model, native.data)
+        status, least = _step(native, mj, maps, run, judge, rec, k, least)
         time += run.dt
-        if _warned(native):
-            return k, WARNED, time           # the run ends at the last good sample
-        _stepped(k, run.dt, mj, maps, rec.v[k], rec)
-        if native.eq_rows:
-            rec.eq_viol[k], rec.eq_force[k] = _equality(native.data, native.efc_offsets, native.eq_rows)
-        if judge.in_step:
-            least = _clearances(native, judge, k, least, rec.CL)
+        if status:
+            return k, status, time
     return run.n, DONE, time
+
+
+# a sample needs u from Python (``_run_until_u``)
+NEED_U = -1
+
+
+@njit(cache=True, error_model="numpy")
+def _run_until_u(F, I, time, native, mj, maps, run, state, judge, rec, wk, at):
+    """``_run`` for a law in Python: from sample ``at[0]`` on (its u already
+    in ``state.u_cmd`` where ``at[1]``), until a sample needs u computed
+    (NEED_U: the caller computes it from ``wk.q_seen``, ``wk.v_seen``) or the
+    run stops; returns (k, status, time). ``wk`` and ``at`` (k0, given,
+    and the least distance measured, as floats) carry over between calls."""
+    t = core.unpack(I)
+    least = at[2]
+    for k in range(int(at[0]), run.n + 1):
+        if not (at[1] > 0 and k == int(at[0])):
+            rec.t[k] = time
+            if _observed(F, I, t, wk, k, run, mj, maps, state, rec):
+                at[2] = least
+                return k, NEED_U, time
+        status = _acted(F, I, t, wk, k, run, mj, maps, state, rec)
+        if status:
+            return k, status, time
+        status, least = _step(native, mj, maps, run, judge, rec, k, least)
+        time += run.dt
+        if status:
+            return k, status, time
+    return run.n, DONE, time
+
+
+@njit(cache=True, error_model="numpy")
+def _fresh_scratch(I):
+    return _scratch(core.unpack(I))
+
+
+def _python_law(controller, args, rec, nv):
+    """The loop of a law in Python (``controller.u``), through
+    ``_run_until_u``; (k, status, why): a u of the wrong shape or not finite
+    ends the run (NONFINITE) with ``why``."""
+    F, I, time, native, mj, maps, run, state, judge = args
+    wk, at = _fresh_scratch(I), np.array([0.0, 0.0, np.inf])
+    recs = Rec(**rec)
+    while True:
+        k, status, time = _run_until_u(F, I, time, native, mj, maps, run, state, judge, recs, wk, at)
+        if status != NEED_U:
+            return k, status, None
+        u = np.asarray(controller.u(float(rec["t"][k]), wk.q_seen.copy(), wk.v_seen.copy()), dtype=float)
+        why = (f"the controller gave u of shape {u.shape}, not ({nv},)" if u.shape != (nv,) else
+               None if np.all(np.isfinite(u)) else "the controller gave a non-finite u")
+        if why:
+            state.u_cmd[:] = np.nan
+            k, status, time = _run_until_u(F, I, time, native, mj, maps, run, state, judge, recs, wk,
+                                           np.array([k, 1.0, at[2]]))
+            return k, status, why
+        state.u_cmd[:] = u
+        at[0], at[1] = k, 1.0
 
 
 class Loop:
@@ -437,16 +530,17 @@ def _judged_in_step(m):
     return int(m.opt.integrator) != int(mujoco.mjtIntegrator.mjINT_RK4)
 
 
-def _trajectory(scene, rec, k, status, warned, said, sig):
+def _trajectory(scene, rec, k, status, warned, said, sig, why=None):
     """The Trajectory of a run that stopped at sample k with ``status`` (its
     records ``rec``; ``warned``: the kinds of MuJoCo warning it raised,
-    ``said``: their text; ``sig``: its disturbances)."""
+    ``said``: their text; ``sig``: its disturbances; ``why``: why u was not a
+    number, where the loop knows)."""
     m, names = scene.model, scene.scenario.potential.names
     t, W = rec["t"], rec["W"]
     dt = m.opt.timestep
     left = diverged = None
     if status == NONFINITE:
-        why = scene.scenario.controller.why_undefined(rec["q"][k], rec["v"][k])
+        why = why or scene.scenario.controller.why_undefined(rec["q"][k], rec["v"][k])
         diverged = {"time": float(t[k]), "reason": why or "non-finite state, V or u"}
     elif status == LEFT:
         i = int(np.argmin(W[k]))
@@ -514,11 +608,16 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
     judge = Judge(scene.pair_ids, _judged_in_step(m),
                   scene.pair_bounds if bounded_clearance else np.zeros((0, 4), np.int32),
                   (d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound))
+    args = (tab.F, tab.I, float(d.time), native, mj_of(d), maps_of(scene), run, state, judge)
+    c, why = scenario.controller, None
     with _Warnings() as said:
-        k, status, _ = _run(tab.F, tab.I, float(d.time), native, mj_of(d), maps_of(scene), run, state, judge,
-                            Rec(**rec))
+        if c.compiled:
+            k, status, _ = _run(*args, Rec(**rec))
+        else:
+            k, status, why = _python_law(c, args, rec, nv)
+            rec["V"][:k + 1] = [c.V(rec["q"][j], rec["v"][j]) for j in range(k + 1)]   # its own V
     warned = [mujoco.mjtWarning(i).name for i in np.flatnonzero(d.warning.number)]
-    return _trajectory(scene, rec, k, status, warned, said, sig)
+    return _trajectory(scene, rec, k, status, warned, said, sig, why)
 
 
 
@@ -526,3 +625,26 @@ def _warnings(d):
     return int(d.warning.number.sum())
 
 
+
+
+def bare_cost(scene, tr, every=4) -> float:
+    """Seconds per bare mj_step from the states a physics run went through
+    (every ``every``-th sample, each stepped once, through MuJoCo's Python
+    binding): the physics' own cost along that motion, which a controller's
+    cost per step is set against (contacts cost MuJoCo more, so each
+    controller's own motion). The velocities are the record's where it
+    holds the model's whole qvel, else 0."""
+    import time
+    m = scene.model
+    d = scene.data_at(scene.scenario.q0, scene.scenario.v0, into=scene.spare("bare"))
+    qpos, qvel = tr.physics.qpos[::every], tr.physics.qdot[::every]
+    if qvel.shape[1] != m.nv:
+        qvel = np.zeros((len(qpos), m.nv))
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for a, b in zip(qpos, qvel):
+            d.qpos[:], d.qvel[:] = a, b
+            mujoco.mj_step(m, d)
+        best = min(best, time.perf_counter() - t0)
+    return best / len(qpos)

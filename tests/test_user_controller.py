@@ -1,0 +1,183 @@
+"""A user's controller (lyapmj.Controller, ``module:Class``): it runs in the
+same loop and reference as the built-in ones and is judged by the same
+verdicts; a controller that does not import, does not implement the
+protocol, or gives an unusable u is refused or judged, never a traceback."""
+
+import json
+import textwrap
+
+import numpy as np
+import pytest
+from helpers import lyapmj
+
+from lyapmj import Controller, experiment, kinematic, physics, scenario
+from lyapmj.controller import LyapunovController
+from lyapmj.errors import ScenarioError
+
+EXAMPLE = "experiments.user_controller:Attraction"
+
+
+def _module(tmp_path, body, name="mine.py"):
+    f = tmp_path / name
+    f.write_text("import numpy as np\nfrom lyapmj import Controller\n\n" + textwrap.dedent(body))
+    return f
+
+
+THESIS_IN_PYTHON = """
+from lyapmj.controller import LyapunovController
+
+class Thesis(Controller):
+    # the thesis's law called from Python: the same u, by the protocol's path
+    def __init__(self, potential, alpha):
+        super().__init__(potential, alpha)
+        self.law = LyapunovController(potential, alpha)
+
+    def u(self, t, q, v):
+        return self.law.u(t, q, v)
+
+    def V(self, q, v):
+        return self.law.V(q, v)
+"""
+
+
+@pytest.mark.parametrize("name, changes", [
+    ("arm-rectangle", {}),
+    ("diffdrive-1", {"physics.obs_delay": 3, "physics.act_delay": 2, "physics.obs_noise": 1e-3,
+                     "physics.control_period": 2}),
+])
+def test_a_law_in_python_is_the_compiled_loop_state_for_state(tmp_path, name, changes):
+    """The thesis's law as a user's class: physics through the Python path is
+    the compiled loop bit for bit, under delays, noise and a held u too."""
+    f = _module(tmp_path, THESIS_IN_PYTHON)
+    compiled = scenario.load(name, changes=changes)
+    mine = scenario.load(name, changes={**changes, "controller.kind": f"{f}:Thesis"})
+    assert not mine.controller.compiled and compiled.controller.compiled
+    a, b = physics.simulate(compiled, 0.6), physics.simulate(mine, 0.6)
+    for key in ("t", "q", "v", "u", "V", "W"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+    np.testing.assert_array_equal(a.physics.computed_u, b.physics.computed_u)
+    assert (a.left_domain, a.diverged) == (b.left_domain, b.diverged)
+
+
+@pytest.mark.parametrize("name", ["diffdrive-1", "arm-moving-obstacle"])
+def test_a_law_in_python_has_the_compiled_reference_to_tolerance(tmp_path, name):
+    """Radau on the law in Python ends where the compiled reference ends."""
+    f = _module(tmp_path, THESIS_IN_PYTHON)
+    compiled = scenario.load(name)
+    mine = scenario.load(name, changes={"controller.kind": f"{f}:Thesis"})
+    a = kinematic.integrate(compiled.controller, compiled.q0, compiled.v0, 0.5)
+    b = kinematic.integrate(mine.controller, mine.q0, mine.v0, 0.5)
+    assert b.t[-1] == pytest.approx(0.5) and b.diverged is None and b.left_domain is None
+    np.testing.assert_allclose(b.q[-1], a.q[-1], atol=1e-7)
+    np.testing.assert_allclose(b.v[-1], a.v[-1], atol=1e-6)
+    np.testing.assert_allclose(b.V, [mine.controller.V(q, v) for q, v in zip(b.q, b.v)], rtol=1e-12)
+
+
+def test_the_worked_example_descends_its_own_V_in_both_engines():
+    """The attraction alone: dV/dt = -sum alpha_j v_j^2 for V = |v|^2/2 + F,
+    so V never rises along its reference; it is judged and named."""
+    s = scenario.load("diffdrive-1", changes={"controller.kind": EXAMPLE})
+    q = s.q0 + 0.1
+    v = np.linspace(-0.3, 0.4, len(s.v0))
+    u = s.controller.u(0.0, q, v)
+    A = s.robot.A(q[None])[0]
+    h = 1e-6
+    dV = (s.controller.V(q + h * A @ v, v + h * u) - s.controller.V(q - h * A @ v, v - h * u)) / (2 * h)
+    assert dV == pytest.approx(-(s.controller.alpha * v * v).sum(), rel=1e-5)
+    res = experiment.run(s, duration=2.0, search=False)
+    for e, m in res.metrics.items():
+        assert m["controller"] == {"kind": EXAMPLE}
+        assert m["verdicts"]["V_non_increasing"]["ok"], (e, m["verdicts"]["V_non_increasing"])
+
+
+@pytest.mark.parametrize("body, says", [
+    ("class Bad(Controller):\n    def u(self, t, q, v):\n        return np.zeros(len(v) + 1)\n", "u of shape"),
+    ("class Bad(Controller):\n    def u(self, t, q, v):\n        return np.full(len(v), np.nan) if t >= 0.1 "
+     "else np.zeros(len(v))\n", "non-finite u"),
+])
+def test_an_unusable_u_is_a_verdict_with_its_time_in_both_engines(tmp_path, body, says):
+    f = _module(tmp_path, body)
+    s = scenario.load("arm-rectangle", changes={"controller.kind": f"{f}:Bad"})
+    res = experiment.run(s, duration=0.5, search=False)
+    for e, m in res.metrics.items():
+        d = m["diverged"]
+        assert d is not None and says in d["reason"], (e, d)
+        assert not m["verdicts"]["completed"]["ok"]
+        if "non-finite" in says:
+            assert d["time"] == pytest.approx(0.1, abs=0.003), (e, d)
+
+
+@pytest.mark.parametrize("kind, says", [
+    ("no_such_module_anywhere:C", "does not import: ModuleNotFoundError"),
+    ("{f}:Missing", "has no Missing"),
+    ("{f}:NotOne", "does not implement the protocol"),
+    ("{f}:NoU", "does not implement the protocol"),
+    ("{f}:Breaks", "cannot be built: RuntimeError: no"),
+    ("{f}:NoSuper", "does not call Controller.__init__"),
+    ("{broken}:C", "does not import: SyntaxError"),
+    ("nothing.py:C", "no file nothing.py"),
+    ("mod:not an identifier", "is not module:Class"),
+])
+def test_a_controller_that_cannot_be_used_is_refused_naming_the_field(tmp_path, kind, says):
+    f = _module(tmp_path, """
+        class NotOne:
+            def u(self, t, q, v):
+                return v
+        class NoU(Controller):
+            pass
+        class Breaks(Controller):
+            def __init__(self, potential, alpha):
+                raise RuntimeError("no")
+            def u(self, t, q, v):
+                return v
+        class NoSuper(Controller):
+            def __init__(self, potential, alpha):
+                pass
+            def u(self, t, q, v):
+                return v
+        """)
+    broken = tmp_path / "broken.py"
+    broken.write_text("def (:\n")
+    with pytest.raises(ScenarioError, match="controller.kind") as e:
+        scenario.load("arm-wall", changes={"controller.kind": kind.format(f=f, broken=broken)})
+    assert says in str(e.value)
+
+
+def test_the_command_line_refuses_a_bad_controller_in_one_line_and_writes_nothing(tmp_path):
+    out = tmp_path / "out"
+    for args in (["run", "arm-wall", "--controller", "no_such_module_anywhere:C"],
+                 ["compare", "arm-wall", "--controllers", "lbcs,lbcs"],
+                 ["compare", "arm-wall", "--controllers", "lbcs,pid"],
+                 ["validate", "arm-wall", "--controllers", "lbcs,no_such_module_anywhere:C"]):
+        r = lyapmj(*args, "--out", str(out))
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith("lyapmj: error:"), (args, r.stderr)
+        assert ("controller" in lines[0]), lines[0]
+        assert not out.exists()
+
+
+def test_a_user_controller_runs_from_the_command_line_and_is_named(tmp_path):
+    out = tmp_path / "out"
+    r = lyapmj("run", "diffdrive-1", "--controller", EXAMPLE, "--duration", "1", "--no-figures", "--no-search",
+               "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    m = json.loads((out / "physics" / "metrics.json").read_text())
+    assert m["controller"] == {"kind": EXAMPLE} and m["changes"] == {"controller.kind": EXAMPLE}
+
+
+def test_a_sweep_of_a_law_in_python_steps_it_alone_in_a_batch(tmp_path):
+    """A batched chunk runs a law in Python through its own loop: the same rows."""
+    from lyapmj import sweep
+    spec = sweep.Spec("diffdrive-1", vary=(sweep.parse_axis("gains.alpha.v_R=100:150:2", "--vary"),), duration=0.5,
+                      engine="physics", fixed={"controller.kind": EXAMPLE})
+    alone, batched = sweep.run_chunk(spec, 0, 2), sweep.run_chunk(spec, 0, 2, batch=True)
+    assert len(alone) == 2 and all(r["refused"] is None for r in alone)
+    assert alone == batched
+
+
+def test_the_built_in_controller_is_one_implementation_of_the_protocol():
+    s = scenario.load("arm-rectangle")
+    assert isinstance(s.controller, Controller) and isinstance(s.controller, LyapunovController)
+    q, v = s.q0, np.linspace(0.1, 0.3, len(s.v0))
+    np.testing.assert_array_equal(s.controller.u(0.0, q, v), s.controller.evaluate(q[None], v[None])["u"][0])
+    assert s.controller.V(q, v) == s.controller.evaluate(q[None], v[None])["V"][0]
