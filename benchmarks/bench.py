@@ -40,7 +40,19 @@ import mujoco
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from lyapmj import kinematic, physics, scenario
+from lyapmj import Controller, kinematic, physics, scenario
+from lyapmj.controller import LyapunovController
+
+
+class InPython(Controller):
+    """The thesis's law called through the protocol's Python path (its u the compiled one's)."""
+
+    def __init__(self, potential, alpha):
+        super().__init__(potential, alpha)
+        self.law = LyapunovController(potential, alpha)
+
+    def u(self, t, q, v):
+        return self.law.u_one(q, v)
 
 
 def best_of(fn, repeat=3):
@@ -182,8 +194,8 @@ def main():
     print(f"mujoco {mujoco.__version__}, numpy {np.__version__}")
     print("\nclosed-loop physics against a bare mj_step of the same model, per step (target <= 3 x):")
     for name, variant, T in (("arm-wall", None, 4.0), ("arm-rectangle", "whole-body", 4.0),
-                             ("dual-arm-bar", "whole-body", 2.0), ("diffdrive-1", None, 4.0),
-                             ("carlike-1", "wheeled", 4.0)):
+                             ("arm-moving-obstacle", "whole-body", 4.0), ("dual-arm-bar", "whole-body", 2.0),
+                             ("diffdrive-1", None, 4.0), ("carlike-1", "wheeled", 4.0)):
         s = scenario.load(name, variant)
         scene = physics.Scene(s)
         loop, tr = closed_loop(s, scene, T)
@@ -215,6 +227,13 @@ def main():
             bare_o = bare_along(sc, tr_o)
             print(f"  {'':28s}{other:7s} bare {bare_o * 1e6:7.2f} us, closed loop {loop_o * 1e6:7.2f} us "
                   f"({len(tr_o.t) - 1} steps): {loop_o / bare_o:5.2f} x")
+        # the thesis's law as a user's class: what the protocol's Python path costs beside the compiled one
+        sp = scenario.from_dict(scenario.read_dict(name, variant) | {"controller": {"kind": f"{__file__}:InPython"}},
+                                scenario.origin(name))
+        scp = physics.Scene(sp)
+        loop_p, tr_p = closed_loop(sp, scp, T)
+        print(f"  {'':26s} the thesis's law (K = |v|^2/2) in Python, lyapmj.Controller: {loop_p * 1e6:7.2f} us "
+              f"({len(tr_p.t) - 1} steps): {loop_p / bare_along(scp, tr_p):5.2f} x a bare step along its motion")
 
     if "--closed-loop" in sys.argv:
         return
@@ -229,7 +248,7 @@ def main():
             B = 1024
             q = s.q0 + 1e-3 * rng.standard_normal((B, len(s.q0)))
             v = s.v0 + 1e-3 * rng.standard_normal((B, len(s.v0)))
-            tb, _ = best_of(lambda: [c.u(q, v) for _ in range(20)])
+            tb, _ = best_of(lambda: [c.evaluate(q, v) for _ in range(20)])
             print(f"  {name + '/' + variant:32s} {len(s.potential.names):3d} margins: one state "
                   f"{t1 / n * 1e6:6.2f} us, batch of {B} {tb / 20 / B * 1e6:6.3f} us/state")
 

@@ -24,7 +24,6 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from lyapmj import scenario
 from lyapmj.core.qp import solve
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))

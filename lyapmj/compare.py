@@ -9,12 +9,14 @@ import json
 import time
 from pathlib import Path
 
-from . import experiment, outdir, physics, report
+from . import experiment, physics, report
 from .controller import CONTROLLERS, is_user
 from .errors import ArgumentError
 from .scenario import load
 
 DEFAULT = ("lbcs", "cbf-qp", "apf")
+# a physics run shorter than this is not timed: its fixed costs would be most of what is measured
+MIN_TIMED = 100
 
 
 def parse(text: str, option: str = "--controllers") -> list[str]:
@@ -42,14 +44,15 @@ def cost(res) -> dict | None:
     """The physics run's cost per control step beside a bare mj_step along
     its own motion: the run timed again (the same run; best of three), less
     a run of one step (what a run costs whatever its length: its records,
-    the clearance of its last sample), over its steps."""
+    the clearance of its last sample), over its steps. None for a run of
+    fewer than MIN_TIMED steps."""
     tr = res.trajectories.get("physics")
     if tr is None:
         return None
     s, scene = res.scenario, res.scene
     T, dt = res.metrics["physics"]["duration"], scene.model.opt.timestep
     steps = len(tr.t) - 1
-    if steps < 2:
+    if steps < MIN_TIMED:
         return None
     whole, one = _timed(lambda: physics.simulate(s, T, scene)), _timed(lambda: physics.simulate(s, dt, scene))
     step = max(whole - one, 0.0) / (steps - 1)
@@ -92,7 +95,8 @@ def table(results) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for res, e, m in rows:
         c = getattr(res, "cost", None)
-        spent = f"{c['step_us']:.3g} ({c['ratio']:.2f} ×)" if c and e == "physics" else ""
+        spent = "" if e != "physics" else f"{c['step_us']:.3g} ({c['ratio']:.2f} ×)" if c else \
+            f"— (ends after {len(res.trajectories[e].t) - 1} steps)"
         cells = [res.scenario.controller.kind, e, *report.verdict_rows(m).values(), spent]
         lines.append("| " + " | ".join(str(x).replace("|", "\\|") for x in cells) + " |")
     return "\n".join(lines) + "\n"

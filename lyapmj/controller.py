@@ -7,9 +7,9 @@
 
 so that dV/dt = -sum_j alpha_j v_j^2 <= 0 for both kinetic terms in the thesis:
 
-* ``kinetic = "quadratic"``: K = 1/2 |v|^2 (eq. (2.9)); s(v) = 1.
-* ``kinetic = "abs"``: K = sum |v_j| (section 2.6.1, V1); dK/dv = sign(v) and
-  s(v) = |v|, which is the thesis's ``u_j = (-alpha_j v_j - G_j) |v_j|``.
+* ``kinetic = "quadratic"``: K = 1/2 ``|v|^2`` (eq. (2.9)); s(v) = 1.
+* ``kinetic = "abs"``: K = sum ``|v_j|`` (section 2.6.1, V1); dK/dv = sign(v) and
+  s(v) = ``|v|``, which is the thesis's ``u_j = (-alpha_j v_j - G_j) |v_j|``.
   Along it, v_j keeps its sign (dv_j/dt vanishes with v_j).
 
 The controller never looks at what kind of robot it drives: all it uses is
@@ -18,7 +18,7 @@ the potential and A(q). Inputs carry a leading batch axis.
 The same law descends another potential where a scenario's ``[controller]``
 says so (``CONTROLLERS``): ``lbcs``, the thesis's P; ``apf``, Khatib's
 artificial potential field U = k_att F + sum_i eta/2 (1/rho_i - 1/rho0)^2 on
-the same attraction and margins (lyapmj.core.apf), with K = 1/2 |v|^2 and the
+the same attraction and margins (lyapmj.core.apf), with K = 1/2 ``|v|^2`` and the
 scenario's alpha as its damping, so that only the potential differs. V is
 then K + U: each controller is judged on its own Lyapunov function.
 ``cbf-qp`` filters the attraction's u_nom = -alpha v - A^T grad F through a

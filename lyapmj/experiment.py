@@ -218,8 +218,8 @@ def _controllers_side_by_side(results, out: Path, figures: bool) -> dict:
         if figures and len(rs) > 1:
             paths = fig.controller_paths(rs, out / name / "figures", f"controllers-{variant}")
             drawn.setdefault(name, []).extend(str(f.relative_to(out)) for f in paths)
-    cost = [(r.scenario.name, report.row_of(r.metrics["physics"]), r.cost["step_us"], r.cost["ratio"])
-            for r in results if r.cost]
+    cost = [(r.scenario.name, report.row_of(r.metrics["physics"]), r.cost and r.cost["step_us"],
+             r.cost["ratio"] if r.cost else len(r.trajectories["physics"].t) - 1) for r in results]
     return {"figures": drawn, "cost": cost}
 
 

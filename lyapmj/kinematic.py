@@ -605,12 +605,35 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
     if status == FAILED:
         left, diverged = _verdict_fail(int(c["last_fail"]), int(c["last_term"]), names, t[-1], Wr[-1], Wr[0])
     nq = len(q0)
+    if diverged is not None and status in (FAILED, RUNNING):
+        diverged = undefined_end(controller, Y[-1, :nq], Y[-1, nq:], float(t[-1])) or diverged
     if dist.on and diverged is not None and status in (FAILED, TOO_MANY):
         diverged = _disturbed_end(controller, Y[-1, :nq], dist, diverged)
     return Trajectory(engine="kinematic", t=t, q=Y[:, :nq], v=Y[:, nq:], u=U, V=V, W=Wr,
                       left_domain=left, diverged=diverged,
                       integrator=_account(c, rtol, atol, _coordinates_used(controller, dist.on)),
                       disturbed={"seeds": signals.seeds, "last_end": signals.last_end} if dist.on else None)
+
+
+# how far ahead of the last state a law is probed for where it is not defined
+PROBES = (0.0, 1e-12, 1e-9, 1e-6, 1e-4, 1e-3)
+
+
+def undefined_end(controller, q, v, t) -> dict | None:
+    """Where a run that could not go on met a state at which the law says it
+    is not defined (a CBF-QP without a solution): the system's end, marked
+    ``undefined``, at the first of ``PROBES`` ahead of (q, v) along dq/dt =
+    A(q) v, dv/dt = u where the law says so; None where it does not."""
+    if not controller.compiled or not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        return None
+    e = controller.evaluate(q[None], v[None])
+    A, u = e["A"][0], e["u"][0]
+    for h in PROBES:
+        u_h = u if np.all(np.isfinite(u)) else np.zeros_like(u)
+        why = controller.why_undefined(q + h * (A @ v), v + h * u_h)
+        if why:
+            return {"time": t + h, "reason": why, "undefined": True}
+    return None
 
 
 def _disturbed_end(controller, q, dist, diverged) -> dict:
@@ -805,11 +828,30 @@ def second_opinion(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, times=
         left = {"term": names[i], "time": float(t_all[end + 1]), "reason": "LSODA's solution leaves D(V)"}
     end = max(end, 0)
     zf = Z[end]
-    return head | {"status": "completed" if not out.any() else "left D(V)" if left else f"failed: {info['message']}",
+    ended = _system_end(controller, info, out.any() and left is None, zf, mode, float(t_all[end]))
+    status = ("completed" if not out.any() else "left D(V)" if left else
+              f"the law is not defined: {ended['reason']}" if ended and ended.get("undefined") else
+              f"failed: {ended['reason'] if ended else info['message']}")
+    return head | {"status": status, "diverged": ended,
                    "end_time": float(t_all[end]),
                    "final_q": zf[:nq].tolist(), "final_v": core.velocities(mode, zf[nq:])[0].tolist(),
                    "min_margin": {nm: float(Wd[:end + 1, i].min()) for i, nm in enumerate(names)},
                    "left_domain": left, "steps": int(info["nst"][-1]), "rhs_evaluations": int(info["nfe"][-1])}
+
+
+def _system_end(controller, info, stopped, z, mode, t) -> dict | None:
+    """Where LSODA stopped (``stopped``) at the system's end, not its own:
+    at a state where the law is not defined (``undefined``), or where the
+    solution stops being finite though odeint took every step it was asked
+    for (a finite-time escape); None where LSODA itself failed."""
+    if not stopped:
+        return None
+    nq = len(z) - len(mode)
+    undefined = info.get("undefined") or undefined_end(controller, z[:nq], core.velocities(mode, z[nq:])[0], t)
+    if undefined:
+        return undefined
+    return {"time": t, "reason": "the solution is not finite beyond"} \
+        if info["message"] == "Integration successful." else None
 
 
 def _lsoda(tab, mode, z0, t_all, rtol, atol):

@@ -688,18 +688,23 @@ def deviation(scenario, traj, reference) -> dict:
 def reference_check(s, traj, m, other: dict, why: list[str]) -> dict:
     """Whether a second, independent integration of the same flow
     (kinematic.second_opinion) tells the same story as the reference: the
-    same end (both complete, or both leave D(V) by the same term within 1 % of
-    the duration), the same side of the tolerance, and final controlled points
-    within a tenth of the tolerance of each other."""
+    same end (both complete, both leave D(V) by the same term, or both end
+    where the system does, neither integrator giving up: where the law is
+    not defined or the solution is not finite, within 1 % of the duration),
+    the same side of the tolerance, and final controlled points within a
+    tenth of the tolerance of each other."""
     q = np.asarray(other["final_q"])[None]
     p_other = _point(s, q, s.controlled_point)[0]
     p_ref = _point(s, traj.q[-1:], s.controlled_point)[0]
     err_other = float(np.linalg.norm(p_other - s.target))
     ld, lo = traj.left_domain, other["left_domain"]
     T = m["duration"]
+    dv, do = traj.diverged, other.get("diverged")
     same_end = ((m["completed"] and other["status"] == "completed")
                 or (ld is not None and lo is not None and ld["term"] == lo["term"]
-                    and abs(ld["time"] - lo["time"]) <= 0.01 * T))
+                    and abs(ld["time"] - lo["time"]) <= 0.01 * T)
+                or (dv is not None and not dv.get("gave_up") and do is not None
+                    and abs(dv["time"] - do["time"]) <= 0.01 * T))
     same_side = (m["final_error"] <= s.tolerance) == (err_other <= s.tolerance)
     gap = float(np.linalg.norm(p_other - p_ref))
     agree = bool(same_end and same_side and gap <= 0.1 * s.tolerance)

@@ -190,7 +190,7 @@ def _ends(controller, q, end, at_start) -> tuple:
         where = "initial state outside D(V)" if at_start and end[1] == 0.0 else "the reference left D(V)"
         return {"term": names[i], "time": float(end[1]), "reason": f"{where}: {names[i]} = {W[i]:.6g}"}, None
     if end[0] == "unusable":
-        return None, {"time": float(end[1]), "reason": end[2]}
+        return None, {"time": float(end[1]), "reason": end[2], "undefined": True}
     return None, {"time": float(end[1]), "reason": f"Radau stopped: {end[2]}", "gave_up": True}
 
 
@@ -215,7 +215,7 @@ def _trajectory(controller, flow, t, Z, ends, account, signals) -> Trajectory:
 def second_opinion(controller, q0, v0, duration, *, rtol, atol, times) -> tuple:
     """LSODA's solution of the same undisturbed flow at ``times``: (Z, info),
     as kinematic.second_opinion reads odeint's; a law that gives no usable u
-    ends it there (info's message says why)."""
+    ends it there (info's ``undefined`` says where and why)."""
     from scipy.integrate import odeint
     q0, v0 = np.asarray(q0, float), np.asarray(v0, float)
     flow = _Flow(controller, len(q0), 10 ** 6)
@@ -226,13 +226,14 @@ def second_opinion(controller, q0, v0, duration, *, rtol, atol, times) -> tuple:
         try:
             return flow(t, z)
         except _Stop as e:                   # odeint ends where the derivative is not a number
-            unusable.append(e.why)
+            unusable.append((float(e.t), e.why))
             return np.full(len(z), np.nan)
 
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore")
         Z, info = odeint(f, np.concatenate([q0, v0]), times, rtol=rtol, atol=atol, tfirst=True, full_output=True,
                          printmessg=False)
-    if unusable and info["message"] != "Integration successful.":
-        info["message"] = unusable[-1]
+    if unusable and not np.all(np.isfinite(Z)):
+        t, why = min(unusable)
+        info["message"], info["undefined"] = why, {"time": t, "reason": why, "undefined": True}
     return Z, info

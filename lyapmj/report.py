@@ -352,7 +352,7 @@ def document(all_metrics: list[dict], assets: dict | None = None, compare: dict 
     ``robustness``: the rows of a robustness study in the folder ``robustness``;
     ``controllers``: where several controllers ran, {"figures": scenario ->
     their paths' figures, "cost": [(scenario, row, µs per control step, ×
-    bare mj_step)]}.
+    bare mj_step)]}, a run too short to time with None and its steps.
     First the claims matrix (and the robustness table); then, per scenario, the thesis's claim, each
     variant's verdict in a sentence, its key figure and its video's poster;
     then the details: every verdict's number, every run's numbers and figures."""
@@ -367,7 +367,8 @@ def document(all_metrics: list[dict], assets: dict | None = None, compare: dict 
     if controllers:
         doc += [("h", 2, "Controllers side by side", "controllers"), ("p", CONTROLLERS_INTRO),
                 ("table", ["scenario", "row", "µs per control step", "× bare mj_step"],
-                 [[n, r, f"{us:.3g}", f"{x:.2f}"] for n, r, us, x in controllers["cost"]])]
+                 [[n, r, f"{us:.3g}", f"{x:.2f}"] if us is not None else [n, r, "—", f"ends after {x} steps"]
+                  for n, r, us, x in controllers["cost"]])]
 
     doc.append(("h", 2, "The scenarios", None))
     by_name = {}

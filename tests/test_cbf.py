@@ -114,3 +114,25 @@ def test_a_qp_without_a_solution_is_said_so():
     assert "no solution" in c.why_undefined(np.zeros(2), np.array([0.0, 10.0]))
     assert np.all(np.isfinite(c.u_one(np.zeros(2), np.array([0.0, 0.1])))) and c.why_undefined(
         np.zeros(2), np.array([0.0, 0.1])) is None
+
+
+def _lens():
+    robot = PointMass("p")
+    terms = [Circle("in1", 1.0, "p", (-0.5, 0.0), 1.0, inside=True), Circle("in2", 1.0, "p", (0.5, 0.0), 1.0,
+                                                                           inside=True)]
+    return LyapunovController(Potential(robot, [Attraction("p", (0.0, 0.5))], terms), [1.0, 1.0], "quadratic",
+                              "cbf-qp", {"p": 2.0})
+
+
+@pytest.mark.parametrize("q0, v0, start", [((0.0, 0.0), (0.0, 10.0), True), ((0.0, -0.5), (0.0, 2.0), False)])
+def test_a_qp_without_a_solution_ends_the_reference_as_the_systems_and_lsoda_agrees(q0, v0, start):
+    """Where the QP has no solution, at the start or along the way, the
+    reference ends there with the law's reason (not an integrator's), and the
+    second opinion ends where it does, as the system's end."""
+    c, q0, v0 = _lens(), np.array(q0), np.array(v0)
+    ref = kinematic.integrate(c, q0, v0, 2.0)
+    d = ref.diverged
+    assert d is not None and d.get("undefined") and "no solution" in d["reason"], d
+    assert (d["time"] == 0.0) == start
+    other = kinematic.second_opinion(c, q0, v0, 2.0, times=ref.t)
+    assert other["diverged"] is not None and abs(other["diverged"]["time"] - d["time"]) <= 0.02, (other, d)

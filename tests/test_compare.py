@@ -70,7 +70,8 @@ def test_validate_puts_each_controller_in_the_claims_matrix_under_its_scenario(t
     rows = [ln for ln in cost.splitlines() if ln.startswith("| ") and "scenario" not in ln]
     assert len(rows) == 2 * len(variants)
     for ln in rows:
-        assert float(ln.split(" | ")[2]) > 0
+        cells = ln.split(" | ")
+        assert float(cells[2]) > 0 if cells[2] != "—" else cells[3].startswith("ends after")
     for n, v in variants:
         assert f"{n}/figures/controllers-{v}.png" in md and (tmp_path / n / "figures" / f"controllers-{v}.png").is_file()
     # every row of the matrix links to its section

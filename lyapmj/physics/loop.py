@@ -227,13 +227,17 @@ def _judged(t, k, rec):
     return 0
 
 
+# _observed and _acted are _sample's two halves, for a law in Python that
+# computes u between them (``_run_until_u``). The compiled loop keeps
+# _sample whole: split into these, it measured slower (docs/performance.md).
 @njit(cache=True, error_model="numpy", inline="always")
 def _observed(F, I, t, wk, k, run, mj, maps, state, rec):
     """Sample k read, recorded, its true V and margins taken; whether u is
-    computed at it (every ``run.period`` samples), and then (q, v) as the
-    controller sees them in ``wk.q_seen``, ``wk.v_seen``: from the
-    measurement ``run.obs_delay`` samples before, through noise (``_seen``).
-    The true state's u is in ``wk.u_true``."""
+    computed at it (every ``run.period`` samples). Where the controller sees
+    another state than the true one (``_sees_other``), that is then in
+    ``wk.q_seen``, ``wk.v_seen``: from the measurement ``run.obs_delay``
+    samples before, through noise (``_seen``). The true state's u is in
+    ``wk.u_true``."""
     q, v = rec.q[k], rec.v[k]
     _read(mj.qpos, mj.qvel, maps, state.v_int, state.prev, k > 0, q, v)
     state.prev[:] = q
@@ -244,9 +248,6 @@ def _observed(F, I, t, wk, k, run, mj, maps, state, rec):
         z = _measured(k, q, v, run, state.obs_line)
         if due:
             _seen(z, run, k // run.period, wk.q_seen, wk.v_seen)
-    elif due:
-        wk.q_seen[:] = q
-        wk.v_seen[:] = v
     return due
 
 
@@ -278,17 +279,37 @@ def _acted(F, I, t, wk, k, run, mj, maps, state, rec):
 # array it is given, each step
 @njit(cache=True, error_model="numpy", inline="always")
 def _sample(F, I, t, wk, k, run, mj, maps, state, rec):
-    """Sample k of a closed loop whose law is compiled (its time recorded by
-    the caller): read and record it, compute u where it is due, judge it and,
-    where the run goes on (0 returned; else how it stopped), send u to the
-    actuators. u is held in ``state.u_cmd`` between computations; V and the
-    margins, which the verdicts judge, are always the true state's."""
-    if _observed(F, I, t, wk, k, run, mj, maps, state, rec):
-        if _sees_other(run):
-            core.control(F, I, t, wk.q_seen, wk.v_seen, state.u_cmd, wk.W_seen, wk.work)
-        else:
-            state.u_cmd[:] = wk.u_true
-    return _acted(F, I, t, wk, k, run, mj, maps, state, rec)
+    """Sample k of a closed loop (its time recorded by the caller): read and
+    record it, judge it and, where the run goes on (0 returned; else how it
+    stopped), send u to the actuators.
+    u is computed every ``run.period`` samples and held in ``state.u_cmd``
+    between, from q and v as seen (``_seen``) of the measurement
+    ``run.obs_delay`` samples before, and sent ``run.act_delay`` samples
+    later (``_sent``); V and the margins, which the verdicts judge, are always
+    the true state's."""
+    q, v, u_cmd = rec.q[k], rec.v[k], state.u_cmd
+    _read(mj.qpos, mj.qvel, maps, state.v_int, state.prev, k > 0, q, v)
+    state.prev[:] = q
+    _record(k, mj, maps, rec)
+    rec.V[k], _ = core.control(F, I, t, q, v, wk.u_true, rec.W[k], wk.work)
+    if run.sigma > 0 or run.obs_delay > 0 or len(run.d_obs):
+        z = _measured(k, q, v, run, state.obs_line)
+        if k % run.period == 0:
+            _seen(z, run, k // run.period, wk.q_seen, wk.v_seen)
+            core.control(F, I, t, wk.q_seen, wk.v_seen, u_cmd, wk.W_seen, wk.work)
+    elif k % run.period == 0:
+        u_cmd[:] = wk.u_true
+    rec.u_cmd[k] = u_cmd
+    _sent(k, u_cmd, run, state.act_line, rec.u[k])
+    status = _judged(t, k, rec)
+    if status:
+        return status
+    if k == run.n:
+        return DONE
+    _apply(F, I, t, q, v, rec.u[k], run.dt, mj.ctrl, maps, wk)
+    _integrated(state.v_int, rec.u[k], run.dt)
+    _pushed(k, run, mj)
+    return 0
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -367,10 +388,15 @@ def _run(F, I, time, native, mj, maps, run, state, judge, rec):
         status = _sample(F, I, t, wk, k, run, mj, maps, state, rec)
         if status:
             return k, status, time
-        status, least = _step(native, mj, maps, run, judge, rec, k, least)
+        _mj_step(native.model, native.data)
         time += run.dt
-        if status:
-            return k, status, time
+        if _warned(native):
+            return k, WARNED, time           # the run ends at the last good sample
+        _stepped(k, run.dt, mj, maps, rec.v[k], rec)
+        if native.eq_rows:
+            rec.eq_viol[k], rec.eq_force[k] = _equality(native.data, native.efc_offsets, native.eq_rows)
+        if judge.in_step:
+            least = _clearances(native, judge, k, least, rec.CL)
     return run.n, DONE, time
 
 
@@ -391,6 +417,9 @@ def _run_until_u(F, I, time, native, mj, maps, run, state, judge, rec, wk, at):
         if not (at[1] > 0 and k == int(at[0])):
             rec.t[k] = time
             if _observed(F, I, t, wk, k, run, mj, maps, state, rec):
+                if not _sees_other(run):
+                    wk.q_seen[:] = rec.q[k]
+                    wk.v_seen[:] = rec.v[k]
                 at[2] = least
                 return k, NEED_U, time
         status = _acted(F, I, t, wk, k, run, mj, maps, state, rec)
@@ -541,7 +570,8 @@ def _trajectory(scene, rec, k, status, warned, said, sig, why=None):
     left = diverged = None
     if status == NONFINITE:
         why = why or scene.scenario.controller.why_undefined(rec["q"][k], rec["v"][k])
-        diverged = {"time": float(t[k]), "reason": why or "non-finite state, V or u"}
+        diverged = {"time": float(t[k]), "reason": why or "non-finite state, V or u"} | ({"undefined": True} if why
+                                                                                         else {})
     elif status == LEFT:
         i = int(np.argmin(W[k]))
         where = "initial state outside D(V)" if k == 0 else "the physics state left D(V)"
