@@ -396,7 +396,7 @@ def cmd_validate(args) -> int:
     all_m = experiment.validate(out, args.scenarios or None, duration=args.duration, jobs=args.jobs,
                                 search=args.search, figures=args.figures, video=video,
                                 standalone=args.standalone, progress=not args.quiet and sys.stderr.isatty(),
-                                robustness=args.robustness, controllers=controllers)
+                                studies=experiment.Studies(args.robustness, controllers and tuple(controllers)))
     if args.json:
         print(json.dumps(experiment.jsonable(all_m), indent=2))
     else:

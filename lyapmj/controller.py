@@ -89,6 +89,13 @@ class Controller:
         F = self.potential.attraction(np.asarray(q, float)[None])[0][0]
         return 0.5 * float(np.dot(v, v)) + float(F)
 
+    def V_along(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """V at every sample of a run, q (N, nq) and v (N, nv): ``V`` at each,
+        or the default V for all of them at once."""
+        if type(self).V is Controller.V:
+            return 0.5 * (v * v).sum(axis=1) + self.potential.attraction(np.asarray(q, float))[0]
+        return np.array([self.V(qk, vk) for qk, vk in zip(q, v)], dtype=float)
+
     def why_undefined(self, q, v) -> str | None:
         """Why u is not a number at a finite state, if the law knows (None: it does not say)."""
         return None

@@ -147,26 +147,34 @@ def folder(res: Result) -> str:
     return res.scenario.variant + ("" if kind == "lbcs" else f"-{named(kind)}")
 
 
+@dataclass(frozen=True)
+class Studies:
+    """What ``validate`` studies beside the claims matrix: ``robustness``, a
+    budget per search of the robustness study (lyapmj.robustness) of every
+    scenario validated; ``controllers``, other controllers judged on every
+    case (lyapmj.compare.parse's list, the thesis's first)."""
+    robustness: int | None = None
+    controllers: tuple | None = None
+
+
 def validate(out: str | Path = "results", names=None, *, duration=None, jobs=1, search=True, figures=True,
-             video: dict | None = None, standalone=False, progress=False, robustness: int | None = None,
-             controllers=None) -> list[dict]:
+             video: dict | None = None, standalone=False, progress=False, studies: Studies = Studies()) -> list[dict]:
     """``lyapmj validate``: every built-in scenario (or those ``names``) in
     every variant and both engines, each run's files under
     ``out/<scenario>/<variant>/`` (written by the ``jobs`` processes that run
     them), with ``video`` (render.video's options) a video of every physics
     run, the figures comparing a scenario's variants, then report.json,
-    report.md and report.html. ``robustness``: a budget per search of the
-    robustness study (lyapmj.robustness) of every scenario validated, in
-    ``out/robustness``, its table in the report. ``controllers``: judge each
-    case with each of these (lyapmj.compare.parse's list), rows of its
-    scenario in the claims matrix, with their paths' figure and their cost
-    per control step. Returns every run's
+    report.md and report.html. ``studies``: the robustness study, in
+    ``out/robustness``, its table in the report; other controllers, judged
+    on each case, rows of its scenario in the claims matrix, with their
+    paths' figure and their cost per control step. Returns every run's
     metrics, in the report's order. The report of an earlier validation in
     ``out`` goes first: killed mid-way, this one leaves no report that looks
     finished."""
     from . import outdir, report
     out = Path(out)
     outdir.check(out, "validate")
+    robustness, controllers = studies.robustness, studies.controllers
     if robustness is not None and robustness < 3:
         from .errors import ArgumentError
         raise ArgumentError("--robustness", f"a search needs at least 3 runs (LO, HI and one between), got {robustness}")

@@ -204,7 +204,7 @@ def _trajectory(controller, flow, t, Z, ends, account, signals) -> Trajectory:
             U[k] = flow.u(t[k], Z[k])
         except _Stop:
             break
-    V = np.array([controller.V(q[k], v[k]) for k in range(len(t))])
+    V = controller.V_along(q, v)
     W = controller.potential.values(q)
     disturbed = None if signals is None or not (len(signals.obs) or len(signals.act)) else \
         {"seeds": signals.seeds, "last_end": signals.last_end}

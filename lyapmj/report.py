@@ -360,6 +360,34 @@ def document(all_metrics: list[dict], assets: dict | None = None, compare: dict 
     groups = _groups(all_metrics)
     doc = [("h", 1, TITLE, None), ("p", INTRO), ("key", all_metrics),
            ("matrix", *claims_matrix(all_metrics))]
+    doc += _studies(robustness, controllers)
+    doc += _scenario_sections(groups, assets, controllers)
+    doc += [("h", 2, "Details", "details"),
+            ("p", "Every verdict with the number behind it, one row per run."),
+            ("table", ["scenario", "variant", "engine", *LABELS.values()],
+             [[m["scenario"], row_of(m), m["engine"], *verdict_rows(m).values()] for m in all_metrics])]
+    for name, header, rows in comparison(all_metrics):
+        doc += [("h", 3, f"{name}: the thesis and whole-body variants side by side", None),
+                ("p", "Minimum clearance (MuJoCo signed distance) of every judged pair over the run; "
+                      "intended contacts (a tip holding the bar) are negative by design."),
+                ("table", header, rows),
+                ("figures", [f for f in compare.get(name, []) if f.endswith(".png")])]
+    for (name, variant), ms in groups.items():
+        doc += [("h", 3, f"{name} ({variant})", anchor(name, variant)), ("i", ms[0].get("source", ""))]
+        if ms[0].get("notes"):
+            doc.append(("p", ms[0]["notes"]))
+        for m in ms:
+            doc += [("h", 4, m["engine"], None), ("list", detail_lines(m))]
+        doc.append(("list", feasibility_lines(ms[0])))
+        got = assets.get((name, variant), {})
+        doc += [("video", v, "video") for v in got.get("videos", [])]
+        doc.append(("figures", [f for f in got.get("figures", []) if f.endswith(".png")]))
+    return doc
+
+
+def _studies(robustness, controllers) -> list[tuple]:
+    """The robustness table and the controllers' costs, where they were studied."""
+    doc = []
     if robustness is not None:
         from . import robustness as study
         doc += [("h", 2, "Robustness in physics", "robustness"), ("p", study.INTRO),
@@ -369,8 +397,13 @@ def document(all_metrics: list[dict], assets: dict | None = None, compare: dict 
                 ("table", ["scenario", "row", "µs per control step", "× bare mj_step"],
                  [[n, r, f"{us:.3g}", f"{x:.2f}"] if us is not None else [n, r, "—", f"ends after {x} steps"]
                   for n, r, us, x in controllers["cost"]])]
+    return doc
 
-    doc.append(("h", 2, "The scenarios", None))
+
+def _scenario_sections(groups, assets, controllers) -> list[tuple]:
+    """Per scenario: the thesis's claim, each row's verdict in a sentence, the
+    key figures and the videos' posters (and the controllers' paths)."""
+    doc = [("h", 2, "The scenarios", None)]
     by_name = {}
     for (name, variant), ms in groups.items():
         by_name.setdefault(name, []).append((variant, ms))
@@ -389,27 +422,6 @@ def document(all_metrics: list[dict], assets: dict | None = None, compare: dict 
         doc.append(("gallery", shown))
         if controllers:
             doc.append(("figures", [f for f in controllers["figures"].get(name, []) if f.endswith(".png")]))
-
-    doc += [("h", 2, "Details", "details"),
-            ("p", "Every verdict with the number behind it, one row per run."),
-            ("table", ["scenario", "variant", "engine", *LABELS.values()],
-             [[m["scenario"], m["variant"], m["engine"], *verdict_rows(m).values()] for m in all_metrics])]
-    for name, header, rows in comparison(all_metrics):
-        doc += [("h", 3, f"{name}: the thesis and whole-body variants side by side", None),
-                ("p", "Minimum clearance (MuJoCo signed distance) of every judged pair over the run; "
-                      "intended contacts (a tip holding the bar) are negative by design."),
-                ("table", header, rows),
-                ("figures", [f for f in compare.get(name, []) if f.endswith(".png")])]
-    for (name, variant), ms in groups.items():
-        doc += [("h", 3, f"{name} ({variant})", anchor(name, variant)), ("i", ms[0].get("source", ""))]
-        if ms[0].get("notes"):
-            doc.append(("p", ms[0]["notes"]))
-        for m in ms:
-            doc += [("h", 4, m["engine"], None), ("list", detail_lines(m))]
-        doc.append(("list", feasibility_lines(ms[0])))
-        got = assets.get((name, variant), {})
-        doc += [("video", v, "video") for v in got.get("videos", [])]
-        doc.append(("figures", [f for f in got.get("figures", []) if f.endswith(".png")]))
     return doc
 
 

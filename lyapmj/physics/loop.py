@@ -405,14 +405,16 @@ NEED_U = -1
 
 
 @njit(cache=True, error_model="numpy")
-def _run_until_u(F, I, time, native, mj, maps, run, state, judge, rec, wk, at):
+def _run_until_u(F, I, native, mj, maps, run, state, judge, rec, resume):
     """``_run`` for a law in Python: from sample ``at[0]`` on (its u already
     in ``state.u_cmd`` where ``at[1]``), until a sample needs u computed
     (NEED_U: the caller computes it from ``wk.q_seen``, ``wk.v_seen``) or the
-    run stops; returns (k, status, time). ``wk`` and ``at`` (k0, given,
-    and the least distance measured, as floats) carry over between calls."""
+    run stops; returns (k, status). ``resume`` = (wk, at): the scratch, and
+    (k0, given, the least distance measured, the time) as floats, which carry
+    over between calls."""
+    wk, at = resume
     t = core.unpack(I)
-    least = at[2]
+    least, time = at[2], at[3]
     for k in range(int(at[0]), run.n + 1):
         if not (at[1] > 0 and k == int(at[0])):
             rec.t[k] = time
@@ -420,16 +422,16 @@ def _run_until_u(F, I, time, native, mj, maps, run, state, judge, rec, wk, at):
                 if not _sees_other(run):
                     wk.q_seen[:] = rec.q[k]
                     wk.v_seen[:] = rec.v[k]
-                at[2] = least
-                return k, NEED_U, time
+                at[2], at[3] = least, time
+                return k, NEED_U
         status = _acted(F, I, t, wk, k, run, mj, maps, state, rec)
         if status:
-            return k, status, time
+            return k, status
         status, least = _step(native, mj, maps, run, judge, rec, k, least)
         time += run.dt
         if status:
-            return k, status, time
-    return run.n, DONE, time
+            return k, status
+    return run.n, DONE
 
 
 @njit(cache=True, error_model="numpy")
@@ -442,22 +444,20 @@ def _python_law(controller, args, rec, nv):
     ``_run_until_u``; (k, status, why): a u of the wrong shape or not finite
     ends the run (NONFINITE) with ``why``."""
     F, I, time, native, mj, maps, run, state, judge = args
-    wk, at = _fresh_scratch(I), np.array([0.0, 0.0, np.inf])
+    wk, at = _fresh_scratch(I), np.array([0.0, 0.0, np.inf, time])
     recs = Rec(**rec)
     while True:
-        k, status, time = _run_until_u(F, I, time, native, mj, maps, run, state, judge, recs, wk, at)
+        k, status = _run_until_u(F, I, native, mj, maps, run, state, judge, recs, (wk, at))
         if status != NEED_U:
             return k, status, None
         u = np.asarray(controller.u(float(rec["t"][k]), wk.q_seen.copy(), wk.v_seen.copy()), dtype=float)
         why = (f"the controller gave u of shape {u.shape}, not ({nv},)" if u.shape != (nv,) else
-               None if np.all(np.isfinite(u)) else "the controller gave a non-finite u")
-        if why:
-            state.u_cmd[:] = np.nan
-            k, status, time = _run_until_u(F, I, time, native, mj, maps, run, state, judge, recs, wk,
-                                           np.array([k, 1.0, at[2]]))
-            return k, status, why
-        state.u_cmd[:] = u
+               None if np.isfinite(u).all() else "the controller gave a non-finite u")
+        state.u_cmd[:] = np.nan if why else u
         at[0], at[1] = k, 1.0
+        if why:
+            k, status = _run_until_u(F, I, native, mj, maps, run, state, judge, recs, (wk, at))
+            return k, status, why
 
 
 class Loop:
@@ -645,7 +645,7 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
             k, status, _ = _run(*args, Rec(**rec))
         else:
             k, status, why = _python_law(c, args, rec, nv)
-            rec["V"][:k + 1] = [c.V(rec["q"][j], rec["v"][j]) for j in range(k + 1)]   # its own V
+            rec["V"][:k + 1] = c.V_along(rec["q"][:k + 1], rec["v"][:k + 1])   # its own V
     warned = [mujoco.mjtWarning(i).name for i in np.flatnonzero(d.warning.number)]
     return _trajectory(scene, rec, k, status, warned, said, sig, why)
 
