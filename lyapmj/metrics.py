@@ -339,7 +339,9 @@ def _completed(m):
     ld, dv = m["left_domain"], m["diverged"]
     return m["completed"], m["time_end"], ("completed" if m["completed"] else
                                            f"left D(V) at t = {_g(ld['time'])} ({ld['term']})" if ld
-                                           else f"diverged at t = {_g(dv['time'])}")
+                                           # where the law gave no usable u, its reason is the verdict
+                                           else f"no usable u at t = {_g(dv['time'])}: {dv['reason']}"
+                                           if dv.get("undefined") else f"diverged at t = {_g(dv['time'])}")
 
 
 def _reaches_target(m):

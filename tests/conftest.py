@@ -1,3 +1,4 @@
+import os
 import sys
 from pathlib import Path
 
@@ -5,6 +6,10 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))      # tests/helpers.py
+# as lyapmj.env does: with no display, dm_control's imports would otherwise
+# probe GLFW and warn that there is none
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
 
 from helpers import lyapmj  # noqa: E402
 

@@ -102,7 +102,7 @@ def test_an_unusable_u_is_a_verdict_with_its_time_in_both_engines(tmp_path, body
     for e, m in res.metrics.items():
         d = m["diverged"]
         assert d is not None and says in d["reason"], (e, d)
-        assert not m["verdicts"]["completed"]["ok"]
+        assert not m["verdicts"]["completed"]["ok"] and says in m["verdicts"]["completed"]["detail"], (e, m)
         if "non-finite" in says:
             assert d["time"] == pytest.approx(0.1, abs=0.003), (e, d)
 
