@@ -531,6 +531,11 @@ def verdicts(m: dict) -> dict:
         ok, value, detail = DECIDE[k](m)
         out[k] = _entry(ok, value, detail, along.get(k) if ok is not None else None,
                         MARGIN[k](m) if ok is not None else None)
+    if not m["completed"] and m["time_end"] == 0:
+        # a run that ended at its first sample: one state can show a claim broken, not kept
+        for k in ALONG_THE_RUN[1:]:
+            if out[k]["ok"]:
+                out[k] = _entry(None, None, "not judged: the run ended at its first sample", None)
     dv = m.get("diverged") or {}
     if dv.get("gave_up"):
         # a disturbed reference whose integrator gave up: no second opinion integrates that flow

@@ -47,10 +47,11 @@ LABELS = {**{k: w[0] for k, w in VERDICT_WORDS.items()}, "drift": "drift from ki
 
 def _cell(v):
     """A verdict as a cell: its mark and the number behind it; the detail
-    alone where the verdict does not apply or is undecided."""
+    alone where the verdict is undecided or not judged, a dash where it does
+    not apply."""
     st = state(v)
     if st in ("undecided", "na"):
-        return v["detail"] if st == "undecided" else "—"
+        return v["detail"] if st == "undecided" or v["detail"].startswith("not judged") else "—"
     return f"{_yes(v['ok'])} ({v['detail']})"
 
 
@@ -341,7 +342,7 @@ def key(all_metrics: list[dict], marks: dict = MARKS) -> str:
     order = ", then ".join(ENGINE_NAMES.get(e, e) for e in engines)
     return (f"Each cell: a mark per engine ({order}): {marks['ok']} holds, {marks['no']} fails, "
             f"{marks['undecided']} undecided (the reference's integrators disagree), {marks['na']} does not "
-            "apply; beneath, the number behind each mark in the same order (hover over a mark for its verdict). "
+            "apply (or is not judged: a run that ended at its first sample keeps no claim); beneath, the number behind each mark in the same order (hover over a mark for its verdict). "
             "Rows marked beyond the thesis are corrections or extensions, not the published scheme.")
 
 

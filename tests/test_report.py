@@ -107,7 +107,8 @@ def test_the_report_shows_every_verdict_of_metrics():
 
 def test_the_details_keep_every_verdict_of_every_run(validated):
     """Each cell: the run's mark (yes, **no**, or a dash where the verdict
-    does not apply), then the verdict's own detail."""
+    does not apply), then the verdict's own detail; the detail alone where it
+    is undecided or not judged (the x1x2 runs end at their first sample)."""
     from lyapmj import metrics
     runs = json.loads((validated / "report.json").read_text())
     details = (validated / "report.md").read_text().split("\n## Details\n")[1]
@@ -124,7 +125,7 @@ def test_the_details_keep_every_verdict_of_every_run(validated):
             if k == "completed":
                 assert cell == detail
             elif v["ok"] is None:
-                assert cell == (detail if v["detail"].startswith("undecided") else "—"), (k, cell)
+                assert cell == (detail if v["detail"].startswith(("undecided", "not judged")) else "—"), (k, cell)
             else:
                 assert cell == f"{'yes' if v['ok'] else '**no**'} ({detail})", (k, cell)
         drift = m.get("max_deviation_from_kinematic")

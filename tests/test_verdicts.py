@@ -103,6 +103,24 @@ def test_completed_holds_inside_D_V_and_fails_where_the_run_left_it_or_diverged(
     assert V["completed"]["violation_fraction"] == pytest.approx(4 / 11)
 
 
+def test_a_run_that_ends_at_its_first_sample_can_break_a_claim_but_not_keep_one(rect):
+    """One state is evidence against a claim judged along the run (the tip
+    inside the circle), never for it: what would hold there is not judged."""
+    s = rect.scenario
+    left = {"time": 0.0, "term": "circle", "reason": "test"}
+    inside = np.array([[np.pi / 3, -np.pi / 3, 2.534]])   # link 3 through the circle of Table 2.2
+    V, _ = _judge(rect, _kin(rect, np.zeros(1), inside, left_domain=left))
+    assert V["completed"]["ok"] is False and V["contact_free"]["ok"] is False
+    assert V["V_non_increasing"]["ok"] is None and V["V_non_increasing"]["detail"].startswith("not judged")
+    V, _ = _judge(rect, _kin(rect, np.zeros(1), s.q0[None], left_domain=left))
+    for k in ("V_non_increasing", "contact_free"):
+        assert V[k]["ok"] is None and V[k]["first_violation"] is None and "first sample" in V[k]["detail"], k
+    # the same states over two samples are judged
+    V, _ = _judge(rect, _kin(rect, np.array([0.0, 0.001]), np.repeat(s.q0[None], 2, axis=0),
+                              left_domain=dict(left, time=0.001)))
+    assert V["V_non_increasing"]["ok"] is True and V["contact_free"]["ok"] is True
+
+
 # ------------------------------------------------------- reaches_target ----
 def test_reaches_target_holds_at_the_target_and_fails_off_it_or_when_the_run_did_not_complete(wall):
     s = wall.scenario
