@@ -337,11 +337,15 @@ def least_clearance(m: dict):
 # detail), ok None where it does not apply.
 def _completed(m):
     ld, dv = m["left_domain"], m["diverged"]
-    return m["completed"], m["time_end"], ("completed" if m["completed"] else
-                                           f"left D(V) at t = {_g(ld['time'])} ({ld['term']})" if ld
-                                           # where the law gave no usable u, its reason is the verdict
-                                           else f"no usable u at t = {_g(dv['time'])}: {dv['reason']}"
-                                           if dv.get("undefined") else f"diverged at t = {_g(dv['time'])}")
+    if m["completed"]:
+        detail = "completed"
+    elif ld:
+        detail = f"left D(V) at t = {_g(ld['time'])} ({ld['term']})"
+    elif dv.get("undefined"):                 # the law gave no usable u: its reason is the verdict's
+        detail = f"no usable u at t = {_g(dv['time'])}: {dv['reason']}"
+    else:
+        detail = f"diverged at t = {_g(dv['time'])}"
+    return m["completed"], m["time_end"], detail
 
 
 def _reaches_target(m):
@@ -531,7 +535,7 @@ def verdicts(m: dict) -> dict:
         ok, value, detail = DECIDE[k](m)
         out[k] = _entry(ok, value, detail, along.get(k) if ok is not None else None,
                         MARGIN[k](m) if ok is not None else None)
-    if not m["completed"] and m["time_end"] == 0:
+    if m["samples"] == 1:
         # a run that ended at its first sample: one state can show a claim broken, not kept
         for k in ALONG_THE_RUN[1:]:
             if out[k]["ok"]:

@@ -342,7 +342,8 @@ def key(all_metrics: list[dict], marks: dict = MARKS) -> str:
     order = ", then ".join(ENGINE_NAMES.get(e, e) for e in engines)
     return (f"Each cell: a mark per engine ({order}): {marks['ok']} holds, {marks['no']} fails, "
             f"{marks['undecided']} undecided (the reference's integrators disagree), {marks['na']} does not "
-            "apply (or is not judged: a run that ended at its first sample keeps no claim); beneath, the number behind each mark in the same order (hover over a mark for its verdict). "
+            "apply (or is not judged: a run that ended at its first sample keeps no claim); beneath, the "
+            "number behind each mark in the same order (hover over a mark for its verdict). "
             "Rows marked beyond the thesis are corrections or extensions, not the published scheme.")
 
 
