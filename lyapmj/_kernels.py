@@ -81,7 +81,7 @@ def compile_all() -> None:
         experiment.run(name, variant=variant, duration=0.3, search=True)
         experiment.run(name, variant=variant, duration=0.3, engines=("physics",), drift=False,
                        for_verdicts_only=True)
-    s = load("arm-wall")
+    s = load(*experiment.all_cases()[0])          # any one: the kernels' types are the same for every scenario
     physics.simulate_batch([s, s], 0.3)
     c = s.controller
     c.evaluate(s.q0[None], s.v0[None])

@@ -10,6 +10,7 @@ import errno
 import json
 import math
 import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -46,6 +47,17 @@ def _positive(kind):
 
 _duration = _positive(float)
 _count = _positive(int)
+
+
+def _seed(text):
+    """An argparse type: a seed, a whole number >= 0 (numpy's generators take no other)."""
+    try:
+        val = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if val < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return val
 
 
 def _size(text):
@@ -146,7 +158,7 @@ def _sweep_parser(sub):
                     help="a sampled axis: --samples N uniform points (depending on --seed alone)")
     # (options left out take the file's [sweep] table, else lyapmj.sweep.Spec's defaults)
     sw.add_argument("--samples", type=int, default=None, help="points of the sample (with --sample)")
-    sw.add_argument("--seed", type=int, default=None, help="the sample's seed (default 0)")
+    sw.add_argument("--seed", type=_seed, default=None, help="the sample's seed (default 0)")
     sw.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
     sw.add_argument("--engine", choices=["kinematic", "physics", "both"], default=None,
                     help="(default physics; the file's [sweep] table may say otherwise)")
@@ -171,7 +183,9 @@ def _falsify_parser(sub):
     f.add_argument("--budget", type=_count, default=None, help="runs at most (default 12 on one axis, 40 on several)")
     f.add_argument("--norm", default="2", metavar="1|2|inf",
                    help="several axes: the norm of the change scaled to each axis's range (default 2)")
-    f.add_argument("--seed", type=int, default=0, help="several axes: the optimiser's seed (default 0)")
+    f.add_argument("--resume", action="store_true",
+                   help="finish an interrupted search in the same --out: its kept runs are not run again")
+    f.add_argument("--seed", type=_seed, default=0, help="several axes: the optimiser's seed (default 0)")
     f.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
     f.add_argument("--engine", choices=["kinematic", "physics"], default="physics")
     _jobs_option(f, "processes for a scan or a generation (the result is the same for any)")
@@ -338,6 +352,10 @@ def cmd_sweep(args) -> int:
             sweep_report.write(out, table)
     print(sweep.summary(table))
     print(f"wrote {table}" + (f" and {out / 'report.md'}" if args.figures else ""))
+    refused = sweep.all_refused(table)
+    if refused:
+        print(f"lyapmj: error: sweep: no run could be built (every one refused: {refused})", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -351,10 +369,16 @@ def cmd_falsify(args) -> int:
     search.check()
     s = load(args.scenario, args.variant, changes=search.fixed)
     out = Path(args.out or Path("results") / "falsify" / f"{s.name}-{s.variant}-{args.claim}")
-    outdir.check(out, "falsify")
+    outdir.check(out, "falsify", outdir.falsify_key(search))
     _say_if_compiling()
     with outdir.lock(out):
-        res = falsify.run(search)
+        search = falsify.start_parts(search, out, args.resume)
+        try:
+            res = falsify.run(search)
+        except LyapmjError:
+            if not args.resume:                   # refused once LO was judged: nothing written
+                shutil.rmtree(out / falsify.PARTS, ignore_errors=True)
+            raise
         falsify.write(search, res, out)
     print(falsify.sentence(res))
     print(f"wrote {out}")

@@ -157,6 +157,29 @@ class LyapunovController(Controller):
         return None
 
 
+def guarded_u(controller, t, q, v) -> tuple:
+    """A law in Python's u at (t, q (nq,), v (nv,)), as the runs take it:
+    (u, None, None) where it is (nv,) finite numbers, else (None, why,
+    traceback): u of another shape, not numbers or not finite, or the
+    controller raised (its exception's type and message in ``why``, its
+    traceback, for the user, in the third; a run ends there as a verdict)."""
+    import traceback
+    nv = len(controller.alpha)
+    try:
+        got = controller.u(float(t), np.array(q, float), np.array(v, float))
+    except Exception as e:  # noqa: BLE001  (the user's law: whatever it raises ends the run as a verdict)
+        return None, f"the controller raised {type(e).__name__}: {e}", traceback.format_exc()
+    try:
+        u = np.asarray(got, dtype=float)
+    except (TypeError, ValueError) as e:
+        return None, f"the controller gave u that is not numbers ({type(got).__name__}: {e})", None
+    if u.shape != (nv,):
+        return None, f"the controller gave u of shape {u.shape}, not ({nv},)", None
+    if not np.all(np.isfinite(u)):
+        return None, "the controller gave a non-finite u", None
+    return u, None, None
+
+
 def is_user(kind: str) -> bool:
     """Whether a ``controller.kind`` names a user's class (``module:Class``, ``file.py:Class``)."""
     return ":" in kind

@@ -69,6 +69,20 @@ def _refuse_loop_only(s: Scenario):
                                      "run the scenario with lyapmj run, or leave it at its default")
 
 
+
+def checked_action(action, nv: int) -> np.ndarray:
+    """The action as the compiled loop takes it, (nv,) finite floats; a
+    ValueError naming the expected shape for anything else (the loop reads
+    nv numbers from it, past the end of a shorter array)."""
+    a = np.asarray(action)
+    if a.dtype.kind not in "iuf":
+        raise ValueError(f"action: expected {nv} real numbers, shape ({nv},), got dtype {a.dtype}")
+    if a.shape != (nv,):
+        raise ValueError(f"action: expected shape ({nv},), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action: expected finite numbers, shape ({nv},), got {a.tolist()}")
+    return np.ascontiguousarray(a, dtype=float)
+
 class Task(control.Task):
     def __init__(self, scenario: Scenario, scene: lyphysics.Scene):
         super().__init__()
@@ -94,7 +108,7 @@ class Task(control.Task):
 
     def before_step(self, action, physics):
         q, v = self.loop.last
-        self.loop.apply(physics.data.ptr, q, v, np.asarray(action, float))
+        self.loop.apply(physics.data.ptr, q, v, checked_action(action, len(self.scenario.robot.velocities)))
 
     def observation_spec(self, physics):
         # declared, not read off a first observation: a spec is asked for before any episode starts

@@ -61,6 +61,8 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     if not (math.isfinite(T) and T > 0):
         raise ArgumentError("duration", f"must be finite and > 0, got {T}")
     scene = scene if scene is not None and scene.scenario is s else physics.Scene(s)
+    if "physics" in engines or s.disturbances:
+        physics.run_steps(scene, T)             # a delay longer than the run: refused before anything runs
     trajs, out = {}, {}
     # the reference meets the run's observation and action disturbances, sampled on physics's steps
     dt = scene.model.opt.timestep
@@ -369,6 +371,8 @@ def _write_result(res: Result, out: Path, figures: bool, video: dict | None) -> 
                       **({"clearance": tr.clearance} if tr.clearance is not None else {}),
                       **{f"violation_{k}": x for k, x in (tr.violations or {}).items()})
         write_atomic(out / engine / "trajectory.npz", _npz(arrays))
+        if tr.error:                                # a user's controller raised: its traceback, for its author
+            write_atomic(out / engine / "controller-error.txt", tr.error)
     files = []
     if figures:
         from . import figures as fig                # matplotlib only when drawing

@@ -68,6 +68,9 @@ class Search:
     # the runs already made at each point, with these settings: every verdict is
     # in a run's row, so searches of several claims share them (a study)
     rows: dict = field(default_factory=dict, compare=False, repr=False)
+    # where each run is kept as it finishes (``keep``), so that a search killed
+    # mid-way loses none and ``--resume`` replays it over them
+    parts: Path | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         from . import sweep
@@ -97,9 +100,30 @@ class Search:
         if self.budget < least:
             raise ArgumentError("--budget", f"at least {least} runs for {len(self.axes)} "
                                 f"ax{'is' if len(self.axes) == 1 else 'es'}, got {self.budget}")
+        if not (isinstance(self.seed, int) and self.seed >= 0):
+            raise ArgumentError("--seed", f"must be a whole number >= 0, got {self.seed!r}")
         if self.norm not in NORMS:
             raise ArgumentError("--norm", f"one of {', '.join(NORMS)}, got {self.norm!r}")
         self.spec().check()
+        self._numeric_axes()
+
+    def _numeric_axes(self):
+        """Each axis varies a number: a text setting (controller.kind) has no LO to HI."""
+        from .errors import ScenarioError
+        from .scenario import get_path, read_dict, set_path
+        from .schema import number
+        data = read_dict(self.scenario, self.variant)
+        for p, v in self.fixed.items():
+            data = set_path(data, p, v)
+        for a in self.axes:
+            v = get_path(data, a.path)
+            try:
+                ok = v is None or (not isinstance(v, bool) and number(v, a.path) is not None)
+            except ScenarioError:
+                ok = False
+            if not ok:
+                raise ArgumentError(f"--vary {a.path}", f"not a number (the scenario gives {v!r}): a "
+                                                        "falsification varies a number from LO to HI")
 
     def spec(self):
         from . import sweep
@@ -108,19 +132,74 @@ class Search:
                           engine=self.engine, duration=self.duration, fixed=dict(self.fixed))
 
 
+def key(search: Search) -> dict:
+    """What makes two searches the same: everything a run's row and the order
+    of the runs depend on, but the budget (a resumed search may be given
+    more: the runs it kept stay valid) and where the runs are made."""
+    return {"scenario": search.scenario, "variant": search.variant, "claim": search.claim,
+            "axes": [[a.path, a.lo, a.hi] for a in search.axes], "engine": search.engine,
+            "duration": search.duration, "fixed": dict(search.fixed), "seed": search.seed, "norm": search.norm}
+
+
+def described(k: dict) -> str:
+    """A search's key in words (an output folder's refusal names it)."""
+    axes = ", ".join(f"{p} {lo:g} to {hi:g}" for p, lo, hi in k["axes"])
+    return f"a falsification of {k['claim']} on {k['scenario']} ({axes})"
+
+
+PARTS = "parts"              # the folder, in a search's output, of the runs kept as they finish
+
+
+def _part_name(point) -> str:
+    import hashlib
+    return "run-" + hashlib.sha1(json.dumps(list(point)).encode()).hexdigest()[:16] + ".json"
+
+
+def _made(search: Search, point, row):
+    """A run finished: into the search's rows, and onto disk where it keeps its parts."""
+    search.rows[point] = row
+    if search.parts is not None:
+        write_atomic(search.parts / _part_name(point),
+                     json.dumps({"point": list(point), "row": row}, default=_plain, allow_nan=True))
+
+
+def _plain(x):
+    return x.item() if hasattr(x, "item") else str(x)
+
+
+def start_parts(search: Search, out: Path, resume: bool) -> Search:
+    """The search with its parts kept in ``out/parts``: a fresh start clears
+    what an earlier search left in ``out`` (nothing of it stays beside the
+    new results); ``resume`` takes the runs kept there, refused where they
+    are another search's. Its rows are those runs."""
+    import shutil
+    parts = out / PARTS
+    mine = key(search)
+    if resume:
+        given = parts / "search.json"
+        if not given.is_file():
+            raise ArgumentError("--resume", f"{str(out)!r} holds no falsification to resume")
+        theirs = json.loads(given.read_text())
+        if theirs != json.loads(json.dumps(mine)):
+            raise ArgumentError("--resume", f"{str(out)!r} holds {described(theirs)}, not this search")
+        rows = {}
+        for f in sorted(parts.glob("run-*.json")):
+            got = json.loads(f.read_text())
+            rows[tuple(float(x) for x in got["point"])] = got["row"]
+    else:
+        shutil.rmtree(parts, ignore_errors=True)
+        for f in ("falsify.json", "history.parquet", "report.md", "counterexample.toml"):
+            (out / f).unlink(missing_ok=True)
+        rows = {}
+        write_atomic(parts / "search.json", json.dumps(mine, indent=2) + "\n")
+    return replace(search, rows=rows, parts=parts)
+
+
 def parse_axis(text: str):
     """``PATH=LO:HI``, LO where the claim holds; HI may be below LO (a search
     towards negative values)."""
     from . import sweep
-    try:
-        return sweep.parse_axis(text, "--sample")
-    except ArgumentError as e:
-        if "> HI" not in e.detail:
-            raise ArgumentError("--vary", f"expected PATH=LO:HI, got {text!r}") from None
-    path, _, rng = text.partition("=")
-    lo, _, hi = rng.partition(":")
-    a = sweep.parse_axis(f"{path}={hi}:{lo}", "--sample")
-    return replace(a, lo=a.hi, hi=a.lo)
+    return sweep.parse_axis(text, "--sample", shown="--vary", ordered=False)
 
 
 # ------------------------------------------------------------------ runs ----
@@ -148,36 +227,63 @@ def _entry(search: Search, spec, history, x) -> dict:
     the values, the change, the claim's verdict and margin."""
     p = _point(spec, x)
     if p not in search.rows:
-        search.rows[p] = _row(search, spec, p)
+        _made(search, p, _row(search, spec, p))
     row = search.rows[p]
     values = {"value": p[0]} if len(p) == 1 else dict(zip((a.path for a in search.axes), p))
+    outcome = "refused" if row.get("refused") else row.get(f"{search.claim}_outcome")
     return row | {"run": len(history), **values, "change": change(search, p), "holds": row.get(search.claim),
-                  "margin": row.get(f"{search.claim}_margin")}
+                  "outcome": outcome, "margin": row.get(f"{search.claim}_margin")}
 
 
-def _judge(search: Search, spec, x, history) -> bool | None:
-    """The claim's verdict at x (True, False or None), its row kept in ``history``."""
+def _judge(search: Search, spec, x, history) -> str:
+    """The claim's outcome at x (holds, fails, not shown, does not apply, or
+    refused: the run could not be built), its row kept in ``history``."""
     history.append(_entry(search, spec, history, x))
-    return history[-1]["holds"]
+    return history[-1]["outcome"]
+
+
+def ended(e) -> str:
+    """How a history entry's run ended early, in words."""
+    if e.get("left_domain_term") is not None:
+        return f"the run ends at t = {e['left_domain_time']:.4g}, leaving D(V) ({e['left_domain_term']})"
+    if e.get("diverged"):
+        return f"the run ends at t = {e['diverged_time']:.4g} (it diverged or its controller gave no usable u)"
+    return "the reference's integrators leave it undecided"
+
+
+def _starts(search: Search, e):
+    """LO must be a run that shows the claim, held or failed: else the search
+    has nothing to start from (one line naming what)."""
+    at = ", ".join(f"{a.path} = {a.lo:g}" for a in search.axes)
+    o = e["outcome"]
+    if o == "refused":
+        raise ArgumentError("--vary", f"at LO ({at}) no run can be built: {e['refused']}")
+    if o == "does not apply":
+        raise ArgumentError("--claim", f"{search.claim} does not apply to {search.scenario} at LO ({at}): "
+                                       "nothing to falsify")
+    if o == "not shown":
+        raise ArgumentError("--vary", f"at LO ({at}) {ended(e)}, before {search.claim} can be judged: "
+                                      "start from a LO where it is shown")
 
 
 def _fill(search: Search, spec, points):
     """Make the runs of the points not made yet: in ``search.jobs`` processes,
     or on the dask.distributed cluster at ``search.dask``."""
     todo = list(dict.fromkeys(p for p in points if p not in search.rows))
-    bare = replace(search, rows={})
+    bare = replace(search, rows={}, parts=None)
     if search.dask is not None and todo:
-        rows = _on_dask(search.dask, bare, spec, todo)
+        for p, row in _on_dask(search.dask, bare, spec, todo):
+            _made(search, p, row)
     elif search.jobs > 1 and len(todo) > 1:
-        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures import ProcessPoolExecutor, as_completed
         with ProcessPoolExecutor(max_workers=min(search.jobs, len(todo))) as pool:
-            rows = list(pool.map(_row, [bare] * len(todo), [spec] * len(todo), todo))
-    else:
-        return
-    search.rows.update(zip(todo, rows))
+            futures = {pool.submit(_row, bare, spec, p): p for p in todo}
+            for f in as_completed(futures):             # each kept as it finishes
+                _made(search, futures[f], f.result())
 
 
-def _on_dask(address, search, spec, points) -> list[dict]:
+def _on_dask(address, search, spec, points):
+    """(point, row) of each point's run on the cluster, as each finishes."""
     try:
         from distributed import Client
     except ImportError:
@@ -186,9 +292,12 @@ def _on_dask(address, search, spec, points) -> list[dict]:
         client = Client(address, timeout=30)
     except (OSError, TimeoutError, ValueError) as e:
         raise ArgumentError("--dask", f"no scheduler at {address!r}: {e}") from None
+    from distributed import as_completed
     with client:
         futures = client.map(_row, [search] * len(points), [spec] * len(points), points, retries=2, pure=False)
-        return client.gather(futures)
+        where = {f.key: p for f, p in zip(futures, points)}
+        for f in as_completed(futures):
+            yield where[f.key], f.result()
 
 
 def _scan(search: Search, spec, xs, history) -> list:
@@ -198,30 +307,64 @@ def _scan(search: Search, spec, xs, history) -> list:
 
 
 # --------------------------------------------------------------- one axis ----
+def _tried(history, lo) -> list:
+    """(x, outcome) of every value tried on one axis, in order of distance from LO."""
+    seen = {}
+    for e in history:
+        seen.setdefault(e["value"], e["outcome"])
+    return sorted(seen.items(), key=lambda kv: abs(kv[0] - lo))
+
+
+def _closed(a, b, whole) -> bool:
+    return abs(b - a) <= 1 if whole else abs(b - a) <= 1e-9 * max(1.0, abs(b))
+
+
+def _next_value(tried, whole):
+    """Where the next run goes: halving the gap before the first failure
+    (the boundary, nearest LO); else before the first run not shown (where
+    runs start to end early); else the widest gap left (nearest LO first: a
+    failure narrower than the scan's step, a claim that is not monotone in
+    the axis); None where every gap is closed."""
+    xs = [x for x, _ in tried]
+    for kind in ("fails", "not shown"):
+        i = next((i for i, (_, o) in enumerate(tried) if o == kind), None)
+        if i is not None and not _closed(xs[i - 1], xs[i], whole):
+            return xs[i - 1], xs[i]
+    last = next((i for i, (_, o) in enumerate(tried) if o == "fails"), len(xs) - 1)
+    gaps = [(abs(xs[i + 1] - xs[i]), -i) for i in range(last) if not _closed(xs[i], xs[i + 1], whole)]
+    if not gaps:
+        return None
+    i = -max(gaps)[1]
+    return xs[i], xs[i + 1]
+
+
 def _bisected(search: Search, spec, history) -> dict:
+    """One axis: LO; HI and a scan of (budget - 2) // 3 values over (LO, HI)
+    together; then the rest of the budget where ``_next_value`` says,
+    whatever LO and HI gave."""
     lo, hi, whole = search.axis.lo, search.axis.hi, spec.vary[0].whole
-    if _judge(search, spec, lo, history) is False:
+    if _judge(search, spec, lo, history) == "fails":
         return _result(search, history, None, (lo,))
-    if _judge(search, spec, hi, history) is not False:
-        return _result(search, history, (hi,), None)
-    good, bad = lo, hi
+    _starts(search, history[-1])
     xs = [float(round(x)) if whole else float(x) for x in np.linspace(lo, hi, max(1, (search.budget - 2) // 3) + 2)]
     xs = [x for x in dict.fromkeys(xs[1:-1]) if x not in (lo, hi)]
-    for x, holds in zip(xs, _scan(search, spec, xs, history)):
-        if holds is False:
-            bad = x
+    _scan(search, spec, [hi] + xs, history)
+    while len(history) < search.budget:
+        gap = _next_value(_tried(history, lo), whole)
+        if gap is None:
+            break
+        mid = float(round((gap[0] + gap[1]) / 2)) if whole else (gap[0] + gap[1]) / 2
+        if mid in gap:
+            break
+        _judge(search, spec, mid, history)
+    tried = _tried(history, lo)
+    bad = next((x for x, o in tried if o == "fails"), None)
+    good = None
+    for x, o in tried:                   # the span from LO over which every value tried held
+        if o != "holds":
             break
         good = x
-    while len(history) < search.budget and (abs(bad - good) > 1 if whole else
-                                            abs(bad - good) > 1e-9 * max(1.0, abs(bad))):
-        mid = float(round((good + bad) / 2)) if whole else (good + bad) / 2
-        if mid in (good, bad):
-            break
-        if _judge(search, spec, mid, history) is False:
-            bad = mid
-        else:
-            good = mid
-    return _result(search, history, (good,), (bad,))
+    return _result(search, history, (good,), None if bad is None else (bad,))
 
 
 # ----------------------------------------------------------- several axes ----
@@ -251,10 +394,12 @@ def objective(search: Search, entry) -> float:
     every possible change, for a holding point, a term in (0, 2) that grows
     with its margin (2 where the claim does not apply)."""
     most = change(search, [a.hi for a in search.axes])
-    if entry["holds"] is False:
+    o, m = entry["outcome"], entry["margin"]
+    if o == "fails":
         return entry["change"]
-    m = entry["margin"]
-    return most + (2.0 if entry["holds"] is None or m is None else 1.0 + m / (1.0 + abs(m)))
+    if o in ("holds", "not shown") and m is not None:     # (not shown: the margin of the span covered)
+        return most + 1.0 + m / (1.0 + abs(m))
+    return most + 2.0
 
 
 def _x(search: Search, z) -> np.ndarray:
@@ -265,19 +410,21 @@ def _optimised(search: Search, spec, history, optimiser=None) -> dict:
     """Several axes: the optimiser's generations, then bisection along the ray
     from LO to the failing point of least change."""
     lo = tuple(a.lo for a in search.axes)
-    if _judge(search, spec, lo, history) is False:
+    if _judge(search, spec, lo, history) == "fails":
         return _result(search, history, None, _point(spec, lo))
+    _starts(search, history[-1])
     opt = optimiser or Tpe(len(search.axes), search.seed)
     reserve = 0                          # kept for the bisection once a failure is found
     while len(history) < search.budget - reserve:
         zs = opt.ask(min(opt.popsize, search.budget - reserve - len(history)))
         _scan(search, spec, [_x(search, z) for z in zs], history)
         opt.tell(zs, [objective(search, e) for e in history[-len(zs):]])
-        if any(e["holds"] is False for e in history):
+        if any(e["outcome"] == "fails" for e in history):
             reserve = max(3, search.budget // 5)
-    failed = [e for e in history if e["holds"] is False]
+    failed = [e for e in history if e["outcome"] == "fails"]
     if not failed:
-        widest = max((e for e in history if e["holds"]), key=lambda e: e["change"], default=history[0])
+        widest = max((e for e in history if e["outcome"] == "holds"), key=lambda e: e["change"],
+                     default=history[0])
         return _result(search, history, _point(spec, [widest[a.path] for a in search.axes]), None)
     worst = min(failed, key=lambda e: e["change"])
     base = np.array(lo)
@@ -291,10 +438,13 @@ def _optimised(search: Search, spec, history, optimiser=None) -> dict:
         p = on_ray(mid)
         if p in (on_ray(good), on_ray(bad)):
             break                        # whole axes: the ray has no point between
-        if _judge(search, spec, np.array(p), history) is False:
+        o = _judge(search, spec, np.array(p), history)
+        if o == "fails":
             bad = mid
-        else:
+        elif o == "holds":
             good = mid
+        else:                            # runs not shown on the ray: the bracket holds what was shown
+            break
     return _result(search, history, on_ray(good), on_ray(bad))
 
 
@@ -320,10 +470,26 @@ def _result(search, history, good, bad) -> dict:
     return {"claim": search.claim, "path": ", ".join(paths), "axes": [[a.path, a.lo, a.hi] for a in search.axes],
             "lo": shown([a.lo for a in search.axes]), "hi": shown([a.hi for a in search.axes]),
             "found": bad is not None, "holds_up_to": shown(good), "fails_at": shown(bad),
-            "change_holds": None if good is None else change(search, good),
+            "change_holds": None if good is None or good[0] is None else change(search, good),
             "change_fails": None if bad is None else change(search, bad),
             "runs": len(history), "norm": norm, "seed": search.seed if len(paths) > 1 else None,
-            "history": history}
+            "outcomes": {o: sum(e["outcome"] == o for e in history) for o in OUTCOMES},
+            "not_shown_from": _not_shown_from(search, history), "history": history}
+
+
+OUTCOMES = ("holds", "fails", "not shown", "does not apply", "refused")
+
+
+def _not_shown_from(search, history) -> dict | None:
+    """A finding of its own: the least change tried at which the claim was
+    not shown (the run ended before it could be judged), how the run ended
+    there, and how many runs were not shown; None where every run showed it."""
+    unshown = [e for e in history if e["outcome"] == "not shown"]
+    if not unshown:
+        return None
+    e = min(unshown, key=lambda e: (e["change"], e["run"]))
+    at = e["value"] if len(search.axes) == 1 else {a.path: e[a.path] for a in search.axes}
+    return {"at": at, "change": e["change"], "why": ended(e), "runs": len(unshown)}
 
 
 # ---------------------------------------------------------------- output ----
@@ -332,20 +498,29 @@ def _shown(x) -> str:
 
 
 def sentence(res: dict) -> str:
-    """The margin found, in one line."""
+    """The margin found, in one line; and where runs ended before the claim
+    could be judged, from which change on."""
     c, p = res["claim"], res["path"]
     one = not isinstance(res["hi"], dict)
     at = (lambda x: f"{p} = {x:g}") if one else _shown
+    ns = res.get("not_shown_from")
+    unshown = (f"; from {at(ns['at'])} {ns['why']}, before {c} can be judged ({ns['runs']} of {res['runs']} runs "
+               "not shown)") if ns else ""
     if not res["found"]:
+        if ns:
+            held = (f"it holds up to {at(res['holds_up_to'])}" if res["holds_up_to"] is not None
+                    else "it holds at LO")
+            return f"no failure of {c} found in {res['runs']} runs; {held}" + unshown
         tried = f"{p} up to {res['hi']:g}, the largest value tried" if one else \
             f"every point tried, up to a change of {res['change_holds']:.3g} at {_shown(res['holds_up_to'])}"
         return f"{c} survives {tried}: no failure found in {res['runs']} runs"
     if res["holds_up_to"] is None:
         return f"{c} fails already at {at(res['fails_at'])} (the axes' LO), in {res['runs']} runs"
     if one:
-        return f"{c} survives {p} up to {res['holds_up_to']:g}; {p} = {res['fails_at']:g} breaks it ({res['runs']} runs)"
+        return (f"{c} survives {p} up to {res['holds_up_to']:g}; {p} = {res['fails_at']:g} breaks it "
+                f"({res['runs']} runs)" + unshown)
     return (f"{c} survives {_shown(res['holds_up_to'])} (change {res['change_holds']:.3g}); "
-            f"{_shown(res['fails_at'])} (change {res['change_fails']:.3g}) breaks it ({res['runs']} runs)")
+            f"{_shown(res['fails_at'])} (change {res['change_fails']:.3g}) breaks it ({res['runs']} runs)" + unshown)
 
 
 def _values(search: Search, res) -> dict:
@@ -384,7 +559,9 @@ def write(search: Search, res: dict, out: Path) -> list[Path]:
     if res["found"]:
         write_atomic(out / "counterexample.toml", counterexample(search, res))
         files.append(out / "counterexample.toml")
-    summary = {k: v for k, v in res.items() if k != "history"} | {"engine": search.engine,
+    else:                                    # (never one left from an earlier search)
+        (out / "counterexample.toml").unlink(missing_ok=True)
+    summary = {k: v for k, v in res.items() if k != "history"} | {"search": key(search), "engine": search.engine,
                                                                    "scenario": search.scenario,
                                                                    "variant": search.variant,
                                                                    "duration": search.duration,
@@ -396,7 +573,7 @@ def write(search: Search, res: dict, out: Path) -> list[Path]:
 
 def _columns(search: Search) -> list[str]:
     values = ["value"] if len(search.axes) == 1 else [a.path for a in search.axes]
-    return ["run", *values, "change", "holds", "margin"]
+    return ["run", *values, "change", "outcome", "holds", "margin"]
 
 
 def _history_bytes(search: Search, hist) -> bytes:

@@ -18,6 +18,8 @@ know whether the scheme failed or the task is impossible.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import core
@@ -126,7 +128,8 @@ def _verified(s, scene, way) -> dict:
     free = ~scene.intended
     dmin = clearance(scene, scene.qpos_of(dense))[:, free] if free.any() else np.zeros((len(dense), 0))
     worst = int(np.argmin(dmin.min(axis=0))) if dmin.size else None
-    return {"min_margin": float(s.potential.margins(dense)[0].min()),
+    W = s.potential.margins(dense)[0]
+    return {"min_margin": float(W.min()) if W.size else math.inf,          # (no margin: all of q is D(V))
             "min_clearance": float(dmin.min()) if dmin.size else None,
             "min_clearance_pair": str(np.array(scene.pair_names)[free][worst]) if worst is not None else None}
 

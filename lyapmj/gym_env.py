@@ -64,7 +64,8 @@ class LyapmjEnv(gymnasium.Env):
         return self._obs(self._env.reset()), {}
 
     def step(self, action):
-        ts = self._env.step(np.asarray(action, np.float64))
+        from . import env as lyenv
+        ts = self._env.step(lyenv.checked_action(action, self.action_space.shape[0]))
         end = ts.last()
         broken = self._env.task.violations(self._env.physics)
         return (self._obs(ts), float(ts.reward), bool(end and ts.discount == 0), bool(end and ts.discount != 0),

@@ -103,12 +103,13 @@ def evaluate(scene, traj, reference=None, duration=None, for_verdicts_only=False
     engine tracked the commands, the held body's own tilt), as a sweep's row
     needs only the verdicts and their numbers."""
     s = scene.scenario
-    completed = traj.left_domain is None and traj.diverged is None
-    m = {"scenario": s.name, "variant": s.variant, "title": s.title, "source": s.source,
+    completed = traj.left_domain is None and traj.diverged is None and traj.fallback is None
+    m = {"scenario": s.name, "variant": s.variant, "reading": s.reading, "side_by_side": s.side_by_side,
+         "title": s.title, "source": s.source,
          "claim": " ".join(s.claim.split()), "notes": " ".join(s.notes.split()),
          "engine": traj.engine, "controller": {"kind": s.controller.kind, **s.controller.gains},
          "duration": s.duration if duration is None else duration,
-         "time_end": float(traj.t[-1]), "completed": completed}
+         "time_end": float(traj.t[-1]), "completed": completed, "fallback": traj.fallback}
     if s.changes:
         m["changes"] = dict(s.changes)             # what was set over the scenario file (run --set, a sweep)
     masks = {}
@@ -213,7 +214,7 @@ def lyapunov_metrics(s, traj, masks=None) -> dict:
     gets the samples outside D(V) and those where V rose."""
     masks = {} if masks is None else masks
     finite_W = np.where(np.isfinite(traj.W), traj.W, np.inf)
-    end = next((e["time"] for e in (traj.left_domain, traj.diverged) if e is not None), None)
+    end = next((e["time"] for e in (traj.fallback, traj.left_domain, traj.diverged) if e is not None), None)
     # at and after the time it left D(V) or diverged: the reference stops on
     # the boundary, where W_i is 0 only up to its event's tolerance
     masks["completed"] = outside_domain(traj.W, traj.V)
@@ -336,15 +337,20 @@ def least_clearance(m: dict):
 # Each verdict decided from the run's metrics m by one function: (ok, value,
 # detail), ok None where it does not apply.
 def _completed(m):
-    ld, dv = m["left_domain"], m["diverged"]
+    ld, dv, fb = m["left_domain"], m["diverged"], m.get("fallback")
     if m["completed"]:
         detail = "completed"
     elif ld:
         detail = f"left D(V) at t = {_g(ld['time'])} ({ld['term']})"
+    elif fb:
+        detail = f"{fb['why']} at t = {_g(fb['time'])}"
     elif dv.get("undefined"):                 # the law gave no usable u: its reason is the verdict's
         detail = f"no usable u at t = {_g(dv['time'])}: {dv['reason']}"
     else:
         detail = f"diverged at t = {_g(dv['time'])}"
+    if fb:
+        detail += (f"; the {fb['kind']} fallback from then on, " +
+                   (f"diverged at t = {_g(dv['time'])}" if dv else f"to the end of the run at t = {_g(m['time_end'])}"))
     return m["completed"], m["time_end"], detail
 
 
@@ -513,51 +519,156 @@ def _m_recovers(m):
 MARGIN = {k: globals()[f"_m_{k}"] for k in DECIDE}
 
 
-def _entry(ok, value, detail, along, margin=None):
+# ---------------------------------------------------------------- outcomes ----
+# Every verdict's outcome: ``holds`` only where the run covered its whole
+# duration (or one state could not have been enough: see READS_CUT),
+# ``fails`` where the claim broke, ``not shown`` (with ``why`` and
+# ``shown_until``) where the run ended before the claim could be judged or the
+# reference's integrators leave it undecided, ``does not apply``. ``ok`` is
+# True, False or None beside it.
+OUTCOMES = ("holds", "fails", "not shown", "does not apply")
+# How each verdict reads a run that ended early (it left D(V), diverged, or
+# its controller gave no usable u; under physics.outside_domain = "brake" or
+# "hold" the physics run goes on past the exit, and only the scheme's claims
+# read the exit):
+# * "scheme": a claim about the scheme's own run (it stays in D(V), V
+#   decreases, it reaches the target, in about the claimed time, u -> 0, it
+#   recovers): the scheme's run ended at the exit, so the claim fails there
+#   (V_non_increasing: V is not finite past a state outside D(V); where only
+#   the law gave no usable u, V did not rise until then: not shown);
+# * "robot": a claim about the robot over the run (contacts, grips, side
+#   slip, tipping): broken before the end, it fails; kept until the end of a
+#   run cut short, it is not shown.
+READS_CUT = {"completed": "scheme", "reaches_target": "scheme", "time_to_target": "scheme",
+             "V_non_increasing": "scheme", "contact_free": "robot", "keeps_intended_contact": "robot",
+             "holds_object": "robot", "u_converged": "scheme", "no_side_slip": "robot", "stays_upright": "robot",
+             "recovers": "scheme"}
+
+
+def scheme_end(m: dict) -> dict | None:
+    """Where the scheme's own run ended early: {time, why, left} at the exit
+    from D(V), the divergence, or the state where the law gave no usable u
+    (``left``: V is not finite past it); None where it ran its whole
+    duration. Where a fallback took over (``m["fallback"]``), its start."""
+    fb, ld, dv = m.get("fallback"), m["left_domain"], m["diverged"]
+    if fb is not None:
+        return {"time": fb["time"], "why": fb["why"], "left": fb["left"]}
+    if ld is not None:
+        return {"time": ld["time"], "why": f"left D(V), {ld['term']}", "left": True}
+    if dv is not None:
+        why = (f"no usable u: {dv['reason']}" if dv.get("undefined") else
+               "its integrator gave up" if dv.get("gave_up") else "diverged")
+        return {"time": dv["time"], "why": why, "left": not dv.get("undefined")}
+    return None
+
+
+def run_cut(m: dict) -> dict | None:
+    """Where the run itself ended before its duration ({time, why}), None
+    where it covered it: the scheme's end, unless a declared fallback
+    (physics.outside_domain: brake, hold) carried the physics run on to its
+    end; a run that diverged under the fallback ended there."""
+    if m.get("fallback") is None:
+        return scheme_end(m)
+    dv = m["diverged"]
+    return None if dv is None else {"time": dv["time"], "why": f"diverged under the {m['fallback']['kind']} "
+                                                               "fallback", "left": True}
+
+
+def _entry(ok, value, detail, along, margin=None, outcome=None, why=None, shown_until=None):
     """A verdict's record; ``along``: its first violation and share, for a
-    verdict judged along the run that applies (else None)."""
-    return {"ok": None if ok is None else bool(ok), "value": value, "detail": detail,
+    verdict judged along the run that applies (else None). ``outcome``
+    defaults to what ``ok`` says; ``why`` and ``shown_until`` go with
+    ``not shown``."""
+    if outcome is None:
+        outcome = "does not apply" if ok is None else "holds" if ok else "fails"
+    return {"ok": None if ok is None else bool(ok), "outcome": outcome, "value": value, "detail": detail,
+            "why": why, "shown_until": shown_until,
             "margin": None if ok is None or margin is None else float(margin),
             "first_violation": None if along is None else along["first_time"],
             "violation_fraction": None if along is None else along["fraction"]}
 
 
+def _not_shown(value, detail, why, until, margin=None, along=None):
+    """A claim not shown: ``why``, and until when it held (``until``)."""
+    return _entry(None, value, detail, along, outcome="not shown", why=why, shown_until=until) | {
+        "margin": None if margin is None else float(margin)}
+
+
+def _intended_open_too_long(m) -> bool:
+    """keeps_intended_contact on a run cut short: the pair was already open
+    for more than 1 - KEPT of the whole duration, whatever came after."""
+    intended = m.get("intended_contacts") or {}
+    span = m["time_end"]
+    return any((1.0 - g["touching_fraction"]) * span > (1.0 - KEPT) * m["duration"] for g in intended.values())
+
+
+def _read_cut(k, m, ok, value, detail, margin, along):
+    """The verdict k of a run that ended early (``scheme_end``, ``run_cut``),
+    read as READS_CUT says."""
+    end, cut = scheme_end(m), run_cut(m)
+    if ok is None or (end is None and cut is None):
+        return _entry(ok, value, detail, along, margin)
+    first = m["samples"] == 1
+    if READS_CUT[k] == "scheme" and end is not None:
+        if k == "completed":
+            return _entry(ok, value, detail, along, margin)
+        said = f"the controller's run ended at t = {_g(end['time'])} ({end['why']})"
+        if ok is False:
+            return _entry(ok, value, f"{said}; {detail}", along, margin)
+        if k == "V_non_increasing" and (first or not end["left"]):
+            if first:
+                return _not_shown(value, "not judged: the run ended at its first sample",
+                                  "the run ended at its first sample", end["time"], margin, along)
+            return _not_shown(value, f"not shown: V did not rise until t = {_g(end['time'])}, when {said[4:]}",
+                              said, end["time"], margin, along)
+        what = "V is not finite past it" if k == "V_non_increasing" else "short of the claim"
+        return _entry(False, value, f"{said}, {what}; {detail}", along, min(_m_completed(m), 0.0))
+    if cut is None:
+        return _entry(ok, value, detail, along, margin)
+    # a share of the whole run: open so far for less than 1 - KEPT of the duration, it may yet be kept
+    if ok is False and (k != "keeps_intended_contact" or _intended_open_too_long(m)):
+        return _entry(False, value, detail, along, margin)
+    why = "the run ended at its first sample" if first else f"the run ended at t = {_g(cut['time'])} ({cut['why']})"
+    text = "not judged: the run ended at its first sample" if first else \
+        f"not shown: held until t = {_g(cut['time'])}, when the run ended ({cut['why']}); {detail}"
+    return _not_shown(value, text, why, cut["time"], margin, along)
+
+
 def verdicts(m: dict) -> dict:
-    """Every verdict of a run, decided here and only here: name -> {ok, value,
-    detail, first_violation, violation_fraction}, ok True or False, or None
-    where the verdict does not apply to this run (or is undecided: the detail
-    says which); for a verdict judged along the run (``ALONG_THE_RUN``) the
-    first time a sample violated it and the share of samples that did (None
-    for the others, and where it does not apply)."""
+    """Every verdict of a run, decided here and only here: name -> {ok,
+    outcome, why, shown_until, value, detail, margin, first_violation,
+    violation_fraction}. ``outcome`` is one of OUTCOMES (a run that ended
+    early read as READS_CUT says); ``ok`` True (holds), False (fails) or None
+    (not shown, does not apply). For a verdict judged along the run
+    (``ALONG_THE_RUN``) the first time a sample violated it and the share of
+    samples that did (None for the others, and where it does not apply).
+    The margin of a claim not shown is the covered span's."""
     along = m.get("violations") or {}
     out = {}
     for k in VERDICTS:
         ok, value, detail = DECIDE[k](m)
-        out[k] = _entry(ok, value, detail, along.get(k) if ok is not None else None,
-                        MARGIN[k](m) if ok is not None else None)
-    if m["samples"] == 1:
-        # a run that ended at its first sample: one state can show a claim broken, not kept
-        for k in ALONG_THE_RUN[1:]:
-            if out[k]["ok"]:
-                out[k] = _entry(None, None, "not judged: the run ended at its first sample", None)
+        out[k] = _read_cut(k, m, ok, value, detail, MARGIN[k](m) if ok is not None else None,
+                           along.get(k) if ok is not None else None)
     dv = m.get("diverged") or {}
     if dv.get("gave_up"):
         # a disturbed reference whose integrator gave up: no second opinion integrates that flow
         for k in HANG_ON_REFERENCE:
             v = out[k]
-            if v["ok"] is not None:
-                out[k] = _entry(None, v["value"], f"undecided: the disturbed reference's integrator gave up at "
-                                                  f"t = {_g(dv['time'])} ({dv['reason']})", along.get(k))
+            if v["outcome"] != "does not apply":
+                why = f"the disturbed reference's integrator gave up at t = {_g(dv['time'])} ({dv['reason']})"
+                out[k] = _not_shown(v["value"], f"undecided: {why}", why, dv["time"], along=along.get(k))
     chk = m.get("reference_check")
     if chk and not chk["agree"]:
         # two integrators of one flow disagree: the numbers are the methods', not the scheme's
         other = f"{chk['method']}: {chk['status']} at t = {_g(chk['end_time'])}, error {_g(chk['final_error'])}"
         for k in HANG_ON_REFERENCE:
             v = out[k]
-            if v["ok"] is None:                  # (nothing held: nothing to leave undecided)
+            if v["outcome"] == "does not apply":        # (nothing held: nothing to leave undecided)
                 continue
-            out[k] = _entry(None, v["value"], f"undecided: the integrators disagree (reference: "
-                                              f"{'yes' if v['ok'] else 'no'}, {v['detail']}; {other})", along.get(k))
+            said = {"holds": "yes", "fails": "no"}.get(v["outcome"], v["outcome"])
+            out[k] = _not_shown(v["value"], f"undecided: the integrators disagree (reference: {said}, "
+                                            f"{v['detail']}; {other})", "the integrators disagree", None,
+                                along=along.get(k))
     return out
 
 

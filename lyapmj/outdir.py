@@ -54,8 +54,13 @@ def holds(out: Path) -> tuple[str, str] | None:
     ("sweep", ""), ("falsify", ""), ("compare", ""), or None (nothing of lyapmj's)."""
     if (out / "sweep.json").is_file():
         return "sweep", ""
-    if (out / "falsify.json").is_file():
-        return "falsify", ""
+    for f in (out / "falsify.json", out / "parts" / "search.json"):
+        if f.is_file():
+            try:
+                got = json.loads(f.read_text())
+                return "falsify", json.dumps(got.get("search", got), sort_keys=True)
+            except (ValueError, UnicodeDecodeError, AttributeError):
+                return "falsify", f"a falsification whose {f.name} is not readable"
     if (out / "compare.json").is_file():
         return "compare", ""
     if (out / "report.json").is_file():
@@ -75,17 +80,32 @@ WHAT = {"sweep": "a sweep", "validate": "a validation report", "falsify": "a fal
 
 
 def check(out: Path, kind: str, key: str = ""):
-    """Refuse ``out`` for a command of ``kind`` ("run", "validate", "sweep";
-    ``key``: a run's scenario as ``_run_of`` says it) where it cannot be
+    """Refuse ``out`` for a command of ``kind`` ("run", "validate", "sweep",
+    "falsify"; ``key``: a run's scenario as ``_run_of`` says it, a
+    falsification's search as ``falsify_key`` does) where it cannot be
     written or holds another's results."""
     check_writable(out)
     if not out.is_dir():
         return
     got = holds(out)
-    if got is None or got[0] == kind and (kind != "run" or got[1] == key):
+    if got is None or got[0] == kind and (kind not in ("run", "falsify") or got[1] == key):
         return
-    what = got[1] if got[0] == "run" else WHAT[got[0]]
+    what = got[1] if got[0] == "run" else _falsification(got[1]) if got[0] == "falsify" else WHAT[got[0]]
     raise ArgumentError("--out", f"{str(out)!r} holds {what}: choose another folder")
+
+
+def _falsification(key: str) -> str:
+    from .falsify import described
+    try:
+        return described(json.loads(key))
+    except (ValueError, KeyError, TypeError):
+        return key or WHAT["falsify"]
+
+
+def falsify_key(search) -> str:
+    """A falsification's key, as ``check`` compares it with what a folder holds."""
+    from .falsify import key
+    return json.dumps(json.loads(json.dumps(key(search))), sort_keys=True)
 
 
 def run_key(scenario) -> str:
@@ -96,8 +116,11 @@ def run_key(scenario) -> str:
 @contextlib.contextmanager
 def lock(out: Path):
     """Hold ``out`` for this process (creating it): a second command that
-    asks for it while this one runs is refused in one line."""
+    asks for it while this one runs is refused in one line. A folder this
+    made and the command left with nothing in it (a search refused once its
+    first run was judged) is removed: nothing written."""
     import fcntl
+    made = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     fd = os.open(out / LOCK, os.O_RDWR | os.O_CREAT, 0o666)
     try:
@@ -112,3 +135,7 @@ def lock(out: Path):
         yield out
     finally:
         os.close(fd)                        # (the lock goes with the descriptor)
+        if made and [p.name for p in out.iterdir()] == [LOCK]:
+            (out / LOCK).unlink(missing_ok=True)
+            with contextlib.suppress(OSError):
+                out.rmdir()

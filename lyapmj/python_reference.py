@@ -17,6 +17,7 @@ import warnings
 
 import numpy as np
 
+from .controller import guarded_u
 from .trajectory import Trajectory
 
 
@@ -40,14 +41,13 @@ class _Flow:
         self.c, self.nq, self.nv = controller, nq, len(controller.alpha)
         self.budget, self.count = budget, 0
         self.shift, self.push = np.zeros(nq + self.nv), np.zeros(self.nv)
+        self.traceback = None            # the last traceback of a law that raised
 
     def u(self, t, z):
         seen = z + self.shift
-        u = np.asarray(self.c.u(float(t), seen[:self.nq].copy(), seen[self.nq:].copy()), dtype=float)
-        if u.shape != (self.nv,):
-            raise _Stop(t, f"the controller gave u of shape {u.shape}, not ({self.nv},)")
-        if not np.all(np.isfinite(u)):
-            raise _Stop(t, "the controller gave a non-finite u")
+        u, why, self.traceback = guarded_u(self.c, t, seen[:self.nq], seen[self.nq:])
+        if why:
+            raise _Stop(t, why)
         return u + self.push
 
     def __call__(self, t, z):
@@ -199,6 +199,7 @@ def _trajectory(controller, flow, t, Z, ends, account, signals) -> Trajectory:
     nq = flow.nq
     q, v = Z[:, :nq], Z[:, nq:]
     U = np.full((len(t), flow.nv), np.nan)
+    tb = flow.traceback
     for k in range(len(t)):
         try:
             U[k] = flow.u(t[k], Z[k])
@@ -208,8 +209,9 @@ def _trajectory(controller, flow, t, Z, ends, account, signals) -> Trajectory:
     W = controller.potential.values(q)
     disturbed = None if signals is None or not (len(signals.obs) or len(signals.act)) else \
         {"seeds": signals.seeds, "last_end": signals.last_end}
+    undefined = ends[1] is not None and ends[1].get("undefined")
     return Trajectory(engine="kinematic", t=t, q=q, v=v, u=U, V=V, W=W, left_domain=ends[0], diverged=ends[1],
-                      integrator=account, disturbed=disturbed)
+                      integrator=account, disturbed=disturbed, error=(flow.traceback or tb) if undefined else None)
 
 
 def second_opinion(controller, q0, v0, duration, *, rtol, atol, times) -> tuple:
@@ -233,7 +235,54 @@ def second_opinion(controller, q0, v0, duration, *, rtol, atol, times) -> tuple:
         warnings.simplefilter("ignore")
         Z, info = odeint(f, np.concatenate([q0, v0]), times, rtol=rtol, atol=atol, tfirst=True, full_output=True,
                          printmessg=False)
-    if unusable and not np.all(np.isfinite(Z)):
-        t, why = min(unusable)
-        info["message"], info["undefined"] = why, {"time": t, "reason": why, "undefined": True}
+        if unusable and not np.all(np.isfinite(Z)):
+            t, why = _onset(f, unusable, times, Z, duration, rtol, atol)
+            _up_to(f, times, Z, t, ONSET * duration, rtol, atol)
+            info["message"], info["undefined"] = why, {"time": t, "reason": why, "undefined": True}
     return Z, info
+
+
+def _up_to(f, times, Z, t_end, h, rtol, atol):
+    """Z's rows at the times between its last finite row and ``t_end``
+    (where u stops being usable), integrated again in steps of at most h, so
+    that the solution ends where the law does (rows it cannot reach stay
+    as they were)."""
+    from scipy.integrate import odeint
+    times = np.asarray(times)
+    good = np.flatnonzero(np.isfinite(Z).all(axis=1) & (times < t_end))
+    if not len(good):
+        return
+    k = good[-1]
+    later = np.flatnonzero((times > times[k]) & (times < t_end))
+    if len(later):
+        Zs = odeint(f, Z[k], np.r_[times[k], times[later]], rtol=rtol, atol=atol, tfirst=True, hmax=h,
+                    printmessg=False)
+        ok = np.isfinite(Zs[1:]).all(axis=1)
+        Z[later[ok]] = Zs[1:][ok]
+
+
+def _onset(f, unusable, times, Z, duration, rtol, atol) -> tuple:
+    """Where u stops being usable on LSODA's solution: its step went past it
+    (the first failing evaluation can lie a whole step beyond). Restarted
+    from its last output before that, its steps at most a tenth of the gap,
+    until the gap is ONSET of the duration: the onset's time and why, as
+    Radau finds it by its shorter retries."""
+    from scipy.integrate import odeint
+    t_bad, why = min(unusable)
+    good = np.flatnonzero(np.isfinite(Z).all(axis=1) & (np.asarray(times) < t_bad))
+    if not len(good):                         # unusable at the start
+        return t_bad, why
+    t0, z0 = float(times[good[-1]]), Z[good[-1]]
+    while t_bad - t0 > ONSET * duration:
+        unusable.clear()
+        grid = np.linspace(t0, t_bad, 11)
+        Zs = odeint(f, z0, grid, rtol=rtol, atol=atol, tfirst=True, hmax=(t_bad - t0) / 10, printmessg=False)
+        if not unusable:                      # usable all the way: the failing evaluation was off the solution
+            break
+        t_bad, why = min(unusable)
+        ok = np.flatnonzero(np.isfinite(Zs).all(axis=1) & (grid < t_bad))
+        t0, z0 = float(grid[ok[-1]]), Zs[ok[-1]]
+    return t_bad, why
+
+
+ONSET = 1e-4          # the share of the duration within which the second opinion finds where u stops being usable

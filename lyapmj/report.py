@@ -47,11 +47,11 @@ LABELS = {**{k: w[0] for k, w in VERDICT_WORDS.items()}, "drift": "drift from ki
 
 def _cell(v):
     """A verdict as a cell: its mark and the number behind it; the detail
-    alone where the verdict is undecided or not judged, a dash where it does
+    alone where the verdict is undecided or not shown, a dash where it does
     not apply."""
     st = state(v)
-    if st in ("undecided", "na"):
-        return v["detail"] if st == "undecided" or v["detail"].startswith("not judged") else "—"
+    if st in ("undecided", "unshown", "na"):
+        return v["detail"] if st != "na" else "—"
     return f"{_yes(v['ok'])} ({v['detail']})"
 
 
@@ -78,9 +78,10 @@ SHORT = {k: w[1] for k, w in VERDICT_WORDS.items()}
 
 def summary_line(m: dict) -> str:
     """One run as one line: scenario, variant, engine and each verdict that
-    applies as NAME+ (holds), NAME- (fails) or NAME? (undecided: the
-    integrators disagree)."""
-    sign = {"ok": "+", "no": "-", "undecided": "?"}
+    applies as NAME+ (holds), NAME- (fails), NAME~ (not shown: the run
+    ended before it could be judged) or NAME? (undecided: the integrators
+    disagree)."""
+    sign = {"ok": "+", "no": "-", "unshown": "~", "undecided": "?"}
     marks = [short + sign[state(m["verdicts"][key])] for key, short in SHORT.items()
              if state(m["verdicts"][key]) != "na"]
     return f"{m['scenario']:20s} {row_of(m).replace(' · ', '·'):12s} {m['engine']:9s} " + " ".join(marks)
@@ -90,7 +91,8 @@ def summary(all_metrics: list[dict]) -> str:
     """What ``lyapmj validate`` prints: a line per run and the key to its marks."""
     lines = [summary_line(m) for m in all_metrics]
     key = ", ".join(f"{s}: {'completed' if k == 'completed' else LABELS[k]}" for k, s in SHORT.items())
-    return "\n".join(lines + [f"(+ holds, - fails, ? undecided. {key})"])
+    return "\n".join(lines + [f"(+ holds, - fails, ~ not shown (the run ended before it could be judged), "
+                              f"? undecided. {key})"])
 
 
 TITLE = "lyapmj validation report"
@@ -102,21 +104,26 @@ INTRO = ("Each thesis scenario run in the kinematic reference and in MuJoCo phys
 # The thesis's published claims, one column each: (the verdict that decides
 # it, the claim, what the number beneath the marks is).
 CLAIMS = tuple((k, w[2], w[3]) for k, w in VERDICT_WORDS.items())
-MARKS = {"ok": "✅", "no": "❌", "undecided": "❔", "na": "–"}
+MARKS = {"ok": "✅", "no": "❌", "unshown": "⏹️", "undecided": "❔", "na": "–"}
 ENGINE_NAMES = {"kinematic": "the kinematic reference", "physics": "MuJoCo physics"}
 
 
-def beyond_thesis(variant: str) -> bool:
-    """A variant named ``thesis`` or ``thesis-...`` is a reading of the thesis;
-    any other (whole-body, wheeled, cooperative, a user's) goes beyond it."""
-    return not (variant == "thesis" or variant.startswith("thesis-"))
+def beyond_thesis(m: dict) -> bool:
+    """A run goes beyond the thesis where its scenario file says its variant
+    does (``reading``: whole-body, wheeled, cooperative, a user's file) or
+    another controller than the thesis's runs it."""
+    return m.get("reading", "beyond") != "thesis" or m.get("controller", {}).get("kind", "lbcs") != "lbcs"
 
 
 def state(v: dict) -> str:
-    """A verdict as ok, no, undecided (the integrators disagree) or na."""
-    if v["ok"] is None:
-        return "undecided" if v["detail"].startswith("undecided") else "na"
-    return "ok" if v["ok"] else "no"
+    """A verdict's outcome as a mark's name: ok (holds), no (fails), unshown
+    (not shown: the run ended before it could be judged), undecided (not
+    shown: the reference's integrators disagree or gave up) or na (does not
+    apply)."""
+    o = v["outcome"]
+    if o == "not shown":
+        return "undecided" if v["detail"].startswith("undecided") else "unshown"
+    return {"holds": "ok", "fails": "no", "does not apply": "na"}[o]
 
 
 def _number(key: str, v: dict) -> str:
@@ -136,7 +143,7 @@ def claims_matrix(all_metrics: list[dict]):
     beyond the thesis, cells), a cell one (state, number, detail) per engine."""
     groups = _groups(all_metrics)
     keys = [c for c in CLAIMS if any(state(m["verdicts"][c[0]]) != "na" for m in all_metrics)]
-    rows = [(n, v, beyond_thesis(v), [[(state(m["verdicts"][k]), _number(k, m["verdicts"][k]),
+    rows = [(n, v, beyond_thesis(ms[0]), [[(state(m["verdicts"][k]), _number(k, m["verdicts"][k]),
                                         f"{m['engine']}: {m['verdicts'][k]['detail']}") for m in ms]
                                       for k, _, _ in keys])
             for (n, v), ms in groups.items()]
@@ -146,8 +153,9 @@ def claims_matrix(all_metrics: list[dict]):
 def verdict_sentence(ms: list[dict]) -> str:
     """One variant's verdicts, every engine, in one sentence: the claims that
     hold wherever they apply, those that fail (with the numbers), those that
-    hold in one engine only (with the other's number), those left undecided."""
-    holds, fails, only, undecided = [], [], {}, []
+    hold in one engine only (with the other's number), those not shown (the
+    run ended before they could be judged), those left undecided."""
+    holds, fails, only, undecided, unshown = [], [], {}, [], []
     for key, label, _ in CLAIMS:
         got = [(m["engine"], m["verdicts"][key]) for m in ms if state(m["verdicts"][key]) != "na"]
         st = {state(v) for _, v in got}
@@ -155,17 +163,21 @@ def verdict_sentence(ms: list[dict]) -> str:
             continue
         if st == {"ok"}:
             holds.append(label)
-        elif st == {"no"}:
-            why = [v["detail"] if len(got) == 1 else f"{e}: {v['detail']}" for e, v in got]
-            fails.append(f"{label} ({'; '.join(why)})")
         elif "undecided" in st:
             undecided.append(label)
+        elif "no" in st and "ok" not in st:
+            why = [v["detail"] if len(got) == 1 else f"{e}: {v['detail']}" for e, v in got if state(v) == "no"]
+            fails.append(f"{label} ({'; '.join(why)})")
+        elif "no" not in st:
+            why = [v["why"] if len(got) == 1 else f"{e}: {v['why']}" for e, v in got if state(v) == "unshown"]
+            unshown.append(f"{label} ({'; '.join(why)})")
         else:
             ok = " and ".join(ENGINE_NAMES.get(e, e) for e, v in got if state(v) == "ok")
             bad = "; ".join(f"{e}: {v['detail']}" for e, v in got if state(v) == "no")
             only.setdefault(ok, []).append(f"{label} ({bad})")
     parts = ([f"holds: {', '.join(holds)}"] if holds else []) + ([f"fails: {', '.join(fails)}"] if fails else []) \
         + [f"holds only in {e}: {', '.join(x)}" for e, x in only.items()] \
+        + ([f"not shown: {', '.join(unshown)}"] if unshown else []) \
         + ([f"undecided (the reference's integrators disagree): {', '.join(undecided)}"] if undecided else [])
     text = "; ".join(parts) or "no claim applies"
     return text[0].upper() + text[1:] + "."
@@ -253,15 +265,16 @@ def feasibility_lines(m: dict) -> list[str]:
 
 
 def comparison(all_metrics: list[dict]) -> list[tuple[str, list[str], list[list[str]]]]:
-    """Per scenario with a whole-body variant: (title, header, rows), every
-    variant and engine side by side, one row per verdict and per judged pair."""
+    """Per scenario with a variant its file sets side by side (``side_by_side``:
+    the whole-body variants): (title, header, rows), every variant and engine
+    side by side, one row per verdict and per judged pair."""
     by = {}
     for m in all_metrics:
         if row_of(m) == m["variant"]:           # the thesis's controller: its variants side by side
             by.setdefault(m["scenario"], []).append(m)
     out = []
     for name, ms in by.items():
-        if not any(m["variant"] == "whole-body" for m in ms):
+        if not any(m.get("side_by_side") for m in ms):
             continue
         header = ["", *(f"{m['variant']} {m['engine']}" for m in ms)]
         rows = []
@@ -341,8 +354,9 @@ def key(all_metrics: list[dict], marks: dict = MARKS) -> str:
     engines = [m["engine"] for m in next(iter(_groups(all_metrics).values()), [])]
     order = ", then ".join(ENGINE_NAMES.get(e, e) for e in engines)
     return (f"Each cell: a mark per engine ({order}): {marks['ok']} holds, {marks['no']} fails, "
-            f"{marks['undecided']} undecided (the reference's integrators disagree), {marks['na']} does not "
-            "apply (or is not judged: a run that ended at its first sample keeps no claim); beneath, the "
+            f"{marks['unshown']} not shown (the run ended before the claim could be judged: it held until "
+            f"then), {marks['undecided']} undecided (the reference's integrators disagree), {marks['na']} does "
+            "not apply; beneath, the "
             "number behind each mark in the same order (hover over a mark for its verdict). "
             "Rows marked beyond the thesis are corrections or extensions, not the published scheme.")
 
@@ -413,7 +427,7 @@ def _scenario_sections(groups, assets, controllers) -> list[tuple]:
         first = variants[0][1][0]
         doc += [("h", 3, f"{name}: {first.get('title', '')}", name),
                 ("i", first.get("claim") or "The thesis states no claim for it."),
-                ("list", [f"**{v}**{' (beyond the thesis)' if beyond_thesis(v) else ''}: {verdict_sentence(ms)}"
+                ("list", [f"**{v}**{' (beyond the thesis)' if beyond_thesis(ms[0]) else ''}: {verdict_sentence(ms)}"
                           for v, ms in variants])]
         shown = []
         for v, _ in variants:
@@ -488,11 +502,11 @@ _STYLE = ("body{font-family:sans-serif;max-width:1240px;margin:auto;padding:0 1e
           "color:#555}table.claims td{text-align:center;padding:2px 4px;line-height:1.2}"
           "table.claims td.name{text-align:left;white-space:nowrap}.num{font-size:11px;color:#333;white-space:nowrap}"
           ".mark{font-weight:700;font-size:14px;padding:0 2px}.ok{color:#1a7f37}.no{color:#c62828}"
-          ".undecided{color:#b26a00}.na{color:#999}.beyond{font-size:10px;color:#6a3d9a;font-style:italic}"
+          ".undecided{color:#b26a00}.unshown{color:#5b6b8c}.na{color:#999}.beyond{font-size:10px;color:#6a3d9a;font-style:italic}"
           ".figs{display:flex;flex-wrap:wrap;gap:8px}.figs img{width:48%}"
           ".gallery{display:flex;flex-wrap:wrap;gap:8px}.gallery figure{margin:0;width:24%}"
           "figcaption{font-size:12px;color:#444}")
-GLYPHS = {"ok": "✓", "no": "✗", "undecided": "?", "na": "–"}
+GLYPHS = {"ok": "✓", "no": "✗", "unshown": "…", "undecided": "?", "na": "–"}
 
 
 def html(all_metrics: list[dict], assets: dict | None = None, root: Path | None = None,

@@ -86,7 +86,11 @@ class Actuation:
       steps ago (the first measurement until then);
     * ``act_delay``: the actuators get u as computed this many physics steps
       ago (no command, u = 0, until then). Both are delay lines of whole
-      steps, apart from ``control_period``'s hold."""
+      steps, apart from ``control_period``'s hold;
+    * ``outside_domain``: what the robot does once its controller's formula
+      is not defined (the state left D(V), or u is not a number): ``stop``
+      the run there, ``brake`` (u = -alpha v) or ``hold`` (u = 0) to the
+      end of the run."""
 
     force_limit: float | None = None
     servo_kv: float | None = None
@@ -98,6 +102,7 @@ class Actuation:
     friction_scale: float = 1.0
     obs_delay: int = 0
     act_delay: int = 0
+    outside_domain: str = "stop"
 
 
 ACTUATION = tuple(f.name for f in fields(Actuation))
@@ -144,6 +149,8 @@ class Scenario:
     trace: tuple = ()                                   # further points whose paths are drawn
     changes: dict = field(default_factory=dict)         # key path -> value set over the file (run --set, a sweep)
     disturbances: tuple = ()                            # lyapmj.disturbance.Disturbance, in the file's order
+    reading: str = "beyond"                             # "thesis": a reading of the thesis; "beyond": past it
+    side_by_side: bool = False                          # the report sets it beside the file's own variant
 
     @property
     def robot(self):
@@ -253,6 +260,8 @@ class _Head:
     claimed_time: float | None
     snapshot_every: float
     kinetic: str
+    reading: str
+    side_by_side: bool
 
 
 def _read_head(t: Section) -> _Head:
@@ -260,7 +269,7 @@ def _read_head(t: Section) -> _Head:
     return _Head(name=t.read("name"), title=t.read("title"), source=t.read("source"), variant=t.read("variant"),
                  notes=t.read("notes"), claim=t.read("claim"), duration=duration, tolerance=t.read("tolerance"),
                  claimed_time=t.read("claimed_time"), snapshot_every=t.read("snapshot_every", derived=duration / 20),
-                 kinetic=t.read("kinetic"))
+                 kinetic=t.read("kinetic"), reading=t.read("reading"), side_by_side=t.read("side_by_side"))
 
 
 def _read_scene(t: Section, origin: Path | None) -> Path:
@@ -759,7 +768,8 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
                     controlled_point=controlled, target=target, q0=q0, v0=v0,
                     controller=controller, physics=physics, notes=head.notes, claim=head.claim,
                     attract=attract, snapshot_every=head.snapshot_every, holds=holds,
-                    other_targets=others, trace=trace, disturbances=disturbances)
+                    other_targets=others, trace=trace, disturbances=disturbances, reading=head.reading,
+                    side_by_side=head.side_by_side)
 
 
 def _check_start(potential, q0, outside_ok):

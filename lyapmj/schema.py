@@ -266,6 +266,11 @@ SECTIONS: dict[str, list[Key]] = {
         Key("title", Text(), "one line saying what it is"),
         Key("source", Text(), "where it comes from in the thesis"),
         Key("variant", Text(), "the variant this file is; `[variants.NAME]` tables define more", "thesis"),
+        Key("reading", Choice(("thesis", "beyond")), "`\"thesis\"` where this variant reads the thesis (its "
+            "published model and values, a table taken literally); `\"beyond\"` where it corrects or extends it "
+            "(the report marks its rows beyond the thesis)", "beyond"),
+        Key("side_by_side", Flag(), "the report sets this variant beside the file's own, pair by pair (the "
+                                    "whole-body variants)", False),
         Key("notes", Text(), "how every gap of the thesis was filled, for the report", ""),
         Key("claim", Text(), "what the thesis claims of it, in its own words (shown by the report)", ""),
         Key("duration", POSITIVE, "time to run, in the thesis's units of time"),
@@ -439,6 +444,10 @@ SECTIONS: dict[str, list[Key]] = {
                                    "measured this many physics steps ago (the first measurement until then)", 0),
         Key("act_delay", Whole(0), "the actuators get u as computed this many physics steps ago (u = 0 until "
                                    "then)", 0),
+        Key("outside_domain", Choice(("stop", "brake", "hold")),
+            "what the robot does once its controller's formula is not defined (the state left D(V), or u is "
+            "not a number): `\"stop\"` the run there, `\"brake\"` (u = -alpha v) or `\"hold\"` (u = 0) to "
+            "the end of the run, its claims judged over the whole run (docs/metrics.md)", "stop"),
     ],
     "physics.v.VELOCITY": [
         Key("joint", Text(), "v = scale times this joint's rate; its actuator, named alike, takes u / scale",
@@ -450,7 +459,7 @@ SECTIONS: dict[str, list[Key]] = {
         Key("vary", Texts("`PATH=LO:HI:N`"), "grid axes, as `lyapmj sweep --vary`", []),
         Key("sample", Texts("`PATH=LO:HI`"), "sampled axes, as `--sample`", []),
         Key("samples", Whole(), "how many samples", None),
-        Key("seed", Whole(), "the sampling seed", None),
+        Key("seed", Whole(0), "the sampling seed", None),
         Key("engine", Text(), "as `--engine`", None),
         Key("duration", Number(), "as `--duration`", None),
         Key("set", Free("table of PATH = VALUE", dict), "values set over the file in every run, as `--set`",

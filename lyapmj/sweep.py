@@ -55,28 +55,34 @@ class Axis:
         return int(round(x)) if self.whole else float(x)
 
 
-def parse_axis(text: str, option: str) -> Axis:
-    """``PATH=LO:HI:N`` (``--vary``) or ``PATH=LO:HI`` (``--sample``)."""
+def parse_axis(text: str, option: str, shown: str | None = None, ordered: bool = True) -> Axis:
+    """``PATH=LO:HI:N`` (``--vary``) or ``PATH=LO:HI`` (``--sample``); errors
+    name ``shown`` (default: ``option``). ``ordered``: LO <= HI (a
+    falsification's range may run towards negative values: not)."""
     from .scenario import parse_value
     from .schema import number
+    shown = shown or option
     path, eq, rng = text.partition("=")
     m = _RANGE.match(rng) if eq else None
     grid = option == "--vary"
     if not path.strip() or not m or (m.group(3) is None) == grid:
-        raise ArgumentError(option, f"expected PATH=LO:HI{':N' if grid else ''}, got {text!r}")
+        raise ArgumentError(shown, f"expected PATH=LO:HI{':N' if grid else ''}, got {text!r}")
     path = path.strip()
-    lo = number(parse_value(m.group(1)), f"{option} {path} LO")
-    hi = number(parse_value(m.group(2)), f"{option} {path} HI")
-    if lo > hi:
-        raise ArgumentError(f"{option} {path}", f"LO {lo:g} > HI {hi:g}")
+    lo = number(parse_value(m.group(1)), f"{shown} {path} LO")
+    hi = number(parse_value(m.group(2)), f"{shown} {path} HI")
+    if ordered and lo > hi:
+        raise ArgumentError(f"{shown} {path}", f"LO {lo:g} > HI {hi:g}")
     n = None
     if grid:
         try:
             n = int(m.group(3))
         except ValueError:
-            raise ArgumentError(f"{option} {path}", f"N must be a whole number, got {m.group(3)!r}") from None
+            raise ArgumentError(f"{shown} {path}", f"N must be a whole number, got {m.group(3)!r}") from None
         if n < 1:
-            raise ArgumentError(f"{option} {path}", f"N must be >= 1, got {n}")
+            raise ArgumentError(f"{shown} {path}", f"N must be >= 1, got {n}")
+        if n == 1 and lo != hi:
+            raise ArgumentError(f"{shown} {path}", f"N = 1 runs one value: give it as LO = HI "
+                                                   f"({path}={lo:g}:{lo:g}:1), or N >= 2 to reach HI {hi:g}")
     return Axis(path, lo, hi, n)
 
 
@@ -107,6 +113,8 @@ class Spec:
             raise ArgumentError("--vary", "give at least one --vary or --sample axis")
         if self.sample and self.samples < 1:
             raise ArgumentError("--samples", f"a --sample axis needs --samples N >= 1, got {self.samples}")
+        if not (isinstance(self.seed, int) and self.seed >= 0):
+            raise ArgumentError("--seed", f"must be a whole number >= 0, got {self.seed!r}")
         if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
             raise ArgumentError("--duration", f"must be finite and > 0, got {self.duration}")
         paths = [a.path for a in (*self.vary, *self.sample)]
@@ -210,7 +218,9 @@ def manifest(spec: Spec, chunk_size: int) -> dict:
 
 
 # ------------------------------------------------------------------ rows ----
-VERDICT_COLUMNS = VERDICTS          # every verdict of lyapmj.metrics, one column each
+VERDICT_COLUMNS = VERDICTS          # every verdict of lyapmj.metrics, one column each (its ok)
+# per verdict: its outcome (holds, fails, not shown, does not apply; lyapmj.metrics.OUTCOMES)
+OUTCOME_COLUMNS = tuple(f"{k}_outcome" for k in VERDICTS)
 # per verdict: its margin (positive where it holds, negative where it fails; see lyapmj.metrics)
 MARGIN_COLUMNS = tuple(f"{k}_margin" for k in VERDICTS)
 # per verdict judged along the run: when a sample first violated it, and the share that did
@@ -226,6 +236,7 @@ def rows_of(run: int, changes: dict, metrics: dict, outside: bool) -> list[dict]
         pair, least = least_clearance(m)
         row = {"run": run, **changes, "engine": engine, "refused": None}
         row.update({k: m["verdicts"][k]["ok"] for k in VERDICT_COLUMNS})
+        row.update({f"{k}_outcome": m["verdicts"][k]["outcome"] for k in VERDICT_COLUMNS})
         row.update({f"{k}_margin": m["verdicts"][k]["margin"] for k in VERDICT_COLUMNS})
         for k in ALONG_THE_RUN:
             v = m["verdicts"][k]
@@ -343,10 +354,12 @@ def _table(rows, paths, whole=(), text=()):
     import pyarrow as pa
     cols = ["run", *paths, "engine", "refused", *VERDICT_COLUMNS, "final_error", "convergence_time",
             "min_clearance", "min_clearance_pair", "left_domain_term", "left_domain_time", "diverged",
-            "diverged_time", "outside_domain_at_start", "time_end", *VIOLATION_COLUMNS, *MARGIN_COLUMNS]
+            "diverged_time", "outside_domain_at_start", "time_end", *VIOLATION_COLUMNS, *MARGIN_COLUMNS,
+            *OUTCOME_COLUMNS]
     types = {"run": pa.int64(), "engine": pa.string(), "refused": pa.string(), "min_clearance_pair": pa.string(),
              "left_domain_term": pa.string(), "diverged": pa.bool_(), "outside_domain_at_start": pa.bool_(),
-             **{c: pa.bool_() for c in VERDICT_COLUMNS}, **{p: pa.int64() for p in whole}, **{p: pa.string() for p in text}}
+             **{c: pa.bool_() for c in VERDICT_COLUMNS}, **{c: pa.string() for c in OUTCOME_COLUMNS},
+             **{p: pa.int64() for p in whole}, **{p: pa.string() for p in text}}
     return pa.table({c: pa.array([json.dumps(r.get(c)) if c in text else r.get(c) for r in rows],
                                  type=types.get(c, pa.float64())) for c in cols})
 
@@ -511,6 +524,13 @@ def outcome(row: dict) -> str:
     return "not reached"
 
 
+def all_refused(table_path) -> str | None:
+    """Where no run of the table could be built, the first run's reason; else None."""
+    import pyarrow.parquet as pq
+    refused = pq.read_table(table_path, columns=["refused"]).column("refused").to_pylist()
+    return refused[0] if refused and all(refused) else None
+
+
 def summary(table_path) -> str:
     """One line per engine: how many runs ended in each outcome class."""
     import pyarrow.parquet as pq
@@ -523,5 +543,5 @@ def summary(table_path) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["Axis", "Spec", "parse_axis", "run", "run_point", "summary", "outcome", "OUTCOMES", "VERDICT_COLUMNS",
-           "MARGIN_COLUMNS", "VIOLATION_COLUMNS"]
+__all__ = ["Axis", "Spec", "all_refused", "parse_axis", "run", "run_point", "summary", "outcome", "OUTCOMES", "VERDICT_COLUMNS",
+           "OUTCOME_COLUMNS", "MARGIN_COLUMNS", "VIOLATION_COLUMNS"]

@@ -53,20 +53,34 @@ def shares(rows, path, values=None):
 
 
 def failure_rates(rows) -> list[dict]:
-    """Per verdict that applies to some run: of the runs it was decided in,
-    how many failed it, the rate with its 95 % Wilson interval, and (for a
-    verdict judged along the run) the mean share of samples in violation."""
+    """Per verdict that applies to some run: of the runs it was decided in
+    (held or failed), how many failed it, the rate with its 95 % Wilson
+    interval, and (for a verdict judged along the run) the mean share of
+    samples in violation; beside them, in a column of their own, the runs
+    where it was not shown (the run ended before it could be judged, or the
+    reference left it undecided): never counted as a pass, nor in the rate."""
     out = []
     for k in VERDICTS:
-        decided = [r for r in rows if r.get(k) is not None]
-        if not decided:
+        got = [_outcome_of(r, k) for r in rows]
+        decided = [r for r, o in zip(rows, got) if o in ("holds", "fails")]
+        unshown = sum(o == "not shown" for o in got)
+        if not decided and not unshown:
             continue
-        failed = sum(not r[k] for r in decided)
-        lo, hi = wilson(failed, len(decided))
+        failed = sum(o == "fails" for o in got)
+        lo, hi = wilson(failed, len(decided)) if decided else (None, None)
         frac = [r[f"{k}_violation_fraction"] for r in decided if r.get(f"{k}_violation_fraction") is not None]
-        out.append({"verdict": k, "runs": len(decided), "failed": failed, "rate": failed / len(decided),
-                    "low": lo, "high": hi, "violation_fraction_mean": float(np.mean(frac)) if frac else None})
+        out.append({"verdict": k, "runs": len(decided), "failed": failed,
+                    "rate": failed / len(decided) if decided else None, "low": lo, "high": hi,
+                    "not_shown": unshown, "violation_fraction_mean": float(np.mean(frac)) if frac else None})
     return out
+
+
+def _outcome_of(row, k) -> str | None:
+    """A row's outcome of verdict k; a table written before outcomes had
+    only ``ok`` (True, False, None: a None there is not a pass either)."""
+    if f"{k}_outcome" in row:
+        return row[f"{k}_outcome"]
+    return None if row.get(k) is None else "holds" if row[k] else "fails"
 
 
 def _published(manifest):
@@ -210,12 +224,15 @@ def _outcomes(rows, engines) -> list:
 def _failures(rows, engines) -> list:
     """The report's failure rate of every claim, per engine."""
     doc = [("h", 2, "Failure rate per claim", None),
-           ("p", "Of the runs in which a verdict was decided, those that failed it, with the 95 % Wilson "
-                 "interval; for a claim judged along the run, the mean share of samples in violation.")]
+           ("p", "Of the runs in which a verdict was decided (held or failed), those that failed it, with the "
+                 "95 % Wilson interval; for a claim judged along the run, the mean share of samples in violation. "
+                 "Not shown: the runs that ended before the claim could be judged (or whose reference left it "
+                 "undecided), counted apart, neither passes nor failures.")]
     for e in engines:
-        doc.append(("table", [f"verdict ({e})", "decided", "failed", "rate", "95 % interval", "samples in violation"],
-                    [[f["verdict"], str(f["runs"]), str(f["failed"]), f"{f['rate']:.3g}",
-                      f"{f['low']:.3g} to {f['high']:.3g}",
+        doc.append(("table", [f"verdict ({e})", "decided", "failed", "rate", "95 % interval", "not shown",
+                              "samples in violation"],
+                    [[f["verdict"], str(f["runs"]), str(f["failed"]), "—" if f["rate"] is None else f"{f['rate']:.3g}",
+                      "—" if f["low"] is None else f"{f['low']:.3g} to {f['high']:.3g}", str(f["not_shown"]),
                       "—" if f["violation_fraction_mean"] is None else f"{100 * f['violation_fraction_mean']:.3g} %"]
                      for f in failure_rates([r for r in rows if r["engine"] == e])]))
     return doc

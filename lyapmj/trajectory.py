@@ -50,6 +50,10 @@ class Trajectory:
     clearance: np.ndarray | None = None    # (N, pairs) MuJoCo's signed distances, once judged
     violations: dict | None = None         # verdict -> (N,) bool, True where a sample violates it, once judged
     disturbed: dict | None = None          # {"seeds", "last_end"} of a disturbed run (lyapmj.disturbance)
+    # {"kind", "time", "why", "left"} where a physics run's fallback (physics.outside_domain: brake,
+    # hold) took over from the controller and carried the run on
+    fallback: dict | None = None
+    error: str | None = None               # the traceback of a law in Python that raised, for the user
 
     def __post_init__(self):
         n = len(self.t)

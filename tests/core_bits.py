@@ -12,6 +12,7 @@ numbers (not of how they are computed) regenerates the file."""
 
 from __future__ import annotations
 
+import copy
 import sys
 
 import numpy as np
@@ -58,7 +59,21 @@ def outputs(s) -> dict:
         rhs.append(dz)
         jacs.append(J)
     out["rhs"], out["rhs_jacobian"] = np.array(rhs), np.array(jacs)
-    for engine, run in (("kinematic", kinematic.integrate(c, s.q0, s.v0, DURATION)),
+    out.update(runs(s))
+    return out
+
+
+RUNS = tuple(f"{e}.{k}" for e in ("kinematic", "physics") for k in ("t", "q", "v", "V"))
+
+
+def runs(s, q0=None) -> dict:
+    """A short kinematic reference and a short physics run from q0 (default:
+    the scenario's), every tenth sample and the last, by name (``RUNS``)."""
+    if q0 is not None:
+        s = copy.copy(s)
+        s.q0 = q0
+    out = {}
+    for engine, run in (("kinematic", kinematic.integrate(s.controller, s.q0, s.v0, DURATION)),
                         ("physics", physics.simulate(s, DURATION))):
         every = np.r_[0:len(run.t):10, len(run.t) - 1]      # a run's bits, every tenth sample and its last
         for k in ("t", "q", "v", "V"):

@@ -54,15 +54,17 @@ CASES = [
 ]
 
 
+def _shipped(text):
+    """A file's text with its model named inside lyapmj's own models: it runs from any folder."""
+    return text.replace('scene = "../../mjcf/', 'scene = "lyapmj:')
+
+
 @pytest.mark.parametrize("what, text, says", CASES, ids=[c[0] for c in CASES])
 def test_each_mistake_is_one_line_naming_the_field(tmp_path, what, text, says):
-    f = DATA / f".bad-{what.replace(' ', '-')}.toml"       # beside the model paths it names
+    f = tmp_path / f".bad-{what.replace(' ', '-')}.toml"
     out = tmp_path / "out"
-    try:
-        f.write_text(text)
-        r = lyapmj("run", str(f), "--out", str(out))
-    finally:
-        f.unlink(missing_ok=True)
+    f.write_text(_shipped(text))
+    r = lyapmj("run", str(f), "--out", str(out))
     assert r.returncode == 2 and r.stdout == ""
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("lyapmj: error: "), r.stderr
@@ -154,14 +156,11 @@ def test_a_run_that_blows_up_ends_in_a_verdict_with_complete_metrics(tmp_path):
     complete (every key of a healthy run) and valid JSON."""
     import json
     bad = edited("theta1_dot = 5, theta2_dot = 5, theta3_dot = 5", "theta1_dot = 3000, theta2_dot = 3000, theta3_dot = 3000")
-    f = DATA / ".blows-up.toml"
-    try:
-        f.write_text(bad)
-        r = lyapmj("run", str(f), "--engine", "physics", "--duration", "1", "--no-figures", "--out", str(tmp_path / "bad"))
-        good = lyapmj("run", str(DATA / "positive-control.toml"), "--engine", "physics", "--duration", "0.05",
-                      "--no-figures", "--out", str(tmp_path / "good"))
-    finally:
-        f.unlink(missing_ok=True)
+    f = tmp_path / ".blows-up.toml"
+    f.write_text(_shipped(bad))
+    r = lyapmj("run", str(f), "--engine", "physics", "--duration", "1", "--no-figures", "--out", str(tmp_path / "bad"))
+    good = lyapmj("run", str(DATA / "positive-control.toml"), "--engine", "physics", "--duration", "0.05",
+                  "--no-figures", "--out", str(tmp_path / "good"))
     assert r.returncode == 0 and good.returncode == 0, r.stderr
     m = json.loads((tmp_path / "bad" / "physics" / "metrics.json").read_text())
     ok = json.loads((tmp_path / "good" / "physics" / "metrics.json").read_text())
@@ -396,5 +395,5 @@ def test_a_write_the_disk_refuses_is_one_line_and_leaves_no_file(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1, r.stderr
     assert lines[0].startswith(f"lyapmj: error: --out: cannot write {out}") and "File too large" in lines[0]
-    assert [p.name for p in out.iterdir()] == [".lyapmj.lock"]
-    assert [p.name for p in tmp_path.iterdir()] == ["out"]          # no staging folder left beside it
+    assert not out.exists()                        # the folder it made, left empty, is removed with its lock
+    assert list(tmp_path.iterdir()) == []          # and no staging folder is left beside it

@@ -4,8 +4,9 @@ console stays quiet, and the claims matrix is the first screen at 1280x800,
 its marks what report.json says.
 
 Chromium is Debian's ``chromium`` package (.ci/run installs it where it is
-missing); without it these tests are skipped, unless LYAPMJ_REQUIRE_BROWSER is
-set (as CI sets it), where a missing browser fails them."""
+missing); without it, or without Playwright, these tests are skipped, unless
+LYAPMJ_REQUIRE_BROWSER is set (as CI sets it), where a missing browser or
+Playwright fails them."""
 
 import json
 import os
@@ -22,7 +23,12 @@ CHROMIUM = os.environ.get("LYAPMJ_CHROMIUM") or next(
     (p for p in map(shutil.which, ("chromium", "chromium-browser", "google-chrome")) if p), None)
 if CHROMIUM is None and not os.environ.get("LYAPMJ_REQUIRE_BROWSER"):
     pytest.skip("no Chromium (apt-get install chromium, or set LYAPMJ_CHROMIUM)", allow_module_level=True)
-sync_playwright = pytest.importorskip("playwright.sync_api").sync_playwright
+try:
+    from playwright.sync_api import sync_playwright
+except ImportError:
+    if os.environ.get("LYAPMJ_REQUIRE_BROWSER"):
+        raise                     # CI asks for the browser test: a missing Playwright fails it, never skips it
+    pytest.skip("no Playwright (pip install \".[test]\")", allow_module_level=True)
 
 # Headless, no sandbox (CI runs as root), nothing fetched from the network.
 FLAGS = ["--disable-gpu", "--no-first-run", "--disable-background-networking", "--disable-component-update",

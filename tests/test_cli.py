@@ -104,8 +104,8 @@ def test_validate_writes_the_report(tmp_path):
         marks = dict((w[:-1], w[-1]) for w in line.split()[3:])
         for k, short in report_mod.SHORT.items():
             v = m["verdicts"][k]
-            want = ("+" if v["ok"] else "-") if v["ok"] is not None else "?" if v["detail"].startswith(
-                "undecided") else None
+            want = {"holds": "+", "fails": "-", "does not apply": None}.get(v["outcome"]) if \
+                v["outcome"] != "not shown" else "?" if v["detail"].startswith("undecided") else "~"
             assert marks.get(short) == want, (line, k)
 
 
@@ -124,6 +124,12 @@ def test_validate_json_prints_the_reports_rows(tmp_path):
     (["run", "missing.toml"], "not found"),
     (["frobnicate"], "invalid choice"),
     (["run", "arm-wall", "--variant", "wheeled"], "variant: 'wheeled'"),
+    # a delay longer than the run (once: numpy asked for 44.7 GiB of delay line)
+    (["run", "arm-wall", "--engine", "physics", "--duration", "1", "--set", "physics.obs_delay=1000000000"],
+     "physics.obs_delay: 1000000000 steps is longer than the run: 1000 steps of 0.001 s in its duration 1"),
+    (["run", "arm-wall", "--duration", "0.5", "--set", "physics.act_delay=501"],
+     "physics.act_delay: 501 steps is longer than the run: 500 steps"),
+    (["run", "arm-wall", "--set", "physics.outside_domain=coast"], "physics.outside_domain: must be one of"),
 ])
 def test_errors_are_one_line_and_write_nothing(tmp_path, args, says):
     out = tmp_path / "out"
@@ -290,3 +296,21 @@ def test_validate_is_a_library_call_the_command_line_makes(tmp_path):
                "--out", str(tmp_path / "cli"))
     assert r.returncode == 0, r.stderr
     assert [m["verdicts"] for m in json.loads(r.stdout)] == [m["verdicts"] for m in experiment.jsonable(got)]
+
+
+def test_a_free_arm_with_no_obstacle_runs_with_the_path_search(tmp_path):
+    """avoid = [] is a legitimate scenario (a free arm reaching a target):
+    the default run, target search included, judges it; with no margin, D(V)
+    is everything and V = F decreases to its target."""
+    text = (Path(__file__).parent / "data" / "positive-control.toml").read_text()
+    start, end = text.index("avoid = ["), text.index("]\n", text.index("avoid = [")) + 2
+    free = text[:start] + "avoid = []\n" + text[end:]
+    free = free.replace('scene = "../../mjcf/arm3/scene_rectangle.xml"', 'scene = "lyapmj:arm3/scene_rectangle.xml"')
+    f = tmp_path / "free.toml"
+    f.write_text(free.replace("duration = 20.0", "duration = 0.5"))      # too short to arrive: the search runs
+    r = lyapmj("run", str(f), "--no-figures", "--out", str(tmp_path / "out"))
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "out" / "kinematic" / "metrics.json").read_text())
+    assert m["min_margin"] == {} and m["verdicts"]["completed"]["outcome"] == "holds"
+    assert m["verdicts"]["V_non_increasing"]["outcome"] == "holds"
+    assert not m["target_reached"] and m["feasibility"]["path"]["found"]

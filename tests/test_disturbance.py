@@ -132,7 +132,7 @@ def test_a_push_at_a_point_is_mujocos_force_at_that_point():
     scene, sig = _signals(s, T)
     m, d = scene.model, scene.data_at(s.q0 + 0.3, s.v0)
     run = loop.Run(1, m.opt.timestep, 1, 0.0, np.zeros((0, 6)), 0, 0, sig.obs, sig.act, sig.qfrc, sig.push,
-                   sig.bodies, sig.points, sig.at_com)
+                   sig.bodies, sig.points, sig.at_com, loop.STOP, np.zeros(3))
     loop._pushed_one(5, run, loop.mj_of(d))
     b = int(sig.bodies[0])
     mine, theirs = np.zeros(m.nv), np.zeros(m.nv)

@@ -112,3 +112,26 @@ def test_what_only_the_closed_loop_applies_is_refused_by_an_environment_naming_t
     s = scenario.load("arm-wall", changes=changes)
     with pytest.raises(lyapmj.errors.ScenarioError, match=f"^{field}: not applied in an environment"):
         lyapmj.env.load(s)
+
+
+@pytest.mark.parametrize("action, says", [
+    (np.zeros(2), r"expected shape \(3,\), got \(2,\)"),
+    (np.zeros((1, 3)), r"expected shape \(3,\), got \(1, 3\)"),
+    (np.array(["a", "b", "c"]), r"expected 3 real numbers, shape \(3,\), got dtype <U1"),
+    (np.array([0.0, np.nan, 0.0]), r"expected finite numbers, shape \(3,\)"),
+    (np.array([0.0, np.inf, 0.0]), r"expected finite numbers, shape \(3,\)")])
+def test_an_action_of_the_wrong_shape_type_or_not_finite_is_refused_naming_the_shape(action, says):
+    """The compiled loop reads nv numbers from the action: a shorter one
+    would be read past its end. Refused before the step, in both environments."""
+    import gymnasium
+    env = lyapmj.env.load("arm-wall", duration=0.01)
+    env.reset()
+    before = env.physics.data.qpos.copy()
+    with pytest.raises(ValueError, match=says):
+        env.step(action)
+    np.testing.assert_array_equal(env.physics.data.qpos, before)      # nothing stepped
+    g = gymnasium.make("lyapmj/arm-wall")
+    g.reset()
+    with pytest.raises(ValueError, match=says):
+        g.step(action)
+    g.step(np.zeros(3, np.int64))                                        # whole numbers are numbers

@@ -15,14 +15,18 @@ from lyapmj import falsify
 KICK = 'disturbance=[{on = "action", shape = "impulse", coords = ["v"], amplitude = 0, start = 1.0, duration = 0.1}]'
 
 
-def _search(threshold, lo=0.0, hi=1.0, budget=12, path="gains.alpha.theta1_dot"):
-    """A search whose claim holds exactly below ``threshold`` (no run)."""
+def _search(threshold, lo=0.0, hi=1.0, budget=12, path="gains.alpha.theta1_dot", outcome=None):
+    """A search whose claim holds exactly below ``threshold`` and fails from
+    it (no run); ``outcome``, where given, decides instead (x -> outcome)."""
     s = falsify.Search("arm-wall", None, "contact_free", falsify.parse_axis(f"{path}={lo}:{hi}"), budget=budget)
 
     def judge(search, spec, x, history):
-        holds = bool(x < threshold) if lo <= hi else bool(x > threshold)
-        history.append({"run": len(history), "value": x, "holds": holds})
-        return holds
+        below = bool(x < threshold) if lo <= hi else bool(x > threshold)
+        o = outcome(x) if outcome else "holds" if below else "fails"
+        history.append({"run": len(history), "value": x, "outcome": o, "holds": {"holds": True, "fails": False}.get(o),
+                        "change": abs(x - lo), "left_domain_term": "W5" if o == "not shown" else None,
+                        "left_domain_time": 0.5})
+        return o
     return s, judge
 
 
@@ -31,14 +35,14 @@ def test_the_search_brackets_the_boundary_within_its_budget(monkeypatch, thresho
     s, judge = _search(threshold)
     monkeypatch.setattr(falsify, "_judge", judge)
     res = falsify.run(s)
-    assert res["found"] and res["runs"] <= s.budget
+    assert res["found"] and res["runs"] == s.budget
     assert res["holds_up_to"] < threshold <= res["fails_at"]
     # LO, HI, a scan of (budget - 2) // 3 points, then halving: the bracket shrinks as bisection does
     scan = (s.budget - 2) // 3
     assert res["fails_at"] - res["holds_up_to"] <= (1 / (scan + 1)) / 2 ** (s.budget - 2 - scan) * (1 + 1e-9)
 
 
-def test_the_search_goes_towards_negative_values_and_says_where_none_is_found(monkeypatch):
+def test_the_search_goes_towards_negative_values_and_spends_its_budget_where_none_is_found(monkeypatch):
     s, judge = _search(-0.6, lo=0.0, hi=-1.0)
     monkeypatch.setattr(falsify, "_judge", judge)
     res = falsify.run(s)
@@ -46,7 +50,53 @@ def test_the_search_goes_towards_negative_values_and_says_where_none_is_found(mo
     s, judge = _search(2.0)
     monkeypatch.setattr(falsify, "_judge", judge)
     res = falsify.run(s)
-    assert not res["found"] and res["runs"] == 2 and "up to 1, the largest value tried" in falsify.sentence(res)
+    assert not res["found"] and res["runs"] == s.budget and res["holds_up_to"] == 1.0
+    assert "up to 1, the largest value tried" in falsify.sentence(res)
+
+
+def test_a_failure_narrower_than_the_scans_step_is_found_in_the_rest_of_the_budget(monkeypatch):
+    """The claim fails only on [0.55, 0.6], between two of the scan's values
+    (k / 13), and holds at HI: the budget goes on halving the gaps nearest LO
+    first, and finds it."""
+    s, judge = _search(0.0, budget=40, outcome=lambda x: "fails" if 0.55 <= x <= 0.6 else "holds")
+    monkeypatch.setattr(falsify, "_judge", judge)
+    res = falsify.run(s)
+    assert res["found"] and 0.55 <= res["fails_at"] <= 0.6 and res["holds_up_to"] < 0.55
+
+
+def test_runs_that_end_early_are_a_finding_of_their_own_never_a_pass(monkeypatch):
+    """Not shown from 0.3 on (the run ends early), failing from 0.7: the
+    counterexample is the real break; the runs not shown are reported from
+    the least change tried at which they begin, and hold nothing up."""
+    s, judge = _search(0.0, budget=30, outcome=lambda x: "holds" if x < 0.3 else "not shown" if x < 0.7 else "fails")
+    monkeypatch.setattr(falsify, "_judge", judge)
+    res = falsify.run(s)
+    assert res["found"] and 0.7 <= res["fails_at"] < 0.71 and res["holds_up_to"] < 0.3
+    ns = res["not_shown_from"]
+    assert 0.3 <= ns["at"] < 0.31 and ns["runs"] == res["outcomes"]["not shown"] > 0
+    assert "leaving D(V) (W5), before contact_free can be judged" in falsify.sentence(res)
+    # never failing: no counterexample, and the finding says from where the runs end early
+    s, judge = _search(0.0, budget=20, outcome=lambda x: "holds" if x < 0.25 else "not shown")
+    monkeypatch.setattr(falsify, "_judge", judge)
+    res = falsify.run(s)
+    assert not res["found"] and res["runs"] == 20 and res["holds_up_to"] < 0.25 <= res["not_shown_from"]["at"]
+    assert falsify.sentence(res).startswith("no failure of contact_free found in 20 runs; it holds up to")
+
+
+@pytest.mark.parametrize("at_lo, says", [("not shown", "before contact_free can be judged"),
+                                         ("does not apply", "contact_free does not apply to arm-wall at LO"),
+                                         ("refused", "no run can be built")])
+def test_a_lo_that_shows_nothing_is_refused(monkeypatch, at_lo, says):
+    from lyapmj.errors import ArgumentError
+    s, judge = _search(0.0, outcome=lambda x: at_lo)
+
+    def refused(search, spec, x, history):
+        o = judge(search, spec, x, history)
+        history[-1]["refused"] = "physics.obs_delay: test" if o == "refused" else None
+        return o
+    monkeypatch.setattr(falsify, "_judge", refused)
+    with pytest.raises(ArgumentError, match=says):
+        falsify.run(s)
 
 
 def test_a_claim_that_fails_at_lo_is_its_own_counterexample(monkeypatch):
@@ -54,6 +104,25 @@ def test_a_claim_that_fails_at_lo_is_its_own_counterexample(monkeypatch):
     monkeypatch.setattr(falsify, "_judge", judge)
     res = falsify.run(s)
     assert res["found"] and res["holds_up_to"] is None and res["fails_at"] == 0.0 and res["runs"] == 1
+
+
+def test_the_issues_delay_search_spends_its_budget_and_reports_the_runs_that_end_early(tmp_path):
+    """From one step of observation delay on, arm-wall leaves D(V) at t = 0.57:
+    contact_free is not shown there, so nothing survives and nothing is a
+    counterexample; braking past the exit (physics.outside_domain), the arm
+    is judged over the whole run and a delay breaks the claim."""
+    args = ["falsify", "arm-wall", "--claim", "contact_free", "--vary", "physics.obs_delay=0:300", "--budget", "40",
+            "--duration", "5"]
+    r = lyapmj(*args, "--out", str(tmp_path / "stop"))
+    assert r.returncode == 0, r.stderr
+    res = json.loads((tmp_path / "stop" / "falsify.json").read_text())
+    assert not res["found"] and res["runs"] == 40 and res["not_shown_from"]["at"] == 1.0
+    assert "from physics.obs_delay = 1 the run ends at t = 0.572, leaving D(V) (W5)" in r.stdout
+    assert not (tmp_path / "stop" / "counterexample.toml").exists()
+    r = lyapmj(*args, "--set", "physics.outside_domain=brake", "--out", str(tmp_path / "brake"))
+    assert r.returncode == 0, r.stderr
+    res = json.loads((tmp_path / "brake" / "falsify.json").read_text())
+    assert res["found"] and res["fails_at"] == res["holds_up_to"] + 1 and (tmp_path / "brake" / "counterexample.toml").exists()
 
 
 def test_a_falsification_finds_a_kick_that_breaks_reaching_and_its_file_replays_it(tmp_path):
@@ -80,8 +149,9 @@ def test_a_whole_axis_is_searched_in_whole_steps(monkeypatch):
 
     def judge(search, spec, x, history):
         assert x == int(x)
-        history.append({"run": len(history), "value": x, "holds": x < 13})
-        return x < 13
+        o = "holds" if x < 13 else "fails"
+        history.append({"run": len(history), "value": x, "outcome": o, "holds": x < 13})
+        return o
     monkeypatch.setattr(falsify, "_judge", judge)
     res = falsify.run(s)
     assert (res["holds_up_to"], res["fails_at"]) == (12, 13)
@@ -101,6 +171,9 @@ def test_a_whole_axis_is_searched_in_whole_steps(monkeypatch):
      "initial.q.theta9"),
     (["--claim", "contact_free", "--vary", "gains.alpha.theta1_dot=1:100", "--budget", "2"], "--budget: at least 3"),
     (["--claim", "contact_free", "--vary", "gains.alpha.theta1_dot=1"], "expected PATH=LO:HI"),
+    (["--claim", "contact_free", "--vary", "gains.alpha.theta1_dot=nan:1"], "--vary gains.alpha.theta1_dot LO: must be finite"),
+    (["--claim", "contact_free", "--vary", "gains.alpha.theta1_dot=1:100", "--vary", "initial.q.theta1=0:1",
+      "--seed", "-3"], "--seed: must be >= 0"),
 ])
 def test_a_bad_falsification_is_one_line_and_writes_nothing(tmp_path, args, says):
     r = lyapmj("falsify", "arm-wall", *args, "--out", str(tmp_path / "f"))
@@ -134,7 +207,8 @@ def _line(a, b, budget=40, seed=0, norm="2"):
     def row(search, spec, point):
         z = [(p - ax.lo) / (ax.hi - ax.lo) for ax, p in zip(search.axes, point)]
         m = 1 - z[0] / a - z[1] / b
-        return {"contact_free": bool(m >= 0), "contact_free_margin": float(m)}
+        return {"contact_free": bool(m >= 0), "contact_free_margin": float(m),
+                "contact_free_outcome": "holds" if m >= 0 else "fails"}
     return s, row
 
 
@@ -184,7 +258,7 @@ def test_a_two_axis_falsification_replays_and_is_the_same_in_processes(tmp_path)
     assert res["found"] and len(hist) == 14
     assert {"disturbance[0].amplitude", "physics.obs_delay", "change", "margin"} <= set(hist[0])
     # every failing run's margin is negative, every holding one's positive
-    assert all((h["margin"] >= 0) == h["holds"] for h in hist)
+    assert all((h["margin"] >= 0) == h["holds"] for h in hist if h["outcome"] in ("holds", "fails"))
     rerun = lyapmj("run", str(tmp_path / "j2" / "counterexample.toml"), "--engine", "physics", "--no-figures",
                    "--out", str(tmp_path / "replay"))
     assert rerun.returncode == 0, rerun.stderr
@@ -204,3 +278,58 @@ def test_a_generation_on_a_dask_cluster_gives_the_local_search(tmp_path):
         remote = falsify.run(falsify.Search(**{**real.__dict__, "rows": {}, "dask": cl.scheduler_address}))
     assert [h["change"] for h in remote["history"]] == [h["change"] for h in local["history"]]
     assert remote["fails_at"] == local["fails_at"] and remote["holds_up_to"] == local["holds_up_to"]
+
+
+BRAKED = ["arm-wall", "--claim", "contact_free", "--vary", "physics.obs_delay=0:300", "--budget", "30",
+          "--duration", "5", "--set", "physics.outside_domain=brake"]
+
+
+def test_a_folder_of_another_search_is_refused_and_a_rerun_leaves_nothing_of_the_last(tmp_path):
+    out = tmp_path / "f"
+    r = lyapmj("falsify", *BRAKED, "--out", str(out))
+    assert r.returncode == 0 and (out / "counterexample.toml").exists(), r.stderr
+    other = lyapmj("falsify", "arm-wall", "--claim", "reaches_target", "--vary", "physics.obs_delay=0:300",
+                   "--duration", "5", "--out", str(out))
+    assert other.returncode == 2 and "holds a falsification of contact_free on arm-wall" in other.stderr
+    # the same search without the brake's breaking runs: found nothing, so no counterexample stays
+    same = lyapmj("falsify", *BRAKED[:-2], "--out", str(tmp_path / "g"))
+    assert same.returncode == 0 and not (tmp_path / "g" / "counterexample.toml").exists()
+    # a rerun of the first search in its own folder starts afresh: its parts are its own runs only
+    r = lyapmj("falsify", *BRAKED, "--out", str(out))
+    assert r.returncode == 0
+    res = json.loads((out / "falsify.json").read_text())
+    assert len(list((out / "parts").glob("run-*.json"))) == res["runs"]
+
+
+def test_a_falsification_killed_mid_way_keeps_its_runs_and_resumes_to_the_same_search(tmp_path):
+    """SIGKILL once some runs are kept: each is whole on disk; --resume
+    replays the search over them (none run again) to the search an
+    uninterrupted run makes."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    full = tmp_path / "full"
+    assert lyapmj("falsify", *BRAKED, "--out", str(full)).returncode == 0
+    cut = tmp_path / "cut"
+    # (one process: a pool's workers, forked with the folder's lock, would hold it a moment past the kill)
+    p = subprocess.Popen([sys.executable, "-P", "-m", "lyapmj.cli", "falsify", *BRAKED, "--jobs", "1", "--out", str(cut)],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and len(list((cut / "parts").glob("run-*.json"))) < 5 and p.poll() is None:
+        time.sleep(0.002)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    kept = list((cut / "parts").glob("run-*.json"))
+    assert len(kept) >= 5 and not (cut / "falsify.json").exists()
+    for f in kept:
+        json.loads(f.read_text())                       # whole
+    r = lyapmj("falsify", *BRAKED, "--resume", "--out", str(cut))
+    assert r.returncode == 0, r.stderr
+    a, b = (json.loads((d / "falsify.json").read_text()) for d in (full, cut))
+    assert a == b
+    assert pq.read_table(full / "history.parquet").equals(pq.read_table(cut / "history.parquet"))
+    # resuming another search in that folder is refused
+    r = lyapmj("falsify", *BRAKED[:-2], "--resume", "--out", str(cut))
+    assert r.returncode == 2 and "holds a falsification of contact_free" in r.stderr, r.stderr

@@ -87,9 +87,11 @@ def test_every_verdict_is_decided_once_in_one_shape():
     V = metrics.evaluate(sc, _traj(s, t, q))["verdicts"]
     assert tuple(V) == metrics.VERDICTS
     assert set(metrics.ALONG_THE_RUN) < set(metrics.VERDICTS) and tuple(metrics.DECIDE) == metrics.VERDICTS
-    assert tuple(metrics.MARGIN) == metrics.VERDICTS
+    assert tuple(metrics.MARGIN) == metrics.VERDICTS and tuple(metrics.READS_CUT) == metrics.VERDICTS
     for k, v in V.items():
-        assert set(v) == {"ok", "value", "detail", "margin", "first_violation", "violation_fraction"} and v["detail"], k
+        assert set(v) == {"ok", "outcome", "why", "shown_until", "value", "detail", "margin", "first_violation",
+                          "violation_fraction"} and v["detail"], k
+        assert v["outcome"] in metrics.OUTCOMES, k
         assert v["ok"] in (True, False, None)
     # the arm never moved: the tip is where it started, its distance to the target stands
     tip = s.robot.positions(s.q0[None])[0, s.robot.point_names.index(s.controlled_point)]

@@ -8,13 +8,11 @@ import re
 
 from lyapmj import report, scenario
 
-MARK = {True: "✅", False: "❌"}
-
 
 def _expected_mark(v):
-    if v["ok"] is not None:
-        return MARK[v["ok"]]
-    return "❔" if v["detail"].startswith("undecided") else "–"
+    if v["outcome"] == "not shown":
+        return "❔" if v["detail"].startswith("undecided") else "⏹️"
+    return {"holds": "✅", "fails": "❌", "does not apply": "–"}[v["outcome"]]
 
 
 def _cells(row):
@@ -33,9 +31,10 @@ def test_the_claims_matrix_comes_first_and_says_what_each_run_says(validated):
     pairs = [(n, v) for n in scenario.builtin_names() for v in scenario.variant_names(n)]
     assert [(r[0], r[1].split(" *(")[0]) for r in rows] == pairs
     for r, (n, v) in zip(rows, pairs):
-        # marked beyond the thesis exactly where the variant is not a reading of the thesis
-        assert r[1].endswith("*(beyond the thesis)*") == (v not in ("thesis", "thesis-x1x2")), r[1]
         ms = [m for m in runs if (m["scenario"], m["variant"]) == (n, v)]
+        # marked beyond the thesis exactly where its file says the variant is not a reading of the thesis
+        assert r[1].endswith("*(beyond the thesis)*") == (ms[0]["reading"] == "beyond"), r[1]
+        assert ms[0]["reading"] == ("thesis" if v in ("thesis", "thesis-x1x2") else "beyond"), (n, v)
         assert [m["engine"] for m in ms] == ["kinematic", "physics"]
         for (key, _, _), cell in zip(claims, r[2:], strict=True):
             marks, _, numbers = cell.partition("<br>")
@@ -74,23 +73,30 @@ def test_each_scenario_gives_the_thesis_claim_and_each_variant_in_a_sentence(val
 def _run(engine, **oks):
     """A run's verdicts as metrics.verdicts gives them: every claim not named
     does not apply; a name given None is undecided."""
-    verdicts = {k: {"ok": None, "value": None, "detail": "does not apply"} for k, _, _ in report.CLAIMS}
+    verdicts = {k: {"ok": None, "outcome": "does not apply", "value": None, "detail": "does not apply"}
+                for k, _, _ in report.CLAIMS}
     for k, ok in oks.items():
-        verdicts[k] = ({"ok": None, "value": 1.0, "detail": "undecided: the integrators disagree"} if ok is None
-                       else {"ok": ok, "value": 1.0, "detail": f"{k} {'held' if ok else 'broke'} in {engine}"})
+        verdicts[k] = ({"ok": None, "outcome": "not shown", "value": 1.0, "why": "the integrators disagree",
+                        "detail": "undecided: the integrators disagree"} if ok is None else
+                       {"ok": None, "outcome": "not shown", "value": 1.0, "why": f"the run ended at t = 0.5 in {engine}",
+                        "detail": "not shown: held until t = 0.5"} if ok == "not shown" else
+                       {"ok": ok, "outcome": "holds" if ok else "fails", "value": 1.0,
+                        "detail": f"{k} {'held' if ok else 'broke'} in {engine}"})
     return {"engine": engine, "verdicts": verdicts}
 
 
 def test_the_verdict_sentence_sorts_each_claim_by_the_engines_it_holds_in():
     ms = [_run("kinematic", completed=True, reaches_target=True, contact_free=False, V_non_increasing=True,
-               u_converged=None),
+               u_converged=None, holds_object="not shown", no_side_slip=False),
           _run("physics", completed=True, reaches_target=False, contact_free=False, V_non_increasing=True,
-               stays_upright=True)]
+               stays_upright=True, holds_object="not shown", no_side_slip="not shown")]
     assert report.verdict_sentence(ms) == (
         "Holds: stays in D(V), V decreases, stays upright; "
         "fails: avoids every obstacle (kinematic: contact_free broke in kinematic; "
-        "physics: contact_free broke in physics); "
+        "physics: contact_free broke in physics), no side slip (kinematic: no_side_slip broke in kinematic); "
         "holds only in the kinematic reference: reaches the target (physics: reaches_target broke in physics); "
+        "not shown: holds the object (its grips) (kinematic: the run ended at t = 0.5 in kinematic; "
+        "physics: the run ended at t = 0.5 in physics); "
         "undecided (the reference's integrators disagree): u -> 0.")
     assert report.verdict_sentence([_run("kinematic")]) == "No claim applies."
 

@@ -147,3 +147,46 @@ def test_the_reference_lists_every_declared_key_once_per_section():
     assert all(row.count(" | ") == 3 for row in text.splitlines() if row.startswith("| `")), \
         "a cell holds an unescaped |"
 
+
+
+def _bound(t):
+    """(an out-of-range value, the range's words) of a ranged type, None for others."""
+    if isinstance(t, schema.Number) and t.above is not None:
+        return t.above, f"must be > {t.above:g}"
+    if isinstance(t, schema.Number) and t.least is not None:
+        return t.least - 1, f"must be >= {t.least:g}"
+    if isinstance(t, schema.Whole) and t.least is not None:
+        return t.least - 1, f"must be a whole number >= {t.least}"
+    return None
+
+
+RANGED = [(s, k) for s, k in DECLARED
+          if _bound({x.name: x for x in SECTIONS[s]}[k].type) or
+          (isinstance({x.name: x for x in SECTIONS[s]}[k].type, PerName)
+           and _bound({x.name: x for x in SECTIONS[s]}[k].type.of))]
+
+
+@pytest.mark.parametrize("section, key", RANGED, ids=[f"{s or 'top'}.{k}" for s, k in RANGED])
+def test_a_key_with_a_range_refuses_a_value_out_of_it_naming_the_key_and_the_range(section, key):
+    label, data, path, _ = WHERE[(section, key)]
+    t = {k.name: k for k in SECTIONS[section]}[key].type
+    if isinstance(t, PerName):
+        bad, words = _bound(t.of)
+        node = data
+        for p in path + (key,):
+            node = node[p] if isinstance(node, (dict, list)) and (isinstance(p, int) or p in node) else {}
+        names = list(node) if isinstance(node, dict) and node else None
+        assert names, (label, key)
+        value, field = {**node, names[0]: bad}, _field(path + (key, names[0]))
+    else:
+        (value, words), field = _bound(t), _field(path + (key,))
+    with pytest.raises(ScenarioError) as e:
+        _read(_set(data, path + (key,), value))
+    assert e.value.field.startswith(field), (label, str(e.value))
+    assert words in e.value.detail, (label, str(e.value))
+
+
+def test_every_range_is_tried():
+    """A ranged key each kind: a positive gain, a whole count, a least bound."""
+    assert len(RANGED) >= 20 and {("physics", "obs_delay"), ("physics", "control_period"), ("gains", "alpha")} <= \
+        set(RANGED)

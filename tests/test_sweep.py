@@ -119,6 +119,9 @@ def test_a_start_outside_D_V_is_a_row_not_an_error(tmp_path):
      "physics.force_limit: a physics axis: not with --engine kinematic"),
     (["--vary", "gains.alpha.theta1_dot=1:2:100000", "--vary", "gains.alpha.theta2_dot=1:2:100000"],
      "--vary: 10,000,000,000 runs"),
+    (["--sample", "gains.alpha.theta1_dot=1:2", "--samples", "2", "--seed", "-1"], "--seed: must be >= 0, got '-1'"),
+    (["--vary", "gains.alpha.theta1_dot=1:2:1"], "--vary gains.alpha.theta1_dot: N = 1 runs one value: give it as "
+                                                 "LO = HI (gains.alpha.theta1_dot=1:1:1), or N >= 2 to reach HI 2"),
 ])
 def test_bad_sweeps_are_one_line_and_write_nothing(tmp_path, args, says):
     out = tmp_path / "out"
@@ -127,6 +130,19 @@ def test_bad_sweeps_are_one_line_and_write_nothing(tmp_path, args, says):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0] == f"lyapmj: error: {lines[0][len('lyapmj: error: '):]}" and says in lines[0]
     assert not out.exists()
+
+
+def test_a_sweep_whose_every_run_is_refused_says_so_with_status_2(tmp_path):
+    r = lyapmj("sweep", "arm-wall", "--vary", "controller.kind=0:1:2", "--duration", "0.05", "--no-figures",
+               "--out", str(tmp_path / "out"))
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("lyapmj: error: sweep: no run could be built"), r.stderr
+    assert "controller.kind" in lines[0]
+    # one axis value of N = 1 given as LO = HI runs it
+    r = lyapmj("sweep", "arm-wall", "--vary", "gains.alpha.theta1_dot=7:7:1", "--duration", "0.05", "--no-figures",
+               "--out", str(tmp_path / "one"))
+    assert r.returncode == 0 and "physics: 1 runs" in r.stdout, r.stderr
 
 
 def test_a_sweep_from_the_command_line_writes_its_files(tmp_path):

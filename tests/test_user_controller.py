@@ -3,6 +3,7 @@ same loop and reference as the built-in ones and is judged by the same
 verdicts; a controller that does not import, does not implement the
 protocol, or gives an unusable u is refused or judged, never a traceback."""
 
+import copy
 import json
 import textwrap
 
@@ -40,14 +41,70 @@ class Thesis(Controller):
 """
 
 
+NUMPY_THESIS = """
+class Thesis(Controller):
+    # the thesis's law in plain numpy, from V = |v|^2 / 2 + P, P = F (1 + sum_i beta_i / W_i):
+    # dV/dt = v . (u + A^T grad P), so u = -alpha v - A(q)^T grad P gives -sum alpha_j v_j^2, with
+    # grad P = grad F (1 + sum_i beta_i / W_i) - F sum_i beta_i grad W_i / W_i^2
+    def terms(self, q, v):
+        Q = np.asarray(q, float)[None]
+        F, gF = self.potential.attraction(Q)
+        W, dW = self.potential.margins(Q)
+        b, A = self.potential.beta, self.robot.A(Q)[0]
+        gP = gF[0] * (1 + np.sum(b / W[0])) - F[0] * (b / W[0] ** 2) @ dW[0]
+        return -self.alpha * np.asarray(v, float), -A.T @ gP
+
+    def u(self, t, q, v):
+        damping, push = self.terms(q, v)
+        return damping + push
+
+    def V(self, q, v):
+        Q = np.asarray(q, float)[None]
+        F, _ = self.potential.attraction(Q)
+        W, _ = self.potential.margins(Q)
+        return 0.5 * float(np.dot(v, v)) + float(F[0] * (1 + np.sum(self.potential.beta / W[0])))
+"""
+
+
+@pytest.mark.parametrize("name", ["arm-rectangle", "diffdrive-1"])
+def test_the_thesiss_law_written_in_numpy_is_the_compiled_law_to_rounding(tmp_path, name):
+    """The law as the docs state it, in numpy (NUMPY_THESIS), against the
+    compiled core: u at every state of a physics run agrees to 10^3 eps of
+    the sum of its terms' magnitudes (the two add the same terms in another
+    order); the runs agree within 10^3 times how far the compiled run moves
+    when its start moves by 4 eps (each of the 600 steps rounds once more),
+    and V along them is the thesis's V = |v|^2 / 2 + P."""
+    f = _module(tmp_path, NUMPY_THESIS)
+    compiled = scenario.load(name)
+    mine = scenario.load(name, changes={"controller.kind": f"{f}:Thesis"})
+    assert not mine.controller.compiled
+    a = physics.simulate(compiled, 0.6)
+    eps = np.finfo(float).eps
+    for q, v, u in zip(a.q[::20], a.v[::20], a.u[::20]):
+        damping, push = mine.controller.terms(q, v)
+        scale = np.abs(damping) + np.abs(push) + 1.0
+        assert np.all(np.abs(mine.controller.u(0.0, q, v) - u) <= 1e3 * eps * scale)
+        assert mine.controller.V(q, v) == pytest.approx(compiled.controller.V(q, v), rel=1e3 * eps)
+    b = physics.simulate(mine, 0.6)
+    nudged = copy.copy(compiled)
+    nudged.q0 = compiled.q0 + 4 * eps * np.maximum(np.abs(compiled.q0), 1)
+    c = physics.simulate(nudged, 0.6)
+    assert len(a.t) == len(b.t) == len(c.t)
+    for key in ("q", "v"):
+        tol = 1e3 * np.max(np.abs(getattr(c, key) - getattr(a, key))) + 1e3 * eps
+        assert np.max(np.abs(getattr(b, key) - getattr(a, key))) <= tol, key
+
+
 @pytest.mark.parametrize("name, changes", [
     ("arm-rectangle", {}),
     ("diffdrive-1", {"physics.obs_delay": 3, "physics.act_delay": 2, "physics.obs_noise": 1e-3,
                      "physics.control_period": 2}),
 ])
 def test_a_law_in_python_is_the_compiled_loop_state_for_state(tmp_path, name, changes):
-    """The thesis's law as a user's class: physics through the Python path is
-    the compiled loop bit for bit, under delays, noise and a held u too."""
+    """The loop's path for a law in Python (``_run_until_u``) is the compiled
+    loop's (``_run``) bit for bit where u is the same function (the compiled
+    law called from Python): the plumbing, under delays, noise and a held u
+    too. The law itself written independently: the test above."""
     f = _module(tmp_path, THESIS_IN_PYTHON)
     compiled = scenario.load(name, changes=changes)
     mine = scenario.load(name, changes={**changes, "controller.kind": f"{f}:Thesis"})
@@ -94,17 +151,46 @@ def test_the_worked_example_descends_its_own_V_in_both_engines():
     ("class Bad(Controller):\n    def u(self, t, q, v):\n        return np.zeros(len(v) + 1)\n", "u of shape"),
     ("class Bad(Controller):\n    def u(self, t, q, v):\n        return np.full(len(v), np.nan) if t >= 0.1 "
      "else np.zeros(len(v))\n", "non-finite u"),
+    ("class Bad(Controller):\n    def u(self, t, q, v):\n        if t >= 0.1:\n            raise "
+     "ZeroDivisionError('boom')\n        return np.zeros(len(v))\n", "the controller raised ZeroDivisionError: boom"),
+    ("class Bad(Controller):\n    def u(self, t, q, v):\n        return ['a'] * len(v) if t >= 0.1 "
+     "else np.zeros(len(v))\n", "u that is not numbers"),
+    ("class Bad(Controller):\n    def u(self, t, q, v):\n        return None if t >= 0.1 else np.zeros(len(v))\n",
+     "u of shape ()"),
 ])
 def test_an_unusable_u_is_a_verdict_with_its_time_in_both_engines(tmp_path, body, says):
+    """A u that is not (nv,) finite numbers, or a controller that raises,
+    ends the run as a verdict in both engines: completed fails with the
+    reason (the exception's type and message), at its time; the traceback of
+    a controller that raised is written beside the run for its author."""
     f = _module(tmp_path, body)
     s = scenario.load("arm-rectangle", changes={"controller.kind": f"{f}:Bad"})
     res = experiment.run(s, duration=0.5, search=False)
     for e, m in res.metrics.items():
         d = m["diverged"]
-        assert d is not None and says in d["reason"], (e, d)
-        assert not m["verdicts"]["completed"]["ok"] and says in m["verdicts"]["completed"]["detail"], (e, m)
-        if "non-finite" in says:
-            assert d["time"] == pytest.approx(0.1, abs=0.003), (e, d)
+        assert d is not None and says in d["reason"] and d["undefined"], (e, d)
+        v = m["verdicts"]["completed"]
+        assert v["outcome"] == "fails" and says in v["detail"], (e, v)
+        assert m["verdicts"]["contact_free"]["outcome"] == "not shown", e
+        assert d["time"] == (0.0 if "zeros(len(v) + 1)" in body else pytest.approx(0.1, abs=0.003)), (e, d)
+    experiment.write_result(res, tmp_path / "out", figures=False)
+    for e in res.metrics:
+        tb = tmp_path / "out" / e / "controller-error.txt"
+        assert tb.exists() == ("raised" in says), e
+        if "raised" in says:
+            assert "ZeroDivisionError: boom" in tb.read_text() and "Traceback" in tb.read_text()
+
+
+def test_a_bug_in_lyapmj_itself_is_not_taken_for_the_controllers(tmp_path, monkeypatch):
+    """Only the user's u is guarded: an error of lyapmj's own shows its traceback."""
+    f = _module(tmp_path, "class Fine(Controller):\n    def u(self, t, q, v):\n        return -v\n")
+    s = scenario.load("arm-rectangle", changes={"controller.kind": f"{f}:Fine"})
+
+    def broken(*a, **k):
+        raise KeyError("lyapmj's own")
+    monkeypatch.setattr(type(s.robot), "A", broken)
+    with pytest.raises(KeyError, match="lyapmj's own"):
+        kinematic.integrate(s.controller, s.q0, s.v0, 0.1)
 
 
 @pytest.mark.parametrize("kind, says", [

@@ -52,10 +52,14 @@ def _judge(scene, tr, **over):
 
 def _margins_agree(verdicts):
     """A margin is positive where its verdict holds, negative where it fails
-    (0 at the edge), and None where the verdict does not apply."""
+    (0 at the edge), and None where the verdict does not apply; a claim not
+    shown may keep its covered span's. ``ok`` says what ``outcome`` says."""
     for k, v in verdicts.items():
-        if v["ok"] is None:
-            assert v["margin"] is None, k
+        assert v["ok"] == {"holds": True, "fails": False}.get(v["outcome"]), (k, v)
+        if v["outcome"] == "does not apply":
+            assert v["margin"] is None and v["why"] is None, k
+        elif v["outcome"] == "not shown":
+            assert v["why"], (k, v)
         else:
             assert np.isfinite(v["margin"]) and (v["margin"] >= 0 if v["ok"] else v["margin"] <= 0), (k, v)
 
@@ -110,15 +114,18 @@ def test_a_run_that_ends_at_its_first_sample_can_break_a_claim_but_not_keep_one(
     left = {"time": 0.0, "term": "circle", "reason": "test"}
     inside = np.array([[np.pi / 3, -np.pi / 3, 2.534]])   # link 3 through the circle of Table 2.2
     V, _ = _judge(rect, _kin(rect, np.zeros(1), inside, left_domain=left))
-    assert V["completed"]["ok"] is False and V["contact_free"]["ok"] is False
-    assert V["V_non_increasing"]["ok"] is None and V["V_non_increasing"]["detail"].startswith("not judged")
+    assert V["completed"]["outcome"] == "fails" and V["contact_free"]["outcome"] == "fails"
+    assert V["V_non_increasing"]["outcome"] == "not shown" and V["V_non_increasing"]["detail"].startswith("not judged")
     V, _ = _judge(rect, _kin(rect, np.zeros(1), s.q0[None], left_domain=left))
     for k in ("V_non_increasing", "contact_free"):
-        assert V[k]["ok"] is None and V[k]["first_violation"] is None and "first sample" in V[k]["detail"], k
-    # the same states over two samples are judged
+        assert V[k]["outcome"] == "not shown" and V[k]["ok"] is None and V[k]["shown_until"] == 0.0, k
+        assert "first sample" in V[k]["why"] and V[k]["first_violation"] is None, k
+    # the same states over two samples, the run leaving D(V) at the second: the robot's claim is
+    # not shown (held until then), the scheme's V is not finite past the exit: it fails
     V, _ = _judge(rect, _kin(rect, np.array([0.0, 0.001]), np.repeat(s.q0[None], 2, axis=0),
                               left_domain=dict(left, time=0.001)))
-    assert V["V_non_increasing"]["ok"] is True and V["contact_free"]["ok"] is True
+    assert V["contact_free"]["outcome"] == "not shown" and V["contact_free"]["shown_until"] == 0.001
+    assert V["V_non_increasing"]["outcome"] == "fails" and "not finite" in V["V_non_increasing"]["detail"]
 
 
 # ------------------------------------------------------- reaches_target ----
@@ -283,7 +290,8 @@ def test_holds_object_in_physics_reads_the_bar_against_both_grips(bar):
 
 def test_holds_object_does_not_apply_where_nothing_is_held(wall):
     V, _ = _judge(wall, _kin(wall, *_still(wall.scenario)))
-    assert V["holds_object"] == {"ok": None, "value": None, "detail": "nothing held", "margin": None,
+    assert V["holds_object"] == {"ok": None, "outcome": "does not apply", "value": None, "detail": "nothing held",
+                                 "why": None, "shown_until": None, "margin": None,
                                  "first_violation": None, "violation_fraction": None}
 
 
@@ -414,3 +422,122 @@ def test_a_margin_is_the_deciding_number_against_its_threshold(wall, rect):
     v, _ = _judge(wall, _kin(wall, t, q, left_domain={"time": 0.5, "term": "W1", "reason": "test"}),
                   completed=False, time_end=0.5, duration=2.0)
     assert v["completed"]["margin"] <= -0.75
+
+
+# ----------------------------------------------------------- recovers ----
+def test_recovers_holds_where_the_error_settles_after_the_last_disturbance_and_fails_where_not(wall):
+    """A disturbance ending at t = 0.3 of a run on its target: back within the
+    tolerance at once (it never left: 0 to recover, margin 1); off the target
+    to the end, it fails with the final error's margin, negative."""
+    s = wall.scenario
+    t, q = _still(s)
+    shaken = {"disturbances": {"applied": True, "last_end": 0.3, "entries": []}}
+    old = s.target
+    try:
+        s.target = s.robot.point_path(q[-1:], s.controlled_point)[0].copy()
+        V, _ = _judge(wall, _kin(wall, t, q), **shaken)
+        v = V["recovers"]
+        assert v["outcome"] == "holds" and v["value"] == 0.0 and v["margin"] == pytest.approx(1.0)
+        s.target = s.target + np.array([0.0, 2 * s.tolerance])
+        V, _ = _judge(wall, _kin(wall, t, q), **shaken)
+        v = V["recovers"]
+        assert v["outcome"] == "fails" and v["margin"] == pytest.approx(-1.0)
+        # undisturbed: it does not apply
+        V, _ = _judge(wall, _kin(wall, t, q))
+        assert V["recovers"]["outcome"] == "does not apply" and V["recovers"]["margin"] is None
+    finally:
+        s.target = old
+
+
+# ------------------------------------------------ a run that ended early ----
+LEFT = {"term": "W5", "time": 0.5, "reason": "test"}
+
+
+def test_the_robots_claims_kept_until_a_run_ended_early_are_not_shown_and_broken_ones_fail(rect):
+    """The arm still, the run leaving D(V) at t = 0.5 of its 1: contact_free
+    held until then, not over the run: not shown, with when and why. A
+    collision before the end fails it. The same run carried on to its end
+    by a fallback is judged over the whole run: it holds."""
+    s = rect.scenario
+    t, q = _still(s)
+    V, m = _judge(rect, _kin(rect, t[:6], q[:6], left_domain=LEFT))
+    v = V["contact_free"]
+    assert v["outcome"] == "not shown" and v["ok"] is None and v["shown_until"] == 0.5
+    assert "left D(V), W5" in v["why"] and v["detail"].startswith("not shown: held until t = 0.5")
+    assert v["margin"] == pytest.approx(metrics.least_clearance(m)[1]) and v["margin"] > 0
+    inside = q[:6].copy()
+    inside[2] = [np.pi / 3, -np.pi / 3, 2.534]          # link 3 through the circle of Table 2.2
+    V, _ = _judge(rect, _kin(rect, t[:6], inside, left_domain=LEFT))
+    assert V["contact_free"]["outcome"] == "fails" and V["contact_free"]["first_violation"] == t[2]
+    carried = {"kind": "brake", "time": 0.5, "why": "left D(V), W5", "left": True}
+    V, _ = _judge(rect, _kin(rect, t, q, left_domain=LEFT, fallback=carried))
+    assert V["contact_free"]["outcome"] == "holds"
+    # the scheme's own claims still fail at the exit
+    assert V["completed"]["outcome"] == "fails" and "brake fallback" in V["completed"]["detail"]
+    assert V["V_non_increasing"]["outcome"] == "fails" and V["u_converged"]["outcome"] == "fails"
+    # diverged under the fallback: cut there
+    V, _ = _judge(rect, _kin(rect, t[:9], q[:9], left_domain=LEFT, fallback=carried,
+                             diverged={"time": 0.8, "reason": "test"}))
+    assert V["contact_free"]["outcome"] == "not shown" and V["contact_free"]["shown_until"] == 0.8
+
+
+def test_an_intended_contact_open_too_long_before_the_end_fails_else_it_is_not_shown(wall):
+    """A run of 10 ended at t = 0.5: open 10 % of that (0.05) is less than
+    1 - KEPT of 10 (0.1), so it may yet be kept; open half of it (0.25) is not."""
+    s = wall.scenario
+    t, q = _still(s)
+    V, m = _judge(wall, _kin(wall, t[:6], q[:6], left_domain=LEFT))
+    assert V["keeps_intended_contact"]["outcome"] == "not shown"
+    pair = next(iter(m["intended_contacts"]))
+    for share, outcome in ((0.9, "not shown"), (0.5, "fails")):
+        V, _ = _judge(wall, _kin(wall, t[:6], q[:6], left_domain=LEFT), duration=10.0,
+                      intended_contacts={pair: {"max_gap": 0.01, "touching_fraction": share}})
+        assert V["keeps_intended_contact"]["outcome"] == outcome, share
+
+
+def test_a_grip_a_slip_and_a_tilt_before_the_end_fail_and_kept_ones_are_not_shown(bar):
+    t, q = _still(bar.scenario)
+    V, m = _judge(bar, _kin(bar, t[:6], q[:6], left_domain=LEFT))
+    assert V["holds_object"]["outcome"] == "not shown" and V["holds_object"]["shown_until"] == 0.5
+    lost = {n: dict(h, grip_error_max=2 * h["tolerance"], beyond_from=0.2, beyond_fraction=0.5)
+            for n, h in m["holds"].items()}
+    V, _ = _judge(bar, _kin(bar, t[:6], q[:6], left_domain=LEFT), holds=lost)
+    assert V["holds_object"]["outcome"] == "fails"
+    planar = physics.Scene(scenario.load("diffdrive-1"))
+    t, q = _still(planar.scenario)
+    tr = _kin(planar, t[:6], q[:6], left_domain=LEFT)
+    slid = {"lateral_slip_max": 0.5, "platform_speed_max": 1.0}
+    tipped = {"platform_can_tilt": True, "platform_tipped": True, "platform_tilt_max": 1.0,
+              "platform_tipped_time": 0.3}
+    kept = {"platform_can_tilt": True, "platform_tipped": False, "platform_tilt_max": 0.01}
+    V, _ = _judge(planar, tr, **slid, **tipped)
+    assert V["no_side_slip"]["outcome"] == "fails" and V["stays_upright"]["outcome"] == "fails"
+    V, _ = _judge(planar, tr, **kept)
+    assert V["no_side_slip"]["outcome"] == "not shown" and V["stays_upright"]["outcome"] == "not shown"
+
+
+def test_the_schemes_claims_fail_where_its_run_ended_early(wall):
+    """On its target from the start, the run leaving D(V) at t = 0.5: a
+    settling time before the exit is no evidence (time_to_target fails, as
+    reaches_target does), V is not finite past the exit (it fails); where
+    only the law gave no usable u, V's claim is not shown."""
+    s = wall.scenario
+    t, q = _still(s)
+    old = (s.target, s.claimed_time)
+    try:
+        s.target = s.robot.point_path(q[-1:], s.controlled_point)[0].copy()
+        s.claimed_time = 1.0
+        V, _ = _judge(wall, _kin(wall, t, q))
+        assert V["time_to_target"]["outcome"] == "holds" and V["V_non_increasing"]["outcome"] == "holds"
+        V, m = _judge(wall, _kin(wall, t[:6], q[:6], left_domain=LEFT))
+        assert m["convergence_time"] == 0.0
+        for k in ("reaches_target", "time_to_target", "V_non_increasing", "u_converged"):
+            assert V[k]["outcome"] == "fails" and V[k]["margin"] <= 0, k
+            assert V[k]["detail"].startswith("the controller's run ended at t = 0.5 (left D(V), W5)"), k
+        undefined = {"time": 0.5, "reason": "the CBF-QP has no solution", "undefined": True}
+        V, _ = _judge(wall, _kin(wall, t[:6], q[:6], diverged=undefined))
+        v = V["V_non_increasing"]
+        assert v["outcome"] == "not shown" and "no usable u" in v["why"] and v["shown_until"] == 0.5
+        assert V["time_to_target"]["outcome"] == "fails" and V["completed"]["outcome"] == "fails"
+    finally:
+        s.target, s.claimed_time = old

@@ -106,7 +106,7 @@ def _goal_row(F, I, G, pts, tgt, iters, step, b):
     J = np.empty((2 * len(pts), t.nq))
     q = G[b]
     _gauss_newton(F, I, t, q, (pts, tgt), 30, pos, jac, cs, d)
-    for _ in range(iters):
+    for _ in range(iters if t.m else 0):          # (no margin to climb: a free arm's projection stands)
         points(F, I, t, q, pos, jac, cs)
         margin_rows(F, I, t, q, pos, cs, W, dW)
         _target_jacobian(jac, pts, J)

@@ -9,8 +9,8 @@ import numpy as np
 from numba import njit
 
 from .. import core
-from .loop import (WARNED, Mj, Rec, Run, State, _judged_in_step, _noise, _records, _sample, _scratch, _stepped,
-                   _trajectory, _Warnings, maps_of, signals_of, simulate)
+from .loop import (FALLBACKS, WARNED, Mj, Rec, Run, State, _judged_in_step, _noise, _records, _sample, _scratch, _stepped,
+                   _trajectory, _Warnings, maps_of, run_steps, signals_of, simulate)
 from .mjc import DISTMAX, _mj_geomDistance
 from ..trajectory import Trajectory
 from .scene import Scene
@@ -81,8 +81,9 @@ def _tick(k, F, I, tog, mj, maps, run, state, rec, prog):
         st = _sample(F[b], I, t, wk, k, Run(run.n[b], run.dt[b], run.period[b], run.sigma[b], run.noise[b],
                                             run.obs_delay[b], run.act_delay[b], run.d_obs[b], run.d_act[b],
                                             run.d_qfrc[b], run.d_push[b], run.push_body[b], run.push_point[b],
-                                            run.push_com[b]), mj_b, maps,
-                     State(state.v_int[b], state.prev[b], state.u_cmd[b], state.obs_line[b], state.act_line[b]), rec_b)
+                                            run.push_com[b], run.fallback[b], run.alpha[b]), mj_b, maps,
+                     State(state.v_int[b], state.prev[b], state.u_cmd[b], state.obs_line[b], state.act_line[b],
+                           state.exit[b]), rec_b)
         if st:
             prog.status[b], prog.end[b] = st, k
         else:
@@ -135,8 +136,7 @@ def simulate_batch(scenarios, duration, scenes=None, threads=1) -> list[Trajecto
 def _simulate_together(scenes, duration, threads):
     from mujoco.batch import Batch
     first = scenes[0]
-    ns = np.array([int(round((sc.scenario.duration if duration is None else duration) / sc.model.opt.timestep))
-                   for sc in scenes], np.int64)
+    ns = np.array([run_steps(sc, sc.scenario.duration if duration is None else duration) for sc in scenes], np.int64)
     rec = _records(len(scenes), int(ns.max()), first)
     b = Batch(first.model, len(scenes), nthread=threads)
     b.set_models([sc.model for sc in scenes])
@@ -150,9 +150,10 @@ def _simulate_together(scenes, duration, threads):
     sigs = [signals_of(sc, int(n)) for sc, n in zip(scenes, ns)]
     args = _tick_records(b, scenes, ns, rec, mj, number, sigs)
     said_by = _step_together(b, args, int(ns.max()))
-    prog = args[-1]
+    prog, state = args[-1], args[6]
     return [_trajectory(sc, {key: a[i] for key, a in rec.items()}, int(prog.end[i]), int(prog.status[i]),
-                        [mujoco.mjtWarning(w).name for w in np.flatnonzero(number[i])], said_by[i], sigs[i])
+                        [mujoco.mjtWarning(w).name for w in np.flatnonzero(number[i])], said_by[i], sigs[i],
+                        exit_k=int(state.exit[i, 0]))
             for i, sc in enumerate(scenes)]
 
 
@@ -193,10 +194,12 @@ def _tick_records(b, scenes, ns, rec, mj, number, sigs):
     obs_delay = np.array([a.obs_delay for a in act], np.int64)
     act_delay = np.array([a.act_delay for a in act], np.int64)
     run = Run(ns, np.array([sc.model.opt.timestep for sc in scenes]), np.array([a.control_period for a in act], np.int64),
-              np.array([a.obs_noise for a in act]), noise, obs_delay, act_delay, *_signals_together(sigs, int(ns.max()) + 1))
+              np.array([a.obs_noise for a in act]), noise, obs_delay, act_delay, *_signals_together(sigs, int(ns.max()) + 1),
+              np.array([FALLBACKS[a.outside_domain] for a in act], np.int64),
+              np.stack([np.asarray(sc.scenario.controller.alpha, float) for sc in scenes]))
     state = State(np.stack([np.asarray(sc.scenario.v0, float) for sc in scenes]), np.zeros((B, nq)),
                   np.zeros((B, nv)), np.zeros((B, obs_delay.max() + 1, nq + nv)),
-                  np.zeros((B, act_delay.max() + 1, nv)))
+                  np.zeros((B, act_delay.max() + 1, nv)), np.full((B, 1), -1, np.int64))
     return (np.stack([sc.scenario.controller.tables.F for sc in scenes]), first.scenario.controller.tables.I, tog,
             mj, maps_of(first), run, state, Rec(**rec), Progress(np.zeros(B), np.zeros(B, np.int64),
                                                               np.zeros(B, np.int64)))

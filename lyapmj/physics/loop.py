@@ -32,13 +32,16 @@ Maps = namedtuple("Maps", "qadr yaw meas Cm act scale servo servo_act free vadr"
 # the run as asked for: its last sample n, the timestep, u computed every
 # ``period`` steps from q and v seen through noise (sigma times the draws)
 # as measured ``obs_delay`` steps before, and sent ``act_delay`` steps later;
-# its disturbances (lyapmj.disturbance.Signals), a row per step
+# its disturbances (lyapmj.disturbance.Signals), a row per step; what the
+# robot does once its controller's formula is not defined (``fallback``: STOP,
+# BRAKE with u = -alpha v, HOLD with u = 0)
 Run = namedtuple("Run", "n dt period sigma noise obs_delay act_delay d_obs d_act d_qfrc d_push push_body "
-                        "push_point push_com")
+                        "push_point push_com fallback alpha")
 # the loop's own state: the internal velocities, the last q read (a yaw's
 # branch), the u held between computations, the delay lines (ring buffers of
-# the measured (q, v) and of the computed u, a row per step)
-State = namedtuple("State", "v_int prev u_cmd obs_line act_line")
+# the measured (q, v) and of the computed u, a row per step), and the sample
+# at which the fallback took over (``exit[0]``, -1 while the controller acts)
+State = namedtuple("State", "v_int prev u_cmd obs_line act_line exit")
 # the geom pairs judged as the run steps, and the bounds that skip far ones
 Judge = namedtuple("Judge", "pairs in_step bounds geoms")
 # what a run records at its samples 0 .. n (``_records``)
@@ -107,6 +110,9 @@ def _integrated(v_int, u, dt):
 
 # how the compiled loop stopped (0: it goes on)
 DONE, NONFINITE, LEFT, WARNED = 1, 2, 3, 4
+# physics.outside_domain: what the robot does once its controller's formula is not defined
+STOP, BRAKE, HOLD = 0, 1, 2
+FALLBACKS = {"stop": STOP, "brake": BRAKE, "hold": HOLD}
 
 
 @njit(cache=True, error_model="numpy")
@@ -212,19 +218,53 @@ def _record(k, mj, maps, rec):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _judged(t, k, rec):
+def _judged(t, k, rec, exited):
     """How sample k ends the run, if it does (0: it goes on): a non-finite
     state makes V non-finite, so V and u cover it; a margin at or below 0
-    leaves D(V); the last sample is done."""
-    usum = 0.0
-    for c in range(t.nv):
-        usum += rec.u[k, c]
-    if not (math.isfinite(rec.V[k]) and math.isfinite(usum)):
+    leaves D(V); the last sample is done. Once the fallback acts
+    (``exited``), V and the margins no longer end it: a non-finite state or
+    u does."""
+    if exited:
+        return 0 if _finite(rec.u[k]) and _finite(rec.q[k]) and _finite(rec.v[k]) else NONFINITE
+    if not (math.isfinite(rec.V[k]) and _finite(rec.u[k])):
         return NONFINITE
     for i in range(t.m):
         if rec.W[k, i] <= 0:
             return LEFT
     return 0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _finite(x):
+    """Every element of x is finite."""
+    acc = 0.0
+    for i in range(len(x)):
+        acc += x[i]
+    return math.isfinite(acc)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _fallen_back(t, k, run, state, rec):
+    """Whether the fallback acts at sample k: it took over before, or it
+    takes over now (``state.exit``), where the true state left D(V) or the
+    law's u is not a number at a finite state. Never under STOP."""
+    if run.fallback == STOP:
+        return False
+    if state.exit[0] < 0 and _finite(rec.q[k]) and _finite(rec.v[k]):
+        outside = not math.isfinite(rec.V[k]) or not _finite(state.u_cmd)
+        for i in range(t.m):
+            outside = outside or rec.W[k, i] <= 0
+        if outside:
+            state.exit[0] = k
+    return state.exit[0] >= 0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _fallback_u(run, v, u_cmd):
+    """The fallback's u from the velocities v the controller sees: -alpha v
+    (BRAKE) or 0 (HOLD)."""
+    for c in range(len(u_cmd)):
+        u_cmd[c] = -run.alpha[c] * v[c] if run.fallback == BRAKE else 0.0
 
 
 # _observed and _acted are _sample's two halves, for a law in Python that
@@ -248,6 +288,10 @@ def _observed(F, I, t, wk, k, run, mj, maps, state, rec):
         z = _measured(k, q, v, run, state.obs_line)
         if due:
             _seen(z, run, k // run.period, wk.q_seen, wk.v_seen)
+    if _fallen_back(t, k, run, state, rec):     # the law in Python is not asked again
+        if due or state.exit[0] == k:
+            _fallback_u(run, wk.v_seen if _sees_other(run) else v, state.u_cmd)
+        return False
     return due
 
 
@@ -261,10 +305,13 @@ def _sees_other(run):
 def _acted(F, I, t, wk, k, run, mj, maps, state, rec):
     """Sample k's computed u (``state.u_cmd``) recorded and sent ``run.act_delay``
     samples later (``_sent``); the sample judged and, where the run goes on
-    (0 returned; else how it stopped), u applied to the actuators."""
+    (0 returned; else how it stopped), u applied to the actuators. A u that
+    is not a number hands over to the fallback, where there is one."""
+    if state.exit[0] < 0 and _fallen_back(t, k, run, state, rec):
+        _fallback_u(run, wk.v_seen, state.u_cmd)
     rec.u_cmd[k] = state.u_cmd
     _sent(k, state.u_cmd, run, state.act_line, rec.u[k])
-    status = _judged(t, k, rec)
+    status = _judged(t, k, rec, state.exit[0] >= 0)
     if status:
         return status
     if k == run.n:
@@ -286,22 +333,26 @@ def _sample(F, I, t, wk, k, run, mj, maps, state, rec):
     between, from q and v as seen (``_seen``) of the measurement
     ``run.obs_delay`` samples before, and sent ``run.act_delay`` samples
     later (``_sent``); V and the margins, which the verdicts judge, are always
-    the true state's."""
+    the true state's. Once the state leaves D(V) or u is not a number, a
+    fallback (``run.fallback``: BRAKE, HOLD) computes u from then on."""
     q, v, u_cmd = rec.q[k], rec.v[k], state.u_cmd
     _read(mj.qpos, mj.qvel, maps, state.v_int, state.prev, k > 0, q, v)
     state.prev[:] = q
     _record(k, mj, maps, rec)
     rec.V[k], _ = core.control(F, I, t, q, v, wk.u_true, rec.W[k], wk.work)
-    if run.sigma > 0 or run.obs_delay > 0 or len(run.d_obs):
+    due, seen = k % run.period == 0, run.sigma > 0 or run.obs_delay > 0 or len(run.d_obs) > 0
+    if seen:
         z = _measured(k, q, v, run, state.obs_line)
-        if k % run.period == 0:
+        if due:
             _seen(z, run, k // run.period, wk.q_seen, wk.v_seen)
             core.control(F, I, t, wk.q_seen, wk.v_seen, u_cmd, wk.W_seen, wk.work)
-    elif k % run.period == 0:
+    elif due:
         u_cmd[:] = wk.u_true
+    if _fallen_back(t, k, run, state, rec) and (due or state.exit[0] == k):
+        _fallback_u(run, wk.v_seen if seen else v, u_cmd)
     rec.u_cmd[k] = u_cmd
     _sent(k, u_cmd, run, state.act_line, rec.u[k])
-    status = _judged(t, k, rec)
+    status = _judged(t, k, rec, state.exit[0] >= 0)
     if status:
         return status
     if k == run.n:
@@ -439,25 +490,25 @@ def _fresh_scratch(I):
     return _scratch(core.unpack(I))
 
 
-def _python_law(controller, args, rec, nv):
+def _python_law(controller, args, rec):
     """The loop of a law in Python (``controller.u``), through
-    ``_run_until_u``; (k, status, why): a u of the wrong shape or not finite
-    ends the run (NONFINITE) with ``why``."""
+    ``_run_until_u``; (k, status, why, traceback): a u that is not (nv,)
+    finite numbers, or a controller that raised (``controller.guarded_u``),
+    ends the run (NONFINITE) with ``why``, or hands it to the fallback."""
+    from ..controller import guarded_u
     F, I, time, native, mj, maps, run, state, judge = args
     wk, at = _fresh_scratch(I), np.array([0.0, 0.0, np.inf, time])
     recs = Rec(**rec)
     while True:
         k, status = _run_until_u(F, I, native, mj, maps, run, state, judge, recs, (wk, at))
         if status != NEED_U:
-            return k, status, None
-        u = np.asarray(controller.u(float(rec["t"][k]), wk.q_seen.copy(), wk.v_seen.copy()), dtype=float)
-        why = (f"the controller gave u of shape {u.shape}, not ({nv},)" if u.shape != (nv,) else
-               None if np.isfinite(u).all() else "the controller gave a non-finite u")
+            return k, status, None, None
+        u, why, tb = guarded_u(controller, rec["t"][k], wk.q_seen, wk.v_seen)
         state.u_cmd[:] = np.nan if why else u
         at[0], at[1] = k, 1.0
         if why:
             k, status = _run_until_u(F, I, native, mj, maps, run, state, judge, recs, (wk, at))
-            return k, status, why
+            return k, status, why, tb
 
 
 class Loop:
@@ -559,20 +610,24 @@ def _judged_in_step(m):
     return int(m.opt.integrator) != int(mujoco.mjtIntegrator.mjINT_RK4)
 
 
-def _trajectory(scene, rec, k, status, warned, said, sig, why=None):
+def _trajectory(scene, rec, k, status, warned, said, sig, why=None, exit_k=-1):
     """The Trajectory of a run that stopped at sample k with ``status`` (its
     records ``rec``; ``warned``: the kinds of MuJoCo warning it raised,
     ``said``: their text; ``sig``: its disturbances; ``why``: why u was not a
-    number, where the loop knows)."""
+    number, where the loop knows; ``exit_k``: the sample at which the
+    fallback took over, -1 for none)."""
     m, names = scene.model, scene.scenario.potential.names
     t, W = rec["t"], rec["W"]
     dt = m.opt.timestep
-    left = diverged = None
+    left = diverged = fallback = None
+    if exit_k >= 0:
+        left, fallback = _fallback_took_over(scene, rec, exit_k, why)
+        why = None
     if status == NONFINITE:
         why = why or scene.scenario.controller.why_undefined(rec["q"][k], rec["v"][k])
         diverged = {"time": float(t[k]), "reason": why or "non-finite state, V or u"} | ({"undefined": True} if why
                                                                                          else {})
-    elif status == LEFT:
+    elif status == LEFT:                         # (never once the fallback acts)
         i = int(np.argmin(W[k]))
         where = "initial state outside D(V)" if k == 0 else "the physics state left D(V)"
         left = {"term": names[i], "time": float(t[k]), "reason": f"{where}: {names[i]} = {W[k, i]:.6g} <= 0"}
@@ -588,12 +643,28 @@ def _trajectory(scene, rec, k, status, warned, said, sig, why=None):
     r = {key: a[:end] for key, a in rec.items()}
     return Trajectory(
         engine="physics", t=r["t"], q=r["q"], v=r["v"], u=r["u"], V=r["V"], W=r["W"],
-        left_domain=left, diverged=diverged, clearance=CL[:end],
+        left_domain=left, diverged=diverged, clearance=CL[:end], fallback=fallback,
         disturbed=None if not scene.scenario.disturbances else {"seeds": sig.seeds, "last_end": sig.last_end},
         physics=PhysicsRecord(a_real=r["a_real"], qpos=r["qpos"], qdot=r["qdot"], platform_tilt=r["tilt"],
                               actuator_force=r["act_force"], equality_violation=r["eq_viol"],
                               equality_force=r["eq_force"], computed_u=r["u_cmd"], timestep=dt,
                               integrator=mujoco.mjtIntegrator(m.opt.integrator).name))
+
+
+def _fallback_took_over(scene, rec, k, why):
+    """(left_domain, fallback) where the fallback took over at sample k: the
+    state left D(V) there (its least margin), or the law gave no usable u
+    (``why``, or the controller's own reason)."""
+    s, t, W = scene.scenario, rec["t"], rec["W"]
+    kind = scene.actuation.outside_domain
+    if np.all(W[k] > 0) and np.isfinite(rec["V"][k]):
+        why = why or s.controller.why_undefined(rec["q"][k], rec["v"][k]) or "u is not a number"
+        return None, {"kind": kind, "time": float(t[k]), "why": f"no usable u: {why}", "left": False}
+    i = int(np.argmin(W[k]))
+    where = "initial state outside D(V)" if k == 0 else "the physics state left D(V)"
+    left = {"term": s.potential.names[i], "time": float(t[k]),
+            "reason": f"{where}: {s.potential.names[i]} = {W[k, i]:.6g} <= 0; the {kind} fallback from then on"}
+    return left, {"kind": kind, "time": float(t[k]), "why": f"left D(V), {left['term']}", "left": True}
 
 
 class _Warnings:
@@ -609,6 +680,21 @@ class _Warnings:
         mujoco.set_mju_user_warning(self._previous)
 
 
+def run_steps(scene, duration) -> int:
+    """The physics steps of a run of ``duration``; a ScenarioError naming
+    the key where a delay is longer than the run (its controller would only
+    ever see the first state, or its actuators get no command)."""
+    from ..errors import ScenarioError
+    dt = scene.model.opt.timestep
+    n = int(round(duration / dt))
+    for key in ("obs_delay", "act_delay"):
+        d = getattr(scene.actuation, key)
+        if d > n:
+            raise ScenarioError(f"physics.{key}", f"{d} steps is longer than the run: {n} steps of {dt:g} s "
+                                                  f"in its duration {duration:g}")
+    return n
+
+
 def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData | None = None,
              bounded_clearance: bool = False) -> Trajectory:
     """The closed loop from the scenario's initial state for ``duration``.
@@ -622,32 +708,35 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
     reads no more)."""
     scene = scene or Scene(scenario)
     m, tab = scene.model, scenario.controller.tables
+    n = run_steps(scene, duration)
     d = scene.data_at(scenario.q0, scenario.v0, into=scene.spare("run") if data is None else data)
     dt = m.opt.timestep
-    n = int(round(duration / dt))
     rec = {key: a[0] for key, a in _records(1, n, scene).items()}
     nq, nv = len(scenario.q0), len(scenario.v0)
     act = scene.actuation
     state = State(np.asarray(scenario.v0, float).copy(), np.zeros(nq), np.zeros(nv),
-                  np.zeros((act.obs_delay + 1, nq + nv)), np.zeros((act.act_delay + 1, nv)))
+                  np.zeros((act.obs_delay + 1, nq + nv)), np.zeros((act.act_delay + 1, nv)), np.full(1, -1, np.int64))
     native = Native(m._address, d._address, d.warning.number, _warnings(d), scene.eq_rows,
                     scene.efc_offsets if scene.eq_rows else np.zeros(2, np.int64))
     sig = signals_of(scene, n)
     run = Run(n, dt, act.control_period, act.obs_noise, _noise(scene, n), act.obs_delay, act.act_delay,
-              sig.obs, sig.act, sig.qfrc, sig.push, sig.bodies, sig.points, sig.at_com)
+              sig.obs, sig.act, sig.qfrc, sig.push, sig.bodies, sig.points, sig.at_com,
+              FALLBACKS[act.outside_domain], np.asarray(scenario.controller.alpha, float))
     judge = Judge(scene.pair_ids, _judged_in_step(m),
                   scene.pair_bounds if bounded_clearance else np.zeros((0, 4), np.int32),
                   (d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound))
     args = (tab.F, tab.I, float(d.time), native, mj_of(d), maps_of(scene), run, state, judge)
-    c, why = scenario.controller, None
+    c, why, tb = scenario.controller, None, None
     with _Warnings() as said:
         if c.compiled:
             k, status, _ = _run(*args, Rec(**rec))
         else:
-            k, status, why = _python_law(c, args, rec, nv)
+            k, status, why, tb = _python_law(c, args, rec)
             rec["V"][:k + 1] = c.V_along(rec["q"][:k + 1], rec["v"][:k + 1])   # its own V
     warned = [mujoco.mjtWarning(i).name for i in np.flatnonzero(d.warning.number)]
-    return _trajectory(scene, rec, k, status, warned, said, sig, why)
+    tr = _trajectory(scene, rec, k, status, warned, said, sig, why, int(state.exit[0]))
+    tr.error = tb
+    return tr
 
 
 
