@@ -100,6 +100,13 @@ class Controller:
         """Why u is not a number at a finite state, if the law knows (None: it does not say)."""
         return None
 
+    def pieces(self, Q, Vl):
+        """Optional: which smooth piece of a piecewise smooth law each state
+        is on, (N, k) bool (rows equal on one piece); None: smooth everywhere,
+        or the law does not say. Where the kinematic reference's two
+        integrators disagree, the report counts the switches between pieces."""
+        return None
+
 
 def _gains(alpha, robot) -> np.ndarray:
     alpha = np.asarray(alpha, dtype=float)
@@ -147,6 +154,16 @@ class LyapunovController(Controller):
 
     def V(self, q, v):
         return float(self.evaluate(np.asarray(q, float)[None], np.asarray(v, float)[None])["V"][0])
+
+    def pieces(self, Q, Vl):
+        """Which smooth piece of the law each state (Q (N, nq), Vl (N, nv)) is
+        on, (N, m) bool: the CBF-QP's active barrier conditions (its u is
+        smooth while they stay the same); None for a law smooth everywhere."""
+        if self.kind != "cbf-qp":
+            return None
+        lam = core.cbf_multipliers(self.tables.F, self.tables.I, np.ascontiguousarray(Q, dtype=float),
+                                   np.ascontiguousarray(Vl, dtype=float))
+        return lam > 0
 
     def why_undefined(self, q, v) -> str | None:
         """Why u is not a number at a finite state (q (nq,), v (nv,)), if this

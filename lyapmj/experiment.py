@@ -85,8 +85,12 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
         m = out["kinematic"]
         # (LSODA integrates the undisturbed flow: no second opinion of a disturbed reference)
         why = kinematic.needs_check(ref, T, m["final_error"], s.tolerance) if ref.disturbed is None else None
-        metrics.with_reference_check(m, metrics.reference_check(
-            s, ref, m, kinematic.second_opinion(s.controller, s.q0, s.v0, T, times=ref.t), why) if why else None)
+        check = metrics.reference_check(
+            s, ref, m, kinematic.second_opinion(s.controller, s.q0, s.v0, T, times=ref.t), why) if why else None
+        if check and not check["agree"]:               # why they may disagree, with the numbers
+            check["law_switches"] = kinematic.law_switches(s.controller, ref)
+            check["margin_floor"] = kinematic.margin_floor(s.controller, ref)
+        metrics.with_reference_check(m, check)
     # whether anything could reach the target: a fact of the scenario, not of an engine
     feas = feasibility.judge(s, scene, reached=any(m["target_reached"] for m in out.values()),
                              search_path=search)

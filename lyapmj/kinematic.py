@@ -619,6 +619,47 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
 PROBES = (0.0, 1e-12, 1e-9, 1e-6, 1e-4, 1e-3)
 
 
+def law_switches(controller, traj) -> dict | None:
+    """Where the law is piecewise smooth (``Controller.pieces``: the
+    CBF-QP's active set), how its u switches along the reference's samples:
+    the switches, their number per unit of time, the pieces visited and the
+    shortest time spent on one; None for a smooth law. An integrator that
+    steps over such switches keeps its order on neither side: two methods
+    need not agree there."""
+    on = controller.pieces(traj.q, traj.v)
+    if on is None or len(on) < 2:
+        return None
+    changed = np.flatnonzero(np.any(on[1:] != on[:-1], axis=1))
+    span = float(traj.t[-1] - traj.t[0])
+    at = traj.t[changed + 1]
+    return {"switches": int(len(changed)), "per_unit_time": len(changed) / span if span > 0 else None,
+            "pieces": int(len(np.unique(on, axis=0))),
+            "shortest_piece": float(np.min(np.diff(at))) if len(at) > 1 else None}
+
+
+def margin_floor(controller, traj) -> dict | None:
+    """Where the reference ended against a barrier whose margin had fallen
+    to ``FLOOR`` of its start or less (a barrier the law approaches
+    asymptotically, as an active CBF does, W'' + 2p W' + p^2 W = 0): the
+    margin, its start and its last value. There the run's end is where
+    double precision no longer keeps the margin positive, in each method at
+    its own time; None otherwise."""
+    ld = traj.left_domain
+    if ld is None or not traj.W.shape[1]:
+        return None
+    i = list(controller.potential.names).index(ld["term"])
+    ok = np.isfinite(traj.W[:, i]) & (traj.W[:, i] > 0)
+    if not ok.any():
+        return None
+    start, last = float(traj.W[0, i]), float(traj.W[ok, i][-1])
+    if not (start > 0 and last <= FLOOR * start):
+        return None
+    return {"term": ld["term"], "start": start, "last": last}
+
+
+FLOOR = 1e-12         # a margin this small against its start is at double precision's floor, not crossed
+
+
 def undefined_end(controller, q, v, t) -> dict | None:
     """Where a run that could not go on met a state at which the law says it
     is not defined (a CBF-QP without a solution): the system's end, marked

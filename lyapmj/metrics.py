@@ -661,6 +661,15 @@ def verdicts(m: dict) -> dict:
     if chk and not chk["agree"]:
         # two integrators of one flow disagree: the numbers are the methods', not the scheme's
         other = f"{chk['method']}: {chk['status']} at t = {_g(chk['end_time'])}, error {_g(chk['final_error'])}"
+        fl = chk.get("margin_floor")
+        if fl:
+            other += (f"; {fl['term']} fell from {_g(fl['start'])} to {_g(fl['last'])} before the end: the run ends "
+                      "where double precision no longer keeps it positive, each method at its own time")
+        sw = chk.get("law_switches")
+        if sw and sw["switches"]:
+            other += (f"; the law switched {sw['switches']} times between {sw['pieces']} smooth pieces along the "
+                      f"reference ({_g(sw['per_unit_time'])} per unit of time, the shortest piece "
+                      f"{_g(sw['shortest_piece'])}): neither method keeps its order across a switch")
         for k in HANG_ON_REFERENCE:
             v = out[k]
             if v["outcome"] == "does not apply":        # (nothing held: nothing to leave undecided)

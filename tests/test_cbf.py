@@ -136,3 +136,47 @@ def test_a_qp_without_a_solution_ends_the_reference_as_the_systems_and_lsoda_agr
     assert (d["time"] == 0.0) == start
     other = kinematic.second_opinion(c, q0, v0, 2.0, times=ref.t)
     assert other["diverged"] is not None and abs(other["diverged"]["time"] - d["time"]) <= 0.02, (other, d)
+
+
+def test_the_laws_pieces_are_its_active_barrier_conditions_and_their_switches_are_counted():
+    """The CBF-QP's pieces (``Controller.pieces``) are the barrier conditions
+    its QP holds active (a multiplier > 0; every multiplier >= 0 where it is
+    solved); the thesis's smooth law has none. Along a run, a change of
+    piece is a switch: counted, per unit of time, with the shortest piece,
+    here on pieces decided by hand."""
+    s = scenario.load("arm-rectangle", changes={"controller.kind": "cbf-qp"})
+    c = s.controller
+    rng = np.random.default_rng(3)
+    Q = random_states_in_domain(s, 40, rng)
+    Vl = rng.standard_normal((40, len(s.v0)))
+    on = c.pieces(Q, Vl)
+    lam = core.cbf_multipliers(c.tables.F, c.tables.I, Q, Vl)
+    assert on.shape == (40, len(s.potential.names)) and np.array_equal(on, lam > 0)
+    u = c.evaluate(Q, Vl)["u"]
+    solved = np.isfinite(u).all(axis=1)
+    assert np.all(lam[solved] >= 0) and np.isnan(lam[~solved]).all() and not on[~solved].any()
+    assert solved.sum() >= 20 and len(np.unique(on[solved], axis=0)) > 1    # several pieces among the solved
+    assert scenario.load("arm-rectangle").controller.pieces(Q, Vl) is None          # the thesis's law is smooth
+
+    class Stub:
+        def pieces(self, Q, Vl):
+            return np.array([[0, 0], [0, 0], [1, 0], [1, 0], [0, 0], [0, 1]], bool)[:len(Q)]
+    tr = type("T", (), {"t": np.array([0.0, 1.0, 2.0, 2.5, 4.0, 8.0]), "q": np.zeros((6, 1)), "v": np.zeros((6, 1))})
+    sw = kinematic.law_switches(Stub(), tr)
+    assert sw == {"switches": 3, "per_unit_time": 3 / 8, "pieces": 3, "shortest_piece": 2.0}
+
+
+def test_a_margin_at_double_precisions_floor_is_told_from_one_crossed():
+    """A reference that ended against a barrier it approached
+    asymptotically (its margin down to 1e-12 of its start or less) says so,
+    with the numbers; one that ended with its margin still far from 0 does not."""
+    s = scenario.load("arm-rectangle")
+    names = list(s.potential.names)
+    W = np.ones((3, len(names)))
+    W[:, names.index("W17")] = [0.9, 1e-9, 2e-16]
+    tr = type("T", (), {"W": W, "left_domain": {"term": "W17", "time": 2.0, "reason": "test"}})
+    assert kinematic.margin_floor(s.controller, tr) == {"term": "W17", "start": 0.9, "last": 2e-16}
+    W[2, names.index("W17")] = 1e-6
+    assert kinematic.margin_floor(s.controller, tr) is None
+    tr.left_domain = None
+    assert kinematic.margin_floor(s.controller, tr) is None

@@ -29,6 +29,12 @@ from .qp import solve
 @njit(cache=True, error_model="numpy")
 def cbf_control(F, I, t, q, v, u, W, wk):
     """u into u (nv), W (m), grad F into wk.gP, A into wk.A; returns (V, F)."""
+    return cbf_solve(F, I, t, q, v, u, W, wk, np.empty(t.m))
+
+
+@njit(cache=True, error_model="numpy")
+def cbf_solve(F, I, t, q, v, u, W, wk, lam):
+    """``cbf_control``, the QP's multipliers into lam (m)."""
     nq, nv, m = t.nq, t.nv, t.m
     gF, A = wk.gP, wk.A
     pos, jac, cs = np.empty((t.npts, 2)), np.empty((t.npts, 2, nq)), np.empty((t.nseg, 2))
@@ -48,7 +54,6 @@ def cbf_control(F, I, t, q, v, u, W, wk):
         K += 0.5 * v[c] * v[c]
     Gm, hm = np.empty((m, nv)), np.empty(m)
     _rows(F, I, t, q, v, (pos, jac, cs), A, W, Gm, hm)
-    lam = np.empty(m)
     if solve(Gm, hm, u0, u, lam) != 0:
         u[:] = np.nan
     return K + Fv, Fv

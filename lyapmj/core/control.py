@@ -10,7 +10,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from .cbf import cbf_control
+from .cbf import cbf_control, cbf_solve
 from .kinematics import A_of
 from .potential import potential
 from .tables import Tables, unpack
@@ -110,3 +110,19 @@ class OneState:
         u = np.empty(self.tab.nv)
         _u_one(self.tab.F, self.tab.I, q, v, u, self.S)
         return u
+
+
+@njit(cache=True, error_model="numpy")
+def cbf_multipliers(F, I, Q, Vl):
+    """The QP's multipliers (N, m) at each state (Q (N, nq), Vl (N, nv)): a
+    barrier condition is active where its multiplier is > 0; NaN where the
+    QP has no solution. Which smooth piece of the law each state is on."""
+    t = unpack(I)
+    out = np.empty((len(Q), t.m))
+    u, W = np.empty(t.nv), np.empty(t.m)
+    wk = work(t)
+    for k in range(len(Q)):
+        cbf_solve(F, I, t, Q[k], Vl[k], u, W, wk, out[k])
+        if not np.isfinite(u[0]):
+            out[k] = np.nan
+    return out
