@@ -85,6 +85,8 @@ def compile_all() -> None:
     physics.simulate_batch([s, s], 0.3)
     c = s.controller
     c.evaluate(s.q0[None], s.v0[None])
+    from . import core
+    core.cbf_multipliers(c.tables.F, c.tables.I, s.q0[None], s.v0[None])    # (a CBF-QP's pieces)
     c.u_one(s.q0, s.v0)
     for fn in (s.potential.evaluate, s.potential.hessian, s.potential.attraction, s.potential.margins,
                s.potential.values, s.potential.features):

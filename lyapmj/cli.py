@@ -191,7 +191,7 @@ def _falsify_parser(sub):
     _jobs_option(f, "processes for a scan or a generation (the result is the same for any)")
     f.add_argument("--dask", default=None, metavar="ADDRESS",
                    help="make a scan's or a generation's runs on a dask.distributed scheduler instead of --jobs")
-    _run_options(f, out_help="output folder (default: results/falsify/SCENARIO-VARIANT-CLAIM)",
+    _run_options(f, out_help="output folder (default: results/falsify/SCENARIO-VARIANT-CLAIM-KEY, KEY a digest of the search)",
                  figures_help="(no figures yet)")
 
 
@@ -368,8 +368,10 @@ def cmd_falsify(args) -> int:
                             dask=args.dask, seed=args.seed, norm=args.norm, fixed=_changes(args))
     search.check()
     s = load(args.scenario, args.variant, changes=search.fixed)
-    out = Path(args.out or Path("results") / "falsify" / f"{s.name}-{s.variant}-{args.claim}")
-    outdir.check(out, "falsify", outdir.falsify_key(search))
+    key = outdir.falsify_key(search)
+    # (keyed by the search, as a run's folder by its changes: two searches of one claim never share one)
+    out = Path(args.out or Path("results") / "falsify" / f"{s.name}-{s.variant}-{args.claim}-{_digest(key)}")
+    outdir.check(out, "falsify", key)
     _say_if_compiling()
     with outdir.lock(out):
         search = falsify.start_parts(search, out, args.resume)

@@ -157,13 +157,18 @@ class LyapunovController(Controller):
 
     def pieces(self, Q, Vl):
         """Which smooth piece of the law each state (Q (N, nq), Vl (N, nv)) is
-        on, (N, m) bool: the CBF-QP's active barrier conditions (its u is
-        smooth while they stay the same); None for a law smooth everywhere."""
+        on, (N, m + 1) bool: the CBF-QP's active barrier conditions (a
+        multiplier above 1e-12 of the largest: its u is smooth while they
+        stay the same), and last, whether the QP has no solution there (a
+        piece of its own); None for a law smooth everywhere."""
         if self.kind != "cbf-qp":
             return None
         lam = core.cbf_multipliers(self.tables.F, self.tables.I, np.ascontiguousarray(Q, dtype=float),
                                    np.ascontiguousarray(Vl, dtype=float))
-        return lam > 0
+        none = np.isnan(lam).any(axis=1)
+        lam = np.where(none[:, None], 0.0, lam)
+        tiny = 1e-12 * np.maximum(np.abs(lam).max(axis=1, keepdims=True), 1e-300)
+        return np.concatenate([lam > tiny, none[:, None]], axis=1)
 
     def why_undefined(self, q, v) -> str | None:
         """Why u is not a number at a finite state (q (nq,), v (nv,)), if this

@@ -54,6 +54,7 @@ def _scenario(scenario, variant=None) -> Scenario:
 # what the closed loop of lyapmj run adds between the state and the actuators,
 # which an environment leaves to its policy: each step's action is the policy's
 _LOOP_ONLY = {"physics.obs_noise": lambda a: a.obs_noise != 0, "physics.obs_delay": lambda a: a.obs_delay != 0,
+              "physics.outside_domain": lambda a: a.outside_domain != "stop",
               "physics.act_delay": lambda a: a.act_delay != 0, "physics.control_period": lambda a: a.control_period != 1}
 
 

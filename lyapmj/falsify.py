@@ -244,10 +244,10 @@ def _judge(search: Search, spec, x, history) -> str:
 
 def ended(e) -> str:
     """How a history entry's run ended early, in words."""
+    if e.get("diverged") and (e.get("left_domain_time") is None or e["diverged_time"] > e["left_domain_time"]):
+        return f"the run ends at t = {e['diverged_time']:.4g} (it diverged or its controller gave no usable u)"
     if e.get("left_domain_term") is not None:
         return f"the run ends at t = {e['left_domain_time']:.4g}, leaving D(V) ({e['left_domain_term']})"
-    if e.get("diverged"):
-        return f"the run ends at t = {e['diverged_time']:.4g} (it diverged or its controller gave no usable u)"
     return "the reference's integrators leave it undecided"
 
 
@@ -511,9 +511,14 @@ def sentence(res: dict) -> str:
             held = (f"it holds up to {at(res['holds_up_to'])}" if res["holds_up_to"] is not None
                     else "it holds at LO")
             return f"no failure of {c} found in {res['runs']} runs; {held}" + unshown
+        o = res.get("outcomes") or {}
+        gaps = ", ".join(f"{o[k]} {k}" for k in ("does not apply", "refused") if o.get(k))
+        if one and (gaps or res["holds_up_to"] != res["hi"]):
+            return (f"no failure of {c} found in {res['runs']} runs; it holds up to {at(res['holds_up_to'])}"
+                    + (f" ({gaps})" if gaps else ""))
         tried = f"{p} up to {res['hi']:g}, the largest value tried" if one else \
             f"every point tried, up to a change of {res['change_holds']:.3g} at {_shown(res['holds_up_to'])}"
-        return f"{c} survives {tried}: no failure found in {res['runs']} runs"
+        return f"{c} survives {tried}: no failure found in {res['runs']} runs" + (f" ({gaps})" if gaps else "")
     if res["holds_up_to"] is None:
         return f"{c} fails already at {at(res['fails_at'])} (the axes' LO), in {res['runs']} runs"
     if one:

@@ -221,6 +221,8 @@ def lyapunov_metrics(s, traj, masks=None) -> dict:
     if end is not None:
         masks["completed"] |= traj.t >= end
     rise = _rise(traj.V)
+    if traj.fallback is not None:              # V is the controller's: judged over its own run, to the exit
+        rise = np.where(traj.t < traj.fallback["time"], rise, 0.0)
     # a rise above the running minimum beyond round-off (V_RISE_TOL of V(0))
     masks["V_non_increasing"] = rise > V_RISE_TOL * max(abs(float(traj.V[0])), 1.0)
     return {"V_initial": float(traj.V[0]), "V_final": float(traj.V[np.isfinite(traj.V)][-1]),
@@ -317,7 +319,7 @@ ALONG_THE_RUN = ("completed", "V_non_increasing", "contact_free", "keeps_intende
                  "no_side_slip", "stays_upright")
 # what a disagreement of the two integrators leaves undecided (the rest are physics-only or do not hang on it)
 HANG_ON_REFERENCE = ("completed", "reaches_target", "time_to_target", "V_non_increasing", "contact_free",
-                     "holds_object", "u_converged")
+                     "holds_object", "u_converged", "recovers")
 
 
 def _g(x):
@@ -606,9 +608,12 @@ def _read_cut(k, m, ok, value, detail, margin, along):
     """The verdict k of a run that ended early (``scheme_end``, ``run_cut``),
     read as READS_CUT says."""
     end, cut = scheme_end(m), run_cut(m)
+    first = m["samples"] == 1
+    if ok and first and k in ALONG_THE_RUN and end is None:   # one state can break a claim along the run,
+        return _not_shown(value, "not judged: the run has one sample", "the run has one sample",   # never keep it
+                          m["time_end"], margin, along)
     if ok is None or (end is None and cut is None):
         return _entry(ok, value, detail, along, margin)
-    first = m["samples"] == 1
     if READS_CUT[k] == "scheme" and end is not None:
         if k == "completed":
             return _entry(ok, value, detail, along, margin)

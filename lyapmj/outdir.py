@@ -13,7 +13,9 @@ lyapmj.sweep, another sweep unless resumed).
 
 The lock is an ``flock`` on ``DIR/.lyapmj.lock``: the operating system lets
 it go when the process ends however it ends, so a killed command leaves no
-stale lock behind.
+stale lock behind. (Its worker processes, forked with it, hold it until they
+end: a killed command's pool workers finish the run they were making, find
+their parent gone and exit, and the folder is free again.)
 """
 
 from __future__ import annotations

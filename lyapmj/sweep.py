@@ -279,14 +279,32 @@ def run_point(spec: Spec, run: int, changes: dict, simulated=None, scene=None) -
     """One run of the sweep: its rows. ``simulated``: its physics run, where
     the chunk stepped it in a batch (with its ``scene``)."""
     from . import experiment
+    if isinstance(scene, str):                   # (refused as its chunk was made ready: ``_ready``)
+        return refused_rows(run, changes, spec.engines(), scene)
     s = scene.scenario if scene is not None else _built(spec, changes)
     if isinstance(s, str):
         return refused_rows(run, changes, spec.engines(), s)
+    scene = scene or _ready(spec, s)
+    if isinstance(scene, str):
+        return refused_rows(run, changes, spec.engines(), scene)
     W0 = s.potential.values(s.q0[None])[0]
     # (no drift: no column of the table uses it, and no verdict)
     res = experiment.run(s, spec.engines(), spec.duration, search=False, drift=False,
-                         scene=scene or _scene(s), simulated=simulated, for_verdicts_only=True)
+                         scene=scene, simulated=simulated, for_verdicts_only=True)
     return rows_of(run, changes, res.metrics, bool(len(W0) and not np.all(W0 > 0)))
+
+
+def _ready(spec: Spec, s):
+    """The run's Scene, or why it is refused: a delay longer than the run
+    (``physics.run_steps``), which only the run's steps decide."""
+    from . import physics
+    scene = _scene(s)
+    if "physics" in spec.engines() or s.disturbances:
+        try:
+            physics.run_steps(scene, s.duration if spec.duration is None else spec.duration)
+        except ScenarioError as e:
+            return str(e)
+    return scene
 
 
 _LAST_SCENE = []
@@ -329,15 +347,15 @@ def run_chunk(spec: Spec, k: int, chunk_size: int, batch: bool = False) -> list[
     lo, hi = k * chunk_size, min(spec.n_runs, (k + 1) * chunk_size)
     points = [(i, spec.point(i)) for i in range(lo, hi)]
     built = [_built(spec, ch) for _, ch in points]
-    scenes = [None if isinstance(s, str) else _scene(s) for s in built]
+    scenes = [s if isinstance(s, str) else _ready(spec, s) for s in built]      # (a str: why it is refused)
     simulated = [None] * len(points)
     if batch and "physics" in spec.engines():
         # (a law in Python steps alone: the batch runs compiled laws)
-        ran = [j for j, sc in enumerate(scenes) if sc is not None and sc.scenario.controller.compiled]
+        ran = [j for j, sc in enumerate(scenes) if not isinstance(sc, str) and sc.scenario.controller.compiled]
         for j, tr in zip(ran, physics.simulate_batch([scenes[j].scenario for j in ran], spec.duration,
                                                      [scenes[j] for j in ran])):
             simulated[j] = tr
-    # (a point that could not be built has no scene: run_point gives its refused rows)
+    # (a point that could not be built, or is refused, has its reason for a scene: run_point gives its rows)
     return [r for (i, ch), sc, tr in zip(points, scenes, simulated)
             for r in run_point(spec, i, ch, simulated=tr, scene=sc)]
 

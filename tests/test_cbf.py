@@ -140,21 +140,32 @@ def test_a_qp_without_a_solution_ends_the_reference_as_the_systems_and_lsoda_agr
 
 def test_the_laws_pieces_are_its_active_barrier_conditions_and_their_switches_are_counted():
     """The CBF-QP's pieces (``Controller.pieces``) are the barrier conditions
-    its QP holds active (a multiplier > 0; every multiplier >= 0 where it is
-    solved); the thesis's smooth law has none. Along a run, a change of
-    piece is a switch: counted, per unit of time, with the shortest piece,
-    here on pieces decided by hand."""
-    s = scenario.load("arm-rectangle", changes={"controller.kind": "cbf-qp"})
+    its QP holds active, checked against the conditions built here apart
+    from the core (``_conditions``): an active one is met with equality,
+    and u is u_nom plus the active normals times nonnegative multipliers
+    (KKT: stationarity, complementary slackness). A state without a solution
+    is a piece of its own. The thesis's smooth law has none. Along a run, a
+    change of piece is a switch: counted, per unit of time, with the
+    shortest piece, here on pieces decided by hand."""
+    s = _cbf(("arm-rectangle", "thesis"))
     c = s.controller
     rng = np.random.default_rng(3)
     Q = random_states_in_domain(s, 40, rng)
     Vl = rng.standard_normal((40, len(s.v0)))
     on = c.pieces(Q, Vl)
-    lam = core.cbf_multipliers(c.tables.F, c.tables.I, Q, Vl)
-    assert on.shape == (40, len(s.potential.names)) and np.array_equal(on, lam > 0)
+    m = len(s.potential.names)
+    assert on.shape == (40, m + 1)
     u = c.evaluate(Q, Vl)["u"]
     solved = np.isfinite(u).all(axis=1)
-    assert np.all(lam[solved] >= 0) and np.isnan(lam[~solved]).all() and not on[~solved].any()
+    assert np.array_equal(on[:, m], ~solved) and not on[~solved, :m].any()
+    for q, v, uk, act in zip(Q[solved], Vl[solved], u[solved], on[solved, :m]):
+        G, b, u_nom = _conditions(s, q, v)
+        scale = 1 + np.abs(b).max() + np.abs(G).max() * np.abs(uk).max()
+        assert np.all(np.abs(G[act] @ uk - b[act]) <= 1e-5 * scale)                     # active: tight
+        assert np.all(G[~act] @ uk - b[~act] >= -1e-5 * scale)                          # the rest: met
+        lam, *_ = np.linalg.lstsq(G[act].T, uk - u_nom, rcond=None)                     # u - u_nom = G_A^T lam
+        assert np.allclose(G[act].T @ lam, uk - u_nom, atol=1e-5 * (1 + np.abs(uk - u_nom).max()))
+        assert np.all(lam >= -1e-6 * (1 + np.abs(lam).max()))
     assert solved.sum() >= 20 and len(np.unique(on[solved], axis=0)) > 1    # several pieces among the solved
     assert scenario.load("arm-rectangle").controller.pieces(Q, Vl) is None          # the thesis's law is smooth
 

@@ -74,7 +74,7 @@ def test_the_core_gives_the_stored_numbers(case):
     assert sorted(now) == sorted(stored)
     nudged = None
     for key, want in stored.items():
-        scale = float(np.max(np.abs(want[np.isfinite(want)]), initial=1.0))
+        scale = float(np.max(np.abs(want[np.isfinite(want)]), initial=0.0))
         tol = EVAL * scale
         if key in RUNS and not np.array_equal(now[key], want):
             if nudged is None:                      # only where the bits differ: a run costs

@@ -124,6 +124,8 @@ def test_an_action_of_the_wrong_shape_type_or_not_finite_is_refused_naming_the_s
     """The compiled loop reads nv numbers from the action: a shorter one
     would be read past its end. Refused before the step, in both environments."""
     import gymnasium
+
+    import lyapmj.gym_env  # noqa: F401  (registers the ids)
     env = lyapmj.env.load("arm-wall", duration=0.01)
     env.reset()
     before = env.physics.data.qpos.copy()

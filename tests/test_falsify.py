@@ -84,19 +84,23 @@ def test_runs_that_end_early_are_a_finding_of_their_own_never_a_pass(monkeypatch
 
 
 @pytest.mark.parametrize("at_lo, says", [("not shown", "before contact_free can be judged"),
-                                         ("does not apply", "contact_free does not apply to arm-wall at LO"),
-                                         ("refused", "no run can be built")])
+                                         ("does not apply", "contact_free does not apply to arm-wall at LO")])
 def test_a_lo_that_shows_nothing_is_refused(monkeypatch, at_lo, says):
     from lyapmj.errors import ArgumentError
     s, judge = _search(0.0, outcome=lambda x: at_lo)
-
-    def refused(search, spec, x, history):
-        o = judge(search, spec, x, history)
-        history[-1]["refused"] = "physics.obs_delay: test" if o == "refused" else None
-        return o
-    monkeypatch.setattr(falsify, "_judge", refused)
+    monkeypatch.setattr(falsify, "_judge", judge)
     with pytest.raises(ArgumentError, match=says):
         falsify.run(s)
+
+
+def test_a_lo_whose_run_cannot_be_built_is_refused_with_its_reason(tmp_path):
+    """A delay at LO longer than the run (1000 steps): the run is refused, its
+    reason said, status 2, nothing written."""
+    r = lyapmj("falsify", "arm-wall", "--claim", "contact_free", "--vary", "physics.obs_delay=2000:0",
+               "--duration", "1", "--out", str(tmp_path / "f"))
+    assert r.returncode == 2 and not (tmp_path / "f").exists(), r.stderr
+    assert "at LO (physics.obs_delay = 2000) no run can be built: physics.obs_delay: 2000 steps is longer than " \
+           "the run: 1000 steps" in r.stderr
 
 
 def test_a_claim_that_fails_at_lo_is_its_own_counterexample(monkeypatch):
@@ -122,7 +126,8 @@ def test_the_issues_delay_search_spends_its_budget_and_reports_the_runs_that_end
     r = lyapmj(*args, "--set", "physics.outside_domain=brake", "--out", str(tmp_path / "brake"))
     assert r.returncode == 0, r.stderr
     res = json.loads((tmp_path / "brake" / "falsify.json").read_text())
-    assert res["found"] and res["fails_at"] == res["holds_up_to"] + 1 and (tmp_path / "brake" / "counterexample.toml").exists()
+    assert res["found"] and (res["holds_up_to"], res["fails_at"]) == (19, 20)      # as docs/commands.md says
+    assert (tmp_path / "brake" / "counterexample.toml").exists()
 
 
 def test_a_falsification_finds_a_kick_that_breaks_reaching_and_its_file_replays_it(tmp_path):
@@ -281,24 +286,33 @@ def test_a_generation_on_a_dask_cluster_gives_the_local_search(tmp_path):
 
 
 BRAKED = ["arm-wall", "--claim", "contact_free", "--vary", "physics.obs_delay=0:300", "--budget", "30",
-          "--duration", "5", "--set", "physics.outside_domain=brake"]
+          "--duration", "2", "--set", "physics.outside_domain=brake"]
 
 
 def test_a_folder_of_another_search_is_refused_and_a_rerun_leaves_nothing_of_the_last(tmp_path):
     out = tmp_path / "f"
     r = lyapmj("falsify", *BRAKED, "--out", str(out))
     assert r.returncode == 0 and (out / "counterexample.toml").exists(), r.stderr
+    first = json.loads((out / "falsify.json").read_text())
     other = lyapmj("falsify", "arm-wall", "--claim", "reaches_target", "--vary", "physics.obs_delay=0:300",
-                   "--duration", "5", "--out", str(out))
+                   "--duration", "2", "--out", str(out))
     assert other.returncode == 2 and "holds a falsification of contact_free on arm-wall" in other.stderr
-    # the same search without the brake's breaking runs: found nothing, so no counterexample stays
-    same = lyapmj("falsify", *BRAKED[:-2], "--out", str(tmp_path / "g"))
-    assert same.returncode == 0 and not (tmp_path / "g" / "counterexample.toml").exists()
-    # a rerun of the first search in its own folder starts afresh: its parts are its own runs only
-    r = lyapmj("falsify", *BRAKED, "--out", str(out))
-    assert r.returncode == 0
+    # a rerun of the same search with a smaller budget starts afresh: its parts are its own runs only
+    r = lyapmj("falsify", *BRAKED[:-4], "--budget", "5", *BRAKED[-4:], "--out", str(out))
+    assert r.returncode == 0, r.stderr
     res = json.loads((out / "falsify.json").read_text())
-    assert len(list((out / "parts").glob("run-*.json"))) == res["runs"]
+    assert res["runs"] == 5 < first["runs"] and len(list((out / "parts").glob("run-*.json"))) == 5
+
+
+def test_a_search_that_finds_nothing_leaves_no_counterexample_of_an_earlier_one(tmp_path):
+    s = falsify.Search("arm-wall", None, "contact_free", falsify.parse_axis("gains.alpha.theta1_dot=1:2"))
+    (tmp_path / "counterexample.toml").write_text("stale")
+    res = {"claim": "contact_free", "path": "gains.alpha.theta1_dot", "axes": [], "lo": 1.0, "hi": 2.0,
+           "found": False, "holds_up_to": 2.0, "fails_at": None, "change_holds": 1.0, "change_fails": None,
+           "runs": 1, "norm": "", "seed": None, "outcomes": {}, "not_shown_from": None,
+           "history": [{"run": 0, "value": 1.0, "change": 0.0, "outcome": "holds", "holds": True, "margin": 1.0}]}
+    files = falsify.write(s, res, tmp_path)
+    assert not (tmp_path / "counterexample.toml").exists() and tmp_path / "counterexample.toml" not in files
 
 
 def test_a_falsification_killed_mid_way_keeps_its_runs_and_resumes_to_the_same_search(tmp_path):
@@ -321,7 +335,7 @@ def test_a_falsification_killed_mid_way_keeps_its_runs_and_resumes_to_the_same_s
         time.sleep(0.002)
     p.send_signal(signal.SIGKILL)
     p.wait()
-    kept = list((cut / "parts").glob("run-*.json"))
+    kept = {f: (f.stat().st_ino, f.stat().st_mtime_ns) for f in (cut / "parts").glob("run-*.json")}
     assert len(kept) >= 5 and not (cut / "falsify.json").exists()
     for f in kept:
         json.loads(f.read_text())                       # whole
@@ -329,6 +343,9 @@ def test_a_falsification_killed_mid_way_keeps_its_runs_and_resumes_to_the_same_s
     assert r.returncode == 0, r.stderr
     a, b = (json.loads((d / "falsify.json").read_text()) for d in (full, cut))
     assert a == b
+    # none of the kept runs was made again: their files untouched, the rest added
+    assert {f: (f.stat().st_ino, f.stat().st_mtime_ns) for f in kept} == kept
+    assert len(list((cut / "parts").glob("run-*.json"))) == b["runs"]
     assert pq.read_table(full / "history.parquet").equals(pq.read_table(cut / "history.parquet"))
     # resuming another search in that folder is refused
     r = lyapmj("falsify", *BRAKED[:-2], "--resume", "--out", str(cut))

@@ -26,4 +26,4 @@ def test_the_browser_test_fails_without_playwright_only_where_it_is_required(tmp
     if fails:
         assert r.returncode != 0 and "no playwright here" in said, said
     else:
-        assert r.returncode == 5 and "no tests collected" in said and "error" not in said.lower(), said
+        assert r.returncode == 5 and "no tests collected" in said and "no playwright here" not in said, said

@@ -97,10 +97,10 @@ def test_where_the_integrators_disagree_the_report_decides_nothing():
                                          final_point_gap=1.0, min_margin={"W5": -1.0}))
     for k in metrics.HANG_ON_REFERENCE:
         v = m["verdicts"][k]
-        if k == "holds_object":                 # the arm on its wall holds nothing: nothing to leave undecided
-            assert v["ok"] is None and v["detail"] == "nothing held"
-            continue
-        assert v["ok"] is None and v["detail"].startswith("undecided: the integrators disagree"), v
+        if k in ("holds_object", "recovers"):   # the arm on its wall holds nothing, is undisturbed: nothing to
+            assert v["outcome"] == "does not apply" and v["detail"] in ("nothing held", "undisturbed")   # leave
+            continue                                                                                 # undecided
+        assert v["outcome"] == "not shown" and v["detail"].startswith("undecided: the integrators disagree"), v
     rows = report.verdict_rows(m)
     for k in ("run", "reaches target", "V non-increasing", "contact-free", "u -> 0"):
         assert rows[k].startswith("undecided: the integrators disagree"), rows[k]

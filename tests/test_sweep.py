@@ -132,6 +132,16 @@ def test_bad_sweeps_are_one_line_and_write_nothing(tmp_path, args, says):
     assert not out.exists()
 
 
+def test_a_delay_longer_than_the_run_is_a_refused_row_not_the_sweeps_end(tmp_path):
+    """1000 steps in the run: a delay of 500 runs, one of 1500 is refused
+    with its reason, alone and in a batch alike."""
+    spec = sweep.Spec("arm-wall", vary=(sweep.parse_axis("physics.obs_delay=500:1500:2", "--vary"),), duration=1.0)
+    for batch in (False, True):
+        rows = sweep.run_chunk(spec, 0, 2, batch=batch)
+        assert [r["refused"] is None for r in rows] == [True, False], batch
+        assert "physics.obs_delay: 1500 steps is longer than the run: 1000 steps" in rows[1]["refused"]
+
+
 def test_a_sweep_whose_every_run_is_refused_says_so_with_status_2(tmp_path):
     r = lyapmj("sweep", "arm-wall", "--vary", "controller.kind=0:1:2", "--duration", "0.05", "--no-figures",
                "--out", str(tmp_path / "out"))

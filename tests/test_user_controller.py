@@ -267,3 +267,18 @@ def test_the_built_in_controller_is_one_implementation_of_the_protocol():
     q, v = s.q0, np.linspace(0.1, 0.3, len(s.v0))
     np.testing.assert_array_equal(s.controller.u(0.0, q, v), s.controller.evaluate(q[None], v[None])["u"][0])
     assert s.controller.V(q, v) == s.controller.evaluate(q[None], v[None])["V"][0]
+
+
+def test_a_law_in_python_hands_over_to_the_fallback_as_the_compiled_loop_does(tmp_path):
+    """Past the exit (arm-rectangle's physics leaves D(V) at t = 0.012, W17)
+    the law in Python is not asked again: brake, state for state the
+    compiled loop's. (THESIS_IN_PYTHON is the quadratic law: a scenario of
+    that kinetic term.)"""
+    f = _module(tmp_path, THESIS_IN_PYTHON)
+    changes = {"physics.outside_domain": "brake"}
+    compiled = scenario.load("arm-rectangle", changes=changes)
+    mine = scenario.load("arm-rectangle", changes={**changes, "controller.kind": f"{f}:Thesis"})
+    a, b = physics.simulate(compiled, 1.5), physics.simulate(mine, 1.5)
+    assert a.fallback is not None and a.fallback == b.fallback
+    for key in ("t", "q", "v", "u"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)

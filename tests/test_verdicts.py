@@ -445,6 +445,14 @@ def test_recovers_holds_where_the_error_settles_after_the_last_disturbance_and_f
         # undisturbed: it does not apply
         V, _ = _judge(wall, _kin(wall, t, q))
         assert V["recovers"]["outcome"] == "does not apply" and V["recovers"]["margin"] is None
+        # on the target again, but the run ended early (left D(V) at 0.5): it did not recover, it fails
+        s.target = s.robot.point_path(q[-1:], s.controlled_point)[0].copy()
+        V, _ = _judge(wall, _kin(wall, t[:6], q[:6], left_domain={"term": "W5", "time": 0.5, "reason": "test"}),
+                      **shaken)
+        assert V["recovers"]["outcome"] == "fails" and V["recovers"]["margin"] < 0
+        # a disturbed reference whose integrator gave up: undecided, as every verdict that hangs on it
+        V, _ = _judge(wall, _kin(wall, t, q, diverged={"time": 1.0, "reason": "test", "gave_up": True}), **shaken)
+        assert V["recovers"]["outcome"] == "not shown" and V["recovers"]["detail"].startswith("undecided")
     finally:
         s.target = old
 
@@ -514,6 +522,15 @@ def test_a_grip_a_slip_and_a_tilt_before_the_end_fail_and_kept_ones_are_not_show
     assert V["no_side_slip"]["outcome"] == "fails" and V["stays_upright"]["outcome"] == "fails"
     V, _ = _judge(planar, tr, **kept)
     assert V["no_side_slip"]["outcome"] == "not shown" and V["stays_upright"]["outcome"] == "not shown"
+
+
+def test_a_run_of_one_sample_keeps_no_claim_along_the_run_even_completed(wall):
+    """A duration shorter than half a step: one sample, no exit; one state
+    keeps no claim judged along the run."""
+    s = wall.scenario
+    V, _ = _judge(wall, _kin(wall, np.zeros(1), s.q0[None]))
+    for k in ("completed", "V_non_increasing", "contact_free", "keeps_intended_contact"):
+        assert V[k]["outcome"] == "not shown" and "one sample" in V[k]["why"], k
 
 
 def test_the_schemes_claims_fail_where_its_run_ended_early(wall):

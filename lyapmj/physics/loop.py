@@ -657,8 +657,8 @@ def _fallback_took_over(scene, rec, k, why):
     (``why``, or the controller's own reason)."""
     s, t, W = scene.scenario, rec["t"], rec["W"]
     kind = scene.actuation.outside_domain
-    if np.all(W[k] > 0) and np.isfinite(rec["V"][k]):
-        why = why or s.controller.why_undefined(rec["q"][k], rec["v"][k]) or "u is not a number"
+    if np.all(W[k] > 0):
+        why = why or s.controller.why_undefined(rec["q"][k], rec["v"][k]) or "u or V is not a number"
         return None, {"kind": kind, "time": float(t[k]), "why": f"no usable u: {why}", "left": False}
     i = int(np.argmin(W[k]))
     where = "initial state outside D(V)" if k == 0 else "the physics state left D(V)"
