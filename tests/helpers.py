@@ -19,6 +19,17 @@ def lyapmj(*args, cwd=None, env=None):
                           text=True, cwd=cwd, env=env, timeout=600)
 
 
+def lyapmj_here(capsys, *args):
+    """``lyapmj ARGS`` in this process (the same main as the console
+    script, the same installed lyapmj): (status, stdout, stderr). For what
+    ends before any run (a refusal): a fresh process costs a second or two
+    of start-up each."""
+    from lyapmj import cli
+    rc = cli.main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
 def builtin_dict(name, variant=None):
     """A built-in scenario's parsed file, in one of its variants."""
     return scenario.read_dict(name, variant)

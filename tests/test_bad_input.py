@@ -12,7 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from helpers import lyapmj
+from helpers import lyapmj, lyapmj_here
 
 from lyapmj import LyapmjError, ModelMapError, physics, scenario
 from lyapmj.scenario import from_dict
@@ -60,13 +60,13 @@ def _shipped(text):
 
 
 @pytest.mark.parametrize("what, text, says", CASES, ids=[c[0] for c in CASES])
-def test_each_mistake_is_one_line_naming_the_field(tmp_path, what, text, says):
+def test_each_mistake_is_one_line_naming_the_field(tmp_path, capsys, what, text, says):
     f = tmp_path / f".bad-{what.replace(' ', '-')}.toml"
     out = tmp_path / "out"
     f.write_text(_shipped(text))
-    r = lyapmj("run", str(f), "--out", str(out))
-    assert r.returncode == 2 and r.stdout == ""
-    lines = r.stderr.strip().splitlines()
+    rc, stdout, stderr = lyapmj_here(capsys, "run", str(f), "--out", str(out))
+    assert rc == 2 and stdout == ""
+    lines = stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("lyapmj: error: "), r.stderr
     assert says in lines[0], lines[0]
     assert not out.exists()
@@ -222,12 +222,7 @@ def test_results_are_written_with_the_users_umask(tmp_path):
 
 # ------------------------------------------- the command line, every field ----
 def _cli(capsys, *args):
-    """``lyapmj ARGS`` in this process (the same main as the console
-    script): (status, stdout, stderr)."""
-    from lyapmj import cli
-    rc = cli.main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return rc, out, err
+    return lyapmj_here(capsys, *args)
 
 
 def _refused(capsys, args, says, out=None):

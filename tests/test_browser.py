@@ -94,7 +94,7 @@ def test_the_report_in_chromium(browser, validated):
                           "[...tr.querySelectorAll('td:not(.name)')].map(td => "
                           "[...td.querySelectorAll('.mark')].map(s => [s.className.split(' ')[1], "
                           "getComputedStyle(s).color])))")
-    claims = [c for c in report.CLAIMS if any(m["verdicts"][c[0]]["ok"] is not None for m in runs)]
+    claims = [c for c in report.CLAIMS if any(report.state(m["verdicts"][c[0]]) != "na" for m in runs)]
     groups = {}
     for m in runs:
         groups.setdefault((m["scenario"], m["variant"]), []).append(m)

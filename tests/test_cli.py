@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import lyapmj
+from helpers import lyapmj, lyapmj_here
 
 from lyapmj import report as report_mod
 from lyapmj import scenario
@@ -131,12 +131,13 @@ def test_validate_json_prints_the_reports_rows(tmp_path):
      "physics.act_delay: 501 steps is longer than the run: 500 steps"),
     (["run", "arm-wall", "--set", "physics.outside_domain=coast"], "physics.outside_domain: must be one of"),
 ])
-def test_errors_are_one_line_and_write_nothing(tmp_path, args, says):
+def test_errors_are_one_line_and_write_nothing(tmp_path, capsys, args, says):
     out = tmp_path / "out"
-    r = lyapmj(*args, "--out", str(out)) if args[0] == "run" else lyapmj(*args)
-    assert r.returncode == 2
-    assert r.stdout == ""
-    lines = r.stderr.strip().splitlines()
+    rc, stdout, stderr = lyapmj_here(capsys, *args, "--out", str(out)) if args[0] == "run" else \
+        lyapmj_here(capsys, *args)
+    assert rc == 2
+    assert stdout == ""
+    lines = stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("lyapmj: error:") and says in lines[0], r.stderr
     assert not out.exists()
 

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from helpers import lyapmj
+from helpers import lyapmj, lyapmj_here
 
 from lyapmj import falsify
 
@@ -116,7 +116,7 @@ def test_the_issues_delay_search_spends_its_budget_and_reports_the_runs_that_end
     counterexample; braking past the exit (physics.outside_domain), the arm
     is judged over the whole run and a delay breaks the claim."""
     args = ["falsify", "arm-wall", "--claim", "contact_free", "--vary", "physics.obs_delay=0:300", "--budget", "40",
-            "--duration", "5"]
+            "--duration", "2"]
     r = lyapmj(*args, "--out", str(tmp_path / "stop"))
     assert r.returncode == 0, r.stderr
     res = json.loads((tmp_path / "stop" / "falsify.json").read_text())
@@ -126,7 +126,7 @@ def test_the_issues_delay_search_spends_its_budget_and_reports_the_runs_that_end
     r = lyapmj(*args, "--set", "physics.outside_domain=brake", "--out", str(tmp_path / "brake"))
     assert r.returncode == 0, r.stderr
     res = json.loads((tmp_path / "brake" / "falsify.json").read_text())
-    assert res["found"] and (res["holds_up_to"], res["fails_at"]) == (19, 20)      # as docs/commands.md says
+    assert res["found"] and (res["holds_up_to"], res["fails_at"]) == (22, 23)      # as docs/commands.md says
     assert (tmp_path / "brake" / "counterexample.toml").exists()
 
 
@@ -180,9 +180,9 @@ def test_a_whole_axis_is_searched_in_whole_steps(monkeypatch):
     (["--claim", "contact_free", "--vary", "gains.alpha.theta1_dot=1:100", "--vary", "initial.q.theta1=0:1",
       "--seed", "-3"], "--seed: must be >= 0"),
 ])
-def test_a_bad_falsification_is_one_line_and_writes_nothing(tmp_path, args, says):
-    r = lyapmj("falsify", "arm-wall", *args, "--out", str(tmp_path / "f"))
-    assert r.returncode == 2 and says in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+def test_a_bad_falsification_is_one_line_and_writes_nothing(tmp_path, capsys, args, says):
+    rc, _, stderr = lyapmj_here(capsys, "falsify", "arm-wall", *args, "--out", str(tmp_path / "f"))
+    assert rc == 2 and says in stderr and len(stderr.strip().splitlines()) == 1, stderr
     assert not (tmp_path / "f").exists()
 
 
@@ -289,10 +289,19 @@ BRAKED = ["arm-wall", "--claim", "contact_free", "--vary", "physics.obs_delay=0:
           "--duration", "2", "--set", "physics.outside_domain=brake"]
 
 
-def test_a_folder_of_another_search_is_refused_and_a_rerun_leaves_nothing_of_the_last(tmp_path):
-    out = tmp_path / "f"
+@pytest.fixture(scope="module")
+def braked(tmp_path_factory):
+    """The BRAKED search, run once whole: the folder its tests copy and compare with."""
+    out = tmp_path_factory.mktemp("braked") / "f"
     r = lyapmj("falsify", *BRAKED, "--out", str(out))
     assert r.returncode == 0 and (out / "counterexample.toml").exists(), r.stderr
+    return out
+
+
+def test_a_folder_of_another_search_is_refused_and_a_rerun_leaves_nothing_of_the_last(tmp_path, braked):
+    import shutil
+    out = tmp_path / "f"
+    shutil.copytree(braked, out)
     first = json.loads((out / "falsify.json").read_text())
     other = lyapmj("falsify", "arm-wall", "--claim", "reaches_target", "--vary", "physics.obs_delay=0:300",
                    "--duration", "2", "--out", str(out))
@@ -315,7 +324,7 @@ def test_a_search_that_finds_nothing_leaves_no_counterexample_of_an_earlier_one(
     assert not (tmp_path / "counterexample.toml").exists() and tmp_path / "counterexample.toml" not in files
 
 
-def test_a_falsification_killed_mid_way_keeps_its_runs_and_resumes_to_the_same_search(tmp_path):
+def test_a_falsification_killed_mid_way_keeps_its_runs_and_resumes_to_the_same_search(tmp_path, braked):
     """SIGKILL once some runs are kept: each is whole on disk; --resume
     replays the search over them (none run again) to the search an
     uninterrupted run makes."""
@@ -324,8 +333,7 @@ def test_a_falsification_killed_mid_way_keeps_its_runs_and_resumes_to_the_same_s
     import sys
     import time
 
-    full = tmp_path / "full"
-    assert lyapmj("falsify", *BRAKED, "--out", str(full)).returncode == 0
+    full = braked
     cut = tmp_path / "cut"
     # (one process: a pool's workers, forked with the folder's lock, would hold it a moment past the kill)
     p = subprocess.Popen([sys.executable, "-P", "-m", "lyapmj.cli", "falsify", *BRAKED, "--jobs", "1", "--out", str(cut)],

@@ -25,7 +25,7 @@ def test_the_claims_matrix_comes_first_and_says_what_each_run_says(validated):
     first = md.split("\n## ")[0]                       # before the first section: title, key, matrix
     rows = [_cells(ln) for ln in first.splitlines() if ln.startswith("|")]
     header, rows = rows[0], rows[2:]
-    claims = [c for c in report.CLAIMS if any(m["verdicts"][c[0]]["ok"] is not None for m in runs)]
+    claims = [c for c in report.CLAIMS if any(report.state(m["verdicts"][c[0]]) != "na" for m in runs)]
     assert header == ["scenario", "variant", *(f"{label}<br>*{what.replace('|', chr(92) + '|')}*"
                                                for _, label, what in claims)]
     pairs = [(n, v) for n in scenario.builtin_names() for v in scenario.variant_names(n)]

@@ -9,7 +9,7 @@ import os
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from helpers import lyapmj
+from helpers import lyapmj, lyapmj_here
 
 from lyapmj import ArgumentError, experiment, metrics, scenario, sweep
 
@@ -123,11 +123,11 @@ def test_a_start_outside_D_V_is_a_row_not_an_error(tmp_path):
     (["--vary", "gains.alpha.theta1_dot=1:2:1"], "--vary gains.alpha.theta1_dot: N = 1 runs one value: give it as "
                                                  "LO = HI (gains.alpha.theta1_dot=1:1:1), or N >= 2 to reach HI 2"),
 ])
-def test_bad_sweeps_are_one_line_and_write_nothing(tmp_path, args, says):
+def test_bad_sweeps_are_one_line_and_write_nothing(tmp_path, capsys, args, says):
     out = tmp_path / "out"
-    r = lyapmj("sweep", "arm-wall", *args, "--out", str(out))
-    assert r.returncode == 2 and r.stdout == ""
-    lines = r.stderr.strip().splitlines()
+    rc, stdout, stderr = lyapmj_here(capsys, "sweep", "arm-wall", *args, "--out", str(out))
+    assert rc == 2 and stdout == ""
+    lines = stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0] == f"lyapmj: error: {lines[0][len('lyapmj: error: '):]}" and says in lines[0]
     assert not out.exists()
 

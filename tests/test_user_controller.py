@@ -9,7 +9,7 @@ import textwrap
 
 import numpy as np
 import pytest
-from helpers import lyapmj
+from helpers import lyapmj, lyapmj_here
 
 from lyapmj import Controller, experiment, kinematic, physics, scenario
 from lyapmj.controller import LyapunovController
@@ -229,15 +229,15 @@ def test_a_controller_that_cannot_be_used_is_refused_naming_the_field(tmp_path, 
     assert says in str(e.value)
 
 
-def test_the_command_line_refuses_a_bad_controller_in_one_line_and_writes_nothing(tmp_path):
+def test_the_command_line_refuses_a_bad_controller_in_one_line_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "out"
     for args in (["run", "arm-wall", "--controller", "no_such_module_anywhere:C"],
                  ["compare", "arm-wall", "--controllers", "lbcs,lbcs"],
                  ["compare", "arm-wall", "--controllers", "lbcs,pid"],
                  ["validate", "arm-wall", "--controllers", "lbcs,no_such_module_anywhere:C"]):
-        r = lyapmj(*args, "--out", str(out))
-        lines = r.stderr.strip().splitlines()
-        assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith("lyapmj: error:"), (args, r.stderr)
+        rc, _, stderr = lyapmj_here(capsys, *args, "--out", str(out))
+        lines = stderr.strip().splitlines()
+        assert rc == 2 and len(lines) == 1 and lines[0].startswith("lyapmj: error:"), (args, stderr)
         assert ("controller" in lines[0]), lines[0]
         assert not out.exists()
 
