@@ -138,7 +138,9 @@ def key(search: Search) -> dict:
     more: the runs it kept stay valid) and where the runs are made."""
     return {"scenario": search.scenario, "variant": search.variant, "claim": search.claim,
             "axes": [[a.path, a.lo, a.hi] for a in search.axes], "engine": search.engine,
-            "duration": search.duration, "fixed": dict(search.fixed), "seed": search.seed, "norm": search.norm}
+            "duration": search.duration, "fixed": dict(search.fixed),
+            # (one axis: no sampler, no norm; the same search whatever they are given)
+            "seed": search.seed if len(search.axes) > 1 else None, "norm": search.norm if len(search.axes) > 1 else None}
 
 
 def described(k: dict) -> str:

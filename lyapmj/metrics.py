@@ -222,7 +222,7 @@ def lyapunov_metrics(s, traj, masks=None) -> dict:
         masks["completed"] |= traj.t >= end
     rise = _rise(traj.V)
     if traj.fallback is not None:              # V is the controller's: judged over its own run, to the exit
-        rise = np.where(traj.t < traj.fallback["time"], rise, 0.0)
+        rise = np.where(traj.t <= traj.fallback["time"], rise, 0.0)
     # a rise above the running minimum beyond round-off (V_RISE_TOL of V(0))
     masks["V_non_increasing"] = rise > V_RISE_TOL * max(abs(float(traj.V[0])), 1.0)
     return {"V_initial": float(traj.V[0]), "V_final": float(traj.V[np.isfinite(traj.V)][-1]),

@@ -24,8 +24,14 @@ def lyapmj_here(capsys, *args):
     script, the same installed lyapmj): (status, stdout, stderr). For what
     ends before any run (a refusal): a fresh process costs a second or two
     of start-up each."""
-    from lyapmj import cli
-    rc = cli.main([str(a) for a in args])
+    from lyapmj import _kernels, cli
+    path, cold = list(sys.path), _kernels.cold
+    _kernels.cold = lambda *a, **k: False          # (a fresh process of the installed lyapmj finds them built)
+    try:
+        rc = cli.main([str(a) for a in args])
+    finally:                                       # nothing a command changes outlives it here
+        sys.path[:] = path
+        _kernels.cold = cold
     out, err = capsys.readouterr()
     return rc, out, err
 

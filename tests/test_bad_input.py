@@ -67,7 +67,7 @@ def test_each_mistake_is_one_line_naming_the_field(tmp_path, capsys, what, text,
     rc, stdout, stderr = lyapmj_here(capsys, "run", str(f), "--out", str(out))
     assert rc == 2 and stdout == ""
     lines = stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("lyapmj: error: "), r.stderr
+    assert len(lines) == 1 and lines[0].startswith("lyapmj: error: "), stderr
     assert says in lines[0], lines[0]
     assert not out.exists()
 

@@ -138,7 +138,7 @@ def test_errors_are_one_line_and_write_nothing(tmp_path, capsys, args, says):
     assert rc == 2
     assert stdout == ""
     lines = stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("lyapmj: error:") and says in lines[0], r.stderr
+    assert len(lines) == 1 and lines[0].startswith("lyapmj: error:") and says in lines[0], stderr
     assert not out.exists()
 
 

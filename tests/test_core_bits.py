@@ -60,9 +60,10 @@ def test_every_case_is_stored():
 
 def _close(now, want, tol, key):
     assert now.shape == want.shape, f"{key}: shape {now.shape}, stored {want.shape}"
-    gap = float(np.max(np.abs(now - want), initial=0.0))
-    assert np.array_equal(np.isfinite(now), np.isfinite(want)) and gap <= tol, \
-        f"{key}: differs by {gap:.3g} > {tol:.3g}"
+    fin = np.isfinite(want)
+    assert np.array_equal(np.isfinite(now), fin) and np.array_equal(now[~fin], want[~fin]), f"{key}: not finite alike"
+    gap = float(np.max(np.abs(now[fin] - want[fin]), initial=0.0))
+    assert gap <= tol, f"{key}: differs by {gap:.3g} > {tol:.3g}"
 
 
 @pytest.mark.parametrize("case", experiment.all_cases(), ids="/".join)

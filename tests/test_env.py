@@ -105,6 +105,7 @@ def test_every_builtin_and_variant_steps_as_an_environment(case):
     ({"physics.act_delay": 2}, "physics.act_delay"),
     ({"physics.obs_noise": 1e-3}, "physics.obs_noise"),
     ({"physics.control_period": 4}, "physics.control_period"),
+    ({"physics.outside_domain": "brake"}, "physics.outside_domain"),
 ])
 def test_what_only_the_closed_loop_applies_is_refused_by_an_environment_naming_the_field(changes, field):
     """The policy gives each step's action: a disturbance, a delay, noise or a

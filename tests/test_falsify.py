@@ -83,6 +83,18 @@ def test_runs_that_end_early_are_a_finding_of_their_own_never_a_pass(monkeypatch
     assert falsify.sentence(res).startswith("no failure of contact_free found in 20 runs; it holds up to")
 
 
+def test_runs_refused_or_not_applying_hold_nothing_up(monkeypatch):
+    """Refused past 0.5 and never failing: the claim held up to the last
+    value before them, not up to HI, and the sentence counts them."""
+    s, judge = _search(0.0, budget=12, outcome=lambda x: "holds" if x < 0.5 else "refused")
+    monkeypatch.setattr(falsify, "_judge", judge)
+    res = falsify.run(s)
+    assert not res["found"] and res["holds_up_to"] < 0.5 and res["outcomes"]["refused"] > 0
+    said = falsify.sentence(res)
+    assert said.startswith(f"no failure of contact_free found in {res['runs']} runs; it holds up to") and \
+        f"({res['outcomes']['refused']} refused)" in said and "survives" not in said
+
+
 @pytest.mark.parametrize("at_lo, says", [("not shown", "before contact_free can be judged"),
                                          ("does not apply", "contact_free does not apply to arm-wall at LO")])
 def test_a_lo_that_shows_nothing_is_refused(monkeypatch, at_lo, says):

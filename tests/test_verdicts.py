@@ -489,6 +489,21 @@ def test_the_robots_claims_kept_until_a_run_ended_early_are_not_shown_and_broken
     assert V["contact_free"]["outcome"] == "not shown" and V["contact_free"]["shown_until"] == 0.8
 
 
+def test_under_a_fallback_V_is_judged_over_the_controllers_own_run(rect):
+    """The law gave no usable u at t = 0.5 and the brake carried the run on:
+    V rising after that is the brake's, not the controller's: V's claim is
+    not shown (it did not rise until then), its largest rise the one before."""
+    s = rect.scenario
+    t, q = _still(s)
+    V = np.linspace(1, 0.5, 11)
+    V[8:] = [0.9, 1.2, 1.5]                          # rising after the hand-over at t = 0.5
+    gone = {"kind": "brake", "time": 0.5, "why": "no usable u: test", "left": False}
+    v, m = _judge(rect, _kin(rect, t, q, V=V, fallback=gone))
+    assert v["V_non_increasing"]["outcome"] == "not shown" and v["V_non_increasing"]["shown_until"] == 0.5
+    assert m["V_max_increase"] == 0.0 and v["V_non_increasing"]["first_violation"] is None
+    assert v["completed"]["outcome"] == "fails" and v["contact_free"]["outcome"] == "holds"
+
+
 def test_an_intended_contact_open_too_long_before_the_end_fails_else_it_is_not_shown(wall):
     """A run of 10 ended at t = 0.5: open 10 % of that (0.05) is less than
     1 - KEPT of 10 (0.1), so it may yet be kept; open half of it (0.25) is not."""
