@@ -68,7 +68,7 @@ class Search:
     # the runs already made at each point, with these settings: every verdict is
     # in a run's row, so searches of several claims share them (a study)
     rows: dict = field(default_factory=dict, compare=False, repr=False)
-    # where each run is kept as it finishes (``keep``), so that a search killed
+    # where each run is kept as it finishes (``_made``), so that a search killed
     # mid-way loses none and ``--resume`` replays it over them
     parts: Path | None = field(default=None, compare=False, repr=False)
 

@@ -340,7 +340,7 @@ def _sample(F, I, t, wk, k, run, mj, maps, state, rec):
     state.prev[:] = q
     _record(k, mj, maps, rec)
     rec.V[k], _ = core.control(F, I, t, q, v, wk.u_true, rec.W[k], wk.work)
-    due, seen = k % run.period == 0, run.sigma > 0 or run.obs_delay > 0 or len(run.d_obs) > 0
+    due, seen = k % run.period == 0, _sees_other(run)
     if seen:
         z = _measured(k, q, v, run, state.obs_line)
         if due:
