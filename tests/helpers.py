@@ -3,6 +3,8 @@ a built-in's parsed file, finite differences, and states drawn inside D(V)."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import subprocess
 import sys
 
@@ -11,27 +13,43 @@ import numpy as np
 from lyapmj import scenario
 
 
-def lyapmj(*args, cwd=None, env=None):
-    """``lyapmj ARGS`` in a fresh process, as a user runs it (a CompletedProcess).
-    ``-P``: the installed lyapmj, not the checkout that is the working directory
-    (whose kernels an install did not compile)."""
-    return subprocess.run([sys.executable, "-P", "-m", "lyapmj.cli", *args], capture_output=True,
-                          text=True, cwd=cwd, env=env, timeout=600)
+def lyapmj(*args, cwd=None, env=None, fresh=False):
+    """``lyapmj ARGS`` as a user runs it: its CompletedProcess (returncode,
+    stdout, stderr). It runs the console script's main in this process, the
+    same installed lyapmj, for a fresh process costs a second or two of
+    start-up each. It runs in a fresh one where a test asks for what only a
+    process of its own shows (``fresh``: the compile message, the installed
+    entry point), or for a working directory or an environment of its own.
+    ``-P`` there: the installed lyapmj, not the checkout that is the working
+    directory (whose kernels an install did not compile)."""
+    if fresh or cwd is not None or env is not None:
+        return subprocess.run([sys.executable, "-P", "-m", "lyapmj.cli", *args], capture_output=True,
+                              text=True, cwd=cwd, env=env, timeout=600)
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = _main_here([str(a) for a in args])
+    return subprocess.CompletedProcess(["lyapmj", *map(str, args)], rc, out.getvalue(), err.getvalue())
+
+
+def _main_here(argv):
+    """cli.main in this process, leaving nothing a command changes behind
+    (sys.path, which a user's controller file extends; the kernels' check,
+    which a fresh process of the installed lyapmj passes)."""
+    from lyapmj import _kernels, cli
+    path, cold = list(sys.path), _kernels.cold
+    _kernels.cold = lambda *a, **k: False
+    try:
+        return cli.main(argv)
+    except SystemExit as e:                        # argparse's --help and --version
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    finally:
+        sys.path[:] = path
+        _kernels.cold = cold
 
 
 def lyapmj_here(capsys, *args):
-    """``lyapmj ARGS`` in this process (the same main as the console
-    script, the same installed lyapmj): (status, stdout, stderr). For what
-    ends before any run (a refusal): a fresh process costs a second or two
-    of start-up each."""
-    from lyapmj import _kernels, cli
-    path, cold = list(sys.path), _kernels.cold
-    _kernels.cold = lambda *a, **k: False          # (a fresh process of the installed lyapmj finds them built)
-    try:
-        rc = cli.main([str(a) for a in args])
-    finally:                                       # nothing a command changes outlives it here
-        sys.path[:] = path
-        _kernels.cold = cold
+    """``lyapmj ARGS`` in this process: (status, stdout, stderr)."""
+    rc = _main_here([str(a) for a in args])
     out, err = capsys.readouterr()
     return rc, out, err
 
