@@ -89,7 +89,7 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
             s, ref, m, kinematic.second_opinion(s.controller, s.q0, s.v0, T, times=ref.t), why) if why else None
         if check and not check["agree"]:               # why they may disagree, with the numbers
             check["law_switches"] = kinematic.law_switches(s.controller, ref)
-            check["margin_floor"] = kinematic.margin_floor(s.controller, ref)
+            check["margin_unresolved"] = kinematic.margin_unresolved(s.controller, ref)
         metrics.with_reference_check(m, check)
     # whether anything could reach the target: a fact of the scenario, not of an engine
     feas = feasibility.judge(s, scene, reached=any(m["target_reached"] for m in out.values()),

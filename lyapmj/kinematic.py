@@ -637,27 +637,49 @@ def law_switches(controller, traj) -> dict | None:
             "shortest_piece": float(np.min(np.diff(at))) if len(at) > 1 else None}
 
 
-def margin_floor(controller, traj) -> dict | None:
-    """Where the reference ended against a barrier whose margin had fallen
-    to ``FLOOR`` of its start or less (a barrier the law approaches
-    asymptotically, as an active CBF does, W'' + 2p W' + p^2 W = 0): the
-    margin, its start and its last value. There the run's end is where
-    double precision no longer keeps the margin positive, in each method at
-    its own time; None otherwise."""
-    ld = traj.left_domain
-    if ld is None or not traj.W.shape[1]:
+def margin_unresolved(controller, traj, chunk=CHUNK) -> dict | None:
+    """Where a margin W_i fell below what the reference's error tolerance
+    resolves: a step is accepted with q_r off by up to about atol + rtol
+    |q_r| (the run's own rtol and atol), which moves W_i by up to
+    sum_r |dW_i/dq_r| (atol + rtol |q_r|), its resolution there. Below it,
+    neither this method nor another at the same tolerance decides where W_i
+    reaches 0, or whether (an active CBF approaches its barrier
+    asymptotically, W'' + 2p W' + p^2 W = 0): two methods need not end
+    together. For the margin with the least ratio of W_i to its resolution:
+    its name, the first time it lies below, its resolution then, its start
+    and its least value from then on; None where every margin stays above."""
+    if not traj.W.shape[1] or not traj.integrator:
         return None
-    i = list(controller.potential.names).index(ld["term"])
-    ok = np.isfinite(traj.W[:, i]) & (traj.W[:, i] > 0)
-    if not ok.any():
+    tol = (traj.integrator["rtol"], traj.integrator["atol"])
+    least, term = np.inf, None
+    for k0 in range(0, len(traj.t), chunk):
+        ratio = traj.W[k0:k0 + chunk] / _resolution(controller, traj.q[k0:k0 + chunk], tol)
+        if np.isfinite(ratio).any() and np.nanmin(ratio) < least:
+            least = float(np.nanmin(ratio))
+            term = int(np.unravel_index(int(np.nanargmin(ratio)), ratio.shape)[1])
+    if not least < 1:
         return None
-    start, last = float(traj.W[0, i]), float(traj.W[ok, i][-1])
-    if not (start > 0 and last <= FLOOR * start):
-        return None
-    return {"term": ld["term"], "start": start, "last": last}
+    for k0 in range(0, len(traj.t), chunk):
+        res = _resolution(controller, traj.q[k0:k0 + chunk], tol)[:, term]
+        below = np.flatnonzero(traj.W[k0:k0 + chunk, term] < res)   # (NaN compares False)
+        if len(below):
+            k = k0 + int(below[0])
+            return {"term": controller.potential.names[term], "time": float(traj.t[k]),
+                    "resolution": float(res[below[0]]), "start": float(traj.W[0, term]),
+                    "least": float(np.nanmin(traj.W[k:, term]))}
+    return None
 
 
-FLOOR = 1e-12         # a margin this small against its start is at double precision's floor, not crossed
+def _resolution(controller, Q, tol):
+    """sum_r |dW_i/dq_r| (atol + rtol |q_r|) at each state of Q (N, nq):
+    (N, m); NaN where the state is not finite."""
+    rtol, atol = tol
+    out = np.full((len(Q), len(controller.potential.names)), np.nan)
+    good = np.all(np.isfinite(Q), axis=1)
+    if good.any():
+        dW = controller.potential.margins(Q[good])[1]
+        out[good] = np.einsum("kir,kr->ki", np.abs(dW), atol + rtol * np.abs(Q[good]))
+    return out
 
 
 def undefined_end(controller, q, v, t) -> dict | None:
@@ -837,8 +859,9 @@ def _jac_one(F, I, mode, z, J):
 def second_opinion(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, times=None) -> dict:
     """The same flow by LSODA (scipy's odeint: ODEPACK's loop, the compiled
     right-hand side and analytic Jacobian): end time, final state, smallest
-    margins, and where it left D(V) if it did. D(V) is checked on LSODA's own
-    interpolant at ``times`` (the reference's samples) and every ``GRID``."""
+    margins, and where it left D(V) if it did; ``path``: its times and q up
+    to its end (not written out). D(V) is checked on LSODA's own interpolant
+    at ``times`` (the reference's samples) and every ``GRID``."""
     tab = controller.tables
     q0, v0 = np.asarray(q0, float), np.asarray(v0, float)
     nq, m, names = len(q0), tab.m, controller.potential.names
@@ -877,7 +900,8 @@ def second_opinion(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, times=
                    "end_time": float(t_all[end]),
                    "final_q": zf[:nq].tolist(), "final_v": core.velocities(mode, zf[nq:])[0].tolist(),
                    "min_margin": {nm: float(Wd[:end + 1, i].min()) for i, nm in enumerate(names)},
-                   "left_domain": left, "steps": int(info["nst"][-1]), "rhs_evaluations": int(info["nfe"][-1])}
+                   "left_domain": left, "steps": int(info["nst"][-1]), "rhs_evaluations": int(info["nfe"][-1]),
+                   "path": (t_all[:end + 1], Z[:end + 1, :nq])}
 
 
 def _system_end(controller, info, stopped, z, mode, t) -> dict | None:

@@ -666,10 +666,15 @@ def verdicts(m: dict) -> dict:
     if chk and not chk["agree"]:
         # two integrators of one flow disagree: the numbers are the methods', not the scheme's
         other = f"{chk['method']}: {chk['status']} at t = {_g(chk['end_time'])}, error {_g(chk['final_error'])}"
-        fl = chk.get("margin_floor")
-        if fl:
-            other += (f"; {fl['term']} fell from {_g(fl['start'])} to {_g(fl['last'])} before the end: the run ends "
-                      "where double precision no longer keeps it positive, each method at its own time")
+        ap = chk.get("paths_apart")
+        if ap:
+            other += (f"; the two paths lie within {_g(ap['most'])} times the step's error tolerance of each other "
+                      f"in q up to t = {_g(ap['until'])}, where the first of them ends")
+        un = chk.get("margin_unresolved")
+        if un:
+            other += (f"; from t = {_g(un['time'])} {un['term']} (from {_g(un['start'])} down to {_g(un['least'])}) "
+                      f"lies below the {_g(un['resolution'])} that the step's error tolerance resolves: neither "
+                      "method decides where it reaches 0, nor whether")
         sw = chk.get("law_switches")
         if sw and sw["switches"]:
             other += (f"; the law switched {sw['switches']} times between {sw['pieces']} smooth pieces along the "
@@ -821,6 +826,22 @@ def deviation(scenario, traj, reference) -> dict:
     }
 
 
+def paths_apart(traj, t, q, rtol, atol) -> dict | None:
+    """How far another integration's q (at times t, those of the reference's
+    samples among them) lies from the reference's, at the times both reached,
+    in units of the step's error tolerance atol + rtol |q_r| (coordinate by
+    coordinate): the most, when, and up to which time they were compared;
+    None where they share no time."""
+    at = np.isin(t, traj.t)
+    mine = np.isin(traj.t, t)
+    if not at.any() or at.sum() != mine.sum():
+        return None
+    qr = traj.q[mine]
+    ratio = np.max(np.abs(q[at] - qr) / (atol + rtol * np.abs(qr)), axis=1)
+    k = int(np.nanargmax(ratio)) if np.isfinite(ratio).any() else 0
+    return {"most": float(ratio[k]), "at": float(t[at][k]), "until": float(t[at][-1])}
+
+
 def reference_check(s, traj, m, other: dict, why: list[str]) -> dict:
     """Whether a second, independent integration of the same flow
     (kinematic.second_opinion) tells the same story as the reference: the
@@ -845,6 +866,7 @@ def reference_check(s, traj, m, other: dict, why: list[str]) -> dict:
     gap = float(np.linalg.norm(p_other - p_ref))
     agree = bool(same_end and same_side and gap <= 0.1 * s.tolerance)
     return {"why": why, "agree": agree, "method": other["method"], "status": other["status"],
+            "paths_apart": paths_apart(traj, *other["path"], other["rtol"], other["atol"]) if "path" in other else None,
             "end_time": other["end_time"], "final_error": err_other, "final_point_gap": gap,
             "final_q": dict(zip(s.robot.coords, other["final_q"])),
             "final_v": dict(zip(s.robot.velocities, other["final_v"])),

@@ -8,7 +8,7 @@ without a solution ends a run with a verdict that says so."""
 import numpy as np
 import pytest
 
-from helpers import random_states_in_domain
+from helpers import fd_gradient, random_states_in_domain
 
 from lyapmj import core, kinematic, scenario
 from lyapmj.controller import LyapunovController
@@ -177,17 +177,28 @@ def test_the_laws_pieces_are_its_active_barrier_conditions_and_their_switches_ar
     assert sw == {"switches": 3, "per_unit_time": 3 / 8, "pieces": 3, "shortest_piece": 2.0}
 
 
-def test_a_margin_at_double_precisions_floor_is_told_from_one_crossed():
-    """A reference that ended against a barrier it approached
-    asymptotically (its margin down to 1e-12 of its start or less) says so,
-    with the numbers; one that ended with its margin still far from 0 does not."""
+def test_a_margin_below_what_the_tolerance_resolves_is_told_from_one_above():
+    """A margin that fell below the change of W that one step's error
+    tolerance allows there (sum_r |dW/dq_r| (atol + rtol |q_r|), the
+    gradient taken here by central differences of the margins' values) is
+    named, with the first time it lies below, that resolution and its least
+    value; a margin twice its resolution is not."""
     s = scenario.load("arm-rectangle")
     names = list(s.potential.names)
-    W = np.ones((3, len(names)))
-    W[:, names.index("W17")] = [0.9, 1e-9, 2e-16]
-    tr = type("T", (), {"W": W, "left_domain": {"term": "W17", "time": 2.0, "reason": "test"}})
-    assert kinematic.margin_floor(s.controller, tr) == {"term": "W17", "start": 0.9, "last": 2e-16}
-    W[2, names.index("W17")] = 1e-6
-    assert kinematic.margin_floor(s.controller, tr) is None
-    tr.left_domain = None
-    assert kinematic.margin_floor(s.controller, tr) is None
+    i = names.index("W17")
+    rtol, atol = 1e-8, 1e-10
+    Q = s.q0 + np.array([[0.0, 0.0, 0.0], [0.01, -0.02, 0.03], [0.02, -0.01, 0.01]])[:, :len(s.q0)]
+    grad = np.stack([fd_gradient(lambda x: s.potential.values(x[None])[0][i], q) for q in Q])
+    res = (np.abs(grad) * (atol + rtol * np.abs(Q))).sum(axis=1)
+    W = s.potential.values(Q)
+    W[:, i] = [0.9, res[1] / 2, res[2] / 10]
+    tr = type("T", (), {"t": np.array([0.0, 1.0, 2.0]), "q": Q, "W": W,
+                        "integrator": {"rtol": rtol, "atol": atol}})
+    got = kinematic.margin_unresolved(s.controller, tr)
+    assert got["term"] == "W17" and got["time"] == 1.0 and got["start"] == 0.9 and got["least"] == res[2] / 10
+    assert got["resolution"] == pytest.approx(res[1], rel=1e-5)
+    W[:, i] = [0.9, 2 * res[1], 2 * res[2]]
+    assert kinematic.margin_unresolved(s.controller, tr) is None
+    tr.integrator = None                                   # (a trajectory no integrator made: nothing to say)
+    assert kinematic.margin_unresolved(s.controller, tr) is None
+

@@ -94,14 +94,37 @@ def test_where_the_integrators_disagree_the_report_decides_nothing():
     assert m["verdicts"]["completed"]["ok"] is True
     metrics.with_reference_check(m, dict(m["reference_check"] or {}, agree=False, method="LSODA",
                                          status="left D(V)", end_time=0.5, final_error=1.0, why=["test"],
-                                         final_point_gap=1.0, min_margin={"W5": -1.0}))
+                                         final_point_gap=1.0, min_margin={"W5": -1.0},
+                                         paths_apart={"most": 12.5, "at": 0.4, "until": 0.5},
+                                         margin_unresolved={"term": "W5", "time": 0.3, "resolution": 2e-8,
+                                                            "start": 0.3, "least": 1e-10}))
     for k in metrics.HANG_ON_REFERENCE:
         v = m["verdicts"][k]
         if k in ("holds_object", "recovers"):   # the arm on its wall holds nothing, is undisturbed: nothing to
             assert v["outcome"] == "does not apply" and v["detail"] in ("nothing held", "undisturbed")   # leave
             continue                                                                                 # undecided
         assert v["outcome"] == "not shown" and v["detail"].startswith("undecided: the integrators disagree"), v
+        # the evidence, with its numbers: one path, ending where a margin is below what the tolerance resolves
+        assert "within 12.5 times the step's error tolerance of each other in q up to t = 0.5" in v["detail"]
+        assert "from t = 0.3 W5 (from 0.3 down to 1e-10) lies below the 2e-08" in v["detail"]
     rows = report.verdict_rows(m)
     for k in ("run", "reaches target", "V non-increasing", "contact-free", "u -> 0"):
         assert rows[k].startswith("undecided: the integrators disagree"), rows[k]
     assert any("DISAGREES" in line for line in report.detail_lines(m))
+
+
+def test_how_far_two_paths_lie_apart_is_read_in_units_of_the_tolerance():
+    """The reference's samples at t = 0, 1, 2, 3; another method's path at
+    0, 0.5, 1, 2 (it ended at 2), off by known amounts: compared only at the
+    times both reached (0, 1, 2), coordinate by coordinate against atol +
+    rtol |q|; the most, where, and the last time compared."""
+    rtol, atol = 1e-8, 1e-10
+    q = np.array([[1.0, -2.0], [1.0, 4.0], [0.0, 1.0], [5.0, 5.0]])
+    tr = type("T", (), {"t": np.array([0.0, 1.0, 2.0, 3.0]), "q": q})
+    t = np.array([0.0, 0.5, 1.0, 2.0])
+    other = np.array([[1.0, -2.0], [9.0, 9.0], [1.0 + 3e-8, 4.0], [5e-9, 1.0]])
+    got = metrics.paths_apart(tr, t, other, rtol, atol)
+    # at t = 1: 3e-8 / (1e-10 + 1e-8) = 2.97; at t = 2: 5e-9 / 1e-10 = 50 (q = 0: atol alone)
+    assert got["until"] == 2.0 and got["at"] == 2.0
+    assert abs(got["most"] - 50.0) < 1e-6
+    assert metrics.paths_apart(tr, np.array([0.25]), other[:1], rtol, atol) is None
