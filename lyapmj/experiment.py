@@ -85,9 +85,10 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
         m = out["kinematic"]
         # (LSODA integrates the undisturbed flow: no second opinion of a disturbed reference)
         why = kinematic.needs_check(ref, T, m["final_error"], s.tolerance) if ref.disturbed is None else None
-        check = metrics.reference_check(
-            s, ref, m, kinematic.second_opinion(s.controller, s.q0, s.v0, T, times=ref.t), why) if why else None
+        other = kinematic.second_opinion(s.controller, s.q0, s.v0, T, times=ref.t) if why else None
+        check = metrics.reference_check(s, ref, m, other, why) if why else None
         if check and not check["agree"]:               # why they may disagree, with the numbers
+            check["paths_apart"] = metrics.paths_apart(ref, *other["path"], other["rtol"], other["atol"])
             check["law_switches"] = kinematic.law_switches(s.controller, ref)
             check["margin_unresolved"] = kinematic.margin_unresolved(s.controller, ref)
         metrics.with_reference_check(m, check)

@@ -638,36 +638,44 @@ def law_switches(controller, traj) -> dict | None:
 
 
 def margin_unresolved(controller, traj, chunk=CHUNK) -> dict | None:
-    """Where a margin W_i fell below what the reference's error tolerance
-    resolves: a step is accepted with q_r off by up to about atol + rtol
-    |q_r| (the run's own rtol and atol), which moves W_i by up to
-    sum_r |dW_i/dq_r| (atol + rtol |q_r|), its resolution there. Below it,
-    neither this method nor another at the same tolerance decides where W_i
-    reaches 0, or whether (an active CBF approaches its barrier
-    asymptotically, W'' + 2p W' + p^2 W = 0): two methods need not end
-    together. For the margin with the least ratio of W_i to its resolution:
-    its name, the first time it lies below, its resolution then, its start
-    and its least value from then on; None where every margin stays above."""
-    if not traj.W.shape[1] or not traj.integrator:
+    """Where the reference ends with a margin below what its error tolerance
+    resolves. An accepted step's local error moves q_r by about atol + rtol
+    |q_r| or more (the run's own rtol and atol; the norm is an RMS over the
+    state, so one coordinate may take more), which moves W_i by about
+    sum_r |dW_i/dq_r| (atol + rtol |q_r|) or more: its resolution, a lower
+    estimate. Below it, neither this method nor another at the same tolerance
+    decides where W_i reaches 0, or whether it does (an active CBF approaches
+    its barrier asymptotically, W'' + 2p W' + p^2 W = 0): two methods need
+    not end together. The margin is the one the run left D(V) by, else the
+    one with the least ratio of W_i to its resolution at the last sample; it
+    is reported only if it lies below there: its name, the start of its last
+    stretch below (to the end), its resolution then, its start and its least
+    value over that stretch. None otherwise."""
+    if not traj.W.shape[1] or not traj.integrator or not len(traj.t):
         return None
     tol = (traj.integrator["rtol"], traj.integrator["atol"])
-    least, term = np.inf, None
-    for k0 in range(0, len(traj.t), chunk):
-        ratio = traj.W[k0:k0 + chunk] / _resolution(controller, traj.q[k0:k0 + chunk], tol)
-        if np.isfinite(ratio).any() and np.nanmin(ratio) < least:
-            least = float(np.nanmin(ratio))
-            term = int(np.unravel_index(int(np.nanargmin(ratio)), ratio.shape)[1])
-    if not least < 1:
+    names = list(controller.potential.names)
+    ok = np.flatnonzero(np.all(np.isfinite(traj.q), axis=1) & np.all(np.isfinite(traj.W), axis=1))
+    if not len(ok):
         return None
-    for k0 in range(0, len(traj.t), chunk):
-        res = _resolution(controller, traj.q[k0:k0 + chunk], tol)[:, term]
-        below = np.flatnonzero(traj.W[k0:k0 + chunk, term] < res)   # (NaN compares False)
-        if len(below):
-            k = k0 + int(below[0])
-            return {"term": controller.potential.names[term], "time": float(traj.t[k]),
-                    "resolution": float(res[below[0]]), "start": float(traj.W[0, term]),
-                    "least": float(np.nanmin(traj.W[k:, term]))}
-    return None
+    last = int(ok[-1])
+    res_end = _resolution(controller, traj.q[last:last + 1], tol)[0]
+    ld = traj.left_domain
+    i = names.index(ld["term"]) if ld else int(np.argmin(traj.W[last] / res_end))
+    if not traj.W[last, i] < res_end[i]:
+        return None
+    first = last                                  # back along the run to where the stretch below began
+    for k0 in range(last - last % chunk, -1, -chunk):
+        k1 = min(k0 + chunk, first)
+        res = _resolution(controller, traj.q[k0:k1], tol)[:, i]
+        above = np.flatnonzero(~(traj.W[k0:k1, i] < res))      # (a state not finite counts as not below)
+        if len(above):
+            first = k0 + int(above[-1]) + 1
+            break
+        first = k0
+    res_first = float(_resolution(controller, traj.q[first:first + 1], tol)[0, i])
+    return {"term": names[i], "time": float(traj.t[first]), "resolution": res_first,
+            "start": float(traj.W[0, i]), "least": float(np.nanmin(traj.W[first:last + 1, i]))}
 
 
 def _resolution(controller, Q, tol):
@@ -873,7 +881,7 @@ def second_opinion(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, times=
         return head | {"status": "left D(V)", "end_time": 0.0, "final_q": q0.tolist(), "final_v": v0.tolist(),
                        "min_margin": {nm: float(W0[j]) for j, nm in enumerate(names)},
                        "left_domain": {"term": names[i], "time": 0.0, "reason": "the initial state is outside D(V)"},
-                       "steps": 0, "rhs_evaluations": 0}
+                       "steps": 0, "rhs_evaluations": 0, "path": (np.zeros(1), q0[None])}
     grid = np.arange(0.0, duration, GRID)
     t_all = np.unique(np.concatenate([grid, [duration], [] if times is None else np.asarray(times, float)]))
     t_all = t_all[(t_all >= 0) & (t_all <= duration)]

@@ -669,12 +669,12 @@ def verdicts(m: dict) -> dict:
         ap = chk.get("paths_apart")
         if ap:
             other += (f"; the two paths lie within {_g(ap['most'])} times the step's error tolerance of each other "
-                      f"in q up to t = {_g(ap['until'])}, where the first of them ends")
+                      f"in q up to t = {_g(ap['until'])}, the last time both recorded")
         un = chk.get("margin_unresolved")
         if un:
-            other += (f"; from t = {_g(un['time'])} {un['term']} (from {_g(un['start'])} down to {_g(un['least'])}) "
-                      f"lies below the {_g(un['resolution'])} that the step's error tolerance resolves: neither "
-                      "method decides where it reaches 0, nor whether")
+            other += (f"; from t = {_g(un['time'])} to the reference's end {un['term']} (from {_g(un['start'])}, "
+                      f"down to {_g(un['least'])}) lies below the {_g(un['resolution'])} or so that the step's error "
+                      "tolerance resolves: neither method decides where it reaches 0, nor whether")
         sw = chk.get("law_switches")
         if sw and sw["switches"]:
             other += (f"; the law switched {sw['switches']} times between {sw['pieces']} smooth pieces along the "
@@ -827,19 +827,19 @@ def deviation(scenario, traj, reference) -> dict:
 
 
 def paths_apart(traj, t, q, rtol, atol) -> dict | None:
-    """How far another integration's q (at times t, those of the reference's
-    samples among them) lies from the reference's, at the times both reached,
-    in units of the step's error tolerance atol + rtol |q_r| (coordinate by
-    coordinate): the most, when, and up to which time they were compared;
-    None where they share no time."""
-    at = np.isin(t, traj.t)
-    mine = np.isin(traj.t, t)
-    if not at.any() or at.sum() != mine.sum():
+    """How far another integration's q (at times t) lies from the
+    reference's at the times both recorded, in units of the step's error
+    tolerance atol + rtol |q_r|, coordinate by coordinate: the most, when,
+    and the last time both recorded; None where they share no time."""
+    _, mine, at = np.intersect1d(traj.t, t, assume_unique=False, return_indices=True)
+    if not len(at):
         return None
     qr = traj.q[mine]
-    ratio = np.max(np.abs(q[at] - qr) / (atol + rtol * np.abs(qr)), axis=1)
-    k = int(np.nanargmax(ratio)) if np.isfinite(ratio).any() else 0
-    return {"most": float(ratio[k]), "at": float(t[at][k]), "until": float(t[at][-1])}
+    with np.errstate(invalid="ignore"):
+        ratio = np.max(np.abs(q[at] - qr) / (atol + rtol * np.abs(qr)), axis=1)
+    worst = np.where(np.isnan(ratio), np.inf, ratio)          # a state one of them has not finite: apart
+    k = int(np.argmax(worst))
+    return {"most": float(worst[k]), "at": float(t[at][k]), "until": float(t[at][-1])}
 
 
 def reference_check(s, traj, m, other: dict, why: list[str]) -> dict:
@@ -866,7 +866,6 @@ def reference_check(s, traj, m, other: dict, why: list[str]) -> dict:
     gap = float(np.linalg.norm(p_other - p_ref))
     agree = bool(same_end and same_side and gap <= 0.1 * s.tolerance)
     return {"why": why, "agree": agree, "method": other["method"], "status": other["status"],
-            "paths_apart": paths_apart(traj, *other["path"], other["rtol"], other["atol"]) if "path" in other else None,
             "end_time": other["end_time"], "final_error": err_other, "final_point_gap": gap,
             "final_q": dict(zip(s.robot.coords, other["final_q"])),
             "final_v": dict(zip(s.robot.velocities, other["final_v"])),

@@ -7,6 +7,7 @@ import contextlib
 import io
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 
@@ -15,33 +16,46 @@ from lyapmj import scenario
 
 def lyapmj(*args, cwd=None, env=None, fresh=False):
     """``lyapmj ARGS`` as a user runs it: its CompletedProcess (returncode,
-    stdout, stderr). It runs the console script's main in this process, the
+    stdout, stderr). It runs the command line's main in this process, the
     same installed lyapmj, for a fresh process costs a second or two of
-    start-up each. It runs in a fresh one where a test asks for what only a
-    process of its own shows (``fresh``: the compile message, the installed
-    entry point), or for a working directory or an environment of its own.
-    ``-P`` there: the installed lyapmj, not the checkout that is the working
-    directory (whose kernels an install did not compile)."""
-    if fresh or cwd is not None or env is not None:
+    start-up each; Python's warnings go to its stderr as they would. It
+    runs in a process of its own where a test asks for what only that shows
+    (``fresh``), for a working directory or an environment of its own, and
+    where the command starts workers of its own (``--jobs`` above 1,
+    ``--dask``): a pool forked from a test's process (threads and all) is
+    not the command's, and may hang. ``-P`` there: the installed lyapmj, not
+    the checkout that is the working directory (whose kernels an install did
+    not compile)."""
+    args = [str(a) for a in args]
+    pooled = "--dask" in args or any(a == "--jobs" and nxt != "1" for a, nxt in zip(args, args[1:]))
+    if fresh or pooled or cwd is not None or env is not None:
         return subprocess.run([sys.executable, "-P", "-m", "lyapmj.cli", *args], capture_output=True,
                               text=True, cwd=cwd, env=env, timeout=600)
     out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = _main_here([str(a) for a in args])
-    return subprocess.CompletedProcess(["lyapmj", *map(str, args)], rc, out.getvalue(), err.getvalue())
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), \
+            warnings.catch_warnings(record=True) as said:
+        warnings.simplefilter("default")           # Python's own filters, as a fresh process has them
+        for quiet in (DeprecationWarning, PendingDeprecationWarning, ImportWarning, ResourceWarning):
+            warnings.simplefilter("ignore", quiet)
+        rc = _main_here(args)
+    for w in said:
+        err.write(warnings.formatwarning(w.message, w.category, w.filename, w.lineno))
+    return subprocess.CompletedProcess(["lyapmj", *args], rc, out.getvalue(), err.getvalue())
 
 
 def _main_here(argv):
-    """cli.main in this process, leaving nothing a command changes behind
-    (sys.path, which a user's controller file extends; the kernels' check,
-    which a fresh process of the installed lyapmj passes)."""
+    """cli.main in this process. It puts back sys.path (a user's controller
+    file extends it) and the kernels' check (a fresh process of the
+    installed lyapmj passes it); what else a command leaves (modules it
+    imported, the sweep's parsed files) stays, as it would in a session
+    that calls lyapmj's functions."""
     from lyapmj import _kernels, cli
     path, cold = list(sys.path), _kernels.cold
     _kernels.cold = lambda *a, **k: False
     try:
         return cli.main(argv)
-    except SystemExit as e:                        # argparse's --help and --version
-        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    except SystemExit as e:                        # argparse's --help
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
     finally:
         sys.path[:] = path
         _kernels.cold = cold

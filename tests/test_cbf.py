@@ -178,27 +178,39 @@ def test_the_laws_pieces_are_its_active_barrier_conditions_and_their_switches_ar
 
 
 def test_a_margin_below_what_the_tolerance_resolves_is_told_from_one_above():
-    """A margin that fell below the change of W that one step's error
-    tolerance allows there (sum_r |dW/dq_r| (atol + rtol |q_r|), the
-    gradient taken here by central differences of the margins' values) is
-    named, with the first time it lies below, that resolution and its least
-    value; a margin twice its resolution is not."""
+    """A run that ends with a margin below the change of W that one step's
+    error tolerance allows there (sum_r |dW/dq_r| (atol + rtol |q_r|), the
+    gradient taken here by central differences of the margins' values) names
+    it, with the start of its last stretch below (an earlier dip that
+    recovered does not count), that resolution and its least value over the
+    stretch; the margin the run left D(V) by is the one named; a margin above
+    its resolution at the end is not. Chunks of 2 samples: the stretch is
+    found across them."""
     s = scenario.load("arm-rectangle")
     names = list(s.potential.names)
-    i = names.index("W17")
+    i, j = names.index("W17"), names.index("W5")
     rtol, atol = 1e-8, 1e-10
-    Q = s.q0 + np.array([[0.0, 0.0, 0.0], [0.01, -0.02, 0.03], [0.02, -0.01, 0.01]])[:, :len(s.q0)]
-    grad = np.stack([fd_gradient(lambda x: s.potential.values(x[None])[0][i], q) for q in Q])
-    res = (np.abs(grad) * (atol + rtol * np.abs(Q))).sum(axis=1)
+    rng = np.random.default_rng(3)
+    Q = s.q0 + 0.02 * rng.standard_normal((6, len(s.q0)))
+    grad = np.stack([fd_gradient(lambda x: s.potential.values(x[None])[0], q) for q in Q])   # (6, m, nq)
+    res = (np.abs(grad) * (atol + rtol * np.abs(Q))[:, None, :]).sum(axis=2)                  # (6, m)
     W = s.potential.values(Q)
-    W[:, i] = [0.9, res[1] / 2, res[2] / 10]
-    tr = type("T", (), {"t": np.array([0.0, 1.0, 2.0]), "q": Q, "W": W,
+    #          below     above   below       below        below        below
+    W[:, i] = [0.9, res[1, i] / 2, 1.0, res[3, i] / 2, res[4, i] / 10, res[5, i] / 3]
+    tr = type("T", (), {"t": np.arange(6.0), "q": Q, "W": W, "left_domain": None,
                         "integrator": {"rtol": rtol, "atol": atol}})
-    got = kinematic.margin_unresolved(s.controller, tr)
-    assert got["term"] == "W17" and got["time"] == 1.0 and got["start"] == 0.9 and got["least"] == res[2] / 10
-    assert got["resolution"] == pytest.approx(res[1], rel=1e-5)
-    W[:, i] = [0.9, 2 * res[1], 2 * res[2]]
+    got = kinematic.margin_unresolved(s.controller, tr, chunk=2)
+    assert got["term"] == "W17" and got["time"] == 3.0 and got["start"] == 0.9 and got["least"] == res[4, i] / 10
+    assert got["resolution"] == pytest.approx(res[3, i], rel=1e-5)
+    # W5 deeper below its resolution at the end, but the run left D(V) by W17: W17 it is
+    W[:, j] = res[:, j] / 100
+    tr.left_domain = {"term": "W17", "time": 5.0, "reason": "test"}
+    assert kinematic.margin_unresolved(s.controller, tr, chunk=2)["term"] == "W17"
+    tr.left_domain = None                                  # else the least resolved at the end: W5, from the start
+    got = kinematic.margin_unresolved(s.controller, tr, chunk=2)
+    assert got["term"] == "W5" and got["time"] == 0.0
+    W[:, j] = s.potential.values(Q)[:, j]
+    W[5, i] = 2 * res[5, i]                                # above at the end: nothing to say
+    assert kinematic.margin_unresolved(s.controller, tr, chunk=2) is None
+    tr.integrator = None                                   # (a trajectory no integrator made)
     assert kinematic.margin_unresolved(s.controller, tr) is None
-    tr.integrator = None                                   # (a trajectory no integrator made: nothing to say)
-    assert kinematic.margin_unresolved(s.controller, tr) is None
-

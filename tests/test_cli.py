@@ -27,7 +27,7 @@ def test_list_names_every_builtin_scenario_with_its_variants():
     files themselves, read here with tomllib."""
     import tomllib
     from importlib import resources
-    r = lyapmj("list", fresh=True)          # (the entry point as installed, in a process of its own)
+    r = lyapmj("list", fresh=True)          # (the installed lyapmj, in a process of its own)
     assert r.returncode == 0
     lines = r.stdout.strip().splitlines()
     assert [ln.split()[0] for ln in lines] == THESIS_SCENARIOS

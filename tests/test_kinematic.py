@@ -105,8 +105,8 @@ def test_where_the_integrators_disagree_the_report_decides_nothing():
             continue                                                                                 # undecided
         assert v["outcome"] == "not shown" and v["detail"].startswith("undecided: the integrators disagree"), v
         # the evidence, with its numbers: one path, ending where a margin is below what the tolerance resolves
-        assert "within 12.5 times the step's error tolerance of each other in q up to t = 0.5" in v["detail"]
-        assert "from t = 0.3 W5 (from 0.3 down to 1e-10) lies below the 2e-08" in v["detail"]
+        assert "within 12.5 times the step's error tolerance of each other in q up to t = 0.5, the last" in v["detail"]
+        assert "from t = 0.3 to the reference's end W5 (from 0.3, down to 1e-10) lies below the 2e-08" in v["detail"]
     rows = report.verdict_rows(m)
     for k in ("run", "reaches target", "V non-increasing", "contact-free", "u -> 0"):
         assert rows[k].startswith("undecided: the integrators disagree"), rows[k]
@@ -116,15 +116,28 @@ def test_where_the_integrators_disagree_the_report_decides_nothing():
 def test_how_far_two_paths_lie_apart_is_read_in_units_of_the_tolerance():
     """The reference's samples at t = 0, 1, 2, 3; another method's path at
     0, 0.5, 1, 2 (it ended at 2), off by known amounts: compared only at the
-    times both reached (0, 1, 2), coordinate by coordinate against atol +
-    rtol |q|; the most, where, and the last time compared."""
+    times both recorded (0, 1, 2), coordinate by coordinate against atol +
+    rtol |q|; the most, where, and the last time compared. A state that is
+    not finite in one of them is apart without bound."""
     rtol, atol = 1e-8, 1e-10
-    q = np.array([[1.0, -2.0], [1.0, 4.0], [0.0, 1.0], [5.0, 5.0]])
+    q = np.array([[1.0, -2.0], [0.0, 4.0], [1.0, 1.0], [5.0, 5.0]])
     tr = type("T", (), {"t": np.array([0.0, 1.0, 2.0, 3.0]), "q": q})
     t = np.array([0.0, 0.5, 1.0, 2.0])
-    other = np.array([[1.0, -2.0], [9.0, 9.0], [1.0 + 3e-8, 4.0], [5e-9, 1.0]])
+    other = np.array([[1.0, -2.0], [9.0, 9.0], [5e-9, 4.0], [1.0 + 3e-8, 1.0]])
     got = metrics.paths_apart(tr, t, other, rtol, atol)
-    # at t = 1: 3e-8 / (1e-10 + 1e-8) = 2.97; at t = 2: 5e-9 / 1e-10 = 50 (q = 0: atol alone)
-    assert got["until"] == 2.0 and got["at"] == 2.0
+    # at t = 1: 5e-9 / 1e-10 = 50 (q = 0: atol alone); at t = 2: 3e-8 / (1e-10 + 1e-8) = 2.97
+    assert got["until"] == 2.0 and got["at"] == 1.0
     assert abs(got["most"] - 50.0) < 1e-6
     assert metrics.paths_apart(tr, np.array([0.25]), other[:1], rtol, atol) is None
+    other[2, 1] = np.nan
+    assert metrics.paths_apart(tr, t, other, rtol, atol)["most"] == np.inf
+
+
+def test_the_second_opinion_hands_over_its_path_up_to_its_end():
+    """Its times and q, from the start to its end time, the last state its final one."""
+    s = scenario.load("arm-rectangle")
+    other = kinematic.second_opinion(s.controller, s.q0, s.v0, 0.5)
+    t, q = other["path"]
+    assert t[0] == 0.0 and t[-1] == other["end_time"] == 0.5
+    np.testing.assert_array_equal(q[0], s.q0)
+    np.testing.assert_array_equal(q[-1], other["final_q"])

@@ -222,26 +222,33 @@ def test_wheeled_scenes_follow_the_kinematic_model_from_a_state_wheels_can_follo
 
 def test_the_engine_integrates_the_differentials_servo_implicitly():
     """The car's rear axle is servoed through a fixed tendon (an open
-    differential, mjcf/mobile/car_wheeled.xml), stiff enough (kv dt / I
-    far above 2) that only an implicit step keeps it stable. A velocity
-    servo's force is kv (act - J qdot), so its velocity derivative is
-    -kv J^T J with J the tendon's row; implicit integration must hold at
-    least its diagonal, -kv c_i^2 on each wheel's dof. MuJoCo 4.2.0 leaves
-    it out (qDeriv is zero there, and the car blows up in 18 steps), which
-    is why pyproject.toml keeps mujoco below 4.2: docs/engine.md."""
+    differential, mjcf/mobile/car_wheeled.xml). A velocity servo's force is
+    kv (act - J qdot), J the tendon's row, so an explicit step of it has
+    the eigenvalue kv dt J M^-1 J^T on the axle's common mode, above 2
+    here: only an implicit step keeps it stable. Its velocity derivative
+    is -kv J^T J, of which implicitfast must take at least the diagonal,
+    -kv c_i^2 on each wheel's dof (the sibling wheels' cross terms lie
+    outside its sparsity pattern). MuJoCo 4.2.0 leaves it out (qDeriv is
+    zero there, and the car blows up in 18 steps), which is why
+    pyproject.toml keeps mujoco below 4.2: docs/engine.md."""
     import mujoco
     s = scenario.load("carlike-1", "wheeled")
     scene = physics.Scene(s)
     m = scene.model
-    assert m.opt.integrator in (mujoco.mjtIntegrator.mjINT_IMPLICIT, mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
+    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     a = m.actuator("drive").id
     kv = -m.actuator_biasprm[a, 2]
-    wheels = [m.jnt_dofadr[m.joint(n).id] for n in ("wheel_rear_right", "wheel_rear_left")]
-    inertia = min(m.dof_M0[w] for w in wheels)      # the wheel's own inertia about its axle (the CRB's diagonal)
-    assert kv * m.opt.timestep / inertia > 2        # an explicit step of this servo is unstable
+    ten = m.actuator_trnid[a, 0]
+    wraps = range(m.tendon_adr[ten], m.tendon_adr[ten] + m.tendon_num[ten])
+    dofs = np.array([m.jnt_dofadr[m.wrap_objid[w]] for w in wraps])
+    coef = np.array([m.wrap_prm[w] for w in wraps])
     d = scene.data_at(s.q0, s.v0)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    J = np.zeros(m.nv)
+    J[dofs] = coef
+    assert kv * m.opt.timestep * J @ np.linalg.solve(M, J) > 2      # an explicit step of this servo is unstable
     mujoco.mj_step(m, d)
     qDeriv = np.zeros((m.nv, m.nv))
     mujoco.mju_sparse2dense(qDeriv, d.qDeriv, m.D_rownnz, m.D_rowadr, m.D_colind)
-    coef = 0.5                                      # each wheel's coefficient in the tendon "drive"
-    np.testing.assert_allclose(qDeriv[wheels, wheels], -kv * coef ** 2, rtol=1e-12)
+    np.testing.assert_allclose(qDeriv[dofs, dofs], -kv * coef ** 2, rtol=1e-12)
