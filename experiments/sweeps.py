@@ -4,8 +4,8 @@
    (theta1, theta2) at the published theta3: from which starts the scheme
    reaches the target, and without contact.
 2. arm-wall over its gains alpha_1, alpha_2 (alpha_3 as published).
-3. Every wheeled variant against real actuation: a force limit on its
-   actuators and a control period (u held for k physics steps).
+3. Every wheeled variant against real actuation: a torque limit on its
+   drives (servos of the model's gain) and a control period (u held for k physics steps).
 
     python experiments/sweeps.py [N] [--jobs J]      # N: grid points per axis (default 13)
 
@@ -20,9 +20,9 @@ from pathlib import Path
 from lyapmj import sweep, sweep_report
 
 
-def study(out, name, variant, axes, engine="physics", duration=None, jobs=os.cpu_count() or 1):
+def study(out, name, variant, axes, engine="physics", duration=None, jobs=os.cpu_count() or 1, fixed=None):
     spec = sweep.Spec(name, variant, vary=tuple(sweep.parse_axis(a, "--vary") for a in axes), engine=engine,
-                      duration=duration)
+                      duration=duration, fixed=fixed or {})
     out = Path("results") / "sweeps" / out
     table = sweep.run(spec, out, jobs=jobs, resume=(out / "sweep.json").exists())
     sweep_report.write(out, table)
@@ -38,7 +38,8 @@ def main(n, jobs):
           [f"gains.alpha.theta1_dot=10:200:{n}", f"gains.alpha.theta2_dot=10:200:{n}"], jobs=jobs)
     for name in ("diffdrive-1", "diffdrive-2", "carlike-1", "carlike-2"):
         study(f"actuation-{name}-wheeled", name, "wheeled",
-              ["physics.force_limit=10:1000:5", "physics.control_period=1:21:5"], jobs=jobs)
+              ["physics.drive.torque_limit=10:1000:5", "physics.control_period=1:21:5"], jobs=jobs,
+              fixed={"physics.drive.kind": "servo"})           # (the model's gain, its force limited)
 
 
 if __name__ == "__main__":

@@ -313,7 +313,8 @@ def cmd_run(args) -> int:
         experiment.write_result(res, out, figures=args.figures, video=video)
         bar.step("done")
     for e, m in res.metrics.items():
-        print(f"{s.name} ({s.variant}) [{e}] " + "; ".join(f"{k}: {v}" for k, v in report.verdict_rows(m).items()))
+        print(f"{s.name} ({s.variant}) [{report.engine_label(m)}] "
+              + "; ".join(f"{k}: {v}" for k, v in report.verdict_rows(m).items()))
     print(f"wrote {out}")
     return 0
 

@@ -639,10 +639,10 @@ def law_switches(controller, traj) -> dict | None:
 
 def margin_unresolved(controller, traj, chunk=CHUNK) -> dict | None:
     """Where the reference ends with a margin below what its error tolerance
-    resolves. An accepted step's local error moves q_r by about atol + rtol
-    |q_r| or more (the run's own rtol and atol; the norm is an RMS over the
+    resolves. An accepted step's local error moves q_r by about ``atol + rtol
+    |q_r|`` or more (the run's own rtol and atol; the norm is an RMS over the
     state, so one coordinate may take more), which moves W_i by about
-    sum_r |dW_i/dq_r| (atol + rtol |q_r|) or more: its resolution, a lower
+    ``sum_r |dW_i/dq_r| (atol + rtol |q_r|)`` or more: its resolution, a lower
     estimate. Below it, neither this method nor another at the same tolerance
     decides where W_i reaches 0, or whether it does (an active CBF approaches
     its barrier asymptotically, W'' + 2p W' + p^2 W = 0): two methods need
@@ -679,7 +679,7 @@ def margin_unresolved(controller, traj, chunk=CHUNK) -> dict | None:
 
 
 def _resolution(controller, Q, tol):
-    """sum_r |dW_i/dq_r| (atol + rtol |q_r|) at each state of Q (N, nq):
+    """``sum_r |dW_i/dq_r| (atol + rtol |q_r|)`` at each state of Q (N, nq):
     (N, m); NaN where the state is not finite."""
     rtol, atol = tol
     out = np.full((len(Q), len(controller.potential.names)), np.nan)

@@ -131,6 +131,8 @@ def evaluate(scene, traj, reference=None, duration=None, for_verdicts_only=False
         m.update(tracking_metrics(s, traj))
         if reference is not None:
             m.update(deviation(s, traj, reference))
+    if traj.physics is not None:                # (every physics result names its drive: a sweep's too)
+        m["drive"] = drive_metrics(scene, traj, m.get("accel_tracking_error"))
     traj.violations = masks
     m["violations"] = violation_summary(traj.t, masks)
     m["verdicts"] = verdicts(m)
@@ -301,6 +303,39 @@ def tracking_metrics(s, traj) -> dict:
     m.update(actuator_power(s, traj))
     m["integrator"] = ph.integrator
     return m
+
+
+AT_LIMIT = 1e-6       # a force or rate within this share of its limit is at it
+
+
+def drive_metrics(scene, traj, tracking) -> dict:
+    """What the run asked of its drives (docs/drives.md): the drive's kind
+    and, per measured velocity's actuator, the force it gave (N m or N, the
+    actuator's own, not per unit of v) at its peak, RMS and 99th percentile,
+    the share of samples at its force limit and with the joint's rate at its
+    speed limit (None where the model has none), and the work it did and the
+    energy it gave (its positive work); ``accel_tracking_rms``: the realised
+    accelerations against u, relative (``accel_tracking_error``)."""
+    s, m, ph = scene.scenario, scene.model, traj.physics
+    vm = scene.velocities
+    ok = np.all(np.isfinite(ph.actuator_force[:, vm.meas_idx]), axis=1) if len(vm.meas_idx) else np.zeros(0, bool)
+    out = {}
+    for r, (i, a) in enumerate(zip(vm.meas_idx, vm.act_meas)):
+        tau = ph.actuator_force[ok, i] * vm.scale[i]
+        rate = traj.v[ok, i] / vm.scale[i]
+        limit = float(m.actuator_forcerange[a, 1]) if m.actuator_forcelimited[a] == 1 else None
+        speed = float(m.actuator_actrange[a, 1]) if m.actuator_actlimited[a] == 1 else None
+        power = tau * rate
+        out[s.robot.velocities[i]] = {
+            "torque_peak": float(np.max(np.abs(tau))) if len(tau) else None,
+            "torque_rms": float(np.sqrt(np.mean(tau ** 2))) if len(tau) else None,
+            "torque_p99": float(np.percentile(np.abs(tau), 99)) if len(tau) else None,
+            "torque_limit": limit, "speed_limit": speed,
+            "saturated_fraction": float(np.mean(np.abs(tau) >= (1 - AT_LIMIT) * limit)) if limit and len(tau) else None,
+            "speed_saturated_fraction": float(np.mean(np.abs(rate) >= (1 - AT_LIMIT) * speed))
+            if speed and len(rate) else None,
+            "work": float(power.sum() * ph.timestep), "energy": float(np.clip(power, 0, None).sum() * ph.timestep)}
+    return {"kind": s.physics.drive.kind, "accel_tracking_rms": tracking, "actuators": out}
 
 
 def with_reference_check(m: dict, check: dict | None) -> dict:
@@ -829,7 +864,7 @@ def deviation(scenario, traj, reference) -> dict:
 def paths_apart(traj, t, q, rtol, atol) -> dict | None:
     """How far another integration's q (at times t) lies from the
     reference's at the times both recorded, in units of the step's error
-    tolerance atol + rtol |q_r|, coordinate by coordinate: the most, when,
+    tolerance ``atol + rtol |q_r|``, coordinate by coordinate: the most, when,
     and the last time both recorded; None where they share no time."""
     _, mine, at = np.intersect1d(traj.t, t, assume_unique=False, return_indices=True)
     if not len(at):

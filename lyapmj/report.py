@@ -55,6 +55,16 @@ def _cell(v):
     return f"{_yes(v['ok'])} ({v['detail']})"
 
 
+def engine_label(m: dict, short: bool = False) -> str:
+    """The engine as a result shows it: physics names its drive ("physics,
+    ideal drive": the ideal drive is a reference, not a robot); ``short``,
+    in one word, for a terminal's columns ("physics(ideal)")."""
+    d = m.get("drive")
+    if not d:
+        return m["engine"]
+    return f"{m['engine']}({d['kind']})" if short else f"{m['engine']}, {d['kind']} drive"
+
+
 def verdict_rows(m: dict) -> dict:
     """The published claims of a run, each as its cell (verdict and number),
     as metrics decided them; and the two numbers of physics against the model."""
@@ -84,7 +94,7 @@ def summary_line(m: dict) -> str:
     sign = {"ok": "+", "no": "-", "unshown": "~", "undecided": "?"}
     marks = [short + sign[state(m["verdicts"][key])] for key, short in SHORT.items()
              if state(m["verdicts"][key]) != "na"]
-    return f"{m['scenario']:20s} {row_of(m).replace(' · ', '·'):12s} {m['engine']:9s} " + " ".join(marks)
+    return f"{m['scenario']:20s} {row_of(m).replace(' · ', '·'):12s} {engine_label(m, short=True):9s} " + " ".join(marks)
 
 
 def summary(all_metrics: list[dict]) -> str:
@@ -381,7 +391,7 @@ def document(all_metrics: list[dict], assets: dict | None = None, compare: dict 
     doc += [("h", 2, "Details", "details"),
             ("p", "Every verdict with the number behind it, one row per run."),
             ("table", ["scenario", "variant", "engine", *LABELS.values()],
-             [[m["scenario"], row_of(m), m["engine"], *verdict_rows(m).values()] for m in all_metrics])]
+             [[m["scenario"], row_of(m), engine_label(m), *verdict_rows(m).values()] for m in all_metrics])]
     for name, header, rows in comparison(all_metrics):
         doc += [("h", 3, f"{name}: the thesis and whole-body variants side by side", None),
                 ("p", "Minimum clearance (MuJoCo signed distance) of every judged pair over the run; "
@@ -393,7 +403,7 @@ def document(all_metrics: list[dict], assets: dict | None = None, compare: dict 
         if ms[0].get("notes"):
             doc.append(("p", ms[0]["notes"]))
         for m in ms:
-            doc += [("h", 4, m["engine"], None), ("list", detail_lines(m))]
+            doc += [("h", 4, engine_label(m), None), ("list", detail_lines(m))]
         doc.append(("list", feasibility_lines(ms[0])))
         got = assets.get((name, variant), {})
         doc += [("video", v, "video") for v in got.get("videos", [])]

@@ -27,7 +27,7 @@ from . import falsify, physics
 from .experiment import write_atomic
 from .scenario import builtin_names, load
 
-PUSH_MAX = 1000.0      # N; the ideal velocity servos reject far more (a softer robot: a lower physics.servo_kv)
+PUSH_MAX = 1000.0      # N; the ideal velocity servos reject far more (a softer robot: physics.drive, docs/drives.md)
 DELAY_MAX = 200        # physics steps
 NOISE_MAX = 0.1        # per step, in the coordinates' own units
 AXES = ("push", "obs_delay", "obs_noise")

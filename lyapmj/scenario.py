@@ -16,6 +16,7 @@ from __future__ import annotations
 import functools
 import re
 import tomllib
+import warnings
 from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
@@ -66,6 +67,7 @@ class PhysicsSettings:
     q: dict = field(default_factory=dict)
     v: dict = field(default_factory=dict)
     actuation: Actuation = field(default_factory=lambda: Actuation())
+    drive: "Drive" = field(default_factory=lambda: Drive())
 
 
 @dataclass(frozen=True)
@@ -106,6 +108,56 @@ class Actuation:
 
 
 ACTUATION = tuple(f.name for f in fields(Actuation))
+
+DRIVES = ("ideal", "servo")
+
+
+@dataclass(frozen=True)
+class DriveSpec:
+    """How one actuator the loop drives realises its command (``[physics.drive]``,
+    docs/drives.md). ``ideal``: the model's velocity servo as the MJCF has it
+    (kv = 1e8 on the arms, no limit): a reference, not a robot. ``servo``: a
+    velocity servo of finite gain, ``kv`` or from a ``bandwidth`` (Hz) on
+    the joint's reflected inertia at the initial state (kv = 2 pi f I, a
+    time constant of 1 / (2 pi f)), with at most ``torque_limit`` of force
+    (N m on a hinge, N on a slide), its velocity set point within
+    ``speed_limit`` and the joint's ``armature``, ``damping`` and
+    ``friction_loss``; a value left out is the model's."""
+
+    kind: str = "ideal"
+    bandwidth: float | None = None
+    kv: float | None = None
+    torque_limit: float | None = None
+    speed_limit: float | None = None
+    armature: float | None = None
+    damping: float | None = None
+    friction_loss: float | None = None
+
+
+DRIVE_KEYS = tuple(f.name for f in fields(DriveSpec))
+
+
+@dataclass(frozen=True)
+class Drive:
+    """The drive of every actuator the loop drives (``common``), and of the
+    measured velocities whose table overrides it (``own``: name -> spec)."""
+
+    common: DriveSpec = DriveSpec()
+    own: tuple = ()             # (velocity, its DriveSpec, the keys its own table gave)
+
+    def of(self, velocity: str | None) -> DriveSpec:
+        return next((d for n, d, _ in self.own if n == velocity), self.common)
+
+    def key(self, velocity: str | None, key: str) -> str:
+        """Where a velocity's value of ``key`` was given: its own table or the common one."""
+        mine = next((given for n, _, given in self.own if n == velocity), ())
+        return f"physics.drive.{velocity}.{key}" if key in mine else f"physics.drive.{key}"
+
+    @property
+    def kind(self) -> str:
+        """The drive's name as results show it: one kind, or "mixed"."""
+        kinds = {self.common.kind, *(d.kind for _, d, _ in self.own)}
+        return kinds.pop() if len(kinds) == 1 else "mixed"
 
 
 @dataclass(frozen=True)
@@ -487,14 +539,59 @@ def _read_physics(t: Section, robot) -> PhysicsSettings:
     for i, c in enumerate(contacts):
         if not (isinstance(c, list) and len(c) == 2 and all(isinstance(g, str) for g in c)):
             raise ScenarioError(f"physics.intended_contacts[{i}]", "a [geom, geom] name pair")
+    actuation = _read_actuation(ph)
     out = PhysicsSettings(intended_contacts=tuple(tuple(c) for c in contacts), q=_read_q_map(ph, robot),
-                          v=_read_v_map(ph, robot), actuation=_read_actuation(ph))
+                          v=_read_v_map(ph, robot), actuation=actuation, drive=_read_drive(ph, robot, actuation))
     ph.done()
     return out
 
 
 def _read_actuation(ph: Section) -> Actuation:
     return Actuation(**{key: ph.read(key) for key in ACTUATION})
+
+
+# the old spellings of two of the drive's keys: physics.KEY -> physics.drive.KEY
+_OLD_DRIVE_KEYS = {"force_limit": "torque_limit", "servo_kv": "kv"}
+
+
+def _read_drive(ph: Section, robot, actuation: Actuation) -> Drive:
+    """``[physics.drive]`` with its velocities' tables; ``physics.force_limit``
+    and ``physics.servo_kv``, its old spellings, fold into it (a servo) with a
+    warning."""
+    tab = ph.read("drive")
+    old = {new: getattr(actuation, k) for k, new in _OLD_DRIVE_KEYS.items() if getattr(actuation, k) is not None}
+    for k, new in _OLD_DRIVE_KEYS.items():
+        if getattr(actuation, k) is not None:
+            if tab.has(new) or tab.has("kind"):
+                raise ScenarioError(f"physics.{k}", f"give it as physics.drive.{new}, not beside [physics.drive]")
+            warnings.warn(f"physics.{k} is physics.drive.{new} (kind = \"servo\") now", FutureWarning, stacklevel=4)
+    common = {k: tab.read(k) for k in DRIVE_KEYS} | old | ({"kind": "servo"} if old else {})
+    own = []
+    for name in robot.velocities:
+        if tab.has(name):
+            e = Table("physics.drive.VELOCITY").read(tab.data[name], f"physics.drive.{name}")
+            tab.used.add(name)
+            given = tuple(k for k in DRIVE_KEYS if e.has(k))
+            mine = common | {k: e.read(k) for k in given}
+            for gain, other in (("kv", "bandwidth"), ("bandwidth", "kv")):
+                if gain in given and other not in given:       # its own gain replaces the table's
+                    mine[other] = None
+            own.append((name, _drive_spec(mine, f"physics.drive.{name}"), given))
+            e.done()
+    tab.done()
+    return Drive(_drive_spec(common, "physics.drive"), tuple(own))
+
+
+def _drive_spec(values: dict, where: str) -> DriveSpec:
+    """A checked ``DriveSpec``: the ideal drive takes no value of a real one."""
+    spec = DriveSpec(**values)
+    if spec.kind == "ideal":
+        given = [k for k in DRIVE_KEYS[1:] if getattr(spec, k) is not None]
+        if given:
+            raise ScenarioError(f"{where}.{given[0]}", 'the ideal drive takes none: give kind = "servo"')
+    if spec.bandwidth is not None and spec.kv is not None:
+        raise ScenarioError(f"{where}.kv", "give bandwidth or kv, not both")
+    return spec
 
 
 def _read(path_or_name) -> tuple[str, Path | None]:
@@ -647,6 +744,12 @@ def get_path(data: dict, path: str):
     keys = path_tokens(path)
     if _actuation_key(keys):
         return node.get("physics", {}).get(keys[1], getattr(Actuation(), keys[1]))
+    if _drive_key(keys):
+        tab = node.get("physics", {}).get("drive", {})
+        if len(keys) == 2:
+            return tab
+        own = tab.get(keys[2], {}) if len(keys) == 4 else {}
+        return own.get(keys[-1], tab.get(keys[-1], getattr(DriveSpec(), keys[-1])))
     if _controller_key(keys):
         return node.get("controller", {}).get(keys[1], _CONTROLLER_KEYS[keys[1]])
     if keys in (["disturbance"], ["controller"]):
@@ -658,6 +761,12 @@ def get_path(data: dict, path: str):
 
 def _actuation_key(keys):
     return len(keys) == 2 and keys[0] == "physics" and keys[1] in ACTUATION
+
+
+def _drive_key(keys):
+    """``physics.drive``, ``physics.drive.KEY`` or ``physics.drive.VELOCITY.KEY``
+    (the file may leave them out: the ideal drive)."""
+    return keys[:2] == ["physics", "drive"] and (len(keys) == 2 or (len(keys) in (3, 4) and keys[-1] in DRIVE_KEYS))
 
 
 # every key of a [controller] table, of any kind, with its default
@@ -685,6 +794,19 @@ def set_path(data: dict, path: str, value) -> dict:
         return out
     if _controller_key(keys):                   # (so may these)
         out["controller"] = dict(out.get("controller", {}), **{keys[1]: value})
+        return out
+    if _drive_key(keys):                        # (and the drive's)
+        ph = out["physics"] = dict(out.get("physics", {}))
+        if len(keys) == 2:
+            ph["drive"] = value
+            return out
+        tab = dict(ph.get("drive", {}))
+        ph["drive"] = tab
+        if len(keys) == 4:
+            own = dict(tab.get(keys[2], {}))
+            tab[keys[2]] = own
+            tab = own
+        tab[keys[-1]] = value
         return out
     if keys in (["disturbance"], ["controller"]):   # the file may have none: --set gives it whole
         out[keys[0]] = value

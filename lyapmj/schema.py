@@ -260,6 +260,25 @@ class Derived:
 # ------------------------------------------------------------- sections ----
 
 _VEL = "velocity coordinate"
+
+# [physics.drive]: the keys a drive takes, the table's and each velocity's own (lyapmj.scenario.DriveSpec)
+_DRIVE = [
+    Key("kind", Choice(("ideal", "servo")), "`\"ideal\"`: the model's servos as the MJCF has them, a reference, "
+                                           "not a robot; `\"servo\"`: a velocity servo of finite gain and limits",
+        "ideal"),
+    Key("bandwidth", Number(above=0), "a servo's bandwidth f (Hz): kv = 2 pi f I on the joint's reflected inertia "
+                                      "I at the initial state (time constant 1 / (2 pi f)); at most the time "
+                                      "step's Nyquist rate 1 / (2 dt)", Derived("the model's gain, or `kv`")),
+    Key("kv", Number(above=0), "a servo's gain (force = kv (set point - rate)), instead of a bandwidth",
+        Derived("the model's")),
+    Key("torque_limit", Number(above=0), "|force| at most this (N m on a hinge, N on a slide)", None),
+    Key("speed_limit", Number(above=0), "the servo's velocity set point kept within +-this (rad/s, m/s)", None),
+    Key("armature", Number(least=0), "the joint's armature (rotor inertia reflected through the gear)",
+        Derived("the model's")),
+    Key("damping", Number(least=0), "the joint's viscous damping", Derived("the model's")),
+    Key("friction_loss", Number(least=0), "the joint's dry friction (MuJoCo's frictionloss)",
+        Derived("the model's")),
+]
 SECTIONS: dict[str, list[Key]] = {
     "": [
         Key("name", Text(), "the scenario's name, as the command line and the report call it"),
@@ -431,8 +450,11 @@ SECTIONS: dict[str, list[Key]] = {
             "how physics measures and drives each velocity: `\"internal\"` (kept by the controller, realised "
             "through the velocity servos of its coordinates' joints), or a table",
             Derived("the joint named like the coordinate of the same index, scale 1")),
-        Key("force_limit", POSITIVE, "|force| at most this on every acceleration-command actuator", None),
-        Key("servo_kv", POSITIVE, "their gain kv (force = kv (act - qvel)) instead of the model's", None),
+        Key("drive", Table("physics.drive"), "how every actuator the loop drives realises its command "
+                                             "(docs/drives.md); a measured velocity's own table in it, by the "
+                                             "velocity's name, overrides its keys for that velocity", {}),
+        Key("force_limit", POSITIVE, "the old spelling of `physics.drive.torque_limit` (a servo; warns)", None),
+        Key("servo_kv", POSITIVE, "the old spelling of `physics.drive.kv` (a servo; warns)", None),
         Key("control_period", Whole(1), "u computed every this many physics steps and held between", 1),
         Key("timestep", POSITIVE, "the physics time step instead of the model's", None),
         Key("obs_noise", Number(least=0), "standard deviation of Gaussian noise on every q and v the "
@@ -449,6 +471,9 @@ SECTIONS: dict[str, list[Key]] = {
             "not a number): `\"stop\"` the run there, `\"brake\"` (u = -alpha v) or `\"hold\"` (u = 0) to "
             "the end of the run, its claims judged over the whole run (docs/metrics.md)", "stop"),
     ],
+    # (and, by a measured velocity's name, that velocity's own table: its keys override these)
+    "physics.drive": _DRIVE,
+    "physics.drive.VELOCITY": _DRIVE,
     "physics.v.VELOCITY": [
         Key("joint", Text(), "v = scale times this joint's rate; its actuator, named alike, takes u / scale",
             None),
@@ -476,6 +501,8 @@ def _anchor(section):
         return f'`[[robot]]` with kind = "{section.removeprefix("robot.")}"'
     if section == "physics.v.VELOCITY":
         return "a velocity's table in `physics.v`"
+    if section == "physics.drive.VELOCITY":
+        return "a velocity's table in `physics.drive`"
     listed = any(isinstance(k.type, Tables) and k.type.section == section for ks in SECTIONS.values() for k in ks)
     return f"`[[{section}]]`" if listed else f"`[{section}]`"
 

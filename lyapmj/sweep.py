@@ -131,7 +131,8 @@ class Spec:
             data = set_path(data, p, v)
         for p in (*paths, *self.fixed):
             get_path(data, p)
-            if self.engine == "kinematic" and p.split(".")[0] == "physics" and p.split(".")[-1] in ACTUATION:
+            if self.engine == "kinematic" and p.split(".")[0] == "physics" and (
+                    p.split(".")[-1] in ACTUATION or p.split(".")[:2] == ["physics", "drive"]):
                 raise ArgumentError(p, "a physics axis: not with --engine kinematic")
         if self.n_runs > MAX_RUNS:
             raise ArgumentError("--vary", f"{self.n_runs:,} runs: more than {MAX_RUNS:,}")

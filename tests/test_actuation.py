@@ -1,5 +1,5 @@
-"""Real actuation over the model's ideal one (scenario physics.force_limit,
-servo_kv, control_period, timestep, obs_noise, mass_scale, friction_scale,
+"""Real actuation over the model's ideal one (scenario physics.drive's
+torque_limit and kv, control_period, timestep, obs_noise, mass_scale, friction_scale,
 obs_delay, act_delay): each does what it says, and the ideal one changes nothing."""
 
 import mujoco
@@ -26,10 +26,10 @@ def test_the_ideal_actuation_changes_nothing():
     np.testing.assert_array_equal(tr.physics.computed_u, tr.u)
 
 
-def test_a_force_limit_caps_every_actuator_the_loop_drives():
+def test_a_torque_limit_caps_every_actuator_the_loop_drives():
     _, _, ideal = _run({})
     F = 0.5 * np.abs(ideal.physics.actuator_force).max()
-    _, scene, tr = _run({"physics.force_limit": F})
+    _, scene, tr = _run({"physics.drive.kind": "servo", "physics.drive.torque_limit": F})
     assert np.abs(tr.physics.actuator_force).max() <= F * (1 + 1e-12)
     assert not np.array_equal(tr.q, ideal.q)
     for a in scene.velocities.act_meas:
@@ -44,7 +44,7 @@ def test_u_is_held_for_the_control_period():
 
 
 def test_the_time_step_and_the_servo_gain_are_the_scenarios():
-    _, scene, tr = _run({"physics.timestep": 5e-4, "physics.servo_kv": 1e6})
+    _, scene, tr = _run({"physics.timestep": 5e-4, "physics.drive.kind": "servo", "physics.drive.kv": 1e6})
     assert tr.physics.timestep == 5e-4 and np.allclose(np.diff(tr.t), 5e-4)
     a = scene.velocities.act_meas[0]
     assert scene.model.actuator_gainprm[a, 0] == 1e6 and scene.model.actuator_biasprm[a, 2] == -1e6
@@ -112,7 +112,7 @@ def test_the_delayed_command_is_the_one_that_moves_the_arm():
 @pytest.mark.parametrize("key, value, says", [("control_period", 0, "whole number >= 1"),
                                              ("obs_delay", -1, "whole number >= 0"),
                                              ("act_delay", 2.5, "whole number >= 0"),
-                                             ("obs_noise", -1.0, "must be >= 0"), ("force_limit", 0, "> 0")])
+                                             ("obs_noise", -1.0, "must be >= 0"), ("drive.torque_limit", 0, "> 0")])
 def test_bad_actuation_is_refused_naming_the_field(key, value, says):
     with pytest.raises(scenario.ScenarioError, match=f"^physics.{key}: .*{says}"):
         scenario.load("arm-wall", changes={f"physics.{key}": value})

@@ -290,7 +290,7 @@ BAD_VALUES = [
     (["run", "arm-wall", "--set", "physics.timestep=-1e-3"], "physics.timestep: must be > 0, got -0.001"),
     (["run", "arm-wall", "--set", "physics.mass_scale=0"], "physics.mass_scale: must be > 0, got 0"),
     (["run", "arm-wall", "--set", "physics.friction_scale=-1"], "physics.friction_scale: must be >= 0, got -1"),
-    (["run", "arm-wall", "--set", "physics.servo_kv=0"], "physics.servo_kv: must be > 0, got 0"),
+    (["run", "arm-wall", "--set", "physics.drive.kv=0"], "physics.drive.kv: must be > 0, got 0"),
     (["run", "arm-wall", "--set", "physics.noise_seed=1.5"], "physics.noise_seed: must be a whole number >= 0, got 1.5"),
     (["run", "arm-wall", "--set", "physics.noise_seed=-1"], "physics.noise_seed: must be a whole number >= 0, got -1"),
     (["run", "arm-wall", "--set", "physics.obs_delay=-2"], "physics.obs_delay: must be a whole number >= 0, got -2"),

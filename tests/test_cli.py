@@ -100,7 +100,9 @@ def test_validate_writes_the_report(tmp_path):
     assert out[-1] == f"wrote {tmp_path / 'report.md'} and {tmp_path / 'report.html'}"
     assert len(out) == len(report) + 2 and out[-2].startswith("(+ holds")
     for line, m in zip(out, report, strict=False):          # (the last two lines: the key, where)
-        assert line.split()[:3] == [m["scenario"], m["variant"], m["engine"]]
+        # physics names its drive: every built-in's is the ideal one
+        assert line.split()[:3] == [m["scenario"], m["variant"], "physics(ideal)" if m["engine"] == "physics"
+                                    else m["engine"]]
         marks = dict((w[:-1], w[-1]) for w in line.split()[3:])
         for k, short in report_mod.SHORT.items():
             v = m["verdicts"][k]

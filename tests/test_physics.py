@@ -149,7 +149,7 @@ def _changed(name, variant, changes):
     # an arm, its runs differing in gains, sensing, control period, force limit, time step and masses
     ("arm-wall", None, [{}, {"gains.alpha.theta1_dot": 120}, {"physics.obs_noise": 0.01, "physics.noise_seed": 3,
                                                                "physics.control_period": 4},
-                        {"physics.force_limit": 5.0}, {"physics.timestep": 5e-4}, {"physics.mass_scale": 1.5},
+                        {"physics.drive.kind": "servo", "physics.drive.torque_limit": 5.0}, {"physics.timestep": 5e-4}, {"physics.mass_scale": 1.5},
                         {"physics.obs_delay": 3, "physics.act_delay": 5}, {"physics.act_delay": 2}]),
     ("arm-rectangle", "whole-body", [{}, {"initial.q.theta1": 1.1}]),
     ("diffdrive-1", "thesis", [{}, {"gains.alpha.theta1_dot": 40}, {"physics.act_delay": 4}]),   # the planar base

@@ -31,6 +31,10 @@ def _instances(data, section="", path=()):
         for n, e in data.get("v", {}).items():
             if isinstance(e, dict):
                 yield from _instances(e, "physics.v.VELOCITY", path + ("v", n))
+    if section == "physics.drive":
+        for n, e in data.items():
+            if isinstance(e, dict):
+                yield from _instances(e, "physics.drive.VELOCITY", path + (n,))
 
 
 def _field(path):
@@ -56,6 +60,13 @@ def _files():
         "controller": {"kind": "apf", "k_att": 1.0, "eta": 1.0, "rho0": 0.5}, "sweep": {}}
     yield "arm-rectangle, cbf-qp", scenario.read_dict("arm-rectangle") | {
         "controller": {"kind": "cbf-qp", "p": 2.0}, "sweep": {}}
+    # nor a real drive: one that gives every key of the table, and a velocity's own
+    data = scenario.read_dict("arm-wall")
+    yield "arm-wall, servo drive", data | {"sweep": {}, "physics": data["physics"] | {"drive": {
+        "kind": "servo", "bandwidth": 20.0, "torque_limit": 150.0, "speed_limit": 3.0, "armature": 0.1,
+        "damping": 0.5, "friction_loss": 0.2,
+        "theta3_dot": {"kind": "servo", "kv": 400.0, "torque_limit": 28.0, "speed_limit": 3.0,
+                       "armature": 0.1, "damping": 0.5, "friction_loss": 0.2}}}}
 
 
 def _where_declared():

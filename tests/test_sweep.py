@@ -115,8 +115,8 @@ def test_a_start_outside_D_V_is_a_row_not_an_error(tmp_path):
     (["--vary", "gains.alpha.theta1_dot=1:2"], "--vary: expected PATH=LO:HI:N"),
     (["--sample", "gains.alpha.theta1_dot=1:2"], "--samples: a --sample axis needs --samples N >= 1"),
     ([], "--vary: give at least one --vary or --sample axis"),
-    (["--vary", "physics.force_limit=10:100:3", "--engine", "kinematic"],
-     "physics.force_limit: a physics axis: not with --engine kinematic"),
+    (["--vary", "physics.drive.torque_limit=10:100:3", "--engine", "kinematic"],
+     "physics.drive.torque_limit: a physics axis: not with --engine kinematic"),
     (["--vary", "gains.alpha.theta1_dot=1:2:100000", "--vary", "gains.alpha.theta2_dot=1:2:100000"],
      "--vary: 10,000,000,000 runs"),
     (["--sample", "gains.alpha.theta1_dot=1:2", "--samples", "2", "--seed", "-1"], "--seed: must be >= 0, got '-1'"),
@@ -238,7 +238,7 @@ def test_a_changed_value_leaves_the_parsed_file_as_read():
     data = scenario.read_dict("arm-rectangle")
     before = copy.deepcopy(data)
     for path, value in (("gains.alpha.theta1_dot", 40.0), ("avoid.W17.beta", 2e-6), ("avoid[3].beta", 0.02), ("initial.q.theta1", 1.0),
-                        ("physics.force_limit", 100.0), ("target.position[0]", 2.1)):
+                        ("physics.drive", {"kind": "servo", "torque_limit": 100.0}), ("target.position[0]", 2.1)):
         out = scenario.set_path(data, path, value)
         built = copy.deepcopy(out)
         assert scenario.get_path(out, path) == value and scenario.get_path(data, path) != value
@@ -260,7 +260,7 @@ def test_a_scene_is_rebound_only_where_nothing_it_was_built_from_changed():
     longer = scenario.load("arm-wall", changes={"robot[0].links[0]": 2.9})
     np.testing.assert_array_equal(physics.simulate(longer, 0.1, scene.rebound(longer)).q,
                                   physics.simulate(longer, 0.1).q)
-    for other in (scenario.load("arm-wall", changes={"physics.force_limit": 10}), scenario.load("arm-rectangle")):
+    for other in (scenario.load("arm-wall", changes={"physics.drive.kind": "servo", "physics.drive.torque_limit": 10}), scenario.load("arm-rectangle")):
         with pytest.raises(ValueError, match="rebound"):
             scene.rebound(other)
 

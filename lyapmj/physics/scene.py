@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 
 from ..errors import ModelMapError
+from . import drive
 from .distance import BY_BOX, BY_SPHERES
 
 # ------------------------------------------------------------- the Scene ----
@@ -215,19 +216,11 @@ def _actuator(m, name, field, where, integrator):
 
 
 def actuate(m, velocities: VelocityMap, a):
-    """The scenario's real actuation (``scenario.physics.actuation``) written
-    into its compiled model; nothing changes for the ideal one. The gain and
-    force limit apply to every actuator the loop drives (acceleration
-    commands and the planar base's velocity servos: force = kv (act - rate))."""
-    driven = [*velocities.act_meas, *velocities.servo_act]
+    """The scenario's actuation (``scenario.physics.actuation``) written into
+    its compiled model: the time step, friction and masses (the drives are
+    lyapmj.physics.drive's)."""
     if a.timestep is not None:
         m.opt.timestep = a.timestep
-    for i in driven:
-        if a.servo_kv is not None:
-            m.actuator_gainprm[i, 0], m.actuator_biasprm[i, 2] = a.servo_kv, -a.servo_kv
-        if a.force_limit is not None:
-            m.actuator_forcelimited[i] = 1
-            m.actuator_forcerange[i] = (-a.force_limit, a.force_limit)
     if a.friction_scale != 1.0:
         m.geom_friction[:] *= a.friction_scale
     if a.mass_scale != 1.0:
@@ -314,6 +307,7 @@ class Scene:
         # equality rows (closed chains) read by the compiled loop after every step
         self.eq_rows, self.efc_offsets = _equality_rows(self.model, scenario, self)
         self._spares = threading.local()
+        drive.apply(self)
 
     def __getstate__(self):                     # a Scene crosses processes (a run's result): its spares stay
         return {k: v for k, v in self.__dict__.items() if k != "_spares"}

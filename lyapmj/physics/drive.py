@@ -1,0 +1,102 @@
+"""The drives: how each actuator the loop drives realises its command
+(``[physics.drive]``, lyapmj.scenario.DriveSpec; docs/drives.md).
+
+An acceleration command is an integrator actuator: its activation integrates
+u into a velocity set point, and a velocity servo of gain kv pushes the
+joint's rate towards it, force = kv (set point - rate). The ideal drive is
+the MJCF's servo (kv = 1e8 on the arms): it realises u within a step, with
+whatever force that takes. A servo drive gives that servo a finite gain,
+from a bandwidth f on the joint's reflected inertia I (kv = 2 pi f I: the
+rate follows its set point with the time constant I / kv = 1 / (2 pi f)),
+and the limits a real drive has: its force, its speed, the joint's armature,
+damping and dry friction. The planar base's velocity servos (internal
+velocities) take the table's common drive.
+
+This module writes those values into a compiled model; what the run asked
+of its drives is read by lyapmj.metrics (``drive``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from ..errors import ScenarioError
+from ..scenario import DriveSpec
+
+
+def driven(scene) -> list[tuple[int, str | None]]:
+    """Every actuator the loop drives, with the measured velocity it drives
+    (None for the planar base's servos)."""
+    v = scene.velocities
+    names = [scene.scenario.robot.velocities[i] for i in v.meas_idx]
+    return [(int(a), n) for a, n in zip(v.act_meas, names)] + [(int(a), None) for a in v.servo_act]
+
+
+def apply(scene) -> None:
+    """The scenario's drive written into ``scene.model``; a bandwidth reads
+    the reflected inertia at the scenario's initial state. The ideal drive
+    changes nothing."""
+    m, drive = scene.model, scene.scenario.physics.drive
+    acts = [(a, name, drive.of(name)) for a, name in driven(scene)]
+    for a, name, spec in acts:
+        if spec.kind != "ideal":
+            _joint_terms(m, a, spec)
+        nyquist = 1.0 / (2.0 * m.opt.timestep)
+        if spec.bandwidth is not None and spec.bandwidth > nyquist:
+            raise ScenarioError(drive.key(name, "bandwidth"), f"{spec.bandwidth:g} Hz is above the Nyquist rate "
+                                f"1 / (2 dt) = {nyquist:g} Hz of the time step {m.opt.timestep:g}")
+    data = scene.data_at(scene.scenario.q0, scene.scenario.v0) if any(s.bandwidth for _, _, s in acts) else None
+    for a, name, spec in acts:                   # (the reflected inertia with the armature just set)
+        kv = spec.kv if spec.bandwidth is None else 2.0 * math.pi * spec.bandwidth * reflected_inertia(m, data, a)
+        _servo(m, a, spec, kv)
+
+
+def reflected_inertia(m, d, a) -> float:
+    """The inertia actuator a sees at the state of d: 1 / (J M^-1 J^T), J its
+    moment row (a joint's unit row times the gear, a tendon's coefficients)."""
+    J = np.zeros((m.nu, m.nv))
+    mujoco.mju_sparse2dense(J, d.actuator_moment, d.moment_rownnz, d.moment_rowadr, d.moment_colind)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    return float(1.0 / (J[a] @ np.linalg.solve(M, J[a])))
+
+
+def _dofs(m, a) -> list[int]:
+    """The dofs actuator a moves: its joint's, or its fixed tendon's joints'."""
+    trn, obj = int(m.actuator_trntype[a]), int(m.actuator_trnid[a, 0])
+    if trn == int(mujoco.mjtTrn.mjTRN_JOINT):
+        return [int(m.jnt_dofadr[obj])]
+    if trn == int(mujoco.mjtTrn.mjTRN_TENDON):
+        return [int(m.jnt_dofadr[m.wrap_objid[w]]) for w in range(m.tendon_adr[obj], m.tendon_adr[obj] + m.tendon_num[obj])]
+    return []
+
+
+def _joint_terms(m, a, spec: DriveSpec) -> None:
+    for dof in _dofs(m, a):
+        if spec.armature is not None:
+            m.dof_armature[dof] = spec.armature
+        if spec.damping is not None:
+            m.dof_damping[dof] = spec.damping
+        if spec.friction_loss is not None:
+            m.dof_frictionloss[dof] = spec.friction_loss
+
+
+def _servo(m, a, spec: DriveSpec, kv) -> None:
+    """Gain and limits of actuator a: force = kv (set point - rate), the set
+    point (an integrator's activation, or a servo's control) within the
+    speed limit."""
+    if kv is not None:
+        m.actuator_gainprm[a, 0], m.actuator_biasprm[a, 2] = kv, -kv
+    if spec.torque_limit is not None:
+        m.actuator_forcelimited[a] = 1
+        m.actuator_forcerange[a] = (-spec.torque_limit, spec.torque_limit)
+    if spec.speed_limit is not None:
+        if int(m.actuator_dyntype[a]) == int(mujoco.mjtDyn.mjDYN_INTEGRATOR):
+            m.actuator_actlimited[a] = 1
+            m.actuator_actrange[a] = (-spec.speed_limit, spec.speed_limit)
+        else:
+            m.actuator_ctrllimited[a] = 1
+            m.actuator_ctrlrange[a] = (-spec.speed_limit, spec.speed_limit)

@@ -1,0 +1,223 @@
+"""The drives (``[physics.drive]``), against what theory says of a velocity
+servo on a single hinge of known inertia: its gain from its bandwidth, its
+time constant, its saturated acceleration, an impulse's effect; the values a
+drive refuses; what a run asked of its drives."""
+
+import math
+import warnings
+
+import mujoco
+import numpy as np
+import pytest
+
+from lyapmj import experiment, physics, scenario
+from lyapmj.errors import ScenarioError
+
+# One hinge about z (gravity does no work on it), a rod of 1 kg and length 1
+# along x from the hinge: I = m l^2 / 3 about the hinge, with the rod's
+# radius' share, I = m (l^2 / 3 + r^2 / 4) for a thin cylinder; MuJoCo's own
+# number is taken from the model below and checked against this.
+MJCF = """<mujoco>
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="0.001" integrator="implicitfast"/>
+  <worldbody>
+    <body name="link1">
+      <joint name="theta1" type="hinge" axis="0 0 1"/>
+      <geom type="cylinder" fromto="0 0 0 1 0 0" size="0.01" mass="1"/>
+      <site name="tip" pos="1 0 0"/>
+      <site name="end_effector" pos="1 0 0"/>
+    </body>
+  </worldbody>
+  <actuator>
+    <general name="theta1" joint="theta1" dyntype="integrator" gainprm="1e8" biastype="affine"
+             biasprm="0 0 -1e8" actearly="true"/>
+  </actuator>
+</mujoco>
+"""
+SCENARIO = """name = "hinge"
+title = "one hinge"
+source = "test"
+variant = "one"
+scene = "hinge.xml"
+duration = 1.0
+tolerance = 0.05
+avoid = []
+
+[[robot]]
+kind = "planar_arm"
+links = [1]
+
+[initial]
+q = { theta1 = 0.0 }
+v = { theta1_dot = 0.0 }
+
+[gains]
+alpha = { theta1_dot = 1 }
+
+[target]
+point = "end_effector"
+position = [0.0, 1.0]
+
+[[attract]]
+point = "end_effector"
+target = [0.0, 1.0]
+"""
+INERTIA = 1.0 * (1.0 / 3 + 0.01 ** 2 / 4)
+
+
+@pytest.fixture
+def hinge(tmp_path):
+    (tmp_path / "hinge.xml").write_text(MJCF)
+    (tmp_path / "hinge.toml").write_text(SCENARIO)
+    return tmp_path / "hinge.toml"
+
+
+def _scene(path, drive):
+    return physics.Scene(scenario.load(str(path), changes={"physics.drive": drive}))
+
+
+def test_a_bandwidth_gives_kv_2_pi_f_on_the_reflected_inertia(hinge):
+    """kv = 2 pi f I: the rod's I about its hinge, m (l^2/3 + r^2/4), and
+    MuJoCo's M at the initial state agree."""
+    sc = _scene(hinge, {"kind": "servo", "bandwidth": 10.0})
+    d = sc.data_at(sc.scenario.q0, sc.scenario.v0)
+    M = np.zeros((1, 1))
+    mujoco.mj_fullM(sc.model, d, M)
+    assert M[0, 0] == pytest.approx(INERTIA, rel=1e-9)
+    assert sc.model.actuator_gainprm[0, 0] == pytest.approx(2 * math.pi * 10.0 * INERTIA, rel=1e-9)
+    assert sc.model.actuator_biasprm[0, 2] == -sc.model.actuator_gainprm[0, 0]
+
+
+def _step_response(sc, target, steps):
+    """The rate after each step, from rest, with the servo's set point held at target (u = 0)."""
+    m = sc.model
+    d = sc.data_at(sc.scenario.q0, sc.scenario.v0)
+    d.act[0], d.ctrl[0] = target, 0.0
+    out = []
+    for _ in range(steps):
+        mujoco.mj_step(m, d)
+        out.append(d.qvel[0])
+    return np.array(out)
+
+
+@pytest.mark.parametrize("f", [2.0, 10.0, 50.0])
+def test_a_servo_follows_a_step_with_the_time_constant_of_its_bandwidth(hinge, f):
+    """I w' = kv (w* - w), kv = 2 pi f I: w = w* (1 - exp(-t / tau)), tau =
+    1 / (2 pi f). The implicit step of that linear equation is exactly
+    w_k = w* (1 - (1 + dt / tau)^-k), which MuJoCo gives to round-off, and
+    which lies within the step's error, about (dt / tau)^2 k / 2 of w*, of the
+    continuous one."""
+    sc = _scene(hinge, {"kind": "servo", "bandwidth": f})
+    dt, tau, target = sc.model.opt.timestep, 1 / (2 * math.pi * f), 2.0
+    k = np.arange(1, int(3 * tau / dt) + 1)
+    w = _step_response(sc, target, len(k))
+    np.testing.assert_allclose(w, target * (1 - (1 + dt / tau) ** -k), rtol=1e-9, atol=1e-12)
+    continuous = target * (1 - np.exp(-k * dt / tau))
+    assert np.all(np.abs(w - continuous) <= target * (dt / tau) ** 2 * k / 2 + 1e-12)
+    # the time constant read off the response: where it reaches 1 - 1/e of the step
+    t63 = dt * np.interp(1 - math.exp(-1), w / target, k)
+    assert t63 == pytest.approx(tau, abs=dt)
+
+
+def test_saturated_the_acceleration_is_the_torque_limit_over_the_inertia(hinge):
+    """A set point far away, the force capped at tau_max: w' = tau_max / I."""
+    tau_max = 0.5
+    sc = _scene(hinge, {"kind": "servo", "bandwidth": 20.0, "torque_limit": tau_max})
+    w = _step_response(sc, 1e3, 200)
+    a = np.diff(np.concatenate([[0.0], w])) / sc.model.opt.timestep
+    np.testing.assert_allclose(a, tau_max / INERTIA, rtol=1e-9)
+
+
+def test_an_impulse_changes_the_rate_by_j_over_i_and_decays_with_the_servo(hinge):
+    """A force F for one step dt, J = F dt, on a servo holding w = 0: the
+    implicit step gives dw = J / (I + dt kv) (J / I as dt kv / I -> 0), then
+    the change decays by 1 / (1 + dt kv / I) a step, the time constant I / kv.
+    The ideal drive (kv = 1e8) cancels it within the step."""
+    for drive, kv in (({"kind": "servo", "kv": 0.5}, 0.5), ({"kind": "ideal"}, 1e8)):
+        sc = _scene(hinge, drive)
+        m, dt = sc.model, sc.model.opt.timestep
+        d = sc.data_at(sc.scenario.q0, sc.scenario.v0)
+        J = 0.01
+        d.qfrc_applied[0] = J / dt
+        mujoco.mj_step(m, d)
+        d.qfrc_applied[0] = 0.0
+        w = [d.qvel[0]]
+        for _ in range(50):
+            mujoco.mj_step(m, d)
+            w.append(d.qvel[0])
+        assert w[0] == pytest.approx(J / (INERTIA + dt * kv), rel=1e-9)
+        np.testing.assert_allclose(np.array(w[1:]) / np.array(w[:-1]), 1 / (1 + dt * kv / INERTIA), rtol=1e-6)
+        if kv < 1:                                         # dt kv / I = 0.0015: J / I, to that share
+            assert w[0] == pytest.approx(J / INERTIA, rel=2 * dt * kv / INERTIA)
+    assert abs(w[0]) < 1e-5 * J / INERTIA                  # ideal: I / (I + dt kv) = 3.3e-6 of J / I is left
+
+
+def test_a_speed_limit_keeps_the_set_point_and_the_rate_within_it(hinge):
+    sc = _scene(hinge, {"kind": "servo", "bandwidth": 20.0, "speed_limit": 0.3})
+    m = sc.model
+    d = sc.data_at(sc.scenario.q0, sc.scenario.v0)
+    for _ in range(400):
+        d.ctrl[0] = 10.0                          # an acceleration command that would pass any speed
+        mujoco.mj_step(m, d)
+        assert abs(d.act[0]) <= 0.3 + 1e-12
+    assert d.qvel[0] == pytest.approx(0.3, rel=1e-3)
+
+
+def test_armature_damping_and_friction_loss_go_to_the_joint(hinge):
+    sc = _scene(hinge, {"kind": "servo", "kv": 5.0, "armature": 0.2, "damping": 0.1, "friction_loss": 0.05})
+    m = sc.model
+    assert (m.dof_armature[0], m.dof_damping[0], m.dof_frictionloss[0]) == (0.2, 0.1, 0.05)
+    # the bandwidth reads the inertia with the armature in it
+    sc = _scene(hinge, {"kind": "servo", "bandwidth": 10.0, "armature": 0.2})
+    assert sc.model.actuator_gainprm[0, 0] == pytest.approx(2 * math.pi * 10.0 * (INERTIA + 0.2), rel=1e-9)
+
+
+@pytest.mark.parametrize("drive, key, said", [
+    ({"kind": "servo", "torque_limit": -1.0}, "physics.drive.torque_limit", "must be > 0"),
+    ({"kind": "servo", "speed_limit": 0.0}, "physics.drive.speed_limit", "must be > 0"),
+    ({"kind": "servo", "bandwidth": 600.0}, "physics.drive.bandwidth", "above the Nyquist rate 1 / (2 dt) = 500 Hz"),
+    ({"kind": "servo", "theta1_dot": {"bandwidth": 501.0}}, "physics.drive.theta1_dot.bandwidth", "Nyquist"),
+    ({"kind": "servo", "bandwidth": 5.0, "kv": 2.0}, "physics.drive.kv", "not both"),
+    ({"kind": "ideal", "torque_limit": 5.0}, "physics.drive.torque_limit", "the ideal drive takes none"),
+    ({"kind": "motor"}, "physics.drive.kind", "must be one of 'ideal', 'servo'"),
+    ({"kind": "servo", "theta9_dot": {}}, "physics.drive.theta9_dot", "unknown key"),
+    ({"kind": "servo", "armature": -0.1}, "physics.drive.armature", "must be >= 0"),
+])
+def test_bad_drive_values_are_refused_naming_the_key(hinge, drive, key, said):
+    with pytest.raises(ScenarioError) as e:
+        _scene(hinge, drive)
+    assert str(e.value).startswith(f"{key}:") and said in str(e.value)
+
+
+def test_the_old_spellings_keep_working_as_a_servo_with_a_warning():
+    with pytest.warns(FutureWarning, match="physics.force_limit is physics.drive.torque_limit"):
+        s = scenario.load("arm-wall", changes={"physics.force_limit": 5.0, "physics.servo_kv": 1e6})
+    assert s.physics.drive.kind == "servo"
+    assert (s.physics.drive.common.torque_limit, s.physics.drive.common.kv) == (5.0, 1e6)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(ScenarioError, match="physics.force_limit: give it as physics.drive.torque_limit"):
+            scenario.load("arm-wall", changes={"physics.force_limit": 5.0, "physics.drive.kind": "servo"})
+
+
+def test_a_run_says_what_it_asked_of_its_drives():
+    """Every physics run's metrics name the drive; per actuator the force's
+    peak, RMS and 99th percentile, read here from the run's own record, and
+    the share at the limit; the builtins' ideal drive has no limit."""
+    res = experiment.run("arm-wall", engines=("physics",), duration=0.3, search=False)
+    dr = res.metrics["physics"]["drive"]
+    assert dr["kind"] == "ideal" and set(dr["actuators"]) == {"theta1_dot", "theta2_dot", "theta3_dot"}
+    assert all(a["torque_limit"] is None and a["saturated_fraction"] is None for a in dr["actuators"].values())
+    limit = 30.0
+    s = scenario.load("arm-wall", changes={"physics.drive": {"kind": "servo", "bandwidth": 20.0,
+                                                             "theta1_dot": {"torque_limit": limit}}})
+    res = experiment.run(s, engines=("physics",), duration=0.3, search=False)
+    tr, dr = res.trajectories["physics"], res.metrics["physics"]["drive"]
+    tau = tr.physics.actuator_force[:, 0]                 # (theta1_dot's scale is 1)
+    a = dr["actuators"]["theta1_dot"]
+    assert dr["kind"] == "servo"
+    assert a["torque_peak"] == pytest.approx(np.max(np.abs(tau))) and a["torque_peak"] <= limit * (1 + 1e-12)
+    assert a["torque_rms"] == pytest.approx(np.sqrt(np.mean(tau ** 2)))
+    assert a["saturated_fraction"] == pytest.approx(np.mean(np.abs(tau) >= limit * (1 - 1e-6)))
+    assert 0 < a["saturated_fraction"] < 1             # 30 N m is less than the start asks of theta1
+    assert dr["actuators"]["theta2_dot"]["torque_limit"] is None
