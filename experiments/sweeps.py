@@ -39,7 +39,7 @@ def main(n, jobs):
     for name in ("diffdrive-1", "diffdrive-2", "carlike-1", "carlike-2"):
         study(f"actuation-{name}-wheeled", name, "wheeled",
               ["physics.drive.torque_limit=10:1000:5", "physics.control_period=1:21:5"], jobs=jobs,
-              fixed={"physics.drive.kind": "servo"})           # (the model's gain, its force limited)
+              fixed={"physics.drive.kind": "servo"})   # (the model's gain: a limit clamps its explicit force)
 
 
 if __name__ == "__main__":

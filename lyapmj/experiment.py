@@ -90,7 +90,11 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
         if check and not check["agree"]:               # why they may disagree, with the numbers
             check["paths_apart"] = metrics.paths_apart(ref, *other["path"], other["rtol"], other["atol"])
             check["law_switches"] = kinematic.law_switches(s.controller, ref)
-            check["margin_unresolved"] = kinematic.margin_unresolved(s.controller, ref)
+            # where the first of the two ended (LSODA's exit names its margin)
+            other_first = other["end_time"] < ref.t[-1] and other["left_domain"]
+            check["margin_unresolved"] = kinematic.margin_unresolved(
+                s.controller, ref, until=min(other["end_time"], float(ref.t[-1])),
+                term=other["left_domain"]["term"] if other_first else None)
         metrics.with_reference_check(m, check)
     # whether anything could reach the target: a fact of the scenario, not of an engine
     feas = feasibility.judge(s, scene, reached=any(m["target_reached"] for m in out.values()),

@@ -637,45 +637,67 @@ def law_switches(controller, traj) -> dict | None:
             "shortest_piece": float(np.min(np.diff(at))) if len(at) > 1 else None}
 
 
-def margin_unresolved(controller, traj, chunk=CHUNK) -> dict | None:
-    """Where the reference ends with a margin below what its error tolerance
-    resolves. An accepted step's local error moves q_r by about ``atol + rtol
-    |q_r|`` or more (the run's own rtol and atol; the norm is an RMS over the
-    state, so one coordinate may take more), which moves W_i by about
-    ``sum_r |dW_i/dq_r| (atol + rtol |q_r|)`` or more: its resolution, a lower
-    estimate. Below it, neither this method nor another at the same tolerance
-    decides where W_i reaches 0, or whether it does (an active CBF approaches
-    its barrier asymptotically, W'' + 2p W' + p^2 W = 0): two methods need
-    not end together. The margin is the one the run left D(V) by, else the
-    one with the least ratio of W_i to its resolution at the last sample; it
-    is reported only if it lies below there: its name, the start of its last
-    stretch below (to the end), its resolution then, its start and its least
-    value over that stretch. None otherwise."""
+def margin_unresolved(controller, traj, until=None, term=None, chunk=CHUNK) -> dict | None:
+    """Where a run ends with a margin below what the reference's error
+    tolerance resolves. An accepted step's local error moves q_r by about
+    ``atol + rtol |q_r|`` or more (the run's own rtol and atol; the norm is
+    an RMS over the state, so one coordinate may take more), which moves W_i
+    by about ``sum_r |dW_i/dq_r| (atol + rtol |q_r|)`` or more: its
+    resolution, a lower estimate. Below it, neither this method nor another
+    at the same tolerance decides where W_i reaches 0, or whether it does
+    (an active CBF approaches its barrier asymptotically, W'' + 2p W' + p^2
+    W = 0): two methods need not end together.
+
+    Read at the reference's last sample up to ``until`` (the earlier of two
+    methods' ends; default its own end), for the margin ``term`` (default:
+    the one the reference left D(V) by, else the one least resolved there);
+    reported only if it lies below there: its name, the span of the stretch
+    below around that sample (``time`` to ``ends``, None: to the reference's
+    end), its resolution at the stretch's start, its start and its least
+    value over the stretch. None otherwise."""
     if not traj.W.shape[1] or not traj.integrator or not len(traj.t):
         return None
     tol = (traj.integrator["rtol"], traj.integrator["atol"])
     names = list(controller.potential.names)
-    ok = np.flatnonzero(np.all(np.isfinite(traj.q), axis=1) & np.all(np.isfinite(traj.W), axis=1))
+    finite = np.all(np.isfinite(traj.q), axis=1) & np.all(np.isfinite(traj.W), axis=1)
+    ok = np.flatnonzero(finite & (traj.t <= (np.inf if until is None else until)))
     if not len(ok):
         return None
-    last = int(ok[-1])
-    res_end = _resolution(controller, traj.q[last:last + 1], tol)[0]
+    at = int(ok[-1])
+    res_at = _resolution(controller, traj.q[at:at + 1], tol)[0]
     ld = traj.left_domain
-    i = names.index(ld["term"]) if ld else int(np.argmin(traj.W[last] / res_end))
-    if not traj.W[last, i] < res_end[i]:
+    i = names.index(term) if term else names.index(ld["term"]) if ld else int(np.argmin(traj.W[at] / res_at))
+    if not traj.W[at, i] < res_at[i]:
         return None
-    first = last                                  # back along the run to where the stretch below began
-    for k0 in range(last - last % chunk, -1, -chunk):
-        k1 = min(k0 + chunk, first)
-        res = _resolution(controller, traj.q[k0:k1], tol)[:, i]
-        above = np.flatnonzero(~(traj.W[k0:k1, i] < res))      # (a state not finite counts as not below)
+    first, last = _stretch(controller, traj, i, at, tol, chunk)
+    res_first = float(_resolution(controller, traj.q[first:first + 1], tol)[0, i])
+    return {"term": names[i], "time": float(traj.t[first]),
+            "ends": float(traj.t[last + 1]) if last + 1 < len(traj.t) else None, "resolution": res_first,
+            "start": float(traj.W[0, i]), "least": float(np.nanmin(traj.W[first:last + 1, i]))}
+
+
+def _stretch(controller, traj, i, at, tol, chunk):
+    """The first and last samples of the run of samples around ``at`` at
+    which margin i lies below its resolution (a state not finite is not below)."""
+    def below(k0, k1):
+        return traj.W[k0:k1, i] < _resolution(controller, traj.q[k0:k1], tol)[:, i]
+    first = at
+    while first > 0:
+        k0 = max(0, first - chunk)
+        above = np.flatnonzero(~below(k0, first))
         if len(above):
             first = k0 + int(above[-1]) + 1
             break
         first = k0
-    res_first = float(_resolution(controller, traj.q[first:first + 1], tol)[0, i])
-    return {"term": names[i], "time": float(traj.t[first]), "resolution": res_first,
-            "start": float(traj.W[0, i]), "least": float(np.nanmin(traj.W[first:last + 1, i]))}
+    last, n = at, len(traj.t)
+    while last < n - 1:
+        k1 = min(n, last + 1 + chunk)
+        above = np.flatnonzero(~below(last + 1, k1))
+        if len(above):
+            last = last + int(above[0])
+            break
+        last = k1 - 1
+    return first, last
 
 
 def _resolution(controller, Q, tol):

@@ -132,7 +132,7 @@ def evaluate(scene, traj, reference=None, duration=None, for_verdicts_only=False
         if reference is not None:
             m.update(deviation(s, traj, reference))
     if traj.physics is not None:                # (every physics result names its drive: a sweep's too)
-        m["drive"] = drive_metrics(scene, traj, m.get("accel_tracking_error"))
+        m["drive"] = drive_metrics(scene, traj)
     traj.violations = masks
     m["violations"] = violation_summary(traj.t, masks)
     m["verdicts"] = verdicts(m)
@@ -273,6 +273,19 @@ def motion_metrics(s, traj, completed) -> dict:
             "samples": int(len(t))}
 
 
+def _accel_tracking(traj):
+    """(the measured velocities' columns, the samples where every one of them
+    has a realised acceleration, the RMS of a_real - u over them, the RMS of
+    u): velocities kept inside the controller have no realised acceleration."""
+    ph = traj.physics
+    cols = np.isfinite(ph.a_real).any(axis=0)
+    a, u = ph.a_real[:, cols], traj.u[:, cols]
+    ok = np.all(np.isfinite(a), axis=1) & cols.any()
+    num = float(np.sqrt(np.mean((a[ok] - u[ok]) ** 2))) if ok.any() else float("nan")
+    den = float(np.sqrt(np.mean(u[ok] ** 2))) if ok.any() else float("nan")
+    return cols, ok, num, den
+
+
 def held_body_tilt(traj, h) -> float:
     """The held body itself, as MuJoCo moved it: its yaw against the offset's direction, at most."""
     yaw = traj.physics.qpos[:, h.qadr[2]] - np.arctan2(h.hold.offset[1], h.hold.offset[0])
@@ -286,12 +299,9 @@ def tracking_metrics(s, traj) -> dict:
     Velocities kept inside the controller (the planar base's) have no
     realised acceleration: tracking is judged on the measured ones."""
     ph = traj.physics
-    cols = np.isfinite(ph.a_real).any(axis=0)
+    cols, ok, num, den = _accel_tracking(traj)
     names = [n for n, c in zip(s.robot.velocities, cols) if c]
     a, u = ph.a_real[:, cols], traj.u[:, cols]
-    ok = np.all(np.isfinite(a), axis=1) & cols.any()
-    num = float(np.sqrt(np.mean((a[ok] - u[ok]) ** 2))) if ok.any() else float("nan")
-    den = float(np.sqrt(np.mean(u[ok] ** 2))) if ok.any() else float("nan")
     m = {"accel_tracking_error": num / den if den > 0 else num, "accel_tracking_rms": num,
          # per coordinate: a blocked body (the circle against the roof) shows apart
          "accel_tracking_error_per_coordinate": {
@@ -308,34 +318,72 @@ def tracking_metrics(s, traj) -> dict:
 AT_LIMIT = 1e-6       # a force or rate within this share of its limit is at it
 
 
-def drive_metrics(scene, traj, tracking) -> dict:
+def drive_metrics(scene, traj) -> dict:
     """What the run asked of its drives (docs/drives.md): the drive's kind
-    and, per measured velocity's actuator, the force it gave (N m or N, the
-    actuator's own, not per unit of v) at its peak, RMS and 99th percentile,
-    the share of samples at its force limit and with the joint's rate at its
-    speed limit (None where the model has none), and the work it did and the
-    energy it gave (its positive work); ``accel_tracking_rms``: the realised
-    accelerations against u, relative (``accel_tracking_error``)."""
+    and, per measured velocity's actuator, the force the joint got (N m or
+    N, the actuator's own, not per unit of v; ``delivered_forces``) at its
+    peak, RMS and 99th percentile, the share of steps at its force limit and
+    with its set point at its speed limit (None where the model has none),
+    and the work it did and the energy it gave (its positive work);
+    ``accel_tracking_error``: the realised accelerations against u,
+    relative."""
     s, m, ph = scene.scenario, scene.model, traj.physics
     vm = scene.velocities
-    ok = np.all(np.isfinite(ph.actuator_force[:, vm.meas_idx]), axis=1) if len(vm.meas_idx) else np.zeros(0, bool)
     out = {}
-    for r, (i, a) in enumerate(zip(vm.meas_idx, vm.act_meas)):
-        tau = ph.actuator_force[ok, i] * vm.scale[i]
-        rate = traj.v[ok, i] / vm.scale[i]
-        limit = float(m.actuator_forcerange[a, 1]) if m.actuator_forcelimited[a] == 1 else None
+    for i, a in zip(vm.meas_idx, vm.act_meas):
+        tau, act, rate, clamped = delivered_forces(m, a, traj, i, vm.scale[i])
+        ok = np.isfinite(tau) & np.isfinite(rate)
+        tau, act, rate, clamped = tau[ok], act[ok], rate[ok], clamped[ok]
         speed = float(m.actuator_actrange[a, 1]) if m.actuator_actlimited[a] == 1 else None
+        low, high = (float(x) for x in m.actuator_actrange[a]) if speed else (None, None)
         power = tau * rate
         out[s.robot.velocities[i]] = {
             "torque_peak": float(np.max(np.abs(tau))) if len(tau) else None,
             "torque_rms": float(np.sqrt(np.mean(tau ** 2))) if len(tau) else None,
             "torque_p99": float(np.percentile(np.abs(tau), 99)) if len(tau) else None,
-            "torque_limit": limit, "speed_limit": speed,
-            "saturated_fraction": float(np.mean(np.abs(tau) >= (1 - AT_LIMIT) * limit)) if limit and len(tau) else None,
-            "speed_saturated_fraction": float(np.mean(np.abs(rate) >= (1 - AT_LIMIT) * speed))
-            if speed and len(rate) else None,
+            "torque_limit": [float(x) for x in m.actuator_forcerange[a]] if m.actuator_forcelimited[a] == 1 else None,
+            "speed_limit": [low, high] if speed else None,
+            "saturated_fraction": float(np.mean(clamped)) if m.actuator_forcelimited[a] == 1 and len(tau) else None,
+            "speed_saturated_fraction": float(np.mean((act <= low + AT_LIMIT * abs(low))
+                                                      | (act >= high - AT_LIMIT * abs(high))))
+            if speed and len(act) else None,
             "work": float(power.sum() * ph.timestep), "energy": float(np.clip(power, 0, None).sum() * ph.timestep)}
-    return {"kind": s.physics.drive.kind, "accel_tracking_rms": tracking, "actuators": out}
+    _, _, num, den = _accel_tracking(traj)
+    return {"kind": s.physics.drive.kind, "accel_tracking_error": num / den if den > 0 else num, "actuators": out}
+
+
+def delivered_forces(m, a, traj, i, scale):
+    """Over each physics step k (samples k to k + 1) of measured velocity i's
+    acceleration command a: the force the joint got, its set point after the
+    step, the joint's rate after it, and whether the force was at its limit.
+    The servo's force is g act + b qdot (gain g = kv, bias b = -kv); under
+    the implicit integrators the joint gets it at the step's end, g act_{k+1}
+    + b qdot_{k+1}, not the explicit g act_{k+1} + b qdot_k the engine
+    records (kv dt u larger: 1e5 |u| on the ideal arms). Where that explicit
+    force met the force limit, the limit is what the joint got. The set point
+    integrates u (act_{k+1} = act_k + dt u_k / scale, within its range), from
+    the rate the run started with."""
+    ph, dt = traj.physics, traj.physics.timestep
+    u = traj.u[:-1, i] / scale
+    level = traj.v[0, i] / scale
+    if m.actuator_actlimited[a] == 1:
+        lo, hi = m.actuator_actrange[a]
+        act = np.empty(len(u))
+        for k in range(len(u)):                   # (a clipped running sum: no closed form)
+            level = min(max(level + dt * u[k], lo), hi)
+            act[k] = level
+    else:
+        act = level + np.cumsum(dt * u)
+    rate = traj.v[1:, i] / scale
+    g, b = m.actuator_gainprm[a, 0], m.actuator_biasprm[a, 2]
+    tau = g * act + b * rate
+    explicit = ph.actuator_force[:-1, i] * scale
+    clamped = np.zeros(len(u), bool)
+    if m.actuator_forcelimited[a] == 1:
+        f_lo, f_hi = m.actuator_forcerange[a]
+        clamped = (explicit <= f_lo + AT_LIMIT * abs(f_lo)) | (explicit >= f_hi - AT_LIMIT * abs(f_hi))
+        tau = np.where(clamped, explicit, np.clip(tau, f_lo, f_hi))
+    return tau, act, rate, clamped
 
 
 def with_reference_check(m: dict, check: dict | None) -> dict:
@@ -707,7 +755,9 @@ def verdicts(m: dict) -> dict:
                       f"in q up to t = {_g(ap['until'])}, the last time both recorded")
         un = chk.get("margin_unresolved")
         if un:
-            other += (f"; from t = {_g(un['time'])} to the reference's end {un['term']} (from {_g(un['start'])}, "
+            span = f"from t = {_g(un['time'])} to " + (f"{_g(un['ends'])}" if un.get("ends") is not None
+                                                         else "the reference's end")
+            other += (f"; {span} {un['term']} (from {_g(un['start'])}, "
                       f"down to {_g(un['least'])}) lies below the {_g(un['resolution'])} or so that the step's error "
                       "tolerance resolves: neither method decides where it reaches 0, nor whether")
         sw = chk.get("law_switches")

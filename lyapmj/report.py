@@ -94,7 +94,7 @@ def summary_line(m: dict) -> str:
     sign = {"ok": "+", "no": "-", "unshown": "~", "undecided": "?"}
     marks = [short + sign[state(m["verdicts"][key])] for key, short in SHORT.items()
              if state(m["verdicts"][key]) != "na"]
-    return f"{m['scenario']:20s} {row_of(m).replace(' · ', '·'):12s} {engine_label(m, short=True):9s} " + " ".join(marks)
+    return f"{m['scenario']:20s} {row_of(m).replace(' · ', '·'):12s} {engine_label(m, short=True):14s} " + " ".join(marks)
 
 
 def summary(all_metrics: list[dict]) -> str:

@@ -118,8 +118,8 @@ class DriveSpec:
     docs/drives.md). ``ideal``: the model's velocity servo as the MJCF has it
     (kv = 1e8 on the arms, no limit): a reference, not a robot. ``servo``: a
     velocity servo of finite gain, ``kv`` or from a ``bandwidth`` (Hz) on
-    the joint's reflected inertia at the initial state (kv = 2 pi f I, a
-    time constant of 1 / (2 pi f)), with at most ``torque_limit`` of force
+    the joint's reflected inertia at the initial state (kv = 2 pi f I: on a
+    decoupled joint, a time constant of 1 / (2 pi f)), with at most ``torque_limit`` of force
     (N m on a hinge, N on a slide), its velocity set point within
     ``speed_limit`` and the joint's ``armature``, ``damping`` and
     ``friction_loss``; a value left out is the model's."""
@@ -539,9 +539,9 @@ def _read_physics(t: Section, robot) -> PhysicsSettings:
     for i, c in enumerate(contacts):
         if not (isinstance(c, list) and len(c) == 2 and all(isinstance(g, str) for g in c)):
             raise ScenarioError(f"physics.intended_contacts[{i}]", "a [geom, geom] name pair")
-    actuation = _read_actuation(ph)
+    actuation, vmap = _read_actuation(ph), _read_v_map(ph, robot)
     out = PhysicsSettings(intended_contacts=tuple(tuple(c) for c in contacts), q=_read_q_map(ph, robot),
-                          v=_read_v_map(ph, robot), actuation=actuation, drive=_read_drive(ph, robot, actuation))
+                          v=vmap, actuation=actuation, drive=_read_drive(ph, robot, actuation, vmap))
     ph.done()
     return out
 
@@ -554,7 +554,7 @@ def _read_actuation(ph: Section) -> Actuation:
 _OLD_DRIVE_KEYS = {"force_limit": "torque_limit", "servo_kv": "kv"}
 
 
-def _read_drive(ph: Section, robot, actuation: Actuation) -> Drive:
+def _read_drive(ph: Section, robot, actuation: Actuation, vmap: dict) -> Drive:
     """``[physics.drive]`` with its velocities' tables; ``physics.force_limit``
     and ``physics.servo_kv``, its old spellings, fold into it (a servo) with a
     warning."""
@@ -571,8 +571,11 @@ def _read_drive(ph: Section, robot, actuation: Actuation) -> Drive:
         if tab.has(name):
             e = Table("physics.drive.VELOCITY").read(tab.data[name], f"physics.drive.{name}")
             tab.used.add(name)
+            if vmap.get(name) == ("internal",):
+                raise ScenarioError(f"physics.drive.{name}", "an internal velocity: its servos take the "
+                                                             "table's common drive")
             given = tuple(k for k in DRIVE_KEYS if e.has(k))
-            mine = common | {k: e.read(k) for k in given}
+            mine = ({} if e.has("kind") and e.read("kind") == "ideal" else common) | {k: e.read(k) for k in given}
             for gain, other in (("kv", "bandwidth"), ("bandwidth", "kv")):
                 if gain in given and other not in given:       # its own gain replaces the table's
                     mine[other] = None

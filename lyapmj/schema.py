@@ -267,8 +267,9 @@ _DRIVE = [
                                            "not a robot; `\"servo\"`: a velocity servo of finite gain and limits",
         "ideal"),
     Key("bandwidth", Number(above=0), "a servo's bandwidth f (Hz): kv = 2 pi f I on the joint's reflected inertia "
-                                      "I at the initial state (time constant 1 / (2 pi f)); at most the time "
-                                      "step's Nyquist rate 1 / (2 dt)", Derived("the model's gain, or `kv`")),
+                                      "I at the initial state (on a decoupled joint, the time constant 1 / (2 pi "
+                                      "f)); at most the time step's Nyquist frequency 1 / (2 dt)",
+        Derived("the model's gain, or `kv`")),
     Key("kv", Number(above=0), "a servo's gain (force = kv (set point - rate)), instead of a bandwidth",
         Derived("the model's")),
     Key("torque_limit", Number(above=0), "|force| at most this (N m on a hinge, N on a slide)", None),

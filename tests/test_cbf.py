@@ -181,11 +181,12 @@ def test_a_margin_below_what_the_tolerance_resolves_is_told_from_one_above():
     """A run that ends with a margin below the change of W that one step's
     error tolerance allows there (sum_r |dW/dq_r| (atol + rtol |q_r|), the
     gradient taken here by central differences of the margins' values) names
-    it, with the start of its last stretch below (an earlier dip that
-    recovered does not count), that resolution and its least value over the
-    stretch; the margin the run left D(V) by is the one named; a margin above
-    its resolution at the end is not. Chunks of 2 samples: the stretch is
-    found across them."""
+    it, with the span of its stretch below around where it is read (the run's
+    end, or the other method's earlier end: an earlier dip that recovered
+    does not count), that resolution and its least value over the stretch;
+    the margin the run left D(V) by is the one named, or the one asked for;
+    a margin above its resolution there is not. Chunks of 2 samples: the
+    stretch is found across them."""
     s = scenario.load("arm-rectangle")
     names = list(s.potential.names)
     i, j = names.index("W17"), names.index("W5")
@@ -209,8 +210,14 @@ def test_a_margin_below_what_the_tolerance_resolves_is_told_from_one_above():
     tr.left_domain = None                                  # else the least resolved at the end: W5, from the start
     got = kinematic.margin_unresolved(s.controller, tr, chunk=2)
     assert got["term"] == "W5" and got["time"] == 0.0
+    assert got["ends"] is None                             # (to the reference's end)
     W[:, j] = s.potential.values(Q)[:, j]
     W[5, i] = 2 * res[5, i]                                # above at the end: nothing to say
     assert kinematic.margin_unresolved(s.controller, tr, chunk=2) is None
+    # read where the other method ended first (t = 4): the stretch from 3, ending at 5, where W17 is above again
+    got = kinematic.margin_unresolved(s.controller, tr, until=4.0, chunk=2)
+    assert (got["term"], got["time"], got["ends"], got["least"]) == ("W17", 3.0, 5.0, res[4, i] / 10)
+    assert kinematic.margin_unresolved(s.controller, tr, until=2.0, chunk=2) is None      # (above at t = 2)
+    assert kinematic.margin_unresolved(s.controller, tr, until=4.0, term="W5", chunk=2) is None   # W5 is resolved
     tr.integrator = None                                   # (a trajectory no integrator made)
     assert kinematic.margin_unresolved(s.controller, tr) is None

@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from lyapmj import experiment, physics, scenario
+from lyapmj import experiment, metrics, physics, scenario
 from lyapmj.errors import ScenarioError
 
 # One hinge about z (gravity does no work on it), a rod of 1 kg and length 1
@@ -175,7 +175,7 @@ def test_armature_damping_and_friction_loss_go_to_the_joint(hinge):
 @pytest.mark.parametrize("drive, key, said", [
     ({"kind": "servo", "torque_limit": -1.0}, "physics.drive.torque_limit", "must be > 0"),
     ({"kind": "servo", "speed_limit": 0.0}, "physics.drive.speed_limit", "must be > 0"),
-    ({"kind": "servo", "bandwidth": 600.0}, "physics.drive.bandwidth", "above the Nyquist rate 1 / (2 dt) = 500 Hz"),
+    ({"kind": "servo", "bandwidth": 600.0}, "physics.drive.bandwidth", "above the Nyquist frequency 1 / (2 dt) = 500 Hz"),
     ({"kind": "servo", "theta1_dot": {"bandwidth": 501.0}}, "physics.drive.theta1_dot.bandwidth", "Nyquist"),
     ({"kind": "servo", "bandwidth": 5.0, "kv": 2.0}, "physics.drive.kv", "not both"),
     ({"kind": "ideal", "torque_limit": 5.0}, "physics.drive.torque_limit", "the ideal drive takes none"),
@@ -201,9 +201,9 @@ def test_the_old_spellings_keep_working_as_a_servo_with_a_warning():
 
 
 def test_a_run_says_what_it_asked_of_its_drives():
-    """Every physics run's metrics name the drive; per actuator the force's
-    peak, RMS and 99th percentile, read here from the run's own record, and
-    the share at the limit; the builtins' ideal drive has no limit."""
+    """Every physics run's metrics name the drive; the builtins' ideal drive
+    has no limit. Under a limit on one joint, the share of steps whose force
+    met it is the share the engine clamped, and the joint never got more."""
     res = experiment.run("arm-wall", engines=("physics",), duration=0.3, search=False)
     dr = res.metrics["physics"]["drive"]
     assert dr["kind"] == "ideal" and set(dr["actuators"]) == {"theta1_dot", "theta2_dot", "theta3_dot"}
@@ -213,11 +213,65 @@ def test_a_run_says_what_it_asked_of_its_drives():
                                                              "theta1_dot": {"torque_limit": limit}}})
     res = experiment.run(s, engines=("physics",), duration=0.3, search=False)
     tr, dr = res.trajectories["physics"], res.metrics["physics"]["drive"]
-    tau = tr.physics.actuator_force[:, 0]                 # (theta1_dot's scale is 1)
     a = dr["actuators"]["theta1_dot"]
-    assert dr["kind"] == "servo"
-    assert a["torque_peak"] == pytest.approx(np.max(np.abs(tau))) and a["torque_peak"] <= limit * (1 + 1e-12)
-    assert a["torque_rms"] == pytest.approx(np.sqrt(np.mean(tau ** 2)))
-    assert a["saturated_fraction"] == pytest.approx(np.mean(np.abs(tau) >= limit * (1 - 1e-6)))
+    assert dr["kind"] == "servo" and a["torque_limit"] == [-limit, limit]
+    explicit = np.abs(tr.physics.actuator_force[:-1, 0])          # (theta1_dot's scale is 1)
+    assert a["saturated_fraction"] == pytest.approx(np.mean(explicit >= limit * (1 - 1e-6)))
     assert 0 < a["saturated_fraction"] < 1             # 30 N m is less than the start asks of theta1
+    assert a["torque_peak"] <= limit * (1 + 1e-12)
     assert dr["actuators"]["theta2_dot"]["torque_limit"] is None
+
+
+def test_the_speed_limits_share_counts_the_steps_whose_set_point_is_at_it(hinge):
+    """Commanded far past the limit, the set point sits at it from the step
+    it reaches it on: (limit - w0) / (dt u) steps in, here 0.3 / (1e-3 * 10) = 30."""
+    s = scenario.load(str(hinge), changes={"physics.drive": {"kind": "servo", "bandwidth": 20.0, "speed_limit": 0.3}})
+    sc = physics.Scene(s)
+    tr = physics.simulate(s, 0.2, sc)
+    tr.u[:] = 10.0                                        # (as if the law had asked for it: the record alone)
+    _, act, _, _ = metrics.delivered_forces(sc.model, sc.velocities.act_meas[0], tr, 0, 1.0)
+    assert np.argmax(act >= 0.3 - 1e-12) == 29 and np.all(act[29:] == 0.3)
+
+
+@pytest.mark.parametrize("drive", [{"kind": "ideal"}, {"kind": "servo", "bandwidth": 10.0}])
+def test_the_force_the_joint_got_is_its_inertia_times_its_acceleration_and_its_work_the_energy(hinge, drive):
+    """On a free hinge (no gravity, contact, damping or friction) the force
+    the joint got over step k is I (w_{k+1} - w_k) / dt, whatever the
+    engine's explicit force said (kv dt u larger under the ideal drive). Its
+    work, sum tau_k w_{k+1} dt, is then the change in kinetic energy plus the
+    implicit step's own dissipation, I/2 sum (w_{k+1} - w_k)^2, exactly."""
+    s = scenario.load(str(hinge), changes={"physics.drive": drive})
+    sc = physics.Scene(s)
+    tr = physics.simulate(s, 0.5, sc)
+    dt, w = tr.physics.timestep, tr.v[:, 0]
+    tau, *_ = metrics.delivered_forces(sc.model, sc.velocities.act_meas[0], tr, 0, 1.0)
+    newton = INERTIA * np.diff(w) / dt
+    np.testing.assert_allclose(tau, newton, rtol=1e-6, atol=1e-9 * np.abs(newton).max())
+    if drive["kind"] == "ideal":                          # the explicit force is nothing the joint got
+        assert np.abs(tr.physics.actuator_force[:-1, 0]).max() > 100 * np.abs(tau).max()
+    dr = metrics.evaluate(sc, tr, duration=0.5)["drive"]["actuators"]["theta1_dot"]
+    kinetic = 0.5 * INERTIA * (w[-1] ** 2 - w[0] ** 2)
+    dissipated = 0.5 * INERTIA * np.sum(np.diff(w) ** 2)
+    assert dr["work"] == pytest.approx(kinetic + dissipated, rel=1e-6)
+    assert dissipated < 1e-2 * abs(kinetic)
+    assert dr["torque_peak"] == pytest.approx(np.abs(newton).max(), rel=1e-6)
+
+
+def test_a_velocitys_own_table_may_keep_it_ideal_but_an_internal_velocity_has_none():
+    d = scenario.load("arm-wall", changes={"physics.drive": {"kind": "servo", "torque_limit": 100.0,
+                                                             "theta3_dot": {"kind": "ideal"}}}).physics.drive
+    assert d.of("theta3_dot") == scenario.DriveSpec() and d.of("theta1_dot").torque_limit == 100.0
+    assert d.kind == "mixed"
+    with pytest.raises(ScenarioError, match=r"^physics.drive.v_R: an internal velocity"):
+        scenario.load("diffdrive-1", changes={"physics.drive": {"kind": "servo", "v_R": {"torque_limit": 1.0}}})
+
+
+def test_a_scene_whose_gains_read_the_initial_state_is_not_rebound_to_another():
+    """kv from a bandwidth is 2 pi f I at the initial state: another start is another model."""
+    drive = {"kind": "servo", "bandwidth": 10.0}
+    sc = physics.Scene(scenario.load("arm-wall", changes={"physics.drive": drive}))
+    with pytest.raises(ValueError, match="rebound"):
+        sc.rebound(scenario.load("arm-wall", changes={"physics.drive": drive, "initial.q.theta1": 1.0}))
+    sc = physics.Scene(scenario.load("arm-wall", changes={"physics.drive": {"kind": "servo", "kv": 500.0}}))
+    other = scenario.load("arm-wall", changes={"physics.drive": {"kind": "servo", "kv": 500.0}, "initial.q.theta1": 1.0})
+    assert sc.rebound(other).model is sc.model                      # a gain given as kv reads no state

@@ -6,8 +6,9 @@ u into a velocity set point, and a velocity servo of gain kv pushes the
 joint's rate towards it, force = kv (set point - rate). The ideal drive is
 the MJCF's servo (kv = 1e8 on the arms): it realises u within a step, with
 whatever force that takes. A servo drive gives that servo a finite gain,
-from a bandwidth f on the joint's reflected inertia I (kv = 2 pi f I: the
-rate follows its set point with the time constant I / kv = 1 / (2 pi f)),
+from a bandwidth f on the joint's reflected inertia I (kv = 2 pi f I: on a
+joint decoupled from the others the rate follows its set point with the time
+constant I / kv = 1 / (2 pi f)),
 and the limits a real drive has: its force, its speed, the joint's armature,
 damping and dry friction. The planar base's velocity servos (internal
 velocities) take the table's common drive.
@@ -46,12 +47,21 @@ def apply(scene) -> None:
             _joint_terms(m, a, spec)
         nyquist = 1.0 / (2.0 * m.opt.timestep)
         if spec.bandwidth is not None and spec.bandwidth > nyquist:
-            raise ScenarioError(drive.key(name, "bandwidth"), f"{spec.bandwidth:g} Hz is above the Nyquist rate "
-                                f"1 / (2 dt) = {nyquist:g} Hz of the time step {m.opt.timestep:g}")
-    data = scene.data_at(scene.scenario.q0, scene.scenario.v0) if any(s.bandwidth for _, _, s in acts) else None
+            raise ScenarioError(drive.key(name, "bandwidth"), f"{spec.bandwidth:g} Hz is above the Nyquist "
+                                f"frequency 1 / (2 dt) = {nyquist:g} Hz of the time step {m.opt.timestep:g}")
+    if any(spec.kind != "ideal" and (spec.armature is not None or spec.damping is not None)
+           for _, _, spec in acts):
+        mujoco.mj_setConst(m, mujoco.MjData(m))  # (the constraints' weights read the dofs' inertia)
+    data = scene.data_at(scene.scenario.q0, scene.scenario.v0) if reads_initial_state(scene.scenario) else None
     for a, name, spec in acts:                   # (the reflected inertia with the armature just set)
         kv = spec.kv if spec.bandwidth is None else 2.0 * math.pi * spec.bandwidth * reflected_inertia(m, data, a)
         _servo(m, a, spec, kv)
+
+
+def reads_initial_state(scenario) -> bool:
+    """Whether the drive's gains depend on the scenario's initial state (a bandwidth)."""
+    d = scenario.physics.drive
+    return any(spec.bandwidth is not None for spec in (d.common, *(x for _, x, _ in d.own)))
 
 
 def reflected_inertia(m, d, a) -> float:

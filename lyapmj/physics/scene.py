@@ -335,7 +335,9 @@ class Scene:
         same = (scenario.scene == old.scene and scenario.physics == old.physics and scenario.holds == old.holds
                 and [d.body for d in scenario.disturbances] == [d.body for d in old.disturbances]
                 and scenario.robot.coords == old.robot.coords and scenario.robot.velocities == old.robot.velocities
-                and scenario.robot.point_names == old.robot.point_names)
+                and scenario.robot.point_names == old.robot.point_names
+                and not (drive.reads_initial_state(old) and not (np.array_equal(scenario.q0, old.q0)
+                                                                  and np.array_equal(scenario.v0, old.v0))))
         if not same:
             raise ValueError("rebound: the scenario differs in its model, names or physics settings")
         new = copy.copy(self)
