@@ -359,7 +359,7 @@ def delivered_forces(m, a, traj, i, scale):
     The servo's force is g act + b qdot (gain g = kv, bias b = -kv); under
     the implicit integrators the joint gets it at the step's end, g act_{k+1}
     + b qdot_{k+1}, not the explicit g act_{k+1} + b qdot_k the engine
-    records (kv dt u larger: 1e5 |u| on the ideal arms). Where that explicit
+    records (kv dt u larger: 1e5 ``|u|`` on the ideal arms). Where that explicit
     force met the force limit, the limit is what the joint got. The set point
     integrates u (act_{k+1} = act_k + dt u_k / scale, within its range), from
     the rate the run started with."""
