@@ -27,7 +27,7 @@ from . import disturbance
 from .controller import CONTROLLERS, Controller, build
 from .errors import LyapmjError, ScenarioError
 from .potential import AXES, Attraction, Bound, Circle, Potential
-from .schema import SECTIONS, Section, Table, Vector
+from .schema import DOC_KEYS, SECTIONS, Section, Table, Vector
 from .robots import Composite, MobileManipulator, PlanarArm, PointMass
 
 __all__ = ["Scenario", "ScenarioError", "load", "read_dict", "from_dict", "show", "builtin_names",
@@ -562,7 +562,7 @@ def _read_drive(ph: Section, robot, actuation: Actuation, vmap: dict) -> Drive:
     old = {new: getattr(actuation, k) for k, new in _OLD_DRIVE_KEYS.items() if getattr(actuation, k) is not None}
     for k, new in _OLD_DRIVE_KEYS.items():
         if getattr(actuation, k) is not None:
-            if tab.has(new) or tab.has("kind"):
+            if set(tab.data) - set(DOC_KEYS):
                 raise ScenarioError(f"physics.{k}", f"give it as physics.drive.{new}, not beside [physics.drive]")
             warnings.warn(f"physics.{k} is physics.drive.{new} (kind = \"servo\") now", FutureWarning, stacklevel=4)
     common = {k: tab.read(k) for k in DRIVE_KEYS} | old | ({"kind": "servo"} if old else {})
@@ -751,6 +751,8 @@ def get_path(data: dict, path: str):
         tab = node.get("physics", {}).get("drive", {})
         if len(keys) == 2:
             return tab
+        if len(keys) == 3 and keys[2] not in DRIVE_KEYS:      # a velocity's whole table
+            return tab.get(keys[2], {})
         own = tab.get(keys[2], {}) if len(keys) == 4 else {}
         return own.get(keys[-1], tab.get(keys[-1], getattr(DriveSpec(), keys[-1])))
     if _controller_key(keys):
@@ -767,9 +769,10 @@ def _actuation_key(keys):
 
 
 def _drive_key(keys):
-    """``physics.drive``, ``physics.drive.KEY`` or ``physics.drive.VELOCITY.KEY``
-    (the file may leave them out: the ideal drive)."""
-    return keys[:2] == ["physics", "drive"] and (len(keys) == 2 or (len(keys) in (3, 4) and keys[-1] in DRIVE_KEYS))
+    """``physics.drive``, ``physics.drive.KEY``, ``physics.drive.VELOCITY`` or
+    ``physics.drive.VELOCITY.KEY`` (the file may leave them out: the ideal
+    drive; a name that is no velocity is refused when the file is read)."""
+    return keys[:2] == ["physics", "drive"] and (len(keys) in (2, 3) or (len(keys) == 4 and keys[-1] in DRIVE_KEYS))
 
 
 # every key of a [controller] table, of any kind, with its default

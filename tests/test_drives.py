@@ -198,6 +198,20 @@ def test_the_old_spellings_keep_working_as_a_servo_with_a_warning():
         warnings.simplefilter("ignore")
         with pytest.raises(ScenarioError, match="physics.force_limit: give it as physics.drive.torque_limit"):
             scenario.load("arm-wall", changes={"physics.force_limit": 5.0, "physics.drive.kind": "servo"})
+        # the old gain beside a drive table of any key: the old key is named, not one the user never gave
+        with pytest.raises(ScenarioError, match=r"^physics.servo_kv: give it as physics.drive.kv"):
+            scenario.load("arm-wall", changes={"physics.servo_kv": 1e6, "physics.drive.bandwidth": 20.0})
+
+
+def test_a_velocitys_whole_drive_table_is_a_key_path():
+    s = scenario.load("arm-wall", changes={"physics.drive.kind": "servo",
+                                           "physics.drive.theta2_dot": {"torque_limit": 12.0}})
+    assert s.physics.drive.of("theta2_dot").torque_limit == 12.0 and s.physics.drive.of("theta1_dot").torque_limit is None
+    data = scenario.set_path(scenario.read_dict("arm-wall"), "physics.drive.theta2_dot", {"kv": 9.0})
+    assert scenario.get_path(data, "physics.drive.theta2_dot") == {"kv": 9.0}
+    assert scenario.get_path(data, "physics.drive.theta2_dot.kv") == 9.0
+    with pytest.raises(ScenarioError, match=r"^physics.drive.elbow: unknown key"):
+        scenario.load("arm-wall", changes={"physics.drive.kind": "servo", "physics.drive.elbow": {"kv": 1.0}})
 
 
 def test_a_run_says_what_it_asked_of_its_drives():
