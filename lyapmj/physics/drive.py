@@ -42,10 +42,10 @@ def apply(scene) -> None:
     changes nothing."""
     m, drive = scene.model, scene.scenario.physics.drive
     acts = [(a, name, drive.of(name)) for a, name in driven(scene)]
+    nyquist = 1.0 / (2.0 * m.opt.timestep)
     for a, name, spec in acts:
         if spec.kind != "ideal":
             _joint_terms(m, a, spec)
-        nyquist = 1.0 / (2.0 * m.opt.timestep)
         if spec.bandwidth is not None and spec.bandwidth > nyquist:
             raise ScenarioError(drive.key(name, "bandwidth"), f"{spec.bandwidth:g} Hz is above the Nyquist "
                                 f"frequency 1 / (2 dt) = {nyquist:g} Hz of the time step {m.opt.timestep:g}")
