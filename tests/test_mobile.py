@@ -229,7 +229,7 @@ def test_the_engine_integrates_the_differentials_servo_implicitly():
     is -kv J^T J, of which implicitfast must take at least the diagonal,
     -kv c_i^2 on each wheel's dof (the sibling wheels' cross terms lie
     outside its sparsity pattern). MuJoCo 4.2.0 leaves it out (qDeriv is
-    zero there, and the car blows up in 18 steps), which is why
+    zero there, and the car blows up), which is why
     pyproject.toml keeps mujoco below 4.2: docs/engine.md."""
     import mujoco
     s = scenario.load("carlike-1", "wheeled")
