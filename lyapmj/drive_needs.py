@@ -30,14 +30,14 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import experiment, falsify, sweep
+from . import claims, experiment, falsify, sweep
 from .experiment import write_atomic
 from .errors import ArgumentError
 from .scenario import load, read_dict, variant_names
 
-# the claims searched: those judged of a physics run as a whole (the robustness study's)
-CLAIMS = ("completed", "reaches_target", "V_non_increasing", "contact_free", "keeps_intended_contact",
-          "holds_object", "no_side_slip", "stays_upright")
+# the claims searched: those judged of a physics run as a whole (the robustness study's), but the
+# drive's own (the study varies the drive)
+CLAIMS = tuple(c.name for c in claims.BUILTIN if c.searched and not c.of_drive)
 BUDGET = 12              # runs a search
 SPAN = 1e-3              # each search goes down to this share of where it starts
 
@@ -89,7 +89,8 @@ def run(study: Study, out: Path | None = None) -> dict:
     s = load(study.scenario, study.variant, changes=borrowed)
     ideal = experiment.run(load(study.scenario, study.variant, changes={"physics.drive": {"kind": "ideal"}}),
                            ("physics",), study.duration, search=False).metrics["physics"]
-    holding = [c for c in CLAIMS if ideal["verdicts"][c]["outcome"] == "holds"]
+    searched = [c.name for c in claims.of_metrics(ideal) if c.searched and not c.of_drive]
+    holding = [c for c in searched if ideal["verdicts"][c]["outcome"] == "holds"]
     scale = covering_scale(s, ideal)
     kinds = {s.physics.drive.of(n).kind for n in s.robot.velocities}
     nyquist = 1.0 / (2.0 * (s.physics.actuation.timestep or _timestep(s)))
@@ -109,7 +110,7 @@ def run(study: Study, out: Path | None = None) -> dict:
         out_claims[claim] = entry
     return {"scenario": s.name, "variant": s.variant, "drive": s.physics.drive.kind,
             "drive_from": "real-drives" if borrowed else s.variant,
-            "ideal": {c: ideal["verdicts"][c]["outcome"] for c in CLAIMS}, "holds_on_ideal": holding,
+            "ideal": {c: ideal["verdicts"][c]["outcome"] for c in searched}, "holds_on_ideal": holding,
             "covering_torque_scale": scale, "claims": out_claims}
 
 
@@ -160,7 +161,7 @@ def cells(res: dict) -> list[list[str]]:
 
 def intro(res: dict) -> str:
     drive = res["drive"] + (f", the {res['drive_from']} variant's" if res["drive_from"] != res["variant"] else "")
-    not_held = [c for c in CLAIMS if res["ideal"][c] not in ("holds", "does not apply")]
+    not_held = [c for c, o in res["ideal"].items() if o not in ("holds", "does not apply")]
     return (f"What each claim of {res['scenario']} ({res['variant']}, {drive} drive) needs: the torque factor "
             f"multiplies every torque limit of the drive (1: the catalogue's). Searched from "
             f"{res['covering_torque_scale']:.3g}, which covers twice the ideal drive's peak force."

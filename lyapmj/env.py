@@ -22,7 +22,7 @@ step, so a rollout with the policy is the physics run of ``lyapmj run``.
 * Termination: the episode ends (discount 0) when the state leaves D(V) or
   becomes non-finite, and after the scenario's duration (discount 1).
 * ``Task.violations``: the claims the current state breaks
-  (lyapmj.metrics.STATE_CLAIMS); the Gymnasium environment's ``cost``.
+  (lyapmj.claims, ``Claim.one_state``); the Gymnasium environment's ``cost``.
 """
 
 from __future__ import annotations
@@ -140,13 +140,13 @@ class Task(control.Task):
         return 1.0 - min(1.0, e / self.e0)
 
     def violations(self, physics) -> list[str]:
-        """The claims the current state breaks (lyapmj.metrics.STATE_CLAIMS):
-        outside D(V), a collision, a grip lost, a chassis tipped."""
-        from . import metrics
+        """The claims the current state breaks (lyapmj.claims: those one state
+        can break): outside D(V), a collision, a grip lost, a chassis tipped."""
+        from . import claims, metrics
         q, v = self.loop.last
         V = self.scenario.controller.V(q, v)
         got = metrics.state_violations(self.scene, q, self._margins(), V, physics.data.qpos[None])
-        return [k for k in metrics.STATE_CLAIMS if got[k][0]]
+        return [c.name for c in claims.BUILTIN if c.one_state and got[c.name][0]]
 
     def get_termination(self, physics):
         q, v = self.loop.last

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import feasibility, kinematic, metrics, physics
+from . import feasibility, kinematic, metrics, physics, signals
 from .errors import ArgumentError
 from .scenario import Scenario, builtin_names, load, variant_names
 from .trajectory import Trajectory
@@ -61,6 +61,7 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     if not (math.isfinite(T) and T > 0):
         raise ArgumentError("duration", f"must be finite and > 0, got {T}")
     scene = scene if scene is not None and scene.scenario is s else physics.Scene(s)
+    check_claims(scene)
     if "physics" in engines or s.disturbances:
         physics.run_steps(scene, T)             # a delay longer than the run: refused before anything runs
     trajs, out = {}, {}
@@ -102,6 +103,15 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     for m in out.values():
         m["feasibility"] = feas
     return Result(scene, trajs, out)
+
+
+def check_claims(scene):
+    """Refuse, before anything runs, a claim of the scenario whose formula
+    names a signal its runs lack (one line naming the claim)."""
+    from . import stl
+    known = signals.names(scene)
+    for i, c in enumerate(scene.scenario.claims):
+        stl.check_signals(stl.compile(c.formula), known, f"claim {c.name!r}")
 
 
 def run_many(cases, duration=None, jobs=1, progress=False, search=True, out=None, figures=True) -> list[Result]:
@@ -395,11 +405,12 @@ def _write_result(res: Result, out: Path, figures: bool, video: dict | None) -> 
     for engine, m in res.metrics.items():
         write_atomic(out / engine / "metrics.json", json.dumps(jsonable(m), indent=2) + "\n")
         tr = res.trajectories[engine]
-        arrays = dict(t=tr.t, q=tr.q, v=tr.v, u=tr.u, V=tr.V, W=tr.W, coords=np.array(res.scenario.robot.coords),
+        arrays = dict(q=tr.q, v=tr.v, u=tr.u, W=tr.W, coords=np.array(res.scenario.robot.coords),
                       margins=np.array(res.scenario.potential.names),
                       **(tr.physics.series() if tr.physics is not None else {}),
-                      **({"clearance": tr.clearance} if tr.clearance is not None else {}),
+                      pairs=np.array(res.scene.pair_names), clearances=tr.clearance,
                       **{f"violation_{k}": x for k, x in (tr.violations or {}).items()})
+        arrays |= dict(signals.of_run(res.scene, tr))        # every named signal (docs/metrics.md)
         write_atomic(out / engine / "trajectory.npz", _npz(arrays))
         if tr.error:                                # a user's controller raised: its traceback, for its author
             write_atomic(out / engine / "controller-error.txt", tr.error)

@@ -47,7 +47,7 @@ import numpy as np
 
 from .errors import ArgumentError
 from .experiment import write_atomic
-from .metrics import VERDICTS
+from . import claims
 
 NORMS = {"1": 1, "2": 2, "inf": np.inf}
 BUDGET = {1: 12, "several": 40}         # the default budgets: one axis, several
@@ -90,8 +90,9 @@ class Search:
         return self.axes[0]
 
     def check(self):
-        if self.claim not in VERDICTS:
-            raise ArgumentError("--claim", f"{self.claim!r} is not a verdict (one of {', '.join(VERDICTS)})")
+        known = self.claim_names()
+        if self.claim not in known:
+            raise ArgumentError("--claim", f"{self.claim!r} is not a claim of this scenario (one of {', '.join(known)})")
         if self.engine not in ("physics", "kinematic"):
             raise ArgumentError("--engine", f"one engine, 'physics' or 'kinematic', got {self.engine!r}")
         if not self.axes:
@@ -113,6 +114,12 @@ class Search:
             raise ArgumentError("--vary", "a search in ratios takes one axis whose LO and HI have one sign")
         self.spec().check()
         self._numeric_axes()
+
+    def claim_names(self) -> list[str]:
+        """The claims the scenario's runs are judged by: the built-ins and its own ``[[claim]]``."""
+        from .scenario import read_dict
+        own = [e.get("name") for e in read_dict(self.scenario, self.variant).get("claim", []) if isinstance(e, dict)]
+        return [c.name for c in claims.BUILTIN] + [n for n in own if isinstance(n, str)]
 
     def _numeric_axes(self):
         """Each axis varies a number: a text setting (controller.kind) has no LO to HI."""

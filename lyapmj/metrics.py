@@ -10,33 +10,12 @@ import numpy as np
 
 from .physics import chassis_tilt, clearance, drive as _drive
 
-# ------------------------------------------------------------ thresholds ----
-# Every threshold a verdict uses, in one place.
-#
-# V may rise by integration error alone: the reference runs at rtol 1e-8 per
-# step, so a rise above the running minimum of more than 1e-6 of V(0) is an
-# increase, not round-off.
-V_RISE_TOL = 1e-6
-# Convergence of the controllers u -> 0 is judged over the last tenth of a run:
-# they have converged when |u| there stays under U_SETTLED of its peak.
-TAIL = 0.1
-U_SETTLED = 1e-3
-# An intended contact counts as touching within this gap: MuJoCo's resting
-# contacts sit within ~1e-4 of zero, and the wall of Table 2.3 is placed to the
-# printed precision of x1 (5 decimals).
-TOUCH = 1e-3
-# An intended contact (the tip on the wall of Table 2.3) is kept if it touches
-# for 99 % of the run.
-KEPT = 0.99
-# A rigid chassis on a flat floor tilts by its contacts' penetration over its
-# track while its wheels are down (~1e-3 rad); past 0.5 rad (29 degrees) a
-# wheel is far off the floor and the platform is going over.
-TIPPED = 0.5
-# "Reaches the target in about N units of time" holds if it settles by 1.5 N.
-ABOUT = 1.5
-# The no-side-slip constraint (5.1), (6.1) is kept if the platform's sideways
-# velocity stays within 1 % of its peak speed.
-SLIP = 0.01
+from .claims import (ABOUT, AT_LIMIT, BUILTIN, KEPT, SLIP, TAIL, TIPPED, TOUCH, U_SETTLED, V_RISE_TOL,  # noqa: F401
+                     least_clearance, run_cut, verdicts)
+
+# The version of metrics.json's layout (and of a sweep's rows, lyapmj.sweep.SCHEMA_VERSION): 2 since the
+# claims became a registry and the run's signals named (trajectory.npz).
+SCHEMA_VERSION = 2
 
 
 def _rise(V):
@@ -106,7 +85,7 @@ def evaluate(scene, traj, reference=None, duration=None, for_verdicts_only=False
     needs only the verdicts and their numbers."""
     s = scene.scenario
     completed = traj.left_domain is None and traj.diverged is None and traj.fallback is None
-    m = {"scenario": s.name, "variant": s.variant, "reading": s.reading, "side_by_side": s.side_by_side,
+    m = {"schema_version": SCHEMA_VERSION, "scenario": s.name, "variant": s.variant, "reading": s.reading, "side_by_side": s.side_by_side,
          "title": s.title, "source": s.source,
          "claim": " ".join(s.claim.split()), "notes": " ".join(s.notes.split()),
          "engine": traj.engine, "controller": {"kind": s.controller.kind, **s.controller.gains},
@@ -135,10 +114,38 @@ def evaluate(scene, traj, reference=None, duration=None, for_verdicts_only=False
             m.update(deviation(s, traj, reference))
     if traj.physics is not None:                # (every physics result names its drive: a sweep's too)
         m["drive"] = drive_metrics(scene, traj, masks)
+    if s.claims:
+        m["formulas"] = formula_metrics(scene, traj, masks, run_cut(m) is not None)
     traj.violations = masks
     m["violations"] = violation_summary(traj.t, masks)
     m["verdicts"] = verdicts(m)
     return m
+
+
+def formula_metrics(scene, traj, masks, cut: bool) -> dict:
+    """Each of the scenario's own claims in temporal logic over the run's
+    signals (lyapmj.stl): its formula, words and scale, whether it is judged
+    along the run, and its truth (1, -1, 0: not shown; None where the run
+    has not every signal it reads: a drive's torque in the kinematic
+    reference) and robustness at the first sample. ``masks`` gets the
+    samples where an ``always`` claim's body fails; ``cut``: the run ended
+    before its duration."""
+    from . import signals, stl
+    sig = signals.of_run(scene, traj)
+    out = {}
+    for c in scene.scenario.claims:
+        f = stl.compile(c.formula)
+        rec = {"stl": c.formula, "words": c.words.claim, "scale": c.scale, "along": f.along,
+               "signals": list(f.signals)}
+        missing = [n for n in f.signals if n not in sig]
+        if missing:
+            out[c.name] = rec | {"truth": None, "robustness": None, "missing": missing}
+            continue
+        e = stl.evaluate(f, sig, cut=cut)
+        if e.mask is not None:
+            masks[c.name] = e.mask
+        out[c.name] = rec | e.record()
+    return out
 
 
 def violation_summary(t, masks) -> dict:
@@ -193,12 +200,9 @@ def tilt_of(scene, qpos):
     return np.array([chassis_tilt(row, scene.coords.free_quat) for row in qpos])
 
 
-# the claims one state can break on its own: the Gymnasium environment's per-step cost
-STATE_CLAIMS = ("completed", "contact_free", "holds_object", "stays_upright")
-
-
 def state_violations(scene, q, W, V, qpos) -> dict:
-    """Which of STATE_CLAIMS each of N states violates, (N,) bool each, by
+    """Which of the claims one state can break (``Claim.one_state``) each
+    of N states violates, (N,) bool each, by
     the tests the verdicts' masks use: outside D(V); a pair not meant to
     touch penetrating (MuJoCo's distances at the full states qpos); a grip
     beyond its hold's tolerance; a free chassis tilted past TIPPED."""
@@ -315,9 +319,6 @@ def tracking_metrics(s, traj) -> dict:
     m.update(actuator_power(s, traj))
     m["integrator"] = ph.integrator
     return m
-
-
-AT_LIMIT = 1e-6       # a force or rate within this share of its limit is at it
 
 
 def drive_metrics(scene, traj, masks=None) -> dict:
@@ -520,429 +521,24 @@ def with_reference_check(m: dict, check: dict | None) -> dict:
     return m
 
 
-# ---------------------------------------------------------------- verdicts ----
-VERDICTS = ("completed", "reaches_target", "time_to_target", "V_non_increasing", "contact_free",
-            "keeps_intended_contact", "holds_object", "u_converged", "no_side_slip", "stays_upright", "recovers",
-            "within_drive_limits")
-# the verdicts judged at every sample: each also gives when it was first violated and for what share
-ALONG_THE_RUN = ("completed", "V_non_increasing", "contact_free", "keeps_intended_contact", "holds_object",
-                 "no_side_slip", "stays_upright", "within_drive_limits")
-# what a disagreement of the two integrators leaves undecided (the rest are physics-only or do not hang on it)
-HANG_ON_REFERENCE = ("completed", "reaches_target", "time_to_target", "V_non_increasing", "contact_free",
-                     "holds_object", "u_converged", "recovers")
-
-
-def _g(x):
-    return "—" if x is None or (isinstance(x, float) and not np.isfinite(x)) else f"{x:.3g}" \
-        if isinstance(x, float) else str(x)
-
-
-def least_clearance(m: dict):
-    """(pair, distance) of the least clearance over the pairs that are not
-    intended contacts (a tip holding the bar is judged apart); (None, None)
-    where there are none."""
-    intended = m.get("intended_contacts") or {}
-    judged = {p: d for p, d in m["min_clearance"].items() if p not in intended}
-    return min(judged.items(), key=lambda kv: kv[1]) if judged else (None, None)
-
-
-# Each verdict decided from the run's metrics m by one function: (ok, value,
-# detail), ok None where it does not apply.
-def _completed(m):
-    ld, dv, fb = m["left_domain"], m["diverged"], m.get("fallback")
-    if m["completed"]:
-        detail = "completed"
-    elif ld:
-        detail = f"left D(V) at t = {_g(ld['time'])} ({ld['term']})"
-    elif fb:
-        detail = f"{fb['why']} at t = {_g(fb['time'])}"
-    elif dv.get("undefined"):                 # the law gave no usable u: its reason is the verdict's
-        detail = f"no usable u at t = {_g(dv['time'])}: {dv['reason']}"
-    else:
-        detail = f"diverged at t = {_g(dv['time'])}"
-    if fb:
-        detail += (f"; the {fb['kind']} fallback from then on, " +
-                   (f"diverged at t = {_g(dv['time'])}" if dv else f"to the end of the run at t = {_g(m['time_end'])}"))
-    return m["completed"], m["time_end"], detail
-
-
-def _reaches_target(m):
-    return m["target_reached"], m["final_error"], f"error {_g(m['final_error'])}, tol {_g(m['tolerance'])}"
-
-
-def _time_to_target(m):
-    conv, claimed = m["convergence_time"], m.get("claimed_time")
-    return (conv is not None and (claimed is None or conv <= ABOUT * claimed), conv,
-            f"never, claimed ~{_g(claimed)}" if conv is None else f"{_g(conv)}, claimed ~{_g(claimed)}")
-
-
-def _V_non_increasing(m):
-    return m["V_monotone"], m["V_max_increase"], f"max rise {_g(m['V_max_increase'])}"
-
-
-def _contact_free(m):
-    pair, worst = least_clearance(m)
-    return m["contact_free"], worst, f"min clearance {_g(worst)} at {pair or '—'}"
-
-
-def _keeps_intended_contact(m):
-    intended = m.get("intended_contacts") or {}
-    if not intended:
-        return None, None, "no intended contact"
-    return (all(g["touching_fraction"] >= KEPT for g in intended.values()),
-            min(g["touching_fraction"] for g in intended.values()),
-            "; ".join(f"{p}: touching {100 * g['touching_fraction']:.3g} % of the run, gap up to {_g(g['max_gap'])}"
-                      for p, g in intended.items()))
-
-
-def _holds_object(m):
-    holds = m.get("holds") or {}
-    if not holds:
-        return None, None, "nothing held"
-    name, h = max(holds.items(), key=lambda kv: kv[1]["grip_error_max"] / kv[1]["tolerance"])
-    beyond = (f", beyond from t = {_g(h['beyond_from'])} for {100 * h['beyond_fraction']:.3g} % of the run"
-              if h["beyond_from"] is not None else "")
-    mj = (f"; MuJoCo's equality violation up to {_g(h['equality_violation_max'])}"
-          if "equality_violation_max" in h else "")
-    return (all(g["grip_error_max"] <= g["tolerance"] for g in holds.values()), h["grip_error_max"],
-            f"{name}: {h['worst_grip']} up to {_g(h['grip_error_max'])} from its grip, tol {_g(h['tolerance'])}"
-            + beyond + mj)
-
-
-def _u_converged(m):
-    return m["u_converged"], m["u_tail_max"], f"max |u| over the last 10 %: {_g(m['u_tail_max'])}"
-
-
-def _no_side_slip(m):
-    if "lateral_slip_max" not in m:
-        return None, None, "no platform"
-    return (m["lateral_slip_max"] <= SLIP * max(m["platform_speed_max"], 1e-300), m["lateral_slip_max"],
-            f"lateral {_g(m['lateral_slip_max'])} at peak speed {_g(m['platform_speed_max'])}")
-
-
-def _stays_upright(m):
-    if not m.get("platform_can_tilt"):
-        return None, None, "no tilting joint"
-    return (not m["platform_tipped"], m["platform_tilt_max"], f"tilt up to {_g(m['platform_tilt_max'])} rad"
-            + (f", over at t = {_g(m['platform_tipped_time'])}" if m["platform_tipped"] else ""))
-
-
-def _recovers(m):
-    d = m.get("disturbances")
-    if not d or not d["applied"] or d["last_end"] is None:
-        return None, None, ("undisturbed" if not d else "not applied in this engine" if not d["applied"]
-                            else "a disturbance lasts to the end")
-    end = d["last_end"]
-    if not m["completed"]:
-        return False, None, f"the run ended at t = {_g(m['time_end'])} (the last disturbance ends at {_g(end)})"
-    if end >= m["time_end"]:
-        return None, None, f"the last disturbance ends at t = {_g(end)}, after the run"
-    conv = m["convergence_time"]
-    if conv is None:
-        return False, None, f"not back within the tolerance {_g(m['tolerance'])} after t = {_g(end)}"
-    took = max(conv - end, 0.0)
-    return True, took, f"back within the tolerance after {_g(took)}, the last disturbance ending at t = {_g(end)}"
-
-
-def _drive_ratios(m):
-    """Per actuator with a declared limit: (name, what it asked over what it
-    gives, the words) for its peak force, its peak set point and its RMS
-    force against the continuous rating."""
-    out = []
-    for name, e in ((m.get("drive") or {}).get("actuators") or {}).items():
-        d = e["demand"]
-        if e["torque_limit"] is not None and d["torque_peak"] is not None:
-            gives = max(abs(x) for x in e["torque_limit"])
-            out.append((name, d["torque_ratio"], f"force {_g(d['torque_peak'])} where the drive gives {_g(gives)}"
-                        + (f" (at speed, {_g(d['torque_ratio'])} times what it gives)"
-                           if d["torque_ratio"] != d["torque_peak"] / gives else "")))
-        if e["speed_limit"] is not None and d["speed_peak"] is not None:
-            gives = max(abs(x) for x in e["speed_limit"])
-            out.append((name, d["speed_peak"] / gives, f"speed {_g(d['speed_peak'])} where the drive gives {_g(gives)}"))
-        if e["torque_continuous"] is not None and e["torque_rms"] is not None:
-            out.append((name, e["torque_rms"] / e["torque_continuous"],
-                        f"RMS force {_g(e['torque_rms'])} where its continuous rating is {_g(e['torque_continuous'])}"))
-    return out
-
-
-def _within_drive_limits(m):
-    ratios = _drive_ratios(m)
-    if not ratios:
-        return None, None, "no drive limit declared" if m.get("drive") else "no drive (kinematic)"
-    name, worst, words = max(ratios, key=lambda r: r[1])
-    beyond = ((m.get("violations") or {}).get("within_drive_limits") or {}).get("fraction", 0.0)
-    kind = m["drive"]["kind"]
-    said = f"{name} needs {words}" + ("" if kind != "ideal" else " (an ideal drive, judged against its model)")
-    sat = [f"{n} {100 * e['saturated_fraction']:.3g} %" for n, e in m["drive"]["actuators"].items()
-           if e.get("saturated_fraction")]
-    return (worst < 1.0 - AT_LIMIT and beyond == 0, worst,
-            said + (f"; at its force limit: {', '.join(sat)} of the steps" if sat else ""))
-
-
-DECIDE = {"completed": _completed, "reaches_target": _reaches_target, "time_to_target": _time_to_target,
-          "V_non_increasing": _V_non_increasing, "contact_free": _contact_free,
-          "keeps_intended_contact": _keeps_intended_contact, "holds_object": _holds_object,
-          "u_converged": _u_converged, "no_side_slip": _no_side_slip, "stays_upright": _stays_upright,
-          "recovers": _recovers, "within_drive_limits": _within_drive_limits}
-
-
-# ----------------------------------------------------------------- margins ----
-# Each verdict's margin: a number read from the same metrics that is positive
-# where the verdict holds and negative where it fails (0 at the edge), scaled
-# by the verdict's threshold where it has one. It says how far a run is from
-# breaking the claim, so that a search (lyapmj.falsify) can descend it; the
-# verdict itself still decides.
-def _m_completed(m):
-    if m["completed"]:
-        return min(m["min_margin"].values(), default=1.0)            # the least W_i over the run
-    # the share of the span not run, below the least W_i it reached
-    return min(min(m["min_margin"].values(), default=0.0), 0.0) - (1.0 - m["time_end"] / m["duration"])
-
-
-def _m_reaches_target(m):
-    if not m["completed"]:
-        return min(_m_completed(m), 0.0)
-    errs = [m["final_error"]] + [m["final_errors"][n] for n in m["other_targets"]]
-    return min((m["tolerance"] - e) / m["tolerance"] for e in errs)
-
-
-def _m_time_to_target(m):
-    conv, claimed = m["convergence_time"], m.get("claimed_time")
-    if conv is None:
-        return (m["tolerance"] - m["final_error"]) / m["tolerance"]
-    by = ABOUT * claimed if claimed is not None else m["duration"]
-    return (by - conv) / by
-
-
-def _m_V_non_increasing(m):
-    tol = V_RISE_TOL * max(abs(m["V_initial"]), 1.0)
-    return (tol - m["V_max_increase"]) / tol
-
-
-def _m_contact_free(m):
-    return least_clearance(m)[1]
-
-
-def _m_keeps_intended_contact(m):
-    intended = m.get("intended_contacts") or {}
-    return min(g["touching_fraction"] for g in intended.values()) - KEPT if intended else None
-
-
-def _m_holds_object(m):
-    holds = (m.get("holds") or {}).values()
-    return min(1.0 - g["grip_error_max"] / g["tolerance"] for g in holds) if holds else None
-
-
-def _m_u_converged(m):
-    if not m["completed"]:
-        return min(_m_completed(m), 0.0)
-    settled = U_SETTLED * m["u_peak"]
-    return (settled - m["u_tail_max"]) / settled if settled > 0 else 0.0
-
-
-def _m_no_side_slip(m):
-    if "lateral_slip_max" not in m:
-        return None
-    allowed = SLIP * max(m["platform_speed_max"], 1e-300)
-    return (allowed - m["lateral_slip_max"]) / allowed
-
-
-def _m_stays_upright(m):
-    return (TIPPED - m["platform_tilt_max"]) / TIPPED if m.get("platform_can_tilt") else None
-
-
-def _m_recovers(m):
-    ok, took, _ = _recovers(m)
-    if ok is None:
-        return None
-    if not m["completed"]:
-        return min(_m_completed(m), 0.0)
-    if not ok:
-        return (m["tolerance"] - m["final_error"]) / m["tolerance"]
-    after = m["time_end"] - m["disturbances"]["last_end"]     # the share of the time after it spent settled
-    return (after - took) / after
-
-
-def _m_within_drive_limits(m):
-    ok, worst, _ = _within_drive_limits(m)
-    if ok is None:
-        return None
-    return 1.0 - worst if ok else min(1.0 - worst, 0.0)
-
-
-MARGIN = {k: globals()[f"_m_{k}"] for k in DECIDE}
-
-
-# ---------------------------------------------------------------- outcomes ----
-# Every verdict's outcome: ``holds`` only where the run covered its whole
-# duration (or one state could not have been enough: see READS_CUT),
-# ``fails`` where the claim broke, ``not shown`` (with ``why`` and
-# ``shown_until``) where the run ended before the claim could be judged or the
-# reference's integrators leave it undecided, ``does not apply``. ``ok`` is
-# True, False or None beside it.
-OUTCOMES = ("holds", "fails", "not shown", "does not apply")
-# How each verdict reads a run that ended early (it left D(V), diverged, or
-# its controller gave no usable u; under physics.outside_domain = "brake" or
-# "hold" the physics run goes on past the exit, and only the scheme's claims
-# read the exit):
-# * "scheme": a claim about the scheme's own run (it stays in D(V), V
-#   decreases, it reaches the target, in about the claimed time, u -> 0, it
-#   recovers): the scheme's run ended at the exit, so the claim fails there
-#   (V_non_increasing: V is not finite past a state outside D(V); where only
-#   the law gave no usable u, V did not rise until then: not shown);
-# * "robot": a claim about the robot over the run (contacts, grips, side
-#   slip, tipping): broken before the end, it fails; kept until the end of a
-#   run cut short, it is not shown.
-READS_CUT = {"completed": "scheme", "reaches_target": "scheme", "time_to_target": "scheme",
-             "V_non_increasing": "scheme", "contact_free": "robot", "keeps_intended_contact": "robot",
-             "holds_object": "robot", "u_converged": "scheme", "no_side_slip": "robot", "stays_upright": "robot",
-             "recovers": "scheme", "within_drive_limits": "robot"}
-
-
-def scheme_end(m: dict) -> dict | None:
-    """Where the scheme's own run ended early: {time, why, left} at the exit
-    from D(V), the divergence, or the state where the law gave no usable u
-    (``left``: V is not finite past it); None where it ran its whole
-    duration. Where a fallback took over (``m["fallback"]``), its start."""
-    fb, ld, dv = m.get("fallback"), m["left_domain"], m["diverged"]
-    if fb is not None:
-        return {"time": fb["time"], "why": fb["why"], "left": fb["left"]}
-    if ld is not None:
-        return {"time": ld["time"], "why": f"left D(V), {ld['term']}", "left": True}
-    if dv is not None:
-        why = (f"no usable u: {dv['reason']}" if dv.get("undefined") else
-               "its integrator gave up" if dv.get("gave_up") else "diverged")
-        return {"time": dv["time"], "why": why, "left": not dv.get("undefined")}
-    return None
-
-
-def run_cut(m: dict) -> dict | None:
-    """Where the run itself ended before its duration ({time, why}), None
-    where it covered it: the scheme's end, unless a declared fallback
-    (physics.outside_domain: brake, hold) carried the physics run on to its
-    end; a run that diverged under the fallback ended there."""
-    if m.get("fallback") is None:
-        return scheme_end(m)
-    dv = m["diverged"]
-    return None if dv is None else {"time": dv["time"], "why": f"diverged under the {m['fallback']['kind']} "
-                                                               "fallback", "left": True}
-
-
-def _entry(ok, value, detail, along, margin=None, outcome=None, why=None, shown_until=None):
-    """A verdict's record; ``along``: its first violation and share, for a
-    verdict judged along the run that applies (else None). ``outcome``
-    defaults to what ``ok`` says; ``why`` and ``shown_until`` go with
-    ``not shown``."""
-    if outcome is None:
-        outcome = "does not apply" if ok is None else "holds" if ok else "fails"
-    return {"ok": None if ok is None else bool(ok), "outcome": outcome, "value": value, "detail": detail,
-            "why": why, "shown_until": shown_until,
-            "margin": None if ok is None or margin is None else float(margin),
-            "first_violation": None if along is None else along["first_time"],
-            "violation_fraction": None if along is None else along["fraction"]}
-
-
-def _not_shown(value, detail, why, until, margin=None, along=None):
-    """A claim not shown: ``why``, and until when it held (``until``)."""
-    return _entry(None, value, detail, along, outcome="not shown", why=why, shown_until=until) | {
-        "margin": None if margin is None else float(margin)}
-
-
-def _intended_open_too_long(m) -> bool:
-    """keeps_intended_contact on a run cut short: the pair was already open
-    for more than 1 - KEPT of the whole duration, whatever came after."""
-    intended = m.get("intended_contacts") or {}
-    span = m["time_end"]
-    return any((1.0 - g["touching_fraction"]) * span > (1.0 - KEPT) * m["duration"] for g in intended.values())
-
-
-def _read_cut(k, m, ok, value, detail, margin, along):
-    """The verdict k of a run that ended early (``scheme_end``, ``run_cut``),
-    read as READS_CUT says."""
-    end, cut = scheme_end(m), run_cut(m)
-    first = m["samples"] == 1
-    if ok and first and k in ALONG_THE_RUN and end is None:   # one state can break a claim along the run,
-        return _not_shown(value, "not judged: the run has one sample", "the run has one sample",   # never keep it
-                          m["time_end"], margin, along)
-    if ok is None or (end is None and cut is None):
-        return _entry(ok, value, detail, along, margin)
-    if READS_CUT[k] == "scheme" and end is not None:
-        if k == "completed":
-            return _entry(ok, value, detail, along, margin)
-        said = f"the controller's run ended at t = {_g(end['time'])} ({end['why']})"
-        if ok is False:
-            return _entry(ok, value, f"{said}; {detail}", along, margin)
-        if k == "V_non_increasing" and (first or not end["left"]):
-            if first:
-                return _not_shown(value, "not judged: the run ended at its first sample",
-                                  "the run ended at its first sample", end["time"], margin, along)
-            return _not_shown(value, f"not shown: V did not rise until t = {_g(end['time'])}, when {said[4:]}",
-                              said, end["time"], margin, along)
-        what = "V is not finite past it" if k == "V_non_increasing" else "short of the claim"
-        return _entry(False, value, f"{said}, {what}; {detail}", along, min(_m_completed(m), 0.0))
-    if cut is None:
-        return _entry(ok, value, detail, along, margin)
-    # a share of the whole run: open so far for less than 1 - KEPT of the duration, it may yet be kept
-    if ok is False and (k != "keeps_intended_contact" or _intended_open_too_long(m)):
-        return _entry(False, value, detail, along, margin)
-    why = "the run ended at its first sample" if first else f"the run ended at t = {_g(cut['time'])} ({cut['why']})"
-    text = "not judged: the run ended at its first sample" if first else \
-        f"not shown: held until t = {_g(cut['time'])}, when the run ended ({cut['why']}); {detail}"
-    return _not_shown(value, text, why, cut["time"], margin, along)
-
-
-def verdicts(m: dict) -> dict:
-    """Every verdict of a run, decided here and only here: name -> {ok,
-    outcome, why, shown_until, value, detail, margin, first_violation,
-    violation_fraction}. ``outcome`` is one of OUTCOMES (a run that ended
-    early read as READS_CUT says); ``ok`` True (holds), False (fails) or None
-    (not shown, does not apply). For a verdict judged along the run
-    (``ALONG_THE_RUN``) the first time a sample violated it and the share of
-    samples that did (None for the others, and where it does not apply).
-    The margin of a claim not shown is the covered span's."""
-    along = m.get("violations") or {}
-    out = {}
-    for k in VERDICTS:
-        ok, value, detail = DECIDE[k](m)
-        out[k] = _read_cut(k, m, ok, value, detail, MARGIN[k](m) if ok is not None else None,
-                           along.get(k) if ok is not None else None)
-    dv = m.get("diverged") or {}
-    if dv.get("gave_up"):
-        # a disturbed reference whose integrator gave up: no second opinion integrates that flow
-        for k in HANG_ON_REFERENCE:
-            v = out[k]
-            if v["outcome"] != "does not apply":
-                why = f"the disturbed reference's integrator gave up at t = {_g(dv['time'])} ({dv['reason']})"
-                out[k] = _not_shown(v["value"], f"undecided: {why}", why, dv["time"], along=along.get(k))
-    chk = m.get("reference_check")
-    if chk and not chk["agree"]:
-        # two integrators of one flow disagree: the numbers are the methods', not the scheme's
-        other = f"{chk['method']}: {chk['status']} at t = {_g(chk['end_time'])}, error {_g(chk['final_error'])}"
-        ap = chk.get("paths_apart")
-        if ap:
-            other += (f"; the two paths lie within {_g(ap['most'])} times the step's error tolerance of each other "
-                      f"in q up to t = {_g(ap['until'])}, the last time both recorded")
-        un = chk.get("margin_unresolved")
-        if un:
-            span = f"from t = {_g(un['time'])} to " + (f"{_g(un['ends'])}" if un.get("ends") is not None
-                                                         else "the reference's end")
-            other += (f"; {span} {un['term']} (from {_g(un['start'])}, "
-                      f"down to {_g(un['least'])}) lies below the {_g(un['resolution'])} or so that the step's error "
-                      "tolerance resolves: neither method decides where it reaches 0, nor whether")
-        sw = chk.get("law_switches")
-        if sw and sw["switches"]:
-            other += (f"; the law switched {sw['switches']} times between {sw['pieces']} smooth pieces along the "
-                      f"reference ({_g(sw['per_unit_time'])} per unit of time, the shortest piece "
-                      f"{_g(sw['shortest_piece'])}): neither method keeps its order across a switch")
-        for k in HANG_ON_REFERENCE:
-            v = out[k]
-            if v["outcome"] == "does not apply":        # (nothing held: nothing to leave undecided)
-                continue
-            said = {"holds": "yes", "fails": "no"}.get(v["outcome"], v["outcome"])
-            out[k] = _not_shown(v["value"], f"undecided: the integrators disagree (reference: {said}, "
-                                            f"{v['detail']}; {other})", "the integrators disagree", None,
-                                along=along.get(k))
-    return out
+# A platform's motion per sample (``platform_motion``): its reference point's
+# velocity across and along the heading against the model's, its turning
+# slip, its speed, and its chassis's tilt (rad; one 0 where it cannot tilt).
+Motion = namedtuple("Motion", "lateral longitudinal turning speed tilt")
+
+
+def platform_motion(s, traj) -> Motion:
+    """A wheeled platform's ``Motion`` over a run (see ``platform_metrics``)."""
+    ix, iy, ith = (s.robot.coords.index(c) for c in s.robot.platform)
+    implied = np.matmul(s.robot.A(traj.q), traj.v[:, :, None])[:, :, 0]
+    ph = traj.physics
+    actual = implied if ph is None else ph.qdot
+    c, sn = np.cos(traj.q[:, ith]), np.sin(traj.q[:, ith])
+    lateral = -actual[:, ix] * sn + actual[:, iy] * c
+    longitudinal = (actual[:, ix] - implied[:, ix]) * c + (actual[:, iy] - implied[:, iy]) * sn
+    turning = actual[:, ith] - implied[:, ith]
+    tilt = np.zeros(1) if ph is None else ph.platform_tilt
+    return Motion(lateral, longitudinal, turning, np.hypot(actual[:, ix], actual[:, iy]), tilt)
 
 
 def platform_metrics(s, traj, scene, masks=None) -> dict:
@@ -961,22 +557,15 @@ def platform_metrics(s, traj, scene, masks=None) -> dict:
     The kinematic reference moves exactly by A(q) v, so its slips are 0 up to
     round-off; physics shows what the servos, wheels and floor make of it."""
     masks = {} if masks is None else masks
-    ix, iy, ith = (s.robot.coords.index(c) for c in s.robot.platform)
-    implied = np.matmul(s.robot.A(traj.q), traj.v[:, :, None])[:, :, 0]
     ph = traj.physics
-    actual = implied if ph is None else ph.qdot
-    c, sn = np.cos(traj.q[:, ith]), np.sin(traj.q[:, ith])
-    lateral = -actual[:, ix] * sn + actual[:, iy] * c
-    longitudinal = (actual[:, ix] - implied[:, ix]) * c + (actual[:, iy] - implied[:, iy]) * sn
-    turning = actual[:, ith] - implied[:, ith]
-    tilt = np.zeros(1) if ph is None else ph.platform_tilt
+    lateral, longitudinal, turning, speed, tilt = platform_motion(s, traj)
+    ix, iy, _ = (s.robot.coords.index(c) for c in s.robot.platform)
     step = np.linalg.norm(np.diff(traj.q[:, [ix, iy]], axis=0), axis=1)
 
     def peak(x):
         x = x[np.isfinite(x)]
         return float(np.max(np.abs(x))) if len(x) else 0.0
 
-    speed = np.hypot(actual[:, ix], actual[:, iy])
     masks["no_side_slip"] = np.abs(np.nan_to_num(lateral)) > SLIP * max(peak(speed), 1e-300)
     can_tilt = bool(ph is not None and scene.coords.is_free())
     if can_tilt:

@@ -10,6 +10,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import claims
+
 
 def _f(x, nd=3):
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
@@ -23,28 +25,22 @@ def _yes(b):
     return "yes" if b else "**no**"
 
 
-# Each verdict that lyapmj.metrics.verdicts decides, in the words of every
-# place that shows it: its column in the details table, its mark in the
-# terminal, the thesis's claim it decides in the claims matrix, and what the
-# number beneath that claim's marks is.
-VERDICT_WORDS = {
-    "completed": ("run", "done", "stays in D(V)", "run ends at t"),
-    "reaches_target": ("reaches target", "target", "reaches the target", "final error"),
-    "time_to_target": ("time to target", "time", "in about the claimed time", "time to target"),
-    "V_non_increasing": ("V non-increasing", "V", "V decreases", "largest rise of V"),
-    "contact_free": ("contact-free", "clear", "avoids every obstacle", "min clearance"),
-    "keeps_intended_contact": ("keeps intended contact", "contact", "keeps its intended contact",
-                               "touching, % of run"),
-    "holds_object": ("holds object", "held", "holds the object (its grips)", "worst grip's error"),
-    "u_converged": ("u -> 0", "u->0", "u -> 0", "max |u|, last 10 %"),
-    "no_side_slip": ("no side slip", "no-slip", "no side slip", "lateral slip"),
-    "stays_upright": ("stays upright", "upright", "stays upright", "tilt, rad"),
-    "recovers": ("recovers", "recovers", "recovers after the disturbances", "time to recover"),
-    "within_drive_limits": ("within drive limits", "drives", "within its drives' limits",
-                            "demand over limit, worst"),
-}
-# the details table's columns: the verdicts, and physics against the model
-LABELS = {**{k: w[0] for k, w in VERDICT_WORDS.items()}, "drift": "drift from kinematic", "accel": "accel tracking"}
+# The claims' words, as their registry (lyapmj.claims) gives them: a run's
+# own claims (a user's, in temporal logic) come with its metrics.
+def claims_of(all_metrics) -> list:
+    """Every claim the runs were judged by, each once: the built-ins, then
+    the runs' own claims in the order met."""
+    seen = {}
+    for m in all_metrics:
+        for c in claims.of_metrics(m):
+            seen.setdefault(c.name, c)
+    return list(seen.values()) or list(claims.BUILTIN)
+
+
+def labels(all_metrics=()) -> dict:
+    """The details table's columns: every claim, and physics against the model."""
+    return {**{c.name: c.words.column for c in claims_of(all_metrics)},
+            "drift": "drift from kinematic", "accel": "accel tracking"}
 
 
 def _cell(v):
@@ -67,25 +63,26 @@ def engine_label(m: dict, short: bool = False) -> str:
     return f"{m['engine']}({d['kind']})" if short else f"{m['engine']}, {d['kind']} drive"
 
 
-def verdict_rows(m: dict) -> dict:
-    """The published claims of a run, each as its cell (verdict and number),
-    as metrics decided them; and the two numbers of physics against the model."""
+def verdict_rows(m: dict, columns=None) -> dict:
+    """The claims of a run, each as its cell (verdict and number), as
+    metrics decided them; and the two numbers of physics against the model.
+    ``columns``: ``labels`` of several runs, to set this one's beside them
+    (a claim it was not judged by: a dash)."""
     V = m["verdicts"]
+    words = {c.name: c.words for c in claims_of([m])}
     rows = {}
-    for key, label in LABELS.items():
-        if key == "completed":
-            rows[label] = V[key]["detail"]
-        elif key == "drift":
+    for key, label in (columns or labels([m])).items():
+        if key == "drift":
             rows[label] = _f(m.get("max_deviation_from_kinematic"))       # physics against its reference
         elif key == "accel":
             rows[label] = _f(m.get("accel_tracking_error"))               # where accelerations are realised
+        elif key not in V:
+            rows[label] = "—"
+        elif words[key].cell == "detail":
+            rows[label] = V[key]["detail"]
         else:
             rows[label] = _cell(V[key])
     return rows
-
-
-# a verdict's short name in the terminal's one line per run
-SHORT = {k: w[1] for k, w in VERDICT_WORDS.items()}
 
 
 def summary_line(m: dict) -> str:
@@ -94,15 +91,15 @@ def summary_line(m: dict) -> str:
     ended before it could be judged) or NAME? (undecided: the integrators
     disagree)."""
     sign = {"ok": "+", "no": "-", "unshown": "~", "undecided": "?"}
-    marks = [short + sign[state(m["verdicts"][key])] for key, short in SHORT.items()
-             if state(m["verdicts"][key]) != "na"]
+    marks = [c.words.short + sign[state(m["verdicts"][c.name])] for c in claims_of([m])
+             if state(m["verdicts"][c.name]) != "na"]
     return f"{m['scenario']:20s} {row_of(m).replace(' · ', '·'):12s} {engine_label(m, short=True):14s} " + " ".join(marks)
 
 
 def summary(all_metrics: list[dict]) -> str:
     """What ``lyapmj validate`` prints: a line per run and the key to its marks."""
     lines = [summary_line(m) for m in all_metrics]
-    key = ", ".join(f"{s}: {'completed' if k == 'completed' else LABELS[k]}" for k, s in SHORT.items())
+    key = ", ".join(f"{c.words.short}: {c.words.claim}" for c in claims_of(all_metrics))
     return "\n".join(lines + [f"(+ holds, - fails, ~ not shown (the run ended before it could be judged), "
                               f"? undecided. {key})"])
 
@@ -113,9 +110,6 @@ INTRO = ("Each thesis scenario run in the kinematic reference and in MuJoCo phys
 
 
 # ------------------------------------------------------ the claims matrix ----
-# The thesis's published claims, one column each: (the verdict that decides
-# it, the claim, what the number beneath the marks is).
-CLAIMS = tuple((k, w[2], w[3]) for k, w in VERDICT_WORDS.items())
 MARKS = {"ok": "✅", "no": "❌", "unshown": "⏹️", "undecided": "❔", "na": "–"}
 ENGINE_NAMES = {"kinematic": "the kinematic reference", "physics": "MuJoCo physics"}
 
@@ -138,28 +132,33 @@ def state(v: dict) -> str:
     return {"holds": "ok", "fails": "no", "does not apply": "na"}[o]
 
 
-def _number(key: str, v: dict) -> str:
+def _number(words, v: dict) -> str:
     """The number beneath a verdict's mark: none where it does not apply,
-    "never" for a target never settled at, a share as a percentage."""
+    the claim's word for no number ("never" for a target never settled at),
+    a share as a percentage."""
     x = v["value"]
     if state(v) == "na":
         return ""
     if x is None:
-        return "never" if key == "time_to_target" else "–"
-    return f"{100 * x:.3g} %" if key == "keeps_intended_contact" else _f(float(x), 2)
+        return words.none
+    return f"{100 * x:.3g} %" if words.share else _f(float(x), 2)
 
 
 def claims_matrix(all_metrics: list[dict]):
     """(columns, rows) of the claims matrix. columns: (label, what the number
     is) of every claim that applies to some run; rows: (scenario, variant,
-    beyond the thesis, cells), a cell one (state, number, detail) per engine."""
+    beyond the thesis, cells), a cell one (state, number, detail) per engine
+    (a run not judged by that claim: does not apply)."""
     groups = _groups(all_metrics)
-    keys = [c for c in CLAIMS if any(state(m["verdicts"][c[0]]) != "na" for m in all_metrics)]
-    rows = [(n, v, beyond_thesis(ms[0]), [[(state(m["verdicts"][k]), _number(k, m["verdicts"][k]),
-                                        f"{m['engine']}: {m['verdicts'][k]['detail']}") for m in ms]
-                                      for k, _, _ in keys])
+    na = {"outcome": "does not apply", "value": None, "detail": "not judged by this claim"}
+    keys = [c for c in claims_of(all_metrics)
+            if any(state(m["verdicts"].get(c.name, na)) != "na" for m in all_metrics)]
+    rows = [(n, v, beyond_thesis(ms[0]), [[(state(m["verdicts"].get(c.name, na)),
+                                            _number(c.words, m["verdicts"].get(c.name, na)),
+                                            f"{m['engine']}: {m['verdicts'].get(c.name, na)['detail']}") for m in ms]
+                                          for c in keys])
             for (n, v), ms in groups.items()]
-    return [(label, what) for _, label, what in keys], rows
+    return [(c.words.claim, c.words.number) for c in keys], rows
 
 
 def verdict_sentence(ms: list[dict]) -> str:
@@ -168,8 +167,10 @@ def verdict_sentence(ms: list[dict]) -> str:
     hold in one engine only (with the other's number), those not shown (the
     run ended before they could be judged), those left undecided."""
     holds, fails, only, undecided, unshown = [], [], {}, [], []
-    for key, label, _ in CLAIMS:
-        got = [(m["engine"], m["verdicts"][key]) for m in ms if state(m["verdicts"][key]) != "na"]
+    for c in claims_of(ms):
+        label = c.words.claim
+        got = [(m["engine"], m["verdicts"][c.name]) for m in ms
+               if c.name in m["verdicts"] and state(m["verdicts"][c.name]) != "na"]
         st = {state(v) for _, v in got}
         if not got:
             continue
@@ -394,8 +395,9 @@ def document(all_metrics: list[dict], assets: dict | None = None, compare: dict 
     doc += _scenario_sections(groups, assets, controllers)
     doc += [("h", 2, "Details", "details"),
             ("p", "Every verdict with the number behind it, one row per run."),
-            ("table", ["scenario", "variant", "engine", *LABELS.values()],
-             [[m["scenario"], row_of(m), engine_label(m), *verdict_rows(m).values()] for m in all_metrics])]
+            ("table", ["scenario", "variant", "engine", *labels(all_metrics).values()],
+             [[m["scenario"], row_of(m), engine_label(m), *verdict_rows(m, labels(all_metrics)).values()]
+              for m in all_metrics])]
     for name, header, rows in comparison(all_metrics):
         doc += [("h", 3, f"{name}: the thesis and whole-body variants side by side", None),
                 ("p", "Minimum clearance (MuJoCo signed distance) of every judged pair over the run; "

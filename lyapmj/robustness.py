@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from . import falsify, physics
+from . import claims, falsify, physics
 from .experiment import write_atomic
 from .scenario import builtin_names, load, variant_names
 
@@ -31,9 +31,8 @@ PUSH_MAX = 1000.0      # N; the ideal velocity servos reject far more (a softer 
 DELAY_MAX = 200        # physics steps
 NOISE_MAX = 0.1        # per step, in the coordinates' own units
 AXES = ("push", "obs_delay", "obs_noise")
-# the claims a falsification may break: those judged of a physics run as a whole
-CLAIMS = ("completed", "reaches_target", "V_non_increasing", "contact_free", "keeps_intended_contact",
-          "holds_object", "no_side_slip", "stays_upright", "within_drive_limits")
+# the claims a falsification may break: those judged of a physics run as a whole (Claim.searched)
+CLAIMS = tuple(c.name for c in claims.BUILTIN if c.searched)
 
 
 def _end_effector_body(scene) -> str:
@@ -65,7 +64,7 @@ def claims_that_hold(name: str, variant: str | None, duration: float) -> list[st
 
 def holding(m: dict) -> list[str]:
     """The claims that hold of a physics run's metrics."""
-    return [c for c in CLAIMS if m["verdicts"][c]["ok"] is True]
+    return [c.name for c in claims.of_metrics(m) if c.searched and m["verdicts"][c.name]["ok"] is True]
 
 
 def study(out: Path, names=None, axes=AXES, budget: int = 8, duration: float | None = None, held=None,
@@ -83,13 +82,19 @@ def study(out: Path, names=None, axes=AXES, budget: int = 8, duration: float | N
             s = load(name, variant)
             T = s.duration if duration is None else duration
             scene = physics.Scene(s)
-            claims = (held or {}).get((name, s.variant))
-            claims = claims_that_hold(name, variant, T) if claims is None else [c for c in CLAIMS if c in claims]
+            own = [c.name for c in claims.of(s) if c.searched]
+            names_held = (held or {}).get((name, s.variant))
+            names_held = claims_that_hold(name, variant, T) if names_held is None else \
+                [c for c in own if c in names_held]
             for ax in axes:
                 runs = {}                           # one axis's runs serve every claim's search
-                rows += [_one(out, s, scene, claim, ax, budget, T, runs, variant) for claim in claims]
+                rows += [_one(out, s, scene, claim, ax, budget, T, runs, variant) for claim in names_held]
     order = [None, *[v for v in variants if v is not None]]
-    rows.sort(key=lambda r: (r["scenario"], order.index(None if r["own"] else r["variant"]), CLAIMS.index(r["claim"]),
+    rank = {}                                       # the registry's order, a scenario's own claims after
+    for r in rows:
+        rank.setdefault(r["claim"], len(CLAIMS) + len(rank)) if r["claim"] not in CLAIMS else None
+    rows.sort(key=lambda r: (r["scenario"], order.index(None if r["own"] else r["variant"]),
+                             CLAIMS.index(r["claim"]) if r["claim"] in CLAIMS else rank[r["claim"]],
                              list(axes).index(r["axis"])))
     write_atomic(out / "robustness.json", json.dumps(rows, indent=2) + "\n")
     write_atomic(out / "robustness.md", table(rows))

@@ -218,6 +218,7 @@ class Scenario:
     disturbances: tuple = ()                            # lyapmj.disturbance.Disturbance, in the file's order
     reading: str = "beyond"                             # "thesis": a reading of the thesis; "beyond": past it
     side_by_side: bool = False                          # the report sets it beside the file's own variant
+    claims: tuple = ()                                  # its own claims (lyapmj.claims.Claim), in temporal logic
 
     @property
     def robot(self):
@@ -334,7 +335,7 @@ class _Head:
 def _read_head(t: Section) -> _Head:
     duration = t.read("duration")
     return _Head(name=t.read("name"), title=t.read("title"), source=t.read("source"), variant=t.read("variant"),
-                 notes=t.read("notes"), claim=t.read("claim"), duration=duration, tolerance=t.read("tolerance"),
+                 notes=t.read("notes"), claim=t.read("quote"), duration=duration, tolerance=t.read("tolerance"),
                  claimed_time=t.read("claimed_time"), snapshot_every=t.read("snapshot_every", derived=duration / 20),
                  kinetic=t.read("kinetic"), reading=t.read("reading"), side_by_side=t.read("side_by_side"))
 
@@ -503,6 +504,22 @@ def _read_holds(t: Section, robot):
         holds.append(Hold(ht.read("name"), tuple(pts), ht.read("offset"), ht.read("body"), ht.read("tolerance")))
         ht.done()
     return tuple(holds)
+
+
+def _read_claims(t: Section):
+    """A scenario's own claims (``[[claim]]``), each a registry entry (lyapmj.stl.user_claim)."""
+    from . import claims, stl
+    out = []
+    for i, ct in enumerate(t.read("claim")):
+        name = ct.read("name")
+        where = f"claim[{i}]"
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+            raise ScenarioError(f"{where}.name", f"must be an identifier (letters, digits, _), got {name!r}")
+        if name in claims.BY_NAME or name in (c.name for c in out):
+            raise ScenarioError(f"{where}.name", f"{name!r} is {'a built-in claim' if name in claims.BY_NAME else 'a claim twice'}")
+        out.append(stl.user_claim(name, ct.read("stl"), ct.read("words"), ct.read("scale"), where=where))
+        ct.done()
+    return tuple(out)
 
 
 def _read_disturbances(t: Section, robot):
@@ -941,7 +958,10 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     """A Scenario from one parsed file (its own variant; ``[variants]`` are not
     applied: see ``read_dict``). ``origin``: the file, for a relative scene path.
     The model itself is not opened here (``load`` checks it)."""
-    t = Section(select_variant(data, None), "", "")
+    data = select_variant(data, None)
+    if isinstance(data.get("claim"), str):      # (the thesis's words, as files gave them before [[claim]])
+        data = {k: v for k, v in data.items() if k != "claim"} | {"quote": data["claim"]}
+    t = Section(data, "", "")
     head = _read_head(t)
     scene = _read_scene(t, origin)
     parts, effectors = _read_robots(t)
@@ -955,6 +975,7 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
     trace = _read_trace(t, robot)
     holds = _read_holds(t, robot)
     disturbances = _read_disturbances(t, robot)
+    own_claims = _read_claims(t)
     physics = _read_physics(t, robot)
     kind, gains = _read_controller(t)
     t.read("sweep")                             # a file's own sweeps: read by lyapmj.sweep
@@ -969,7 +990,7 @@ def from_dict(data: dict, origin: Path | None = None) -> Scenario:
                     controller=controller, physics=physics, notes=head.notes, claim=head.claim,
                     attract=attract, snapshot_every=head.snapshot_every, holds=holds,
                     other_targets=others, trace=trace, disturbances=disturbances, reading=head.reading,
-                    side_by_side=head.side_by_side)
+                    side_by_side=head.side_by_side, claims=own_claims)
 
 
 def _check_start(potential, q0, outside_ok):

@@ -308,7 +308,8 @@ SECTIONS: dict[str, list[Key]] = {
         Key("side_by_side", Flag(), "the report sets this variant beside the file's own, pair by pair (the "
                                     "whole-body variants)", False),
         Key("notes", Text(), "how every gap of the thesis was filled, for the report", ""),
-        Key("claim", Text(), "what the thesis claims of it, in its own words (shown by the report)", ""),
+        Key("quote", Text(), "what the thesis claims of it, in its own words (shown by the report; a file that "
+                             "gives it as `claim = \"...\"`, as files did before `[[claim]]`, is read the same)", ""),
         Key("duration", POSITIVE, "time to run, in the thesis's units of time"),
         Key("tolerance", POSITIVE, "how close to its target the controlled point must end to have reached it"),
         Key("claimed_time", POSITIVE, "the time by which the thesis says the target is reached (judged)", None),
@@ -326,6 +327,8 @@ SECTIONS: dict[str, list[Key]] = {
         Key("hold", Tables("hold"), "rigid objects held by two points, judged by their grip", []),
         Key("disturbance", Tables("disturbance"), "what the robot meets: on its observation, its action, the "
                                                   "generalized forces or a body (lyapmj.disturbance)", []),
+        Key("claim", Tables("claim"), "the scenario's own claims, in Signal Temporal Logic over its runs' "
+                                      "signals (docs/metrics.md), judged beside the built-in ones", []),
         Key("physics", Table("physics"), "what the scenario says of its MuJoCo model"),
         Key("controller", Table("controller"), "the controller judged: the thesis's unless it says otherwise", {}),
         Key("sweep", Table("sweep"), "the file's own sweep (`lyapmj sweep FILE`)", {}),
@@ -428,6 +431,14 @@ SECTIONS: dict[str, list[Key]] = {
         Key("body", Text(), "the MuJoCo body the object is (slide x, slide y, hinge z)"),
         Key("tolerance", POSITIVE, "how far a grip may be from where it holds the object while it still "
                                    "counts as held"),
+    ],
+    "claim": [
+        Key("name", Text(), "the claim's name: an identifier (letters, digits, _), not a built-in claim's"),
+        Key("stl", Text(), "its formula, e.g. `\"eventually[0:3] (always (error < 0.02))\"` (rtamt's "
+                           "discrete-time STL over the signals; intervals in the scenario's time unit)"),
+        Key("words", Text(), "the claim in words, as the claims matrix shows it", Derived("its name")),
+        Key("scale", POSITIVE, "the unit of its robustness, to set it beside other claims' in a search over "
+                               "several", Derived("its formula's first threshold, else 1")),
     ],
     "disturbance": [
         Key("on", Choice(ON), "what it disturbs: the q and v the controller reads, the u the actuators get, "

@@ -31,10 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, claims
 from .errors import ArgumentError, ScenarioError
 from .experiment import ENGINES, jsonable, write_atomic
-from .metrics import ALONG_THE_RUN, VERDICTS, least_clearance
+from .claims import BUILTIN, least_clearance
 from .scenario import ACTUATION, Actuation, get_path, read_dict, set_path
 from .schema import Section
 
@@ -219,13 +219,21 @@ def manifest(spec: Spec, chunk_size: int) -> dict:
 
 
 # ------------------------------------------------------------------ rows ----
-VERDICT_COLUMNS = VERDICTS          # every verdict of lyapmj.metrics, one column each (its ok)
-# per verdict: its outcome (holds, fails, not shown, does not apply; lyapmj.metrics.OUTCOMES)
-OUTCOME_COLUMNS = tuple(f"{k}_outcome" for k in VERDICTS)
-# per verdict: its margin (positive where it holds, negative where it fails; see lyapmj.metrics)
-MARGIN_COLUMNS = tuple(f"{k}_margin" for k in VERDICTS)
-# per verdict judged along the run: when a sample first violated it, and the share that did
-VIOLATION_COLUMNS = tuple(c for k in ALONG_THE_RUN for c in (f"{k}_first_violation", f"{k}_violation_fraction"))
+SCHEMA_VERSION = 2                   # of a row's columns, beside metrics.json's (lyapmj.metrics.SCHEMA_VERSION)
+
+
+def claim_columns(claims) -> tuple:
+    """(verdict, outcome, margin, violation) columns of these claims (lyapmj.claims):
+    per claim its ok, its outcome (holds, fails, not shown, does not apply), its
+    margin (positive where it holds); per claim judged along the run when a
+    sample first violated it, and the share that did."""
+    names = [c.name for c in claims]
+    return (tuple(names), tuple(f"{k}_outcome" for k in names), tuple(f"{k}_margin" for k in names),
+            tuple(x for c in claims if c.along for x in (f"{c.name}_first_violation",
+                                                         f"{c.name}_violation_fraction")))
+
+
+VERDICT_COLUMNS, OUTCOME_COLUMNS, MARGIN_COLUMNS, VIOLATION_COLUMNS = claim_columns(BUILTIN)
 
 
 def rows_of(run: int, changes: dict, metrics: dict, outside: bool) -> list[dict]:
@@ -235,13 +243,16 @@ def rows_of(run: int, changes: dict, metrics: dict, outside: bool) -> list[dict]
     for engine, m in metrics.items():
         ld, dv = m["left_domain"], m["diverged"]
         pair, least = least_clearance(m)
-        row = {"run": run, **changes, "engine": engine, "refused": None}
-        row.update({k: m["verdicts"][k]["ok"] for k in VERDICT_COLUMNS})
-        row.update({f"{k}_outcome": m["verdicts"][k]["outcome"] for k in VERDICT_COLUMNS})
-        row.update({f"{k}_margin": m["verdicts"][k]["margin"] for k in VERDICT_COLUMNS})
-        for k in ALONG_THE_RUN:
-            v = m["verdicts"][k]
-            row[f"{k}_first_violation"], row[f"{k}_violation_fraction"] = v["first_violation"], v["violation_fraction"]
+        row = {"run": run, **changes, "engine": engine, "refused": None, "schema_version": SCHEMA_VERSION}
+        judged = claims.of_metrics(m)
+        row.update({c.name: m["verdicts"][c.name]["ok"] for c in judged})
+        row.update({f"{c.name}_outcome": m["verdicts"][c.name]["outcome"] for c in judged})
+        row.update({f"{c.name}_margin": m["verdicts"][c.name]["margin"] for c in judged})
+        for c in judged:
+            if c.along:
+                v = m["verdicts"][c.name]
+                row[f"{c.name}_first_violation"], row[f"{c.name}_violation_fraction"] = (v["first_violation"],
+                                                                                         v["violation_fraction"])
         row.update(final_error=m["final_error"], convergence_time=m["convergence_time"],
                    min_clearance=least, min_clearance_pair=pair,
                    left_domain_term=ld["term"] if ld else None, left_domain_time=ld["time"] if ld else None,
@@ -255,7 +266,7 @@ def rows_of(run: int, changes: dict, metrics: dict, outside: bool) -> list[dict]
 def refused_rows(run: int, changes: dict, engines, why: str) -> list[dict]:
     """A point whose scenario cannot be built (its target outside D(V), say):
     a row that says so, never a stopped sweep."""
-    return [{"run": run, **changes, "engine": e, "refused": why} for e in engines]
+    return [{"run": run, **changes, "engine": e, "refused": why, "schema_version": SCHEMA_VERSION} for e in engines]
 
 
 def _built(spec: Spec, changes: dict):
@@ -366,18 +377,20 @@ def _chunk_path(out: Path, k: int) -> Path:
     return out / "chunks" / f"chunk-{k:05d}.parquet"
 
 
-def _table(rows, paths, whole=(), text=()):
+def _table(rows, paths, whole=(), text=(), judged=BUILTIN):
     """The rows as an Arrow table; ``whole``: integer columns; ``text``: columns
     of values that are lists or tables (a whole disturbance list set over the
-    file), kept as their JSON."""
+    file), kept as their JSON; ``judged``: the claims of the sweep's scenario
+    (lyapmj.claims.of), a column group each."""
     import pyarrow as pa
-    cols = ["run", *paths, "engine", "refused", *VERDICT_COLUMNS, "final_error", "convergence_time",
+    verdict, outcome, margin, violation = claim_columns(judged)
+    cols = ["run", *paths, "engine", "refused", "schema_version", *verdict, "final_error", "convergence_time",
             "min_clearance", "min_clearance_pair", "left_domain_term", "left_domain_time", "diverged",
-            "diverged_time", "outside_domain_at_start", "time_end", *VIOLATION_COLUMNS, *MARGIN_COLUMNS,
-            *OUTCOME_COLUMNS]
+            "diverged_time", "outside_domain_at_start", "time_end", *violation, *margin, *outcome]
     types = {"run": pa.int64(), "engine": pa.string(), "refused": pa.string(), "min_clearance_pair": pa.string(),
+             "schema_version": pa.int64(),
              "left_domain_term": pa.string(), "diverged": pa.bool_(), "outside_domain_at_start": pa.bool_(),
-             **{c: pa.bool_() for c in VERDICT_COLUMNS}, **{c: pa.string() for c in OUTCOME_COLUMNS},
+             **{c: pa.bool_() for c in verdict}, **{c: pa.string() for c in outcome},
              **{p: pa.int64() for p in whole}, **{p: pa.string() for p in text}}
     return pa.table({c: pa.array([json.dumps(r.get(c)) if c in text else r.get(c) for r in rows],
                                  type=types.get(c, pa.float64())) for c in cols})
@@ -419,9 +432,11 @@ def run(spec: Spec, out: Path, *, jobs: int = 1, chunk_size: int = CHUNK_SIZE, r
                    desc="runs", unit="run")
 
     text = {p for p, v in spec.fixed.items() if isinstance(v, (list, dict))}
+    first = _built(spec, dict(spec.fixed))
+    judged = claims.of(None if isinstance(first, str) else first)
 
     def done(k, rows):
-        write_atomic(_chunk_path(out, k), _parquet_bytes(_table(rows, paths, whole, text)))
+        write_atomic(_chunk_path(out, k), _parquet_bytes(_table(rows, paths, whole, text, judged)))
         if bar:
             bar.update(_runs_in([k], chunk_size, spec.n_runs))
 

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .claims import BUILTIN
 from .experiment import write_atomic
 from .report import render_html, render_markdown
 from .scenario import get_path, read_dict
 from .schema import number
-from .metrics import VERDICTS
 from .sweep import OUTCOMES, outcome
 
 COLORS = ("#7f7f7f", "#bcbd22", "#9467bd", "#d62728", "#2ca02c", "#ff7f0e", "#1f77b4")
@@ -29,6 +29,19 @@ def wilson(k: int, n: int) -> tuple[float, float]:
     from scipy.stats import binomtest
     ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
     return float(ci.low), float(ci.high)
+
+
+def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """The exact (Clopper-Pearson) interval of k successes in n at
+    ``confidence`` (scipy's binomtest): it never covers less than asked."""
+    from scipy.stats import binomtest
+    ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="exact")
+    return float(ci.low), float(ci.high)
+
+
+def claims_in(rows) -> list[str]:
+    """The claims a table's rows were judged by, in their columns' order."""
+    return list(dict.fromkeys(k[:-len("_outcome")] for r in rows[:1] for k in r if k.endswith("_outcome")))
 
 
 def shares(rows, path, values=None):
@@ -55,12 +68,13 @@ def shares(rows, path, values=None):
 def failure_rates(rows) -> list[dict]:
     """Per verdict that applies to some run: of the runs it was decided in
     (held or failed), how many failed it, the rate with its 95 % Wilson
-    interval, and (for a verdict judged along the run) the mean share of
+    interval and its 95 % Clopper-Pearson interval (exact: never narrower
+    than the coverage asked), and (for a verdict judged along the run) the mean share of
     samples in violation; beside them, in a column of their own, the runs
     where it was not shown (the run ended before it could be judged, or the
     reference left it undecided): never counted as a pass, nor in the rate."""
     out = []
-    for k in VERDICTS:
+    for k in claims_in(rows) or [c.name for c in BUILTIN]:
         got = [_outcome_of(r, k) for r in rows]
         decided = [r for r, o in zip(rows, got) if o in ("holds", "fails")]
         unshown = sum(o == "not shown" for o in got)
@@ -68,9 +82,11 @@ def failure_rates(rows) -> list[dict]:
             continue
         failed = sum(o == "fails" for o in got)
         lo, hi = wilson(failed, len(decided)) if decided else (None, None)
+        cp = clopper_pearson(failed, len(decided)) if decided else (None, None)
         frac = [r[f"{k}_violation_fraction"] for r in decided if r.get(f"{k}_violation_fraction") is not None]
         out.append({"verdict": k, "runs": len(decided), "failed": failed,
                     "rate": failed / len(decided) if decided else None, "low": lo, "high": hi,
+                    "exact_low": cp[0], "exact_high": cp[1],
                     "not_shown": unshown, "violation_fraction_mean": float(np.mean(frac)) if frac else None})
     return out
 
@@ -225,14 +241,17 @@ def _failures(rows, engines) -> list:
     """The report's failure rate of every claim, per engine."""
     doc = [("h", 2, "Failure rate per claim", None),
            ("p", "Of the runs in which a verdict was decided (held or failed), those that failed it, with the "
-                 "95 % Wilson interval; for a claim judged along the run, the mean share of samples in violation. "
+                 "95 % Wilson interval and, beside it, the exact 95 % Clopper-Pearson interval (never narrower than its "
+                 "coverage: the one to quote for few runs or none failed); for a claim judged along the run, the mean share of samples in violation. "
                  "Not shown: the runs that ended before the claim could be judged (or whose reference left it "
                  "undecided), counted apart, neither passes nor failures.")]
     for e in engines:
-        doc.append(("table", [f"verdict ({e})", "decided", "failed", "rate", "95 % interval", "not shown",
+        doc.append(("table", [f"verdict ({e})", "decided", "failed", "rate", "95 % Wilson", "95 % Clopper-Pearson", "not shown",
                               "samples in violation"],
                     [[f["verdict"], str(f["runs"]), str(f["failed"]), "—" if f["rate"] is None else f"{f['rate']:.3g}",
-                      "—" if f["low"] is None else f"{f['low']:.3g} to {f['high']:.3g}", str(f["not_shown"]),
+                      "—" if f["low"] is None else f"{f['low']:.3g} to {f['high']:.3g}",
+                      "—" if f["exact_low"] is None else f"{f['exact_low']:.3g} to {f['exact_high']:.3g}",
+                      str(f["not_shown"]),
                       "—" if f["violation_fraction_mean"] is None else f"{100 * f['violation_fraction_mean']:.3g} %"]
                      for f in failure_rates([r for r in rows if r["engine"] == e])]))
     return doc

@@ -1,0 +1,144 @@
+"""The named signals of a run: what a claim in temporal logic (lyapmj.stl)
+reads, and what trajectory.npz holds by name.
+
+Every signal is a series over the run's samples, shape (N,), named by an
+identifier (letters, digits, ``_``): a pair's clearance is
+``clearance_link3_wall``, not ``link3|wall``. ``CATALOGUE`` documents each
+family with its unit and where it exists (docs/metrics.md prints it);
+``names(scene)`` lists a scene's signals without computing them, and
+``of_run(scene, traj)`` gives them, each computed when first read.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+
+import numpy as np
+
+# (name, unit, where it exists, what it is); <...> is filled per scene
+CATALOGUE = (
+    ("t", "time", "every run", "the sample's time"),
+    ("V", "V's", "every run", "the Lyapunov function of the controller"),
+    ("least_margin", "W's", "a potential with margins", "the least margin W_i of D(V)"),
+    ("W<i>", "W's", "each margin of the potential", "the margin W_i (by the potential's name: W1, W2, ...)"),
+    ("q_<coord>", "the coordinate's", "each coordinate", "the robot's coordinate"),
+    ("v_<velocity>", "the coordinate's per time", "each velocity coordinate", "the robot's velocity coordinate"),
+    ("u_<velocity>", "per time squared", "each velocity coordinate", "the acceleration commanded"),
+    ("clearance", "length", "a judged pair that is not an intended contact",
+     "the least signed distance (MuJoCo's) over the judged pairs that are not intended contacts"),
+    ("clearance_<geom1>_<geom2>", "length", "each judged pair", "the pair's signed distance (MuJoCo's)"),
+    ("error", "length", "every run", "the controlled point's distance to its target"),
+    ("error_<point>", "length", "each point with a target",
+     "the point's distance to its target over the axes it is attracted on"),
+    ("grip_error", "length", "a held object", "the largest grip error over every hold"),
+    ("grip_<hold>_<point>", "length", "each grip of each hold",
+     "the grip point's distance from where it holds the object"),
+    ("tilt", "rad", "a platform", "the chassis's z axis from the vertical (0 where it has no tilting joint)"),
+    ("slip", "length per time", "a platform", "the reference point's sideways speed, |lateral velocity|"),
+    ("slip_longitudinal", "length per time", "a platform",
+     "its velocity along the heading minus what its wheel speeds give"),
+    ("torque_<velocity>", "N m or N", "each measured velocity's actuator, in physics",
+     "the force the joint got from its drive over the step from the sample (the last sample holds the last step's)"),
+)
+
+_NOT_IDENT = re.compile(r"\W")
+
+
+def ident(name: str) -> str:
+    """A name as an identifier: every character not a letter, digit or _ as _."""
+    out = _NOT_IDENT.sub("_", str(name))
+    return out if out and not out[0].isdigit() else f"_{out}"
+
+
+def _makers(scene, traj=None) -> dict:
+    """name -> a function of nothing giving the signal (None for ``traj``: names only)."""
+    from . import metrics
+    s = scene.scenario
+    out = {"t": lambda: traj.t, "V": lambda: traj.V}
+    names = s.potential.names
+    if len(names):
+        out["least_margin"] = lambda: np.min(traj.W, axis=1)
+    for i, n in enumerate(names):
+        out[ident(n)] = lambda i=i: traj.W[:, i]
+    for i, c in enumerate(s.robot.coords):
+        out[f"q_{ident(c)}"] = lambda i=i: traj.q[:, i]
+    for i, c in enumerate(s.robot.velocities):
+        out[f"v_{ident(c)}"] = lambda i=i: traj.v[:, i]
+        out[f"u_{ident(c)}"] = lambda i=i: traj.u[:, i]
+    judged = ~scene.intended
+    if judged.any():
+        out["clearance"] = lambda: np.min(traj.clearance[:, judged], axis=1)
+    for j, p in enumerate(scene.pair_names):
+        out[f"clearance_{ident(p.replace('|', '_'))}"] = lambda j=j: traj.clearance[:, j]
+    out["error"] = lambda: np.linalg.norm(s.robot.point_path(traj.q, s.controlled_point) - s.target, axis=1)
+    for point, (axes, target) in _targets(s).items():
+        out[f"error_{ident(point)}"] = lambda p=point, a=axes, g=target: np.linalg.norm(
+            (s.robot.point_path(traj.q, p) - g)[:, a], axis=1)
+    if scene.holds:
+        out["grip_error"] = lambda: np.max([_grips(scene, traj, h) for h in scene.holds], axis=(0, 2))
+    for h in scene.holds:
+        for k, p in enumerate(h.hold.points):
+            out[f"grip_{ident(h.hold.name)}_{ident(p)}"] = lambda h=h, k=k: _grips(scene, traj, h)[:, k]
+    if getattr(s.robot, "platform", None):
+        out["tilt"] = lambda: np.broadcast_to(metrics.platform_motion(s, traj).tilt, traj.t.shape)
+        out["slip"] = lambda: np.abs(metrics.platform_motion(s, traj).lateral)
+        out["slip_longitudinal"] = lambda: metrics.platform_motion(s, traj).longitudinal
+    if traj is None or traj.physics is not None:
+        for i in scene.velocities.meas_idx:
+            out[f"torque_{ident(s.robot.velocities[i])}"] = lambda i=i: _torque(scene, traj, i)
+    return out
+
+
+def _targets(s) -> dict:
+    """point -> (its attracted axes, its target) for every point with a target."""
+    axes, targets = {}, {}
+    for a in s.attract:
+        axes.setdefault(a.point, set()).update(a.axes)
+        targets.setdefault(a.point, np.array(a.target))
+    out = {p: (sorted(axes[p]), targets[p]) for p in axes}
+    for p, g in s.other_targets.items():
+        out[p] = (list(range(len(g))), np.asarray(g))
+    return out
+
+
+def _grips(scene, traj, hb):
+    from . import metrics
+    return metrics.grip_errors(scene, hb, traj.q, scene.qpos_along(traj))
+
+
+def _torque(scene, traj, i):
+    from . import metrics
+    k = list(scene.velocities.meas_idx).index(i)
+    tau = metrics.delivered_forces(scene.model, scene.velocities.act_meas[k], traj, i, scene.velocities.scale[i],
+                                   scene.scenario.physics.drive.of(scene.scenario.robot.velocities[i]))[0]
+    return np.append(tau, tau[-1:]) if len(tau) else np.full(len(traj.t), np.nan)
+
+
+def names(scene, physics: bool = True) -> list[str]:
+    """The signals a run of this scene has (``physics``: a physics run's, with
+    its drives' torques), in the catalogue's order."""
+    return [n for n in _makers(scene) if physics or not n.startswith("torque_")]
+
+
+class Signals(Mapping):
+    """A run's signals by name, each computed when first read and kept."""
+
+    def __init__(self, scene, traj):
+        self._make, self._got = _makers(scene, traj), {}
+
+    def __getitem__(self, name):
+        if name not in self._got:
+            self._got[name] = np.asarray(self._make[name](), dtype=float)
+        return self._got[name]
+
+    def __iter__(self):
+        return iter(self._make)
+
+    def __len__(self):
+        return len(self._make)
+
+
+def of_run(scene, traj) -> Signals:
+    """The signals of one run (``traj``: either engine's, its clearance judged)."""
+    return Signals(scene, traj)
