@@ -141,11 +141,23 @@ def _controller_option(p):
 
 
 def _changes(args) -> dict:
-    """The values set over the scenario file: --set's, then --controller's."""
+    """The values set over the scenario file: --set's, then --controller's,
+    then the claims of --claim-file after the file's own."""
     changes = dict(parse_assignment(a) for a in args.set)
     if args.controller is not None:
         changes["controller.kind"] = args.controller
+    if getattr(args, "claim_file", None):
+        from .scenario import read_claims, read_dict
+        own = read_dict(args.scenario, args.variant).get("claim", [])
+        changes["claim"] = [*(own if isinstance(own, list) else []),
+                            *(e for f in args.claim_file for e in read_claims(f))]
     return changes
+
+
+def _claim_file_option(p):
+    p.add_argument("--claim-file", action="append", default=[], metavar="FILE",
+                   help="claims in temporal logic ([[claim]] tables: name, stl, words, scale) judged beside the "
+                        "scenario's, without editing it; repeatable (docs/metrics.md)")
 
 
 def _search_option(p):
@@ -171,6 +183,7 @@ def _sweep_parser(sub):
     sw.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
     sw.add_argument("--engine", choices=["kinematic", "physics", "both"], default=None,
                     help="(default physics; the file's [sweep] table may say otherwise)")
+    _claim_file_option(sw)
     _run_options(sw, out_help="output folder (default: results/sweeps/SCENARIO-VARIANT)",
                  figures_help="write the maps, shares and report.md, report.html (default: yes)")
     _jobs_option(sw, "worker processes")
@@ -197,6 +210,7 @@ def _falsify_parser(sub):
     f.add_argument("--seed", type=_seed, default=0, help="several axes: the optimiser's seed (default 0)")
     f.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
     f.add_argument("--engine", choices=["kinematic", "physics"], default="physics")
+    _claim_file_option(f)
     _jobs_option(f, "processes for a scan or a generation (the result is the same for any)")
     f.add_argument("--dask", default=None, metavar="ADDRESS",
                    help="make a scan's or a generation's runs on a dask.distributed scheduler instead of --jobs")
@@ -216,6 +230,28 @@ def _drives_parser(sub):
     d.add_argument("--out", default=None, help="output folder (default: results/drives/SCENARIO-VARIANT)")
 
 
+def _certify_parser(sub):
+    c = sub.add_parser("certify", help="bound a claim's failure probability over a box of values, from runs")
+    _scenario_arg(c, "one of the scenario's variants (default: its own)")
+    _controller_option(c)
+    c.add_argument("--claim", required=True, metavar="CLAIM", help="the claim certified (contact_free, or one's own)")
+    c.add_argument("--sample", action="append", default=[], metavar="PATH=LO:HI",
+                   help="an axis of the box, sampled uniformly (each independent); repeatable")
+    c.add_argument("--epsilon", type=float, required=True, help="the failure probability to bound, in (0, 1)")
+    c.add_argument("--confidence", type=float, required=True, help="the confidence of the bound, in (0, 1)")
+    c.add_argument("--seed", type=_seed, default=0, help="the sample's seed (default 0)")
+    c.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
+    c.add_argument("--engine", choices=["kinematic", "physics"], default="physics")
+    _claim_file_option(c)
+    c.add_argument("--duration", type=_duration, default=None, help="time units (default: the scenario's)")
+    c.add_argument("--out", default=None,
+                   help="output folder (default: results/certify/SCENARIO-VARIANT-CLAIM-KEY, KEY a digest of the plan)")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    _jobs_option(c, "worker processes")
+    c.add_argument("--dask", default=None, metavar="ADDRESS",
+                   help="send the runs to a dask.distributed scheduler (tcp://host:8786) instead of --jobs")
+
+
 def _parser():
     p = _Parser(prog="lyapmj", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
@@ -230,6 +266,7 @@ def _parser():
                    help="change one value of the scenario, by its key path as `lyapmj show` prints the file "
                         "(initial.q.theta1=pi/3, gains.alpha.theta1_dot=50, avoid[16].beta=1e-3); repeatable")
     r.add_argument("--engine", choices=["kinematic", "physics", "both"], default="both")
+    _claim_file_option(r)
     _run_options(r, out_help="output folder (default: results/SCENARIO/VARIANT)",
                  figures_help="write the figures (PNG) of the run (default: yes)")
     _svg_option(r)
@@ -273,6 +310,7 @@ def _parser():
     _sweep_parser(sub)
     _falsify_parser(sub)
     _drives_parser(sub)
+    _certify_parser(sub)
 
     w = sub.add_parser("view", help="dm_control's interactive viewer with the controller running (needs a display)")
     _scenario_arg(w, "one of the scenario's variants")
@@ -416,6 +454,27 @@ def cmd_falsify(args) -> int:
     return 0
 
 
+def cmd_certify(args) -> int:
+    from . import certify, sweep
+    if args.scenario.endswith(".toml"):
+        args.scenario = str(Path(args.scenario).resolve())
+    plan = certify.Plan(args.scenario, args.variant, args.claim,
+                        tuple(sweep.parse_axis(a, "--sample") for a in args.sample), args.epsilon, args.confidence,
+                        seed=args.seed, engine=args.engine, duration=args.duration, fixed=_changes(args))
+    plan.check()
+    s = load(args.scenario, args.variant, changes=plan.fixed)
+    key = {"spec": plan.spec().to_json(), "claim": plan.claim}
+    out = Path(args.out or Path("results") / "certify" / f"{s.name}-{s.variant}-{plan.claim}-{_digest(key)}")
+    outdir.check(out, "certify")
+    print(f"{plan.runs} runs: N = ceil(ln(1 - {plan.confidence:g}) / ln(1 - {plan.epsilon:g}))", file=sys.stderr)
+    _say_if_compiling()
+    with outdir.lock(out):
+        res = certify.run(plan, out, jobs=args.jobs, dask=args.dask, progress=not args.quiet and sys.stderr.isatty())
+    print(res["statement"] + ".")
+    print(f"wrote {out / 'certify.json'}" + (f" and {len(res['failing'])} counterexamples" if res["failing"] else ""))
+    return 0
+
+
 def cmd_drives(args) -> int:
     from . import drive_needs
     if args.scenario.endswith(".toml"):
@@ -480,7 +539,7 @@ def cmd_validate(args) -> int:
     return 0
 
 
-COMMANDS = {"list": cmd_list, "show": cmd_show, "view": cmd_view, "run": cmd_run, "sweep": cmd_sweep, "falsify": cmd_falsify, "drives": cmd_drives,
+COMMANDS = {"list": cmd_list, "show": cmd_show, "view": cmd_view, "run": cmd_run, "sweep": cmd_sweep, "falsify": cmd_falsify, "drives": cmd_drives, "certify": cmd_certify,
             "validate": cmd_validate, "compare": cmd_compare}
 
 

@@ -118,7 +118,8 @@ class Search:
     def claim_names(self) -> list[str]:
         """The claims the scenario's runs are judged by: the built-ins and its own ``[[claim]]``."""
         from .scenario import read_dict
-        own = [e.get("name") for e in read_dict(self.scenario, self.variant).get("claim", []) if isinstance(e, dict)]
+        listed = (self.fixed or {}).get("claim", read_dict(self.scenario, self.variant).get("claim", []))
+        own = [e.get("name") for e in listed if isinstance(e, dict)]
         return [c.name for c in claims.BUILTIN] + [n for n in own if isinstance(n, str)]
 
     def _numeric_axes(self):
@@ -559,24 +560,12 @@ def _values(search: Search, res) -> dict:
 
 def counterexample(search: Search, res: dict) -> str:
     """The scenario with the failing values set, as a TOML file that runs from anywhere."""
-    import tomli_w
-
-    from .scenario import SHIPPED, origin, read_dict, set_path
-    data = read_dict(search.scenario, search.variant)
+    from .scenario import replayable
     spec = search.spec()
     failing = {a.path: a.value(v) for a, v in zip(spec.vary, _values(search, res).values())}
-    for p, v in (dict(search.fixed) | failing).items():
-        data = set_path(data, p, v)
-    scene = Path(data["scene"])
-    where = origin(search.scenario)
-    data["scene"] = (SHIPPED + str(scene).removeprefix(SHIPPED) if where is None or str(scene).startswith(SHIPPED)
-                     else str((where.parent / scene).resolve()))
-    if search.duration is not None:
-        data["duration"] = search.duration
-    data["notes"] = (data.get("notes", "") + "\nA counterexample found by lyapmj falsify: "
-                     + ", ".join(f"{p} = {v:g}" for p, v in failing.items())
-                     + f" breaks {search.claim} ({search.engine}).\n")
-    return tomli_w.dumps(data)
+    note = ("A counterexample found by lyapmj falsify: " + ", ".join(f"{p} = {v:g}" for p, v in failing.items())
+            + f" breaks {search.claim} ({search.engine}).")
+    return replayable(search.scenario, search.variant, dict(search.fixed) | failing, search.duration, note)
 
 
 def write(search: Search, res: dict, out: Path) -> list[Path]:

@@ -53,8 +53,10 @@ def _run_of(m: dict) -> str:
 
 def holds(out: Path) -> tuple[str, str] | None:
     """What lyapmj results ``out`` holds: ("run", its key), ("validate", ""),
-    ("sweep", ""), ("falsify", ""), ("compare", ""), ("drives", ""), or None
+    ("sweep", ""), ("falsify", ""), ("compare", ""), ("drives", ""), ("certify", ""), or None
     (nothing of lyapmj's)."""
+    if (out / "certify.json").is_file() or (out / "runs" / "sweep.json").is_file():
+        return "certify", ""
     if (out / "sweep.json").is_file():
         return "sweep", ""
     for f in (out / "falsify.json", out / "parts" / "search.json"):
@@ -81,7 +83,8 @@ def holds(out: Path) -> tuple[str, str] | None:
 
 
 WHAT = {"sweep": "a sweep", "validate": "a validation report", "falsify": "a falsification",
-        "compare": "a comparison of controllers", "drives": "a study of what the claims need of their drives"}
+        "compare": "a comparison of controllers", "drives": "a study of what the claims need of their drives",
+        "certify": "a certification"}
 
 
 def check(out: Path, kind: str, key: str = ""):

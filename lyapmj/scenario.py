@@ -506,6 +506,43 @@ def _read_holds(t: Section, robot):
     return tuple(holds)
 
 
+def replayable(path_or_name, variant: str | None, changes: dict, duration: float | None, note: str) -> str:
+    """The scenario (its variant) with ``changes`` set, as a TOML file that
+    runs from anywhere (its scene by an absolute path or the shipped one):
+    a counterexample to replay with ``lyapmj run FILE``; ``note`` added to
+    its notes."""
+    import tomli_w
+    data = read_dict(path_or_name, variant)
+    for p, v in changes.items():
+        data = set_path(data, p, v)
+    scene = Path(data["scene"])
+    where = origin(path_or_name)
+    data["scene"] = (SHIPPED + str(scene).removeprefix(SHIPPED) if where is None or str(scene).startswith(SHIPPED)
+                     else str((where.parent / scene).resolve()))
+    if duration is not None:
+        data["duration"] = duration
+    data["notes"] = data.get("notes", "") + f"\n{note}\n"
+    return tomli_w.dumps(data)
+
+
+def read_claims(path) -> list[dict]:
+    """The ``[[claim]]`` tables of a claim file (``--claim-file``), as written;
+    each is checked where the scenario is read with them. Refused in one line
+    naming the file where it cannot be read or holds anything else."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ScenarioError("--claim-file", f"cannot read {str(p)!r}: {getattr(e, 'strerror', None) or e}") from None
+    data = _parse(text, str(p))
+    other = sorted(set(data) - {"claim", *DOC_KEYS})
+    if other or not isinstance(data.get("claim", []), list):
+        raise ScenarioError(f"{p.name}", f"a claim file holds [[claim]] tables only, got {other[0] if other else 'claim'!r}")
+    if not data.get("claim"):
+        raise ScenarioError(f"{p.name}", "holds no [[claim]] table")
+    return data["claim"]
+
+
 def _read_claims(t: Section):
     """A scenario's own claims (``[[claim]]``), each a registry entry (lyapmj.stl.user_claim)."""
     from . import claims, stl
@@ -846,8 +883,8 @@ def get_path(data: dict, path: str):
         return own.get(keys[-1], tab.get(keys[-1], getattr(DriveSpec(), keys[-1])))
     if _controller_key(keys):
         return node.get("controller", {}).get(keys[1], _CONTROLLER_KEYS[keys[1]])
-    if keys in (["disturbance"], ["controller"]):
-        return node.get(keys[0], [] if keys[0] == "disturbance" else {})
+    if keys in (["disturbance"], ["claim"], ["controller"]):
+        return node.get(keys[0], {} if keys[0] == "controller" else [])
     for k in keys:
         node = node[_step(node, k, path)]
     return node
@@ -903,7 +940,7 @@ def set_path(data: dict, path: str, value) -> dict:
             tab = own
         tab[keys[-1]] = value
         return out
-    if keys in (["disturbance"], ["controller"]):   # the file may have none: --set gives it whole
+    if keys in (["disturbance"], ["claim"], ["controller"]):   # the file may have none: --set gives it whole
         out[keys[0]] = value
         return out
     node = out

@@ -18,6 +18,7 @@ import pytest
 from helpers import lyapmj
 
 from lyapmj import report, scenario
+from lyapmj import claims
 
 CHROMIUM = os.environ.get("LYAPMJ_CHROMIUM") or next(
     (p for p in map(shutil.which, ("chromium", "chromium-browser", "google-chrome")) if p), None)
@@ -94,7 +95,7 @@ def test_the_report_in_chromium(browser, validated):
                           "[...tr.querySelectorAll('td:not(.name)')].map(td => "
                           "[...td.querySelectorAll('.mark')].map(s => [s.className.split(' ')[1], "
                           "getComputedStyle(s).color])))")
-    claims = [c for c in report.CLAIMS if any(report.state(m["verdicts"][c[0]]) != "na" for m in runs)]
+    claims = [c for c in [(c.name, c.words.claim, c.words.number) for c in claims.BUILTIN] if any(report.state(m["verdicts"][c[0]]) != "na" for m in runs)]
     groups = {}
     for m in runs:
         groups.setdefault((m["scenario"], m["variant"]), []).append(m)

@@ -7,6 +7,7 @@ import re
 from pathlib import Path
 
 from lyapmj import metrics, schema
+from lyapmj import claims
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -15,9 +16,9 @@ def test_the_verdict_table_is_the_codes():
     text = (ROOT / "docs" / "metrics.md").read_text()
     table = text.split("## The verdicts")[1].split("\n\n")[1]
     rows = [ln for ln in table.splitlines() if ln.startswith("| `")]
-    assert [ln.split("`")[1] for ln in rows] == list(metrics.VERDICTS)
+    assert [ln.split("`")[1] for ln in rows] == list(claims.NAMES)
     along = {ln.split("`")[1] for ln in rows if ln.rstrip(" |").endswith("yes")}
-    assert along == set(metrics.ALONG_THE_RUN)
+    assert along == {c.name for c in claims.BUILTIN if c.along}
     # every threshold the table names, at the value the code has
     cited = re.findall(r"`([A-Z_]+)` = ([0-9.e+-]+)( %)?", table)
     assert {name for name, _, _ in cited} == {"ABOUT", "V_RISE_TOL", "TOUCH", "KEPT", "TAIL", "U_SETTLED", "SLIP",

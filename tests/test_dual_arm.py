@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from lyapmj import experiment, physics, scenario
+from lyapmj import claims
 from test_potential import fd_grad
 
 BAR_ENDS = np.array([[2.0, 5.196], [4.6, 5.196]])       # Table 4.1's x1, x2 and x3, x4
@@ -98,7 +99,7 @@ def test_touching_is_not_holding(both):
     from lyapmj import render, report
     assert "held-" in render.verdict_caption(p).split() and "contact+" in render.verdict_caption(p).split()
     cols, rows = report.claims_matrix(list(both["thesis"].values()))
-    at = [label for label, _ in cols].index(report.VERDICT_WORDS["holds_object"][2])
+    at = [label for label, _ in cols].index(claims.BY_NAME["holds_object"].words.claim)
     assert [mark for mark, _, _ in rows[0][3][at]] == ["no", "no"]
 
 

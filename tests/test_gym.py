@@ -8,6 +8,7 @@ from gymnasium.utils.env_checker import check_env
 
 import lyapmj
 from lyapmj import env as lyenv
+from lyapmj import claims
 from lyapmj import gym_env, scenario
 
 IDS = gym_env.env_ids()
@@ -115,7 +116,7 @@ def test_the_cost_is_one_exactly_where_the_run_breaks_a_claim_a_state_can_break(
             break
     run = experiment.run("dual-arm-bar", engines=("physics",), duration=T, search=False, drift=False)
     masks = run.trajectories["physics"].violations
-    want = np.any([masks[k] for k in metrics.STATE_CLAIMS if k in masks], axis=0)[1:]
+    want = np.any([masks[c.name] for c in claims.BUILTIN if c.one_state and c.name in masks], axis=0)[1:]
     assert len(costs) == len(want)
     np.testing.assert_array_equal(costs, want.astype(float))
     assert 0 < sum(costs) < len(costs) and all(b <= {"holds_object"} for b in broken)

@@ -6,6 +6,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from lyapmj import kinematic, metrics, scenario
+from lyapmj import claims
 
 SHORT = 2.0       # time units: enough to cross the fast transient of every scenario
 
@@ -98,7 +99,7 @@ def test_where_the_integrators_disagree_the_report_decides_nothing():
                                          paths_apart={"most": 12.5, "at": 0.4, "until": 0.5},
                                          margin_unresolved={"term": "W5", "time": 0.3, "resolution": 2e-8,
                                                             "start": 0.3, "least": 1e-10}))
-    for k in metrics.HANG_ON_REFERENCE:
+    for k in (c.name for c in claims.BUILTIN if c.on_reference):
         v = m["verdicts"][k]
         if k in ("holds_object", "recovers"):   # the arm on its wall holds nothing, is undisturbed: nothing to
             assert v["outcome"] == "does not apply" and v["detail"] in ("nothing held", "undisturbed")   # leave

@@ -6,6 +6,7 @@ import pytest
 from helpers import physics_record
 
 from lyapmj import metrics, physics, scenario
+from lyapmj import claims
 from lyapmj.trajectory import Trajectory
 
 
@@ -85,13 +86,12 @@ def test_every_verdict_is_decided_once_in_one_shape():
     t = np.linspace(0, 1, 11)
     q = np.repeat(s.q0[None], 11, axis=0)
     V = metrics.evaluate(sc, _traj(s, t, q))["verdicts"]
-    assert tuple(V) == metrics.VERDICTS
-    assert set(metrics.ALONG_THE_RUN) < set(metrics.VERDICTS) and tuple(metrics.DECIDE) == metrics.VERDICTS
-    assert tuple(metrics.MARGIN) == metrics.VERDICTS and tuple(metrics.READS_CUT) == metrics.VERDICTS
+    assert tuple(V) == claims.NAMES
+    assert {c.name for c in claims.BUILTIN if c.along} < set(claims.NAMES)
     for k, v in V.items():
         assert set(v) == {"ok", "outcome", "why", "shown_until", "value", "detail", "margin", "first_violation",
                           "violation_fraction"} and v["detail"], k
-        assert v["outcome"] in metrics.OUTCOMES, k
+        assert v["outcome"] in claims.OUTCOMES, k
         assert v["ok"] in (True, False, None)
     # the arm never moved: the tip is where it started, its distance to the target stands
     tip = s.robot.positions(s.q0[None])[0, s.robot.point_names.index(s.controlled_point)]

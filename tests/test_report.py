@@ -6,7 +6,7 @@ import json
 import math
 import re
 
-from lyapmj import report, scenario
+from lyapmj import claims, report, scenario
 
 
 def _expected_mark(v):
@@ -25,7 +25,7 @@ def test_the_claims_matrix_comes_first_and_says_what_each_run_says(validated):
     first = md.split("\n## ")[0]                       # before the first section: title, key, matrix
     rows = [_cells(ln) for ln in first.splitlines() if ln.startswith("|")]
     header, rows = rows[0], rows[2:]
-    claims = [c for c in report.CLAIMS if any(report.state(m["verdicts"][c[0]]) != "na" for m in runs)]
+    claims = [c for c in [(c.name, c.words.claim, c.words.number) for c in claims.BUILTIN] if any(report.state(m["verdicts"][c[0]]) != "na" for m in runs)]
     assert header == ["scenario", "variant", *(f"{label}<br>*{what.replace('|', chr(92) + '|')}*"
                                                for _, label, what in claims)]
     pairs = [(n, v) for n in scenario.builtin_names() for v in scenario.variant_names(n)]
@@ -74,7 +74,7 @@ def _run(engine, **oks):
     """A run's verdicts as metrics.verdicts gives them: every claim not named
     does not apply; a name given None is undecided."""
     verdicts = {k: {"ok": None, "outcome": "does not apply", "value": None, "detail": "does not apply"}
-                for k, _, _ in report.CLAIMS}
+                for k, _, _ in [(c.name, c.words.claim, c.words.number) for c in claims.BUILTIN]}
     for k, ok in oks.items():
         verdicts[k] = ({"ok": None, "outcome": "not shown", "value": 1.0, "why": "the integrators disagree",
                         "detail": "undecided: the integrators disagree"} if ok is None else
@@ -101,14 +101,14 @@ def test_the_verdict_sentence_sorts_each_claim_by_the_engines_it_holds_in():
     assert report.verdict_sentence([_run("kinematic")]) == "No claim applies."
 
 
-def test_the_report_shows_every_verdict_of_metrics():
-    """Pinned to metrics.VERDICTS: a verdict added there and not to the
-    report (its column, its mark, its claim) fails here."""
-    from lyapmj import metrics
-    assert tuple(report.VERDICT_WORDS) == metrics.VERDICTS
-    assert all(len(w) == 4 and all(w) for w in report.VERDICT_WORDS.values())
-    assert [k for k, _, _ in report.CLAIMS] == list(metrics.VERDICTS)
-    assert list(report.SHORT) == list(metrics.VERDICTS) and len(set(report.SHORT.values())) == len(report.SHORT)
+def test_the_report_shows_every_claim_of_the_registry():
+    """The report's columns, marks and claims are the registry's: every
+    claim has its words in each, and no two share a mark."""
+    cols = report.labels([])
+    assert list(cols)[:len(claims.NAMES)] == list(claims.NAMES) and list(cols)[len(claims.NAMES):] == ["drift", "accel"]
+    words = [c.words for c in claims.BUILTIN]
+    assert all(w.column and w.short and w.claim and w.number for w in words)
+    assert len({w.short for w in words}) == len(words)
 
 
 def _drive_of(m):
@@ -122,17 +122,16 @@ def test_the_details_keep_every_verdict_of_every_run(validated):
     """Each cell: the run's mark (yes, **no**, or a dash where the verdict
     does not apply), then the verdict's own detail; the detail alone where it
     is undecided or not judged (the x1x2 runs end at their first sample)."""
-    from lyapmj import metrics
     runs = json.loads((validated / "report.json").read_text())
     details = (validated / "report.md").read_text().split("\n## Details\n")[1]
     table = [_cells(ln) for ln in details.split("\n### ")[0].splitlines() if ln.startswith("|")]
     header, table = table[0], table[2:]
-    assert header == ["scenario", "variant", "engine", *(report.VERDICT_WORDS[k][0] for k in metrics.VERDICTS),
+    assert header == ["scenario", "variant", "engine", *(c.words.column for c in claims.BUILTIN),
                       "drift from kinematic", "accel tracking"]
     assert [r[:3] for r in table] == [[m["scenario"], m["variant"], f"physics, {_drive_of(m)} drive"
                                        if m["engine"] == "physics" else m["engine"]] for m in runs]  # (physics names its drive)
     for r, m in zip(table, runs, strict=True):
-        cells = dict(zip(metrics.VERDICTS, r[3:3 + len(metrics.VERDICTS)], strict=True))
+        cells = dict(zip(claims.NAMES, r[3:3 + len(claims.NAMES)], strict=True))
         for k, cell in cells.items():
             v = m["verdicts"][k]
             detail = v["detail"].replace("|", "\\|")

@@ -12,6 +12,7 @@ import pytest
 from helpers import lyapmj, lyapmj_here
 
 from lyapmj import ArgumentError, experiment, metrics, scenario, sweep
+from lyapmj import claims
 
 
 def _spec(**kw):
@@ -71,7 +72,7 @@ def test_a_row_is_the_run_with_those_values_set(tmp_path, name, variant, axis):
         m = res.metrics[r["engine"]]
         assert r["final_error"] == m["final_error"] and r["time_end"] == m["time_end"]
         assert all(r[k] == m["verdicts"][k]["ok"] for k in sweep.VERDICT_COLUMNS)
-        for k in metrics.ALONG_THE_RUN:
+        for k in (c.name for c in claims.BUILTIN if c.along):
             v = m["verdicts"][k]
             assert (r[f"{k}_first_violation"], r[f"{k}_violation_fraction"]) == (v["first_violation"],
                                                                                 v["violation_fraction"])
@@ -288,7 +289,7 @@ def test_the_failure_rate_of_each_claim_counts_the_runs_it_was_decided_in():
     """Ten runs: contact-free failed in 3 of them, with 20 % of their samples
     in violation each; stays upright decided in none (an arm)."""
     from lyapmj import sweep_report
-    rows = [{k: None for k in metrics.VERDICTS} | {"contact_free": i >= 3,
+    rows = [{k: None for k in claims.NAMES} | {"contact_free": i >= 3,
                                                    "contact_free_violation_fraction": 0.2 if i < 3 else 0.0,
                                                    "completed": True, "completed_violation_fraction": 0.0}
             for i in range(10)]

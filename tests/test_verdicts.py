@@ -9,6 +9,7 @@ import pytest
 from helpers import physics_record
 
 from lyapmj import metrics, physics, scenario
+from lyapmj import claims
 from lyapmj.trajectory import Trajectory
 
 
@@ -394,14 +395,14 @@ def test_the_masks_of_a_run_are_its_verdicts_sample_by_sample(bar):
     q[10:, s.robot.coords.index("arm2_theta1")] += 0.02
     tr = _kin(bar, t, q)
     V, m = _judge(bar, tr)
-    assert set(tr.violations) == {k for k in metrics.ALONG_THE_RUN if V[k]["ok"] is not None}
+    assert set(tr.violations) == {c.name for c in claims.BUILTIN if c.along and V[c.name]["ok"] is not None}
     for k, mask in tr.violations.items():
         assert mask.shape == t.shape and mask.dtype == bool
         assert V[k]["violation_fraction"] == mask.mean()
         assert V[k]["first_violation"] == (t[np.argmax(mask)] if mask.any() else None)
         if k != "keeps_intended_contact":                  # (kept if touching 99 % of the run)
             assert V[k]["ok"] is (not mask.any()), k
-    for k in set(metrics.VERDICTS) - set(metrics.ALONG_THE_RUN):
+    for k in {c.name for c in claims.BUILTIN if not c.along}:
         assert V[k]["first_violation"] is None and V[k]["violation_fraction"] is None
 
 

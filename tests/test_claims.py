@@ -1,0 +1,368 @@
+"""Claims as data: the registry, the run's named signals, a user's claims in
+Signal Temporal Logic (their semantics decided by hand, and against rtamt's
+own interpreter on random formulas), and their certification."""
+
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+
+from helpers import lyapmj
+
+from lyapmj import certify, claims, experiment, physics, scenario, signals, stl
+from lyapmj.errors import ScenarioError
+
+# --------------------------------------------------------------- registry ----
+
+
+def test_every_builtin_claim_is_one_complete_entry():
+    """Each entry says all its readers need; the flags are the ones the
+    verdicts' semantics fix (docs/metrics.md's table is checked against them
+    in test_docs)."""
+    assert len(set(claims.NAMES)) == len(claims.BUILTIN) == 12
+    for c in claims.BUILTIN:
+        assert re.fullmatch(r"[A-Za-z_]\w*", c.name) and callable(c.decide) and callable(c.margin)
+        assert c.reads_cut in ("end", "scheme", "robot")
+    one_state = {c.name for c in claims.BUILTIN if c.one_state}
+    assert one_state == {"completed", "contact_free", "holds_object", "stays_upright"}
+    # what the environment's per-step cost computes is exactly the claims one state can break
+    from lyapmj import metrics
+    s = scenario.load("dual-arm-bar")
+    sc = physics.Scene(s)
+    got = metrics.state_violations(sc, s.q0[None], s.potential.margins(s.q0[None])[0],
+                                   np.array([1.0]), sc.qpos_of(s.q0[None]))
+    assert set(got) == one_state
+
+
+def test_a_user_claim_named_like_a_builtin_or_not_an_identifier_is_refused():
+    base = scenario.read_dict("arm-wall")
+    for name, why in (("contact_free", "a built-in claim"), ("my claim", "an identifier")):
+        data = base | {"claim": [{"name": name, "stl": "always (clearance >= 0)"}]}
+        with pytest.raises(ScenarioError, match=re.escape(why)) as e:
+            scenario.from_dict(data, scenario.origin("arm-wall"))
+        assert str(e.value).startswith("claim[0].name")
+
+
+# ---------------------------------------------------------------- signals ----
+
+
+@pytest.fixture(scope="module")
+def wall_run():
+    s = scenario.load("arm-wall")
+    return experiment.run(s, duration=0.3, search=False)
+
+
+def test_signals_are_named_identifiers_of_one_sample_each(wall_run):
+    for engine, tr in wall_run.trajectories.items():
+        sig = signals.of_run(wall_run.scene, tr)
+        assert list(sig) == signals.names(wall_run.scene, physics=engine == "physics")
+        for name in sig:
+            assert re.fullmatch(r"[A-Za-z_]\w*", name), name
+            assert sig[name].shape == tr.t.shape, name
+        judged = ~wall_run.scene.intended
+        np.testing.assert_array_equal(sig["clearance"], tr.clearance[:, judged].min(axis=1))
+        np.testing.assert_array_equal(sig["least_margin"], tr.W.min(axis=1))
+        s = wall_run.scenario
+        tip = s.robot.point_path(tr.q, s.controlled_point)
+        np.testing.assert_allclose(sig["error"], np.hypot(*(tip - s.target).T), rtol=1e-15)
+        assert ("torque_theta1_dot" in sig) == (engine == "physics")
+
+
+def test_trajectory_npz_holds_every_signal_by_name(wall_run, tmp_path):
+    experiment.write_result(wall_run, tmp_path, figures=False)
+    for engine, tr in wall_run.trajectories.items():
+        z = np.load(tmp_path / engine / "trajectory.npz")
+        sig = signals.of_run(wall_run.scene, tr)
+        for name in sig:
+            np.testing.assert_array_equal(z[name], sig[name])
+        assert list(z["pairs"]) == wall_run.scene.pair_names and z["clearances"].shape == tr.clearance.shape
+        m = json.loads((tmp_path / engine / "metrics.json").read_text())
+        assert m["schema_version"] == 2
+
+
+# ------------------------------------------------------- STL, decided by hand ----
+T10 = np.arange(10.0)
+
+
+def _ev(text, cut=False, t=T10, **sig):
+    return stl.evaluate(stl.compile(text), {"t": t, **sig}, cut=cut)
+
+
+def test_always_and_eventually_over_bounded_windows_by_hand():
+    x = np.array([3.0, 2, 5, 4, 6, -1, 7, 8, 9, 10])
+    e = _ev("always[2:4] (x > 0)", x=x)
+    assert e.rho[0] == 4.0 and e.truth[0] == 1          # x[2..4] = 5, 4, 6: both edges inside
+    assert e.rho[1] == -1.0 and e.truth[1] == -1        # x[3..5] reaches the -1 at its far edge
+    assert e.rho[5] == 8.0 and e.truth[5] == 1          # x[7..9]: the -1 is before the window
+    e = _ev("eventually[3:3] (x > 4.5)", x=x)           # a point interval reads one sample
+    assert e.rho[0] == pytest.approx(-0.5) and e.truth[0] == -1 and e.rho[1] == pytest.approx(1.5)
+    e = _ev("eventually[1:2] (x < 0)", x=x)
+    assert e.truth[3] == 1 and e.rho[3] == 1.0 and e.truth[2] == -1   # x[4..5] has the -1; x[3..4] has not
+
+
+def test_the_end_of_a_complete_run_cuts_windows_and_a_cut_run_leaves_them_unknown():
+    x = np.ones(10)
+    e = _ev("always[0:20] (x > 0)", x=x)
+    assert e.truth[0] == 1 and e.rho[0] == 1.0          # complete: the window is the samples it has
+    assert e.truth[9] == 1 and e.rho[9] == 1.0
+    e = _ev("always[0:20] (x > 0)", x=x, cut=True)
+    assert e.truth[0] == 0 and e.rho[0] == 1.0          # cut short and unbroken: not shown
+    e = _ev("always[0:20] (x > 0)", x=np.r_[1.0, -2.0, np.ones(8)], cut=True)
+    assert e.truth[0] == -1 and e.rho[0] == -2.0        # broken inside the span: fails, cut or not
+    e = _ev("eventually[0:20] (x > 5)", x=x)
+    assert e.truth[0] == -1 and e.rho[0] == -4.0
+    assert _ev("eventually[0:20] (x > 5)", x=x, cut=True).truth[0] == 0
+    assert _ev("eventually[0:20] (x > 0.5)", x=x, cut=True).truth[0] == 1   # met inside the span
+    assert _ev("always[12:15] (x > 0)", x=x).rho[0] == math.inf            # nothing left: vacuous
+    assert _ev("eventually[12:15] (x > 0)", x=x).rho[0] == -math.inf
+    assert _ev("always[0:5] (x > 0)", x=x, cut=True).truth[0] == 1         # within the span: decided
+
+
+def test_until_by_hand():
+    # phi until[1:3] psi at i: some j in i + [1, 3] with psi(j), phi over [i, j)
+    phi = np.array([1.0, 1, 1, -1, 1, 1, 1, 1, 1, 1])
+    psi = np.array([-5.0, -5, 2, -5, -5, -5, 3, -5, -5, -5])
+    e = _ev("(a > 0) until[1:3] (b > 0)", a=phi, b=psi)
+    assert e.truth[0] == 1 and e.rho[0] == 1.0          # j = 2: min(psi 2, phi over 0, 1 = 1)
+    assert e.truth[1] == 1 and e.rho[1] == 1.0          # j = 2 (offset 1, the near edge)
+    assert e.truth[3] == -1 and e.rho[3] == -1.0        # j = 6 is at offset 3 but phi(3) = -1 lies before it
+    assert e.truth[4] == 1 and e.rho[4] == 1.0          # j = 6 at offset 2
+    assert e.truth[5] == 1 and e.rho[5] == 1.0          # j = 6 at offset 1
+    assert e.truth[6] == -1                             # psi only at offset 0, outside [1, 3]
+    # unbounded: psi anywhere ahead, phi until then
+    e = _ev("(a > 0) until (b > 0)", a=phi, b=psi)
+    assert e.truth[0] == 1 and e.truth[3] == -1 and e.truth[4] == 1 and e.truth[7] == -1
+    assert _ev("(a > 0) until (b > 0)", a=np.ones(10), b=-np.ones(10), cut=True).truth[0] == 0
+
+
+def test_a_comparison_holds_as_written_at_equality_and_a_nan_breaks_it():
+    x = np.zeros(10)
+    ge, gt = _ev("always (x >= 0)", x=x), _ev("always (x > 0)", x=x)
+    assert ge.truth[0] == 1 and gt.truth[0] == -1 and ge.rho[0] == gt.rho[0] == 0.0
+    e = _ev("always (x >= 0)", x=np.r_[np.zeros(5), np.nan, np.zeros(4)])
+    assert e.truth[0] == -1 and e.rho[0] == -math.inf and e.mask.tolist() == [False] * 5 + [True] + [False] * 4
+
+
+def test_windows_take_times_not_sample_counts():
+    """At uneven times a window is the samples whose times lie in it."""
+    t = np.array([0.0, 0.1, 0.15, 2.0, 2.05, 5.0])
+    x = np.array([1.0, 1, 1, -1, 1, 1])
+    assert _ev("always[0:1] (x > 0)", t=t, x=x).truth[0] == 1
+    assert _ev("always[0:2] (x > 0)", t=t, x=x).truth[0] == -1      # t = 2.0 is on the edge: inside
+    assert _ev("always[0:1.99] (x > 0)", t=t, x=x).truth[0] == 1
+
+
+# ---------------------------------------------------- STL against rtamt itself ----
+OPS = ("always", "eventually", "until", "and", "or", "not", "implies")
+
+
+def _random_formula(rng, depth):
+    if depth == 0 or rng.random() < 0.25:
+        v = rng.choice(["x", "y", "abs(x) - y", "x + 2 * y"])
+        return f"({v} {rng.choice(['<', '<=', '>', '>='])} {rng.uniform(-1, 1):.3f})"
+    op = rng.choice(OPS)
+    if op in ("always", "eventually"):
+        a = int(rng.integers(0, 6))
+        iv = "" if rng.random() < 0.3 else f"[{a}:{a + int(rng.integers(0, 8))}]"
+        return f"{op}{iv} ({_random_formula(rng, depth - 1)})"
+    if op == "not":
+        return f"not ({_random_formula(rng, depth - 1)})"
+    if op == "until":
+        a = int(rng.integers(0, 4))
+        iv = "" if rng.random() < 0.3 else f"[{a}:{a + int(rng.integers(0, 6))}]"
+        return f"({_random_formula(rng, depth - 1)}) until{iv} ({_random_formula(rng, depth - 1)})"
+    return f"({_random_formula(rng, depth - 1)}) {op} ({_random_formula(rng, depth - 1)})"
+
+
+def _rtamt(text, x, y):
+    import rtamt
+    spec = rtamt.StlDiscreteTimeOfflineSpecification()
+    spec.declare_var("x", "float")
+    spec.declare_var("y", "float")
+    spec.spec = text
+    spec.parse()
+    return np.array([r for _, r in spec.evaluate({"time": list(range(len(x))), "x": list(x), "y": list(y)})])
+
+
+def test_the_evaluator_gives_rtamts_robustness_on_random_formulas_and_signals():
+    rng = np.random.default_rng(20261222)
+    for k in range(150):
+        n = int(rng.integers(2, 30))          # (rtamt cannot take one sample)
+        x, y = rng.normal(size=n), rng.normal(size=n)
+        text = _random_formula(rng, 3)
+        ours = _ev(text, t=np.arange(float(n)), x=x, y=y).rho
+        np.testing.assert_allclose(ours, _rtamt(text, x, y), rtol=1e-12, atol=1e-12, err_msg=text)
+
+
+# ---------------------------------------------------------------- refusals ----
+
+
+def test_a_formula_that_does_not_parse_is_refused_at_its_position():
+    with pytest.raises(ScenarioError, match=r"^claim\[0\]\.stl: does not parse at position 13 of") as e:
+        stl.compile("always (x > )", "claim[0].stl")
+    assert "\n" not in str(e.value)
+    with pytest.raises(ScenarioError, match=r"'once' at position 9 .* not supported"):
+        stl.compile("always (once (x > 1))")
+    with pytest.raises(ScenarioError, match=r"interval \[2:1\]"):
+        stl.compile("always[2:1] (x > 1)")
+
+
+def test_a_formula_naming_a_signal_the_scenario_lacks_is_refused_before_anything_runs(tmp_path):
+    f = tmp_path / "claims.toml"
+    f.write_text('[[claim]]\nname = "grip"\nstl = "always (grip_error < 0.01 and clearance >= 0)"\n')
+    r = lyapmj("run", "arm-wall", "--claim-file", str(f), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and not (tmp_path / "o").exists()
+    assert r.stderr.strip().splitlines()[-1].startswith(
+        "lyapmj: error: claim 'grip': 'grip_error' at position 9 of 'always (grip_error < 0.01 and clearance >= 0)' "
+        "is not a signal of this scenario's runs")
+
+
+# ----------------------------------------------- built-ins in their STL form ----
+
+
+def _signals_of(run_dir):
+    z = np.load(run_dir / "trajectory.npz")
+    return {k: z[k] for k in z.files if z[k].ndim == 1 and z[k].dtype.kind == "f"}
+
+
+def test_the_builtins_stl_forms_give_their_outcomes_on_every_builtin_run(validated):
+    """contact_free is always (clearance >= 0), its margin the robustness to
+    the bit; holds_object and stays_upright their threshold forms. Where the
+    reference's integrators disagree, the built-in is undecided (it hangs on
+    the reference, as a user's claim would): those runs are left out."""
+    compared = 0
+    for mfile in sorted(validated.rglob("metrics.json")):
+        m = json.loads(mfile.read_text())
+        sc = physics.Scene(scenario.load(m["scenario"], m["variant"]))
+        sig = _signals_of(mfile.parent)
+        for name in ("contact_free", "holds_object", "stays_upright"):
+            text = claims.BY_NAME[name].stl(sc)
+            v = m["verdicts"][name]
+            if text is None or v["detail"].startswith("undecided"):
+                continue
+            if name == "stays_upright" and m["engine"] != "physics":
+                continue                           # (the reference has no tilt: the claim does not apply)
+            e = stl.evaluate(stl.compile(text), sig, cut=claims.run_cut(m) is not None)
+            want = {"holds": 1, "fails": -1, "not shown": 0}[v["outcome"]]
+            assert e.truth[0] == want, (mfile, name)
+            if name == "contact_free":
+                assert e.rho[0] == v["margin"] == claims.least_clearance(m)[1], mfile
+            compared += 1
+    assert compared >= 60
+
+
+# -------------------------------------------------- a user's claim, end to end ----
+CLAIMS = """
+[[claim]]
+name = "settles"
+stl = "eventually[0:0.2] (always (error < 2))"
+words = "within 0.2 the tip is within 2 of its target and stays there"
+
+[[claim]]
+name = "clear"
+stl = "always (clearance >= 0)"
+"""
+
+
+def test_a_user_claim_is_a_verdict_in_run_and_the_report(tmp_path):
+    f = tmp_path / "claims.toml"
+    f.write_text(CLAIMS)
+    r = lyapmj("run", "arm-wall", "--duration", "0.3", "--claim-file", str(f), "--no-search", "--out",
+               str(tmp_path / "o"))
+    assert r.returncode == 0, r.stderr
+    for engine in ("kinematic", "physics"):
+        m = json.loads((tmp_path / "o" / engine / "metrics.json").read_text())
+        z = np.load(tmp_path / "o" / engine / "trajectory.npz")
+        clear, builtin = m["verdicts"]["clear"], m["verdicts"]["contact_free"]
+        assert clear["outcome"] == builtin["outcome"] and clear["margin"] == builtin["margin"]
+        assert clear["violation_fraction"] == 0.0 and "violation_clear" in z.files
+        settles = m["verdicts"]["settles"]
+        err = z["error"][z["t"] <= 0.2 + 1e-9]
+        assert settles["ok"] is bool(np.any([np.all(z["error"][k:] < 2) for k in range(len(err))]))
+        assert m["formulas"]["settles"]["words"].startswith("within 0.2")
+    from lyapmj import report
+    ms = [json.loads((tmp_path / "o" / e / "metrics.json").read_text()) for e in ("kinematic", "physics")]
+    cols, rows = report.claims_matrix(ms)
+    assert ("within 0.2 the tip is within 2 of its target and stays there", "robustness") in cols
+    assert "settles" in report.summary_line(ms[0]) and "clear" in report.labels(ms)
+
+
+def test_a_user_claim_in_a_sweep_has_its_columns_and_failure_rate(tmp_path):
+    import pyarrow.parquet as pq
+
+    from lyapmj import sweep, sweep_report
+    f = tmp_path / "claims.toml"
+    f.write_text('[[claim]]\nname = "start_high"\nstl = "q_theta1 > 1.06"\n')
+    r = lyapmj("sweep", "arm-wall", "--vary", "initial.q.theta1=1.0:1.1:5", "--duration", "0.02", "--engine",
+               "kinematic", "--claim-file", str(f), "--no-figures", "--out", str(tmp_path / "s"), "--jobs", "1")
+    assert r.returncode == 0, r.stderr
+    rows = pq.read_table(tmp_path / "s" / "table.parquet").to_pylist()
+    got = {round(r["initial.q.theta1"], 3): r["start_high_outcome"] for r in rows}
+    assert got == {1.0: "fails", 1.025: "fails", 1.05: "fails", 1.075: "holds", 1.1: "holds"}
+    assert all(r["schema_version"] == sweep.SCHEMA_VERSION for r in rows)
+    rate = {x["verdict"]: x for x in sweep_report.failure_rates(rows)}["start_high"]
+    assert rate["failed"] == 3 and rate["runs"] == 5
+    assert rate["exact_low"] <= 0.6 <= rate["exact_high"]
+
+
+def test_clopper_pearson_by_hand():
+    from lyapmj import sweep_report
+    lo, hi = sweep_report.clopper_pearson(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(1 - 0.025 ** (1 / 10), rel=1e-9)
+    lo, hi = sweep_report.clopper_pearson(10, 10)
+    assert hi == 1.0 and lo == pytest.approx(0.025 ** (1 / 10), rel=1e-9)
+
+
+# --------------------------------------------------------------- certify ----
+
+
+def test_the_planned_runs_are_the_zero_failure_formula():
+    for eps, conf in ((0.05, 0.95), (0.1, 0.9), (0.01, 0.99), (0.2, 0.5)):
+        n = certify.planned_runs(eps, conf)
+        assert n == math.ceil(math.log(1 - conf) / math.log(1 - eps))
+        assert (1 - eps) ** n <= 1 - conf < (1 - eps) ** (n - 1)        # the fewest that do
+        assert n <= math.log(1 / (1 - conf)) / eps + 1                    # within its simple bound
+        assert certify.upper_bound(0, n, conf) == pytest.approx(1 - (1 - conf) ** (1 / n), rel=1e-9)
+        assert certify.upper_bound(0, n, conf) <= eps
+    assert (certify.planned_runs(0.05, 0.95), certify.planned_runs(0.1, 0.9)) == (59, 22)
+
+
+def test_certify_a_box_with_known_failures_gives_an_interval_holding_the_true_rate(tmp_path):
+    """The claim reads the first sample only, q_theta1 > 1.07, over theta1
+    uniform on [1.0, 1.1]: it fails with probability 0.7 exactly."""
+    f = tmp_path / "claims.toml"
+    f.write_text('[[claim]]\nname = "start_high"\nstl = "q_theta1 > 1.07"\n')
+    out = tmp_path / "c"
+    r = lyapmj("certify", "arm-wall", "--claim", "start_high", "--sample", "initial.q.theta1=1.0:1.1",
+               "--epsilon", "0.1", "--confidence", "0.9", "--engine", "kinematic", "--duration", "0.01",
+               "--claim-file", str(f), "--out", str(out), "--jobs", "1", "--seed", "3")
+    assert r.returncode == 0, r.stderr
+    res = json.loads((out / "certify.json").read_text())
+    assert res["runs"] == res["planned_runs"] == 22 and not res["certified"]
+    drawn = 1.0 + (1.1 - 1.0) * np.random.default_rng(3).random((22, 1))[:, 0]     # (the sweep's sample)
+    assert res["failures"] == int(np.sum(drawn <= 1.07)) and res["failures"] == res["failures_by_outcome"]["fails"]
+    lo, hi = res["interval"]
+    assert lo <= 0.7 <= hi
+    assert res["failures"] / 22 < res["bound"] < hi      # (one-sided at C: inside the two-sided interval at C)
+    assert res["distribution"]["axes"] == [{"path": "initial.q.theta1", "lo": 1.0, "hi": 1.1}]
+    # each failing sample replays as a scenario file whose claim fails
+    first = res["failing"][0]
+    assert first["values"]["initial.q.theta1"] <= 1.07
+    rr = lyapmj("run", str(out / first["file"]), "--engine", "kinematic", "--no-search", "--no-figures",
+                "--out", str(tmp_path / "replay"))
+    assert rr.returncode == 0, rr.stderr
+    m = json.loads((tmp_path / "replay" / "kinematic" / "metrics.json").read_text())
+    assert m["verdicts"]["start_high"]["outcome"] == "fails"
+
+
+def test_certify_refuses_a_bad_plan_in_one_line(tmp_path):
+    for args, field in ((["--epsilon", "1.5", "--confidence", "0.9"], "--epsilon"),
+                        (["--epsilon", "0.1", "--confidence", "1"], "--confidence"),
+                        (["--epsilon", "0.1", "--confidence", "0.9", "--claim", "nope"], "--claim")):
+        claim = [] if "--claim" in args else ["--claim", "contact_free"]
+        r = lyapmj("certify", "arm-wall", *claim, "--sample", "initial.q.theta1=1.0:1.1", *args,
+                   "--out", str(tmp_path / "c"))
+        assert r.returncode == 2 and r.stderr.strip().startswith(f"lyapmj: error: {field}"), r.stderr
+        assert not (tmp_path / "c").exists()
