@@ -1,6 +1,6 @@
 """Speed of lyapmj, measured as ratios in one run (not a test).
 
-    python benchmarks/bench.py [--validate | --closed-loop | --drives]
+    python benchmarks/bench.py [--validate | --closed-loop | --drives | --claims]
 
 1. closed-loop physics (controller + step) against a bare ``mj_step`` of the
    same model from the same state, per step, on every kind of built-in scene,
@@ -25,7 +25,9 @@
    threads, its runs stepped alone and stepped together in one Batch per
    chunk (``--batch``); and runs per second per core of a sweep on every
    kind of scene;
-6. with ``--validate``: ``lyapmj validate`` (every scenario and variant, both
+6. ``--claims`` alone: a user's STL claim over a 20-unit physics run, by
+   rtamt's own interpreter and by lyapmj's evaluator, against the run;
+7. with ``--validate``: ``lyapmj validate`` (every scenario and variant, both
    engines, figures and searches, no video), first with an empty compilation
    cache, then with the cache the first run left.
 """
@@ -222,10 +224,54 @@ def drives():
                   f"{ratio:5.2f} x a bare step{against}")
 
 
+# each a template, its windows in samples ({n} as many samples, for rtamt at a 1 s period) or in time
+CLAIMS = {"always (clearance >= 0)": "always",
+          "eventually[0:{n5000}] (always (error < 0.05))": "eventually of always",
+          "(least_margin > 0.01) until[0:{n10}] (error < 0.5)": "bounded until"}
+
+
+def claims_cost(name="arm-wall", T=20.0):
+    """A user's STL claim on one physics run of T units: rtamt's own offline
+    interpreter and lyapmj's evaluator of the compiled formula, against the
+    physics run itself (the closed loop, its judging included), in one run
+    (the evaluator is used where rtamt costs more than a tenth of the run).
+    rtamt's windows are O(N W), its bounded until O(N W^2): the windows here
+    are 5000 and 10 samples."""
+    import rtamt
+
+    from lyapmj import signals, stl
+    s = scenario.load(name)
+    sc = physics.Scene(s)
+    t0 = time.perf_counter()
+    tr = physics.simulate(s, T, sc)
+    run = time.perf_counter() - t0
+    dt = float(tr.t[1] - tr.t[0])
+    sig = signals.of_run(sc, tr)
+    print(f"\na user's STL claim on {name}, {T:g} units of physics ({len(tr.t)} samples, the run {run:.3g} s):")
+    for template, what in CLAIMS.items():
+        samples = template.format(n5000=5000, n10=10)
+        f = stl.compile(template.format(n5000=f"{5000 * dt:.6g}", n10=f"{10 * dt:.6g}"))
+        data = {"time": list(range(len(tr.t)))} | {n: list(sig[n]) for n in f.signals}
+        spec = rtamt.StlDiscreteTimeOfflineSpecification()
+        for n in f.signals:
+            spec.declare_var(n, "float")
+        spec.spec = samples
+        spec.parse()
+        ours, got = best_of(lambda: stl.evaluate(f, sig))
+        theirs, want = best_of(lambda: spec.evaluate(data), repeat=1)
+        same = np.allclose(got.rho, [r for _, r in want], rtol=1e-12, atol=1e-12)
+        print(f"  {what:22s} rtamt {theirs:7.3f} s ({theirs / run:6.2f} x the run), lyapmj's evaluator "
+              f"{ours * 1e3:7.2f} ms ({ours / run:7.4f} x the run; {theirs / ours:5.0f} x faster); "
+              f"the same robustness: {same}")
+
+
 def main():
     print(f"mujoco {mujoco.__version__}, numpy {np.__version__}")
     if "--drives" in sys.argv:
         drives()
+        return
+    if "--claims" in sys.argv:
+        claims_cost()
         return
     print("\nclosed-loop physics against a bare mj_step of the same model, per step (target <= 3 x):")
     for name, variant, T in (("arm-wall", None, 4.0), ("arm-rectangle", "whole-body", 4.0),

@@ -275,6 +275,7 @@ def _parser():
 
     v = sub.add_parser("validate", help="every built-in scenario, every variant, both engines")
     v.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="built-in names (default: all of them)")
+    _claim_file_option(v)
     _run_options(v, out_help="output folder (default: results)", figures_help="write the figures of every run "
                  "(default: yes)", duration_help="override every scenario's duration (a quick check; verdicts "
                  "then judge that span)")
@@ -514,6 +515,10 @@ def cmd_compare(args) -> int:
 
 
 def cmd_validate(args) -> int:
+    from .scenario import builtin_names, read_claims
+    claims = [e for f in args.claim_file for e in read_claims(f)]
+    if claims:                                  # (refused before anything runs: a formula, a name)
+        load((args.scenarios or builtin_names())[0], changes={"claim": claims})
     from . import compare, experiment, report
     out = Path(args.out or "results")
     known = builtin_names()
@@ -530,7 +535,8 @@ def cmd_validate(args) -> int:
                                 search=args.search, figures=_figures(args), video=video,
                                 standalone=args.standalone, progress=not args.quiet and sys.stderr.isatty(),
                                 studies=experiment.Studies(args.robustness, controllers and tuple(controllers),
-                                                           args.drives))
+                                                           args.drives),
+                                claims=claims)
     if args.json:
         print(json.dumps(experiment.jsonable(all_m), indent=2))
     else:

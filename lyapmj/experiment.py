@@ -114,7 +114,8 @@ def check_claims(scene):
         stl.check_signals(stl.compile(c.formula), known, f"claim {c.name!r}")
 
 
-def run_many(cases, duration=None, jobs=1, progress=False, search=True, out=None, figures=True) -> list[Result]:
+def run_many(cases, duration=None, jobs=1, progress=False, search=True, out=None, figures=True,
+             claims=()) -> list[Result]:
     """Several (scenario, variant) cases, or (scenario, variant, controller),
     in ``jobs`` processes; results in the order given. Each run is
     deterministic, so the order of execution changes nothing. With ``out``,
@@ -122,13 +123,15 @@ def run_many(cases, duration=None, jobs=1, progress=False, search=True, out=None
     ``out/<scenario>/<variant>/`` (``-<controller>`` after the variant for
     another controller than the thesis's: ``Result.files``). A case with its
     controller named also gets its cost (lyapmj.compare.cost).
-    ``progress`` shows a bar on stderr."""
+    ``progress`` shows a bar on stderr. ``claims``: a user's ``[[claim]]``
+    tables (``--claim-file``) judged of every case whose runs have the
+    signals they read."""
     cases = list(cases)
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=len(cases), desc="runs", unit="run", file=sys.stderr)
-    args = (duration, search, out, figures)
+    args = (duration, search, out, figures, tuple(claims))
     try:
         if jobs <= 1 or len(cases) <= 1:
             res = []
@@ -147,12 +150,17 @@ def run_many(cases, duration=None, jobs=1, progress=False, search=True, out=None
             bar.close()
 
 
-def _run_case(case, duration, search=True, out=None, figures=True):
-    from . import compare
+def _run_case(case, duration, search=True, out=None, figures=True, claims=()):
+    from . import compare, stl
     name, variant, *controller = case
     other = controller and controller[0] != "lbcs"
-    res = run(load(name, variant, changes={"controller.kind": controller[0]} if other else None), duration=duration,
-              search=search)
+    changes = ({"controller.kind": controller[0]} if other else {}) | ({"claim": list(claims)} if claims else {})
+    s = load(name, variant, changes=changes or None)
+    scene = physics.Scene(s)
+    if claims:                                  # (each claim where the case's runs have what it reads)
+        known = set(signals.names(scene))
+        s.claims = tuple(c for c in s.claims if set(stl.compile(c.formula).signals) <= known)
+    res = run(s, duration=duration, search=search, scene=scene)
     if controller:
         res.cost = compare.cost(res)
     if out is not None:
@@ -182,7 +190,8 @@ class Studies:
 
 
 def validate(out: str | Path = "results", names=None, *, duration=None, jobs=1, search=True, figures=True,
-             video: dict | None = None, standalone=False, progress=False, studies: Studies = Studies()) -> list[dict]:
+             video: dict | None = None, standalone=False, progress=False, studies: Studies = Studies(),
+             claims=()) -> list[dict]:
     """``lyapmj validate``: every built-in scenario (or those ``names``) in
     every variant and both engines, each run's files under
     ``out/<scenario>/<variant>/`` (written by the ``jobs`` processes that run
@@ -210,7 +219,7 @@ def validate(out: str | Path = "results", names=None, *, duration=None, jobs=1, 
             (out / f).unlink(missing_ok=True)
         cases = [c + (k,) for c in all_cases(names) for k in controllers] if controllers else all_cases(names)
         results = run_many(cases, duration=duration, jobs=jobs, search=search, progress=progress,
-                           out=out, figures=figures)
+                           out=out, figures=figures, claims=claims)
         all_m = [res.metrics[e] for res in results for e in ENGINES]
         assets = {(res.scenario.name, report.row_of(res.metrics["physics"])): _assets(res, out, video)
                   for res in results}

@@ -552,8 +552,11 @@ def _read_claims(t: Section):
         where = f"claim[{i}]"
         if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
             raise ScenarioError(f"{where}.name", f"must be an identifier (letters, digits, _), got {name!r}")
-        if name in claims.BY_NAME or name in (c.name for c in out):
-            raise ScenarioError(f"{where}.name", f"{name!r} is {'a built-in claim' if name in claims.BY_NAME else 'a claim twice'}")
+        marks = {c.words.short for c in claims.BUILTIN}     # (the terminal shows a user's claim by its name)
+        if name in claims.BY_NAME or name in marks or name in (c.name for c in out):
+            why = ("a built-in claim" if name in claims.BY_NAME else "a built-in claim's mark" if name in marks
+                   else "a claim twice")
+            raise ScenarioError(f"{where}.name", f"{name!r} is {why}")
         out.append(stl.user_claim(name, ct.read("stl"), ct.read("words"), ct.read("scale"), where=where))
         ct.done()
     return tuple(out)

@@ -35,7 +35,7 @@ CATALOGUE = (
     ("grip_<hold>_<point>", "length", "each grip of each hold",
      "the grip point's distance from where it holds the object"),
     ("tilt", "rad", "a platform", "the chassis's z axis from the vertical (0 where it has no tilting joint)"),
-    ("slip", "length per time", "a platform", "the reference point's sideways speed, |lateral velocity|"),
+    ("slip", "length per time", "a platform", "the reference point's sideways speed (the magnitude of its lateral velocity)"),
     ("slip_longitudinal", "length per time", "a platform",
      "its velocity along the heading minus what its wheel speeds give"),
     ("torque_<velocity>", "N m or N", "each measured velocity's actuator, in physics",

@@ -369,15 +369,14 @@ def evaluate(formula: Formula, signals, t=None, cut: bool = False) -> Evaluation
 
 
 # ------------------------------------------------------------ the claims ----
-def _decide(name):
-    def decide(f):
-        e = (f.formulas or {})[name]
-        return (None if e["truth"] == 0 else e["truth"] > 0), e["robustness"], f"robustness {e['robustness']:.3g}"
-    return decide
+def _decide(name, f):
+    """(ok, value, detail) of a user's claim from its evaluation (claims.Facts.formulas)."""
+    e = (f.formulas or {})[name]
+    return (None if not e["truth"] else e["truth"] > 0), e["robustness"], f"robustness {e['robustness']}"
 
 
-def _margin(name):
-    return lambda f: (f.formulas or {})[name]["robustness"]
+def _margin(name, f):
+    return (f.formulas or {})[name]["robustness"]
 
 
 def user_claim(name: str, stl: str, words: str | None = None, scale: float | None = None, check: bool = True,
@@ -390,6 +389,8 @@ def user_claim(name: str, stl: str, words: str | None = None, scale: float | Non
         f = compile(stl, f"{where}.stl")
         along, scale = f.along, scale if scale is not None else (f.threshold or 1.0)
     words = words or name
-    return claims.Claim(name, claims.Words(name, name, words, "robustness"), _decide(name), _margin(name),
+    # (module functions bound by partial: a Claim crosses to worker processes with its scenario)
+    return claims.Claim(name, claims.Words(name, name, words, "robustness"), functools.partial(_decide, name),
+                        functools.partial(_margin, name),
                         along=bool(along), on_reference=True, reads_cut="formula", searched=True,
                         scale=float(scale if scale is not None else 1.0), formula=stl)

@@ -95,14 +95,15 @@ def test_the_report_in_chromium(browser, validated):
                           "[...tr.querySelectorAll('td:not(.name)')].map(td => "
                           "[...td.querySelectorAll('.mark')].map(s => [s.className.split(' ')[1], "
                           "getComputedStyle(s).color])))")
-    claims = [c for c in [(c.name, c.words.claim, c.words.number) for c in claims.BUILTIN] if any(report.state(m["verdicts"][c[0]]) != "na" for m in runs)]
+    shown = [(c.name, c.words.claim, c.words.number) for c in claims.BUILTIN
+             if any(report.state(m["verdicts"][c.name]) != "na" for m in runs)]
     groups = {}
     for m in runs:
         groups.setdefault((m["scenario"], m["variant"]), []).append(m)
     assert len(drawn) == len(groups)
     colours = {}
     for row, ms in zip(drawn, groups.values()):
-        for (k, _, _), cell in zip(claims, row, strict=True):
+        for (k, _, _), cell in zip(shown, row, strict=True):
             assert [c for c, _ in cell] == [report.state(m["verdicts"][k]) for m in ms]
             for c, colour in cell:
                 colours.setdefault(c, set()).add(colour)

@@ -38,7 +38,8 @@ def test_every_builtin_claim_is_one_complete_entry():
 
 def test_a_user_claim_named_like_a_builtin_or_not_an_identifier_is_refused():
     base = scenario.read_dict("arm-wall")
-    for name, why in (("contact_free", "a built-in claim"), ("my claim", "an identifier")):
+    for name, why in (("contact_free", "a built-in claim"), ("clear", "a built-in claim's mark"),
+                      ("my claim", "an identifier")):
         data = base | {"claim": [{"name": name, "stl": "always (clearance >= 0)"}]}
         with pytest.raises(ScenarioError, match=re.escape(why)) as e:
             scenario.from_dict(data, scenario.origin("arm-wall"))
@@ -261,7 +262,7 @@ stl = "eventually[0:0.2] (always (error < 2))"
 words = "within 0.2 the tip is within 2 of its target and stays there"
 
 [[claim]]
-name = "clear"
+name = "clear_stl"
 stl = "always (clearance >= 0)"
 """
 
@@ -275,9 +276,9 @@ def test_a_user_claim_is_a_verdict_in_run_and_the_report(tmp_path):
     for engine in ("kinematic", "physics"):
         m = json.loads((tmp_path / "o" / engine / "metrics.json").read_text())
         z = np.load(tmp_path / "o" / engine / "trajectory.npz")
-        clear, builtin = m["verdicts"]["clear"], m["verdicts"]["contact_free"]
+        clear, builtin = m["verdicts"]["clear_stl"], m["verdicts"]["contact_free"]
         assert clear["outcome"] == builtin["outcome"] and clear["margin"] == builtin["margin"]
-        assert clear["violation_fraction"] == 0.0 and "violation_clear" in z.files
+        assert clear["violation_fraction"] == 0.0 and "violation_clear_stl" in z.files
         settles = m["verdicts"]["settles"]
         err = z["error"][z["t"] <= 0.2 + 1e-9]
         assert settles["ok"] is bool(np.any([np.all(z["error"][k:] < 2) for k in range(len(err))]))
@@ -286,7 +287,7 @@ def test_a_user_claim_is_a_verdict_in_run_and_the_report(tmp_path):
     ms = [json.loads((tmp_path / "o" / e / "metrics.json").read_text()) for e in ("kinematic", "physics")]
     cols, rows = report.claims_matrix(ms)
     assert ("within 0.2 the tip is within 2 of its target and stays there", "robustness") in cols
-    assert "settles" in report.summary_line(ms[0]) and "clear" in report.labels(ms)
+    assert "settles" in report.summary_line(ms[0]) and "clear_stl" in report.labels(ms)
 
 
 def test_a_user_claim_in_a_sweep_has_its_columns_and_failure_rate(tmp_path):
@@ -366,3 +367,11 @@ def test_certify_refuses_a_bad_plan_in_one_line(tmp_path):
                    "--out", str(tmp_path / "c"))
         assert r.returncode == 2 and r.stderr.strip().startswith(f"lyapmj: error: {field}"), r.stderr
         assert not (tmp_path / "c").exists()
+
+
+def test_the_signals_table_of_the_docs_is_the_catalogue():
+    from pathlib import Path
+    text = (Path(__file__).resolve().parent.parent / "docs" / "metrics.md").read_text()
+    table = text.split("## The signals of a run")[1].split("\n\n")[2]
+    rows = [[c.strip() for c in ln.strip("|").split("|")] for ln in table.splitlines()[2:]]
+    assert [(r[0].strip("`"), r[1], r[2], r[3]) for r in rows] == list(signals.CATALOGUE)

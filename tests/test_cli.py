@@ -9,7 +9,7 @@ import pytest
 from helpers import lyapmj, lyapmj_here
 
 from lyapmj import report as report_mod
-from lyapmj import scenario
+from lyapmj import claims, scenario
 
 REQUIRED = {"scenario", "variant", "engine", "duration", "target_reached", "final_error",
             "convergence_time", "final_q", "V_monotone", "V_max_increase", "left_domain",
@@ -105,7 +105,7 @@ def test_validate_writes_the_report(tmp_path):
                                     if m["engine"] == "physics" else m["engine"]]
         assert (m["engine"] != "physics" or (m["drive"]["kind"] == "ideal") == (m["variant"] != "real-drives"))
         marks = dict((w[:-1], w[-1]) for w in line.split()[3:])
-        for k, short in report_mod.SHORT.items():
+        for k, short in ((c.name, c.words.short) for c in claims.BUILTIN):
             v = m["verdicts"][k]
             want = {"holds": "+", "fails": "-", "does not apply": None}.get(v["outcome"]) if \
                 v["outcome"] != "not shown" else "?" if v["detail"].startswith("undecided") else "~"

@@ -175,7 +175,7 @@ def test_a_whole_axis_is_searched_in_whole_steps(monkeypatch):
 
 
 @pytest.mark.parametrize("args, says", [
-    (["--claim", "survives", "--vary", "gains.alpha.theta1_dot=1:100"], "--claim: 'survives' is not a verdict"),
+    (["--claim", "survives", "--vary", "gains.alpha.theta1_dot=1:100"], "--claim: 'survives' is not a claim of this scenario"),
     (["--claim", "contact_free", "--vary", "gains.alpha.omega=1:100"], "gains.alpha.omega"),
     (["--claim", "contact_free", "--vary", "gains.alpha.theta1_dot=1:100", "--vary", "gains.alpha.theta1_dot=0:1"],
      "--vary: an axis is given twice"),

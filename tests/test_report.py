@@ -25,9 +25,10 @@ def test_the_claims_matrix_comes_first_and_says_what_each_run_says(validated):
     first = md.split("\n## ")[0]                       # before the first section: title, key, matrix
     rows = [_cells(ln) for ln in first.splitlines() if ln.startswith("|")]
     header, rows = rows[0], rows[2:]
-    claims = [c for c in [(c.name, c.words.claim, c.words.number) for c in claims.BUILTIN] if any(report.state(m["verdicts"][c[0]]) != "na" for m in runs)]
+    shown = [(c.name, c.words.claim, c.words.number) for c in claims.BUILTIN
+             if any(report.state(m["verdicts"][c.name]) != "na" for m in runs)]
     assert header == ["scenario", "variant", *(f"{label}<br>*{what.replace('|', chr(92) + '|')}*"
-                                               for _, label, what in claims)]
+                                               for _, label, what in shown)]
     pairs = [(n, v) for n in scenario.builtin_names() for v in scenario.variant_names(n)]
     assert [(r[0], r[1].split(" *(")[0]) for r in rows] == pairs
     for r, (n, v) in zip(rows, pairs):
@@ -36,7 +37,7 @@ def test_the_claims_matrix_comes_first_and_says_what_each_run_says(validated):
         assert r[1].endswith("*(beyond the thesis)*") == (ms[0]["reading"] == "beyond"), r[1]
         assert ms[0]["reading"] == ("thesis" if v in ("thesis", "thesis-x1x2") else "beyond"), (n, v)
         assert [m["engine"] for m in ms] == ["kinematic", "physics"]
-        for (key, _, _), cell in zip(claims, r[2:], strict=True):
+        for (key, _, _), cell in zip(shown, r[2:], strict=True):
             marks, _, numbers = cell.partition("<br>")
             assert marks.split() == [_expected_mark(m["verdicts"][key]) for m in ms], (n, v, key, cell)
             if not numbers:                            # no number beneath: the claim applies to neither run

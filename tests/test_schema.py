@@ -60,6 +60,9 @@ def _files():
         "controller": {"kind": "apf", "k_att": 1.0, "eta": 1.0, "rho0": 0.5}, "sweep": {}}
     yield "arm-rectangle, cbf-qp", scenario.read_dict("arm-rectangle") | {
         "controller": {"kind": "cbf-qp", "p": 2.0}, "sweep": {}}
+    # nor a claim of its own in STL: one that gives every key of it
+    yield "arm-wall, a claim of its own", scenario.read_dict("arm-wall") | {"sweep": {}, "claim": [
+        {"name": "settles", "stl": "eventually[0:3] (always (error < 0.02))", "words": "settles", "scale": 0.02}]}
     # nor a real drive: one that gives every key of the table, and a velocity's own
     data = scenario.read_dict("arm-wall")
     yield "arm-wall, servo drive", data | {"sweep": {}, "physics": data["physics"] | {"drive": {
