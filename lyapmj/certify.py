@@ -99,7 +99,7 @@ def tally(plan: Plan, rows) -> dict:
     bound = upper_bound(k, n, plan.confidence)
     lo, hi = clopper_pearson(k, n, plan.confidence)
     box = ", ".join(f"{a.path} in [{a.lo:g}, {a.hi:g}]" for a in plan.sample)
-    if k == 0:
+    if k == 0 and bound <= plan.epsilon:
         said = (f"P({plan.claim} fails) <= {plan.epsilon:g} with confidence {plan.confidence:g} over {box} "
                 f"({n} runs, none failed; the bound at that confidence is {bound:.3g})")
     else:

@@ -463,6 +463,13 @@ BUILTIN = (
 )
 BY_NAME = {c.name: c for c in BUILTIN}
 NAMES = tuple(BY_NAME)
+# what a user's claim may not be named: a built-in's name or mark (the terminal shows a user's claim by its
+# name), a column of a sweep's rows or of a search's history, or a name those columns make of a claim's
+RESERVED = frozenset(NAMES) | {c.words.short for c in BUILTIN} | {
+    "run", "engine", "refused", "schema_version", "final_error", "convergence_time", "min_clearance",
+    "min_clearance_pair", "left_domain_term", "left_domain_time", "diverged", "diverged_time",
+    "outside_domain_at_start", "time_end", "claim", "value", "change", "outcome", "holds", "margin", "broke"}
+RESERVED_SUFFIXES = ("_outcome", "_margin", "_first_violation", "_violation_fraction")
 
 
 def of(scenario=None) -> tuple:
@@ -549,12 +556,18 @@ def _read_formula(c, f, along):
     value, detail = e["robustness"], f"robustness {_g(e['robustness'])}: {c.formula}"
     if e["truth"] is None:
         return _entry(None, None, f"this run has no {', '.join(e['missing'])}", None)
+    if e["truth"] > 0 and f.samples == 1 and c.along:      # one state can break it, never keep it
+        return _not_shown(value, "not judged: the run has one sample", "the run has one sample", f.time_end,
+                          value, along)
     if e["truth"] > 0:
         return _entry(True, value, detail, along, value)
     if e["truth"] < 0:
         return _entry(False, value, detail, along, value)
     cut = run_cut(f)
-    why = f"the run ended at t = {_g(cut['time'])} ({cut['why']})" if cut else "the run ended early"
+    if cut is None:                                      # (a complete run: a signal not a number decided it)
+        why = "a signal it reads is not a number where its truth hangs on it"
+        return _not_shown(value, f"not shown: {why}; {detail}", why, f.time_end, value, along)
+    why = f"the run ended at t = {_g(cut['time'])} ({cut['why']})"
     return _not_shown(value, f"not shown: the formula looks past t = {_g(f.time_end)}, where {why[4:]}; "
                              f"{detail}", why, f.time_end, value, along)
 

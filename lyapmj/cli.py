@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from . import _kernels, outdir
-from .errors import LyapmjError
+from .errors import ArgumentError, LyapmjError
 from .scenario import builtin_names, load, parse_assignment, show, variant_names
 
 
@@ -148,10 +148,18 @@ def _changes(args) -> dict:
         changes["controller.kind"] = args.controller
     if getattr(args, "claim_file", None):
         from .scenario import read_claims, read_dict
-        own = read_dict(args.scenario, args.variant).get("claim", [])
+        own = read_dict(args.scenario, args.variant).get("claim", [])      # (a string: the thesis's words)
         changes["claim"] = [*(own if isinstance(own, list) else []),
                             *(e for f in args.claim_file for e in read_claims(f))]
     return changes
+
+
+def _check_claims(s):
+    """A claim of the scenario's that names a signal its runs lack: refused
+    before anything runs or is written (one line naming the claim)."""
+    if s.claims:
+        from . import experiment, physics
+        experiment.check_claims(physics.Scene(s))
 
 
 def _claim_file_option(p):
@@ -199,7 +207,9 @@ def _falsify_parser(sub):
     f = sub.add_parser("falsify", help="the smallest change of one or several values under which a claim fails")
     _scenario_arg(f, "one of the scenario's variants (default: its own)")
     _controller_option(f)
-    f.add_argument("--claim", required=True, metavar="VERDICT", help="the verdict to break (contact_free, ...)")
+    f.add_argument("--claim", required=True, action="append", metavar="CLAIM",
+                   help="the claim to break (contact_free, ..., or one's own); several: the change that breaks any "
+                        "of them, each margin over its scale")
     f.add_argument("--vary", action="append", default=[], metavar="PATH=LO:HI",
                    help="an axis searched, from LO (where the claim holds) towards HI; several: CMA-ES")
     f.add_argument("--budget", type=_count, default=None, help="runs at most (default 12 on one axis, 40 on several)")
@@ -208,6 +218,9 @@ def _falsify_parser(sub):
     f.add_argument("--resume", action="store_true",
                    help="finish an interrupted search in the same --out: its kept runs are not run again")
     f.add_argument("--seed", type=_seed, default=0, help="several axes: the optimiser's seed (default 0)")
+    f.add_argument("--repeat", type=_count, default=1, metavar="R",
+                   help="R independent searches, seeds SEED to SEED + R - 1 (one axis: its scan drawn from the "
+                        "seed): repeats.csv and the falsification rate")
     f.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
     f.add_argument("--engine", choices=["kinematic", "physics"], default="physics")
     _claim_file_option(f)
@@ -408,6 +421,7 @@ def cmd_sweep(args) -> int:
         args.scenario = str(Path(args.scenario).resolve())
     spec = _sweep_spec(args)
     s = load(args.scenario, args.variant, changes=spec.fixed)
+    _check_claims(s)
     out = Path(args.out or Path("results") / "sweeps" / f"{s.name}-{s.variant}")
     outdir.check(out, "sweep")
     _say_if_compiling()
@@ -431,16 +445,28 @@ def cmd_falsify(args) -> int:
     from . import falsify
     if args.scenario.endswith(".toml"):
         args.scenario = str(Path(args.scenario).resolve())
-    search = falsify.Search(args.scenario, args.variant, args.claim, tuple(map(falsify.parse_axis, args.vary)),
+    claim = args.claim[0] if len(args.claim) == 1 else tuple(args.claim)
+    search = falsify.Search(args.scenario, args.variant, claim, tuple(map(falsify.parse_axis, args.vary)),
                             engine=args.engine, duration=args.duration, budget=args.budget, jobs=args.jobs,
-                            dask=args.dask, seed=args.seed, norm=args.norm, fixed=_changes(args))
+                            dask=args.dask, seed=args.seed, norm=args.norm, fixed=_changes(args),
+                            drawn=args.repeat > 1 and len(args.vary) == 1)
     search.check()
+    if args.repeat > 1 and args.resume:
+        raise ArgumentError("--resume", "not with --repeat: each repeated search starts afresh")
     s = load(args.scenario, args.variant, changes=search.fixed)
-    key = outdir.falsify_key(search)
+    _check_claims(s)
+    key = outdir.falsify_key(search) if args.repeat == 1 else \
+        json.dumps(json.loads(json.dumps({"repeat": args.repeat, **falsify.key(search)})), sort_keys=True)
     # (keyed by the search, as a run's folder by its changes: two searches of one claim never share one)
-    out = Path(args.out or Path("results") / "falsify" / f"{s.name}-{s.variant}-{args.claim}-{_digest(key)}")
+    out = Path(args.out or Path("results") / "falsify" / f"{s.name}-{s.variant}-{'+'.join(args.claim)}-{_digest(key)}")
     outdir.check(out, "falsify", key)
     _say_if_compiling()
+    if args.repeat > 1:
+        with outdir.lock(out):
+            got = falsify.repeat(search, args.repeat, out)
+        print(falsify.repeat_sentence(got))
+        print(f"wrote {out / 'repeats.csv'} and {out / 'falsify.json'}")
+        return 0
     with outdir.lock(out):
         search = falsify.start_parts(search, out, args.resume)
         try:
@@ -464,6 +490,7 @@ def cmd_certify(args) -> int:
                         seed=args.seed, engine=args.engine, duration=args.duration, fixed=_changes(args))
     plan.check()
     s = load(args.scenario, args.variant, changes=plan.fixed)
+    _check_claims(s)
     key = {"spec": plan.spec().to_json(), "claim": plan.claim}
     out = Path(args.out or Path("results") / "certify" / f"{s.name}-{s.variant}-{plan.claim}-{_digest(key)}")
     outdir.check(out, "certify")
@@ -517,8 +544,14 @@ def cmd_compare(args) -> int:
 def cmd_validate(args) -> int:
     from .scenario import builtin_names, read_claims
     claims = [e for f in args.claim_file for e in read_claims(f)]
-    if claims:                                  # (refused before anything runs: a formula, a name)
-        load((args.scenarios or builtin_names())[0], changes={"claim": claims})
+    if claims:                                  # (refused before anything runs: a formula, a name...
+        from . import physics, signals, stl
+        from .scenario import variant_names
+        names = args.scenarios or builtin_names()
+        load(names[0], changes={"claim": claims})
+        known = set().union(*(signals.names(physics.Scene(load(n, v))) for n in names for v in variant_names(n)))
+        for i, e in enumerate(claims):          # ...a signal no scenario validated has)
+            stl.check_signals(stl.compile(e["stl"]), sorted(known), f"claim {e['name']!r}")
     from . import compare, experiment, report
     out = Path(args.out or "results")
     known = builtin_names()

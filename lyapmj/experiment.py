@@ -74,7 +74,7 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
         trajs["kinematic"] = ref
     if "physics" in engines:
         trajs["physics"] = simulated if simulated is not None else \
-            physics.simulate(s, T, scene, bounded_clearance=for_verdicts_only)
+            physics.simulate(s, T, scene, bounded_clearance=for_verdicts_only and not _reads_clearance(s))
     for e, tr in trajs.items():
         # both engines judged by one geometry: MuJoCo's signed distances
         if tr.clearance is None:                 # (physics judges its pairs as it steps)
@@ -103,6 +103,21 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     for m in out.values():
         m["feasibility"] = feas
     return Result(scene, trajs, out)
+
+
+def _reads_clearance(s) -> bool:
+    """Whether a claim of the scenario's own reads a clearance signal: then
+    every pair's distance is measured at every step, never only bounded
+    (a bound keeps the least clearance exact, not a window's)."""
+    from . import stl
+    return any(n.startswith("clearance") for c in s.claims for n in stl.compile(c.formula).signals)
+
+
+def claims_applying(scene, entries) -> list:
+    """The ``[[claim]]`` tables whose formulas read only signals the scene's runs have."""
+    from . import stl
+    known = set(signals.names(scene))
+    return [e for e in entries if set(stl.compile(e["stl"]).signals) <= known]
 
 
 def check_claims(scene):
@@ -151,15 +166,15 @@ def run_many(cases, duration=None, jobs=1, progress=False, search=True, out=None
 
 
 def _run_case(case, duration, search=True, out=None, figures=True, claims=()):
-    from . import compare, stl
+    from . import compare
     name, variant, *controller = case
     other = controller and controller[0] != "lbcs"
     changes = ({"controller.kind": controller[0]} if other else {}) | ({"claim": list(claims)} if claims else {})
     s = load(name, variant, changes=changes or None)
     scene = physics.Scene(s)
     if claims:                                  # (each claim where the case's runs have what it reads)
-        known = set(signals.names(scene))
-        s.claims = tuple(c for c in s.claims if set(stl.compile(c.formula).signals) <= known)
+        names = {e["name"] for e in claims_applying(scene, claims)}
+        s.claims = tuple(c for c in s.claims if c.name in names)
     res = run(s, duration=duration, search=search, scene=scene)
     if controller:
         res.cost = compare.cost(res)
@@ -226,7 +241,7 @@ def validate(out: str | Path = "results", names=None, *, duration=None, jobs=1, 
         thesis = [r for r in results if r.scenario.controller.kind == "lbcs"]
         compare = _comparison_figures(thesis, [m for m in all_m if m["controller"]["kind"] == "lbcs"], out,
                                       figures) if figures else {}
-        rob = None if robustness is None else _robustness(thesis, out, duration, robustness)
+        rob = None if robustness is None else _robustness(thesis, out, duration, robustness, claims)
         needs = None if studies.drives is None else _drive_needs(thesis, out, duration, studies.drives)
         side = _controllers_side_by_side(results, out, figures) if controllers else None
         write_atomic(out / "report.json", json.dumps(jsonable(all_m), indent=2) + "\n")
@@ -235,7 +250,7 @@ def validate(out: str | Path = "results", names=None, *, duration=None, jobs=1, 
     return all_m
 
 
-def _robustness(results, out: Path, duration, budget: int) -> list[dict]:
+def _robustness(results, out: Path, duration, budget: int, claims=()) -> list[dict]:
     """The robustness study of the scenarios validated, in their own variant
     and their real-drives variant, from the claims that held in those
     variants' physics runs here."""
@@ -247,7 +262,7 @@ def _robustness(results, out: Path, duration, budget: int) -> list[dict]:
             if r.scenario.variant in (own[r.scenario.name], "real-drives")}
     # (its own variant, and on its real drives: a push there meets torque limits)
     return robustness.study(out / "robustness", names, budget=budget, duration=duration, held=held,
-                            variants=(None, "real-drives"))["rows"]
+                            variants=(None, "real-drives"), claims=claims)["rows"]
 
 
 def _drive_needs(results, out: Path, duration, budget: int) -> list[dict]:

@@ -70,6 +70,8 @@ class Search:
     seed: int = 0                       # the sampler's (several axes)
     norm: str = "2"                     # several axes: the norm of the scaled change
     log: bool = False                   # one axis of one sign: scanned and halved in ratios, not differences
+    drawn: bool = False                 # one axis: the scan's values drawn from ``seed``, one per stratum (--repeat)
+    scale_of: dict = field(default_factory=dict, compare=False, repr=False)    # several claims: Search.scales, once
     # the runs already made at each point, with these settings: every verdict is
     # in a run's row, so searches of several claims share them (a study)
     rows: dict = field(default_factory=dict, compare=False, repr=False)
@@ -89,10 +91,30 @@ class Search:
         """The axis of a one-axis search."""
         return self.axes[0]
 
+    @property
+    def claims(self) -> tuple:
+        """The claims searched: one (``claim`` a name), or several (a tuple:
+        the search looks for the change that breaks any of them)."""
+        return (self.claim,) if isinstance(self.claim, str) else tuple(self.claim)
+
+    @property
+    def said(self) -> str:
+        return " or ".join(self.claims)
+
+    def scales(self) -> dict:
+        """Each claim's scale (lyapmj.claims.Claim.scale): its margin over it
+        is what the search over several compares."""
+        from .scenario import load
+        s = load(self.scenario, self.variant, changes=dict(self.fixed) or None)
+        return {c.name: c.scale for c in claims.of(s) if c.name in self.claims}
+
     def check(self):
         known = self.claim_names()
-        if self.claim not in known:
-            raise ArgumentError("--claim", f"{self.claim!r} is not a claim of this scenario (one of {', '.join(known)})")
+        for c in self.claims:
+            if c not in known:
+                raise ArgumentError("--claim", f"{c!r} is not a claim of this scenario (one of {', '.join(known)})")
+        if len(set(self.claims)) < len(self.claims) or not self.claims:
+            raise ArgumentError("--claim", "give each claim once")
         if self.engine not in ("physics", "kinematic"):
             raise ArgumentError("--engine", f"one engine, 'physics' or 'kinematic', got {self.engine!r}")
         if not self.axes:
@@ -151,18 +173,20 @@ def key(search: Search) -> dict:
     """What makes two searches the same: everything a run's row and the order
     of the runs depend on, but the budget (a resumed search may be given
     more: the runs it kept stay valid) and where the runs are made."""
-    return {"scenario": search.scenario, "variant": search.variant, "claim": search.claim,
+    return {"scenario": search.scenario, "variant": search.variant,
+            "claim": search.claim if isinstance(search.claim, str) else list(search.claim),
             "axes": [[a.path, a.lo, a.hi] for a in search.axes], "engine": search.engine,
             "duration": search.duration, "fixed": dict(search.fixed),
             # (one axis: no sampler, no norm; the same search whatever they are given)
             "seed": search.seed if len(search.axes) > 1 else None, "norm": search.norm if len(search.axes) > 1 else None,
-            **({"log": True} if search.log else {})}
+            **({"log": True} if search.log else {}), **({"drawn": search.seed} if search.drawn else {})}
 
 
 def described(k: dict) -> str:
     """A search's key in words (an output folder's refusal names it)."""
     axes = ", ".join(f"{p} {lo:g} to {hi:g}" for p, lo, hi in k["axes"])
-    return f"a falsification of {k['claim']} on {k['scenario']} ({axes})"
+    said = k["claim"] if isinstance(k["claim"], str) else " or ".join(k["claim"])
+    return f"a falsification of {said} on {k['scenario']} ({axes})"
 
 
 PARTS = "parts"              # the folder, in a search's output, of the runs kept as they finish
@@ -248,9 +272,30 @@ def _entry(search: Search, spec, history, x) -> dict:
         _made(search, p, _row(search, spec, p))
     row = search.rows[p]
     values = {"value": p[0]} if len(p) == 1 else dict(zip((a.path for a in search.axes), p))
-    outcome = "refused" if row.get("refused") else row.get(f"{search.claim}_outcome")
-    return row | {"run": len(history), **values, "change": change(search, p), "holds": row.get(search.claim),
-                  "outcome": outcome, "margin": row.get(f"{search.claim}_margin")}
+    if len(search.claims) == 1:
+        outcome = "refused" if row.get("refused") else row.get(f"{search.claim}_outcome")
+        return row | {"run": len(history), **values, "change": change(search, p), "holds": row.get(search.claim),
+                      "outcome": outcome, "margin": row.get(f"{search.claim}_margin")}
+    outcome, margin, broke = _any_of(search, row)
+    return row | {"run": len(history), **values, "change": change(search, p), "holds": {"holds": True,
+                  "fails": False}.get(outcome), "outcome": outcome, "margin": margin, "broke": broke}
+
+
+def _any_of(search: Search, row) -> tuple:
+    """(outcome, margin, the claims broken) of several claims at one run, as
+    one claim, "some of them fails": it fails where any fails; it is not
+    shown where none fails and some is not shown; it holds where every one
+    that applies holds. Its margin is the least of theirs, each over its
+    scale (``Search.scales``)."""
+    if row.get("refused"):
+        return "refused", None, []
+    scales = search.scale_of or search.scales()
+    got = {c: row.get(f"{c}_outcome") for c in search.claims}
+    broke = [c for c, o in got.items() if o == "fails"]
+    outcome = ("fails" if broke else "not shown" if "not shown" in got.values()
+               else "holds" if "holds" in got.values() else "does not apply")
+    margins = [row[f"{c}_margin"] / scales.get(c, 1.0) for c in search.claims if row.get(f"{c}_margin") is not None]
+    return outcome, (min(margins) if margins else None), broke
 
 
 def _judge(search: Search, spec, x, history) -> str:
@@ -281,10 +326,10 @@ def _starts(search: Search, e):
     if o == "refused":
         raise ArgumentError("--vary", f"at LO ({at}) no run can be built: {e['refused']}")
     if o == "does not apply":
-        raise ArgumentError("--claim", f"{search.claim} does not apply to {search.scenario} at LO ({at}): "
+        raise ArgumentError("--claim", f"{search.said} does not apply to {search.scenario} at LO ({at}): "
                                        "nothing to falsify")
     if o == "not shown":
-        raise NotShownAtStart("--vary", f"at LO ({at}) {ended(e)}, before {search.claim} can be judged: "
+        raise NotShownAtStart("--vary", f"at LO ({at}) {ended(e)}, before {search.said} can be judged: "
                                         "start from a LO where it is shown")
 
 
@@ -370,7 +415,13 @@ def _bisected(search: Search, spec, history) -> dict:
         return _result(search, history, None, (lo,))
     _starts(search, history[-1])
     spaced = np.geomspace if search.log else np.linspace
-    xs = [float(round(x)) if whole else float(x) for x in spaced(lo, hi, max(1, (search.budget - 2) // 3) + 2)]
+    xs = spaced(lo, hi, max(1, (search.budget - 2) // 3) + 2)
+    if search.drawn:                     # one value drawn from the seed in each of n strata of (LO, HI)
+        n = len(xs) - 2
+        k = (np.arange(n) + np.random.default_rng(search.seed).random(n)) / n
+        inner = lo * (hi / lo) ** k if search.log else lo + k * (hi - lo)
+        xs = np.r_[lo, inner, hi]
+    xs = [float(round(x)) if whole else float(x) for x in xs]
     xs = [x for x in dict.fromkeys(xs[1:-1]) if x not in (lo, hi)]
     _scan(search, spec, [hi] + xs, history)
     while len(history) < search.budget:
@@ -479,6 +530,8 @@ def run(search: Search, optimiser=None) -> dict:
     points ({path: value}); ``optimiser``: another with Tpe's ask and tell
     (a comparison's)."""
     search.check()
+    if len(search.claims) > 1 and not search.scale_of:
+        search.scale_of.update(search.scales())
     spec = search.spec()
     history = []
     return _bisected(search, spec, history) if len(search.axes) == 1 else \
@@ -492,7 +545,8 @@ def _result(search, history, good, bad) -> dict:
         return None if p is None else p[0] if len(p) == 1 else dict(zip(paths, p))
     norm = (f"|x - {search.axis.lo:g}| along {search.axis.path}" if len(paths) == 1 else
             f"the {search.norm}-norm of (x - LO) / (HI - LO) over " + ", ".join(paths))
-    return {"claim": search.claim, "path": ", ".join(paths), "axes": [[a.path, a.lo, a.hi] for a in search.axes],
+    return {"claim": search.said, "claims": list(search.claims), **_which_broke(search, history),
+            "path": ", ".join(paths), "axes": [[a.path, a.lo, a.hi] for a in search.axes],
             "lo": shown([a.lo for a in search.axes]), "hi": shown([a.hi for a in search.axes]),
             "found": bad is not None, "holds_up_to": shown(good), "fails_at": shown(bad),
             "change_holds": None if good is None or good[0] is None else change(search, good),
@@ -503,6 +557,21 @@ def _result(search, history, good, bad) -> dict:
 
 
 OUTCOMES = ("holds", "fails", "not shown", "does not apply", "refused")
+
+
+def _which_broke(search, history) -> dict:
+    """Several claims: for each, the least change tried at which it failed
+    (and where), and the claim that broke at the least change; {} for one."""
+    if len(search.claims) == 1:
+        return {}
+    least = {}
+    for e in history:
+        for c in e.get("broke") or ():
+            if c not in least or e["change"] < least[c]["change"]:
+                at = e["value"] if len(search.axes) == 1 else {a.path: e[a.path] for a in search.axes}
+                least[c] = {"change": e["change"], "at": at}
+    first = min(least, key=lambda c: (least[c]["change"], search.claims.index(c))) if least else None
+    return {"broken": {c: least.get(c) for c in search.claims}, "broke_first": first}
 
 
 def _not_shown_from(search, history) -> dict | None:
@@ -524,7 +593,16 @@ def _shown(x) -> str:
 
 def sentence(res: dict) -> str:
     """The margin found, in one line; and where runs ended before the claim
-    could be judged, from which change on."""
+    could be judged, from which change on; of several claims, the one that
+    broke at the least change, and where."""
+    first = res.get("broke_first")
+    if not first:
+        return _sentence(res)
+    b = res["broken"][first]
+    return _sentence(res) + f"; {first} breaks at the least change ({b['change']:.3g}, at {_shown(b['at'])})"
+
+
+def _sentence(res: dict) -> str:
     c, p = res["claim"], res["path"]
     one = not isinstance(res["hi"], dict)
     at = (lambda x: f"{p} = {x:g}") if one else _shown
@@ -564,7 +642,7 @@ def counterexample(search: Search, res: dict) -> str:
     spec = search.spec()
     failing = {a.path: a.value(v) for a, v in zip(spec.vary, _values(search, res).values())}
     note = ("A counterexample found by lyapmj falsify: " + ", ".join(f"{p} = {v:g}" for p, v in failing.items())
-            + f" breaks {search.claim} ({search.engine}).")
+            + f" breaks {res.get('broke_first') or search.said} ({search.engine}).")
     return replayable(search.scenario, search.variant, dict(search.fixed) | failing, search.duration, note)
 
 
@@ -589,6 +667,64 @@ def write(search: Search, res: dict, out: Path) -> list[Path]:
     return files + [out / "falsify.json", out / "report.md"]
 
 
+# ---------------------------------------------------------- repeated ----
+def simulations_to_falsify(res) -> int | None:
+    """The runs a search made up to and with its first failing one (None where none failed)."""
+    return next((e["run"] + 1 for e in res["history"] if e["outcome"] == "fails"), None)
+
+
+REPEAT_COLUMNS = ["scenario", "claim", "axes", "seed", "simulations", "robustness", "falsified", "falsified_at",
+                  "broke_first"]
+
+
+def repeat(search: Search, times: int, out: Path) -> dict:
+    """``times`` independent searches, seeds ``search.seed`` on (one axis: its
+    scan drawn from the seed, ``Search.drawn``), each written into
+    ``out/repeats/seed-S``; then ``out/repeats.csv`` (a row per search:
+    scenario, claim, axes, seed, the simulations to the first failure or all
+    it made, the least robustness met, whether it falsified, the input that
+    broke it) and ``out/falsify.json``: the falsification rate over the
+    searches and the mean, median, min and max of simulations to falsify,
+    as the falsification competitions report them."""
+    import csv
+    import io
+    rows, results = [], []
+    for k in range(times):
+        one = replace(search, seed=search.seed + k, rows={}, parts=None, scale_of=dict(search.scale_of))
+        res = run(one)
+        write(one, res, out / "repeats" / f"seed-{one.seed}")
+        results.append(res)
+        margins = [e["margin"] for e in res["history"] if e.get("margin") is not None]
+        rows.append({"scenario": search.scenario, "claim": search.said,
+                     "axes": "; ".join(f"{a.path}={a.lo:g}:{a.hi:g}" for a in search.axes), "seed": one.seed,
+                     "simulations": simulations_to_falsify(res) or res["runs"],
+                     "robustness": min(margins) if margins else None, "falsified": res["found"],
+                     "falsified_at": json.dumps(res["fails_at"]) if res["found"] else "",
+                     "broke_first": res.get("broke_first") or (search.said if res["found"] else "")})
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, REPEAT_COLUMNS, lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    write_atomic(out / "repeats.csv", buf.getvalue())
+    sims = [r["simulations"] for r in rows if r["falsified"]]
+    summary = {"search": {"repeat": times, **key(search)}, "repeats": times, "seeds": [r["seed"] for r in rows],
+               "falsified": len(sims), "falsification_rate": len(sims) / times,
+               "simulations_to_falsify": None if not sims else {
+                   "mean": float(np.mean(sims)), "median": float(np.median(sims)),
+                   "min": int(min(sims)), "max": int(max(sims))},
+               "budget": search.budget, "rows": rows}
+    write_atomic(out / "falsify.json", json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def repeat_sentence(got: dict) -> str:
+    s = got["simulations_to_falsify"]
+    said = got["search"]["claim"] if isinstance(got["search"]["claim"], str) else " or ".join(got["search"]["claim"])
+    head = f"{said} falsified in {got['falsified']} of {got['repeats']} searches (rate {got['falsification_rate']:.3g})"
+    return head + ("" if s is None else f"; simulations to falsify: mean {s['mean']:.3g}, median {s['median']:.3g}, "
+                                        f"min {s['min']}, max {s['max']}")
+
+
 def _columns(search: Search) -> list[str]:
     values = ["value"] if len(search.axes) == 1 else [a.path for a in search.axes]
     return ["run", *values, "change", "outcome", "holds", "margin"]
@@ -597,7 +733,7 @@ def _columns(search: Search) -> list[str]:
 def _history_bytes(search: Search, hist) -> bytes:
     import pyarrow as pa
     import pyarrow.parquet as pq
-    cols = _columns(search) + ["engine", "final_error", "min_clearance", "time_end", search.claim]
+    cols = _columns(search) + ["engine", "final_error", "min_clearance", "time_end", *search.claims]
     table = pa.table({c: [r.get(c) for r in hist] for c in dict.fromkeys(cols)})
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
@@ -609,7 +745,7 @@ def _report(search: Search, res: dict) -> str:
     how = ("" if len(search.axes) == 1 else
            f"The optimiser is Optuna's TPE (seed {search.seed}), then bisection along the ray from LO to the failing "
            "point of least change: the bracket holds on that ray. ")
-    lines = [f"# Falsifying {search.claim} on {search.scenario}", "", sentence(res) + ".", "",
+    lines = [f"# Falsifying {search.said} on {search.scenario}", "", sentence(res) + ".", "",
              f"The change is {res['norm']}. {how}" + ("Replay the failure: `lyapmj run counterexample.toml "
                                                       f"--engine {search.engine}`." if res["found"] else ""), "",
              "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]

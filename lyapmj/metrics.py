@@ -115,21 +115,21 @@ def evaluate(scene, traj, reference=None, duration=None, for_verdicts_only=False
     if traj.physics is not None:                # (every physics result names its drive: a sweep's too)
         m["drive"] = drive_metrics(scene, traj, masks)
     if s.claims:
-        m["formulas"] = formula_metrics(scene, traj, masks, run_cut(m) is not None)
+        m["formulas"] = formula_metrics(scene, traj, masks, m["duration"] if run_cut(m) is not None else None)
     traj.violations = masks
     m["violations"] = violation_summary(traj.t, masks)
     m["verdicts"] = verdicts(m)
     return m
 
 
-def formula_metrics(scene, traj, masks, cut: bool) -> dict:
+def formula_metrics(scene, traj, masks, cut: float | None) -> dict:
     """Each of the scenario's own claims in temporal logic over the run's
     signals (lyapmj.stl): its formula, words and scale, whether it is judged
     along the run, and its truth (1, -1, 0: not shown; None where the run
     has not every signal it reads: a drive's torque in the kinematic
     reference) and robustness at the first sample. ``masks`` gets the
-    samples where an ``always`` claim's body fails; ``cut``: the run ended
-    before its duration."""
+    samples where an ``always`` claim's body fails; ``cut``: where the run
+    ended before its duration, that duration."""
     from . import signals, stl
     sig = signals.of_run(scene, traj)
     out = {}
@@ -141,7 +141,7 @@ def formula_metrics(scene, traj, masks, cut: bool) -> dict:
         if missing:
             out[c.name] = rec | {"truth": None, "robustness": None, "missing": missing}
             continue
-        e = stl.evaluate(f, sig, cut=cut)
+        e = stl.evaluate(f, sig, until=None if cut is None else float(traj.t[0]) + cut)
         if e.mask is not None:
             masks[c.name] = e.mask
         out[c.name] = rec | e.record()

@@ -23,7 +23,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from . import claims, falsify, physics
+from . import claims as registry
+from . import falsify, physics
+from . import experiment
 from .experiment import write_atomic
 from .scenario import builtin_names, load, variant_names
 
@@ -32,7 +34,7 @@ DELAY_MAX = 200        # physics steps
 NOISE_MAX = 0.1        # per step, in the coordinates' own units
 AXES = ("push", "obs_delay", "obs_noise")
 # the claims a falsification may break: those judged of a physics run as a whole (Claim.searched)
-CLAIMS = tuple(c.name for c in claims.BUILTIN if c.searched)
+CLAIMS = tuple(c.name for c in registry.BUILTIN if c.searched)
 
 
 def _end_effector_body(scene) -> str:
@@ -55,24 +57,27 @@ def axis(name: str, scene, duration: float):
     raise ValueError(f"no robustness axis {name!r}")
 
 
-def claims_that_hold(name: str, variant: str | None, duration: float) -> list[str]:
-    """The claims that hold of the scenario's undisturbed physics run."""
-    from . import experiment
-    m = experiment.run(load(name, variant), ("physics",), duration, search=False, drift=False).metrics["physics"]
+def claims_that_hold(name, variant: str | None, duration: float) -> list[str]:
+    """The claims that hold of the scenario's undisturbed physics run
+    (``name``: a built-in's, or the Scenario itself)."""
+    s = name if not isinstance(name, str) else load(name, variant)
+    m = experiment.run(s, ("physics",), duration, search=False, drift=False).metrics["physics"]
     return holding(m)
 
 
 def holding(m: dict) -> list[str]:
     """The claims that hold of a physics run's metrics."""
-    return [c.name for c in claims.of_metrics(m) if c.searched and m["verdicts"][c.name]["ok"] is True]
+    return [c.name for c in registry.of_metrics(m) if c.searched and m["verdicts"][c.name]["ok"] is True]
 
 
 def study(out: Path, names=None, axes=AXES, budget: int = 8, duration: float | None = None, held=None,
-          variants=(None,)) -> dict:
+          variants=(None,), claims=()) -> dict:
     """Every thesis scenario (``names``: some), every claim that holds, every
     axis, in each of ``variants`` a scenario has (None: its own; "real-drives":
     a push on its real drives); ``held``: (name, variant) -> the claims that
-    hold, where already judged (a validation's physics runs)."""
+    hold, where already judged (a validation's physics runs); ``claims``: a
+    user's ``[[claim]]`` tables, judged and searched where a scenario's runs
+    have the signals they read."""
     out = Path(out)
     rows = []
     for name in names or builtin_names():
@@ -80,15 +85,19 @@ def study(out: Path, names=None, axes=AXES, budget: int = 8, duration: float | N
             if variant is not None and variant not in variant_names(name):
                 continue
             s = load(name, variant)
-            T = s.duration if duration is None else duration
             scene = physics.Scene(s)
-            own = [c.name for c in claims.of(s) if c.searched]
+            given = experiment.claims_applying(scene, claims) if claims else []
+            if given:
+                s = load(name, variant, changes={"claim": given})
+                scene = physics.Scene(s)
+            T = s.duration if duration is None else duration
+            own = [c.name for c in registry.of(s) if c.searched]
             names_held = (held or {}).get((name, s.variant))
-            names_held = claims_that_hold(name, variant, T) if names_held is None else \
+            names_held = claims_that_hold(s, variant, T) if names_held is None else \
                 [c for c in own if c in names_held]
             for ax in axes:
                 runs = {}                           # one axis's runs serve every claim's search
-                rows += [_one(out, s, scene, claim, ax, budget, T, runs, variant) for claim in names_held]
+                rows += [_one(out, s, scene, claim, ax, budget, T, runs, variant, given) for claim in names_held]
     order = [None, *[v for v in variants if v is not None]]
     rank = {}                                       # the registry's order, a scenario's own claims after
     for r in rows:
@@ -101,8 +110,10 @@ def study(out: Path, names=None, axes=AXES, budget: int = 8, duration: float | N
     return {"rows": rows}
 
 
-def _one(out, s, scene, claim, ax, budget, T, runs, variant=None) -> dict:
+def _one(out, s, scene, claim, ax, budget, T, runs, variant=None, given=()) -> dict:
     fixed, text = axis(ax, scene, T)
+    if given:
+        fixed = fixed | {"claim": list(given)}
     search = falsify.Search(s.name, variant, claim, falsify.parse_axis(text), duration=T, fixed=fixed, budget=budget,
                             rows=runs)
     res = falsify.run(search)

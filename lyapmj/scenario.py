@@ -552,11 +552,12 @@ def _read_claims(t: Section):
         where = f"claim[{i}]"
         if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
             raise ScenarioError(f"{where}.name", f"must be an identifier (letters, digits, _), got {name!r}")
-        marks = {c.words.short for c in claims.BUILTIN}     # (the terminal shows a user's claim by its name)
-        if name in claims.BY_NAME or name in marks or name in (c.name for c in out):
+        marks = {c.words.short for c in claims.BUILTIN}
+        if name in claims.RESERVED or name.endswith(claims.RESERVED_SUFFIXES) or name in (c.name for c in out):
             why = ("a built-in claim" if name in claims.BY_NAME else "a built-in claim's mark" if name in marks
-                   else "a claim twice")
-            raise ScenarioError(f"{where}.name", f"{name!r} is {why}")
+                   else "a claim twice" if name in (c.name for c in out)
+                   else "a column of a sweep's table or a search's history, or names one")
+            raise ScenarioError(f"{where}.name", f"{name!r} is {why}: choose another")
         out.append(stl.user_claim(name, ct.read("stl"), ct.read("words"), ct.read("scale"), where=where))
         ct.done()
     return tuple(out)
@@ -944,6 +945,8 @@ def set_path(data: dict, path: str, value) -> dict:
         tab[keys[-1]] = value
         return out
     if keys in (["disturbance"], ["claim"], ["controller"]):   # the file may have none: --set gives it whole
+        if keys == ["claim"] and isinstance(out.get("claim"), str):     # (the thesis's words, as files gave
+            out["quote"] = out.pop("claim")                              # them before [[claim]]: kept)
         out[keys[0]] = value
         return out
     node = out

@@ -11,9 +11,11 @@ benchmarks/bench.py --claims); the tests hold ours to rtamt's numbers on
 random signals and formulas.
 
 The semantics are rtamt's discrete-time ones, at the run's samples (times
-need not be uniform: a window ``[a:b]`` at sample i takes every sample
-whose time lies in t_i + [a, b]):
+need not be uniform):
 
+* windows: a window at sample i takes the samples whose times lie in
+  t_i + [a, b], and the last one at or before t_i + a, whose value holds there
+  (at even samples and bounds in whole steps: rtamt's window);
 * robustness: ``x > c`` is x - c, ``x < c`` is c - x, ``not`` its
   negative, ``and`` the min, ``or`` the max, ``always`` the min over its
   window, ``eventually`` the max, ``phi until[a:b] psi`` the max over j in
@@ -23,11 +25,12 @@ whose time lies in t_i + [a, b]):
 * truth, in three values (holds 1, fails -1, not shown 0): the
   comparisons as written (``>=`` holds at equality, ``>`` does not), the
   operators as Kleene's logic. A run that ended before its duration leaves
-  every window that reaches past its last sample unknown beyond it, so a
-  formula whose truth hangs on what came after is not shown; one decided
-  by the span covered (an ``always`` already broken, an ``eventually``
-  already met) is decided. A sample where a signal is not a number breaks
-  every comparison on it.
+  every window that reaches past its last sample unknown from there to
+  the duration's end, so a formula whose truth hangs on what came after is
+  not shown; one decided by the span covered (an ``always`` already
+  broken, an ``eventually`` already met) is decided. A sample where a
+  signal is not a number is unknown too: a comparison there neither holds
+  nor fails, and the robustness is that of the samples known.
 
 The claim's outcome is its truth at the first sample, its margin the
 robustness there. A formula ``always ...`` is judged along the run: its
@@ -38,6 +41,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import math
 import re
 from dataclasses import dataclass
 
@@ -216,28 +220,42 @@ class Evaluation:
     mask: np.ndarray | None      # (N,) bool: the samples where an ``always``'s body fails, within its window
 
     def record(self) -> dict:
-        """What metrics.json keeps of it: the truth and robustness at the first sample."""
-        return {"truth": int(self.truth[0]), "robustness": float(self.rho[0])}
+        """What metrics.json keeps of it: the truth and robustness at the
+        first sample (None where nothing known decides a number)."""
+        r = float(self.rho[0])
+        return {"truth": int(self.truth[0]), "robustness": None if math.isnan(r) else r}
 
 
 class _Run:
-    """The samples a formula is evaluated at: their times and whether the run
-    was cut short (its windows past the last sample unknown, not empty)."""
+    """The samples a formula is evaluated at: their times, and where a run
+    cut short would have gone on (``until``: the time its duration ends;
+    None where it was not cut): its windows past the last sample and before
+    that time are unknown, not empty."""
 
-    def __init__(self, t, cut: bool):
+    def __init__(self, t, until: float | None):
         self.t = np.asarray(t, float)
         self.n = len(self.t)
-        self.cut = cut
         self.eps = 1e-9 * max(1.0, float(np.max(np.abs(self.t)))) if self.n else 0.0
+        self.cut = until is not None and self.n and until > self.t[-1] + self.eps
+        self.until = until
         self.idx = np.arange(self.n)
 
     def window(self, lo, hi):
-        """([start, stop) sample indices of each sample's window, whether it reaches past the last sample)."""
+        """([start, stop) sample indices of each sample's window, and whether
+        it reaches into the unknown span of a cut run). A window's first
+        sample is the last one at or before t_i + lo, whose value holds
+        there: at uneven times no window that starts within the run is
+        empty, and at even ones whose bounds are whole steps this is the
+        sample at t_i + lo itself."""
         if lo is None:
-            return self.idx, np.full(self.n, self.n), np.full(self.n, self.cut)
-        start = np.searchsorted(self.t, self.t + lo - self.eps, side="left")
-        stop = np.searchsorted(self.t, self.t + hi + self.eps, side="right")
-        return start, stop, (self.t + hi > self.t[-1] + self.eps) & self.cut
+            return self.idx, np.full(self.n, self.n), np.full(self.n, bool(self.cut))
+        a, b = self.t + lo, self.t + hi
+        start = np.maximum(np.searchsorted(self.t, a + self.eps, side="right") - 1, self.idx)
+        stop = np.searchsorted(self.t, b + self.eps, side="right")
+        after = a > self.t[-1] + self.eps                 # it starts after the last sample: nothing in it
+        start, stop = np.where(after, self.n, start), np.where(after, self.n, stop)
+        past = (b > self.t[-1] + self.eps) & (a <= self.until + self.eps) if self.cut else np.zeros(self.n, bool)
+        return start, stop, past
 
 
 def _sparse(x, fn):
@@ -287,9 +305,8 @@ def _compare(node: Node, sig, run):
     with np.errstate(invalid="ignore"):
         rho = {"<": y - x, "<=": y - x, ">": x - y, ">=": x - y, "==": -np.abs(x - y), "!=": np.abs(x - y)}[node.op]
         holds = {"<": x < y, "<=": x <= y, ">": x > y, ">=": x >= y, "==": x == y, "!=": x != y}[node.op]
-    bad = np.isnan(rho)                             # (not a number: it breaks the comparison)
-    rho = np.where(bad, -np.inf, rho)
-    truth = np.where(holds & ~bad, 1, -1).astype(np.int8)
+    unknown = np.isnan(rho)                         # (not a number: neither holds nor fails there)
+    truth = np.where(unknown, 0, np.where(holds, 1, -1)).astype(np.int8)
     return rho, truth
 
 
@@ -298,9 +315,9 @@ def _until(a, b, run, lo, hi):
     (rp, tp), (rq, tq) = a, b
     if lo is None:                                  # unbounded: U(i) = max(psi(i), min(phi(i), U(i+1)))
         rho, truth = np.empty(run.n), np.empty(run.n, np.int8)
-        r, t = -np.inf, (0 if run.cut else -1)
+        r, t = -np.inf, (0 if run.cut else -1)           # (past the last sample: unknown, or nothing)
         for i in range(run.n - 1, -1, -1):
-            r = max(rq[i], min(rp[i], r))
+            r = np.fmax(rq[i], np.fmin(rp[i], r))
             t = max(tq[i], min(tp[i], t))
             rho[i], truth[i] = r, t
         return rho, truth
@@ -312,10 +329,10 @@ def _until(a, b, run, lo, hi):
         j = run.idx + d
         inside = (j >= start) & (j < stop)
         jj = np.minimum(j, run.n - 1)
-        rho = np.where(inside, np.maximum(rho, np.minimum(rq[jj], run_r)), rho)
+        rho = np.where(inside, np.fmax(rho, np.fmin(rq[jj], run_r)), rho)
         truth = np.where(inside, np.maximum(truth, np.minimum(tq[jj], run_t)), truth)
         live = j < run.n
-        run_r = np.where(live, np.minimum(run_r, rp[jj]), run_r)
+        run_r = np.where(live, np.fmin(run_r, rp[jj]), run_r)
         run_t = np.where(live, np.minimum(run_t, tp[jj]), run_t)
     # past the last sample of a cut run: psi unknown there, phi known up to the end
     truth = np.where(past, np.maximum(truth, np.minimum(0, run_t)), truth).astype(np.int8)
@@ -333,8 +350,8 @@ def _eval(node: Node, sig, run):
         (ra, ta), (rb, tb) = parts
         if op == "implies":
             ra, ta = -ra, -ta
-        fn = np.minimum if op == "and" else np.maximum
-        return fn(ra, rb), fn(ta, tb).astype(np.int8)
+        rfn, tfn = (np.fmin, np.minimum) if op == "and" else (np.fmax, np.maximum)
+        return rfn(ra, rb), tfn(ta, tb).astype(np.int8)
     if op == "until":
         return _until(parts[0], parts[1], run, node.lo, node.hi)
     return _over_window(op, parts[0], run, node.lo, node.hi)
@@ -345,19 +362,21 @@ def _over_window(op, part, run, lo, hi):
     r, t = part
     start, stop, past = run.window(lo, hi)
     if op == "always":
-        rho = _range(r, start, stop, np.minimum, np.inf)
+        rho = _range(r, start, stop, np.fmin, np.inf)
         truth = _range(t, start, stop, np.minimum, np.int8(1))
         return rho, np.where(past, np.minimum(truth, 0), truth).astype(np.int8)
-    rho = _range(r, start, stop, np.maximum, -np.inf)
+    rho = _range(r, start, stop, np.fmax, -np.inf)
     truth = _range(t, start, stop, np.maximum, np.int8(-1))
     return rho, np.where(past, np.maximum(truth, 0), truth).astype(np.int8)
 
 
-def evaluate(formula: Formula, signals, t=None, cut: bool = False) -> Evaluation:
+def evaluate(formula: Formula, signals, t=None, until: float | None = None) -> Evaluation:
     """The formula over a run's ``signals`` (name -> (N,), lyapmj.signals),
-    at the times ``t`` (default: ``signals["t"]``); ``cut``: the run ended
-    before its duration (windows past its last sample are unknown)."""
-    run, root = _Run(signals["t"] if t is None else t, cut), formula.root
+    at the times ``t`` (default: ``signals["t"]``); ``until``: where the run
+    ended before its duration, the time the duration ends (windows past the
+    last sample and before it are unknown; None: the run covered its
+    duration)."""
+    run, root = _Run(signals["t"] if t is None else t, until), formula.root
     if not formula.along:
         rho, truth = _eval(root, signals, run)
         return Evaluation(np.asarray(rho, float), truth, None)

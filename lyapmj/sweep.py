@@ -236,6 +236,16 @@ def claim_columns(claims) -> tuple:
 VERDICT_COLUMNS, OUTCOME_COLUMNS, MARGIN_COLUMNS, VIOLATION_COLUMNS = claim_columns(BUILTIN)
 
 
+def _judged(spec) -> tuple:
+    """The claims of the sweep's scenario, its own read from its file and
+    ``--set``/``--claim-file`` (whatever the axes make of the rest)."""
+    from .stl import user_claim
+    listed = spec.fixed.get("claim", read_dict(spec.scenario, spec.variant).get("claim", []))
+    own = listed if isinstance(listed, list) else []
+    return claims.BUILTIN + tuple(user_claim(e["name"], e["stl"], e.get("words"), e.get("scale"), where=f"claim[{i}]")
+                                  for i, e in enumerate(own))
+
+
 def rows_of(run: int, changes: dict, metrics: dict, outside: bool) -> list[dict]:
     """One row per engine: the run, its changed values, every verdict as its
     own column (true, false or null), and the numbers behind them."""
@@ -432,8 +442,7 @@ def run(spec: Spec, out: Path, *, jobs: int = 1, chunk_size: int = CHUNK_SIZE, r
                    desc="runs", unit="run")
 
     text = {p for p, v in spec.fixed.items() if isinstance(v, (list, dict))}
-    first = _built(spec, dict(spec.fixed))
-    judged = claims.of(None if isinstance(first, str) else first)
+    judged = _judged(spec)
 
     def done(k, rows):
         write_atomic(_chunk_path(out, k), _parquet_bytes(_table(rows, paths, whole, text, judged)))

@@ -88,7 +88,8 @@ T10 = np.arange(10.0)
 
 
 def _ev(text, cut=False, t=T10, **sig):
-    return stl.evaluate(stl.compile(text), {"t": t, **sig}, cut=cut)
+    """``cut``: the run stopped at its last sample, its duration going on to t = 100."""
+    return stl.evaluate(stl.compile(text), {"t": t, **sig}, until=100.0 if cut else None)
 
 
 def test_always_and_eventually_over_bounded_windows_by_hand():
@@ -119,6 +120,10 @@ def test_the_end_of_a_complete_run_cuts_windows_and_a_cut_run_leaves_them_unknow
     assert _ev("always[12:15] (x > 0)", x=x).rho[0] == math.inf            # nothing left: vacuous
     assert _ev("eventually[12:15] (x > 0)", x=x).rho[0] == -math.inf
     assert _ev("always[0:5] (x > 0)", x=x, cut=True).truth[0] == 1         # within the span: decided
+    # the unknown span ends with the duration: a window after it is empty, cut short or not
+    e = stl.evaluate(stl.compile("always[12:15] (x > 0)"), {"t": T10, "x": x}, until=10.5)
+    assert e.truth[0] == 1 and e.truth[0] == _ev("always[12:15] (x > 0)", x=x).truth[0]
+    assert stl.evaluate(stl.compile("always[10:15] (x > 0)"), {"t": T10, "x": x}, until=10.5).truth[0] == 0
 
 
 def test_until_by_hand():
@@ -136,23 +141,39 @@ def test_until_by_hand():
     e = _ev("(a > 0) until (b > 0)", a=phi, b=psi)
     assert e.truth[0] == 1 and e.truth[3] == -1 and e.truth[4] == 1 and e.truth[7] == -1
     assert _ev("(a > 0) until (b > 0)", a=np.ones(10), b=-np.ones(10), cut=True).truth[0] == 0
+    # a cut run: psi not met yet and phi unbroken is unknown; phi broken before any psi fails
+    e = _ev("(a > 0) until[5:12] (b > 0)", a=np.ones(10), b=-np.ones(10), cut=True)
+    assert e.truth[0] == 0 and e.rho[0] == -1.0
+    e = _ev("(a > 0) until[5:12] (b > 0)", a=np.r_[np.ones(3), -np.ones(7)], b=-np.ones(10), cut=True)
+    assert e.truth[0] == -1
 
 
-def test_a_comparison_holds_as_written_at_equality_and_a_nan_breaks_it():
+def test_a_comparison_holds_as_written_at_equality_and_a_nan_is_unknown():
     x = np.zeros(10)
     ge, gt = _ev("always (x >= 0)", x=x), _ev("always (x > 0)", x=x)
     assert ge.truth[0] == 1 and gt.truth[0] == -1 and ge.rho[0] == gt.rho[0] == 0.0
-    e = _ev("always (x >= 0)", x=np.r_[np.zeros(5), np.nan, np.zeros(4)])
-    assert e.truth[0] == -1 and e.rho[0] == -math.inf and e.mask.tolist() == [False] * 5 + [True] + [False] * 4
+    x = np.r_[np.ones(5), np.nan, np.ones(4)]
+    for text in ("always (x >= 0)", "not (x < 0)", "always ((x > 0) or (x < -5))"):
+        e = _ev(text, x=x)                        # neither holds nor fails at the NaN, negated or not
+        assert e.truth.tolist()[:6] == ([0] * 6 if text.startswith("always") else [1] * 5 + [0]), text
+    assert _ev("always (x >= 0)", x=x).rho[0] == 1.0          # the robustness of the samples known
+    assert _ev("always (x >= 2)", x=x).truth[0] == -1         # broken elsewhere: fails all the same
 
 
 def test_windows_take_times_not_sample_counts():
-    """At uneven times a window is the samples whose times lie in it."""
+    """At uneven times a window is the samples whose times lie in it, and
+    the one before it, whose value holds at its start."""
     t = np.array([0.0, 0.1, 0.15, 2.0, 2.05, 5.0])
     x = np.array([1.0, 1, 1, -1, 1, 1])
     assert _ev("always[0:1] (x > 0)", t=t, x=x).truth[0] == 1
     assert _ev("always[0:2] (x > 0)", t=t, x=x).truth[0] == -1      # t = 2.0 is on the edge: inside
     assert _ev("always[0:1.99] (x > 0)", t=t, x=x).truth[0] == 1
+    # [1:1.5] holds no sample: the value at 0.15 holds there (not an empty, vacuous window)
+    e = _ev("eventually[1:1.5] (x > 0.5)", t=t, x=x)
+    assert e.truth[0] == 1 and e.rho[0] == 0.5
+    assert _ev("always[2.01:2.02] (x > 0)", t=t, x=x).truth[0] == -1   # x(2.0) = -1 holds until 2.05
+    assert _ev("always[2.01:2.06] (x > 0)", t=t, x=x).truth[1] == 1    # from 0.1, [2.11, 2.16]: x(2.05) = 1 holds
+    assert _ev("always[1.91:1.96] (x > 0)", t=t, x=x).truth[1] == -1   # from 0.1, [2.01, 2.06]: x(2.0) = -1 at its start
 
 
 # ---------------------------------------------------- STL against rtamt itself ----
@@ -185,6 +206,94 @@ def _rtamt(text, x, y):
     spec.spec = text
     spec.parse()
     return np.array([r for _, r in spec.evaluate({"time": list(range(len(x))), "x": list(x), "y": list(y)})])
+
+
+def _brute(node, sig, t, until):
+    """The semantics of lyapmj.stl's docstring, sample by sample in plain
+    Python: (robustness, truth) lists, for the random tests below."""
+    n, eps = len(t), 1e-9 * max(1.0, max(abs(x) for x in t))
+    cut = until is not None and until > t[-1] + eps
+
+    def window(i, lo, hi):
+        if lo is None:
+            return list(range(i, n)), cut
+        a, b = t[i] + lo, t[i] + hi
+        past = cut and b > t[-1] + eps and a <= until + eps
+        if a > t[-1] + eps:
+            return [], past
+        first = max(i, max(j for j in range(n) if t[j] <= a + eps))
+        return [j for j in range(first, n) if t[j] <= b + eps], past
+
+    def ev(nd):
+        if nd.op in ("<", "<=", ">", ">="):
+            x, y = (val(a) for a in nd.args)
+            r = [(yy - xx) if nd.op[0] == "<" else (xx - yy) for xx, yy in zip(x, y)]
+            ok = [{"<": xx < yy, "<=": xx <= yy, ">": xx > yy, ">=": xx >= yy}[nd.op] for xx, yy in zip(x, y)]
+            return r, [1 if o else -1 for o in ok]
+        parts = [ev(a) for a in nd.args]
+        if nd.op == "not":
+            return [-r for r in parts[0][0]], [-v for v in parts[0][1]]
+        if nd.op in ("and", "or", "implies"):
+            (ra, ta), (rb, tb) = parts
+            if nd.op == "implies":
+                ra, ta = [-r for r in ra], [-v for v in ta]
+            f = min if nd.op == "and" else max
+            return [f(p, q) for p, q in zip(ra, rb)], [f(p, q) for p, q in zip(ta, tb)]
+        rho, tru = [], []
+        for i in range(n):
+            js, past = window(i, nd.lo, nd.hi)
+            if nd.op == "until":
+                (rp, tp), (rq, tq) = parts
+                r = max([min([rq[j]] + rp[i:j]) for j in js], default=-math.inf)
+                v = max([min([tq[j]] + tp[i:j]) for j in js], default=-1)
+                if past:
+                    v = max(v, min([0] + tp[i:]))
+            else:
+                (rr, tt), = parts
+                f, empty = (min, (math.inf, 1)) if nd.op == "always" else (max, (-math.inf, -1))
+                r, v = f([rr[j] for j in js], default=empty[0]), f([tt[j] for j in js], default=empty[1])
+                if past:
+                    v = min(v, 0) if nd.op == "always" else max(v, 0)
+            rho.append(r)
+            tru.append(v)
+        return rho, tru
+
+    def val(nd):
+        if nd.op == "signal":
+            return list(sig[nd.name])
+        if nd.op == "constant":
+            return [nd.value] * n
+        a = [val(x) for x in nd.args]
+        return {"abs": lambda: [abs(p) for p in a[0]], "+": lambda: [p + q for p, q in zip(*a)],
+                "-": lambda: [p - q for p, q in zip(*a)], "*": lambda: [p * q for p, q in zip(*a)]}[nd.op]()
+    return ev(node)
+
+
+def _random_timed(rng, depth):
+    """A random formula whose intervals are in time (floats), for uneven samples."""
+    text = _random_formula(rng, depth)
+    return re.sub(r"\[(\d+):(\d+)\]", lambda m: f"[{int(m.group(1)) * 0.37:.3f}:{int(m.group(2)) * 0.41 + 0.05:.3f}]",
+                  text)
+
+
+def test_the_evaluator_gives_the_semantics_sample_by_sample_at_uneven_times_and_on_cut_runs():
+    """The vectorised evaluator (sparse tables, the until loop) against the
+    semantics written out sample by sample: robustness and three-valued
+    truth, at uneven times, on complete and cut runs. On a complete run the
+    truth is the robustness's sign (the signals have no ties)."""
+    rng = np.random.default_rng(7)
+    for k in range(120):
+        n = int(rng.integers(2, 25))
+        t = np.cumsum(rng.exponential(0.4, n)) - 0.1
+        x, y = rng.normal(size=n), rng.normal(size=n)
+        f = stl.compile(_random_timed(rng, 3))
+        until = [None, float(t[-1]) + rng.uniform(0.01, 3.0)][k % 2]
+        e = stl.evaluate(f, {"t": t, "x": x, "y": y}, until=until)
+        rho, truth = _brute(f.root, {"x": x, "y": y}, list(t), until)
+        np.testing.assert_allclose(e.rho, rho, rtol=1e-12, atol=1e-12, err_msg=f.text)
+        assert e.truth.tolist() == truth, (f.text, until)
+        if until is None:
+            assert e.truth.tolist() == [1 if r > 0 else -1 for r in rho], f.text
 
 
 def test_the_evaluator_gives_rtamts_robustness_on_random_formulas_and_signals():
@@ -245,11 +354,12 @@ def test_the_builtins_stl_forms_give_their_outcomes_on_every_builtin_run(validat
                 continue
             if name == "stays_upright" and m["engine"] != "physics":
                 continue                           # (the reference has no tilt: the claim does not apply)
-            e = stl.evaluate(stl.compile(text), sig, cut=claims.run_cut(m) is not None)
+            cut = claims.run_cut(m) is not None
+            e = stl.evaluate(stl.compile(text), sig, until=float(sig["t"][0]) + m["duration"] if cut else None)
             want = {"holds": 1, "fails": -1, "not shown": 0}[v["outcome"]]
             assert e.truth[0] == want, (mfile, name)
             if name == "contact_free":
-                assert e.rho[0] == v["margin"] == claims.least_clearance(m)[1], mfile
+                assert e.rho[0] == v["margin"], mfile          # the robustness of the signals, to the bit
             compared += 1
     assert compared >= 60
 
@@ -258,8 +368,12 @@ def test_the_builtins_stl_forms_give_their_outcomes_on_every_builtin_run(validat
 CLAIMS = """
 [[claim]]
 name = "settles"
-stl = "eventually[0:0.2] (always (error < 2))"
-words = "within 0.2 the tip is within 2 of its target and stays there"
+stl = "eventually[0:0.2] (always (error < 1.13))"
+words = "within 0.2 the tip is within 1.13 of its target and stays there"
+
+[[claim]]
+name = "settles_early"
+stl = "eventually[0:0.1] (always (error < 1.13))"
 
 [[claim]]
 name = "clear_stl"
@@ -279,14 +393,16 @@ def test_a_user_claim_is_a_verdict_in_run_and_the_report(tmp_path):
         clear, builtin = m["verdicts"]["clear_stl"], m["verdicts"]["contact_free"]
         assert clear["outcome"] == builtin["outcome"] and clear["margin"] == builtin["margin"]
         assert clear["violation_fraction"] == 0.0 and "violation_clear_stl" in z.files
-        settles = m["verdicts"]["settles"]
-        err = z["error"][z["t"] <= 0.2 + 1e-9]
-        assert settles["ok"] is bool(np.any([np.all(z["error"][k:] < 2) for k in range(len(err))]))
+        # the tip's error falls through 1.13 near t = 0.18 and stays below (arm-wall's first 0.3 units)
+        for name, by, ok in (("settles", 0.2, True), ("settles_early", 0.1, False)):
+            start = np.flatnonzero(z["t"] <= by + 1e-9)
+            assert bool(np.any([np.all(z["error"][k:] < 1.13) for k in start])) is ok     # (by hand: the data)
+            assert m["verdicts"][name]["ok"] is ok and m["verdicts"][name]["outcome"] == ("holds" if ok else "fails")
         assert m["formulas"]["settles"]["words"].startswith("within 0.2")
     from lyapmj import report
     ms = [json.loads((tmp_path / "o" / e / "metrics.json").read_text()) for e in ("kinematic", "physics")]
     cols, rows = report.claims_matrix(ms)
-    assert ("within 0.2 the tip is within 2 of its target and stays there", "robustness") in cols
+    assert ("within 0.2 the tip is within 1.13 of its target and stays there", "robustness") in cols
     assert "settles" in report.summary_line(ms[0]) and "clear_stl" in report.labels(ms)
 
 
@@ -305,7 +421,7 @@ def test_a_user_claim_in_a_sweep_has_its_columns_and_failure_rate(tmp_path):
     assert all(r["schema_version"] == sweep.SCHEMA_VERSION for r in rows)
     rate = {x["verdict"]: x for x in sweep_report.failure_rates(rows)}["start_high"]
     assert rate["failed"] == 3 and rate["runs"] == 5
-    assert rate["exact_low"] <= 0.6 <= rate["exact_high"]
+    assert (rate["exact_low"], rate["exact_high"]) == pytest.approx((0.14663, 0.94726), abs=1e-5)   # CP(3, 5)
 
 
 def test_clopper_pearson_by_hand():
@@ -314,6 +430,8 @@ def test_clopper_pearson_by_hand():
     assert lo == 0.0 and hi == pytest.approx(1 - 0.025 ** (1 / 10), rel=1e-9)
     lo, hi = sweep_report.clopper_pearson(10, 10)
     assert hi == 1.0 and lo == pytest.approx(0.025 ** (1 / 10), rel=1e-9)
+    # inside: the beta quantiles B(0.025; k, n - k + 1) and B(0.975; k + 1, n - k), tabulated
+    assert sweep_report.clopper_pearson(3, 10) == pytest.approx((0.066739, 0.652453), abs=1e-6)
 
 
 # --------------------------------------------------------------- certify ----
@@ -375,3 +493,80 @@ def test_the_signals_table_of_the_docs_is_the_catalogue():
     table = text.split("## The signals of a run")[1].split("\n\n")[2]
     rows = [[c.strip() for c in ln.strip("|").split("|")] for ln in table.splitlines()[2:]]
     assert [(r[0].strip("`"), r[1], r[2], r[3]) for r in rows] == list(signals.CATALOGUE)
+
+
+def test_a_claim_may_not_take_a_column_s_name(tmp_path):
+    base = scenario.read_dict("arm-wall")
+    for name in ("run", "time_end", "claim", "settles_outcome", "x_margin"):
+        data = base | {"claim": [{"name": name, "stl": "always (clearance >= 0)"}]}
+        with pytest.raises(ScenarioError, match="column of a sweep's table") as e:
+            scenario.from_dict(data, scenario.origin("arm-wall"))
+        assert str(e.value).startswith("claim[0].name")
+
+
+def test_a_sweep_judges_a_users_claim_on_the_distances_a_run_measures(tmp_path):
+    """A sweep bounds far pairs rather than measuring them (its verdicts read
+    only the least clearance); a claim over a window of one pair's distance
+    needs them measured: the sweep's margin is the run's, to the bit."""
+    import pyarrow.parquet as pq
+    f = tmp_path / "claims.toml"
+    f.write_text('[[claim]]\nname = "far"\nstl = "always[0.1:0.3] (clearance_link1_link3 > 0.5)"\n')
+    r = lyapmj("sweep", "arm-wall", "--vary", "initial.q.theta1=1.0:1.0:1", "--duration", "0.3", "--claim-file",
+               str(f), "--no-figures", "--out", str(tmp_path / "s"), "--jobs", "1")
+    assert r.returncode == 0, r.stderr
+    row = pq.read_table(tmp_path / "s" / "table.parquet").to_pylist()[0]
+    rr = lyapmj("run", "arm-wall", "--set", "initial.q.theta1=1.0", "--duration", "0.3", "--claim-file", str(f),
+                "--engine", "physics", "--no-search", "--no-figures", "--out", str(tmp_path / "o"))
+    assert rr.returncode == 0, rr.stderr
+    m = json.loads((tmp_path / "o" / "physics" / "metrics.json").read_text())
+    z = np.load(tmp_path / "o" / "physics" / "trajectory.npz")
+    window = (z["t"] >= 0.1 - 1e-9) & (z["t"] <= 0.3 + 1e-9)
+    assert m["verdicts"]["far"]["margin"] == pytest.approx(z["clearance_link1_link3"][window].min() - 0.5, abs=1e-12)
+    assert row["far_margin"] == m["verdicts"]["far"]["margin"] and row["far_outcome"] == m["verdicts"]["far"]["outcome"]
+
+
+def test_falsify_several_claims_says_which_broke_first(tmp_path):
+    """Two claims at once: the search breaks either; the one of least change is named."""
+    f = tmp_path / "claims.toml"
+    f.write_text('[[claim]]\nname = "start_high"\nstl = "q_theta1 > 1.07"\n'
+                 '[[claim]]\nname = "start_higher"\nstl = "q_theta1 > 1.09"\n')
+    r = lyapmj("falsify", "arm-wall", "--claim", "start_higher", "--claim", "start_high", "--claim-file", str(f),
+               "--vary", "initial.q.theta1=1.1:1.0", "--budget", "12", "--engine", "kinematic", "--duration", "0.01",
+               "--out", str(tmp_path / "f"), "--jobs", "1")
+    assert r.returncode == 0, r.stderr
+    res = json.loads((tmp_path / "f" / "falsify.json").read_text())
+    assert res["claims"] == ["start_higher", "start_high"] and res["broke_first"] == "start_higher"
+    assert 1.09 - 0.01 < res["fails_at"] <= 1.09 and res["holds_up_to"] > 1.09          # (q_theta1 <= 1.09 breaks it)
+    assert res["broken"]["start_high"] is None or res["broken"]["start_high"]["at"] <= 1.07
+    assert "start_higher breaks at the least change" in r.stdout
+
+
+def test_falsify_repeat_reports_the_rate_and_the_simulations_to_falsify(tmp_path):
+    import csv
+    f = tmp_path / "claims.toml"
+    f.write_text('[[claim]]\nname = "start_high"\nstl = "q_theta1 > 1.02"\n')
+    r = lyapmj("falsify", "arm-wall", "--claim", "start_high", "--claim-file", str(f), "--vary",
+               "initial.q.theta1=1.1:1.0", "--budget", "5", "--engine", "kinematic", "--duration", "0.01",
+               "--repeat", "3", "--seed", "4", "--out", str(tmp_path / "f"), "--jobs", "1")
+    assert r.returncode == 0, r.stderr
+    rows = list(csv.DictReader((tmp_path / "f" / "repeats.csv").open()))
+    got = json.loads((tmp_path / "f" / "falsify.json").read_text())
+    assert [int(x["seed"]) for x in rows] == got["seeds"] == [4, 5, 6]
+    import pyarrow.parquet as pq
+    scans = []
+    for x in rows:                                      # each search's own scan, drawn from its seed
+        where = tmp_path / "f" / "repeats" / f"seed-{x['seed']}"
+        one = json.loads((where / "falsify.json").read_text())
+        hist = pq.read_table(where / "history.parquet").to_pylist()
+        first = next((e["run"] + 1 for e in hist if e["outcome"] == "fails"), None)
+        assert x["falsified"] == str(one["found"]) == str(first is not None)
+        assert int(x["simulations"]) == (first or len(hist))
+        assert float(x["robustness"]) == min(e["margin"] for e in hist if e["margin"] is not None)
+        scans.append(tuple(e["value"] for e in hist[2:3]))
+    assert len(set(scans)) == 3                         # three seeds, three scans
+    found = [x["falsified"] == "True" for x in rows]
+    assert got["falsification_rate"] == sum(found) / 3
+    sims = [int(x["simulations"]) for x in rows if x["falsified"] == "True"]
+    if sims:
+        assert got["simulations_to_falsify"] == {"mean": np.mean(sims), "median": np.median(sims),
+                                                 "min": min(sims), "max": max(sims)}
