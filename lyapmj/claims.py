@@ -106,7 +106,18 @@ class Facts:
 
     @classmethod
     def of(cls, m: dict) -> Facts:
+        """The facts of a run's metrics; a KeyError where one every run has is missing (not a None)."""
+        missing = [k for k in _EVERY_RUN if k not in m]
+        if missing:
+            raise KeyError(f"the metrics lack {', '.join(missing)}")
         return cls(**{f.name: m.get(f.name) for f in fields(cls)})
+
+
+# the facts every run's metrics have (the rest: None where a run has none)
+_EVERY_RUN = ("completed", "time_end", "duration", "samples", "left_domain", "diverged", "target_reached",
+              "final_error", "final_errors", "other_targets", "tolerance", "convergence_time", "V_initial",
+              "V_monotone", "V_max_increase", "min_margin", "min_clearance", "contact_free", "u_converged",
+              "u_tail_max", "u_peak")
 
 
 # ----------------------------------------------------------------- words ----
