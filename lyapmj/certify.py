@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -96,10 +97,12 @@ def tally(plan: Plan, rows) -> dict:
             kinds[o if o in kinds else "refused"] += 1
             failing.append(r)
     n, k = len(rows), len(failing)
+    if n and kinds["does not apply"] == n:
+        raise ArgumentError("--claim", f"{plan.claim} does not apply to any run of the box: nothing to certify")
     bound = upper_bound(k, n, plan.confidence)
     lo, hi = clopper_pearson(k, n, plan.confidence)
     box = ", ".join(f"{a.path} in [{a.lo:g}, {a.hi:g}]" for a in plan.sample)
-    if k == 0 and bound <= plan.epsilon:
+    if k == 0:                                      # (N planned: the bound is E's, to its rounding)
         said = (f"P({plan.claim} fails) <= {plan.epsilon:g} with confidence {plan.confidence:g} over {box} "
                 f"({n} runs, none failed; the bound at that confidence is {bound:.3g})")
     else:
@@ -108,14 +111,26 @@ def tally(plan: Plan, rows) -> dict:
                 f"not certified at {plan.epsilon:g}")
     return {"scenario": plan.scenario, "variant": plan.variant, "claim": plan.claim, "engine": plan.engine,
             "runs": n, "planned_runs": plan.runs, "failures": k, "failures_by_outcome": kinds,
-            "epsilon": plan.epsilon, "confidence": plan.confidence, "certified": k == 0 and bound <= plan.epsilon,
+            "epsilon": plan.epsilon, "confidence": plan.confidence, "certified": k == 0 and n >= plan.runs,
             "bound": bound, "interval": [lo, hi], "seed": plan.seed,
-            "distribution": {"kind": "uniform over the box, each axis independent (lyapmj.sweep's sample)",
+            "distribution": {"kind": "uniform over the box, each axis independent (lyapmj.sweep's sample); a "
+                                     "whole-number axis rounded, its two end values half as likely as the others",
                              "axes": [{"path": a.path, "lo": a.lo, "hi": a.hi} for a in plan.sample]},
             "fixed": dict(plan.fixed or {}), "duration": plan.duration, "statement": said,
             "failing": [{"run": r["run"], "outcome": r.get(f"{plan.claim}_outcome") or "refused",
                          "values": {a.path: r.get(a.path) for a in plan.sample},
                          "file": f"counterexamples/run-{r['run']:06d}.toml"} for r in failing]}
+
+
+def check_folder(plan: Plan, out: Path) -> Path:
+    """Refuse a folder that holds another plan's runs; the path of the runs'
+    manifest (there where a certification of this plan began)."""
+    from .experiment import jsonable
+    made = Path(out) / "runs" / "sweep.json"
+    if made.exists() and json.loads(made.read_text()).get("spec") != jsonable(plan.spec().to_json()):
+        raise ArgumentError("--out", f"{str(out)!r} holds the runs of another plan (its scenario, box, runs, seed, "
+                                     "engine, duration or values set differ): choose another folder")
+    return made
 
 
 def run(plan: Plan, out: Path, *, jobs: int = 1, dask: str | None = None, progress: bool = False) -> dict:
@@ -128,9 +143,17 @@ def run(plan: Plan, out: Path, *, jobs: int = 1, dask: str | None = None, progre
     from .scenario import replayable
     plan.check()
     out = Path(out)
-    table = sweep.run(plan.spec(), out / "runs", jobs=jobs, progress=progress, dask=dask,
-                      resume=(out / "runs" / "sweep.json").exists())      # (an interrupted one goes on)
-    res = tally(plan, pq.read_table(table).to_pylist())
+    made = check_folder(plan, out)
+    # (the same plan's runs, all or some: an interrupted certification goes on; another claim reads them too)
+    fresh = not made.exists()
+    table = sweep.run(plan.spec(), out / "runs", jobs=jobs, progress=progress, dask=dask, resume=not fresh)
+    try:
+        res = tally(plan, pq.read_table(table).to_pylist())
+    except ArgumentError:
+        if fresh:                                   # (nothing certified: nothing left behind)
+            shutil.rmtree(out / "runs", ignore_errors=True)
+        raise
+    shutil.rmtree(out / "counterexamples", ignore_errors=True)      # (none of another claim's stays beside it)
     for f in res["failing"]:
         note = (f"A sample of lyapmj certify where {plan.claim} did not hold ({f['outcome']}): "
                 + ", ".join(f"{p} = {v}" for p, v in f["values"].items()) + f" ({plan.engine}).")

@@ -211,15 +211,16 @@ def _falsify_parser(sub):
                    help="the claim to break (contact_free, ..., or one's own); several: the change that breaks any "
                         "of them, each margin over its scale")
     f.add_argument("--vary", action="append", default=[], metavar="PATH=LO:HI",
-                   help="an axis searched, from LO (where the claim holds) towards HI; several: CMA-ES")
+                   help="an axis searched, from LO (where the claim holds) towards HI; several: Optuna's TPE")
     f.add_argument("--budget", type=_count, default=None, help="runs at most (default 12 on one axis, 40 on several)")
     f.add_argument("--norm", default="2", metavar="1|2|inf",
                    help="several axes: the norm of the change scaled to each axis's range (default 2)")
     f.add_argument("--resume", action="store_true",
                    help="finish an interrupted search in the same --out: its kept runs are not run again")
-    f.add_argument("--seed", type=_seed, default=0, help="several axes: the optimiser's seed (default 0)")
+    f.add_argument("--seed", type=_seed, default=0,
+                   help="several axes: the optimiser's seed; with --repeat, the first search's (default 0)")
     f.add_argument("--repeat", type=_count, default=1, metavar="R",
-                   help="R independent searches, seeds SEED to SEED + R - 1 (one axis: its scan drawn from the "
+                   help="R >= 2 independent searches, seeds SEED to SEED + R - 1 (one axis: its scan drawn from the "
                         "seed): repeats.csv and the falsification rate")
     f.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
     f.add_argument("--engine", choices=["kinematic", "physics"], default="physics")
@@ -456,7 +457,7 @@ def cmd_falsify(args) -> int:
     s = load(args.scenario, args.variant, changes=search.fixed)
     _check_claims(s)
     key = outdir.falsify_key(search) if args.repeat == 1 else \
-        json.dumps(json.loads(json.dumps({"repeat": args.repeat, **falsify.key(search)})), sort_keys=True)
+        json.dumps(json.loads(json.dumps(falsify.repeat_key(search, args.repeat))), sort_keys=True)
     # (keyed by the search, as a run's folder by its changes: two searches of one claim never share one)
     out = Path(args.out or Path("results") / "falsify" / f"{s.name}-{s.variant}-{'+'.join(args.claim)}-{_digest(key)}")
     outdir.check(out, "falsify", key)
@@ -494,6 +495,7 @@ def cmd_certify(args) -> int:
     key = {"spec": plan.spec().to_json(), "claim": plan.claim}
     out = Path(args.out or Path("results") / "certify" / f"{s.name}-{s.variant}-{plan.claim}-{_digest(key)}")
     outdir.check(out, "certify")
+    certify.check_folder(plan, out)
     print(f"{plan.runs} runs: N = ceil(ln(1 - {plan.confidence:g}) / ln(1 - {plan.epsilon:g}))", file=sys.stderr)
     _say_if_compiling()
     with outdir.lock(out):

@@ -81,6 +81,8 @@ class Search:
 
     def __post_init__(self):
         from . import sweep
+        if not isinstance(self.claim, str) and len(self.claim) == 1:
+            object.__setattr__(self, "claim", self.claim[0])
         if isinstance(self.axes, sweep.Axis):
             object.__setattr__(self, "axes", (self.axes,))
         if self.budget is None:
@@ -186,7 +188,8 @@ def described(k: dict) -> str:
     """A search's key in words (an output folder's refusal names it)."""
     axes = ", ".join(f"{p} {lo:g} to {hi:g}" for p, lo, hi in k["axes"])
     said = k["claim"] if isinstance(k["claim"], str) else " or ".join(k["claim"])
-    return f"a falsification of {said} on {k['scenario']} ({axes})"
+    again = f", repeated {k['repeat']} times with a budget of {k['budget']}" if "repeat" in k else ""
+    return f"a falsification of {said} on {k['scenario']} ({axes}){again}"
 
 
 PARTS = "parts"              # the folder, in a search's output, of the runs kept as they finish
@@ -473,7 +476,7 @@ def objective(search: Search, entry) -> float:
     o, m = entry["outcome"], entry["margin"]
     if o == "fails":
         return entry["change"]
-    if o in ("holds", "not shown") and m is not None:     # (not shown: the margin of the span covered)
+    if o in ("holds", "not shown") and m is not None and not math.isnan(m):   # (not shown: the span covered's)
         return most + 1.0 + m / (1.0 + abs(m))
     return most + 2.0
 
@@ -673,8 +676,27 @@ def simulations_to_falsify(res) -> int | None:
     return next((e["run"] + 1 for e in res["history"] if e["outcome"] == "fails"), None)
 
 
-REPEAT_COLUMNS = ["scenario", "claim", "axes", "seed", "simulations", "robustness", "falsified", "falsified_at",
-                  "broke_first"]
+def simulations_to_least(res) -> int | None:
+    """The runs a search made up to and with the one that gave its result's
+    failing end (the least change that broke the claim): on one axis, where
+    HI fails, the first failure is always the second run, and this is what
+    the search's seed changes."""
+    at = res["fails_at"]
+    if not res["found"]:
+        return None
+    axes = [a[0] for a in res["axes"]]
+    same = (lambda e: e["value"] == at) if len(axes) == 1 else (lambda e: all(e[p] == at[p] for p in axes))
+    return next((e["run"] + 1 for e in res["history"] if e["outcome"] == "fails" and same(e)), None)
+
+
+REPEAT_COLUMNS = ["scenario", "claim", "axes", "seed", "simulations", "simulations_to_least", "robustness",
+                  "falsified", "falsified_at", "broke_first"]
+
+
+def repeat_key(search: Search, times: int) -> dict:
+    """What makes two repeated searches the same: the search's key, how
+    many times, and the budget (the rate depends on it)."""
+    return {"repeat": times, "budget": search.budget, **key(search)}
 
 
 def repeat(search: Search, times: int, out: Path) -> dict:
@@ -688,9 +710,15 @@ def repeat(search: Search, times: int, out: Path) -> dict:
     as the falsification competitions report them."""
     import csv
     import io
+    import shutil
+    shutil.rmtree(out / "repeats", ignore_errors=True)          # (nothing of an earlier one stays beside it)
+    for f in ("falsify.json", "repeats.csv"):
+        (out / f).unlink(missing_ok=True)
+    write_atomic(out / PARTS / "search.json", json.dumps(repeat_key(search, times), indent=2) + "\n")  # (marked)
     rows, results = [], []
     for k in range(times):
-        one = replace(search, seed=search.seed + k, rows={}, parts=None, scale_of=dict(search.scale_of))
+        one = replace(search, seed=search.seed + k, rows={}, parts=None, scale_of=dict(search.scale_of),
+                      drawn=len(search.axes) == 1)
         res = run(one)
         write(one, res, out / "repeats" / f"seed-{one.seed}")
         results.append(res)
@@ -698,6 +726,7 @@ def repeat(search: Search, times: int, out: Path) -> dict:
         rows.append({"scenario": search.scenario, "claim": search.said,
                      "axes": "; ".join(f"{a.path}={a.lo:g}:{a.hi:g}" for a in search.axes), "seed": one.seed,
                      "simulations": simulations_to_falsify(res) or res["runs"],
+                     "simulations_to_least": simulations_to_least(res),
                      "robustness": min(margins) if margins else None, "falsified": res["found"],
                      "falsified_at": json.dumps(res["fails_at"]) if res["found"] else "",
                      "broke_first": res.get("broke_first") or (search.said if res["found"] else "")})
@@ -707,11 +736,16 @@ def repeat(search: Search, times: int, out: Path) -> dict:
     w.writerows(rows)
     write_atomic(out / "repeats.csv", buf.getvalue())
     sims = [r["simulations"] for r in rows if r["falsified"]]
-    summary = {"search": {"repeat": times, **key(search)}, "repeats": times, "seeds": [r["seed"] for r in rows],
+    least = [r["simulations_to_least"] for r in rows if r["falsified"]]
+
+    def spread(x):
+        return None if not x else {"mean": float(np.mean(x)), "median": float(np.median(x)),
+                                   "min": int(min(x)), "max": int(max(x))}
+    found = [r["fails_at"] for r in results if r["found"]]
+    summary = {"search": repeat_key(search, times), "repeats": times, "seeds": [r["seed"] for r in rows],
                "falsified": len(sims), "falsification_rate": len(sims) / times,
-               "simulations_to_falsify": None if not sims else {
-                   "mean": float(np.mean(sims)), "median": float(np.median(sims)),
-                   "min": int(min(sims)), "max": int(max(sims))},
+               "simulations_to_falsify": spread(sims), "simulations_to_least": spread(least),
+               "fails_at": {"least": min(found), "most": max(found)} if found and len(search.axes) == 1 else None,
                "budget": search.budget, "rows": rows}
     write_atomic(out / "falsify.json", json.dumps(summary, indent=2) + "\n")
     return summary

@@ -221,9 +221,10 @@ class Evaluation:
 
     def record(self) -> dict:
         """What metrics.json keeps of it: the truth and robustness at the
-        first sample (None where nothing known decides a number)."""
+        first sample (None where it is no finite number: nothing known
+        decides it, or a window holds no sample)."""
         r = float(self.rho[0])
-        return {"truth": int(self.truth[0]), "robustness": None if math.isnan(r) else r}
+        return {"truth": int(self.truth[0]), "robustness": r if math.isfinite(r) else None}
 
 
 class _Run:

@@ -158,6 +158,11 @@ def test_a_comparison_holds_as_written_at_equality_and_a_nan_is_unknown():
         assert e.truth.tolist()[:6] == ([0] * 6 if text.startswith("always") else [1] * 5 + [0]), text
     assert _ev("always (x >= 0)", x=x).rho[0] == 1.0          # the robustness of the samples known
     assert _ev("always (x >= 2)", x=x).truth[0] == -1         # broken elsewhere: fails all the same
+    e = _ev("eventually[5:5] (x > 0)", x=x)                    # the NaN alone in the window: unknown
+    assert e.truth[0] == 0 and math.isnan(e.rho[0]) and e.truth[1] == 1
+    assert _ev("eventually (x > 0)", x=x).truth[0] == 1        # met elsewhere
+    e = _ev("(x > 0) until (y > 0)", x=x, y=np.r_[-np.ones(7), np.ones(3)])
+    assert e.truth[0] == 0 and e.truth[6] == 1                 # psi first at 7: phi unknown at 5 on the way
 
 
 def test_windows_take_times_not_sample_counts():
@@ -437,6 +442,37 @@ def test_clopper_pearson_by_hand():
 # --------------------------------------------------------------- certify ----
 
 
+def test_a_run_that_does_not_show_the_claim_holding_counts_as_a_failure():
+    from lyapmj import sweep
+    plan = certify.Plan("arm-wall", None, "clear_stl", (sweep.Axis("initial.q.theta1", 1.0, 1.1),), 0.1, 0.9)
+    outcomes = ["holds"] * 18 + ["fails", "not shown", "does not apply"]
+    rows = [{"run": i, "initial.q.theta1": 1.0, "refused": None, "clear_stl_outcome": o}
+            for i, o in enumerate(outcomes)] + [{"run": 21, "refused": "outside D(V)", "clear_stl_outcome": None}]
+    res = certify.tally(plan, rows)
+    assert res["runs"] == 22 and res["failures"] == 4 and not res["certified"]
+    assert res["failures_by_outcome"] == {"fails": 1, "not shown": 1, "does not apply": 1, "refused": 1}
+    assert res["statement"].startswith("clear_stl failed in 4 of 22 runs")
+    rows = [{"run": i, "initial.q.theta1": 1.0, "refused": None, "clear_stl_outcome": "holds"} for i in range(22)]
+    res = certify.tally(plan, rows)
+    assert res["certified"] and res["statement"].startswith("P(clear_stl fails) <= 0.1 with confidence 0.9")
+    with pytest.raises(Exception, match="does not apply to any run"):
+        certify.tally(plan, [r | {"clear_stl_outcome": "does not apply"} for r in rows])
+
+
+def test_several_claims_as_one_fail_where_any_fails_each_margin_over_its_scale():
+    from lyapmj import falsify, sweep
+    s = falsify.Search("arm-wall", None, ("a", "b"), (sweep.Axis("x", 0.0, 1.0),), scale_of={"a": 1.0, "b": 0.01})
+    row = {"a_outcome": "holds", "a_margin": 0.5, "b_outcome": "holds", "b_margin": 0.002}
+    assert falsify._any_of(s, row) == ("holds", 0.2, [])                  # 0.002 / 0.01 is the least
+    assert falsify._any_of(s, row | {"b_outcome": "fails", "b_margin": -0.001}) == ("fails", -0.1, ["b"])
+    assert falsify._any_of(s, row | {"a_outcome": "not shown"})[0] == "not shown"
+    assert falsify._any_of(s, row | {"b_outcome": "does not apply", "b_margin": None}) == ("holds", 0.5, [])
+    both = {"a_outcome": "does not apply", "a_margin": None, "b_outcome": "does not apply", "b_margin": None}
+    assert falsify._any_of(s, both) == ("does not apply", None, [])
+    assert falsify._any_of(s, row | {"refused": "why"}) == ("refused", None, [])
+    assert falsify.Search("arm-wall", None, ("a",), (sweep.Axis("x", 0.0, 1.0),)).claim == "a"
+
+
 def test_the_planned_runs_are_the_zero_failure_formula():
     for eps, conf in ((0.05, 0.95), (0.1, 0.9), (0.01, 0.99), (0.2, 0.5)):
         n = certify.planned_runs(eps, conf)
@@ -474,6 +510,18 @@ def test_certify_a_box_with_known_failures_gives_an_interval_holding_the_true_ra
     assert rr.returncode == 0, rr.stderr
     m = json.loads((tmp_path / "replay" / "kinematic" / "metrics.json").read_text())
     assert m["verdicts"]["start_high"]["outcome"] == "fails"
+    # the same plan again into its folder: its runs are kept, the certificate bit for bit the same
+    again = lyapmj("certify", "arm-wall", "--claim", "start_high", "--sample", "initial.q.theta1=1.0:1.1",
+                   "--epsilon", "0.1", "--confidence", "0.9", "--engine", "kinematic", "--duration", "0.01",
+                   "--claim-file", str(f), "--out", str(out), "--jobs", "1", "--seed", "3")
+    assert again.returncode == 0, again.stderr
+    assert json.loads((out / "certify.json").read_text()) == res
+    # another plan is refused there, in one line, before anything runs
+    other = lyapmj("certify", "arm-wall", "--claim", "start_high", "--sample", "initial.q.theta1=1.0:1.1",
+                   "--epsilon", "0.2", "--confidence", "0.9", "--engine", "kinematic", "--duration", "0.01",
+                   "--claim-file", str(f), "--out", str(out), "--jobs", "1", "--seed", "3")
+    assert other.returncode == 2 and other.stderr.strip().startswith("lyapmj: error: --out:") and \
+        "another plan" in other.stderr
 
 
 def test_certify_refuses_a_bad_plan_in_one_line(tmp_path):
@@ -537,7 +585,7 @@ def test_falsify_several_claims_says_which_broke_first(tmp_path):
     res = json.loads((tmp_path / "f" / "falsify.json").read_text())
     assert res["claims"] == ["start_higher", "start_high"] and res["broke_first"] == "start_higher"
     assert 1.09 - 0.01 < res["fails_at"] <= 1.09 and res["holds_up_to"] > 1.09          # (q_theta1 <= 1.09 breaks it)
-    assert res["broken"]["start_high"] is None or res["broken"]["start_high"]["at"] <= 1.07
+    assert res["broken"]["start_high"]["at"] <= 1.07 < res["broken"]["start_higher"]["at"] <= 1.09
     assert "start_higher breaks at the least change" in r.stdout
 
 
@@ -546,7 +594,7 @@ def test_falsify_repeat_reports_the_rate_and_the_simulations_to_falsify(tmp_path
     f = tmp_path / "claims.toml"
     f.write_text('[[claim]]\nname = "start_high"\nstl = "q_theta1 > 1.02"\n')
     r = lyapmj("falsify", "arm-wall", "--claim", "start_high", "--claim-file", str(f), "--vary",
-               "initial.q.theta1=1.1:1.0", "--budget", "5", "--engine", "kinematic", "--duration", "0.01",
+               "initial.q.theta1=1.1:1.0", "--budget", "8", "--engine", "kinematic", "--duration", "0.01",
                "--repeat", "3", "--seed", "4", "--out", str(tmp_path / "f"), "--jobs", "1")
     assert r.returncode == 0, r.stderr
     rows = list(csv.DictReader((tmp_path / "f" / "repeats.csv").open()))
@@ -562,11 +610,18 @@ def test_falsify_repeat_reports_the_rate_and_the_simulations_to_falsify(tmp_path
         assert x["falsified"] == str(one["found"]) == str(first is not None)
         assert int(x["simulations"]) == (first or len(hist))
         assert float(x["robustness"]) == min(e["margin"] for e in hist if e["margin"] is not None)
-        scans.append(tuple(e["value"] for e in hist[2:3]))
+        scan = [e["value"] for e in hist[2:4]]          # LO, HI, then the scan: two strata of (1.1, 1.0)
+        assert 1.05 < scan[0] < 1.1 and 1.0 < scan[1] < 1.05, scan
+        scans.append(tuple(scan))
+        # HI (1.0) breaks it at the second run; the least break found is at or below 1.02
+        assert int(x["simulations"]) == 2 and one["fails_at"] <= 1.02 < one["holds_up_to"]
+        assert int(x["simulations_to_least"]) == next(e["run"] + 1 for e in hist if e["value"] == one["fails_at"])
     assert len(set(scans)) == 3                         # three seeds, three scans
-    found = [x["falsified"] == "True" for x in rows]
-    assert got["falsification_rate"] == sum(found) / 3
-    sims = [int(x["simulations"]) for x in rows if x["falsified"] == "True"]
-    if sims:
-        assert got["simulations_to_falsify"] == {"mean": np.mean(sims), "median": np.median(sims),
-                                                 "min": min(sims), "max": max(sims)}
+    assert got["falsification_rate"] == 1.0 and got["simulations_to_falsify"] == {"mean": 2.0, "median": 2.0,
+                                                                                   "min": 2, "max": 2}
+    assert got["fails_at"]["least"] <= got["fails_at"]["most"] <= 1.02
+    # the same repeated search again starts afresh; another budget there is another search, refused
+    r2 = lyapmj("falsify", "arm-wall", "--claim", "start_high", "--claim-file", str(f), "--vary",
+                "initial.q.theta1=1.1:1.0", "--budget", "9", "--engine", "kinematic", "--duration", "0.01",
+                "--repeat", "3", "--seed", "4", "--out", str(tmp_path / "f"), "--jobs", "1")
+    assert r2.returncode == 2 and "repeated 3 times with a budget of 8" in r2.stderr
