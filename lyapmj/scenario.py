@@ -540,6 +540,12 @@ def read_claims(path) -> list[dict]:
         raise ScenarioError(f"{p.name}", f"a claim file holds [[claim]] tables only, got {other[0] if other else 'claim'!r}")
     if not data.get("claim"):
         raise ScenarioError(f"{p.name}", "holds no [[claim]] table")
+    from . import stl
+    for i, e in enumerate(data["claim"]):          # (its formulas refused here, by the file's name)
+        for k in ("name", "stl"):
+            if not isinstance(e.get(k), str):
+                raise ScenarioError(f"{p.name}: claim[{i}].{k}", "a claim needs a name and a formula (stl)")
+        stl.compile(e["stl"], f"{p.name}: claim {e['name']!r}")
     return data["claim"]
 
 

@@ -128,7 +128,7 @@ def _parse(text: str, field: str):
     try:
         spec.parse()
     except Exception as e:              # rtamt raises its own exception, or ANTLR's, for a formula it refuses
-        msg = " ".join(str(e).replace("RTAMT Exception:", "").split())
+        msg = " ".join(str(e).replace("RTAMT Exception:", "").split()).split(" expecting")[0]
         at = _AT.match(msg)
         if at:
             pos, msg = int(at.group(2)) + 1, at.group(3)

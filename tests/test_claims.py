@@ -625,3 +625,12 @@ def test_falsify_repeat_reports_the_rate_and_the_simulations_to_falsify(tmp_path
                 "initial.q.theta1=1.1:1.0", "--budget", "9", "--engine", "kinematic", "--duration", "0.01",
                 "--repeat", "3", "--seed", "4", "--out", str(tmp_path / "f"), "--jobs", "1")
     assert r2.returncode == 2 and "repeated 3 times with a budget of 8" in r2.stderr
+
+
+def test_a_claim_file_s_bad_formula_is_refused_by_the_file_s_name(tmp_path):
+    f = tmp_path / "mine.toml"
+    f.write_text('[[claim]]\nname = "x"\nstl = "always (q_theta1 > )"\n')
+    r = lyapmj("run", "arm-wall", "--claim-file", str(f), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and not (tmp_path / "o").exists()
+    assert r.stderr.strip() == ("lyapmj: error: mine.toml: claim 'x': does not parse at position 20 of "
+                                "'always (q_theta1 > )': Syntax ERROR, mismatched input ')'")
