@@ -17,6 +17,7 @@ nothing else: adding a claim is one entry here.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, fields
 from typing import Callable
 
@@ -433,7 +434,7 @@ def _stl_stays_upright(scene):
 
 
 def _stl_holds_object(scene):
-    from .signals import ident
+    from .stl import ident
     grips = [f"(grip_{ident(h.hold.name)}_{ident(p)} <= {h.hold.tolerance!r})"
              for h in scene.holds for p in h.hold.points]
     return f"always ({' and '.join(grips)})" if grips else None
@@ -483,6 +484,34 @@ RESERVED = frozenset(NAMES) | {c.words.short for c in BUILTIN} | {
 RESERVED_SUFFIXES = ("_outcome", "_margin", "_first_violation", "_violation_fraction")
 
 
+# ------------------------------------------------- a user's claims in STL ----
+def _decide(name, f):
+    """(ok, value, detail) of a user's claim from its evaluation (claims.Facts.formulas)."""
+    e = (f.formulas or {})[name]
+    return (None if not e["truth"] else e["truth"] > 0), e["robustness"], f"robustness {e['robustness']}"
+
+
+def _margin(name, f):
+    return (f.formulas or {})[name]["robustness"]
+
+
+def user_claim(name: str, stl: str, words: str | None = None, scale: float | None = None, check: bool = True,
+               where: str = "claim", along: bool | None = None):
+    """A user's claim in STL (lyapmj.stl) as a registry entry. ``check``:
+    compile the formula (refusing it in one line naming ``where``); else
+    ``along`` says whether it is judged along the run (a record read back)."""
+    from . import stl as _stl
+    if check:
+        f = _stl.compile(stl, f"{where}.stl")
+        along, scale = f.along, scale if scale is not None else (f.threshold or 1.0)
+    words = words or name
+    # (module functions bound by partial: a Claim crosses to worker processes with its scenario)
+    return Claim(name, Words(name, name, words, "robustness"), functools.partial(_decide, name),
+                        functools.partial(_margin, name),
+                        along=bool(along), on_reference=True, reads_cut="formula", searched=True,
+                        scale=float(scale if scale is not None else 1.0), formula=stl)
+
+
 def of(scenario=None) -> tuple:
     """Every claim judged of a scenario's runs: the built-ins, then the
     scenario's own (``[[claim]]``, ``run --claim-file``), in that order."""
@@ -492,7 +521,6 @@ def of(scenario=None) -> tuple:
 def of_metrics(m: dict) -> tuple:
     """Every claim a run's metrics were judged by: the built-ins and the
     user's claims it names (``m["formulas"]``)."""
-    from .stl import user_claim
     return BUILTIN + tuple(user_claim(name, e["stl"], e.get("words"), e.get("scale"), check=False,
                                       along=e.get("along"))
                            for name, e in (m.get("formulas") or {}).items())

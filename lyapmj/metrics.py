@@ -9,8 +9,9 @@ from collections import namedtuple
 import numpy as np
 
 from .physics import chassis_tilt, clearance, drive as _drive
+from .signals import at_limit, delivered_forces, grip_errors, platform_motion  # noqa: F401
 
-from .claims import (ABOUT, AT_LIMIT, BUILTIN, KEPT, SLIP, TAIL, TIPPED, TOUCH, U_SETTLED, V_RISE_TOL,  # noqa: F401
+from .claims import (ABOUT, AT_LIMIT, KEPT, SLIP, TAIL, TIPPED, TOUCH, U_SETTLED, V_RISE_TOL,  # noqa: F401
                      least_clearance, run_cut, verdicts)
 
 # The version of metrics.json's layout (and of a sweep's rows, lyapmj.sweep.SCHEMA_VERSION): 2 since the
@@ -357,7 +358,7 @@ def drive_metrics(scene, traj, masks=None) -> dict:
                        "torque_ratio": float(np.max(ratio)) if e.force is not None and len(ratio) else None},
             "saturated_fraction": float(np.mean(clamped)) if (m.actuator_forcelimited[e.actuator] == 1
                                                               or e.spec.kind == "dcmotor") and len(tau) else None,
-            "speed_saturated_fraction": float(np.mean(_at(act, e.speed))) if e.speed and e.spec.kind == "servo"
+            "speed_saturated_fraction": float(np.mean(at_limit(act, e.speed))) if e.speed and e.spec.kind == "servo"
             and len(act) else None,
             "work": float(power.sum() * ph.timestep), "energy": float(np.clip(power, 0, None).sum() * ph.timestep)}
     if masks is not None and any(e["torque_limit"] or e["speed_limit"] or e["torque_continuous"]
@@ -425,12 +426,6 @@ def _limits(m, a, spec):
             [-spec.speed_limit, spec.speed_limit] if spec.speed_limit else None)
 
 
-def _at(x, rng):
-    """Where x is at or beyond the range [lo, hi] (within AT_LIMIT of it)."""
-    lo, hi = rng
-    return (x <= lo + AT_LIMIT * abs(lo)) | (x >= hi - AT_LIMIT * abs(hi))
-
-
 def _demand(m, a, traj, i, scale, got, force, speed, spec, needed):
     """What each step asked of actuator a, where that was beyond its limits,
     and how far (the ask over what the drive gives at that step, each
@@ -463,54 +458,8 @@ def _demand(m, a, traj, i, scale, got, force, speed, spec, needed):
             ratio = np.where(gives > 0, np.abs(ask) / gives, np.where(ask == 0, 0.0, np.inf))
         over |= clamped | (ratio >= 1.0 - AT_LIMIT)
     if speed is not None:
-        over |= _at(act, speed) | _at(rate, speed)
+        over |= at_limit(act, speed) | at_limit(rate, speed)
     return ask, over & np.isfinite(ask), ratio
-
-
-def delivered_forces(m, a, traj, i, scale, spec=None):
-    """Over each physics step k (samples k to k + 1) of measured velocity i's
-    acceleration command a: the force the joint got, its set point after the
-    step, the joint's rate after it, and whether the force was at its limit.
-    The servo's force is g act + b qdot (gain g = kv, bias b = -kv); under
-    the implicit integrators the joint gets it at the step's end, g act_{k+1}
-    + b qdot_{k+1}, not the explicit g act_{k+1} + b qdot_k the engine
-    records (kv dt u larger: 1e5 ``|u|`` on the ideal arms). Where that explicit
-    force met the force limit, the limit is what the joint got. The set point
-    integrates u (act_{k+1} = act_k + dt u_k / scale, within its range), from
-    the rate the run started with."""
-    ph, dt = traj.physics, traj.physics.timestep
-    if spec is not None and spec.kind in _drive.COMPUTED:    # (the engine's force, through its gear, is the joint's)
-        gear = float(m.actuator_gear[a, 0])
-        tau, rate = ph.actuator_force[:-1, i] * scale * gear, traj.v[1:, i] / scale
-        clamped = np.zeros(len(tau), bool)
-        if spec.kind == "torque" and m.actuator_forcelimited[a] == 1:
-            clamped = _at(tau / gear, m.actuator_forcerange[a])
-        elif spec.kind == "dcmotor":              # (its voltage at either supply: tau on that edge of its curve)
-            w = traj.v[:-1, i] / scale
-            for side in (1.0, -1.0):
-                edge = spec.torque_limit * (side - w / spec.speed_limit)
-                clamped |= np.abs(tau - edge) <= AT_LIMIT * spec.torque_limit
-        return tau, rate, rate, clamped
-    u = _drive.applied_u(traj, i, spec)[:-1] / scale
-    level = traj.v[0, i] / scale
-    if m.actuator_actlimited[a] == 1:
-        lo, hi = m.actuator_actrange[a]
-        act = np.empty(len(u))
-        for k in range(len(u)):                   # (a clipped running sum: no closed form)
-            level = min(max(level + dt * u[k], lo), hi)
-            act[k] = level
-    else:
-        act = level + np.cumsum(dt * u)
-    rate = traj.v[1:, i] / scale
-    g, b = m.actuator_gainprm[a, 0], m.actuator_biasprm[a, 2]
-    tau = g * act + b * rate
-    explicit = ph.actuator_force[:-1, i] * scale
-    clamped = np.zeros(len(u), bool)
-    if m.actuator_forcelimited[a] == 1:
-        f_lo, f_hi = m.actuator_forcerange[a]
-        clamped = (explicit <= f_lo + AT_LIMIT * abs(f_lo)) | (explicit >= f_hi - AT_LIMIT * abs(f_hi))
-        tau = np.where(clamped, explicit, np.clip(tau, f_lo, f_hi))
-    return tau, act, rate, clamped
 
 
 def with_reference_check(m: dict, check: dict | None) -> dict:
@@ -519,26 +468,6 @@ def with_reference_check(m: dict, check: dict | None) -> dict:
     m["reference_check"] = check
     m["verdicts"] = verdicts(m)
     return m
-
-
-# A platform's motion per sample (``platform_motion``): its reference point's
-# velocity across and along the heading against the model's, its turning
-# slip, its speed, and its chassis's tilt (rad; one 0 where it cannot tilt).
-Motion = namedtuple("Motion", "lateral longitudinal turning speed tilt")
-
-
-def platform_motion(s, traj) -> Motion:
-    """A wheeled platform's ``Motion`` over a run (see ``platform_metrics``)."""
-    ix, iy, ith = (s.robot.coords.index(c) for c in s.robot.platform)
-    implied = np.matmul(s.robot.A(traj.q), traj.v[:, :, None])[:, :, 0]
-    ph = traj.physics
-    actual = implied if ph is None else ph.qdot
-    c, sn = np.cos(traj.q[:, ith]), np.sin(traj.q[:, ith])
-    lateral = -actual[:, ix] * sn + actual[:, iy] * c
-    longitudinal = (actual[:, ix] - implied[:, ix]) * c + (actual[:, iy] - implied[:, iy]) * sn
-    turning = actual[:, ith] - implied[:, ith]
-    tilt = np.zeros(1) if ph is None else ph.platform_tilt
-    return Motion(lateral, longitudinal, turning, np.hypot(actual[:, ix], actual[:, iy]), tilt)
 
 
 def platform_metrics(s, traj, scene, masks=None) -> dict:
@@ -579,24 +508,6 @@ def platform_metrics(s, traj, scene, masks=None) -> dict:
     if out["platform_tipped"]:
         out["platform_tipped_time"] = float(traj.t[np.argmax(tilt > TIPPED)])
     return out
-
-
-def grip_errors(scene, hb, q, qpos):
-    """(N, 2): how far each grip point (the hold's two points, at robot
-    coordinates q) is from where it holds the object, the object placed by
-    the full state qpos: its centre at its rest position plus its slides,
-    its grips half the offset's length before and after it along its own x
-    axis (turned by its hinge). For a kinematic trajectory, whose qpos puts
-    the object at the first point (``Scene.qpos_of``), that is 0 and the
-    hold's residual ``|p2 - p1 - offset|``."""
-    s = scene.scenario
-    centre = hb.rest + qpos[:, hb.qadr[:2]]
-    yaw = qpos[:, hb.qadr[2]]
-    axis = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
-    half = 0.5 * np.linalg.norm(hb.hold.offset)
-    ends = (centre - half * axis, centre + half * axis)
-    return np.stack([np.linalg.norm(s.robot.point_path(q, p) - e, axis=1) for p, e in zip(hb.hold.points, ends)],
-                    axis=1)
 
 
 def grip_lost(err, hold):

@@ -550,8 +550,8 @@ def read_claims(path) -> list[dict]:
 
 
 def _read_claims(t: Section):
-    """A scenario's own claims (``[[claim]]``), each a registry entry (lyapmj.stl.user_claim)."""
-    from . import claims, stl
+    """A scenario's own claims (``[[claim]]``), each a registry entry (lyapmj.claims.user_claim)."""
+    from . import claims
     out = []
     for i, ct in enumerate(t.read("claim")):
         name = ct.read("name")
@@ -564,7 +564,7 @@ def _read_claims(t: Section):
                    else "a claim twice" if name in (c.name for c in out)
                    else "a column of a sweep's table or a search's history, or names one")
             raise ScenarioError(f"{where}.name", f"{name!r} is {why}: choose another")
-        out.append(stl.user_claim(name, ct.read("stl"), ct.read("words"), ct.read("scale"), where=where))
+        out.append(claims.user_claim(name, ct.read("stl"), ct.read("words"), ct.read("scale"), where=where))
         ct.done()
     return tuple(out)
 

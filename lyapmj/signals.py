@@ -11,10 +11,14 @@ family with its unit and where it exists (docs/metrics.md prints it);
 
 from __future__ import annotations
 
-import re
+from collections import namedtuple
 from collections.abc import Mapping
 
 import numpy as np
+
+from .claims import AT_LIMIT
+from .physics import drive as _drive
+from .stl import ident
 
 # (name, unit, where it exists, what it is); <...> is filled per scene
 CATALOGUE = (
@@ -42,18 +46,8 @@ CATALOGUE = (
      "the force the joint got from its drive over the step from the sample (the last sample holds the last step's)"),
 )
 
-_NOT_IDENT = re.compile(r"\W")
-
-
-def ident(name: str) -> str:
-    """A name as an identifier: every character not a letter, digit or _ as _."""
-    out = _NOT_IDENT.sub("_", str(name))
-    return out if out and not out[0].isdigit() else f"_{out}"
-
-
 def _makers(scene, traj=None) -> dict:
     """name -> a function of nothing giving the signal (None for ``traj``: names only)."""
-    from . import metrics
     s = scene.scenario
     out = {"t": lambda: traj.t, "V": lambda: traj.V}
     names = s.potential.names
@@ -81,9 +75,9 @@ def _makers(scene, traj=None) -> dict:
         for k, p in enumerate(h.hold.points):
             out[f"grip_{ident(h.hold.name)}_{ident(p)}"] = lambda h=h, k=k: _grips(scene, traj, h)[:, k]
     if getattr(s.robot, "platform", None):
-        out["tilt"] = lambda: np.broadcast_to(metrics.platform_motion(s, traj).tilt, traj.t.shape)
-        out["slip"] = lambda: np.abs(metrics.platform_motion(s, traj).lateral)
-        out["slip_longitudinal"] = lambda: metrics.platform_motion(s, traj).longitudinal
+        out["tilt"] = lambda: np.broadcast_to(platform_motion(s, traj).tilt, traj.t.shape)
+        out["slip"] = lambda: np.abs(platform_motion(s, traj).lateral)
+        out["slip_longitudinal"] = lambda: platform_motion(s, traj).longitudinal
     if traj is None or traj.physics is not None:
         for i in scene.velocities.meas_idx:
             out[f"torque_{ident(s.robot.velocities[i])}"] = lambda i=i: _torque(scene, traj, i)
@@ -103,16 +97,106 @@ def _targets(s) -> dict:
 
 
 def _grips(scene, traj, hb):
-    from . import metrics
-    return metrics.grip_errors(scene, hb, traj.q, scene.qpos_along(traj))
+    return grip_errors(scene, hb, traj.q, scene.qpos_along(traj))
 
 
 def _torque(scene, traj, i):
-    from . import metrics
     k = list(scene.velocities.meas_idx).index(i)
-    tau = metrics.delivered_forces(scene.model, scene.velocities.act_meas[k], traj, i, scene.velocities.scale[i],
+    tau = delivered_forces(scene.model, scene.velocities.act_meas[k], traj, i, scene.velocities.scale[i],
                                    scene.scenario.physics.drive.of(scene.scenario.robot.velocities[i]))[0]
     return np.append(tau, tau[-1:]) if len(tau) else np.full(len(traj.t), np.nan)
+
+
+# ------------------------------------------------- what the signals read ----
+# A platform's motion per sample (``platform_motion``): its reference point's
+# velocity across and along the heading against the model's, its turning
+# slip, its speed, and its chassis's tilt (rad; one 0 where it cannot tilt).
+Motion = namedtuple("Motion", "lateral longitudinal turning speed tilt")
+
+
+def platform_motion(s, traj) -> Motion:
+    """A wheeled platform's ``Motion`` over a run (see ``platform_metrics``)."""
+    ix, iy, ith = (s.robot.coords.index(c) for c in s.robot.platform)
+    implied = np.matmul(s.robot.A(traj.q), traj.v[:, :, None])[:, :, 0]
+    ph = traj.physics
+    actual = implied if ph is None else ph.qdot
+    c, sn = np.cos(traj.q[:, ith]), np.sin(traj.q[:, ith])
+    lateral = -actual[:, ix] * sn + actual[:, iy] * c
+    longitudinal = (actual[:, ix] - implied[:, ix]) * c + (actual[:, iy] - implied[:, iy]) * sn
+    turning = actual[:, ith] - implied[:, ith]
+    tilt = np.zeros(1) if ph is None else ph.platform_tilt
+    return Motion(lateral, longitudinal, turning, np.hypot(actual[:, ix], actual[:, iy]), tilt)
+
+
+def grip_errors(scene, hb, q, qpos):
+    """(N, 2): how far each grip point (the hold's two points, at robot
+    coordinates q) is from where it holds the object, the object placed by
+    the full state qpos: its centre at its rest position plus its slides,
+    its grips half the offset's length before and after it along its own x
+    axis (turned by its hinge). For a kinematic trajectory, whose qpos puts
+    the object at the first point (``Scene.qpos_of``), that is 0 and the
+    hold's residual ``|p2 - p1 - offset|``."""
+    s = scene.scenario
+    centre = hb.rest + qpos[:, hb.qadr[:2]]
+    yaw = qpos[:, hb.qadr[2]]
+    axis = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
+    half = 0.5 * np.linalg.norm(hb.hold.offset)
+    ends = (centre - half * axis, centre + half * axis)
+    return np.stack([np.linalg.norm(s.robot.point_path(q, p) - e, axis=1) for p, e in zip(hb.hold.points, ends)],
+                    axis=1)
+
+
+def at_limit(x, rng):
+    """Where x is at or beyond the range [lo, hi] (within AT_LIMIT of it)."""
+    lo, hi = rng
+    return (x <= lo + AT_LIMIT * abs(lo)) | (x >= hi - AT_LIMIT * abs(hi))
+
+
+
+def delivered_forces(m, a, traj, i, scale, spec=None):
+    """Over each physics step k (samples k to k + 1) of measured velocity i's
+    acceleration command a: the force the joint got, its set point after the
+    step, the joint's rate after it, and whether the force was at its limit.
+    The servo's force is g act + b qdot (gain g = kv, bias b = -kv); under
+    the implicit integrators the joint gets it at the step's end, g act_{k+1}
+    + b qdot_{k+1}, not the explicit g act_{k+1} + b qdot_k the engine
+    records (kv dt u larger: 1e5 ``|u|`` on the ideal arms). Where that explicit
+    force met the force limit, the limit is what the joint got. The set point
+    integrates u (act_{k+1} = act_k + dt u_k / scale, within its range), from
+    the rate the run started with."""
+    ph, dt = traj.physics, traj.physics.timestep
+    if spec is not None and spec.kind in _drive.COMPUTED:    # (the engine's force, through its gear, is the joint's)
+        gear = float(m.actuator_gear[a, 0])
+        tau, rate = ph.actuator_force[:-1, i] * scale * gear, traj.v[1:, i] / scale
+        clamped = np.zeros(len(tau), bool)
+        if spec.kind == "torque" and m.actuator_forcelimited[a] == 1:
+            clamped = at_limit(tau / gear, m.actuator_forcerange[a])
+        elif spec.kind == "dcmotor":              # (its voltage at either supply: tau on that edge of its curve)
+            w = traj.v[:-1, i] / scale
+            for side in (1.0, -1.0):
+                edge = spec.torque_limit * (side - w / spec.speed_limit)
+                clamped |= np.abs(tau - edge) <= AT_LIMIT * spec.torque_limit
+        return tau, rate, rate, clamped
+    u = _drive.applied_u(traj, i, spec)[:-1] / scale
+    level = traj.v[0, i] / scale
+    if m.actuator_actlimited[a] == 1:
+        lo, hi = m.actuator_actrange[a]
+        act = np.empty(len(u))
+        for k in range(len(u)):                   # (a clipped running sum: no closed form)
+            level = min(max(level + dt * u[k], lo), hi)
+            act[k] = level
+    else:
+        act = level + np.cumsum(dt * u)
+    rate = traj.v[1:, i] / scale
+    g, b = m.actuator_gainprm[a, 0], m.actuator_biasprm[a, 2]
+    tau = g * act + b * rate
+    explicit = ph.actuator_force[:-1, i] * scale
+    clamped = np.zeros(len(u), bool)
+    if m.actuator_forcelimited[a] == 1:
+        f_lo, f_hi = m.actuator_forcerange[a]
+        clamped = (explicit <= f_lo + AT_LIMIT * abs(f_lo)) | (explicit >= f_hi - AT_LIMIT * abs(f_hi))
+        tau = np.where(clamped, explicit, np.clip(tau, f_lo, f_hi))
+    return tau, act, rate, clamped
 
 
 def names(scene, physics: bool = True) -> list[str]:

@@ -54,6 +54,13 @@ KEYWORDS = frozenset(
     "always eventually until and or not implies iff xor abs sqrt exp pow rise fall once historically since prev "
     "next precedes true false G F U H O S X s ms us ns unless".split())
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_NOT_IDENT = re.compile(r"\W")
+
+
+def ident(name: str) -> str:
+    """A name as an identifier (a signal's): every character not a letter, digit or _ as _."""
+    out = _NOT_IDENT.sub("_", str(name))
+    return out if out and not out[0].isdigit() else f"_{out}"
 _AT = re.compile(r"(\d+):(\d+):?\s*(.*)")
 
 
@@ -386,31 +393,3 @@ def evaluate(formula: Formula, signals, t=None, until: float | None = None) -> E
     start, stop, _ = run.window(root.lo, root.hi)
     mask = (body[1] < 0) & (run.idx >= start[0]) & (run.idx < stop[0])
     return Evaluation(np.asarray(rho, float), truth, mask)
-
-
-# ------------------------------------------------------------ the claims ----
-def _decide(name, f):
-    """(ok, value, detail) of a user's claim from its evaluation (claims.Facts.formulas)."""
-    e = (f.formulas or {})[name]
-    return (None if not e["truth"] else e["truth"] > 0), e["robustness"], f"robustness {e['robustness']}"
-
-
-def _margin(name, f):
-    return (f.formulas or {})[name]["robustness"]
-
-
-def user_claim(name: str, stl: str, words: str | None = None, scale: float | None = None, check: bool = True,
-               where: str = "claim", along: bool | None = None):
-    """A user's claim as a registry entry (lyapmj.claims.Claim). ``check``:
-    compile the formula (refusing it in one line naming ``where``); else
-    ``along`` says whether it is judged along the run (a record read back)."""
-    from . import claims
-    if check:
-        f = compile(stl, f"{where}.stl")
-        along, scale = f.along, scale if scale is not None else (f.threshold or 1.0)
-    words = words or name
-    # (module functions bound by partial: a Claim crosses to worker processes with its scenario)
-    return claims.Claim(name, claims.Words(name, name, words, "robustness"), functools.partial(_decide, name),
-                        functools.partial(_margin, name),
-                        along=bool(along), on_reference=True, reads_cut="formula", searched=True,
-                        scale=float(scale if scale is not None else 1.0), formula=stl)

@@ -239,10 +239,9 @@ VERDICT_COLUMNS, OUTCOME_COLUMNS, MARGIN_COLUMNS, VIOLATION_COLUMNS = claim_colu
 def _judged(spec) -> tuple:
     """The claims of the sweep's scenario, its own read from its file and
     ``--set``/``--claim-file`` (whatever the axes make of the rest)."""
-    from .stl import user_claim
     listed = spec.fixed.get("claim", read_dict(spec.scenario, spec.variant).get("claim", []))
     own = listed if isinstance(listed, list) else []
-    return claims.BUILTIN + tuple(user_claim(e["name"], e["stl"], e.get("words"), e.get("scale"), where=f"claim[{i}]")
+    return claims.BUILTIN + tuple(claims.user_claim(e["name"], e["stl"], e.get("words"), e.get("scale"), where=f"claim[{i}]")
                                   for i, e in enumerate(own))
 
 
