@@ -13,7 +13,9 @@ so that dV/dt = -sum_j alpha_j v_j^2 <= 0 for both kinetic terms in the thesis:
   Along it, v_j keeps its sign (dv_j/dt vanishes with v_j).
 
 The controller never looks at what kind of robot it drives: all it uses is
-the potential and A(q). Inputs carry a leading batch axis.
+the potential and A(q). The protocol's ``u(t, q, v)`` and ``V(q, v)`` take
+one state (q (nq,), v (nv,)); the built-in law's ``evaluate`` also takes a
+batch (q (B, nq), v (B, nv)).
 
 The same law descends another potential where a scenario's ``[controller]``
 says so (``CONTROLLERS``): ``lbcs``, the thesis's P; ``apf``, Khatib's
