@@ -33,6 +33,14 @@ from pathlib import Path
 from .errors import ArgumentError
 
 
+def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """The exact (Clopper-Pearson) interval of k successes in n at
+    ``confidence`` (scipy's binomtest): it never covers less than asked."""
+    from scipy.stats import binomtest
+    ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="exact")
+    return float(ci.low), float(ci.high)
+
+
 def planned_runs(epsilon: float, confidence: float) -> int:
     """N = ceil(ln(1 - C) / ln(1 - E)): the fewest runs, none failing, that
     bound the failure probability by E with confidence C."""
@@ -88,7 +96,6 @@ class Plan:
 
 def tally(plan: Plan, rows) -> dict:
     """certify.json's numbers from the sweep's rows (one per run)."""
-    from .sweep_report import clopper_pearson
     kinds = {"fails": 0, "not shown": 0, "does not apply": 0, "refused": 0}
     failing = []
     for r in rows:

@@ -17,7 +17,6 @@ nothing else: adding a claim is one entry here.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, fields
 from typing import Callable
 
@@ -141,7 +140,8 @@ class Claim:
     """One claim.
 
     ``decide(facts) -> (ok, value, detail)``: ok True, False, or None where
-    it does not apply; the number behind it; the words of the cell.
+    it does not apply; the number behind it; the words of the cell (None
+    for a user's claim, which its formula decides: ``reads_cut`` "formula").
     ``margin(facts)``: positive where it holds, negative where it fails (0
     at the edge), scaled by its threshold where it has one; a search
     (lyapmj.falsify) descends it, the verdict still decides.
@@ -485,16 +485,6 @@ RESERVED_SUFFIXES = ("_outcome", "_margin", "_first_violation", "_violation_frac
 
 
 # ------------------------------------------------- a user's claims in STL ----
-def _decide(name, f):
-    """(ok, value, detail) of a user's claim from its evaluation (claims.Facts.formulas)."""
-    e = (f.formulas or {})[name]
-    return (None if not e["truth"] else e["truth"] > 0), e["robustness"], f"robustness {e['robustness']}"
-
-
-def _margin(name, f):
-    return (f.formulas or {})[name]["robustness"]
-
-
 def user_claim(name: str, stl: str, words: str | None = None, scale: float | None = None, check: bool = True,
                where: str = "claim", along: bool | None = None):
     """A user's claim in STL (lyapmj.stl) as a registry entry. ``check``:
@@ -505,11 +495,8 @@ def user_claim(name: str, stl: str, words: str | None = None, scale: float | Non
         f = _stl.compile(stl, f"{where}.stl")
         along, scale = f.along, scale if scale is not None else (f.threshold or 1.0)
     words = words or name
-    # (module functions bound by partial: a Claim crosses to worker processes with its scenario)
-    return Claim(name, Words(name, name, words, "robustness"), functools.partial(_decide, name),
-                        functools.partial(_margin, name),
-                        along=bool(along), on_reference=True, reads_cut="formula", searched=True,
-                        scale=float(scale if scale is not None else 1.0), formula=stl)
+    return Claim(name, Words(name, name, words, "robustness"), None, None, along=bool(along), on_reference=True,
+                 reads_cut="formula", searched=True, scale=float(scale if scale is not None else 1.0), formula=stl)
 
 
 def of(scenario=None) -> tuple:

@@ -266,6 +266,31 @@ def _certify_parser(sub):
                    help="send the runs to a dask.distributed scheduler (tcp://host:8786) instead of --jobs")
 
 
+def _validate_parser(sub):
+    v = sub.add_parser("validate", help="every built-in scenario, every variant, both engines")
+    v.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="built-in names (default: all of them)")
+    _claim_file_option(v)
+    _run_options(v, out_help="output folder (default: results)", figures_help="write the figures of every run "
+                 "(default: yes)", duration_help="override every scenario's duration (a quick check; verdicts "
+                 "then judge that span)")
+    _svg_option(v)
+    _jobs_option(v, "runs in parallel processes")
+    _video_options(v)
+    _search_option(v)
+    v.add_argument("--robustness", type=_count, nargs="?", const=8, default=None, metavar="BUDGET",
+                   help="also falsify every claim that holds in physics on a push, an observation delay and "
+                        "white observation noise, BUDGET runs a search (default 8); a table in the report")
+    v.add_argument("--drives", type=_count, nargs="?", const=8, default=None, metavar="BUDGET",
+                   help="also find what each claim that holds on the ideal drive needs of its real drives (lyapmj "
+                        "drives on every real-drives variant), BUDGET runs a search (default 8); a table in the report")
+    v.add_argument("--json", action="store_true", help="print report.json's rows (for scripts) instead of a line per run")
+    v.add_argument("--standalone", action="store_true",
+                   help="report.html as one file, figures and videos inside it (default: linked beside it)")
+    v.add_argument("--controllers", default=None, metavar="LIST",
+                   help="judge these controllers too, as rows of each scenario in the claims matrix "
+                        "(lbcs,cbf-qp,apf or module:Class; the thesis's first), with a figure of their paths")
+
+
 def _parser():
     p = _Parser(prog="lyapmj", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
@@ -287,29 +312,7 @@ def _parser():
     _video_options(r)
     _search_option(r)
 
-    v = sub.add_parser("validate", help="every built-in scenario, every variant, both engines")
-    v.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="built-in names (default: all of them)")
-    _claim_file_option(v)
-    _run_options(v, out_help="output folder (default: results)", figures_help="write the figures of every run "
-                 "(default: yes)", duration_help="override every scenario's duration (a quick check; verdicts "
-                 "then judge that span)")
-    _svg_option(v)
-    _jobs_option(v, "runs in parallel processes")
-    _video_options(v)
-    _search_option(v)
-    v.add_argument("--robustness", type=_count, nargs="?", const=8, default=None, metavar="BUDGET",
-                   help="also falsify every claim that holds in physics on a push, an observation delay and "
-                        "white observation noise, BUDGET runs a search (default 8); a table in the report")
-    v.add_argument("--drives", type=_count, nargs="?", const=8, default=None, metavar="BUDGET",
-                   help="also find what each claim that holds on the ideal drive needs of its real drives (lyapmj "
-                        "drives on every real-drives variant), BUDGET runs a search (default 8); a table in the report")
-    v.add_argument("--json", action="store_true", help="print report.json's rows (for scripts) instead of a line per run")
-    v.add_argument("--standalone", action="store_true",
-                   help="report.html as one file, figures and videos inside it (default: linked beside it)")
-
-    v.add_argument("--controllers", default=None, metavar="LIST",
-                   help="judge these controllers too, as rows of each scenario in the claims matrix "
-                        "(lbcs,cbf-qp,apf or module:Class; the thesis's first), with a figure of their paths")
+    _validate_parser(sub)
 
     c = sub.add_parser("compare", help="one scenario with several controllers side by side")
     _scenario_arg(c)
@@ -570,8 +573,7 @@ def cmd_validate(args) -> int:
                                 search=args.search, figures=_figures(args), video=video,
                                 standalone=args.standalone, progress=not args.quiet and sys.stderr.isatty(),
                                 studies=experiment.Studies(args.robustness, controllers and tuple(controllers),
-                                                           args.drives),
-                                claims=claims)
+                                                           args.drives, tuple(claims)))
     if args.json:
         print(json.dumps(experiment.jsonable(all_m), indent=2))
     else:

@@ -82,27 +82,32 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
         out[e] = metrics.evaluate(scene, tr, reference=ref if e == "physics" else None, duration=T,
                                   for_verdicts_only=for_verdicts_only)
     if "kinematic" in out:
-        # a verdict that hangs on the reference gets a second, independent integration
-        m = out["kinematic"]
-        # (LSODA integrates the undisturbed flow: no second opinion of a disturbed reference)
-        why = kinematic.needs_check(ref, T, m["final_error"], s.tolerance) if ref.disturbed is None else None
-        other = kinematic.second_opinion(s.controller, s.q0, s.v0, T, times=ref.t) if why else None
-        check = metrics.reference_check(s, ref, m, other, why) if why else None
-        if check and not check["agree"]:               # why they may disagree, with the numbers
-            check["paths_apart"] = metrics.paths_apart(ref, *other["path"], other["rtol"], other["atol"])
-            check["law_switches"] = kinematic.law_switches(s.controller, ref)
-            # where the first of the two ended (LSODA's exit names its margin)
-            other_first = other["end_time"] < ref.t[-1] and other["left_domain"]
-            check["margin_unresolved"] = kinematic.margin_unresolved(
-                s.controller, ref, until=min(other["end_time"], float(ref.t[-1])),
-                term=other["left_domain"]["term"] if other_first else None)
-        metrics.with_reference_check(m, check)
+        _second_opinion(s, ref, out["kinematic"], T)
     # whether anything could reach the target: a fact of the scenario, not of an engine
     feas = feasibility.judge(s, scene, reached=any(m["target_reached"] for m in out.values()),
                              search_path=search)
     for m in out.values():
         m["feasibility"] = feas
     return Result(scene, trajs, out)
+
+
+def _second_opinion(s, ref, m, T):
+    """A verdict that hangs on the reference gets a second, independent
+    integration; where the two disagree, why, in numbers (m's verdicts
+    decided again)."""
+    # (LSODA integrates the undisturbed flow: no second opinion of a disturbed reference)
+    why = kinematic.needs_check(ref, T, m["final_error"], s.tolerance) if ref.disturbed is None else None
+    other = kinematic.second_opinion(s.controller, s.q0, s.v0, T, times=ref.t) if why else None
+    check = metrics.reference_check(s, ref, m, other, why) if why else None
+    if check and not check["agree"]:               # why they may disagree, with the numbers
+        check["paths_apart"] = metrics.paths_apart(ref, *other["path"], other["rtol"], other["atol"])
+        check["law_switches"] = kinematic.law_switches(s.controller, ref)
+        # where the first of the two ended (LSODA's exit names its margin)
+        other_first = other["end_time"] < ref.t[-1] and other["left_domain"]
+        check["margin_unresolved"] = kinematic.margin_unresolved(
+            s.controller, ref, until=min(other["end_time"], float(ref.t[-1])),
+            term=other["left_domain"]["term"] if other_first else None)
+    metrics.with_reference_check(m, check)
 
 
 def _reads_clearance(s) -> bool:
@@ -198,15 +203,17 @@ class Studies:
     scenario validated; ``controllers``, other controllers judged on every
     case (lyapmj.compare.parse's list, the thesis's first); ``drives``, a
     budget per search of lyapmj.drive_needs on every scenario's real-drives
-    variant."""
+    variant; ``claims``, a user's ``[[claim]]`` tables judged of every case
+    whose runs have the signals they read, and searched by the robustness
+    study."""
     robustness: int | None = None
     controllers: tuple | None = None
     drives: int | None = None          # a budget per search of what each claim needs of its drives (lyapmj drives)
+    claims: tuple = ()
 
 
 def validate(out: str | Path = "results", names=None, *, duration=None, jobs=1, search=True, figures=True,
-             video: dict | None = None, standalone=False, progress=False, studies: Studies = Studies(),
-             claims=()) -> list[dict]:
+             video: dict | None = None, standalone=False, progress=False, studies: Studies = Studies()) -> list[dict]:
     """``lyapmj validate``: every built-in scenario (or those ``names``) in
     every variant and both engines, each run's files under
     ``out/<scenario>/<variant>/`` (written by the ``jobs`` processes that run
@@ -215,14 +222,14 @@ def validate(out: str | Path = "results", names=None, *, duration=None, jobs=1, 
     report.md and report.html. ``studies``: the robustness study, in
     ``out/robustness``, its table in the report; other controllers, judged
     on each case, rows of its scenario in the claims matrix, with their
-    paths' figure and their cost per control step. Returns every run's
+    paths' figure and their cost per control step; a user's claims. Returns every run's
     metrics, in the report's order. The report of an earlier validation in
     ``out`` goes first: killed mid-way, this one leaves no report that looks
     finished."""
     from . import outdir, report
     out = Path(out)
     outdir.check(out, "validate")
-    robustness, controllers = studies.robustness, studies.controllers
+    robustness, controllers, claims = studies.robustness, studies.controllers, list(studies.claims)
     if robustness is not None and robustness < 3:
         from .errors import ArgumentError
         raise ArgumentError("--robustness", f"a search needs at least 3 runs (LO, HI and one between), got {robustness}")

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .certify import clopper_pearson  # noqa: F401 (its failure rates' exact interval)
 from .claims import BUILTIN
 from .experiment import write_atomic
 from .report import render_html, render_markdown
@@ -28,14 +29,6 @@ def wilson(k: int, n: int) -> tuple[float, float]:
     """The 95 % Wilson score interval of k successes in n (scipy's binomtest)."""
     from scipy.stats import binomtest
     ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
-    return float(ci.low), float(ci.high)
-
-
-def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
-    """The exact (Clopper-Pearson) interval of k successes in n at
-    ``confidence`` (scipy's binomtest): it never covers less than asked."""
-    from scipy.stats import binomtest
-    ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="exact")
     return float(ci.low), float(ci.high)
 
 
