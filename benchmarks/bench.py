@@ -45,8 +45,10 @@ import mujoco
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from lyapmj import Controller, kinematic, physics, scenario
-from lyapmj.controller import LyapunovController
+from lyapmj import Controller, physics
+from lyapmj.reference import integrate as kinematic
+from lyapmj.scenarios import scenario
+from lyapmj.scenarios.controller import LyapunovController
 
 
 class InPython(Controller):
@@ -134,7 +136,8 @@ def naive_reference(y0, T, rtol, atol, h=1e-6):
 def render_cost(name="arm-wall"):
     """A default video (640x480, 15 fps, the run's time scale) against the
     physics run it shows."""
-    from lyapmj import experiment, render
+    from lyapmj.studies import experiment
+    from lyapmj.output import render
     s = scenario.load(name)
     scene = physics.Scene(s)
     t_phys, ph = best_of(lambda: physics.simulate(s, s.duration, scene), repeat=1)
@@ -152,7 +155,7 @@ def sweep_rate(name, variant, axis, runs, T, jobs, batch=False):
     not flatter the rate. ``batch``: each chunk's runs stepped together in
     mujoco.batch.Batch."""
     import pyarrow.parquet as pq
-    from lyapmj import sweep
+    from lyapmj.studies import sweep
     spec = sweep.Spec(name, variant, vary=(sweep.parse_axis(f"{axis}:{runs}", "--vary"),), duration=T)
     dt = physics.Scene(scenario.load(name, variant)).model.opt.timestep
     with tempfile.TemporaryDirectory() as tmp:
@@ -239,7 +242,8 @@ def claims_cost(name="arm-wall", T=20.0):
     are 5000 and 10 samples."""
     import rtamt
 
-    from lyapmj import signals, stl
+    from lyapmj.judge import signals
+    from lyapmj.claims import stl
     s = scenario.load(name)
     sc = physics.Scene(s)
     t0 = time.perf_counter()

@@ -6,7 +6,7 @@
 First, on boundaries known exactly (lines across the scaled box, no run),
 how far above the true least failing change each optimiser's result lies,
 over ``line-seeds`` seeds. Then, on each problem below (a thesis scenario, a claim that holds undisturbed, two
-axes), each optimiser runs ``lyapmj.falsify``'s search on several axes with
+axes), each optimiser runs ``lyapmj.studies.falsify``'s search on several axes with
 the same budget, objective and final bisection along the ray; only the
 proposals differ:
 
@@ -29,8 +29,8 @@ import time
 
 import numpy as np
 
-from lyapmj import falsify
-from lyapmj.scenario import parse_assignment
+from lyapmj.studies import falsify
+from lyapmj.scenarios.scenario import parse_assignment
 
 NOISE = 'disturbance=[{on = "observation", shape = "white_noise", amplitude = 0}]'
 KICK = 'disturbance=[{on = "action", shape = "impulse", coords = ["v"], amplitude = 0, start = 1.0, duration = 0.1}]'

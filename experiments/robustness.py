@@ -1,4 +1,4 @@
-"""The robustness study (lyapmj.robustness): for every thesis scenario, how far
+"""The robustness study (lyapmj.studies.robustness): for every thesis scenario, how far
 each claim that holds in physics survives a push on the end effector, an
 observation delay and white noise on what the controller reads.
 
@@ -11,7 +11,7 @@ search with its counterexample) and prints the table.
 import argparse
 from pathlib import Path
 
-from lyapmj import robustness
+from lyapmj.studies import robustness
 
 
 def main():

@@ -10,14 +10,15 @@
     python experiments/sweeps.py [N] [--jobs J]      # N: grid points per axis (default 13)
 
 Each writes results/sweeps/<study>/ (table.parquet, report.md, report.html,
-figures) through lyapmj.sweep, and prints its counts.
+figures) through lyapmj.studies.sweep, and prints its counts.
 """
 
 import os
 import sys
 from pathlib import Path
 
-from lyapmj import sweep, sweep_report
+from lyapmj.studies import sweep
+from lyapmj.output import sweep_report
 
 
 def study(out, name, variant, axes, engine="physics", duration=None, jobs=os.cpu_count() or 1, fixed=None):

@@ -6,7 +6,7 @@ and prints the verdicts:  python experiments/table_2_2.py [OUT]
 
 import sys
 
-from lyapmj.experiment import reproduce
+from lyapmj.studies.validate import reproduce
 
 if __name__ == "__main__":
     reproduce("arm-rectangle", sys.argv[1] if len(sys.argv) > 1 else "results")

@@ -6,7 +6,7 @@ MuJoCo physics and prints the verdicts:  python experiments/table_6_1.py [OUT]
 
 import sys
 
-from lyapmj.experiment import reproduce
+from lyapmj.studies.validate import reproduce
 
 if __name__ == "__main__":
     reproduce("carlike-1", sys.argv[1] if len(sys.argv) > 1 else "results")

@@ -30,7 +30,7 @@ class Attraction(Controller):
 
 
 def main(name="arm-rectangle"):
-    from lyapmj import compare
+    from lyapmj.studies import compare
     res = compare.run(name, ["lbcs", f"{__file__}:Attraction"], search=False)
     print(compare.table(res))
 

@@ -19,8 +19,10 @@ import sys
 
 import numpy as np
 
-from lyapmj import feasibility, physics, scenario
-from lyapmj.scenario import from_dict, read_dict
+from lyapmj.studies import feasibility
+from lyapmj import physics
+from lyapmj.scenarios import scenario
+from lyapmj.scenarios.scenario import from_dict, read_dict
 
 
 def target_curve(T=(2.0, 5.0), links=(3.0, 2.5, 2.0), n=4001):

@@ -11,7 +11,9 @@ import sys
 
 import numpy as np
 
-from lyapmj import metrics, physics, scenario
+from lyapmj.judge import metrics
+from lyapmj import physics
+from lyapmj.scenarios import scenario
 
 STEPS = (0.001, 0.002, 0.005, 0.01, 0.02)      # the built-ins use 0.001
 

@@ -75,8 +75,10 @@ def compile_all() -> None:
     batch of physics runs, the batched controller, the one-state controller,
     the potential's calls from Python, the environments' loop and their
     per-state cost. (The results are dropped.)"""
-    from . import experiment, metrics, physics
-    from .scenario import load
+    from lyapmj.studies import experiment
+    from lyapmj.judge import metrics
+    from lyapmj import physics
+    from lyapmj.physics import load
     for name, variant in experiment.all_cases():
         experiment.run(name, variant=variant, duration=0.3, search=True)
         experiment.run(name, variant=variant, duration=0.3, engines=("physics",), drift=False,
@@ -85,7 +87,7 @@ def compile_all() -> None:
     physics.simulate_batch([s, s], 0.3)
     c = s.controller
     c.evaluate(s.q0[None], s.v0[None])
-    from . import core
+    from lyapmj import core
     core.cbf_multipliers(c.tables.F, c.tables.I, s.q0[None], s.v0[None])    # (a CBF-QP's pieces)
     c.u_one(s.q0, s.v0)
     for fn in (s.potential.evaluate, s.potential.hessian, s.potential.attraction, s.potential.margins,

@@ -14,9 +14,11 @@ import shutil
 import sys
 from pathlib import Path
 
-from . import _kernels, outdir
-from .errors import ArgumentError, LyapmjError
-from .scenario import builtin_names, load, parse_assignment, show, variant_names
+from lyapmj import _kernels
+from lyapmj.output import outdir
+from lyapmj.errors import ArgumentError, LyapmjError
+from lyapmj.physics import load
+from lyapmj.scenarios.scenario import builtin_names, parse_assignment, show, variant_names
 
 
 class _Parser(argparse.ArgumentParser):
@@ -83,7 +85,7 @@ def _video(args):
     (so that a missing OpenGL or ffmpeg stops the command before it writes)."""
     if not args.video:
         return None
-    from .render import FPS, check
+    from lyapmj.output.render import FPS, check
     check()
     w, h = args.video_size
     return {"width": w, "height": h, "fps": args.fps or FPS, "speedup": args.speedup}
@@ -147,7 +149,7 @@ def _changes(args) -> dict:
     if args.controller is not None:
         changes["controller.kind"] = args.controller
     if getattr(args, "claim_file", None):
-        from .scenario import read_claims, read_dict
+        from lyapmj.scenarios.scenario import read_claims, read_dict
         own = read_dict(args.scenario, args.variant).get("claim", [])      # (a string: the thesis's words)
         changes["claim"] = [*(own if isinstance(own, list) else []),
                             *(e for f in args.claim_file for e in read_claims(f))]
@@ -158,7 +160,8 @@ def _check_claims(s):
     """A claim of the scenario's that names a signal its runs lack: refused
     before anything runs or is written (one line naming the claim)."""
     if s.claims:
-        from . import experiment, physics
+        from lyapmj.studies import experiment
+        from lyapmj import physics
         experiment.check_claims(physics.Scene(s))
 
 
@@ -185,7 +188,7 @@ def _sweep_parser(sub):
                     help="a grid axis over a key path (initial.q.theta1=-1:1:21); the axes' product is run")
     sw.add_argument("--sample", action="append", default=[], metavar="PATH=LO:HI",
                     help="a sampled axis: --samples N uniform points (depending on --seed alone)")
-    # (options left out take the file's [sweep] table, else lyapmj.sweep.Spec's defaults)
+    # (options left out take the file's [sweep] table, else lyapmj.studies.sweep.Spec's defaults)
     sw.add_argument("--samples", type=int, default=None, help="points of the sample (with --sample)")
     sw.add_argument("--seed", type=_seed, default=None, help="the sample's seed (default 0)")
     sw.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="a value common to every run")
@@ -372,7 +375,7 @@ def cmd_show(args) -> int:
 def cmd_view(args) -> int:
     s = load(args.scenario, args.variant)      # a bad file is refused before any window
     try:
-        from . import env
+        from lyapmj import env
     except ImportError as e:
         raise UsageError(f"view: {str(e).splitlines()[0]}") from None
     env.view(s)
@@ -380,12 +383,14 @@ def cmd_view(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from . import compare, experiment, report
+    from lyapmj.studies import compare, experiment
+    from lyapmj.output import files
+    from lyapmj.output import report
     changes = _changes(args)
     s = load(args.scenario, args.variant, changes=changes)
     # a changed scenario does not overwrite the published one's results
     sets = {k: v for k, v in changes.items() if k != "controller.kind"}
-    out = Path(args.out or Path("results") / s.name / (s.variant + (f"-{compare.folder(args.controller)}" if args.controller else "")
+    out = Path(args.out or Path("results") / s.name / (s.variant + (f"-{experiment.controller_folder(args.controller)}" if args.controller else "")
                                                        + (f"-set-{_digest(sets)}" if sets else "")))
     outdir.check(out, "run", outdir.run_key(s))
     video = _video(args)
@@ -394,7 +399,7 @@ def cmd_run(args) -> int:
     with outdir.lock(out), _Steps(not args.quiet and sys.stderr.isatty(), 2) as bar:
         res = experiment.run(s, engines, args.duration, search=args.search)
         bar.step("writing" + (", figures" if args.figures else "") + (", video" if video else ""))
-        experiment.write_result(res, out, figures=_figures(args), video=video)
+        files.write_result(res, out, figures=_figures(args), video=video)
         bar.step("done")
     for e, m in res.metrics.items():
         print(f"{s.name} ({s.variant}) [{report.engine_label(m)}] "
@@ -406,7 +411,7 @@ def cmd_run(args) -> int:
 def _sweep_spec(args):
     """The sweep the command line asks for: its axes and values, over the
     file's own [sweep] table where the command line gives no axis."""
-    from . import sweep
+    from lyapmj.studies import sweep
     kw = sweep.from_file(args.scenario, args.variant) if not (args.vary or args.sample) else {}
     given = {"vary": tuple(sweep.parse_axis(a, "--vary") for a in args.vary),
              "sample": tuple(sweep.parse_axis(a, "--sample") for a in args.sample),
@@ -419,7 +424,7 @@ def _sweep_spec(args):
 
 
 def cmd_sweep(args) -> int:
-    from . import sweep
+    from lyapmj.studies import sweep
     if args.scenario.endswith(".toml"):
         # a file by its absolute path: workers (and a --resume from elsewhere) find it
         args.scenario = str(Path(args.scenario).resolve())
@@ -434,7 +439,7 @@ def cmd_sweep(args) -> int:
                           resume=args.resume, progress=not args.quiet and sys.stderr.isatty(), dask=args.dask,
                           batch=args.batch)
         if args.figures:
-            from . import sweep_report
+            from lyapmj.output import sweep_report
             sweep_report.write(out, table)
     print(sweep.summary(table))
     print(f"wrote {table}" + (f" and {out / 'report.md'}" if args.figures else ""))
@@ -446,7 +451,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_falsify(args) -> int:
-    from . import falsify
+    from lyapmj.studies import falsify
     if args.scenario.endswith(".toml"):
         args.scenario = str(Path(args.scenario).resolve())
     claim = args.claim[0] if len(args.claim) == 1 else tuple(args.claim)
@@ -459,7 +464,7 @@ def cmd_falsify(args) -> int:
         raise ArgumentError("--resume", "not with --repeat: each repeated search starts afresh")
     s = load(args.scenario, args.variant, changes=search.fixed)
     _check_claims(s)
-    key = outdir.falsify_key(search) if args.repeat == 1 else \
+    key = falsify.falsify_key(search) if args.repeat == 1 else \
         json.dumps(json.loads(json.dumps(falsify.repeat_key(search, args.repeat))), sort_keys=True)
     # (keyed by the search, as a run's folder by its changes: two searches of one claim never share one)
     out = Path(args.out or Path("results") / "falsify" / f"{s.name}-{s.variant}-{'+'.join(args.claim)}-{_digest(key)}")
@@ -486,7 +491,7 @@ def cmd_falsify(args) -> int:
 
 
 def cmd_certify(args) -> int:
-    from . import certify, sweep
+    from lyapmj.studies import certify, sweep
     if args.scenario.endswith(".toml"):
         args.scenario = str(Path(args.scenario).resolve())
     plan = certify.Plan(args.scenario, args.variant, args.claim,
@@ -509,7 +514,8 @@ def cmd_certify(args) -> int:
 
 
 def cmd_drives(args) -> int:
-    from . import drive_needs
+    from lyapmj.studies import drive_needs
+    from lyapmj.output import study_tables
     if args.scenario.endswith(".toml"):
         args.scenario = str(Path(args.scenario).resolve())
     variant = args.variant or "real-drives"
@@ -522,13 +528,13 @@ def cmd_drives(args) -> int:
     with outdir.lock(out):
         res = drive_needs.run(study, out)
         drive_needs.write(res, out)
-    print(drive_needs.table(res), end="")
+    print(study_tables.drives_table(res), end="")
     print(f"wrote {out / 'drives.json'} and {out / 'drives.md'}")
     return 0
 
 
 def cmd_compare(args) -> int:
-    from . import compare
+    from lyapmj.studies import compare
     controllers = compare.parse(args.controllers)
     changes = dict(parse_assignment(a) for a in args.set)
     built = compare.scenarios(args.scenario, controllers, args.variant, changes)   # each refused before anything runs
@@ -547,17 +553,21 @@ def cmd_compare(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from .scenario import builtin_names, read_claims
+    from lyapmj.scenarios.scenario import builtin_names, read_claims
     claims = [e for f in args.claim_file for e in read_claims(f)]
     if claims:                                  # (refused before anything runs: a formula, a name...
-        from . import physics, signals, stl
-        from .scenario import variant_names
+        from lyapmj import physics
+        from lyapmj.judge import signals
+        from lyapmj.claims import stl
+        from lyapmj.scenarios.scenario import variant_names
         names = args.scenarios or builtin_names()
         load(names[0], changes={"claim": claims})
         known = set().union(*(signals.names(physics.Scene(load(n, v))) for n in names for v in variant_names(n)))
         for i, e in enumerate(claims):          # ...a signal no scenario validated has)
             stl.check_signals(stl.compile(e["stl"]), sorted(known), f"claim {e['name']!r}")
-    from . import compare, experiment, report
+    from lyapmj.studies import compare
+    from lyapmj.studies import validate as validate_study
+    from lyapmj.output import files, report
     out = Path(args.out or "results")
     known = builtin_names()
     for n in args.scenarios:
@@ -569,13 +579,13 @@ def cmd_validate(args) -> int:
     video = _video(args)
     outdir.check(out, "validate")
     _say_if_compiling()
-    all_m = experiment.validate(out, args.scenarios or None, duration=args.duration, jobs=args.jobs,
+    all_m = validate_study.validate(out, args.scenarios or None, duration=args.duration, jobs=args.jobs,
                                 search=args.search, figures=_figures(args), video=video,
                                 standalone=args.standalone, progress=not args.quiet and sys.stderr.isatty(),
-                                studies=experiment.Studies(args.robustness, controllers and tuple(controllers),
+                                studies=validate_study.Studies(args.robustness, controllers and tuple(controllers),
                                                            args.drives, tuple(claims)))
     if args.json:
-        print(json.dumps(experiment.jsonable(all_m), indent=2))
+        print(json.dumps(files.jsonable(all_m), indent=2))
     else:
         print(report.summary(all_m))
         print(f"wrote {out / 'report.md'} and {out / 'report.html'}")
@@ -590,7 +600,7 @@ def main(argv=None) -> int:
     try:
         # MuJoCo probes its OpenGL backend (MUJOCO_GL) when imported; a broken
         # one fails there, and deserves one line, not a traceback.
-        from . import experiment  # noqa: F401
+        from lyapmj.studies import experiment  # noqa: F401
     except Exception as e:  # noqa: BLE001
         print(f"lyapmj: error: cannot import MuJoCo (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}): "
               f"{type(e).__name__}: {e}", file=sys.stderr)

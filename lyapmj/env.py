@@ -42,9 +42,10 @@ from dm_control.mujoco import wrapper  # noqa: E402
 from dm_control.rl import control  # noqa: E402
 from dm_env import specs  # noqa: E402
 
-from . import physics as lyphysics  # noqa: E402
-from .errors import RenderError, ScenarioError  # noqa: E402
-from .scenario import Scenario, load as load_scenario  # noqa: E402
+from lyapmj import physics as lyphysics  # noqa: E402
+from lyapmj.errors import RenderError, ScenarioError  # noqa: E402
+from lyapmj.physics import load as load_scenario  # noqa: E402
+from lyapmj.scenarios.scenario import Scenario  # noqa: E402
 
 
 def _scenario(scenario, variant=None) -> Scenario:
@@ -142,7 +143,8 @@ class Task(control.Task):
     def violations(self, physics) -> list[str]:
         """The claims the current state breaks (lyapmj.claims: those one state
         can break): outside D(V), a collision, a grip lost, a chassis tipped."""
-        from . import claims, metrics
+        from lyapmj.claims import registry as claims
+        from lyapmj.judge import metrics
         q, v = self.loop.last
         V = self.scenario.controller.V(q, v)
         got = metrics.state_violations(self.scene, q, self._margins(), V, physics.data.qpos[None])

@@ -16,7 +16,7 @@ where the state leaves D(V) or stops being finite (dm_control's discount 0),
 whose state breaks a claim one state can break (outside D(V), a collision, a
 grip lost, a chassis tipped; ``info["violations"]`` names them), else 0.0: the
 Safety-Gymnasium convention. ``render_mode="rgb_array"`` draws
-the view of lyapmj's videos (lyapmj.render.View).
+the view of lyapmj's videos (lyapmj.output.render.View).
 
 The ids are registered when this module is imported, and by ``import lyapmj``
 where Gymnasium is imported already (``gymnasium.make("lyapmj:lyapmj/arm-wall")``
@@ -30,7 +30,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from .scenario import builtin_names, variant_names
+from lyapmj.scenarios.scenario import builtin_names, variant_names
 
 NAMESPACE = "lyapmj"
 
@@ -47,7 +47,7 @@ class LyapmjEnv(gymnasium.Env):
                  height: int = 480):
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode: {render_mode!r} is not one of {self.metadata['render_modes']}")
-        from . import env as lyenv                    # dm_control when an environment is made, not to register
+        from lyapmj import env as lyenv                    # dm_control when an environment is made, not to register
         self._env = lyenv.load(path if path is not None else scenario, variant, duration)
         task = self._env.task
         self.scenario, self.render_mode = task.scenario, render_mode
@@ -64,7 +64,7 @@ class LyapmjEnv(gymnasium.Env):
         return self._obs(self._env.reset()), {}
 
     def step(self, action):
-        from . import env as lyenv
+        from lyapmj import env as lyenv
         ts = self._env.step(lyenv.checked_action(action, self.action_space.shape[0]))
         end = ts.last()
         broken = self._env.task.violations(self._env.physics)
@@ -74,7 +74,7 @@ class LyapmjEnv(gymnasium.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from . import render
+        from lyapmj.output import render
         task = self._env.task
         if self._view is None:
             self._view = render.View(task.scene, self.scenario.q0, *self._size)

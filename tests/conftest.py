@@ -13,7 +13,7 @@ if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
 
 from helpers import lyapmj  # noqa: E402
 
-from lyapmj import scenario  # noqa: E402
+from lyapmj.scenarios import scenario  # noqa: E402
 
 BUILTIN = scenario.builtin_names()
 # every built-in scenario in every variant it defines

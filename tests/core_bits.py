@@ -17,7 +17,10 @@ import sys
 
 import numpy as np
 
-from lyapmj import core, experiment, kinematic, physics, scenario
+from lyapmj import core, physics
+from lyapmj.studies import experiment
+from lyapmj.reference import integrate as kinematic
+from lyapmj.scenarios import scenario
 
 STATES = 8
 DURATION = 0.3

@@ -11,7 +11,7 @@ import warnings
 
 import numpy as np
 
-from lyapmj import scenario
+from lyapmj.scenarios import scenario
 
 
 def lyapmj(*args, cwd=None, env=None, fresh=False):
@@ -112,7 +112,7 @@ def random_states_in_domain(s, n, rng, spread=0.3, max_draws=MAX_DRAWS):
 def physics_record(n, nv, timestep=1e-3, **series):
     """A PhysicsRecord of n samples, zero but for the series given: for
     synthetic physics trajectories whose answers are known."""
-    from lyapmj.trajectory import PhysicsRecord
+    from lyapmj.scenarios.trajectory import PhysicsRecord
     base = dict(a_real=np.zeros((n, nv)), qpos=np.zeros((n, 1)), qdot=np.zeros((n, nv)), platform_tilt=np.zeros(n),
                 actuator_force=np.zeros((n, nv)), equality_violation=np.zeros(n), equality_force=np.zeros(n),
                 computed_u=np.zeros((n, nv)))

@@ -6,7 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from lyapmj import core, physics, scenario
+from lyapmj import core, physics
+from lyapmj.scenarios import scenario
 
 
 def _run(changes, name="arm-wall", T=0.2):

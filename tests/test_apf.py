@@ -11,9 +11,11 @@ import pytest
 
 from helpers import lyapmj, random_states_in_domain
 
-from lyapmj import core, kinematic, scenario
+from lyapmj import core
+from lyapmj.reference import integrate as kinematic
+from lyapmj.scenarios import scenario
 from lyapmj.errors import ScenarioError
-from lyapmj.potential import Circle
+from lyapmj.scenarios.field import Circle
 
 from conftest import IN_DOMAIN
 

@@ -14,8 +14,10 @@ from hypothesis import strategies as st
 
 from helpers import lyapmj, lyapmj_here
 
-from lyapmj import LyapmjError, ModelMapError, physics, scenario
-from lyapmj.scenario import from_dict
+from lyapmj import LyapmjError, ModelMapError, physics
+from lyapmj.scenarios import scenario
+from lyapmj.scenarios.scenario import from_dict
+from lyapmj.output import files
 
 DATA = Path(__file__).parent / "data"
 CONTROL = (DATA / "positive-control.toml").read_text()
@@ -172,14 +174,14 @@ def test_a_run_that_blows_up_ends_in_a_verdict_with_complete_metrics(tmp_path):
 
 def test_an_interrupted_write_leaves_no_file_that_looks_finished(tmp_path, monkeypatch):
     import os
-    from lyapmj import experiment
+    from lyapmj.studies import experiment
     target = tmp_path / "metrics.json"
 
     def boom(src, dst):
         raise KeyboardInterrupt
     monkeypatch.setattr(os, "replace", boom)
     with pytest.raises(KeyboardInterrupt):
-        experiment.write_atomic(target, "{}")
+        files.write_atomic(target, "{}")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -190,10 +192,10 @@ def test_load_checks_the_model_so_a_library_user_is_refused_before_anything_runs
                                              'scene = "lyapmj:mobile/scene_diffdrive_planar.xml"')
     (tmp_path / "mine.toml").write_text(text)
     with pytest.raises(ModelMapError) as e:
-        scenario.load(tmp_path / "mine.toml")
+        physics.load(tmp_path / "mine.toml")
     assert e.value.field == "physics.q.theta3" and "no joint 'theta3'" in e.value.detail
     assert isinstance(e.value, ValueError)
-    scenario.load(tmp_path / "mine.toml", check_model=False)      # the file itself is fine
+    scenario.load(tmp_path / "mine.toml")      # the file itself is fine: its model is not opened
 
 
 def test_a_bug_is_not_posed_as_bad_input(monkeypatch):
@@ -210,7 +212,7 @@ def test_a_bug_is_not_posed_as_bad_input(monkeypatch):
 
 def test_results_are_written_with_the_users_umask(tmp_path):
     import os
-    from lyapmj.experiment import write_atomic
+    from lyapmj.output.files import write_atomic
     old = os.umask(0o022)
     try:
         write_atomic(tmp_path / "metrics.json", "{}")
@@ -360,7 +362,7 @@ def test_an_out_holding_another_commands_results_is_refused_and_left_as_it_was(t
 
 
 def test_a_second_command_on_the_same_out_is_refused_while_the_first_writes(tmp_path, capsys):
-    from lyapmj import outdir
+    from lyapmj.output import outdir
     out = tmp_path / "out"
     with outdir.lock(out):                   # another command holds it (flock: per open file, in any process)
         rc, stdout, err = _cli(capsys, "run", "arm-wall", "--duration", "0.01", "--no-figures", "--out", out)

@@ -17,8 +17,9 @@ from urllib.parse import unquote, urlparse
 import pytest
 from helpers import lyapmj
 
-from lyapmj import report, scenario
-from lyapmj import claims
+from lyapmj.output import report
+from lyapmj.scenarios import scenario
+from lyapmj.claims import registry as claims
 
 CHROMIUM = os.environ.get("LYAPMJ_CHROMIUM") or next(
     (p for p in map(shutil.which, ("chromium", "chromium-browser", "google-chrome")) if p), None)

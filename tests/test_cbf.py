@@ -10,11 +10,13 @@ import pytest
 
 from helpers import fd_gradient, random_states_in_domain
 
-from lyapmj import core, kinematic, scenario
-from lyapmj.controller import LyapunovController
+from lyapmj import core
+from lyapmj.reference import integrate as kinematic
+from lyapmj.scenarios import scenario
+from lyapmj.scenarios.controller import LyapunovController
 from lyapmj.core.qp import solve
-from lyapmj.potential import Attraction, Circle, Potential
-from lyapmj.robots import PointMass
+from lyapmj.scenarios.field import Attraction, Circle, Potential
+from lyapmj.scenarios.robots import PointMass
 
 CASES = [("arm-rectangle", "thesis"), ("arm-rectangle", "whole-body"), ("dual-arm-bar", "whole-body"),
          ("diffdrive-1", "thesis")]

@@ -11,8 +11,14 @@ import pytest
 
 from helpers import lyapmj
 
-from lyapmj import certify, claims, experiment, physics, scenario, signals, stl
+from lyapmj.studies import certify, experiment
+from lyapmj.claims import registry as claims, stl
+from lyapmj import physics
+from lyapmj.scenarios import scenario
+from lyapmj.judge import signals
 from lyapmj.errors import ScenarioError
+from lyapmj.judge import rates
+from lyapmj.output import files
 
 # --------------------------------------------------------------- registry ----
 
@@ -28,7 +34,7 @@ def test_every_builtin_claim_is_one_complete_entry():
     one_state = {c.name for c in claims.BUILTIN if c.one_state}
     assert one_state == {"completed", "contact_free", "holds_object", "stays_upright"}
     # what the environment's per-step cost computes is exactly the claims one state can break
-    from lyapmj import metrics
+    from lyapmj.judge import metrics
     s = scenario.load("dual-arm-bar")
     sc = physics.Scene(s)
     got = metrics.state_violations(sc, s.q0[None], s.potential.margins(s.q0[None])[0],
@@ -72,7 +78,7 @@ def test_signals_are_named_identifiers_of_one_sample_each(wall_run):
 
 
 def test_trajectory_npz_holds_every_signal_by_name(wall_run, tmp_path):
-    experiment.write_result(wall_run, tmp_path, figures=False)
+    files.write_result(wall_run, tmp_path, figures=False)
     for engine, tr in wall_run.trajectories.items():
         z = np.load(tmp_path / engine / "trajectory.npz")
         sig = signals.of_run(wall_run.scene, tr)
@@ -214,7 +220,7 @@ def _rtamt(text, x, y):
 
 
 def _brute(node, sig, t, until):
-    """The semantics of lyapmj.stl's docstring, sample by sample in plain
+    """The semantics of lyapmj.claims.stl's docstring, sample by sample in plain
     Python: (robustness, truth) lists, for the random tests below."""
     n, eps = len(t), 1e-9 * max(1.0, max(abs(x) for x in t))
     cut = until is not None and until > t[-1] + eps
@@ -404,7 +410,7 @@ def test_a_user_claim_is_a_verdict_in_run_and_the_report(tmp_path):
             assert bool(np.any([np.all(z["error"][k:] < 1.13) for k in start])) is ok     # (by hand: the data)
             assert m["verdicts"][name]["ok"] is ok and m["verdicts"][name]["outcome"] == ("holds" if ok else "fails")
         assert m["formulas"]["settles"]["words"].startswith("within 0.2")
-    from lyapmj import report
+    from lyapmj.output import report
     ms = [json.loads((tmp_path / "o" / e / "metrics.json").read_text()) for e in ("kinematic", "physics")]
     cols, rows = report.claims_matrix(ms)
     assert ("within 0.2 the tip is within 1.13 of its target and stays there", "robustness") in cols
@@ -414,7 +420,8 @@ def test_a_user_claim_is_a_verdict_in_run_and_the_report(tmp_path):
 def test_a_user_claim_in_a_sweep_has_its_columns_and_failure_rate(tmp_path):
     import pyarrow.parquet as pq
 
-    from lyapmj import sweep, sweep_report
+    from lyapmj.studies import sweep
+    from lyapmj.output import sweep_report
     f = tmp_path / "claims.toml"
     f.write_text('[[claim]]\nname = "start_high"\nstl = "q_theta1 > 1.06"\n')
     r = lyapmj("sweep", "arm-wall", "--vary", "initial.q.theta1=1.0:1.1:5", "--duration", "0.02", "--engine",
@@ -430,7 +437,7 @@ def test_a_user_claim_in_a_sweep_has_its_columns_and_failure_rate(tmp_path):
 
 
 def test_clopper_pearson_by_hand():
-    from lyapmj import sweep_report
+    from lyapmj.output import sweep_report
     lo, hi = sweep_report.clopper_pearson(0, 10)
     assert lo == 0.0 and hi == pytest.approx(1 - 0.025 ** (1 / 10), rel=1e-9)
     lo, hi = sweep_report.clopper_pearson(10, 10)
@@ -443,7 +450,7 @@ def test_clopper_pearson_by_hand():
 
 
 def test_a_run_that_does_not_show_the_claim_holding_counts_as_a_failure():
-    from lyapmj import sweep
+    from lyapmj.studies import sweep
     plan = certify.Plan("arm-wall", None, "clear_stl", (sweep.Axis("initial.q.theta1", 1.0, 1.1),), 0.1, 0.9)
     outcomes = ["holds"] * 18 + ["fails", "not shown", "does not apply"]
     rows = [{"run": i, "initial.q.theta1": 1.0, "refused": None, "clear_stl_outcome": o}
@@ -460,7 +467,7 @@ def test_a_run_that_does_not_show_the_claim_holding_counts_as_a_failure():
 
 
 def test_several_claims_as_one_fail_where_any_fails_each_margin_over_its_scale():
-    from lyapmj import falsify, sweep
+    from lyapmj.studies import falsify, sweep
     s = falsify.Search("arm-wall", None, ("a", "b"), (sweep.Axis("x", 0.0, 1.0),), scale_of={"a": 1.0, "b": 0.01})
     row = {"a_outcome": "holds", "a_margin": 0.5, "b_outcome": "holds", "b_margin": 0.002}
     assert falsify._any_of(s, row) == ("holds", 0.2, [])                  # 0.002 / 0.01 is the least
@@ -479,8 +486,8 @@ def test_the_planned_runs_are_the_zero_failure_formula():
         assert n == math.ceil(math.log(1 - conf) / math.log(1 - eps))
         assert (1 - eps) ** n <= 1 - conf < (1 - eps) ** (n - 1)        # the fewest that do
         assert n <= math.log(1 / (1 - conf)) / eps + 1                    # within its simple bound
-        assert certify.upper_bound(0, n, conf) == pytest.approx(1 - (1 - conf) ** (1 / n), rel=1e-9)
-        assert certify.upper_bound(0, n, conf) <= eps
+        assert rates.upper_bound(0, n, conf) == pytest.approx(1 - (1 - conf) ** (1 / n), rel=1e-9)
+        assert rates.upper_bound(0, n, conf) <= eps
     assert (certify.planned_runs(0.05, 0.95), certify.planned_runs(0.1, 0.9)) == (59, 22)
 
 

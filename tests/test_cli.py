@@ -8,8 +8,11 @@ import numpy as np
 import pytest
 from helpers import lyapmj, lyapmj_here
 
-from lyapmj import report as report_mod
-from lyapmj import claims, scenario
+from lyapmj.output import report as report_mod
+from lyapmj.claims import registry as claims
+from lyapmj.scenarios import scenario
+from lyapmj.output import files
+from lyapmj.studies import validate as validate_study
 
 REQUIRED = {"scenario", "variant", "engine", "duration", "target_reached", "final_error",
             "convergence_time", "final_q", "V_monotone", "V_max_increase", "left_domain",
@@ -32,7 +35,7 @@ def test_list_names_every_builtin_scenario_with_its_variants():
     lines = r.stdout.strip().splitlines()
     assert [ln.split()[0] for ln in lines] == THESIS_SCENARIOS
     for ln, name in zip(lines, THESIS_SCENARIOS, strict=True):
-        data = tomllib.loads(resources.files("lyapmj.scenarios").joinpath(f"{name}.toml").read_text())
+        data = tomllib.loads(resources.files("lyapmj.scenarios.builtin").joinpath(f"{name}.toml").read_text())
         variants = [data.get("variant", "thesis"), *data.get("variants", {})]
         assert ln.endswith(f"variants: {', '.join(variants)}]"), ln
         assert data["title"] in ln and data["source"] in ln
@@ -292,17 +295,17 @@ def test_a_validation_killed_mid_way_leaves_nothing_that_looks_finished_and_a_re
 
 
 def test_validate_is_a_library_call_the_command_line_makes(tmp_path):
-    """experiment.validate, as a notebook calls it: the report's rows, in the
+    """validate_study.validate, as a notebook calls it: the report's rows, in the
     report's order, and the same verdicts as `lyapmj validate`."""
-    from lyapmj import experiment
-    got = experiment.validate(tmp_path / "lib", ["arm-wall"], duration=0.05, search=False, figures=False)
-    assert json.loads((tmp_path / "lib" / "report.json").read_text()) == experiment.jsonable(got)
+    from lyapmj.studies import experiment
+    got = validate_study.validate(tmp_path / "lib", ["arm-wall"], duration=0.05, search=False, figures=False)
+    assert json.loads((tmp_path / "lib" / "report.json").read_text()) == files.jsonable(got)
     assert [(m["scenario"], m["variant"], m["engine"]) for m in got] == [
         ("arm-wall", v, e) for v in ("thesis", "real-drives") for e in ("kinematic", "physics")]
     r = lyapmj("validate", "arm-wall", "--duration", "0.05", "--no-search", "--no-figures", "--json",
                "--out", str(tmp_path / "cli"))
     assert r.returncode == 0, r.stderr
-    assert [m["verdicts"] for m in json.loads(r.stdout)] == [m["verdicts"] for m in experiment.jsonable(got)]
+    assert [m["verdicts"] for m in json.loads(r.stdout)] == [m["verdicts"] for m in files.jsonable(got)]
 
 
 def test_a_free_arm_with_no_obstacle_runs_with_the_path_search(tmp_path):

@@ -10,7 +10,8 @@ import re
 import pytest
 from helpers import lyapmj
 
-from lyapmj import compare
+from lyapmj.studies import compare
+from lyapmj.studies import experiment
 from lyapmj.errors import ArgumentError
 
 EXAMPLE = "experiments.user_controller:Attraction"
@@ -25,7 +26,7 @@ def test_compare_judges_each_controller_as_run_does(tmp_path):
     kinds = ["lbcs", "apf", EXAMPLE]                                  # the thesis's first
     assert [(x["controller"], x["engine"]) for x in rows] == [(k, e) for k in kinds for e in ("kinematic", "physics")]
     for x in rows:
-        m = json.loads((out / compare.folder(x["controller"]) / x["engine"] / "metrics.json").read_text())
+        m = json.loads((out / experiment.controller_folder(x["controller"]) / x["engine"] / "metrics.json").read_text())
         assert m["controller"]["kind"] == x["controller"] and m["verdicts"] == x["verdicts"]
         c = x["cost"]
         assert (c is None) == (x["engine"] == "kinematic")

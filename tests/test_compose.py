@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from dm_control import mjcf
 
-from lyapmj import physics, scenario
+from lyapmj import physics
+from lyapmj.scenarios import scenario
 
 MJCF = Path(__file__).resolve().parents[1] / "mjcf"
 FILES = sorted(MJCF.glob("*/*.xml"))

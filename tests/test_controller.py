@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from helpers import random_states_in_domain
-from lyapmj.controller import LyapunovController
+from lyapmj.scenarios.controller import LyapunovController
 
 
 def dV_dt_numeric(c, q, v, u, h=1e-6):
@@ -42,7 +42,7 @@ def test_u_is_minus_alpha_v_minus_A_transpose_grad_P(scen):
 
 def test_abs_kinetic_keeps_the_sign_of_each_rate():
     """u_j = (-alpha_j v_j - G_j)|v_j| vanishes with v_j (section 2.6.1)."""
-    from lyapmj.scenario import load
+    from lyapmj.scenarios.scenario import load
     s = load("arm-wall")
     v = np.array([[0.0, 0.2, -0.1]])
     assert s.controller.evaluate(s.q0[None], v)["u"][0, 0] == 0.0
@@ -50,7 +50,7 @@ def test_abs_kinetic_keeps_the_sign_of_each_rate():
 
 @pytest.mark.parametrize("alpha, msg", [([1, 2], "need 3"), ([1, 0, 1], "> 0"), ([1, np.inf, 1], "finite")])
 def test_bad_alpha_is_refused(alpha, msg):
-    from lyapmj.scenario import load
+    from lyapmj.scenarios.scenario import load
     s = load("arm-rectangle")
     with pytest.raises(ValueError, match=msg):
         LyapunovController(s.potential, alpha)

@@ -7,7 +7,9 @@ import pytest
 
 from helpers import fd_gradient as _fd
 from helpers import random_states_in_domain
-from lyapmj import core, kinematic, scenario
+from lyapmj import core
+from lyapmj.reference import integrate as kinematic
+from lyapmj.scenarios import scenario
 
 
 def _close(a, b, rtol=1e-5):
@@ -109,9 +111,9 @@ def test_where_the_flow_itself_leaves_D_V_both_integrators_say_so():
     barrier, and a point thrown at it crosses in finite time: the exact flow
     leaves D(V). The reference ends there with a verdict naming the margin,
     and LSODA's dense output leaves D(V) by the same margin at the same time."""
-    from lyapmj.controller import LyapunovController
-    from lyapmj.potential import Attraction, Bound, Potential
-    from lyapmj.robots import PointMass
+    from lyapmj.scenarios.controller import LyapunovController
+    from lyapmj.scenarios.field import Attraction, Bound, Potential
+    from lyapmj.scenarios.robots import PointMass
     pot = Potential(PointMass("p"), [Attraction("p", (0.0, 0.0))], [Bound("W", 1.0, "p.x", +1, 0.0)])
     c = LyapunovController(pot, [1.0, 1.0])
     q0, v0 = np.array([1.0, 0.0]), np.array([-3.0, 0.0])

@@ -38,7 +38,8 @@ import numpy as np
 import pytest
 
 from core_bits import RUNS, outputs, runs
-from lyapmj import experiment, scenario
+from lyapmj.studies import experiment
+from lyapmj.scenarios import scenario
 
 STORED = np.load(Path(__file__).parent / "data" / "core_bits.npz")
 EPS = np.finfo(float).eps

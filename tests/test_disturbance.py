@@ -1,4 +1,4 @@
-"""Disturbances (lyapmj.disturbance): each shape is the function it is
+"""Disturbances (lyapmj.scenarios.disturbance): each shape is the function it is
 declared to be, seeded draws replay, and the compiled loop applies each kind
 where theory puts it: on what the controller reads, on what the actuators
 get, as generalized forces, as a push whose lever arm is MuJoCo's own."""
@@ -7,7 +7,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from lyapmj import core, disturbance, kinematic, physics, scenario
+from lyapmj import core, physics
+from lyapmj.scenarios import disturbance, scenario
+from lyapmj.reference import integrate as kinematic
 from lyapmj.errors import ModelMapError, ScenarioError
 from lyapmj.physics import loop
 
@@ -199,7 +201,7 @@ def test_a_push_on_a_body_the_model_lacks_is_refused_by_the_model_check():
 # ------------------------------------------------------------ recovers ----
 
 def _judged(entries, T):
-    from lyapmj import experiment
+    from lyapmj.studies import experiment
     s = _disturbed(entries, name="carlike-1")
     return experiment.run(s, duration=T, search=False).metrics
 
@@ -226,13 +228,13 @@ def test_recovers_applies_only_where_every_disturbance_ends_in_the_run():
 def test_a_sweep_varies_a_disturbance_that_set_gives(tmp_path):
     import pyarrow.parquet as pq
 
-    from lyapmj import sweep
+    from lyapmj.studies import sweep
     push = [{"on": "push", "shape": "impulse", "body": "link3", "force": [0.0, 0, 0], "start": 0.05, "duration": 0.05}]
     spec = sweep.Spec("arm-wall", None, vary=(sweep.parse_axis("disturbance[0].force[0]=0:400:2", "--vary"),),
                       engine="physics", duration=0.2, fixed={"disturbance": push})
     rows = pq.read_table(sweep.run(spec, tmp_path / "s")).to_pylist()
     assert [r["disturbance[0].force[0]"] for r in rows] == [0.0, 400.0]
-    from lyapmj import experiment
+    from lyapmj.studies import experiment
     s = _disturbed([push[0] | {"force": [400.0, 0, 0]}])
     m = experiment.run(s, ("physics",), 0.2, search=False).metrics["physics"]
     assert rows[1]["final_error"] == m["final_error"] and rows[1]["time_end"] == m["time_end"]
@@ -271,7 +273,7 @@ def test_the_reference_computes_u_at_the_state_as_seen():
 
 
 def test_the_reference_and_physics_meet_the_same_kick():
-    from lyapmj import experiment
+    from lyapmj.studies import experiment
     kick = {"on": "action", "shape": "impulse", "amplitude": 50.0, "coords": ["v"], "duration": 0.1, "start": 0.5}
     calm = experiment.run(_disturbed([], name="carlike-1"), duration=2.0, search=False).metrics
     hit = experiment.run(_disturbed([kick], name="carlike-1"), duration=2.0, search=False).metrics
@@ -283,7 +285,7 @@ def test_the_reference_and_physics_meet_the_same_kick():
 
 
 def test_what_the_reference_cannot_apply_it_leaves_out_and_says_so():
-    from lyapmj import experiment
+    from lyapmj.studies import experiment
     push = {"on": "push", "shape": "impulse", "body": "link3", "force": [50, 0, 0], "duration": 0.05, "start": 0.1}
     s, ref, _ = _reference([push], name="arm-wall", T=0.5)          # a push needs masses
     plain = kinematic.integrate(s.controller, s.q0, s.v0, 0.5)
@@ -331,7 +333,7 @@ def test_a_disturbed_reference_whose_integrator_gives_up_leaves_its_verdicts_und
     """Pushed into the wall the reference is too stiff for a small step budget:
     that is the method's limit, not the scheme's (no second opinion integrates
     a disturbed flow)."""
-    from lyapmj import metrics
+    from lyapmj.judge import metrics
     step = {"on": "action", "shape": "step", "amplitude": 0.5, "coords": ["theta1_dot"], "start": 0.5}
     s = _disturbed([step], name="arm-wall")
     scene, sig = _signals(s, 8.0)

@@ -1,13 +1,14 @@
 """The documentation says what the code does: the verdict table of
-docs/metrics.md lists every verdict of lyapmj.metrics, in its order, with the
+docs/metrics.md lists every verdict of lyapmj.judge.metrics, in its order, with the
 thresholds the code uses; the scenario-file reference is the readers' own
 declaration of the keys, printed; the README's pictures and links exist."""
 
 import re
 from pathlib import Path
 
-from lyapmj import metrics, schema
-from lyapmj import claims
+from lyapmj.judge import metrics
+from lyapmj.scenarios import schema
+from lyapmj.claims import registry as claims
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -29,7 +30,7 @@ def test_the_verdict_table_is_the_codes():
 
 def test_the_scenario_file_reference_is_the_declaration_printed():
     page = (ROOT / "docs" / "scenario-file.md").read_text()
-    assert page == schema.reference(), "stale: python -m lyapmj.schema > docs/scenario-file.md"
+    assert page == schema.reference(), "stale: python -m lyapmj.scenarios.schema > docs/scenario-file.md"
 
 
 def test_the_readmes_pictures_and_links_are_there():
@@ -40,5 +41,5 @@ def test_the_readmes_pictures_and_links_are_there():
 
 
 def test_the_drive_catalogue_page_is_the_catalogue_printed():
-    from lyapmj import catalogue
+    from lyapmj.scenarios import catalogue
     assert catalogue.table() in (ROOT / "docs" / "drives.md").read_text(), "stale: docs/drives.md's catalogue table"

@@ -7,7 +7,9 @@ import json
 import pytest
 from helpers import lyapmj
 
-from lyapmj import drive_needs, experiment, scenario
+from lyapmj.studies import drive_needs, experiment
+from lyapmj.output import study_tables
+from lyapmj.scenarios import scenario
 
 DURATION = 0.5
 
@@ -69,6 +71,6 @@ def test_validate_drives_puts_each_scenarios_table_in_the_report(tmp_path):
     res = json.loads((out / "drives" / "arm-wall" / "drives.json").read_text())
     md, page = (out / "report.md").read_text(), (out / "report.html").read_text()
     assert "## What each claim needs of its drives" in md and "What each claim needs of its drives" in page
-    assert drive_needs.intro(res) in md
+    assert study_tables.drives_intro(res) in md
     for claim in res["claims"]:
         assert f"\n| {claim} |" in md

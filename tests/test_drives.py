@@ -10,7 +10,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from lyapmj import experiment, metrics, physics, scenario
+from lyapmj.studies import experiment
+from lyapmj.judge import metrics
+from lyapmj import physics
+from lyapmj.scenarios import scenario
 from lyapmj.errors import ScenarioError
 
 # One hinge about z (gravity does no work on it), a rod of 1 kg and length 1
@@ -297,8 +300,8 @@ def test_every_value_of_the_catalogue_names_its_source():
     source is one the file's [sources] writes out."""
     import tomllib
     from importlib import resources
-    from lyapmj import catalogue
-    raw = tomllib.loads(resources.files("lyapmj.catalogue").joinpath("drives.toml").read_text())
+    from lyapmj.scenarios import catalogue
+    raw = tomllib.loads(resources.files("lyapmj.scenarios.catalogue").joinpath("drives.toml").read_text())
     assert raw["models"]
     for name, e in raw["models"].items():
         given = {k for k in catalogue.DRIVE_VALUES if k in e}
@@ -352,7 +355,7 @@ def test_a_model_the_catalogue_lacks_is_refused_naming_the_key(drive, key):
 def _judged(hinge, monkeypatch, model):
     """The hinge's run on the ideal drive, judged against a catalogue model of
     the test's own (the ideal drive realises u: the joint gets I u)."""
-    from lyapmj import catalogue
+    from lyapmj.scenarios import catalogue
     raw = {"sources": {"test": "this test"},
            "models": {"test-drive": {"words": "a test's drive", **model, "sources": {k: "test" for k in model}}}}
     monkeypatch.setattr(catalogue, "_read", lambda: raw)

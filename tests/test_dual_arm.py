@@ -4,8 +4,10 @@ closes the chain in MuJoCo, and what it costs is measured, never assumed."""
 import numpy as np
 import pytest
 
-from lyapmj import experiment, physics, scenario
-from lyapmj import claims
+from lyapmj.studies import experiment
+from lyapmj import physics
+from lyapmj.scenarios import scenario
+from lyapmj.claims import registry as claims
 from test_potential import fd_grad
 
 BAR_ENDS = np.array([[2.0, 5.196], [4.6, 5.196]])       # Table 4.1's x1, x2 and x3, x4
@@ -72,7 +74,7 @@ def test_the_cooperative_variant_keeps_it_with_less_force(both):
 def test_the_contact_free_verdict_names_the_closest_pair_that_is_not_held(both):
     """The tips hold the bar (negative distance by design): the verdict's
     number is the least clearance of every other pair."""
-    from lyapmj.report import verdict_rows
+    from lyapmj.output.report import verdict_rows
     for m in both["thesis"].values():
         held = set(m["intended_contacts"])
         assert held == {"arm1_link3|bar", "arm2_link3|bar"}
@@ -96,7 +98,7 @@ def test_touching_is_not_holding(both):
     assert p["holds"]["bar"]["equality_violation_max"] <= h["value"] * (1 + 1e-9) + 1e-3
     assert both["thesis"]["kinematic"]["verdicts"]["holds_object"]["ok"] is False
     # the video's caption and the claims matrix say so
-    from lyapmj import render, report
+    from lyapmj.output import render, report
     assert "held-" in render.verdict_caption(p).split() and "contact+" in render.verdict_caption(p).split()
     cols, rows = report.claims_matrix(list(both["thesis"].values()))
     at = [label for label, _ in cols].index(claims.BY_NAME["holds_object"].words.claim)

@@ -8,8 +8,11 @@ import pytest
 
 import lyapmj
 import lyapmj.env
-from lyapmj import metrics, physics, report, scenario
-from lyapmj.trajectory import Trajectory
+from lyapmj.judge import metrics
+from lyapmj import physics
+from lyapmj.output import report
+from lyapmj.scenarios import scenario
+from lyapmj.scenarios.trajectory import Trajectory
 
 from conftest import CASES
 

@@ -7,7 +7,9 @@ there. The same in a batch as alone."""
 import numpy as np
 import pytest
 
-from lyapmj import metrics, physics, scenario
+from lyapmj.judge import metrics
+from lyapmj import physics
+from lyapmj.scenarios import scenario
 
 
 def _delayed(kind, **more):

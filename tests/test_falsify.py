@@ -10,7 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 from helpers import lyapmj, lyapmj_here
 
-from lyapmj import falsify
+from lyapmj.studies import falsify
 
 KICK = 'disturbance=[{on = "action", shape = "impulse", coords = ["v"], amplitude = 0, start = 1.0, duration = 0.1}]'
 

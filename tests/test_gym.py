@@ -8,8 +8,9 @@ from gymnasium.utils.env_checker import check_env
 
 import lyapmj
 from lyapmj import env as lyenv
-from lyapmj import claims
-from lyapmj import gym_env, scenario
+from lyapmj.claims import registry as claims
+from lyapmj import gym_env
+from lyapmj.scenarios import scenario
 
 IDS = gym_env.env_ids()
 # the actions (accelerations) and observations are unbounded by design: the checker's advice on that is not a failure
@@ -100,8 +101,9 @@ def test_the_cost_is_one_exactly_where_the_run_breaks_a_claim_a_state_can_break(
     """The Safety-Gymnasium convention: info["cost"] 1 at a step whose state
     breaks a claim (here: the bar slides out of the grips of the thesis's
     dual arm), 0 elsewhere; step for step the masks of the same physics run
-    judged by lyapmj.metrics."""
-    from lyapmj import experiment, metrics
+    judged by lyapmj.judge.metrics."""
+    from lyapmj.studies import experiment
+    from lyapmj.judge import metrics
     T = 0.3
     g = gymnasium.make("lyapmj/dual-arm-bar", duration=T)
     policy = lyapmj.policy("dual-arm-bar")

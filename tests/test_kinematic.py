@@ -5,8 +5,10 @@ bit-identical."""
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from lyapmj import kinematic, metrics, scenario
-from lyapmj import claims
+from lyapmj.reference import integrate as kinematic
+from lyapmj.judge import metrics
+from lyapmj.scenarios import scenario
+from lyapmj.claims import registry as claims
 
 SHORT = 2.0       # time units: enough to cross the fast transient of every scenario
 
@@ -79,7 +81,7 @@ def test_margin_drop_rule_forbids_jumping_a_barrier():
 def test_a_verdict_that_hangs_on_the_reference_gets_a_second_opinion_that_agrees():
     """Table 2.2: W17 falls to ~3e-8 of its start, so LSODA integrates the same
     flow again; both follow the tip round the circle to the same place."""
-    from lyapmj import experiment
+    from lyapmj.studies import experiment
     res = experiment.run("arm-rectangle", engines=("kinematic",), duration=1.5, search=False)
     chk = res.metrics["kinematic"]["reference_check"]
     assert chk is not None and "a margin fell below 0.001 of its start" in chk["why"]
@@ -89,7 +91,9 @@ def test_a_verdict_that_hangs_on_the_reference_gets_a_second_opinion_that_agrees
 
 
 def test_where_the_integrators_disagree_the_report_decides_nothing():
-    from lyapmj import experiment, metrics, report
+    from lyapmj.studies import experiment
+    from lyapmj.judge import metrics
+    from lyapmj.output import report
     res = experiment.run("arm-wall", engines=("kinematic",), duration=1.0, search=False)
     m = res.metrics["kinematic"]
     assert m["verdicts"]["completed"]["ok"] is True

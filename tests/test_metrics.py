@@ -5,9 +5,11 @@ import pytest
 
 from helpers import physics_record
 
-from lyapmj import metrics, physics, scenario
-from lyapmj import claims
-from lyapmj.trajectory import Trajectory
+from lyapmj.judge import metrics
+from lyapmj import physics
+from lyapmj.scenarios import scenario
+from lyapmj.claims import registry as claims
+from lyapmj.scenarios.trajectory import Trajectory
 
 
 def _traj(s, t, q, V=None):
@@ -61,7 +63,7 @@ def test_fixed_step_headroom_is_the_least_margin_over_its_one_step_decrease():
     """W1 falls 0.1 per step from 1 (headroom 10 steps at its first sample,
     1 at its last), W2 falls 0.3 from 0.3 to 0 in one step (it jumped its
     barrier: headroom 1); a kinematic run has none."""
-    from lyapmj.metrics import margin_headroom
+    from lyapmj.judge.metrics import margin_headroom
     t = np.arange(5) * 1e-3
     W = np.column_stack([1.0 - 0.1 * np.arange(5), [0.9, 0.9, 0.9, 0.3, 0.0]])
     z = np.zeros((5, 1))

@@ -6,9 +6,13 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from lyapmj import experiment, kinematic, metrics, physics, scenario
-from lyapmj.robots import MobileManipulator
-from lyapmj.trajectory import Trajectory
+from lyapmj.studies import experiment
+from lyapmj.reference import integrate as kinematic
+from lyapmj.judge import metrics
+from lyapmj import physics
+from lyapmj.scenarios import scenario
+from lyapmj.scenarios.robots import MobileManipulator
+from lyapmj.scenarios.trajectory import Trajectory
 
 from helpers import physics_record
 from test_potential import fd_grad

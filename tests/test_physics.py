@@ -4,7 +4,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from lyapmj import experiment, physics, scenario
+from lyapmj.studies import experiment
+from lyapmj import physics
+from lyapmj.scenarios import scenario
 
 
 def test_realised_acceleration_tracks_the_command():
@@ -224,7 +226,7 @@ def test_a_run_that_keeps_bounds_gives_the_verdicts_and_least_clearance_of_the_m
     pair is measured; a kept bound is never above the distance (past
     rounding); and bounds were kept (a measured sample has the measured
     run's bits, a bound other bits)."""
-    from lyapmj import metrics
+    from lyapmj.judge import metrics
     s = scenario.load(name, variant)
     sc = physics.Scene(s)
     a, b = physics.simulate(s, T, sc), physics.simulate(s, T, sc, bounded_clearance=True)

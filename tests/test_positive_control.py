@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from lyapmj import experiment
+from lyapmj.studies import experiment
 
 CONTROL = Path(__file__).parent / "data" / "positive-control.toml"
 

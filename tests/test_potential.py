@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from helpers import fd_gradient, random_states_in_domain
-from lyapmj.potential import Attraction, Bound, Circle, Potential
-from lyapmj.robots import PlanarArm
+from lyapmj.scenarios.field import Attraction, Bound, Circle, Potential
+from lyapmj.scenarios.robots import PlanarArm
 
 H = 1e-6          # central-difference step: truncation ~H^2, round-off ~eps/H
 RTOL = 1e-6       # what those two errors allow on these O(1..1e3) quantities
@@ -82,7 +82,7 @@ def test_margin_values_are_the_thesis_formulas():
 
 def test_moving_circle_pushes_both_bodies():
     """W17 of Table 3.1 depends on the tip and on the circle's centre (x9, x10)."""
-    from lyapmj.scenario import load
+    from lyapmj.scenarios.scenario import load
     s = load("arm-moving-obstacle")
     i = s.potential.names.index("W17")
     _, dW = s.potential.margins(s.q0[None])
@@ -116,7 +116,7 @@ def _assert_gradients(pot, q):
 
 # ---- links against circles: the minimum distance technique -----------------
 def _link_potential(center="disc", radius=0.4):
-    from lyapmj.robots import Composite, PointMass
+    from lyapmj.scenarios.robots import Composite, PointMass
     robot = Composite([PlanarArm([3, 2.5, 2]), PointMass("disc")])
     terms = [Circle("L3", 0.5, "elbow2", center, radius, to="tip"),
              Circle("L2", 0.5, "elbow1", (2.7, 3.5), 1.0, to="elbow2")]
@@ -159,7 +159,7 @@ def test_link_margin_gradients_match_finite_differences_also_where_the_closest_p
 
 
 def test_a_point_circle_is_the_link_circle_of_a_zero_length_link():
-    from lyapmj.robots import Composite, PointMass
+    from lyapmj.scenarios.robots import Composite, PointMass
     robot = Composite([PlanarArm([3, 2.5, 2]), PointMass("disc")])
     a = Potential(robot, [Attraction("tip", (3, 1.8))], [Circle("W", 1.0, "tip", "disc", 0.5)])
     b = Potential(robot, [Attraction("tip", (3, 1.8))], [Circle("W", 1.0, "tip", "disc", 0.5, to="tip")])
@@ -170,7 +170,7 @@ def test_a_point_circle_is_the_link_circle_of_a_zero_length_link():
 
 # ---- links against links: two capsules ---------------------------------------
 def _two_arm_potential():
-    from lyapmj.robots import Composite
+    from lyapmj.scenarios.robots import Composite
     robot = Composite([PlanarArm([3, 2.5, 2], prefix="a_"), PlanarArm([3, 2.5, 2], base=(4.0, 0.5), prefix="b_")])
     terms = [Circle("L33", 0.5, "a_elbow2", "b_elbow2", 0.1, to="a_tip", center_to="b_tip"),
              Circle("L23", 0.5, "a_elbow1", "b_elbow2", 0.1, to="a_elbow2", center_to="b_tip"),
@@ -244,7 +244,7 @@ def test_link_link_gradients_match_finite_differences_also_where_the_closest_pai
 
 
 def test_a_zero_length_segment_obstacle_is_the_moving_point_circle():
-    from lyapmj.robots import Composite, PointMass
+    from lyapmj.scenarios.robots import Composite, PointMass
     robot = Composite([PlanarArm([3, 2.5, 2]), PointMass("disc")])
     a = Potential(robot, [Attraction("tip", (3, 1.8))], [Circle("W", 1.0, "elbow2", "disc", 0.5, to="tip")])
     b = Potential(robot, [Attraction("tip", (3, 1.8))],

@@ -6,7 +6,9 @@ import mediapy
 import numpy as np
 import pytest
 
-from lyapmj import cli, experiment, render
+from lyapmj import cli
+from lyapmj.studies import experiment
+from lyapmj.output import render
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,9 @@ import json
 import math
 import re
 
-from lyapmj import claims, report, scenario
+from lyapmj.claims import registry as claims
+from lyapmj.output import report
+from lyapmj.scenarios import scenario
 
 
 def _expected_mark(v):
@@ -115,7 +117,7 @@ def test_the_report_shows_every_claim_of_the_registry():
 def _drive_of(m):
     """The drive each run's scenario file declares (the real-drives variants'
     servos; every other built-in's the ideal one)."""
-    from lyapmj import scenario
+    from lyapmj.scenarios import scenario
     return scenario.load(m["scenario"], m["variant"]).physics.drive.kind
 
 

@@ -6,8 +6,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from lyapmj import physics
-from lyapmj.robots import Composite, PlanarArm, PointMass
-from lyapmj.scenario import load
+from lyapmj.scenarios.robots import Composite, PlanarArm, PointMass
+from lyapmj.scenarios.scenario import load
 
 from test_potential import fd_grad
 

@@ -5,7 +5,7 @@ import json
 
 from helpers import lyapmj
 
-from lyapmj import robustness
+from lyapmj.studies import robustness
 
 
 def test_the_study_falsifies_every_claim_that_holds_on_every_axis(tmp_path):

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from helpers import builtin_dict
 
-from lyapmj import scenario
-from lyapmj.scenario import ScenarioError, from_dict
-from lyapmj.schema import number
+from lyapmj.scenarios import scenario
+from lyapmj.scenarios.scenario import ScenarioError, from_dict
+from lyapmj.scenarios.schema import number
 
 
 @pytest.mark.parametrize("text, value", [("pi/3", math.pi / 3), ("-2pi/3", -2 * math.pi / 3),

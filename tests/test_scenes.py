@@ -5,8 +5,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from lyapmj import physics, scenario
-from lyapmj.scenario import mjcf_dir
+from lyapmj import physics
+from lyapmj.scenarios import scenario
+from lyapmj.scenarios.scenario import mjcf_dir
 
 from conftest import CASES
 

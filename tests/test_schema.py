@@ -8,9 +8,10 @@ import copy
 
 import pytest
 
-from lyapmj import controller, scenario, schema, sweep
+from lyapmj.scenarios import controller, scenario, schema
+from lyapmj.studies import sweep
 from lyapmj.errors import ScenarioError
-from lyapmj.schema import SECTIONS, PerName, Table, Tables
+from lyapmj.scenarios.schema import SECTIONS, PerName, Table, Tables
 
 
 def _instances(data, section="", path=()):

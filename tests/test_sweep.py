@@ -11,8 +11,12 @@ import pyarrow.parquet as pq
 import pytest
 from helpers import lyapmj, lyapmj_here
 
-from lyapmj import ArgumentError, experiment, metrics, scenario, sweep
-from lyapmj import claims
+from lyapmj import ArgumentError
+from lyapmj.studies import experiment, sweep
+from lyapmj.judge import metrics
+from lyapmj.scenarios import scenario
+from lyapmj.claims import registry as claims
+from lyapmj.judge import rates
 
 
 def _spec(**kw):
@@ -169,7 +173,7 @@ def test_a_sweep_from_the_command_line_writes_its_files(tmp_path):
 
 def test_the_report_counts_every_run_once_and_its_links_resolve(tmp_path):
     import re
-    from lyapmj import sweep_report
+    from lyapmj.output import sweep_report
     s = sweep.Spec("arm-rectangle", vary=(sweep.parse_axis("initial.q.theta1=0.8:1.3:3", "--vary"),
                                           sweep.parse_axis("initial.q.theta2=-2.2:-1.9:2", "--vary")),
                    engine="both", duration=0.1)
@@ -189,7 +193,7 @@ def test_the_report_counts_every_run_once_and_its_links_resolve(tmp_path):
 
 
 def test_wilson_intervals_are_the_textbook_ones():
-    from lyapmj.sweep_report import wilson
+    from lyapmj.judge.rates import wilson
     lo, hi = wilson(0, 7)
     assert lo == 0.0 and hi == pytest.approx(1.959964 ** 2 / (7 + 1.959964 ** 2), rel=1e-6)
     z, n, p = 1.959964, 10, 0.5                     # Wilson (1927): centre and half-width
@@ -288,7 +292,7 @@ set = { "gains.alpha.theta2_dot" = 70 }
 def test_the_failure_rate_of_each_claim_counts_the_runs_it_was_decided_in():
     """Ten runs: contact-free failed in 3 of them, with 20 % of their samples
     in violation each; stays upright decided in none (an arm)."""
-    from lyapmj import sweep_report
+    from lyapmj.output import sweep_report
     rows = [{k: None for k in claims.NAMES} | {"contact_free": i >= 3,
                                                    "contact_free_violation_fraction": 0.2 if i < 3 else 0.0,
                                                    "completed": True, "completed_violation_fraction": 0.0}
@@ -297,7 +301,7 @@ def test_the_failure_rate_of_each_claim_counts_the_runs_it_was_decided_in():
     assert set(got) == {"completed", "contact_free"}
     cf = got["contact_free"]
     assert (cf["runs"], cf["failed"], cf["rate"]) == (10, 3, 0.3)
-    assert (cf["low"], cf["high"]) == sweep_report.wilson(3, 10)
+    assert (cf["low"], cf["high"]) == rates.wilson(3, 10)
     assert cf["violation_fraction_mean"] == pytest.approx(0.06)
     assert got["completed"]["failed"] == 0 and got["completed"]["low"] == 0.0
 

@@ -11,9 +11,13 @@ import numpy as np
 import pytest
 from helpers import lyapmj, lyapmj_here
 
-from lyapmj import Controller, experiment, kinematic, physics, scenario
-from lyapmj.controller import LyapunovController
+from lyapmj import Controller, physics
+from lyapmj.studies import experiment
+from lyapmj.reference import integrate as kinematic
+from lyapmj.scenarios import scenario
+from lyapmj.scenarios.controller import LyapunovController
 from lyapmj.errors import ScenarioError
+from lyapmj.output import files
 
 EXAMPLE = "experiments.user_controller:Attraction"
 
@@ -25,7 +29,7 @@ def _module(tmp_path, body, name="mine.py"):
 
 
 THESIS_IN_PYTHON = """
-from lyapmj.controller import LyapunovController
+from lyapmj.scenarios.controller import LyapunovController
 
 class Thesis(Controller):
     # the thesis's law called from Python: the same u, by the protocol's path
@@ -173,7 +177,7 @@ def test_an_unusable_u_is_a_verdict_with_its_time_in_both_engines(tmp_path, body
         assert v["outcome"] == "fails" and says in v["detail"], (e, v)
         assert m["verdicts"]["contact_free"]["outcome"] == "not shown", e
         assert d["time"] == (0.0 if "zeros(len(v) + 1)" in body else pytest.approx(0.1, abs=0.003)), (e, d)
-    experiment.write_result(res, tmp_path / "out", figures=False)
+    files.write_result(res, tmp_path / "out", figures=False)
     for e in res.metrics:
         tb = tmp_path / "out" / e / "controller-error.txt"
         assert tb.exists() == ("raised" in says), e
@@ -253,7 +257,7 @@ def test_a_user_controller_runs_from_the_command_line_and_is_named(tmp_path):
 
 def test_a_sweep_of_a_law_in_python_steps_it_alone_in_a_batch(tmp_path):
     """A batched chunk runs a law in Python through its own loop: the same rows."""
-    from lyapmj import sweep
+    from lyapmj.studies import sweep
     spec = sweep.Spec("diffdrive-1", vary=(sweep.parse_axis("gains.alpha.v_R=100:150:2", "--vary"),), duration=0.5,
                       engine="physics", fixed={"controller.kind": EXAMPLE})
     alone, batched = sweep.run_chunk(spec, 0, 2), sweep.run_chunk(spec, 0, 2, batch=True)

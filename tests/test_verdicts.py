@@ -1,4 +1,4 @@
-"""Every verdict of lyapmj.metrics tested both ways: on a case constructed from
+"""Every verdict of lyapmj.judge.metrics tested both ways: on a case constructed from
 physics one can state where it must hold, one where it must fail, and "does
 not apply" where it does not; for a verdict judged along the run, when it was
 first violated and for what share of the samples."""
@@ -8,9 +8,11 @@ import pytest
 
 from helpers import physics_record
 
-from lyapmj import metrics, physics, scenario
-from lyapmj import claims
-from lyapmj.trajectory import Trajectory
+from lyapmj.judge import metrics
+from lyapmj import physics
+from lyapmj.scenarios import scenario
+from lyapmj.claims import registry as claims
+from lyapmj.scenarios.trajectory import Trajectory
 
 
 def _kin(scene, t, q, v=None, u=None, V=None, **ends):

@@ -6,7 +6,9 @@ judge can fail."""
 import numpy as np
 import pytest
 
-from lyapmj import feasibility, physics, scenario
+from lyapmj.studies import feasibility
+from lyapmj import physics
+from lyapmj.scenarios import scenario
 
 WHOLE_BODY = [n for n in scenario.builtin_names() if "whole-body" in scenario.variant_names(n)]
 
@@ -126,7 +128,7 @@ def test_physics_keeps_every_margin_positive_with_steps_to_spare(name):
     whole-body barriers (beta 0.01) are never jumped: every margin stays
     positive, every pair apart, and no step took more than a fraction of the
     margin it had left (headroom > 10 steps)."""
-    from lyapmj import experiment
+    from lyapmj.studies import experiment
     res = experiment.run(name, variant="whole-body", engines=("physics",), duration=2.0, search=False)
     m = res.metrics["physics"]
     assert m["completed"] and not m["left_domain"] and not m["diverged"]
@@ -140,7 +142,7 @@ def test_physics_keeps_every_margin_positive_with_steps_to_spare(name):
 def test_a_barrier_thinner_than_a_step_is_jumped_and_the_headroom_says_so():
     """arm-rectangle as published: beta17 = 1e-6 repels only within ~1e-8 of
     the circle, and the tip crosses it in one physics step (headroom < 1)."""
-    from lyapmj import experiment
+    from lyapmj.studies import experiment
     m = experiment.run("arm-rectangle", engines=("physics",), duration=0.05, search=False).metrics["physics"]
     assert m["left_domain"]["term"] == "W17"
     h = m["margin_headroom"]

@@ -19,13 +19,12 @@ differences. Every kernel is compiled once (and cached on disk, built into
 the wheel at install: lyapmj._kernels) and serves every scenario.
 """
 
-from .batch import (attraction_batch, control_batch, geometry, hessian_batch, margin_values, point_path,
-                    positions, potential_batch, segments_inside)
-from .control import OneState, Work, cbf_multipliers, control, flat_size, flat_work, work
-from .goals import goals
-from .kinematics import A_of, dA_terms
-from .reference import rhs, rhs_jacobian, rhs_one, rhs_scratch, velocities, velocity
-from .tables import A_CONST, A_COS, A_SIN, A_TAN, KINETIC_CODE, SIZES, TABLES, Tab, Tables, unpack
+from lyapmj.core.batch import attraction_batch, control_batch, geometry, hessian_batch, margin_values, point_path, positions, potential_batch, segments_inside
+from lyapmj.core.control import OneState, Work, cbf_multipliers, control, flat_size, flat_work, work
+from lyapmj.core.goals import goals
+from lyapmj.core.kinematics import A_of, dA_terms
+from lyapmj.core.rhs import rhs, rhs_jacobian, rhs_one, rhs_scratch, velocities, velocity
+from lyapmj.core.tables import A_CONST, A_COS, A_SIN, A_TAN, KINETIC_CODE, SIZES, TABLES, Tab, Tables, unpack
 
 __all__ = ["A_CONST", "A_COS", "A_SIN", "A_TAN", "KINETIC_CODE", "OneState", "SIZES", "TABLES", "Tab", "Tables", "Work",
            "A_of", "attraction_batch", "cbf_multipliers", "control", "control_batch", "dA_terms", "flat_size", "flat_work",

@@ -18,8 +18,8 @@ import math
 
 from numba import njit
 
-from .closest import nearest_of, weight
-from .margins import bound, distance, ends
+from lyapmj.core.closest import nearest_of, weight
+from lyapmj.core.margins import bound, distance, ends
 
 
 @njit(cache=True, error_model="numpy", inline="always")

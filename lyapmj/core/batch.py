@@ -8,13 +8,13 @@ import math
 import numpy as np
 from numba import njit
 
-from .control import Work, control, work
-from .geometry import offset, place, points, pull_point, segment
-from .hessian import potential_hessian
-from .kinematics import A_of
-from .margins import margin_rows, margin_values as _margin_values
-from .potential import attraction, potential
-from .tables import Tables, unpack
+from lyapmj.core.control import Work, control, work
+from lyapmj.core.geometry import offset, place, points, pull_point, segment
+from lyapmj.core.hessian import potential_hessian
+from lyapmj.core.kinematics import A_of
+from lyapmj.core.margins import margin_rows, margin_values as _margin_values
+from lyapmj.core.potential import attraction, potential
+from lyapmj.core.tables import Tables, unpack
 
 
 def _rows(Q):

@@ -18,12 +18,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .geometry import points, pull_point
-from .hessian import _margin_hessian
-from .kinematics import A_of, dA_terms
-from .margins import margin_rows
-from .potential import attraction
-from .qp import solve
+from lyapmj.core.geometry import points, pull_point
+from lyapmj.core.hessian import _margin_hessian
+from lyapmj.core.kinematics import A_of, dA_terms
+from lyapmj.core.margins import margin_rows
+from lyapmj.core.potential import attraction
+from lyapmj.core.qp import solve
 
 
 @njit(cache=True, error_model="numpy")

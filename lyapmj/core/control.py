@@ -10,10 +10,10 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from .cbf import cbf_control, cbf_solve
-from .kinematics import A_of
-from .potential import potential
-from .tables import Tables, unpack
+from lyapmj.core.cbf import cbf_control, cbf_solve
+from lyapmj.core.kinematics import A_of
+from lyapmj.core.potential import potential
+from lyapmj.core.tables import CBF_QP, Tables, unpack
 
 
 # Scratch for ``control`` and ``reference.rhs``, allocated once per loop,
@@ -33,8 +33,8 @@ def work(t):
 @njit(cache=True, error_model="numpy")
 def control(F, I, t, q, v, u, W, wk):
     """u into u (nv), W (m), grad P into wk.gP (nq), A(q) into wk.A (nq, nv);
-    returns (V, P). A CBF-QP's law (``t.law`` 2) is its own (lyapmj.core.cbf)."""
-    if t.law == 2:
+    returns (V, P). A CBF-QP's law (``t.law`` CBF_QP) is its own (lyapmj.core.cbf)."""
+    if t.law == CBF_QP:
         return cbf_control(F, I, t, q, v, u, W, wk)
     gP, A = wk.gP, wk.A
     P = potential(F, I, t, q, wk.pos, wk.cs, wk.G, W, gP, wk.gS)

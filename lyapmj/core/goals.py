@@ -1,5 +1,5 @@
 """Configurations that put points on their targets: the feasibility search's
-goals (lyapmj.feasibility), projected by Gauss-Newton and spread along the
+goals (lyapmj.studies.feasibility), projected by Gauss-Newton and spread along the
 targets' null space up the smallest margin."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ import math
 import numpy as np
 from numba import njit
 
-from .geometry import points
-from .margins import margin_rows
-from .tables import Tables, unpack
+from lyapmj.core.geometry import points
+from lyapmj.core.margins import margin_rows
+from lyapmj.core.tables import Tables, unpack
 
 
 @njit(cache=True, error_model="numpy")

@@ -19,11 +19,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .apf import clearance, gains, phi, term_weights
-from .closest import closest, congruence, distance_hessian, weight
-from .geometry import point_hessian, points
-from .margins import bound_value, ends, margin_rows
-from .potential import share
+from lyapmj.core.apf import clearance, gains, phi, term_weights
+from lyapmj.core.closest import closest, congruence, distance_hessian, weight
+from lyapmj.core.geometry import point_hessian, points
+from lyapmj.core.margins import bound_value, ends, margin_rows
+from lyapmj.core.potential import share
+from lyapmj.core.tables import APF, CBF_QP
 
 
 @njit(cache=True, error_model="numpy")
@@ -112,9 +113,9 @@ def potential_hessian(F, I, t, q):
     margin_rows(F, I, t, q, pos, cs, W, dW)
     HW = np.empty((nq, nq))
     scratch = (HW, np.empty((4, 2)), np.empty((8, 8)), np.zeros((8, nq)))
-    if t.law == 1:
+    if t.law == APF:
         return _field_hessian(F, I, t, (pos, jac, cs), (Fv, gF, HF), (W, dW), scratch)
-    if t.law == 2:                               # a CBF-QP's potential: the attraction alone
+    if t.law == CBF_QP:                            # a CBF-QP's potential: the attraction alone
         return Fv, gF, HF, W
     S = 1.0
     gS, HS = np.zeros(nq), np.zeros((nq, nq))

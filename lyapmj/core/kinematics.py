@@ -11,7 +11,7 @@ import math
 
 from numba import njit
 
-from .tables import A_CONST, A_COS, A_SIN
+from lyapmj.core.tables import A_CONST, A_COS, A_SIN
 
 
 @njit(cache=True, error_model="numpy", inline="always")

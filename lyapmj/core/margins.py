@@ -23,8 +23,8 @@ from __future__ import annotations
 
 from numba import njit
 
-from .closest import nearest_of, weight
-from .geometry import pull_point
+from lyapmj.core.closest import nearest_of, weight
+from lyapmj.core.geometry import pull_point
 
 
 @njit(cache=True, error_model="numpy", inline="always")

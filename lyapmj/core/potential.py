@@ -12,9 +12,10 @@ from __future__ import annotations
 
 from numba import njit
 
-from .apf import gains, repulsion
-from .geometry import place, pull_point
-from .margins import barrier, margin_values
+from lyapmj.core.apf import gains, repulsion
+from lyapmj.core.geometry import place, pull_point
+from lyapmj.core.margins import barrier, margin_values
+from lyapmj.core.tables import APF, CBF_QP
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -52,9 +53,9 @@ def potential(F, I, t, q, pos, cs, G, W, gP, gS):
     place(F, I, t, q, pos, cs, False)
     Gp, Gf = G[0], G[1]                          # d(1 - S)/d pos and d F / d pos
     Fv = attraction(F, I, t, q, pos, gP, Gf)
-    if t.law == 1:
+    if t.law == APF:
         return _field(F, I, t, q, (pos, cs), W, (gP, gS, Gp, Gf), Fv)
-    if t.law == 2:                               # a CBF-QP's: the attraction alone (its nominal's)
+    if t.law == CBF_QP:                            # a CBF-QP's: the attraction alone (its nominal's)
         margin_values(F, I, t, q, pos, W)
         for z in range(t.nup):
             k = I[t.use_pt + z]

@@ -1,6 +1,6 @@
 """The packed tables: a controller as two flat arrays the kernels read.
 
-A scenario is data. ``lyapmj.scenario`` turns it into a robot (geometry) and a
+A scenario is data. ``lyapmj.scenarios.scenario`` turns it into a robot (geometry) and a
 potential (terms); ``Tables`` packs both into one array of floats ``F`` and
 one of integers ``I`` that fixed kernels read. No code is generated from a
 file: every scenario runs through the same compiled functions.
@@ -31,7 +31,8 @@ KINETIC_CODE = {"quadratic": 0, "abs": 1}
 # the control law: u = s(v) (-alpha v - A^T grad P) descending the thesis's
 # P = F S (eq. (2.9)) or Khatib's artificial potential field k F + sum phi(rho_i),
 # or the attraction's u filtered by a CBF-QP (lyapmj.core.cbf)
-LAW_CODE = {"lbcs": 0, "apf": 1, "cbf-qp": 2}
+LBCS, APF, CBF_QP = 0, 1, 2
+LAW_CODE = {"lbcs": LBCS, "apf": APF, "cbf-qp": CBF_QP}
 
 # The sizes, each an integer of the header.
 SIZES = {
@@ -92,7 +93,7 @@ TABLES = {
     "use_pt": ("i", ("nup",), "the points the potential reads"),
     "use_seg": ("i", ("nus",), "the segments they lie on"),
     # last, so that another law's gains are a copy, not a packing (``with_law``)
-    "law_g": ("f", ("*",), "the law's own gains, in lyapmj.controller.CONTROLLERS's order"),
+    "law_g": ("f", ("*",), "the law's own gains, in lyapmj.scenarios.controller.CONTROLLERS's order"),
 }
 
 # sizes, then the offset of every table (floats into F, ints into I)

@@ -5,18 +5,16 @@ sweep's run skip the distance of a pair far away."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import math
 
 import mujoco
 import numpy as np
 from numba import njit
 
-from .mjc import DISTMAX, _mj_geomDistance, _mj_kinematics
 
-if TYPE_CHECKING:
-    from .scene import Scene
+from lyapmj.physics.scene import BY_BOX, NOT_BOUNDED, Scene
+from lyapmj.physics.mjc import DISTMAX, _mj_geomDistance, _mj_kinematics
+
 
 _CAPSULE, _SPHERE = int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_SPHERE)
 # A bound is kept only where it lies this far above the least distance
@@ -24,7 +22,6 @@ _CAPSULE, _SPHERE = int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEO
 # face-plane bound is MuJoCo's distance where a face is nearest), and the
 # true distance behind a kept bound must lie above the least for certain.
 BOUND_SLACK = 1e-9
-NOT_BOUNDED, BY_BOX, BY_SPHERES = 0, 1, 2
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 
 if TYPE_CHECKING:
-    from .scene import Scene
+    from lyapmj.physics.scene import Scene
 
 def site_positions(scene: Scene, q):
     """MuJoCo's (x, y) of every robot point that has a site of its name, (N, n_points, 2)."""

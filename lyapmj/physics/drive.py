@@ -1,5 +1,5 @@
 """The drives: how each actuator the loop drives realises its command
-(``[physics.drive]``, lyapmj.scenario.DriveSpec; docs/drives.md).
+(``[physics.drive]``, lyapmj.scenarios.scenario.DriveSpec; docs/drives.md).
 
 An acceleration command is an integrator actuator: its activation integrates
 u into a velocity set point, and a velocity servo of gain kv pushes the
@@ -14,7 +14,7 @@ damping and dry friction. The planar base's velocity servos (internal
 velocities) take the table's common drive.
 
 This module writes those values into a compiled model; what the run asked
-of its drives is read by lyapmj.metrics (``drive``).
+of its drives is read by lyapmj.judge.metrics (``drive``).
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ import math
 import mujoco
 import numpy as np
 
-from ..errors import ScenarioError
-from ..scenario import DriveSpec
+from lyapmj.errors import ScenarioError
+from lyapmj.scenarios.scenario import DriveSpec
 
 
 def driven(scene) -> list[tuple[int, str | None]]:

@@ -12,12 +12,13 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from .. import core, disturbance
-from . import drive
-from ..trajectory import PhysicsRecord, Trajectory
-from .distance import BOUND_SLACK, BY_BOX, NOT_BOUNDED, _box_bound, _sphere_bound, clearance
-from .mjc import DISTMAX, _equality, _mj_geomDistance, _mj_mulM, _mj_step, _mj_step1, _mj_step2
-from .scene import Scene
+from lyapmj import core
+from lyapmj.scenarios import disturbance
+from lyapmj.physics import drive
+from lyapmj.scenarios.trajectory import PhysicsRecord, Trajectory
+from lyapmj.physics.distance import BOUND_SLACK, BY_BOX, NOT_BOUNDED, _box_bound, _sphere_bound, clearance
+from lyapmj.physics.mjc import DISTMAX, _equality, _mj_geomDistance, _mj_mulM, _mj_step, _mj_step1, _mj_step2
+from lyapmj.physics.scene import Scene
 
 # The compiled loop's records: each stage of the loop reads the few it needs.
 # MuJoCo's model and data by address, its warning counters, where its
@@ -41,7 +42,7 @@ Maps = namedtuple("Maps", "qadr yaw meas Cm act scale servo servo_act free vadr"
 # the run as asked for: its last sample n, the timestep, u computed every
 # ``period`` steps from q and v seen through noise (sigma times the draws)
 # as measured ``obs_delay`` steps before, and sent ``act_delay`` steps later;
-# its disturbances (lyapmj.disturbance.Signals), a row per step; what the
+# its disturbances (lyapmj.scenarios.disturbance.Signals), a row per step; what the
 # robot does once its controller's formula is not defined (``fallback``: STOP,
 # BRAKE with u = -alpha v, HOLD with u = 0)
 Run = namedtuple("Run", "n dt period sigma noise obs_delay act_delay d_obs d_act d_qfrc d_push push_body "
@@ -58,6 +59,11 @@ Rec = namedtuple("Rec", "t q v u u_cmd V W qpos qdot tilt a_real act_force eq_vi
 # a sample's scratch: ``core.work``'s, then A and q at the step's end (the
 # base's servos), u at the true state, q, v and W as seen
 Scratch = namedtuple("Scratch", "work An qn u_true q_seen v_seen W_seen")
+# what the loop of a law in Python carries from one call to the next: the
+# sample it goes on from, whether that sample's u is given (computed in
+# Python), the least distance measured and the time; one-element arrays,
+# which the compiled loop updates in place (``_carried``)
+Carry = namedtuple("Carry", "k0 given least time")
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -505,23 +511,22 @@ NEED_U = -1
 
 @njit(cache=True, error_model="numpy")
 def _run_until_u(F, I, native, mj, maps, run, state, judge, rec, resume):
-    """``_run`` for a law in Python: from sample ``at[0]`` on (its u already
-    in ``state.u_cmd`` where ``at[1]``), until a sample needs u computed
+    """``_run`` for a law in Python: from sample ``carry.k0`` on (its u already
+    in ``state.u_cmd`` where ``carry.given``), until a sample needs u computed
     (NEED_U: the caller computes it from ``wk.q_seen``, ``wk.v_seen``) or the
-    run stops; returns (k, status). ``resume`` = (wk, at): the scratch, and
-    (k0, given, the least distance measured, the time) as floats, which carry
-    over between calls."""
-    wk, at = resume
+    run stops; returns (k, status). ``resume`` = (wk, carry): the scratch,
+    and the ``Carry`` record, which carries over between calls."""
+    wk, carry = resume
     t = core.unpack(I)
-    least, time = at[2], at[3]
-    for k in range(int(at[0]), run.n + 1):
-        if not (at[1] > 0 and k == int(at[0])):
+    least, time, k0 = carry.least[0], carry.time[0], carry.k0[0]
+    for k in range(k0, run.n + 1):
+        if not (carry.given[0] and k == k0):
             rec.t[k] = time
             if _observed(F, I, t, wk, k, run, mj, maps, state, rec):
                 if not _sees_other(run):
                     wk.q_seen[:] = rec.q[k]
                     wk.v_seen[:] = rec.v[k]
-                at[2], at[3] = least, time
+                carry.least[0], carry.time[0] = least, time
                 return k, NEED_U
         status = _acted(F, I, t, wk, k, run, mj, maps, state, rec)
         if status:
@@ -538,24 +543,29 @@ def _fresh_scratch(I):
     return _scratch(core.unpack(I))
 
 
+def _carried(time: float) -> Carry:
+    """A law in Python's loop before its first call: from sample 0, no u given."""
+    return Carry(np.zeros(1, np.int64), np.zeros(1, np.bool_), np.full(1, np.inf), np.full(1, float(time)))
+
+
 def _python_law(controller, args, rec):
     """The loop of a law in Python (``controller.u``), through
     ``_run_until_u``; (k, status, why, traceback): a u that is not (nv,)
     finite numbers, or a controller that raised (``controller.guarded_u``),
     ends the run (NONFINITE) with ``why``, or hands it to the fallback."""
-    from ..controller import guarded_u
+    from lyapmj.scenarios.controller import guarded_u
     F, I, time, native, mj, maps, run, state, judge = args
-    wk, at = _fresh_scratch(I), np.array([0.0, 0.0, np.inf, time])
+    wk, carry = _fresh_scratch(I), _carried(time)
     recs = Rec(**rec)
     while True:
-        k, status = _run_until_u(F, I, native, mj, maps, run, state, judge, recs, (wk, at))
+        k, status = _run_until_u(F, I, native, mj, maps, run, state, judge, recs, (wk, carry))
         if status != NEED_U:
             return k, status, None, None
         u, why, tb = guarded_u(controller, rec["t"][k], wk.q_seen, wk.v_seen)
         state.u_cmd[:] = np.nan if why else u
-        at[0], at[1] = k, 1.0
+        carry.k0[0], carry.given[0] = k, True
         if why:
-            k, status = _run_until_u(F, I, native, mj, maps, run, state, judge, recs, (wk, at))
+            k, status = _run_until_u(F, I, native, mj, maps, run, state, judge, recs, (wk, carry))
             return k, status, why, tb
 
 
@@ -747,7 +757,7 @@ def run_steps(scene, duration) -> int:
     """The physics steps of a run of ``duration``; a ScenarioError naming
     the key where a delay is longer than the run (its controller would only
     ever see the first state, or its actuators get no command)."""
-    from ..errors import ScenarioError
+    from lyapmj.errors import ScenarioError
     dt = scene.model.opt.timestep
     n = int(round(duration / dt))
     for key in ("obs_delay", "act_delay"):

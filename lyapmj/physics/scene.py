@@ -10,9 +10,13 @@ from dataclasses import dataclass, replace
 import mujoco
 import numpy as np
 
-from ..errors import ModelMapError, ScenarioError
-from . import drive
-from .distance import BY_BOX, BY_SPHERES
+from lyapmj.errors import ModelMapError, ScenarioError
+from lyapmj.physics import drive
+from lyapmj.scenarios import scenario as scenario_file
+
+# How a judged pair's distance is bounded from below where it is far (Scene.bounds;
+# lyapmj.physics.distance computes the bounds)
+NOT_BOUNDED, BY_BOX, BY_SPHERES = 0, 1, 2
 
 # ------------------------------------------------------------- the Scene ----
 # A Scene is built from four parts, each found in the compiled model by one
@@ -227,6 +231,17 @@ def actuate(m, velocities: VelocityMap, a):
         m.body_mass[1:] *= a.mass_scale
         m.body_inertia[1:] *= a.mass_scale
         mujoco.mj_setConst(m, mujoco.MjData(m))
+
+
+def load(path_or_name, variant: str | None = None, *, changes: dict | None = None):
+    """A scenario (``lyapmj.scenarios.scenario.load``: a built-in by name or
+    a TOML file by path, in one of its variants, with ``changes``) whose
+    every name for its MuJoCo model (joints, actuators, tendons, geoms,
+    held bodies) is checked, so that a mistake is refused here, before
+    anything runs (``ModelMapError``, naming the field)."""
+    s = scenario_file.load(path_or_name, variant, changes=changes)
+    check_model(s)
+    return s
 
 
 def check_model(scenario):

@@ -1,0 +1,228 @@
+"""The named signals of a run: what a claim in temporal logic (lyapmj.claims.stl)
+reads, and what trajectory.npz holds by name.
+
+Every signal is a series over the run's samples, shape (N,), named by an
+identifier (letters, digits, ``_``): a pair's clearance is
+``clearance_link3_wall``, not ``link3|wall``. ``CATALOGUE`` documents each
+family with its unit and where it exists (docs/metrics.md prints it);
+``names(scene)`` lists a scene's signals without computing them, and
+``of_run(scene, traj)`` gives them, each computed when first read.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+from collections.abc import Mapping
+
+import numpy as np
+
+from lyapmj.claims.registry import AT_LIMIT
+from lyapmj.physics import drive as _drive
+from lyapmj.claims.stl import ident
+
+# (name, unit, where it exists, what it is); <...> is filled per scene
+CATALOGUE = (
+    ("t", "time", "every run", "the sample's time"),
+    ("V", "V's", "every run", "the Lyapunov function of the controller"),
+    ("least_margin", "W's", "a potential with margins", "the least margin W_i of D(V)"),
+    ("W<i>", "W's", "each margin of the potential", "the margin W_i (by the potential's name: W1, W2, ...)"),
+    ("q_<coord>", "the coordinate's", "each coordinate", "the robot's coordinate"),
+    ("v_<velocity>", "the coordinate's per time", "each velocity coordinate", "the robot's velocity coordinate"),
+    ("u_<velocity>", "per time squared", "each velocity coordinate", "the acceleration commanded"),
+    ("clearance", "length", "a judged pair that is not an intended contact",
+     "the least signed distance (MuJoCo's) over the judged pairs that are not intended contacts"),
+    ("clearance_<geom1>_<geom2>", "length", "each judged pair", "the pair's signed distance (MuJoCo's)"),
+    ("error", "length", "every run", "the controlled point's distance to its target"),
+    ("error_<point>", "length", "each point with a target",
+     "the point's distance to its target over the axes it is attracted on"),
+    ("grip_error", "length", "a held object", "the largest grip error over every hold"),
+    ("grip_<hold>_<point>", "length", "each grip of each hold",
+     "the grip point's distance from where it holds the object"),
+    ("tilt", "rad", "a platform", "the chassis's z axis from the vertical (0 where it has no tilting joint)"),
+    ("slip", "length per time", "a platform", "the reference point's sideways speed (the magnitude of its lateral velocity)"),
+    ("slip_longitudinal", "length per time", "a platform",
+     "its velocity along the heading minus what its wheel speeds give"),
+    ("torque_<velocity>", "N m or N", "each measured velocity's actuator, in physics",
+     "the force the joint got from its drive over the step from the sample (the last sample holds the last step's)"),
+)
+
+def _makers(scene, traj=None) -> dict:
+    """name -> a function of nothing giving the signal (None for ``traj``: names only)."""
+    s = scene.scenario
+    out = {"t": lambda: traj.t, "V": lambda: traj.V}
+    names = s.potential.names
+    if len(names):
+        out["least_margin"] = lambda: np.min(traj.W, axis=1)
+    for i, n in enumerate(names):
+        out[ident(n)] = lambda i=i: traj.W[:, i]
+    for i, c in enumerate(s.robot.coords):
+        out[f"q_{ident(c)}"] = lambda i=i: traj.q[:, i]
+    for i, c in enumerate(s.robot.velocities):
+        out[f"v_{ident(c)}"] = lambda i=i: traj.v[:, i]
+        out[f"u_{ident(c)}"] = lambda i=i: traj.u[:, i]
+    judged = ~scene.intended
+    if judged.any():
+        out["clearance"] = lambda: np.min(traj.clearance[:, judged], axis=1)
+    for j, p in enumerate(scene.pair_names):
+        out[f"clearance_{ident(p.replace('|', '_'))}"] = lambda j=j: traj.clearance[:, j]
+    out["error"] = lambda: np.linalg.norm(s.robot.point_path(traj.q, s.controlled_point) - s.target, axis=1)
+    for point, (axes, target) in _targets(s).items():
+        out[f"error_{ident(point)}"] = lambda p=point, a=axes, g=target: np.linalg.norm(
+            (s.robot.point_path(traj.q, p) - g)[:, a], axis=1)
+    if scene.holds:
+        out["grip_error"] = lambda: np.max([_grips(scene, traj, h) for h in scene.holds], axis=(0, 2))
+    for h in scene.holds:
+        for k, p in enumerate(h.hold.points):
+            out[f"grip_{ident(h.hold.name)}_{ident(p)}"] = lambda h=h, k=k: _grips(scene, traj, h)[:, k]
+    if getattr(s.robot, "platform", None):
+        out["tilt"] = lambda: np.broadcast_to(platform_motion(s, traj).tilt, traj.t.shape)
+        out["slip"] = lambda: np.abs(platform_motion(s, traj).lateral)
+        out["slip_longitudinal"] = lambda: platform_motion(s, traj).longitudinal
+    if traj is None or traj.physics is not None:
+        for i in scene.velocities.meas_idx:
+            out[f"torque_{ident(s.robot.velocities[i])}"] = lambda i=i: _torque(scene, traj, i)
+    return out
+
+
+def _targets(s) -> dict:
+    """point -> (its attracted axes, its target) for every point with a target."""
+    axes, targets = {}, {}
+    for a in s.attract:
+        axes.setdefault(a.point, set()).update(a.axes)
+        targets.setdefault(a.point, np.array(a.target))
+    out = {p: (sorted(axes[p]), targets[p]) for p in axes}
+    for p, g in s.other_targets.items():
+        out[p] = (list(range(len(g))), np.asarray(g))
+    return out
+
+
+def _grips(scene, traj, hb):
+    return grip_errors(scene, hb, traj.q, scene.qpos_along(traj))
+
+
+def _torque(scene, traj, i):
+    k = list(scene.velocities.meas_idx).index(i)
+    tau = delivered_forces(scene.model, scene.velocities.act_meas[k], traj, i, scene.velocities.scale[i],
+                                   scene.scenario.physics.drive.of(scene.scenario.robot.velocities[i]))[0]
+    return np.append(tau, tau[-1:]) if len(tau) else np.full(len(traj.t), np.nan)
+
+
+# ------------------------------------------------- what the signals read ----
+# A platform's motion per sample (``platform_motion``): its reference point's
+# velocity across and along the heading against the model's, its turning
+# slip, its speed, and its chassis's tilt (rad; one 0 where it cannot tilt).
+Motion = namedtuple("Motion", "lateral longitudinal turning speed tilt")
+
+
+def platform_motion(s, traj) -> Motion:
+    """A wheeled platform's ``Motion`` over a run (see ``platform_metrics``)."""
+    ix, iy, ith = (s.robot.coords.index(c) for c in s.robot.platform)
+    implied = np.matmul(s.robot.A(traj.q), traj.v[:, :, None])[:, :, 0]
+    ph = traj.physics
+    actual = implied if ph is None else ph.qdot
+    c, sn = np.cos(traj.q[:, ith]), np.sin(traj.q[:, ith])
+    lateral = -actual[:, ix] * sn + actual[:, iy] * c
+    longitudinal = (actual[:, ix] - implied[:, ix]) * c + (actual[:, iy] - implied[:, iy]) * sn
+    turning = actual[:, ith] - implied[:, ith]
+    tilt = np.zeros(1) if ph is None else ph.platform_tilt
+    return Motion(lateral, longitudinal, turning, np.hypot(actual[:, ix], actual[:, iy]), tilt)
+
+
+def grip_errors(scene, hb, q, qpos):
+    """(N, 2): how far each grip point (the hold's two points, at robot
+    coordinates q) is from where it holds the object, the object placed by
+    the full state qpos: its centre at its rest position plus its slides,
+    its grips half the offset's length before and after it along its own x
+    axis (turned by its hinge). For a kinematic trajectory, whose qpos puts
+    the object at the first point (``Scene.qpos_of``), that is 0 and the
+    hold's residual ``|p2 - p1 - offset|``."""
+    s = scene.scenario
+    centre = hb.rest + qpos[:, hb.qadr[:2]]
+    yaw = qpos[:, hb.qadr[2]]
+    axis = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
+    half = 0.5 * np.linalg.norm(hb.hold.offset)
+    ends = (centre - half * axis, centre + half * axis)
+    return np.stack([np.linalg.norm(s.robot.point_path(q, p) - e, axis=1) for p, e in zip(hb.hold.points, ends)],
+                    axis=1)
+
+
+def at_limit(x, rng):
+    """Where x is at or beyond the range [lo, hi] (within AT_LIMIT of it)."""
+    lo, hi = rng
+    return (x <= lo + AT_LIMIT * abs(lo)) | (x >= hi - AT_LIMIT * abs(hi))
+
+
+
+def delivered_forces(m, a, traj, i, scale, spec=None):
+    """Over each physics step k (samples k to k + 1) of measured velocity i's
+    acceleration command a: the force the joint got, its set point after the
+    step, the joint's rate after it, and whether the force was at its limit.
+    The servo's force is g act + b qdot (gain g = kv, bias b = -kv); under
+    the implicit integrators the joint gets it at the step's end, g act_{k+1}
+    + b qdot_{k+1}, not the explicit g act_{k+1} + b qdot_k the engine
+    records (kv dt u larger: 1e5 ``|u|`` on the ideal arms). Where that explicit
+    force met the force limit, the limit is what the joint got. The set point
+    integrates u (act_{k+1} = act_k + dt u_k / scale, within its range), from
+    the rate the run started with."""
+    ph, dt = traj.physics, traj.physics.timestep
+    if spec is not None and spec.kind in _drive.COMPUTED:    # (the engine's force, through its gear, is the joint's)
+        gear = float(m.actuator_gear[a, 0])
+        tau, rate = ph.actuator_force[:-1, i] * scale * gear, traj.v[1:, i] / scale
+        clamped = np.zeros(len(tau), bool)
+        if spec.kind == "torque" and m.actuator_forcelimited[a] == 1:
+            clamped = at_limit(tau / gear, m.actuator_forcerange[a])
+        elif spec.kind == "dcmotor":              # (its voltage at either supply: tau on that edge of its curve)
+            w = traj.v[:-1, i] / scale
+            for side in (1.0, -1.0):
+                edge = spec.torque_limit * (side - w / spec.speed_limit)
+                clamped |= np.abs(tau - edge) <= AT_LIMIT * spec.torque_limit
+        return tau, rate, rate, clamped
+    u = _drive.applied_u(traj, i, spec)[:-1] / scale
+    level = traj.v[0, i] / scale
+    if m.actuator_actlimited[a] == 1:
+        lo, hi = m.actuator_actrange[a]
+        act = np.empty(len(u))
+        for k in range(len(u)):                   # (a clipped running sum: no closed form)
+            level = min(max(level + dt * u[k], lo), hi)
+            act[k] = level
+    else:
+        act = level + np.cumsum(dt * u)
+    rate = traj.v[1:, i] / scale
+    g, b = m.actuator_gainprm[a, 0], m.actuator_biasprm[a, 2]
+    tau = g * act + b * rate
+    explicit = ph.actuator_force[:-1, i] * scale
+    clamped = np.zeros(len(u), bool)
+    if m.actuator_forcelimited[a] == 1:
+        f_lo, f_hi = m.actuator_forcerange[a]
+        clamped = (explicit <= f_lo + AT_LIMIT * abs(f_lo)) | (explicit >= f_hi - AT_LIMIT * abs(f_hi))
+        tau = np.where(clamped, explicit, np.clip(tau, f_lo, f_hi))
+    return tau, act, rate, clamped
+
+
+def names(scene, physics: bool = True) -> list[str]:
+    """The signals a run of this scene has (``physics``: a physics run's, with
+    its drives' torques), in the catalogue's order."""
+    return [n for n in _makers(scene) if physics or not n.startswith("torque_")]
+
+
+class Signals(Mapping):
+    """A run's signals by name, each computed when first read and kept."""
+
+    def __init__(self, scene, traj):
+        self._make, self._got = _makers(scene, traj), {}
+
+    def __getitem__(self, name):
+        if name not in self._got:
+            self._got[name] = np.asarray(self._make[name](), dtype=float)
+        return self._got[name]
+
+    def __iter__(self):
+        return iter(self._make)
+
+    def __len__(self):
+        return len(self._make)
+
+
+def of_run(scene, traj) -> Signals:
+    """The signals of one run (``traj``: either engine's, its clearance judged)."""
+    return Signals(scene, traj)
