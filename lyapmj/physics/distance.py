@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 
-from lyapmj.physics.scene import BY_BOX, NOT_BOUNDED, Scene
+from lyapmj.physics.scene import Scene
 from lyapmj.physics.mjc import DISTMAX, _mj_geomDistance, _mj_kinematics
 
 

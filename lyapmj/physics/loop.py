@@ -16,9 +16,9 @@ from lyapmj import core
 from lyapmj.scenarios import disturbance
 from lyapmj.physics import drive
 from lyapmj.scenarios.trajectory import PhysicsRecord, Trajectory
-from lyapmj.physics.distance import BOUND_SLACK, BY_BOX, NOT_BOUNDED, _box_bound, _sphere_bound, clearance
+from lyapmj.physics.distance import BOUND_SLACK, _box_bound, _sphere_bound, clearance
 from lyapmj.physics.mjc import DISTMAX, _equality, _mj_geomDistance, _mj_mulM, _mj_step, _mj_step1, _mj_step2
-from lyapmj.physics.scene import Scene
+from lyapmj.physics.scene import BY_BOX, NOT_BOUNDED, Scene
 
 # The compiled loop's records: each stage of the loop reads the few it needs.
 # MuJoCo's model and data by address, its warning counters, where its
@@ -64,6 +64,17 @@ Scratch = namedtuple("Scratch", "work An qn u_true q_seen v_seen W_seen")
 # Python), the least distance measured and the time; one-element arrays,
 # which the compiled loop updates in place (``_carried``)
 Carry = namedtuple("Carry", "k0 given least time")
+
+
+def row_of(kind):
+    """A compiled function ``row(r, b)`` that gives run b's record of a
+    record ``kind`` whose every field has a leading axis of runs: each
+    field's [b], in the record's order (lyapmj.physics.rollouts, a batch
+    run by run). Written from the record's fields: a field added to the
+    record is sliced with the others."""
+    ns = {"kind": kind}
+    exec(f"def row(r, b):\n    return kind({', '.join(f'r.{f}[b]' for f in kind._fields)})\n", ns)
+    return njit(inline="always")(ns["row"])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -787,14 +798,16 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
     rec = {key: a[0] for key, a in _records(1, n, scene).items()}
     nq, nv = len(scenario.q0), len(scenario.v0)
     act = scene.actuation
-    state = State(np.asarray(scenario.v0, float).copy(), np.zeros(nq), np.zeros(nv),
-                  np.zeros((act.obs_delay + 1, nq + nv)), np.zeros((act.act_delay + 1, nv)), np.full(1, -1, np.int64))
+    state = State(v_int=np.asarray(scenario.v0, float).copy(), prev=np.zeros(nq), u_cmd=np.zeros(nv),
+                  obs_line=np.zeros((act.obs_delay + 1, nq + nv)), act_line=np.zeros((act.act_delay + 1, nv)),
+                  exit=np.full(1, -1, np.int64))
     native = Native(m._address, d._address, d.warning.number, _warnings(d), scene.eq_rows,
                     scene.efc_offsets if scene.eq_rows else np.zeros(2, np.int64), torque_of(scene, d))
     sig = signals_of(scene, n)
-    run = Run(n, dt, act.control_period, act.obs_noise, _noise(scene, n), act.obs_delay, act.act_delay,
-              sig.obs, sig.act, sig.qfrc, sig.push, sig.bodies, sig.points, sig.at_com,
-              FALLBACKS[act.outside_domain], np.asarray(scenario.controller.alpha, float))
+    run = Run(n=n, dt=dt, period=act.control_period, sigma=act.obs_noise, noise=_noise(scene, n),
+              obs_delay=act.obs_delay, act_delay=act.act_delay, d_obs=sig.obs, d_act=sig.act, d_qfrc=sig.qfrc,
+              d_push=sig.push, push_body=sig.bodies, push_point=sig.points, push_com=sig.at_com,
+              fallback=FALLBACKS[act.outside_domain], alpha=np.asarray(scenario.controller.alpha, float))
     judge = Judge(scene.pair_ids, _judged_in_step(m),
                   scene.pair_bounds if bounded_clearance else np.zeros((0, 4), np.int32),
                   (d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound))

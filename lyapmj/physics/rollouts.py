@@ -10,7 +10,7 @@ from numba import njit
 
 from lyapmj import core
 from lyapmj.physics import drive
-from lyapmj.physics.loop import FALLBACKS, WARNED, Mj, Rec, Run, State, _judged_in_step, _noise, _records, _sample, _scratch, _stepped, _trajectory, _Warnings, maps_of, run_steps, signals_of, simulate
+from lyapmj.physics.loop import FALLBACKS, WARNED, Mj, Rec, Run, State, row_of, _judged_in_step, _noise, _records, _sample, _scratch, _stepped, _trajectory, _Warnings, maps_of, run_steps, signals_of, simulate
 from lyapmj.physics.mjc import DISTMAX, _mj_geomDistance
 from lyapmj.scenarios.trajectory import Trajectory
 from lyapmj.physics.scene import Scene
@@ -30,11 +30,8 @@ Together = namedtuple("Together", "models scratch sxpos sxmat gxpos gxmat warn w
 Progress = namedtuple("Progress", "time status end")
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _rec_of(rec, b):
-    """Run b's records."""
-    return Rec(rec.t[b], rec.q[b], rec.v[b], rec.u[b], rec.u_cmd[b], rec.V[b], rec.W[b], rec.qpos[b], rec.qdot[b],
-               rec.tilt[b], rec.a_real[b], rec.act_force[b], rec.eq_viol[b], rec.eq_force[b], rec.CL[b])
+# run b's records, live arrays, run and loop state: every field's [b]
+_rec_of, _mj_of, _run_of, _state_of = row_of(Rec), row_of(Mj), row_of(Run), row_of(State)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -69,8 +66,7 @@ def _tick(k, F, I, tog, mj, maps, run, state, rec, prog):
     for b in range(len(prog.status)):
         if prog.status[b]:
             continue
-        mj_b = Mj(mj.qpos[b], mj.qvel[b], mj.ctrl[b], mj.act_force[b], mj.qfrc[b], mj.xfrc[b], mj.xpos[b],
-                  mj.xmat[b], mj.xipos[b])
+        mj_b = _mj_of(mj, b)
         rec_b = _rec_of(rec, b)
         if k > 0:
             prog.time[b] += run.dt[b]
@@ -78,12 +74,7 @@ def _tick(k, F, I, tog, mj, maps, run, state, rec, prog):
                 prog.status[b], prog.end[b] = WARNED, k - 1
                 continue
         rec_b.t[k] = prog.time[b]
-        st = _sample(F[b], I, t, wk, k, Run(run.n[b], run.dt[b], run.period[b], run.sigma[b], run.noise[b],
-                                            run.obs_delay[b], run.act_delay[b], run.d_obs[b], run.d_act[b],
-                                            run.d_qfrc[b], run.d_push[b], run.push_body[b], run.push_point[b],
-                                            run.push_com[b], run.fallback[b], run.alpha[b]), mj_b, maps,
-                     State(state.v_int[b], state.prev[b], state.u_cmd[b], state.obs_line[b], state.act_line[b],
-                           state.exit[b]), rec_b)
+        st = _sample(F[b], I, t, wk, k, _run_of(run, b), mj_b, maps, _state_of(state, b), rec_b)
         if st:
             prog.status[b], prog.end[b] = st, k
         else:
@@ -196,13 +187,16 @@ def _tick_records(b, scenes, ns, rec, mj, number, sigs):
     act = [sc.actuation for sc in scenes]
     obs_delay = np.array([a.obs_delay for a in act], np.int64)
     act_delay = np.array([a.act_delay for a in act], np.int64)
-    run = Run(ns, np.array([sc.model.opt.timestep for sc in scenes]), np.array([a.control_period for a in act], np.int64),
-              np.array([a.obs_noise for a in act]), noise, obs_delay, act_delay, *_signals_together(sigs, int(ns.max()) + 1),
-              np.array([FALLBACKS[a.outside_domain] for a in act], np.int64),
-              np.stack([np.asarray(sc.scenario.controller.alpha, float) for sc in scenes]))
-    state = State(np.stack([np.asarray(sc.scenario.v0, float) for sc in scenes]), np.zeros((B, nq)),
-                  np.zeros((B, nv)), np.zeros((B, obs_delay.max() + 1, nq + nv)),
-                  np.zeros((B, act_delay.max() + 1, nv)), np.full((B, 1), -1, np.int64))
+    d_obs, d_act, d_qfrc, d_push, push_body, push_point, push_com = _signals_together(sigs, int(ns.max()) + 1)
+    run = Run(n=ns, dt=np.array([sc.model.opt.timestep for sc in scenes]),
+              period=np.array([a.control_period for a in act], np.int64), sigma=np.array([a.obs_noise for a in act]),
+              noise=noise, obs_delay=obs_delay, act_delay=act_delay, d_obs=d_obs, d_act=d_act, d_qfrc=d_qfrc,
+              d_push=d_push, push_body=push_body, push_point=push_point, push_com=push_com,
+              fallback=np.array([FALLBACKS[a.outside_domain] for a in act], np.int64),
+              alpha=np.stack([np.asarray(sc.scenario.controller.alpha, float) for sc in scenes]))
+    state = State(v_int=np.stack([np.asarray(sc.scenario.v0, float) for sc in scenes]), prev=np.zeros((B, nq)),
+                  u_cmd=np.zeros((B, nv)), obs_line=np.zeros((B, obs_delay.max() + 1, nq + nv)),
+                  act_line=np.zeros((B, act_delay.max() + 1, nv)), exit=np.full((B, 1), -1, np.int64))
     return (np.stack([sc.scenario.controller.tables.F for sc in scenes]), first.scenario.controller.tables.I, tog,
             mj, maps_of(first), run, state, Rec(**rec), Progress(np.zeros(B), np.zeros(B, np.int64),
                                                               np.zeros(B, np.int64)))
