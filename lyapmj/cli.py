@@ -383,7 +383,7 @@ def cmd_view(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from lyapmj.studies import compare, experiment
+    from lyapmj.studies import experiment
     from lyapmj.output import files
     from lyapmj.output import report
     changes = _changes(args)

@@ -47,6 +47,8 @@ from lyapmj.errors import RenderError, ScenarioError  # noqa: E402
 from lyapmj.physics import load as load_scenario  # noqa: E402
 from lyapmj.scenarios.scenario import Scenario  # noqa: E402
 
+__all__ = ["Task", "load", "policy", "view"]
+
 
 def _scenario(scenario, variant=None) -> Scenario:
     return load_scenario(scenario, variant) if not isinstance(scenario, Scenario) else scenario

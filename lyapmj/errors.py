@@ -15,6 +15,8 @@ The command line turns these, and only these, into its one-line errors
 
 from __future__ import annotations
 
+__all__ = ["LyapmjError", "ScenarioError", "ModelMapError", "RenderError", "ArgumentError"]
+
 
 class LyapmjError(Exception):
     """Bad input to lyapmj: ``str(e)`` is ``"field: detail"``."""

@@ -32,6 +32,8 @@ from gymnasium import spaces
 
 from lyapmj.scenarios.scenario import builtin_names, variant_names
 
+__all__ = ["LyapmjEnv", "register", "env_ids"]
+
 NAMESPACE = "lyapmj"
 
 

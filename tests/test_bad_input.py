@@ -174,7 +174,6 @@ def test_a_run_that_blows_up_ends_in_a_verdict_with_complete_metrics(tmp_path):
 
 def test_an_interrupted_write_leaves_no_file_that_looks_finished(tmp_path, monkeypatch):
     import os
-    from lyapmj.studies import experiment
     target = tmp_path / "metrics.json"
 
     def boom(src, dst):

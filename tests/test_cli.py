@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from helpers import lyapmj, lyapmj_here
 
-from lyapmj.output import report as report_mod
 from lyapmj.claims import registry as claims
 from lyapmj.scenarios import scenario
 from lyapmj.output import files
@@ -297,7 +296,6 @@ def test_a_validation_killed_mid_way_leaves_nothing_that_looks_finished_and_a_re
 def test_validate_is_a_library_call_the_command_line_makes(tmp_path):
     """validate_study.validate, as a notebook calls it: the report's rows, in the
     report's order, and the same verdicts as `lyapmj validate`."""
-    from lyapmj.studies import experiment
     got = validate_study.validate(tmp_path / "lib", ["arm-wall"], duration=0.05, search=False, figures=False)
     assert json.loads((tmp_path / "lib" / "report.json").read_text()) == files.jsonable(got)
     assert [(m["scenario"], m["variant"], m["engine"]) for m in got] == [

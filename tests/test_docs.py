@@ -43,3 +43,25 @@ def test_the_readmes_pictures_and_links_are_there():
 def test_the_drive_catalogue_page_is_the_catalogue_printed():
     from lyapmj.scenarios import catalogue
     assert catalogue.table() in (ROOT / "docs" / "drives.md").read_text(), "stale: docs/drives.md's catalogue table"
+
+
+def test_the_api_page_covers_the_modules_that_declare_a_public_api_and_only_them():
+    import ast
+    import importlib
+    page = (ROOT / "docs" / "api.md").read_text()
+    listed = re.findall(r"^\.\. automodule:: (\S+)$", page, flags=re.M)
+    declaring = set()
+    for p in (ROOT / "lyapmj").rglob("*.py"):
+        parts = p.relative_to(ROOT).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        if any(isinstance(n, ast.Assign) and any(getattr(t, "id", None) == "__all__" for t in n.targets)
+               for n in ast.parse(p.read_text()).body):
+            declaring.add(name)
+    # the root package's API (lyapmj.Controller, lyapmj.policy, the errors) is the README's;
+    # the core's and the robots' are the engines' own, not a user's
+    assert set(listed) == declaring - {"lyapmj", "lyapmj.core", "lyapmj.scenarios.robots",
+                                       "lyapmj.scenarios.robots.chain", "lyapmj.scenarios.catalogue"}
+    for name in listed:
+        mod = importlib.import_module(name)
+        missing = [n for n in mod.__all__ if not hasattr(mod, n)]
+        assert not missing, f"{name}.__all__ names what it lacks: {missing}"

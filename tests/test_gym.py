@@ -103,7 +103,6 @@ def test_the_cost_is_one_exactly_where_the_run_breaks_a_claim_a_state_can_break(
     dual arm), 0 elsewhere; step for step the masks of the same physics run
     judged by lyapmj.judge.metrics."""
     from lyapmj.studies import experiment
-    from lyapmj.judge import metrics
     T = 0.3
     g = gymnasium.make("lyapmj/dual-arm-bar", duration=T)
     policy = lyapmj.policy("dual-arm-bar")

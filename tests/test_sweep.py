@@ -13,7 +13,6 @@ from helpers import lyapmj, lyapmj_here
 
 from lyapmj import ArgumentError
 from lyapmj.studies import experiment, sweep
-from lyapmj.judge import metrics
 from lyapmj.scenarios import scenario
 from lyapmj.claims import registry as claims
 from lyapmj.judge import rates

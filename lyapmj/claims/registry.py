@@ -22,6 +22,9 @@ from typing import Callable
 
 import numpy as np
 
+__all__ = ["Claim", "Words", "Facts", "OUTCOMES", "BUILTIN", "BY_NAME", "NAMES", "user_claim", "of", "of_metrics",
+           "verdicts"]
+
 # ------------------------------------------------------------ thresholds ----
 # Every threshold a verdict uses, in one place.
 #

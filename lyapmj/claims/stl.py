@@ -49,6 +49,8 @@ import numpy as np
 
 from lyapmj.errors import ScenarioError
 
+__all__ = ["Formula", "Node", "Evaluation", "compile", "check_signals", "evaluate"]
+
 # rtamt's words that are not signals: operators, functions, units, its own constants
 KEYWORDS = frozenset(
     "always eventually until and or not implies iff xor abs sqrt exp pow rise fall once historically since prev "

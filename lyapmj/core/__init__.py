@@ -19,7 +19,8 @@ differences. Every kernel is compiled once (and cached on disk, built into
 the wheel at install: lyapmj._kernels) and serves every scenario.
 """
 
-from lyapmj.core.batch import attraction_batch, control_batch, geometry, hessian_batch, margin_values, point_path, positions, potential_batch, segments_inside
+from lyapmj.core.batch import (attraction_batch, control_batch, geometry, hessian_batch, margin_values, point_path,
+                               positions, potential_batch, segments_inside)
 from lyapmj.core.control import OneState, Work, cbf_multipliers, control, flat_size, flat_work, work
 from lyapmj.core.goals import goals
 from lyapmj.core.kinematics import A_of, dA_terms

@@ -11,7 +11,10 @@ import numpy as np
 from lyapmj.physics import chassis_tilt, clearance, drive as _drive
 from lyapmj.judge.signals import at_limit, delivered_forces, grip_errors, platform_motion  # noqa: F401
 
-from lyapmj.claims.registry import ABOUT, AT_LIMIT, KEPT, SLIP, TAIL, TIPPED, TOUCH, U_SETTLED, V_RISE_TOL, least_clearance, run_cut, verdicts
+from lyapmj.claims.registry import (ABOUT, AT_LIMIT, KEPT, SLIP, TAIL, TIPPED, TOUCH, U_SETTLED, V_RISE_TOL,
+                                    least_clearance, run_cut, verdicts)
+
+__all__ = ["SCHEMA_VERSION", "evaluate"]
 
 # The version of metrics.json's layout (and of a sweep's rows, lyapmj.studies.sweep.SCHEMA_VERSION): 2 since the
 # claims became a registry and the run's signals named (trajectory.npz).

@@ -4,6 +4,8 @@ bound, and Wilson's score interval (scipy's binomtest, each)."""
 
 from __future__ import annotations
 
+__all__ = ["OUTCOMES", "outcome", "clopper_pearson", "upper_bound", "wilson"]
+
 
 def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
     """The exact (Clopper-Pearson) interval of k successes in n at

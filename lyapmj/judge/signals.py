@@ -20,6 +20,8 @@ from lyapmj.claims.registry import AT_LIMIT
 from lyapmj.physics import drive as _drive
 from lyapmj.claims.stl import ident
 
+__all__ = ["CATALOGUE", "Signals", "names", "of_run"]
+
 # (name, unit, where it exists, what it is); <...> is filled per scene
 CATALOGUE = (
     ("t", "time", "every run", "the sample's time"),

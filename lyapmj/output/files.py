@@ -15,6 +15,8 @@ import numpy as np
 
 from lyapmj.judge import signals
 
+__all__ = ["jsonable", "write_atomic", "write_result"]
+
 
 def jsonable(x):
     """Plain JSON: numpy scalars to Python, NaN and infinities to null."""

@@ -27,6 +27,8 @@ from pathlib import Path
 
 from lyapmj.errors import ArgumentError
 
+__all__ = ["check", "lock"]
+
 LOCK = ".lyapmj.lock"
 ENGINES = ("kinematic", "physics")
 

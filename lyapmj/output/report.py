@@ -13,6 +13,9 @@ from pathlib import Path
 from lyapmj.claims import registry as claims
 from lyapmj.output import study_tables
 
+__all__ = ["document", "markdown", "html", "render_markdown", "render_html", "claims_matrix", "verdict_rows",
+           "summary_line"]
+
 
 def _f(x, nd=3):
     if x is None or (isinstance(x, float) and not math.isfinite(x)):

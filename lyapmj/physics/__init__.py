@@ -34,9 +34,12 @@ internal and moves its joints through velocity servos at A(q) v.
 from lyapmj.physics.rollouts import simulate_batch
 from lyapmj.physics.distance import BOUND_SLACK, clearance
 from lyapmj.physics.drawing import shapes_2d, site_positions
-from lyapmj.physics.loop import DONE, LEFT, NONFINITE, WARNED, Loop, bare_cost, chassis_tilt, run_steps, signals_of, simulate
+from lyapmj.physics.loop import (DONE, LEFT, NONFINITE, WARNED, Loop, bare_cost, chassis_tilt, run_steps, signals_of,
+                                 simulate)
 from lyapmj.physics.mjc import DISTMAX
-from lyapmj.physics.scene import CoordinateMap, HeldBody, Pair, Scene, VelocityMap, BY_BOX, BY_SPHERES, NOT_BOUNDED, actuate, check_model, load, coordinate_map, held_bodies, judged_pairs, velocity_map
+from lyapmj.physics.scene import (CoordinateMap, HeldBody, Pair, Scene, VelocityMap, BY_BOX, BY_SPHERES, NOT_BOUNDED,
+                                  actuate, check_model, load, coordinate_map, held_bodies, judged_pairs,
+                                  velocity_map)
 
 __all__ = ["BOUND_SLACK", "BY_BOX", "BY_SPHERES", "CoordinateMap", "DISTMAX", "DONE", "HeldBody", "LEFT", "Loop",
            "NONFINITE", "NOT_BOUNDED", "Pair", "Scene", "VelocityMap", "WARNED", "actuate", "bare_cost", "chassis_tilt",

@@ -10,7 +10,9 @@ from numba import njit
 
 from lyapmj import core
 from lyapmj.physics import drive
-from lyapmj.physics.loop import FALLBACKS, WARNED, Mj, Rec, Run, State, row_of, _judged_in_step, _noise, _records, _sample, _scratch, _stepped, _trajectory, _Warnings, maps_of, run_steps, signals_of, simulate
+from lyapmj.physics.loop import (FALLBACKS, WARNED, Mj, Rec, Run, State, row_of, _judged_in_step, _noise, _records,
+                                 _sample, _scratch, _stepped, _trajectory, _Warnings, maps_of, run_steps, signals_of,
+                                 simulate)
 from lyapmj.physics.mjc import DISTMAX, _mj_geomDistance
 from lyapmj.scenarios.trajectory import Trajectory
 from lyapmj.physics.scene import Scene

@@ -47,6 +47,8 @@ from numba import njit
 from lyapmj import core
 from lyapmj.scenarios.trajectory import Trajectory
 
+__all__ = ["METHODS", "integrate", "second_opinion"]
+
 MARGIN_DROP = 0.9     # a step may consume at most 90 % of any margin W_i
 RTOL, ATOL = 1e-8, 1e-10
 # The built-in scenarios take at most ~24 000 accepted steps; a file whose

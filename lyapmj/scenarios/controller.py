@@ -45,6 +45,8 @@ import numpy as np
 from lyapmj import core
 from lyapmj.errors import ScenarioError
 
+__all__ = ["Controller", "LyapunovController", "CONTROLLERS", "load_class", "build"]
+
 KINETIC = ("quadratic", "abs")
 # the controllers a scenario's [controller] kind names: its gains, in the core's order
 CONTROLLERS = {"lbcs": (), "apf": ("k_att", "eta", "rho0"), "cbf-qp": ("p",)}

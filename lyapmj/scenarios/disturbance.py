@@ -44,6 +44,8 @@ import numpy as np
 
 from lyapmj.errors import ScenarioError
 
+__all__ = ["Disturbance", "ON", "SHAPES", "Signals", "read", "signals"]
+
 ON = ("observation", "action", "force", "push")
 SHAPES = ("impulse", "step", "uniform", "white_noise", "periodic")
 

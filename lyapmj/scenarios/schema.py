@@ -20,6 +20,8 @@ from lyapmj.scenarios.disturbance import ON, SHAPES
 from lyapmj.errors import ScenarioError
 from lyapmj.scenarios.robots.mobile import MODELS
 
+__all__ = ["SECTIONS", "Key", "Section", "reference", "number"]
+
 REQUIRED = object()
 DOC_KEYS = ("source",)                  # where a table's numbers come from: documentation, never read
 

@@ -33,6 +33,8 @@ from pathlib import Path
 from lyapmj.errors import ArgumentError
 from lyapmj.judge.rates import clopper_pearson, upper_bound
 
+__all__ = ["Plan", "planned_runs", "tally", "run"]
+
 
 def planned_runs(epsilon: float, confidence: float) -> int:
     """N = ceil(ln(1 - C) / ln(1 - E)): the fewest runs, none failing, that

@@ -16,6 +16,8 @@ from lyapmj.scenarios.controller import CONTROLLERS, is_user
 from lyapmj.errors import ArgumentError
 from lyapmj.physics import load
 
+__all__ = ["DEFAULT", "parse", "scenarios", "run", "run_built", "table", "write"]
+
 DEFAULT = ("lbcs", "cbf-qp", "apf")
 # a physics run shorter than this is not timed: its fixed costs would be most of what is measured
 MIN_TIMED = experiment.MIN_TIMED

@@ -38,6 +38,8 @@ from lyapmj.errors import ArgumentError
 from lyapmj.physics import load
 from lyapmj.scenarios.scenario import read_dict, variant_names
 
+__all__ = ["Study", "run", "write"]
+
 # the claims searched: those judged of a physics run as a whole (the robustness study's), but the
 # drive's own (the study varies the drive)
 CLAIMS = tuple(c.name for c in claims.BUILTIN if c.searched and not c.of_drive)

@@ -19,6 +19,9 @@ from lyapmj.physics import load
 from lyapmj.scenarios.scenario import Scenario, builtin_names, variant_names
 from lyapmj.scenarios.trajectory import Trajectory
 from lyapmj.output.files import write_result
+from lyapmj.studies import executor
+
+__all__ = ["ENGINES", "Result", "run", "run_many", "all_cases", "cost", "check_claims", "claims_applying"]
 
 ENGINES = ("kinematic", "physics")
 MIN_TIMED = 100                # steps: a shorter run is not timed (cost)
@@ -154,18 +157,8 @@ def run_many(cases, duration=None, jobs=1, progress=False, search=True, out=None
         bar = tqdm(total=len(cases), desc="runs", unit="run", file=sys.stderr)
     args = (duration, search, out, figures, tuple(claims))
     try:
-        if jobs <= 1 or len(cases) <= 1:
-            res = []
-            for c in cases:
-                res.append(_run_case(c, *args))
-                bar and bar.update()
-            return res
-        from concurrent.futures import ProcessPoolExecutor
-        with ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool:
-            futures = [pool.submit(_run_case, c, *args) for c in cases]
-            for f in futures:
-                f.add_done_callback(lambda _: bar and bar.update())
-            return [f.result() for f in futures]
+        return executor.in_order(_run_case, [(c, *args) for c in cases], executor.Where(jobs),
+                                 each=bar.update if bar else None)
     finally:
         if bar:
             bar.close()

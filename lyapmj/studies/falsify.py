@@ -47,8 +47,12 @@ import numpy as np
 
 from lyapmj.errors import ArgumentError
 from lyapmj.output.outdir import described
+from lyapmj.studies import executor
 from lyapmj.output.files import write_atomic
 from lyapmj.claims import registry as claims
+
+__all__ = ["Search", "NotShownAtStart", "BUDGET", "parse_axis", "run", "sentence", "write", "counterexample",
+           "repeat", "repeat_sentence", "simulations_to_falsify", "simulations_to_least"]
 
 NORMS = {"1": 1, "2": 2, "inf": np.inf}
 BUDGET = {1: 12, "several": 40}         # the default budgets: one axis, several
@@ -334,33 +338,9 @@ def _fill(search: Search, spec, points):
     or on the dask.distributed cluster at ``search.dask``."""
     todo = list(dict.fromkeys(p for p in points if p not in search.rows))
     bare = replace(search, rows={}, parts=None)
-    if search.dask is not None and todo:
-        for p, row in _on_dask(search.dask, bare, spec, todo):
-            _made(search, p, row)
-    elif search.jobs > 1 and len(todo) > 1:
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-        with ProcessPoolExecutor(max_workers=min(search.jobs, len(todo))) as pool:
-            futures = {pool.submit(_row, bare, spec, p): p for p in todo}
-            for f in as_completed(futures):             # each kept as it finishes
-                _made(search, futures[f], f.result())
-
-
-def _on_dask(address, search, spec, points):
-    """(point, row) of each point's run on the cluster, as each finishes."""
-    try:
-        from distributed import Client
-    except ImportError:
-        raise ArgumentError("--dask", "needs dask.distributed: pip install \"lyapmj[dask]\"") from None
-    try:
-        client = Client(address, timeout=30)
-    except (OSError, TimeoutError, ValueError) as e:
-        raise ArgumentError("--dask", f"no scheduler at {address!r}: {e}") from None
-    from distributed import as_completed
-    with client:
-        futures = client.map(_row, [search] * len(points), [spec] * len(points), points, retries=2, pure=False)
-        where = {f.key: p for f, p in zip(futures, points)}
-        for f in as_completed(futures):
-            yield where[f.key], f.result()
+    tasks = [(bare, spec, p) for p in todo]
+    for i, row in executor.as_done(_row, tasks, executor.Where(search.jobs, search.dask)):
+        _made(search, todo[i], row)                   # each kept as it finishes
 
 
 def _scan(search: Search, spec, xs, history) -> list:

@@ -32,6 +32,8 @@ from lyapmj.output import study_tables
 from lyapmj.physics import load
 from lyapmj.scenarios.scenario import builtin_names, variant_names
 
+__all__ = ["AXES", "study", "claims_that_hold"]
+
 PUSH_MAX = 1000.0      # N; the ideal velocity servos reject far more (a softer robot: physics.drive, docs/drives.md)
 DELAY_MAX = 200        # physics steps
 NOISE_MAX = 0.1        # per step, in the coordinates' own units

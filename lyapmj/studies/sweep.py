@@ -38,6 +38,7 @@ from lyapmj.studies.experiment import ENGINES
 from lyapmj.output.files import jsonable, write_atomic
 from lyapmj.claims.registry import BUILTIN, least_clearance
 from lyapmj.judge.rates import OUTCOMES, outcome
+from lyapmj.studies import executor
 from lyapmj.scenarios.scenario import ACTUATION, Actuation, get_path, read_dict, set_path
 from lyapmj.scenarios.schema import Section
 
@@ -452,10 +453,9 @@ def run(spec: Spec, out: Path, *, jobs: int = 1, chunk_size: int = CHUNK_SIZE, r
             bar.update(_runs_in([k], chunk_size, spec.n_runs))
 
     try:
-        if dask is not None:
-            _on_dask(dask, spec, todo, chunk_size, done, batch)
-        else:
-            _on_this_machine(spec, todo, chunk_size, done, batch, jobs)
+        tasks = [(spec, k, chunk_size, batch) for k in todo]
+        for i, rows in executor.as_done(run_chunk, tasks, executor.Where(jobs, dask), keys=_chunk_keys(spec, todo)):
+            done(todo[i], rows)
     finally:
         if bar:
             bar.close()
@@ -480,24 +480,6 @@ def _claim(out: Path, man: dict, resume: bool):
                                             f"{_first_difference(prev.get(key), jsonable(man[key]))}")
 
 
-def _on_this_machine(spec, todo, chunk_size, done, batch, jobs):
-    """The chunks ``todo`` in this process, or in ``jobs`` worker processes;
-    ``done(k, rows)`` as each arrives."""
-    if jobs <= 1 or len(todo) <= 1:
-        for k in todo:
-            done(k, run_chunk(spec, k, chunk_size, batch))
-        return
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)))
-    try:
-        futures = {pool.submit(run_chunk, spec, k, chunk_size, batch): k for k in todo}
-        for f in as_completed(futures):
-            done(futures[f], f.result())
-    finally:
-        # on Ctrl-C or an error, the chunks not started are dropped, not run first
-        pool.shutdown(wait=True, cancel_futures=True)
-
-
 ROW_BYTES = 400         # a row in Parquet, chunk and table together, generously
 
 
@@ -514,26 +496,12 @@ def _check_room(out: Path, spec: Spec):
                                       f"{free / 1e9:.3g} GB free under {p}")
 
 
-def _on_dask(address, spec, todo, chunk_size, done, batch=False):
-    """The chunks on a dask.distributed cluster. Each task's key names the
-    sweep (its manifest's digest) and the chunk, so a chunk is one task: one
-    that a lost worker took down is run again by the scheduler, and its
-    result is written here once."""
-    try:
-        from distributed import Client, as_completed
-    except ImportError:
-        raise ArgumentError("--dask", "needs dask.distributed: pip install \"lyapmj[dask]\"") from None
+def _chunk_keys(spec, todo) -> list[str]:
+    """The chunks' task keys on a cluster: the sweep (its spec's digest) and
+    the chunk, so a chunk is one task, its result written here once."""
     import hashlib
     tag = hashlib.sha256(json.dumps(jsonable(spec.to_json()), sort_keys=True).encode()).hexdigest()[:12]
-    try:
-        client = Client(address, timeout=30)
-    except (OSError, TimeoutError, ValueError) as e:
-        raise ArgumentError("--dask", f"no scheduler at {address!r}: {e}") from None
-    with client:
-        futures = {client.submit(run_chunk, spec, k, chunk_size, batch, key=f"lyapmj-sweep-{tag}-chunk-{k:05d}",
-                                 retries=2): k for k in todo}
-        for f in as_completed(futures):
-            done(futures[f], f.result())
+    return [f"lyapmj-sweep-{tag}-chunk-{k:05d}" for k in todo]
 
 
 def _runs_in(chunks, chunk_size, n):

@@ -11,6 +11,8 @@ from pathlib import Path
 from lyapmj.output.files import jsonable, write_atomic, write_result
 from lyapmj.studies.experiment import ENGINES, Result, all_cases, folder, run_many
 
+__all__ = ["Studies", "validate", "reproduce"]
+
 
 @dataclass(frozen=True)
 class Studies:
