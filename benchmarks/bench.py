@@ -277,7 +277,7 @@ def main():
     if "--claims" in sys.argv:
         claims_cost()
         return
-    print("\nclosed-loop physics against a bare mj_step of the same model, per step (target <= 3 x):")
+    print("\nclosed-loop physics against a bare mj_step of the same model, per step (target <= 1.5 x):")
     for name, variant, T in (("arm-wall", None, 4.0), ("arm-rectangle", "whole-body", 4.0),
                              ("arm-moving-obstacle", "whole-body", 4.0), ("dual-arm-bar", "whole-body", 2.0),
                              ("diffdrive-1", None, 4.0), ("carlike-1", "wheeled", 4.0)):
@@ -300,6 +300,7 @@ def main():
         # every controller against a bare step along its own motion (targets: apf <= the thesis's
         # ratio, cbf-qp <= 5 x)
         print(f"  {'':26s} against a bare step along each controller's own motion:")
+        compiled = None                       # the compiled thesis's law's loop along its own motion
         for other in ("lbcs", "apf", "cbf-qp"):
             so = scenario.from_dict(scenario.read_dict(name, variant) | {"controller": {"kind": other}},
                                     scenario.origin(name))
@@ -310,6 +311,7 @@ def main():
                       f"{(tr_o.diverged or tr_o.left_domain or {}).get('reason')}")
                 continue
             bare_o = bare_along(sc, tr_o)
+            compiled = loop_o if other == "lbcs" else compiled
             print(f"  {'':28s}{other:7s} bare {bare_o * 1e6:7.2f} us, closed loop {loop_o * 1e6:7.2f} us "
                   f"({len(tr_o.t) - 1} steps): {loop_o / bare_o:5.2f} x")
         # the thesis's law as a user's class: what the protocol's Python path costs beside the compiled one
@@ -317,8 +319,14 @@ def main():
                                 scenario.origin(name))
         scp = physics.Scene(sp)
         loop_p, tr_p = closed_loop(sp, scp, T)
+        # the law's own time: its u at the states of its run, called as the loop calls it
+        states = list(zip(tr_p.t, tr_p.q, tr_p.v))
+        law = best_of(lambda: [sp.controller.u(t, q, v) for t, q, v in states])[0] / len(states)
         print(f"  {'':26s} the thesis's law (K = |v|^2/2) in Python, lyapmj.Controller: {loop_p * 1e6:7.2f} us "
               f"({len(tr_p.t) - 1} steps): {loop_p / bare_along(scp, tr_p):5.2f} x a bare step along its motion")
+        if compiled is not None:
+            print(f"  {'':26s}   the law's own u {law * 1e6:5.2f} us: {loop_p / (compiled + law):5.2f} x the compiled "
+                  f"law's loop plus it (target <= 2 x)")
 
     drives()
     if "--closed-loop" in sys.argv or "--drives" in sys.argv:

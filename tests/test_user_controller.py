@@ -197,6 +197,27 @@ def test_a_bug_in_lyapmj_itself_is_not_taken_for_the_controllers(tmp_path, monke
         kinematic.integrate(s.controller, s.q0, s.v0, 0.1)
 
 
+def test_ctrl_c_in_a_law_in_python_stops_the_physics_run_and_is_raised(tmp_path):
+    """A law in Python runs behind a C callback, which cannot raise: a
+    KeyboardInterrupt in it (Ctrl-C) ends the compiled loop at that sample
+    and is raised to the caller, not swallowed and the run gone on."""
+    f = _module(tmp_path, """
+    class Interrupted(Controller):
+        calls = 0
+
+        def u(self, t, q, v):
+            type(self).calls += 1
+            if t >= 0.01:
+                raise KeyboardInterrupt
+            return -v
+    """)
+    s = scenario.load("arm-wall", changes={"controller.kind": f"{f}:Interrupted"})
+    with pytest.raises(KeyboardInterrupt):
+        physics.simulate(s, 1.0)
+    dt = physics.Scene(s).model.opt.timestep
+    assert type(s.controller).calls == round(0.01 / dt) + 1      # (its samples 0 .. 0.01, none after)
+
+
 @pytest.mark.parametrize("kind, says", [
     ("no_such_module_anywhere:C", "does not import: ModuleNotFoundError"),
     ("{f}:Missing", "has no Missing"),

@@ -5,6 +5,7 @@ loop, state for state."""
 
 from __future__ import annotations
 
+import ctypes
 import math
 from collections import namedtuple
 
@@ -17,7 +18,7 @@ from lyapmj.scenarios import disturbance
 from lyapmj.physics import drive
 from lyapmj.scenarios.trajectory import PhysicsRecord, Trajectory
 from lyapmj.physics.distance import BOUND_SLACK, _box_bound, _sphere_bound, clearance
-from lyapmj.physics.mjc import DISTMAX, _equality, _mj_geomDistance, _mj_mulM, _mj_step, _mj_step1, _mj_step2
+from lyapmj.physics.mjc import DISTMAX, _call_at, _equality, _mj_geomDistance, _mj_mulM, _mj_step, _mj_step1, _mj_step2
 from lyapmj.physics.scene import BY_BOX, NOT_BOUNDED, Scene
 
 # The compiled loop's records: each stage of the loop reads the few it needs.
@@ -59,11 +60,6 @@ Rec = namedtuple("Rec", "t q v u u_cmd V W qpos qdot tilt a_real act_force eq_vi
 # a sample's scratch: ``core.work``'s, then A and q at the step's end (the
 # base's servos), u at the true state, q, v and W as seen
 Scratch = namedtuple("Scratch", "work An qn u_true q_seen v_seen W_seen")
-# what the loop of a law in Python carries from one call to the next: the
-# sample it goes on from, whether that sample's u is given (computed in
-# Python), the least distance measured and the time; one-element arrays,
-# which the compiled loop updates in place (``_carried``)
-Carry = namedtuple("Carry", "k0 given least time")
 
 
 def row_of(kind):
@@ -516,29 +512,30 @@ def _run(F, I, time, native, mj, maps, run, state, judge, rec):
     return run.n, DONE, time
 
 
-# a sample needs u from Python (``_run_until_u``)
-NEED_U = -1
+# a law in Python behind a C callback: int64 law(double t), its u into the
+# loop's own u_cmd from q_seen and v_seen (``_python_law``); 1 where Python
+# raised what no law's u may swallow (Ctrl-C), which the caller raises again
+_LAW_CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int64, ctypes.c_double)
+INTERRUPTED = 5
 
 
 @njit(cache=True, error_model="numpy")
-def _run_until_u(F, I, native, mj, maps, run, state, judge, rec, resume):
-    """``_run`` for a law in Python: from sample ``carry.k0`` on (its u already
-    in ``state.u_cmd`` where ``carry.given``), until a sample needs u computed
-    (NEED_U: the caller computes it from ``wk.q_seen``, ``wk.v_seen``) or the
-    run stops; returns (k, status). ``resume`` = (wk, carry): the scratch,
-    and the ``Carry`` record, which carries over between calls."""
-    wk, carry = resume
+def _run_python_law(F, I, time, native, mj, maps, run, state, judge, rec, wk, law):
+    """``_run`` for a law in Python: at every sample whose u is due, the law
+    is called through its C callback at the address ``law``, with q and v as
+    the controller sees them in the scratch ``wk``'s q_seen and v_seen, its
+    u into ``state.u_cmd``; the rest of the sample is the compiled law's.
+    Returns (k, status)."""
     t = core.unpack(I)
-    least, time, k0 = carry.least[0], carry.time[0], carry.k0[0]
-    for k in range(k0, run.n + 1):
-        if not (carry.given[0] and k == k0):
-            rec.t[k] = time
-            if _observed(F, I, t, wk, k, run, mj, maps, state, rec):
-                if not _sees_other(run):
-                    wk.q_seen[:] = rec.q[k]
-                    wk.v_seen[:] = rec.v[k]
-                carry.least[0], carry.time[0] = least, time
-                return k, NEED_U
+    least = np.inf
+    for k in range(run.n + 1):
+        rec.t[k] = time
+        if _observed(F, I, t, wk, k, run, mj, maps, state, rec):
+            if not _sees_other(run):
+                wk.q_seen[:] = rec.q[k]
+                wk.v_seen[:] = rec.v[k]
+            if _call_at(law, rec.t[k]):
+                return k, INTERRUPTED
         status = _acted(F, I, t, wk, k, run, mj, maps, state, rec)
         if status:
             return k, status
@@ -554,30 +551,35 @@ def _fresh_scratch(I):
     return _scratch(core.unpack(I))
 
 
-def _carried(time: float) -> Carry:
-    """A law in Python's loop before its first call: from sample 0, no u given."""
-    return Carry(np.zeros(1, np.int64), np.zeros(1, np.bool_), np.full(1, np.inf), np.full(1, float(time)))
-
-
 def _python_law(controller, args, rec):
     """The loop of a law in Python (``controller.u``), through
-    ``_run_until_u``; (k, status, why, traceback): a u that is not (nv,)
+    ``_run_python_law``; (k, status, why, traceback): a u that is not (nv,)
     finite numbers, or a controller that raised (``controller.guarded_u``),
     ends the run (NONFINITE) with ``why``, or hands it to the fallback."""
     from lyapmj.scenarios.controller import guarded_u
-    F, I, time, native, mj, maps, run, state, judge = args
-    wk, carry = _fresh_scratch(I), _carried(time)
-    recs = Rec(**rec)
-    while True:
-        k, status = _run_until_u(F, I, native, mj, maps, run, state, judge, recs, (wk, carry))
-        if status != NEED_U:
-            return k, status, None, None
-        u, why, tb = guarded_u(controller, rec["t"][k], wk.q_seen, wk.v_seen)
-        state.u_cmd[:] = np.nan if why else u
-        carry.k0[0], carry.given[0] = k, True
-        if why:
-            k, status = _run_until_u(F, I, native, mj, maps, run, state, judge, recs, (wk, carry))
-            return k, status, why, tb
+    I, state = args[1], args[7]
+    wk = _fresh_scratch(I)                # the loop's scratch: the law reads its q_seen and v_seen
+    said = {"why": None, "tb": None, "raised": None}
+
+    def law(t):
+        try:
+            u, why, tb = guarded_u(controller, t, wk.q_seen, wk.v_seen)
+            if why:
+                state.u_cmd[:] = np.nan
+                if said["why"] is None:
+                    said["why"], said["tb"] = why, tb
+            else:
+                state.u_cmd[:] = u
+            return 0
+        except BaseException as e:       # noqa: BLE001 (Ctrl-C: a callback cannot raise; the caller does)
+            said["raised"] = e
+            return 1
+
+    callback = _LAW_CALLBACK(law)             # (kept alive here while the loop runs)
+    k, status = _run_python_law(*args, Rec(**rec), wk, ctypes.cast(callback, ctypes.c_void_p).value)
+    if said["raised"] is not None:
+        raise said["raised"]
+    return k, status, said["why"], said["tb"]
 
 
 class Loop:

@@ -45,6 +45,18 @@ _mj_geomDistance = types.ExternalFunction(
 
 
 @intrinsic
+def _call_at(typingctx, fnaddr, t):
+    """Call the C function ``int64 f(double)`` at an address (an integer)
+    with t: a law in Python behind a ctypes callback (lyapmj.physics.loop)."""
+    from llvmlite import ir
+
+    def codegen(context, builder, sig, args):
+        fn = builder.inttoptr(args[0], ir.FunctionType(ir.IntType(64), [ir.DoubleType()]).as_pointer())
+        return builder.call(fn, [args[1]])
+    return types.int64(types.intp, types.float64), codegen
+
+
+@intrinsic
 def _f64_at(typingctx, addr):
     """The float64 array MuJoCo keeps at an address (an integer)."""
     def codegen(context, builder, sig, args):

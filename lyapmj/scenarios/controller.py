@@ -189,11 +189,11 @@ def guarded_u(controller, t, q, v) -> tuple:
     traceback): u of another shape, not numbers or not finite, or the
     controller raised (its exception's type and message in ``why``, its
     traceback, for the user, in the third; a run ends there as a verdict)."""
-    import traceback
     nv = len(controller.alpha)
     try:
         got = controller.u(float(t), np.array(q, float), np.array(v, float))
     except Exception as e:  # noqa: BLE001  (the user's law: whatever it raises ends the run as a verdict)
+        import traceback
         return None, f"the controller raised {type(e).__name__}: {e}", traceback.format_exc()
     try:
         u = np.asarray(got, dtype=float)
@@ -201,7 +201,7 @@ def guarded_u(controller, t, q, v) -> tuple:
         return None, f"the controller gave u that is not numbers ({type(got).__name__}: {e})", None
     if u.shape != (nv,):
         return None, f"the controller gave u of shape {u.shape}, not ({nv},)", None
-    if not np.all(np.isfinite(u)):
+    if not np.isfinite(u).all():                  # (the method: a step of every run, numpy's wrapper costs more)
         return None, "the controller gave a non-finite u", None
     return u, None, None
 
