@@ -17,8 +17,14 @@ from pathlib import Path
 from lyapmj import _kernels
 from lyapmj.output import outdir
 from lyapmj.errors import ArgumentError, LyapmjError
-from lyapmj.physics import load
 from lyapmj.scenarios.scenario import builtin_names, parse_assignment, show, variant_names
+
+
+def load(path_or_name, variant=None, *, changes=None):
+    """A scenario with its model's names checked (lyapmj.physics.load),
+    MuJoCo imported only by a command that opens a model (not ``--help``)."""
+    from lyapmj.physics import load as checked
+    return checked(path_or_name, variant, changes=changes)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -6,8 +6,6 @@ count: they run too; ``if TYPE_CHECKING:`` blocks do not)."""
 import ast
 from pathlib import Path
 
-import pytest
-
 PACKAGE = Path(__file__).resolve().parents[1] / "lyapmj"
 
 # bottom to top: a file imports from its own floor or below (docs/design.md draws it)
@@ -23,6 +21,8 @@ FLOORS = (
     ("lyapmj", "lyapmj.cli", "lyapmj.env", "lyapmj.gym_env", "lyapmj._kernels"),   # the interfaces
 )
 ENGINES = ("lyapmj.physics", "lyapmj.reference")
+# the top floor's files are themselves, never a package above others
+INTERFACES = FLOORS[-1]
 
 
 def _modules() -> dict[str, Path]:
@@ -37,8 +37,10 @@ MODULES = _modules()
 
 
 def _stage(module: str) -> str:
-    """The longest entry of FLOORS that is the module or a package above it."""
-    names = [n for floor in FLOORS for n in floor if module == n or module.startswith(n + ".")]
+    """The longest entry of FLOORS that is the module or a package above it
+    (an interface only by its own name: ``lyapmj`` is no stage's package)."""
+    names = [n for floor in FLOORS for n in floor
+             if module == n or (n not in INTERFACES and module.startswith(n + "."))]
     return max(names, key=len) if names else ""
 
 
@@ -47,7 +49,9 @@ def _floor(module: str) -> int:
 
 
 def _is_type_checking(node) -> bool:
-    return isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
+    """``if TYPE_CHECKING:`` (or ``typing.TYPE_CHECKING``) exactly: its body
+    never runs; its ``else`` does, and is read."""
+    return isinstance(node, ast.If) and ast.unparse(node.test) in ("TYPE_CHECKING", "typing.TYPE_CHECKING")
 
 
 def _imports(module: str, path: Path) -> set[str]:
@@ -58,6 +62,8 @@ def _imports(module: str, path: Path) -> set[str]:
 
     def visit(node):
         if _is_type_checking(node):
+            for child in node.orelse:
+                visit(child)
             return
         if isinstance(node, ast.Import):
             found.update(a.name for a in node.names)
@@ -86,16 +92,44 @@ def test_every_file_is_in_a_stage_and_the_top_level_holds_only_the_interfaces():
 
 
 def test_no_import_runs_up_a_floor():
-    up = [f"{a} -> {b}" for a, bs in GRAPH.items() for b in bs
-          if _floor(b) > _floor(a) and not (a == "lyapmj" and b.startswith("lyapmj."))]
-    # (the package's __init__ is the top: it may load what it offers)
+    up = _upward(GRAPH)          # (the package's __init__ is the top: it may load what it offers)
     assert not up, "imports from a lower floor up:\n" + "\n".join(sorted(up))
+
+
+def test_the_readers_see_imports_at_the_top_in_functions_and_past_type_checking(tmp_path):
+    # imports the package has, of each kind: at the top (sweep's of the
+    # experiment), inside a function (the validation's of the robustness
+    # study), and a name from a package taken as its module
+    assert "lyapmj.studies.experiment" in GRAPH["lyapmj.studies.sweep"]
+    assert "lyapmj.studies.robustness" in GRAPH["lyapmj.studies.validate"]
+    assert "lyapmj.physics.scene" in GRAPH["lyapmj.physics.distance"]
+    f = tmp_path / "probe.py"
+    f.write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from lyapmj.output import report\n"
+                 "else:\n    from lyapmj.studies import falsify\nif not TYPE_CHECKING:\n"
+                 "    from lyapmj.studies import sweep\n")
+    assert _imports("lyapmj.probe", f) == {"lyapmj.studies.falsify", "lyapmj.studies.sweep"}
+    # and the floors flag an import up, and place every stage's files in it
+    assert _upward({"lyapmj.judge.metrics": {"lyapmj.studies.sweep"}}) == ["lyapmj.judge.metrics -> lyapmj.studies.sweep"]
+    assert _stage("lyapmj.misc") == "" and _stage("lyapmj.misc.helpers") == ""
+    assert _stage("lyapmj.physics.loop") == "lyapmj.physics" and _stage("lyapmj.cli") == "lyapmj.cli"
+
+
+def test_every_package_is_shipped_by_pyproject():
+    import tomllib
+    listed = set(tomllib.loads((PACKAGE.parent / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    packages = {".".join(p.parent.relative_to(PACKAGE.parent).parts) for p in PACKAGE.rglob("__init__.py")}
+    assert packages <= listed, f"not in pyproject.toml's packages: {sorted(packages - listed)}"
 
 
 def test_the_engines_do_not_import_each_other():
     across = [f"{a} -> {b}" for a, bs in GRAPH.items() for b in bs
               if _stage(a) in ENGINES and _stage(b) in ENGINES and _stage(a) != _stage(b)]
     assert not across, across
+
+
+def _upward(graph) -> list[str]:
+    return [f"{a} -> {b}" for a, bs in graph.items() for b in bs
+            if _floor(b) > _floor(a) and not (a == "lyapmj" and b.startswith("lyapmj."))]
 
 
 def _circles(graph) -> list[list[str]]:
@@ -148,10 +182,20 @@ def test_no_file_name_names_two_things():
     assert not twice, twice
 
 
-@pytest.mark.parametrize("module", ["lyapmj.judge.metrics", "lyapmj.judge.signals", "lyapmj.claims.registry"])
-def test_the_judge_never_steps_an_engine(module):
-    # the judge reads what the engines recorded: it may read their records'
-    # types (physics.drive's formulas), never run a loop or integrate
-    src = MODULES[module].read_text()
-    for call in ("simulate(", "run_steps(", "integrate(", "simulate_batch("):
-        assert call not in src, f"{module} calls {call}"
+# What the judge takes from the engines, today: the physics engine's distance
+# (the reference's clearances are measured where it is judged), its chassis
+# tilt and its drives' formulas. Nothing else: no loop, no integrator.
+JUDGE_TAKES = {("lyapmj.physics", "chassis_tilt"), ("lyapmj.physics", "clearance"), ("lyapmj.physics", "drive")}
+
+
+def test_the_judge_takes_from_the_engines_only_what_it_is_allowed():
+    taken = set()
+    for module, path in MODULES.items():
+        if _stage(module) not in ("lyapmj.judge", "lyapmj.claims"):
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                taken |= {(a.name, "*") for a in node.names if _stage(a.name) in ENGINES}
+            elif isinstance(node, ast.ImportFrom) and node.module and _stage(node.module) in ENGINES:
+                taken |= {(node.module, a.name) for a in node.names}
+    assert taken == JUDGE_TAKES

@@ -10,7 +10,7 @@ Robots as tables, terms as tables (``tables``); one kernel per concept:
     potential    F and P = F S with grad P (reverse mode through the points)
     hessian      the Hessian of P, analytic
     control      u = s(v) (-alpha v - A^T grad P) and V
-    reference    the kinematic reference's right-hand side and its Jacobian
+    rhs          the kinematic reference's right-hand side and its Jacobian
     goals        configurations that put points on their targets
     batch        all of these for many states, from Python
 

@@ -16,7 +16,7 @@ point is gathered point by point, for the caller to pull back once
 
 The helpers of the term loops hand numbers back, not arrays on: an inlined
 helper that passes an array to another costs reference counts in the loop,
-several times a term's arithmetic (the performance page has the numbers).
+several times a term's arithmetic.
 """
 
 from __future__ import annotations

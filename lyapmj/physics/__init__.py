@@ -3,7 +3,7 @@
     scene       the Scene and its parts: coordinate map, velocity map, judged pairs, held bodies
     mjc         MuJoCo's C functions, called from compiled code
     loop        the compiled closed loop, ``simulate`` and ``Loop``
-    batch       runs of one model stepped together (mujoco.batch.Batch)
+    rollouts    runs of one model stepped together (mujoco.batch.Batch)
     distance    the clearance: the signed distance of every judged pair, and its cheap bounds
     drawing     the scene's geoms in the plane, for figures
 

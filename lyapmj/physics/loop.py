@@ -291,7 +291,7 @@ def _fallback_u(run, v, u_cmd):
 
 # _observed and _acted are _sample's two halves, for a law in Python that
 # computes u between them (``_run_until_u``). The compiled loop keeps
-# _sample whole: split into these, it measured slower (docs/performance.md).
+# _sample whole: split into these, it measured slower.
 @njit(cache=True, error_model="numpy", inline="always")
 def _observed(F, I, t, wk, k, run, mj, maps, state, rec):
     """Sample k read, recorded, its true V and margins taken; whether u is

@@ -1,4 +1,4 @@
-"""Scenarios as data: TOML files, one per thesis table (``lyapmj/scenarios/``).
+"""Scenarios as data: TOML files, one per thesis table (``lyapmj/scenarios/builtin/``).
 
 A scenario names the robot (as geometry), the initial state, the target
 attraction F, the avoidance functions W_i with their beta_i, the gains
@@ -218,7 +218,7 @@ class Scenario:
     disturbances: tuple = ()                            # lyapmj.scenarios.disturbance.Disturbance, in the file's order
     reading: str = "beyond"                             # "thesis": a reading of the thesis; "beyond": past it
     side_by_side: bool = False                          # the report sets it beside the file's own variant
-    claims: tuple = ()                                  # its own claims (lyapmj.claims.Claim), in temporal logic
+    claims: tuple = ()                                  # its own claims (lyapmj.claims.registry.Claim), in temporal logic
 
     @property
     def robot(self):

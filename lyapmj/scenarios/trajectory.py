@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
+__all__ = ["Trajectory", "PhysicsRecord"]
+
 import numpy as np
 
 

@@ -9,8 +9,9 @@ scheduler (``dask``, its address). Failures are handled here, once:
   in one line naming ``--dask`` (ArgumentError), before any task is sent;
 * a task that raises: its error is raised where its result is taken, and
   the tasks not started yet are dropped (also on Ctrl-C), not run first;
-* on a cluster, a task whose worker was lost is run again by the scheduler
-  (two retries); a task given a key is one task under that key (a sweep's
+* on a cluster, a task that failed, its worker lost or its code raising, is
+  run again by the scheduler, twice at most (``RETRIES``), before its error
+  is raised here; a task given a key is one task under that key (a sweep's
   chunk: two clients asking for it get one run).
 
 Every run is deterministic, so where a task runs changes none of its
@@ -25,7 +26,7 @@ from lyapmj.errors import ArgumentError
 
 __all__ = ["Where", "as_done", "in_order"]
 
-RETRIES = 2               # a lost worker's task, run again by the scheduler
+RETRIES = 2               # a failed task, run again by the scheduler
 CONNECT_TIMEOUT = 30      # seconds to reach a scheduler before --dask is refused
 
 
@@ -42,11 +43,14 @@ def as_done(fn, tasks, where: Where = Where(), keys=None):
     where they run here). ``keys``: a key per task for the scheduler (dask
     only)."""
     tasks = [tuple(t) for t in tasks]
-    if not tasks:
-        return
+    if keys is not None and (len(keys) != len(tasks) or len(set(keys)) != len(keys)):
+        raise ValueError(f"executor: {len(keys)} keys for {len(tasks)} tasks, or a key twice")
     if where.dask is not None:
+        if not tasks:
+            client(where.dask).close()          # (refused as with tasks: the address is checked)
+            return
         yield from _on_dask(fn, tasks, where.dask, keys)
-    elif where.jobs <= 1 or len(tasks) == 1:
+    elif where.jobs <= 1 or len(tasks) <= 1:
         for i, args in enumerate(tasks):
             yield i, fn(*args)
     else:

@@ -149,7 +149,9 @@ def run_many(cases, duration=None, jobs=1, progress=False, search=True, out=None
     controller named also gets its cost (``cost``).
     ``progress`` shows a bar on stderr. ``claims``: a user's ``[[claim]]``
     tables (``--claim-file``) judged of every case whose runs have the
-    signals they read."""
+    signals they read. A case that raises ends them all (lyapmj.studies.executor):
+    in processes, the first error to arrive is raised and the cases not
+    started are dropped."""
     cases = list(cases)
     bar = None
     if progress:

@@ -21,7 +21,7 @@ spaced in ratios and each halving takes the geometric mean.
 **Several axes**: each is scaled to [0, 1] (``z = (x - LO) / (HI - LO)``) and
 the change is the ``norm`` (1, 2 or inf) of z. Optuna's TPE sampler (chosen
 over CMA-ES and random draws on a measured comparison, benchmarks/falsifiers.py
-and docs/performance.md) minimises an objective that ranks every failing point
+and docs/choices.md) minimises an objective that ranks every failing point
 below every holding one: the change of a failing point, and for a holding one
 the largest change plus a term that grows with the claim's margin (the
 verdict's distance from its edge, ``lyapmj.judge.metrics``). A generation's runs are
@@ -109,7 +109,7 @@ class Search:
         return " or ".join(self.claims)
 
     def scales(self) -> dict:
-        """Each claim's scale (lyapmj.claims.Claim.scale): its margin over it
+        """Each claim's scale (lyapmj.claims.registry.Claim.scale): its margin over it
         is what the search over several compares."""
         from lyapmj.physics import load
         s = load(self.scenario, self.variant, changes=dict(self.fixed) or None)

@@ -394,7 +394,7 @@ def _table(rows, paths, whole=(), text=(), judged=BUILTIN):
     """The rows as an Arrow table; ``whole``: integer columns; ``text``: columns
     of values that are lists or tables (a whole disturbance list set over the
     file), kept as their JSON; ``judged``: the claims of the sweep's scenario
-    (lyapmj.claims.of), a column group each."""
+    (lyapmj.claims.registry.of), a column group each."""
     import pyarrow as pa
     verdict, outcome, margin, violation = claim_columns(judged)
     cols = ["run", *paths, "engine", "refused", "schema_version", *verdict, "final_error", "convergence_time",
@@ -454,7 +454,7 @@ def run(spec: Spec, out: Path, *, jobs: int = 1, chunk_size: int = CHUNK_SIZE, r
 
     try:
         tasks = [(spec, k, chunk_size, batch) for k in todo]
-        for i, rows in executor.as_done(run_chunk, tasks, executor.Where(jobs, dask), keys=_chunk_keys(spec, todo)):
+        for i, rows in executor.as_done(run_chunk, tasks, executor.Where(jobs, dask), keys=_chunk_keys(spec, chunk_size, todo)):
             done(todo[i], rows)
     finally:
         if bar:
@@ -496,11 +496,13 @@ def _check_room(out: Path, spec: Spec):
                                       f"{free / 1e9:.3g} GB free under {p}")
 
 
-def _chunk_keys(spec, todo) -> list[str]:
-    """The chunks' task keys on a cluster: the sweep (its spec's digest) and
-    the chunk, so a chunk is one task, its result written here once."""
+def _chunk_keys(spec, chunk_size, todo) -> list[str]:
+    """The chunks' task keys on a cluster: the sweep (a digest of its spec,
+    its chunk size and lyapmj's version: what decides a chunk's rows) and the
+    chunk, so a chunk is one task, its result written here once."""
     import hashlib
-    tag = hashlib.sha256(json.dumps(jsonable(spec.to_json()), sort_keys=True).encode()).hexdigest()[:12]
+    what = {"spec": jsonable(spec.to_json()), "chunk_size": chunk_size, "lyapmj": __version__}
+    tag = hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()[:12]
     return [f"lyapmj-sweep-{tag}-chunk-{k:05d}" for k in todo]
 
 
