@@ -381,11 +381,22 @@ def _over_window(op, part, run, lo, hi):
 
 
 def evaluate(formula: Formula, signals, t=None, until: float | None = None) -> Evaluation:
-    """The formula over a run's ``signals`` (name -> (N,), lyapmj.judge.signals),
-    at the times ``t`` (default: ``signals["t"]``); ``until``: where the run
-    ended before its duration, the time the duration ends (windows past the
-    last sample and before it are unknown; None: the run covered its
-    duration)."""
+    """The formula over a run's signals.
+
+    Args:
+        formula: a compiled Formula (``compile``).
+        signals: name -> (N,) array (lyapmj.judge.signals), ``t`` among them.
+        t: (N,) the sample times (default: ``signals["t"]``).
+        until: where the run ended before its duration, the time the
+            duration ends: windows past the last sample and before it are
+            unknown; None: the run covered its duration.
+
+    Returns:
+        Evaluation: ``rho`` (N,) the robustness at each sample, ``truth``
+        (N,) int8 (1 holds, -1 fails, 0 unknown), and for a formula judged
+        along the run (``always ...``) ``mask`` (N,) bool, the samples that
+        break it.
+    """
     run, root = _Run(signals["t"] if t is None else t, until), formula.root
     if not formula.along:
         rho, truth = _eval(root, signals, run)

@@ -79,13 +79,23 @@ def disturbance_metrics(s, traj) -> dict:
 
 
 def evaluate(scene, traj, reference=None, duration=None, for_verdicts_only=False) -> dict:
-    """The metrics dict of one run (JSON-ready) of the scene's scenario, then
-    its verdicts. ``reference`` is the kinematic trajectory to compare a
-    physics run against; ``duration`` the span asked for (default: the
-    scenario's). Each part of the dict comes from one function below.
-    ``for_verdicts_only``: leave out the parts no verdict reads (how the
-    engine tracked the commands, the held body's own tilt), as a sweep's row
-    needs only the verdicts and their numbers."""
+    """The metrics of one run of the scene's scenario, then its verdicts.
+
+    Args:
+        scene: the run's Scene (lyapmj.physics).
+        traj: the run's Trajectory, either engine's, at its N samples.
+        reference: the kinematic Trajectory to compare a physics run with.
+        duration: the span asked for (default: the scenario's); a run that
+            ended before it shows no claim judged over the run.
+        for_verdicts_only: leave out the parts no verdict reads (how the
+            engine tracked the commands, the held body's own tilt), as a
+            sweep's row needs only the verdicts and their numbers.
+
+    Returns:
+        A JSON-ready dict (``schema_version`` 2): the numbers, each part from
+        one function below, and ``verdicts``, claim -> {outcome, margin,
+        first violation, share, ...} (docs/metrics.md).
+    """
     s = scene.scenario
     completed = traj.left_domain is None and traj.diverged is None and traj.fallback is None
     m = {"schema_version": SCHEMA_VERSION, "scenario": s.name, "variant": s.variant, "reading": s.reading, "side_by_side": s.side_by_side,

@@ -226,5 +226,15 @@ class Signals(Mapping):
 
 
 def of_run(scene, traj) -> Signals:
-    """The signals of one run (``traj``: either engine's, its clearance judged)."""
+    """The named signals of one run.
+
+    Args:
+        scene: the run's Scene.
+        traj: the run's Trajectory, either engine's, its clearance judged.
+
+    Returns:
+        Signals: a mapping name -> (N,) array (``CATALOGUE``: t, V, error,
+        clearance, least_margin, each W_i, each pair's clearance, ...),
+        each computed when first read.
+    """
     return Signals(scene, traj)

@@ -784,14 +784,28 @@ def run_steps(scene, duration) -> int:
 def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData | None = None,
              bounded_clearance: bool = False) -> Trajectory:
     """The closed loop from the scenario's initial state for ``duration``.
-    ``data``: an MjData of the scene to run in (set to the initial state
-    first); after the run it holds the state where the run ended.
-    ``bounded_clearance``: a pair bounded (by a box's face planes or the
-    bounding spheres) above 0 and above the least distance measured so far
-    keeps its bound, not its distance, at that sample: every pair's
-    contacts, the least clearance and its pair are those of the measured
-    run, but other pairs' minima are bounds from below (a sweep's row, which
-    reads no more)."""
+
+    Args:
+        scenario: the Scenario (lyapmj.scenarios.scenario), its controller
+            compiled or a law in Python.
+        duration: the time to run (s); its N = duration / timestep + 1
+            samples, fewer where the run ends early (a verdict: it left
+            D(V), diverged, or MuJoCo warned).
+        scene: the scenario's Scene, if one is at hand (else compiled here).
+        data: an MjData of the scene to run in (set to the initial state
+            first); after the run it holds the state where the run ended.
+        bounded_clearance: a pair bounded (by a box's face planes or the
+            bounding spheres) above 0 and above the least distance measured
+            so far keeps its bound, not its distance, at that sample: every
+            pair's contacts, the least clearance and its pair are those of
+            the measured run, but other pairs' minima are bounds from below
+            (a sweep's row, which reads no more).
+
+    Returns:
+        The Trajectory: t (N,), q (N, nq), v (N, nv), u (N, nv), V (N,),
+        W (N, m), the judged pairs' clearance (N, pairs), and its
+        PhysicsRecord (qpos (N, model nq), actuator forces (N, nv), ...).
+    """
     scene = scene or Scene(scenario)
     m, tab = scene.model, scenario.controller.tables
     n = run_steps(scene, duration)

@@ -572,15 +572,30 @@ def to_state(mode, v):
 
 def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01, h_min=H_MIN,
               max_steps=MAX_STEPS, signals=None):
-    """Integrate from (q0, v0) for ``duration``; returns a Trajectory.
+    """The kinematic reference dq/dt = A(q) v, dv/dt = u from (q0, v0).
 
-    ``h_max`` also bounds the spacing of the recorded samples. More than
-    ``max_steps`` accepted steps end the run with a verdict (the system is too
-    stiff to integrate in reasonable time), not with hours of computing.
-    ``signals``: the run's disturbances (lyapmj.scenarios.disturbance.Signals, rows per
-    physics step): the observation's and the action's are applied, piecewise
-    constant over those steps (with K = ``sum |v_j|``, a rate they read wrong or
-    push integrated as plain v over those steps).
+    Args:
+        controller: the scenario's controller (compiled, or a law in Python:
+            then scipy's Radau, lyapmj.reference.python_law).
+        q0: (nq,) the initial coordinates.
+        v0: (nv,) the initial velocities.
+        duration: the time to integrate.
+        rtol, atol: the local error's tolerances.
+        h_max: the largest step; it also bounds the spacing of the samples.
+        h_min: the smallest step before the run ends with a verdict.
+        max_steps: more accepted steps end the run with a verdict (the
+            system too stiff to integrate in reasonable time), not with
+            hours of computing.
+        signals: the run's disturbances (lyapmj.scenarios.disturbance.Signals,
+            rows per physics step): the observation's and the action's are
+            applied, piecewise constant over those steps (with K =
+            ``sum |v_j|``, a rate they read wrong or push integrated as plain
+            v over those steps).
+
+    Returns:
+        The Trajectory at its N samples: t (N,), q (N, nq), v (N, nv), u
+        (N, nv), V (N,), W (N, m); ``left_domain`` where it left D(V), and
+        the integrator's account.
     """
     if not controller.compiled:                 # a law in Python: scipy's integrators
         from lyapmj.reference import python_law as python_reference

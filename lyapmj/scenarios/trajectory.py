@@ -38,6 +38,9 @@ class PhysicsRecord:
 
 @dataclass
 class Trajectory:
+    """A run of either engine at its N samples: nq coordinates, nv
+    velocities, m margins, and the scene's judged pairs once judged."""
+
     engine: str                 # "kinematic" or "physics": a label for the report
     t: np.ndarray               # (N,)
     q: np.ndarray               # (N, nq)

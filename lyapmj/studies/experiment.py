@@ -47,16 +47,30 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
         variant: str | None = None, search: bool = True, drift: bool = True,
         scene: physics.Scene | None = None, simulated: Trajectory | None = None,
         for_verdicts_only: bool = False) -> Result:
-    """Every physics run gets its kinematic reference beside it, for the drift
-    (``drift=False``: not, when only physics is asked for and no drift wanted;
-    no verdict depends on it). ``search``: where the target is not reached,
-    look for a motion that reaches it (lyapmj.studies.feasibility; seconds per scenario).
-    ``scene``: the scenario's Scene, if one is at hand (else it is compiled).
-    ``simulated``: the physics run, where it was already stepped (a sweep's
-    batch, ``physics.simulate_batch``), to be judged here.
-    ``for_verdicts_only``: metrics without the parts no verdict reads (a
-    sweep's row), physics's far pairs bounded rather than measured
-    (``physics.simulate``'s ``bounded_clearance``)."""
+    """One scenario in its engines, each run judged.
+
+    Args:
+        scenario: a Scenario, or a built-in's name or a file's path (loaded
+            with its model's names checked, in ``variant``).
+        engines: a subset of ENGINES, ("kinematic", "physics").
+        duration: the time to run (default: the scenario's).
+        variant: the variant of a scenario given by name or path.
+        search: where the target is not reached, look for a motion that
+            reaches it (lyapmj.studies.feasibility; seconds per scenario).
+        drift: every physics run gets its kinematic reference beside it, for
+            the drift (False: not, when only physics is asked for and no
+            drift wanted; no verdict depends on it).
+        scene: the scenario's Scene, if one is at hand (else it is compiled).
+        simulated: the physics run, where it was already stepped (a sweep's
+            batch, ``physics.simulate_batch``), to be judged here.
+        for_verdicts_only: metrics without the parts no verdict reads (a
+            sweep's row), physics's far pairs bounded rather than measured
+            (``physics.simulate``'s ``bounded_clearance``).
+
+    Returns:
+        Result: the Scene, a Trajectory per engine (t (N,), q (N, nq), v
+        (N, nv), ...) and the metrics per engine (lyapmj.judge.metrics).
+    """
     s = load(scenario, variant) if isinstance(scenario, str) else scenario
     T = s.duration if duration is None else duration
     bad = [e for e in engines if e not in ENGINES]
