@@ -105,7 +105,7 @@ def test_the_thesiss_law_written_in_numpy_is_the_compiled_law_to_rounding(tmp_pa
                      "physics.control_period": 2}),
 ])
 def test_a_law_in_python_is_the_compiled_loop_state_for_state(tmp_path, name, changes):
-    """The loop's path for a law in Python (``_run_until_u``) is the compiled
+    """The loop's path for a law in Python (``_run_python_law``) is the compiled
     loop's (``_run``) bit for bit where u is the same function (the compiled
     law called from Python): the plumbing, under delays, noise and a held u
     too. The law itself written independently: the test above."""
@@ -207,15 +207,44 @@ def test_ctrl_c_in_a_law_in_python_stops_the_physics_run_and_is_raised(tmp_path)
 
         def u(self, t, q, v):
             type(self).calls += 1
-            if t >= 0.01:
+            if type(self).calls == 11:
                 raise KeyboardInterrupt
             return -v
     """)
     s = scenario.load("arm-wall", changes={"controller.kind": f"{f}:Interrupted"})
     with pytest.raises(KeyboardInterrupt):
         physics.simulate(s, 1.0)
-    dt = physics.Scene(s).model.opt.timestep
-    assert type(s.controller).calls == round(0.01 / dt) + 1      # (its samples 0 .. 0.01, none after)
+    assert type(s.controller).calls == 11                  # none after it
+
+
+def test_a_signal_while_the_compiled_part_runs_stops_a_law_in_python_too(tmp_path):
+    """A signal's exception raised where no law runs (between calls, at the
+    callback's entry: ctypes would print and drop it) stops the run too."""
+    import signal
+    import threading
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signals are set on the main thread only")
+    f = _module(tmp_path, """
+    class Slow(Controller):
+        calls = 0
+
+        def u(self, t, q, v):
+            type(self).calls += 1
+            return -v
+    """)
+    s = scenario.load("arm-wall", changes={"controller.kind": f"{f}:Slow"})
+    scene = physics.Scene(s)
+    physics.simulate(s, 0.01, scene)                           # (compiled before the clock starts)
+    type(s.controller).calls = 0
+    old = signal.signal(signal.SIGALRM, signal.default_int_handler)
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 0.3)
+        with pytest.raises(KeyboardInterrupt):
+            physics.simulate(s, 200.0, scene)                  # 200 000 steps: far longer than 0.3 s
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    assert 0 < type(s.controller).calls < 200_000
 
 
 @pytest.mark.parametrize("kind, says", [

@@ -5,8 +5,11 @@ loop, state for state."""
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import math
+import signal
+import threading
 from collections import namedtuple
 
 import mujoco
@@ -290,7 +293,7 @@ def _fallback_u(run, v, u_cmd):
 
 
 # _observed and _acted are _sample's two halves, for a law in Python that
-# computes u between them (``_run_until_u``). The compiled loop keeps
+# computes u between them (``_run_python_law``). The compiled loop keeps
 # _sample whole: split into these, it measured slower.
 @njit(cache=True, error_model="numpy", inline="always")
 def _observed(F, I, t, wk, k, run, mj, maps, state, rec):
@@ -513,19 +516,23 @@ def _run(F, I, time, native, mj, maps, run, state, judge, rec):
 
 
 # a law in Python behind a C callback: int64 law(double t), its u into the
-# loop's own u_cmd from q_seen and v_seen (``_python_law``); 1 where Python
-# raised what no law's u may swallow (Ctrl-C), which the caller raises again
+# loop's own u_cmd from q_seen and v_seen (``_python_law``). A callback
+# cannot raise: a signal's exception at its entry (Ctrl-C while the compiled
+# part ran) is printed and dropped by ctypes, its return value undefined. So
+# the loop sets ``pending`` before each call and the callback clears it as
+# its last act: a call that left it set was interrupted (INTERRUPTED), and
+# the caller raises what interrupted it
 _LAW_CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int64, ctypes.c_double)
 INTERRUPTED = 5
 
 
 @njit(cache=True, error_model="numpy")
-def _run_python_law(F, I, time, native, mj, maps, run, state, judge, rec, wk, law):
+def _run_python_law(F, I, time, native, mj, maps, run, state, judge, rec, wk, law, pending):
     """``_run`` for a law in Python: at every sample whose u is due, the law
     is called through its C callback at the address ``law``, with q and v as
     the controller sees them in the scratch ``wk``'s q_seen and v_seen, its
     u into ``state.u_cmd``; the rest of the sample is the compiled law's.
-    Returns (k, status)."""
+    Returns (k, status): INTERRUPTED where a call left ``pending`` (1,) set."""
     t = core.unpack(I)
     least = np.inf
     for k in range(run.n + 1):
@@ -534,7 +541,9 @@ def _run_python_law(F, I, time, native, mj, maps, run, state, judge, rec, wk, la
             if not _sees_other(run):
                 wk.q_seen[:] = rec.q[k]
                 wk.v_seen[:] = rec.v[k]
-            if _call_at(law, rec.t[k]):
+            pending[0] = 1
+            _call_at(law, rec.t[k])
+            if pending[0]:
                 return k, INTERRUPTED
         status = _acted(F, I, t, wk, k, run, mj, maps, state, rec)
         if status:
@@ -555,14 +564,18 @@ def _python_law(controller, args, rec):
     """The loop of a law in Python (``controller.u``), through
     ``_run_python_law``; (k, status, why, traceback): a u that is not (nv,)
     finite numbers, or a controller that raised (``controller.guarded_u``),
-    ends the run (NONFINITE) with ``why``, or hands it to the fallback."""
+    ends the run (NONFINITE) with ``why``, or hands it to the fallback.
+    Raises what interrupted the run (Ctrl-C, another signal's exception)."""
     from lyapmj.scenarios.controller import guarded_u
     I, state = args[1], args[7]
     wk = _fresh_scratch(I)                # the loop's scratch: the law reads its q_seen and v_seen
+    pending = np.zeros(1, np.int64)
     said = {"why": None, "tb": None, "raised": None}
 
     def law(t):
         try:
+            if said["raised"] is not None:
+                return 0                  # (pending left set: the loop stops)
             u, why, tb = guarded_u(controller, t, wk.q_seen, wk.v_seen)
             if why:
                 state.u_cmd[:] = np.nan
@@ -570,16 +583,43 @@ def _python_law(controller, args, rec):
                     said["why"], said["tb"] = why, tb
             else:
                 state.u_cmd[:] = u
-            return 0
-        except BaseException as e:       # noqa: BLE001 (Ctrl-C: a callback cannot raise; the caller does)
+            pending[0] = 0
+        except BaseException as e:       # noqa: BLE001 (Ctrl-C in the law: a callback cannot raise; the caller does)
             said["raised"] = e
-            return 1
+        return 0
 
     callback = _LAW_CALLBACK(law)             # (kept alive here while the loop runs)
-    k, status = _run_python_law(*args, Rec(**rec), wk, ctypes.cast(callback, ctypes.c_void_p).value)
-    if said["raised"] is not None:
-        raise said["raised"]
+    with _interrupts_kept(said):
+        k, status = _run_python_law(*args, Rec(**rec), wk, ctypes.cast(callback, ctypes.c_void_p).value, pending)
+    if status == INTERRUPTED:
+        raise said["raised"] if said["raised"] is not None else KeyboardInterrupt()
     return k, status, said["why"], said["tb"]
+
+
+@contextlib.contextmanager
+def _interrupts_kept(said):
+    """On the main thread, Ctrl-C while the compiled loop runs kept in
+    ``said["raised"]`` (the handler's exception, where it raises one), for
+    the law's next call to stop the loop; the handler as it was afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.getsignal(signal.SIGINT)
+
+    def keep(sig, frame):
+        if callable(old):
+            try:
+                old(sig, frame)
+            except BaseException as e:   # noqa: BLE001 (kept, and raised once the loop stops)
+                said["raised"] = e
+        elif old != signal.SIG_IGN:
+            said["raised"] = KeyboardInterrupt()
+
+    signal.signal(signal.SIGINT, keep)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 class Loop:
