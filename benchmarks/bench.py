@@ -101,6 +101,24 @@ def bare_along(scene, tr, every=4):
     return t / len(qpos)
 
 
+def where_it_goes(s, scene, tr, loop):
+    """The closed loop's step split into what it cannot do without: the bare
+    step along the run's own motion, the law's u, V and W at the run's states
+    (the one-state kernel in a compiled loop over them) and the exact
+    clearance of every judged pair there (a kinematics pass and the pairs'
+    mj_geomDistance; the loop takes the step's own kinematics, so this is an
+    upper estimate of its share); the rest is the loop's own (its records,
+    the maps, the copies). Their sum is the floor that exact verdicts set."""
+    n = len(tr.t)
+    bare = bare_along(scene, tr, every=1)
+    law = best_of(lambda: s.controller.evaluate(tr.q, tr.v))[0] / n
+    pairs = best_of(lambda: physics.clearance(scene, tr.physics.qpos))[0] / n
+    rest = loop - bare - law - pairs
+    print(f"  {'':26s} where it goes: bare step along the motion {bare * 1e6:6.2f} us, u/V/W {law * 1e6:6.2f} us, "
+          f"{len(scene.pairs)} pairs' clearance {pairs * 1e6:6.2f} us, the loop's own {rest * 1e6:6.2f} us; "
+          f"floor (bare + u + pairs) {(bare + law + pairs) / bare:5.2f} x")
+
+
 # --------------------------------------------------- the naive baseline ----
 # Table 3.2 written out by hand: links 3, 2.5, 2; walls a = 4.5, b = 6; the
 # circle of radius 1 at (c1, c2) driven to (2, 4.3); the tip to (2.5, 5).
@@ -288,6 +306,7 @@ def main():
         kind = f"{name}/{s.variant}"
         print(f"  {kind:26s} bare {bare * 1e6:7.2f} us, closed loop {loop * 1e6:7.2f} us "
               f"({len(tr.t) - 1} steps): {loop / bare:5.2f} x")
+        where_it_goes(s, scene, tr, loop)
         # the same with a push on a link at a point and white noise on what the controller reads
         site = scene.sites[s.robot.point_names.index(s.controlled_point)]        # the end effector's body
         body = scene.model.body(int(scene.model.site_bodyid[site])).name

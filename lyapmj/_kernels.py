@@ -76,7 +76,6 @@ def compile_all() -> None:
     the potential's calls from Python, the environments' loop and their
     per-state cost. (The results are dropped.)"""
     from lyapmj.studies import experiment
-    from lyapmj.judge import metrics
     from lyapmj import physics
     from lyapmj.physics import load
     for name, variant in experiment.all_cases():
@@ -94,7 +93,7 @@ def compile_all() -> None:
                s.potential.values, s.potential.features):
         fn(s.q0[None])
     scene = physics.Scene(s)
-    metrics.tilt_of(scene, scene.qpos_of(s.q0[None]))
+    physics.tilt_of(scene, scene.qpos_of(s.q0[None]))
     loop, d = physics.Loop(scene, s.v0), scene.data_at(s.q0, s.v0)
     q, v = loop.read(d)
     loop.apply(d, q, v, c.u_one(q, v))

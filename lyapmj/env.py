@@ -149,7 +149,9 @@ class Task(control.Task):
         from lyapmj.judge import metrics
         q, v = self.loop.last
         V = self.scenario.controller.V(q, v)
-        got = metrics.state_violations(self.scene, q, self._margins(), V, physics.data.qpos[None])
+        qpos = physics.data.qpos[None]
+        got = metrics.state_violations(self.scene, q, self._margins(), V, qpos,
+                                       lyphysics.clearance(self.scene, qpos), lyphysics.tilt_of(self.scene, qpos))
         return [c.name for c in claims.BUILTIN if c.one_state and got[c.name][0]]
 
     def get_termination(self, physics):

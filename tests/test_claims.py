@@ -37,8 +37,9 @@ def test_every_builtin_claim_is_one_complete_entry():
     from lyapmj.judge import metrics
     s = scenario.load("dual-arm-bar")
     sc = physics.Scene(s)
+    qpos = sc.qpos_of(s.q0[None])
     got = metrics.state_violations(sc, s.q0[None], s.potential.margins(s.q0[None])[0],
-                                   np.array([1.0]), sc.qpos_of(s.q0[None]))
+                                   np.array([1.0]), qpos, physics.clearance(sc, qpos), physics.tilt_of(sc, qpos))
     assert set(got) == one_state
 
 

@@ -340,7 +340,7 @@ def test_a_disturbed_reference_whose_integrator_gives_up_leaves_its_verdicts_und
     ref = kinematic.integrate(s.controller, s.q0, s.v0, 8.0, signals=sig, max_steps=8000)
     assert ref.diverged["gave_up"] is True and "more than 8000 steps" in ref.diverged["reason"]
     ref.clearance = physics.clearance(scene, scene.qpos_along(ref))
-    v = metrics.evaluate(scene, ref, duration=8.0)["verdicts"]
+    v = metrics.evaluate(scene, physics.measured(scene, ref), duration=8.0)["verdicts"]
     for k in ("completed", "reaches_target", "V_non_increasing"):
         assert v[k]["ok"] is None and "integrator gave up" in v[k]["detail"], k
 

@@ -12,6 +12,7 @@ import pytest
 
 from lyapmj.studies import experiment
 from lyapmj.judge import metrics
+from lyapmj.physics.drive import delivered_forces
 from lyapmj import physics
 from lyapmj.scenarios import scenario
 from lyapmj.errors import ScenarioError
@@ -246,7 +247,7 @@ def test_the_speed_limits_share_counts_the_steps_whose_set_point_is_at_it(hinge)
     sc = physics.Scene(s)
     tr = physics.simulate(s, 0.2, sc)
     tr.u[:] = 10.0                                        # (as if the law had asked for it: the record alone)
-    _, act, _, _ = metrics.delivered_forces(sc.model, sc.velocities.act_meas[0], tr, 0, 1.0)
+    _, act, _, _ = delivered_forces(sc.model, sc.velocities.act_meas[0], tr, 0, 1.0)
     assert np.argmax(act >= 0.3 - 1e-12) == 29 and np.all(act[29:] == 0.3)
 
 
@@ -261,12 +262,12 @@ def test_the_force_the_joint_got_is_its_inertia_times_its_acceleration_and_its_w
     sc = physics.Scene(s)
     tr = physics.simulate(s, 0.5, sc)
     dt, w = tr.physics.timestep, tr.v[:, 0]
-    tau, *_ = metrics.delivered_forces(sc.model, sc.velocities.act_meas[0], tr, 0, 1.0)
+    tau, *_ = delivered_forces(sc.model, sc.velocities.act_meas[0], tr, 0, 1.0)
     newton = INERTIA * np.diff(w) / dt
     np.testing.assert_allclose(tau, newton, rtol=1e-6, atol=1e-9 * np.abs(newton).max())
     if drive["kind"] == "ideal":                          # the explicit force is nothing the joint got
         assert np.abs(tr.physics.actuator_force[:-1, 0]).max() > 100 * np.abs(tau).max()
-    dr = metrics.evaluate(sc, tr, duration=0.5)["drive"]["actuators"]["theta1_dot"]
+    dr = metrics.evaluate(sc, physics.measured(sc, tr), duration=0.5)["drive"]["actuators"]["theta1_dot"]
     kinetic = 0.5 * INERTIA * (w[-1] ** 2 - w[0] ** 2)
     dissipated = 0.5 * INERTIA * np.sum(np.diff(w) ** 2)
     assert dr["work"] == pytest.approx(kinetic + dissipated, rel=1e-6)

@@ -51,8 +51,8 @@ def test_a_policy_rollout_is_the_physics_run_and_has_its_verdicts(name, variant,
     mine = Trajectory("physics", t, q, v, u, V, np.array([o["margins"] for o in obs]))
     scene = physics.Scene(s)
     ref.physics = ref.clearance = None                    # judge both from the same fields
-    a = report.verdict_rows(metrics.evaluate(scene, mine))
-    b = report.verdict_rows(metrics.evaluate(scene, ref))
+    a = report.verdict_rows(metrics.evaluate(scene, physics.measured(scene, mine)))
+    b = report.verdict_rows(metrics.evaluate(scene, physics.measured(scene, ref)))
     assert a == b
 
 

@@ -38,7 +38,7 @@ def test_stop_ends_the_run_at_the_exit_and_the_verdicts_read_each_way():
     stop, brake = (physics.Scene(_delayed(k)) for k in ("stop", "brake"))
     for scene, covered in ((stop, False), (brake, True)):
         tr = physics.simulate(scene.scenario, 2.0, scene)
-        m = metrics.evaluate(scene, tr, duration=2.0)
+        m = metrics.evaluate(scene, physics.measured(scene, tr), duration=2.0)
         V = m["verdicts"]
         assert V["completed"]["outcome"] == "fails" and V["V_non_increasing"]["outcome"] == "fails"
         assert V["contact_free"]["outcome"] == ("holds" if covered else "not shown")

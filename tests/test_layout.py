@@ -182,20 +182,18 @@ def test_no_file_name_names_two_things():
     assert not twice, twice
 
 
-# What the judge takes from the engines, today: the physics engine's distance
-# (the reference's clearances are measured where it is judged), its chassis
-# tilt and its drives' formulas. Nothing else: no loop, no integrator.
-JUDGE_TAKES = {("lyapmj.physics", "chassis_tilt"), ("lyapmj.physics", "clearance"), ("lyapmj.physics", "drive")}
-
-
-def test_the_judge_takes_from_the_engines_only_what_it_is_allowed():
+def test_the_judge_imports_no_engine():
+    """The judge reads what the engines produced (the trajectory, its
+    physics record, its clearance, its drives' record) and never calls back
+    into one: no module of the judge or the claims imports an engine, at its
+    top or inside a function."""
     taken = set()
     for module, path in MODULES.items():
         if _stage(module) not in ("lyapmj.judge", "lyapmj.claims"):
             continue
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Import):
-                taken |= {(a.name, "*") for a in node.names if _stage(a.name) in ENGINES}
+                taken |= {(module, a.name) for a in node.names if _stage(a.name) in ENGINES}
             elif isinstance(node, ast.ImportFrom) and node.module and _stage(node.module) in ENGINES:
-                taken |= {(node.module, a.name) for a in node.names}
-    assert taken == JUDGE_TAKES
+                taken |= {(module, node.module)}
+    assert not taken, taken

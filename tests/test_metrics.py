@@ -26,12 +26,12 @@ def test_convergence_time_is_the_first_time_the_error_stays_below_tolerance():
     t = np.linspace(0, 1, 11)
     q = np.repeat(s.q0[None], 11, axis=0)
     tr = _traj(s, t, q)
-    m = metrics.evaluate(sc, tr)
+    m = metrics.evaluate(sc, physics.measured(sc, tr))
     assert m["convergence_time"] is None and not m["target_reached"]   # never moved
     # Pretend the target is where the arm rests from t = 0.6 on.
     q[6:, 0] += 0.1
     s.target = s.robot.points(q[-1:])[0][0, s.robot.point_names.index("end_effector")]
-    m = metrics.evaluate(sc, _traj(s, t, q))
+    m = metrics.evaluate(sc, physics.measured(sc, _traj(s, t, q)))
     assert m["convergence_time"] == t[6]
     assert m["target_reached"] and m["final_error"] == 0.0
 
@@ -41,9 +41,9 @@ def test_V_rise_is_measured_above_the_running_minimum():
     sc = physics.Scene(s)
     t = np.linspace(0, 1, 5)
     q = np.repeat(s.q0[None], 5, axis=0)
-    m = metrics.evaluate(sc, _traj(s, t, q, V=np.array([5.0, 3.0, 3.5, 3.2, 1.0])))
+    m = metrics.evaluate(sc, physics.measured(sc, _traj(s, t, q, V=np.array([5.0, 3.0, 3.5, 3.2, 1.0]))))
     assert m["V_max_increase"] == 0.5 and not m["V_monotone"]
-    m = metrics.evaluate(sc, _traj(s, t, q, V=np.array([5.0, 3.0, 3.0, 2.0, 1.0])))
+    m = metrics.evaluate(sc, physics.measured(sc, _traj(s, t, q, V=np.array([5.0, 3.0, 3.0, 2.0, 1.0]))))
     assert m["V_max_increase"] == 0.0 and m["V_monotone"]
 
 
@@ -52,7 +52,7 @@ def test_contacts_are_reported_with_first_time_and_depth():
     sc = physics.Scene(s)
     t = np.array([0.0, 1.0, 2.0])
     q = np.array([s.q0, [np.pi / 3, -np.pi / 3, 2.534], s.q0])   # tip inside the circle at t = 1
-    m = metrics.evaluate(sc, _traj(s, t, q))
+    m = metrics.evaluate(sc, physics.measured(sc, _traj(s, t, q)))
     hits = [c for c in m["contacts"] if (c["geom1"], c["geom2"]) == ("link3", "circle")]
     assert len(hits) == 1 and hits[0]["first_time"] == 1.0 and hits[0]["max_penetration"] > 0
     assert not m["contact_free"]
@@ -87,7 +87,7 @@ def test_every_verdict_is_decided_once_in_one_shape():
     sc = physics.Scene(s)
     t = np.linspace(0, 1, 11)
     q = np.repeat(s.q0[None], 11, axis=0)
-    V = metrics.evaluate(sc, _traj(s, t, q))["verdicts"]
+    V = metrics.evaluate(sc, physics.measured(sc, _traj(s, t, q)))["verdicts"]
     assert tuple(V) == claims.NAMES
     assert {c.name for c in claims.BUILTIN if c.along} < set(claims.NAMES)
     for k, v in V.items():
@@ -108,7 +108,7 @@ def test_the_metrics_for_verdicts_only_decide_the_same_verdicts(name, variant):
     s = scenario.load(name, variant)
     scene = physics.Scene(s)
     tr = physics.simulate(s, 0.3, scene)
-    full = metrics.evaluate(scene, tr, duration=0.3)
-    lean = metrics.evaluate(scene, tr, duration=0.3, for_verdicts_only=True)
+    full = metrics.evaluate(scene, physics.measured(scene, tr), duration=0.3)
+    lean = metrics.evaluate(scene, physics.measured(scene, tr), duration=0.3, for_verdicts_only=True)
     assert lean["verdicts"] == full["verdicts"]
     assert set(lean) < set(full) and all(lean[k] == full[k] for k in lean if k != "holds")

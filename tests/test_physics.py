@@ -1,5 +1,7 @@
 """MuJoCo physics under acceleration commands."""
 
+import ctypes
+
 import mujoco
 import numpy as np
 import pytest
@@ -110,6 +112,68 @@ def test_the_compiled_loop_is_the_python_loop_step_for_step():
         assert tr.physics.equality_violation[k] == np.abs(d.efc_pos[:d.nefc][rows]).max()
         assert tr.physics.equality_force[k] == pytest.approx(np.linalg.norm(d.efc_force[:d.nefc][rows]), rel=1e-14)
     assert tr.physics.equality_violation[:n].max() > 0
+
+
+CHAIN = """<mujoco><option integrator="discrete"/><worldbody>
+  <body name="a"><joint type="hinge" axis="0 0 1"/><geom type="capsule" fromto="0 0 0 1 0 0" size="0.05"/>
+    <site name="a_tip" pos="1 0 0"/></body>
+  <body name="b" pos="2 0 0"><joint type="hinge" axis="0 0 1"/><geom type="capsule" fromto="0 0 0 -1 0.3 0" size="0.05"/>
+    <site name="b_tip" pos="-1 0.3 0"/></body>
+  <body name="c" pos="0 -2 0"><joint type="hinge" axis="0 0 1"/><joint type="hinge" axis="1 0 0"/>
+    <geom type="capsule" fromto="0 0 0 0.5 0.5 0" size="0.05"/></body>
+</worldbody><equality>
+  <connect site1="a_tip" site2="b_tip"/>
+  <connect body1="c" body2="b" anchor="0.5 0.5 0"/>
+  <connect body1="c" anchor="0.5 0.5 0.1"/>
+</equality></mujoco>"""
+
+
+def test_a_connect_is_measured_by_its_definition_and_its_force_read_from_mjdata():
+    """The loop's equality stage, on connects between two sites, two bodies'
+    anchors and a body and the world, pulled apart and stepped: the
+    violation from the anchors' world positions is MuJoCo's own efc_pos, bit
+    for bit for sites (a copy of site_xpos) and to round-off for a body's
+    anchor; the force read at mjData's efc_force field is the bindings'."""
+    from lyapmj.physics.mjc import _equality
+    from lyapmj.physics.scene import chain_of
+    m = mujoco.MjModel.from_xml_string(CHAIN)
+    d = mujoco.MjData(m)
+    chain = chain_of(m, "test")
+    assert chain.rows == 9 and chain.site[:, 0].tolist() == [0, -1, -1] and chain.body[0].tolist() == [1, 2]
+    d.qpos[:] = [0.3, -0.2, 0.4, 0.1]
+    d.qvel[:] = [1.0, -2.0, 0.5, 3.0]
+    for k in range(20):
+        mujoco.mj_step(m, d)
+        viol, force = _equality(d._address, chain, d.site_xpos, d.xpos, d.xmat)
+        pos = d.efc_pos[:chain.rows]
+        assert np.abs(pos).max() > 0.05                     # pulled apart: the rows are live
+        assert viol == pytest.approx(np.abs(pos).max(), rel=1e-15)
+        assert np.abs(pos[:3]).max() == max(abs(a - b) for a, b in zip(*d.site_xpos[:2]))
+        assert force == np.linalg.norm(d.efc_force[:chain.rows]) and force > 0
+
+
+def test_a_model_with_an_equality_the_loop_cannot_measure_is_refused_naming_it():
+    from lyapmj.errors import ScenarioError
+    from lyapmj.physics.scene import chain_of
+    m = mujoco.MjModel.from_xml_string(CHAIN.replace('<connect site1="a_tip" site2="b_tip"/>',
+                                                     '<weld name="glue" body1="a" body2="b"/>'))
+    with pytest.raises(ScenarioError, match=r"^test: equality 'glue' is not an active connect"):
+        chain_of(m, "test")
+
+
+def test_mjdata_s_layout_is_checked_against_the_bindings(monkeypatch):
+    """check_layout reads each allocated array field at the offset the
+    headers give; an offset one word off is caught, naming the field."""
+    from lyapmj.physics import mjc
+    m = mujoco.MjModel.from_xml_string(CHAIN)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    mjc.check_layout(d)
+    assert ctypes.c_void_p.from_address(d._address + mjc.field_offset("efc_force")).value == d.efc_force.ctypes.data
+    real = mjc.field_offset
+    monkeypatch.setattr(mjc, "field_offset", lambda name, struct="mjData": real(name, struct) + (8 if name == "qvel" else 0))
+    with pytest.raises(RuntimeError, match=r"mjData\.qvel is not at the offset"):
+        mjc.check_layout(d)
 
 
 @pytest.mark.parametrize("name, variant, T", [("arm-wall", None, 0.2), ("arm-rectangle", None, 0.2),
@@ -232,7 +296,7 @@ def test_a_run_that_keeps_bounds_gives_the_verdicts_and_least_clearance_of_the_m
     a, b = physics.simulate(s, T, sc), physics.simulate(s, T, sc, bounded_clearance=True)
     np.testing.assert_array_equal(a.q, b.q)
     assert np.all(b.clearance <= a.clearance + 1e-12)
-    ma, mb = (metrics.evaluate(sc, tr, for_verdicts_only=True) for tr in (a, b))
+    ma, mb = (metrics.evaluate(sc, physics.measured(sc, tr), for_verdicts_only=True) for tr in (a, b))
     assert metrics.least_clearance(ma) == metrics.least_clearance(mb)
     assert ma["contacts"] == mb["contacts"] and ma["intended_contacts"] == mb["intended_contacts"]
     assert ma["verdicts"] == mb["verdicts"]

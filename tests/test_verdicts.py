@@ -47,7 +47,7 @@ def _judge(scene, tr, **over):
     """The verdicts of a trajectory, with metrics overridden by ``over``; on
     the way, every verdict's margin is checked against it (each test of a
     verdict both ways tests its margin both ways)."""
-    m = metrics.evaluate(scene, tr)
+    m = metrics.evaluate(scene, physics.measured(scene, tr))
     v = metrics.verdicts(dict(m, **over)) if over else m["verdicts"]
     _margins_agree(v)
     return v, m
@@ -369,7 +369,7 @@ def test_stays_upright_fails_for_a_chassis_tilted_past_the_threshold():
     for angle, ok in ((0.1, True), (metrics.TIPPED + 0.1, False)):
         qpos = level.copy()
         qpos[5:] = _tilted(scene, level[5:], angle)
-        tilt = metrics.tilt_of(scene, qpos)
+        tilt = physics.tilt_of(scene, qpos)
         np.testing.assert_allclose(tilt, np.where(np.arange(11) >= 5, angle, 0.0), atol=1e-7)
         V, m = _judge(scene, _phys(scene, t, q, v, qpos=qpos, qdot=implied, platform_tilt=tilt))
         assert V["stays_upright"]["ok"] is ok and V["stays_upright"]["value"] == pytest.approx(angle)
@@ -385,7 +385,7 @@ def test_the_loops_recorded_tilt_is_the_chassis_quaternions():
     s = scenario.load("diffdrive-1", "wheeled")
     scene = physics.Scene(s)
     tr = physics.simulate(s, 0.05, scene)
-    np.testing.assert_allclose(tr.physics.platform_tilt, metrics.tilt_of(scene, tr.physics.qpos), atol=1e-12)
+    np.testing.assert_allclose(tr.physics.platform_tilt, physics.tilt_of(scene, tr.physics.qpos), atol=1e-12)
 
 
 # ---------------------------------------------------- along the run -------

@@ -193,6 +193,12 @@ class Claim:
     formula: str | None = None        # a user's claim: its formula as written
 
 
+def at_limit(x, rng):
+    """Where x is at or beyond the range [lo, hi] (within AT_LIMIT of it)."""
+    lo, hi = rng
+    return (x <= lo + AT_LIMIT * abs(lo)) | (x >= hi - AT_LIMIT * abs(hi))
+
+
 def _g(x):
     return "—" if x is None or (isinstance(x, float) and not np.isfinite(x)) else f"{x:.3g}" \
         if isinstance(x, float) else str(x)

@@ -8,10 +8,9 @@ from collections import namedtuple
 
 import numpy as np
 
-from lyapmj.physics import chassis_tilt, clearance, drive as _drive
-from lyapmj.judge.signals import at_limit, delivered_forces, grip_errors, platform_motion  # noqa: F401
+from lyapmj.judge.signals import grip_errors, platform_motion  # noqa: F401
 
-from lyapmj.claims.registry import (ABOUT, AT_LIMIT, KEPT, SLIP, TAIL, TIPPED, TOUCH, U_SETTLED, V_RISE_TOL,
+from lyapmj.claims.registry import (ABOUT, AT_LIMIT, at_limit, KEPT, SLIP, TAIL, TIPPED, TOUCH, U_SETTLED, V_RISE_TOL,
                                     least_clearance, run_cut, verdicts)
 
 __all__ = ["SCHEMA_VERSION", "evaluate"]
@@ -83,7 +82,9 @@ def evaluate(scene, traj, reference=None, duration=None, for_verdicts_only=False
 
     Args:
         scene: the run's Scene (lyapmj.physics).
-        traj: the run's Trajectory, either engine's, at its N samples.
+        traj: the run's Trajectory, either engine's, at its N samples, with
+            what the engine measured for the judge (lyapmj.physics.measured:
+            its pairs' clearance and its drives' record).
         reference: the kinematic Trajectory to compare a physics run with.
         duration: the span asked for (default: the scenario's); a run that
             ended before it shows no claim judged over the run.
@@ -207,27 +208,22 @@ def outside_domain(W, V):
     return out
 
 
-def tilt_of(scene, qpos):
-    """Per full state: the largest tilt of a free chassis's z axis from the
-    vertical (rad), as the closed loop records it (``platform_tilt``)."""
-    qpos = np.ascontiguousarray(np.atleast_2d(qpos), dtype=float)
-    return np.array([chassis_tilt(row, scene.coords.free_quat) for row in qpos])
-
-
-def state_violations(scene, q, W, V, qpos) -> dict:
+def state_violations(scene, q, W, V, qpos, dist, tilt) -> dict:
     """Which of the claims one state can break (``Claim.one_state``) each
-    of N states violates, (N,) bool each, by
-    the tests the verdicts' masks use: outside D(V); a pair not meant to
-    touch penetrating (MuJoCo's distances at the full states qpos); a grip
-    beyond its hold's tolerance; a free chassis tilted past TIPPED."""
+    of N states violates, (N,) bool each, by the tests the verdicts' masks
+    use: outside D(V) (W (N, m), V (N,)); a pair not meant to touch
+    penetrating (``dist`` (N, pairs): MuJoCo's distances at the full states
+    qpos (N, model nq), lyapmj.physics.clearance); a grip (q (N, nq)) beyond
+    its hold's tolerance; a free chassis tilted past TIPPED (``tilt`` (N,),
+    lyapmj.physics.tilt_of)."""
     q, qpos = np.atleast_2d(q), np.atleast_2d(qpos)
     out = {"completed": outside_domain(np.atleast_2d(W), np.atleast_1d(V)),
-           "contact_free": collides(clearance(scene, qpos), scene.intended)}
+           "contact_free": collides(np.atleast_2d(dist), scene.intended)}
     held = np.zeros(len(q), bool)
     for hb in scene.holds:
         held |= grip_lost(grip_errors(scene, hb, q, qpos), hb.hold)
     out["holds_object"] = held
-    out["stays_upright"] = tilt_of(scene, qpos) > TIPPED
+    out["stays_upright"] = np.atleast_1d(tilt) > TIPPED
     return out
 
 
@@ -265,7 +261,10 @@ def contact_metrics(scene, traj, masks=None) -> dict:
     gets the samples with a collision and those where an intended contact
     is open."""
     masks = {} if masks is None else masks
-    dist = traj.clearance if traj.clearance is not None else clearance(scene, scene.qpos_along(traj))
+    dist = traj.clearance
+    if dist is None:
+        raise ValueError("metrics: the trajectory has no clearance; the engine measures it "
+                         "(lyapmj.physics.measured) before the judge reads it")
     contacts = _contacts(scene.pair_names, scene.intended, traj.t, dist)
     masks["contact_free"] = collides(dist, scene.intended)
     if scene.intended.any():
@@ -389,28 +388,21 @@ Demand = namedtuple("Demand", "name actuator spec tau act rate clamped force spe
 
 
 def drive_demands(scene, traj) -> list:
-    """A ``Demand`` per measured velocity's actuator. Where any was clamped,
-    the joint force u needed at those steps (M u + bias - passive) is
-    computed once for all (lyapmj.physics.drive.needed_forces; None where u
-    does not name every dof)."""
+    """A ``Demand`` per measured velocity's actuator, from what the engine
+    recorded its drives did (``PhysicsRecord.drive``)."""
     m, s, vm = scene.model, scene.scenario, scene.velocities
-    got = []
-    for i, a in zip(vm.meas_idx, vm.act_meas):
-        spec = s.physics.drive.of(s.robot.velocities[i])
-        got.append((i, a, spec, *delivered_forces(m, a, traj, i, vm.scale[i], spec)))
-    clamped = np.array([g[-1] for g in got]).reshape(len(got), -1)
-    steps = np.flatnonzero(clamped.any(axis=0))
-    needed = None
-    if len(steps):
-        forces = _drive.needed_forces(scene, traj, steps)
-        if forces is not None:
-            needed = np.full((clamped.shape[1], len(got)), np.nan)
-            needed[steps] = forces
+    rec = traj.physics.drive
+    if rec is None:
+        raise ValueError("metrics: the physics record says nothing of its drives; the engine records it "
+                         "(lyapmj.physics.measured) before the judge reads it")
+    got = [(i, a, s.physics.drive.of(s.robot.velocities[i]), rec.tau[r], rec.act[r], rec.rate[r], rec.clamped[r])
+           for r, (i, a) in enumerate(zip(vm.meas_idx, vm.act_meas))]
+    needed = rec.needed
     out = []
     for r, (i, a, spec, tau, act, rate, clamp) in enumerate(got):
         force, speed = _limits(m, a, spec)
         ask, over, ratio = _demand(m, a, traj, i, vm.scale[i], (tau, act, rate, clamp), force, speed, spec,
-                                   None if needed is None else needed[:, r])
+                                   None if needed is None else needed[r])
         out.append(Demand(s.robot.velocities[i], a, spec, tau, act, rate, clamp, force, speed, ask, over, ratio))
     return out
 
@@ -473,6 +465,20 @@ def _demand(m, a, traj, i, scale, got, force, speed, spec, needed):
     if speed is not None:
         over |= at_limit(act, speed) | at_limit(rate, speed)
     return ask, over & np.isfinite(ask), ratio
+
+
+def judge_reference(s, ref, m: dict, opinion) -> dict:
+    """m, the reference run's metrics, with what its second look found
+    (lyapmj.reference.integrate.second_look: None where it needed none):
+    whether the two integrations agree (reference_check) and, where they do
+    not, why in numbers: how far apart their paths went, the law's switches
+    and the margin left unresolved."""
+    check = reference_check(s, ref, m, opinion.other, opinion.why) if opinion else None
+    if check and not check["agree"]:
+        check["paths_apart"] = paths_apart(ref, *opinion.other["path"], opinion.other["rtol"], opinion.other["atol"])
+        check["law_switches"] = opinion.switches
+        check["margin_unresolved"] = opinion.unresolved
+    return with_reference_check(m, check)
 
 
 def with_reference_check(m: dict, check: dict | None) -> dict:

@@ -16,8 +16,6 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from lyapmj.claims.registry import AT_LIMIT
-from lyapmj.physics import drive as _drive
 from lyapmj.claims.stl import ident
 
 __all__ = ["CATALOGUE", "Signals", "names", "of_run"]
@@ -104,8 +102,7 @@ def _grips(scene, traj, hb):
 
 def _torque(scene, traj, i):
     k = list(scene.velocities.meas_idx).index(i)
-    tau = delivered_forces(scene.model, scene.velocities.act_meas[k], traj, i, scene.velocities.scale[i],
-                                   scene.scenario.physics.drive.of(scene.scenario.robot.velocities[i]))[0]
+    tau = traj.physics.drive.tau[k]
     return np.append(tau, tau[-1:]) if len(tau) else np.full(len(traj.t), np.nan)
 
 
@@ -146,59 +143,6 @@ def grip_errors(scene, hb, q, qpos):
     ends = (centre - half * axis, centre + half * axis)
     return np.stack([np.linalg.norm(s.robot.point_path(q, p) - e, axis=1) for p, e in zip(hb.hold.points, ends)],
                     axis=1)
-
-
-def at_limit(x, rng):
-    """Where x is at or beyond the range [lo, hi] (within AT_LIMIT of it)."""
-    lo, hi = rng
-    return (x <= lo + AT_LIMIT * abs(lo)) | (x >= hi - AT_LIMIT * abs(hi))
-
-
-
-def delivered_forces(m, a, traj, i, scale, spec=None):
-    """Over each physics step k (samples k to k + 1) of measured velocity i's
-    acceleration command a: the force the joint got, its set point after the
-    step, the joint's rate after it, and whether the force was at its limit.
-    The servo's force is g act + b qdot (gain g = kv, bias b = -kv); under
-    the implicit integrators the joint gets it at the step's end, g act_{k+1}
-    + b qdot_{k+1}, not the explicit g act_{k+1} + b qdot_k the engine
-    records (kv dt u larger: 1e5 ``|u|`` on the ideal arms). Where that explicit
-    force met the force limit, the limit is what the joint got. The set point
-    integrates u (act_{k+1} = act_k + dt u_k / scale, within its range), from
-    the rate the run started with."""
-    ph, dt = traj.physics, traj.physics.timestep
-    if spec is not None and spec.kind in _drive.COMPUTED:    # (the engine's force, through its gear, is the joint's)
-        gear = float(m.actuator_gear[a, 0])
-        tau, rate = ph.actuator_force[:-1, i] * scale * gear, traj.v[1:, i] / scale
-        clamped = np.zeros(len(tau), bool)
-        if spec.kind == "torque" and m.actuator_forcelimited[a] == 1:
-            clamped = at_limit(tau / gear, m.actuator_forcerange[a])
-        elif spec.kind == "dcmotor":              # (its voltage at either supply: tau on that edge of its curve)
-            w = traj.v[:-1, i] / scale
-            for side in (1.0, -1.0):
-                edge = spec.torque_limit * (side - w / spec.speed_limit)
-                clamped |= np.abs(tau - edge) <= AT_LIMIT * spec.torque_limit
-        return tau, rate, rate, clamped
-    u = _drive.applied_u(traj, i, spec)[:-1] / scale
-    level = traj.v[0, i] / scale
-    if m.actuator_actlimited[a] == 1:
-        lo, hi = m.actuator_actrange[a]
-        act = np.empty(len(u))
-        for k in range(len(u)):                   # (a clipped running sum: no closed form)
-            level = min(max(level + dt * u[k], lo), hi)
-            act[k] = level
-    else:
-        act = level + np.cumsum(dt * u)
-    rate = traj.v[1:, i] / scale
-    g, b = m.actuator_gainprm[a, 0], m.actuator_biasprm[a, 2]
-    tau = g * act + b * rate
-    explicit = ph.actuator_force[:-1, i] * scale
-    clamped = np.zeros(len(u), bool)
-    if m.actuator_forcelimited[a] == 1:
-        f_lo, f_hi = m.actuator_forcerange[a]
-        clamped = (explicit <= f_lo + AT_LIMIT * abs(f_lo)) | (explicit >= f_hi - AT_LIMIT * abs(f_hi))
-        tau = np.where(clamped, explicit, np.clip(tau, f_lo, f_hi))
-    return tau, act, rate, clamped
 
 
 def names(scene, physics: bool = True) -> list[str]:

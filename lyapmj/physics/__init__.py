@@ -35,7 +35,7 @@ from lyapmj.physics.rollouts import simulate_batch
 from lyapmj.physics.distance import BOUND_SLACK, clearance
 from lyapmj.physics.drawing import shapes_2d, site_positions
 from lyapmj.physics.loop import (DONE, LEFT, NONFINITE, WARNED, Loop, bare_cost, chassis_tilt, run_steps, signals_of,
-                                 simulate)
+                                 measured, simulate, tilt_of)
 from lyapmj.physics.mjc import DISTMAX
 from lyapmj.physics.scene import (CoordinateMap, HeldBody, Pair, Scene, VelocityMap, BY_BOX, BY_SPHERES, NOT_BOUNDED,
                                   actuate, check_model, load, coordinate_map, held_bodies, judged_pairs,
@@ -44,4 +44,5 @@ from lyapmj.physics.scene import (CoordinateMap, HeldBody, Pair, Scene, Velocity
 __all__ = ["BOUND_SLACK", "BY_BOX", "BY_SPHERES", "CoordinateMap", "DISTMAX", "DONE", "HeldBody", "LEFT", "Loop",
            "NONFINITE", "NOT_BOUNDED", "Pair", "Scene", "VelocityMap", "WARNED", "actuate", "bare_cost", "chassis_tilt",
            "check_model", "load", "clearance", "coordinate_map", "held_bodies", "judged_pairs", "shapes_2d",
-           "run_steps", "signals_of", "simulate", "simulate_batch", "site_positions", "velocity_map"]
+           "run_steps", "signals_of", "simulate", "simulate_batch", "site_positions", "tilt_of", "velocity_map",
+           "measured"]

@@ -71,3 +71,4 @@ def clearance(scene: Scene, qpos) -> np.ndarray:
     out = np.empty((len(qpos), len(scene.pairs)))
     _clearance(m._address, d._address, d.qpos, qpos, scene.pair_ids, out)
     return out
+

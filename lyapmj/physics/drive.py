@@ -20,10 +20,12 @@ of its drives is read by lyapmj.judge.metrics (``drive``).
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import mujoco
 import numpy as np
 
+from lyapmj.claims.registry import AT_LIMIT, at_limit
 from lyapmj.errors import ScenarioError
 from lyapmj.scenarios.scenario import DriveSpec
 
@@ -260,6 +262,78 @@ def needed_forces(scene, traj, steps) -> np.ndarray | None:
         mujoco.mj_mulM(m, d, Mu, qacc)
         out[n] = (Mu + d.qfrc_bias - d.qfrc_passive)[dof]
     return out
+
+
+# What the drives did over a physics run's steps k (samples k to k + 1), a
+# row per measured velocity in the scene's order, (velocities, N - 1) each
+# (``delivered_forces``):
+# the force its joint got, its set point and its joint's rate after the step,
+# whether the force was at its limit, and at a step where any was, the joint
+# force u needed there (``needed_forces``; NaN at other steps; None where no
+# step was or u does not name every dof)
+DriveRecord = namedtuple("DriveRecord", "tau act rate clamped needed")
+
+
+def record(scene, traj) -> DriveRecord:
+    """The DriveRecord of a physics run of the scene."""
+    m, s, vm = scene.model, scene.scenario, scene.velocities
+    cols = [delivered_forces(m, a, traj, i, vm.scale[i], s.physics.drive.of(s.robot.velocities[i]))
+            for i, a in zip(vm.meas_idx, vm.act_meas)]
+    tau, act, rate, clamped = (np.stack([c[j] for c in cols]).reshape(len(cols), len(traj.t) - 1)
+                               for j in range(4))
+    steps, needed = np.flatnonzero(clamped.any(axis=0)), None
+    if len(steps):
+        forces = needed_forces(scene, traj, steps)
+        if forces is not None:
+            needed = np.full(tau.shape, np.nan)
+            needed[:, steps] = forces.T
+    return DriveRecord(tau, act, rate, clamped, needed)
+
+
+def delivered_forces(m, a, traj, i, scale, spec=None):
+    """Over each physics step k (samples k to k + 1) of measured velocity i's
+    acceleration command a: the force the joint got, its set point after the
+    step, the joint's rate after it, and whether the force was at its limit.
+    The servo's force is g act + b qdot (gain g = kv, bias b = -kv); under
+    the implicit integrators the joint gets it at the step's end, g act_{k+1}
+    + b qdot_{k+1}, not the explicit g act_{k+1} + b qdot_k the engine
+    records (kv dt u larger: 1e5 ``|u|`` on the ideal arms). Where that explicit
+    force met the force limit, the limit is what the joint got. The set point
+    integrates u (act_{k+1} = act_k + dt u_k / scale, within its range), from
+    the rate the run started with."""
+    ph, dt = traj.physics, traj.physics.timestep
+    if spec is not None and spec.kind in COMPUTED:    # (the engine's force, through its gear, is the joint's)
+        gear = float(m.actuator_gear[a, 0])
+        tau, rate = ph.actuator_force[:-1, i] * scale * gear, traj.v[1:, i] / scale
+        clamped = np.zeros(len(tau), bool)
+        if spec.kind == "torque" and m.actuator_forcelimited[a] == 1:
+            clamped = at_limit(tau / gear, m.actuator_forcerange[a])
+        elif spec.kind == "dcmotor":              # (its voltage at either supply: tau on that edge of its curve)
+            w = traj.v[:-1, i] / scale
+            for side in (1.0, -1.0):
+                edge = spec.torque_limit * (side - w / spec.speed_limit)
+                clamped |= np.abs(tau - edge) <= AT_LIMIT * spec.torque_limit
+        return tau, rate, rate, clamped
+    u = applied_u(traj, i, spec)[:-1] / scale
+    level = traj.v[0, i] / scale
+    if m.actuator_actlimited[a] == 1:
+        lo, hi = m.actuator_actrange[a]
+        act = np.empty(len(u))
+        for k in range(len(u)):                   # (a clipped running sum: no closed form)
+            level = min(max(level + dt * u[k], lo), hi)
+            act[k] = level
+    else:
+        act = level + np.cumsum(dt * u)
+    rate = traj.v[1:, i] / scale
+    g, b = m.actuator_gainprm[a, 0], m.actuator_biasprm[a, 2]
+    tau = g * act + b * rate
+    explicit = ph.actuator_force[:-1, i] * scale
+    clamped = np.zeros(len(u), bool)
+    if m.actuator_forcelimited[a] == 1:
+        f_lo, f_hi = m.actuator_forcerange[a]
+        clamped = (explicit <= f_lo + AT_LIMIT * abs(f_lo)) | (explicit >= f_hi - AT_LIMIT * abs(f_hi))
+        tau = np.where(clamped, explicit, np.clip(tau, f_lo, f_hi))
+    return tau, act, rate, clamped
 
 
 def applied_u(traj, i, spec=None) -> np.ndarray:

@@ -25,11 +25,10 @@ from lyapmj.physics.mjc import DISTMAX, _call_at, _equality, _mj_geomDistance, _
 from lyapmj.physics.scene import BY_BOX, NOT_BOUNDED, Scene
 
 # The compiled loop's records: each stage of the loop reads the few it needs.
-# MuJoCo's model and data by address, its warning counters, where its
-# equality rows' arrays are (closed chains)
-# equality rows' arrays are (closed chains), and its computed-torque drive
-# (``ct``, a ``Torque``)
-Native = namedtuple("Native", "model data warn warn0 eq_rows efc_offsets ct")
+# MuJoCo's model and data by address, its warning counters, the closed
+# chain's equalities (``Scene.chain``; no rows: none), the sites' world
+# positions (their ends), and its computed-torque drive (``ct``, a ``Torque``)
+Native = namedtuple("Native", "model data warn warn0 chain site_xpos ct")
 # a computed-torque drive (lyapmj.physics.drive): its actuators' rows among
 # the measured velocities, every measured velocity's dof, its actuator's
 # gear and its dcmotor's (K, R, supply) (R = 0: a motor), scratch for the
@@ -157,6 +156,27 @@ def chassis_tilt(qpos, free):
         x, y = qpos[a + 1], qpos[a + 2]
         tl = max(tl, math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
     return tl
+
+
+def measured(scene, traj):
+    """traj with what the engine measures for the judge where the run did
+    not record it as it ran: its judged pairs' clearance at its full states
+    (``Trajectory.clearance``; the kinematic reference) and, for a physics
+    record without it, what the drives did (``PhysicsRecord.drive``). The
+    same traj."""
+    if traj.clearance is None:
+        traj.clearance = clearance(scene, scene.qpos_along(traj))
+    if traj.physics is not None and traj.physics.drive is None:
+        traj.physics.drive = drive.record(scene, traj)
+    return traj
+
+
+def tilt_of(scene, qpos) -> np.ndarray:
+    """(N,): per full state (N, model nq), the largest tilt (rad) of a free
+    chassis's z axis from the vertical, as the closed loop records it
+    (``platform_tilt``)."""
+    qpos = np.ascontiguousarray(np.atleast_2d(qpos), dtype=float)
+    return np.array([chassis_tilt(row, scene.coords.free_quat) for row in qpos])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -479,8 +499,8 @@ def _step(native, mj, maps, run, judge, rec, k, least):
     if _warned(native):
         return WARNED, least                 # the run ends at the last good sample
     _stepped(k, run.dt, mj, maps, rec.v[k], rec)
-    if native.eq_rows:
-        rec.eq_viol[k], rec.eq_force[k] = _equality(native.data, native.efc_offsets, native.eq_rows)
+    if native.chain.rows:
+        rec.eq_viol[k], rec.eq_force[k] = _equality(native.data, native.chain, native.site_xpos, mj.xpos, mj.xmat)
     if judge.in_step:
         least = _clearances(native, judge, k, least, rec.CL)
     return 0, least
@@ -508,8 +528,8 @@ def _run(F, I, time, native, mj, maps, run, state, judge, rec):
         if _warned(native):
             return k, WARNED, time           # the run ends at the last good sample
         _stepped(k, run.dt, mj, maps, rec.v[k], rec)
-        if native.eq_rows:
-            rec.eq_viol[k], rec.eq_force[k] = _equality(native.data, native.efc_offsets, native.eq_rows)
+        if native.chain.rows:
+            rec.eq_viol[k], rec.eq_force[k] = _equality(native.data, native.chain, native.site_xpos, mj.xpos, mj.xmat)
         if judge.in_step:
             least = _clearances(native, judge, k, least, rec.CL)
     return run.n, DONE, time
@@ -767,7 +787,7 @@ def _trajectory(scene, rec, k, status, warned, said, sig, why=None, exit_k=-1):
     else:
         CL = clearance(scene, rec["qpos"][:end])
     r = {key: a[:end] for key, a in rec.items()}
-    return Trajectory(
+    tr = Trajectory(
         engine="physics", t=r["t"], q=r["q"], v=r["v"], u=r["u"], V=r["V"], W=r["W"],
         left_domain=left, diverged=diverged, clearance=CL[:end], fallback=fallback,
         disturbed=None if not scene.scenario.disturbances else {"seeds": sig.seeds, "last_end": sig.last_end},
@@ -775,6 +795,8 @@ def _trajectory(scene, rec, k, status, warned, said, sig, why=None, exit_k=-1):
                               actuator_force=r["act_force"], equality_violation=r["eq_viol"],
                               equality_force=r["eq_force"], computed_u=r["u_cmd"], timestep=dt,
                               integrator=mujoco.mjtIntegrator(m.opt.integrator).name))
+    tr.physics.drive = drive.record(scene, tr)       # what the drives did, for the judge to read
+    return tr
 
 
 def _fallback_took_over(scene, rec, k, why):
@@ -857,8 +879,8 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
     state = State(v_int=np.asarray(scenario.v0, float).copy(), prev=np.zeros(nq), u_cmd=np.zeros(nv),
                   obs_line=np.zeros((act.obs_delay + 1, nq + nv)), act_line=np.zeros((act.act_delay + 1, nv)),
                   exit=np.full(1, -1, np.int64))
-    native = Native(m._address, d._address, d.warning.number, _warnings(d), scene.eq_rows,
-                    scene.efc_offsets if scene.eq_rows else np.zeros(2, np.int64), torque_of(scene, d))
+    native = Native(m._address, d._address, d.warning.number, _warnings(d), scene.chain, d.site_xpos,
+                    torque_of(scene, d))
     sig = signals_of(scene, n)
     run = Run(n=n, dt=dt, period=act.control_period, sigma=act.obs_noise, noise=_noise(scene, n),
               obs_delay=act.obs_delay, act_delay=act.act_delay, d_obs=sig.obs, d_act=sig.act, d_qfrc=sig.qfrc,

@@ -9,11 +9,14 @@ bindings give)."""
 from __future__ import annotations
 
 import ctypes
+import functools
 import math
 from pathlib import Path
 
 import llvmlite.binding as _llvm
 import mujoco
+import numpy as np
+from mujoco.introspect import ast_nodes, structs
 from numba import carray, njit, types
 from numba.extending import intrinsic
 
@@ -71,14 +74,73 @@ def _i64_at(typingctx, addr):
     return types.CPointer(types.int64)(types.intp), codegen
 
 
+# MuJoCo's public structs as C lays them out, from the bindings' own
+# description of its headers (mujoco.introspect): a compiled kernel reads a
+# field of mjData as C code does, ``d->efc_force``, at the field's offset
+_C_TYPES = {"mjtNum": ctypes.c_double, "mjtSize": ctypes.c_int64, "mjtBool": ctypes.c_bool,
+            "mjtByte": ctypes.c_ubyte, "int": ctypes.c_int, "size_t": ctypes.c_size_t,
+            "uintptr_t": ctypes.c_size_t, "uint64_t": ctypes.c_uint64, "float": ctypes.c_float}
+
+
+def _ctype(t):
+    if isinstance(t, ast_nodes.PointerType):
+        return ctypes.c_void_p
+    if isinstance(t, ast_nodes.ArrayType):
+        c = _ctype(t.inner_type)
+        for extent in reversed(t.extents):
+            c = c * extent
+        return c
+    return _C_TYPES[t.name] if t.name in _C_TYPES else _struct(t.name)
+
+
+@functools.cache
+def _struct(name):
+    return type(name, (ctypes.Structure,), {"_fields_": [(f.name, _ctype(f.type)) for f in structs.STRUCTS[name].fields]})
+
+
+def field_offset(name: str, struct: str = "mjData") -> int:
+    """The byte offset of a field of one of MuJoCo's public structs."""
+    return getattr(_struct(struct), name).offset
+
+
+def check_layout(d) -> None:
+    """Every array field of an MjData that C has allocated holds, at its
+    offset, the address the bindings give for it; RuntimeError naming the
+    first that does not (a MuJoCo whose headers and library disagree)."""
+    for f in structs.STRUCTS["mjData"].fields:
+        a = getattr(d, f.name, None)
+        if not isinstance(f.type, ast_nodes.PointerType) or not isinstance(a, np.ndarray) or not a.size:
+            continue
+        at = ctypes.c_void_p.from_address(d._address + field_offset(f.name)).value
+        if at is not None and at != a.ctypes.data:      # (None: not allocated in C, a placeholder in Python)
+            raise RuntimeError(f"MuJoCo's mjData.{f.name} is not at the offset its headers give")
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _anchor(site, body, anchor, c, site_xpos, xpos, xmat):
+    """Component c of a connect's anchor in the world: its site's position,
+    or the body's frame applied to the anchor as mj_instantiateEquality
+    does (R a + x, R's row summed in order)."""
+    if site >= 0:
+        return site_xpos[site, c]
+    return (xmat[body, 3 * c] * anchor[0] + xmat[body, 3 * c + 1] * anchor[1]
+            + xmat[body, 3 * c + 2] * anchor[2]) + xpos[body, c]
+
+
 @njit(cache=True, error_model="numpy")
-def _equality(daddr, offsets, rows):
-    """(largest |violation|, norm of the force) of the first ``rows`` constraint rows."""
-    pos = carray(_f64_at(carray(_i64_at(daddr + offsets[0]), 1)[0]), rows)
-    frc = carray(_f64_at(carray(_i64_at(daddr + offsets[1]), 1)[0]), rows)
+def _equality(daddr, chain, site_xpos, xpos, xmat):
+    """(largest |violation|, norm of the force) of a closed chain's connect
+    equalities: the violation by its definition, the two anchors' distance
+    per world axis (MuJoCo's efc_pos for them), the force the constraint
+    solver gave their rows (the first ``chain.rows`` rows of efc_force)."""
     viol, f2 = 0.0, 0.0
-    for i in range(rows):
-        viol = max(viol, abs(pos[i]))
+    for e in range(len(chain.body)):
+        for c in range(3):
+            p1 = _anchor(chain.site[e, 0], chain.body[e, 0], chain.anchor[e, 0], c, site_xpos, xpos, xmat)
+            p2 = _anchor(chain.site[e, 1], chain.body[e, 1], chain.anchor[e, 1], c, site_xpos, xpos, xmat)
+            viol = max(viol, abs(p1 - p2))
+    frc = carray(_f64_at(carray(_i64_at(daddr + chain.force_at), 1)[0]), chain.rows)
+    for i in range(chain.rows):
         f2 += frc[i] * frc[i]
     return viol, math.sqrt(f2)
 

@@ -95,7 +95,7 @@ def _batch_key(scene):
     a computed-torque drive (its force is set inside the step) and an
     actuator delay (its input history is state the batch does not carry)."""
     m, s = scene.model, scene.scenario
-    if scene.eq_rows or not _judged_in_step(m) or not s.controller.compiled or len(drive.computed(scene)[0]) \
+    if scene.chain.rows or not _judged_in_step(m) or not s.controller.compiled or len(drive.computed(scene)[0]) \
             or m.nhistory:
         return None
     cm, vm = scene.coords, scene.velocities

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import copy
-import ctypes
 import threading
+from collections import namedtuple
 from dataclasses import dataclass, replace
 
 import mujoco
@@ -12,6 +12,7 @@ import numpy as np
 
 from lyapmj.errors import ModelMapError, ScenarioError
 from lyapmj.physics import drive
+from lyapmj.physics.mjc import check_layout, field_offset
 from lyapmj.scenarios import scenario as scenario_file
 
 # How a judged pair's distance is bounded from below where it is far (Scene.bounds;
@@ -327,7 +328,7 @@ class Scene:
                                 for i, d in enumerate(scenario.disturbances) if d.on == "push"], np.int64)
         self.sites = np.array([m.site(p).id if _has(m.site, p) else -1 for p in scenario.robot.point_names])
         # equality rows (closed chains) read by the compiled loop after every step
-        self.eq_rows, self.efc_offsets = _equality_rows(self.model, scenario, self)
+        self.chain = _chain(self.model, scenario, self)
         self._spares = threading.local()
         drive.apply(self)
 
@@ -478,39 +479,41 @@ class Scene:
                     d.qvel[dof] -= col @ (jacp @ d.qvel) / (col @ col)
 
 
-def _equality_rows(m, scenario, scene):
-    """How many constraint rows the model's equalities make (MuJoCo puts them
-    first among the constraint rows), and where mjData keeps the pointers to
-    the per-step constraint arrays efc_pos and efc_force (they move within the
-    arena as contacts come and go), so that the compiled loop can read the
-    equality rows' violation and force after every step. Found by looking for
-    the arrays' current addresses among mjData's words, and checked after a
-    step; (0, None) where the model has no equality."""
-    if not m.neq:
-        return 0, None
-    d = scene.data_at(scenario.q0, scenario.v0)
-    EQ = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
-    rows = int(np.sum(d.efc_type[:d.nefc] == EQ))
-    if not rows or not np.all(d.efc_type[:rows] == EQ):
-        raise RuntimeError("scene: the equality constraints' rows are not the first constraint rows")
-    want = {"efc_pos": d.efc_pos.ctypes.data, "efc_force": d.efc_force.ctypes.data}
-    found = {}
-    for off in range(0, 1 << 21, 8):          # mjData is ~200 kB; its pointers come last
-        w = ctypes.c_uint64.from_address(d._address + off).value
-        for k, a in want.items():
-            if w == a and k not in found:
-                found[k] = off
-        if len(found) == 2:
-            break
-    else:
-        raise RuntimeError("scene: the constraint arrays' pointers were not found in mjData")
-    offsets = np.array([found["efc_pos"], found["efc_force"]], dtype=np.int64)
-    mujoco.mj_step(m, d)
-    for k, off in zip(("efc_pos", "efc_force"), offsets):
-        if ctypes.c_uint64.from_address(d._address + int(off)).value != getattr(d, k).ctypes.data:
-            raise RuntimeError(f"scene: mjData's {k} pointer is not where it was found")
-    return rows, offsets
+# a closed chain's connect equalities, as the loop measures them: per
+# equality its two ends' site (-1: a body's anchor), body and anchor in that
+# body's frame; the constraint rows they make (MuJoCo puts them first) and
+# where mjData keeps its pointer to the constraint forces
+Chain = namedtuple("Chain", "site body anchor rows force_at")
 
+
+def chain_of(m, where: str) -> Chain:
+    """The model's equalities as a Chain; ScenarioError naming one the loop
+    cannot measure (not a connect, or not active from the start)."""
+    CONNECT, SITE = int(mujoco.mjtEq.mjEQ_CONNECT), int(mujoco.mjtObj.mjOBJ_SITE)
+    for i in range(m.neq):
+        if m.eq_type[i] != CONNECT or not m.eq_active0[i]:
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_EQUALITY, i) or f"#{i}"
+            raise ScenarioError(f"{where}: equality {name!r} is not an active connect; the closed loop "
+                                "measures the violation and force of connect equalities only")
+    ends = np.stack([m.eq_obj1id, m.eq_obj2id], axis=1).astype(np.int64)
+    by_site = (m.eq_objtype == SITE)[:, None]
+    return Chain(site=np.where(by_site, ends, -1),
+                 body=np.where(by_site, m.site_bodyid[np.where(by_site, ends, 0)], ends).astype(np.int64),
+                 anchor=np.ascontiguousarray(m.eq_data[:, :6].reshape(m.neq, 2, 3)),
+                 rows=3 * m.neq, force_at=field_offset("efc_force"))
+
+
+def _chain(m, scenario, scene) -> Chain:
+    """chain_of the scene's model, its rows checked where MuJoCo puts them
+    and mjData's layout against the bindings."""
+    chain = chain_of(m, scenario.scene.name)
+    if chain.rows:
+        d = scene.data_at(scenario.q0, scenario.v0)
+        check_layout(d)
+        EQ = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+        if not np.all(d.efc_type[:chain.rows] == EQ) or np.sum(d.efc_type[:d.nefc] == EQ) != chain.rows:
+            raise RuntimeError("scene: the equality constraints' rows are not the first constraint rows")
+    return chain
 
 
 def _has(accessor, name):

@@ -47,7 +47,7 @@ from numba import njit
 from lyapmj import core
 from lyapmj.scenarios.trajectory import Trajectory
 
-__all__ = ["METHODS", "integrate", "second_opinion"]
+__all__ = ["METHODS", "Opinion", "integrate", "second_look", "second_opinion"]
 
 MARGIN_DROP = 0.9     # a step may consume at most 90 % of any margin W_i
 RTOL, ATOL = 1e-8, 1e-10
@@ -884,6 +884,30 @@ GRID = 1e-3            # D(V) checked on the dense output at least this often
 SECOND = "LSODA (ODEPACK, via scipy's odeint), the core's Jacobian"
 # the second opinion's budget of right-hand side evaluations, all output times together
 SECOND_EVALUATIONS = 10 * MAX_STEPS
+
+
+# The reference's own check: why it needs a second opinion (``needs_check``),
+# LSODA's run (``second_opinion``), and where the two could part, computed
+# with it for the judge to read: the law's switches and the margin the
+# reference's tolerance does not resolve where the first of the two ended
+Opinion = namedtuple("Opinion", "why other switches unresolved")
+
+
+def second_look(s, ref, duration) -> Opinion | None:
+    """Scenario s's reference run ref, checked by a second integration of
+    the same flow where needs_check finds a reason; None where it finds none
+    or the reference was disturbed (LSODA integrates the undisturbed flow)."""
+    if ref.disturbed is not None:
+        return None
+    err = np.linalg.norm(s.robot.point_path(ref.q, s.controlled_point) - s.target, axis=1)
+    why = needs_check(ref, duration, float(err[-1]), s.tolerance)
+    if not why:
+        return None
+    other = second_opinion(s.controller, s.q0, s.v0, duration, times=ref.t)
+    other_first = other["end_time"] < ref.t[-1] and other["left_domain"]
+    return Opinion(why, other, law_switches(s.controller, ref),
+                   margin_unresolved(s.controller, ref, until=min(other["end_time"], float(ref.t[-1])),
+                                     term=other["left_domain"]["term"] if other_first else None))
 
 
 def needs_check(traj, duration, final_error, tolerance) -> list[str]:

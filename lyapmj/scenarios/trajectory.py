@@ -30,6 +30,7 @@ class PhysicsRecord:
     #                                 physics.act_delay steps later)
     timestep: float
     integrator: str                 # MuJoCo's integrator, by name
+    drive: object = None            # what the drives did over the steps (lyapmj.physics.drive.DriveRecord)
 
     def series(self) -> dict:
         """The per-sample arrays by name (for trajectory.npz)."""

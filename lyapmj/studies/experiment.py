@@ -88,6 +88,9 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
     sig = physics.signals_of(scene, int(round(T / dt))) if s.disturbances else None
     ref = kinematic.integrate(s.controller, s.q0, s.v0, T, signals=sig) \
         if drift or "kinematic" in engines else None
+    # the engines run first, the judge reads what they gave: the reference's
+    # second look, then physics, then every pair's clearance
+    opinion = kinematic.second_look(s, ref, T) if "kinematic" in engines else None
     if "kinematic" in engines:
         trajs["kinematic"] = ref
     if "physics" in engines:
@@ -95,37 +98,18 @@ def run(scenario: Scenario | str, engines=ENGINES, duration: float | None = None
             physics.simulate(s, T, scene, bounded_clearance=for_verdicts_only and not _reads_clearance(s))
     for e, tr in trajs.items():
         # both engines judged by one geometry: MuJoCo's signed distances
-        if tr.clearance is None:                 # (physics judges its pairs as it steps)
-            tr.clearance = physics.clearance(scene, scene.qpos_along(tr))
+        # (physics measures its pairs as it steps)
+        physics.measured(scene, tr)
         out[e] = metrics.evaluate(scene, tr, reference=ref if e == "physics" else None, duration=T,
                                   for_verdicts_only=for_verdicts_only)
     if "kinematic" in out:
-        _second_opinion(s, ref, out["kinematic"], T)
+        metrics.judge_reference(s, ref, out["kinematic"], opinion)
     # whether anything could reach the target: a fact of the scenario, not of an engine
     feas = feasibility.judge(s, scene, reached=any(m["target_reached"] for m in out.values()),
                              search_path=search)
     for m in out.values():
         m["feasibility"] = feas
     return Result(scene, trajs, out)
-
-
-def _second_opinion(s, ref, m, T):
-    """A verdict that hangs on the reference gets a second, independent
-    integration; where the two disagree, why, in numbers (m's verdicts
-    decided again)."""
-    # (LSODA integrates the undisturbed flow: no second opinion of a disturbed reference)
-    why = kinematic.needs_check(ref, T, m["final_error"], s.tolerance) if ref.disturbed is None else None
-    other = kinematic.second_opinion(s.controller, s.q0, s.v0, T, times=ref.t) if why else None
-    check = metrics.reference_check(s, ref, m, other, why) if why else None
-    if check and not check["agree"]:               # why they may disagree, with the numbers
-        check["paths_apart"] = metrics.paths_apart(ref, *other["path"], other["rtol"], other["atol"])
-        check["law_switches"] = kinematic.law_switches(s.controller, ref)
-        # where the first of the two ended (LSODA's exit names its margin)
-        other_first = other["end_time"] < ref.t[-1] and other["left_domain"]
-        check["margin_unresolved"] = kinematic.margin_unresolved(
-            s.controller, ref, until=min(other["end_time"], float(ref.t[-1])),
-            term=other["left_domain"]["term"] if other_first else None)
-    metrics.with_reference_check(m, check)
 
 
 def _reads_clearance(s) -> bool:
