@@ -101,22 +101,30 @@ def bare_along(scene, tr, every=4):
     return t / len(qpos)
 
 
-def where_it_goes(s, scene, tr, loop):
-    """The closed loop's step split into what it cannot do without: the bare
-    step along the run's own motion, the law's u, V and W at the run's states
-    (the one-state kernel in a compiled loop over them) and the exact
-    clearance of every judged pair there (a kinematics pass and the pairs'
-    mj_geomDistance; the loop takes the step's own kinematics, so this is an
-    upper estimate of its share); the rest is the loop's own (its records,
-    the maps, the copies). Their sum is the floor that exact verdicts set."""
-    n = len(tr.t)
-    bare = bare_along(scene, tr, every=1)
+def where_it_goes(s, scene, tr, loop, bare):
+    """The closed loop's step split into what exact verdicts cannot do
+    without: the bare step, the law's u, V and W at the run's states (the
+    one-state kernel in a compiled loop over them) and the exact clearance of
+    every judged pair there (MuJoCo's mj_geomDistance per pair, the
+    kinematics pass it needs taken out: the loop reads the step's own); the
+    rest is the loop's own (its records, the maps, the copies). Their sum is
+    the floor that an exact clearance of every pair at every step sets; then
+    the loop as a sweep's row runs it (``bounded_clearance``: a pair a bound
+    proves far keeps its bound, every verdict's number the same)."""
+    from lyapmj.physics.distance import _clearance
+    n, m, d = len(tr.t), scene.model, scene.spare("bench")
+    qpos = np.ascontiguousarray(tr.physics.qpos)
+    out = np.empty((n, len(scene.pairs)))
+
+    def pairs_at(ids):
+        return best_of(lambda: _clearance(m._address, d._address, d.qpos, qpos, ids, out))[0] / n
     law = best_of(lambda: s.controller.evaluate(tr.q, tr.v))[0] / n
-    pairs = best_of(lambda: physics.clearance(scene, tr.physics.qpos))[0] / n
+    pairs = pairs_at(scene.pair_ids) - pairs_at(scene.pair_ids[:0])
     rest = loop - bare - law - pairs
-    print(f"  {'':26s} where it goes: bare step along the motion {bare * 1e6:6.2f} us, u/V/W {law * 1e6:6.2f} us, "
-          f"{len(scene.pairs)} pairs' clearance {pairs * 1e6:6.2f} us, the loop's own {rest * 1e6:6.2f} us; "
-          f"floor (bare + u + pairs) {(bare + law + pairs) / bare:5.2f} x")
+    bounded = best_of(lambda: physics.simulate(s, tr.t[-1] - tr.t[0], scene, bounded_clearance=True))[0] / (n - 1)
+    print(f"  {'':26s} where it goes: the step {bare * 1e6:6.2f} us, u/V/W {law * 1e6:5.2f} us, {len(scene.pairs)} pairs' "
+          f"clearance {pairs * 1e6:6.2f} us, the loop's own {rest * 1e6:5.2f} us: floor {(bare + law + pairs) / bare:5.2f} x; "
+          f"bounded as a sweep's row {bounded * 1e6:6.2f} us: {bounded / bare:5.2f} x")
 
 
 # --------------------------------------------------- the naive baseline ----
@@ -306,7 +314,7 @@ def main():
         kind = f"{name}/{s.variant}"
         print(f"  {kind:26s} bare {bare * 1e6:7.2f} us, closed loop {loop * 1e6:7.2f} us "
               f"({len(tr.t) - 1} steps): {loop / bare:5.2f} x")
-        where_it_goes(s, scene, tr, loop)
+        where_it_goes(s, scene, tr, loop, bare)
         # the same with a push on a link at a point and white noise on what the controller reads
         site = scene.sites[s.robot.point_names.index(s.controlled_point)]        # the end effector's body
         body = scene.model.body(int(scene.model.site_bodyid[site])).name

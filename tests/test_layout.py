@@ -186,14 +186,16 @@ def test_the_judge_imports_no_engine():
     """The judge reads what the engines produced (the trajectory, its
     physics record, its clearance, its drives' record) and never calls back
     into one: no module of the judge or the claims imports an engine, at its
-    top or inside a function."""
-    taken = set()
-    for module, path in MODULES.items():
-        if _stage(module) not in ("lyapmj.judge", "lyapmj.claims"):
-            continue
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.Import):
-                taken |= {(module, a.name) for a in node.names if _stage(a.name) in ENGINES}
-            elif isinstance(node, ast.ImportFrom) and node.module and _stage(node.module) in ENGINES:
-                taken |= {(module, node.module)}
+    top or inside a function, by any spelling (``from lyapmj import physics``
+    resolves to the package)."""
+    taken = {(m, i) for m, got in GRAPH.items() if _stage(m) in ("lyapmj.judge", "lyapmj.claims")
+             for i in got if _stage(i) in ENGINES}
     assert not taken, taken
+
+
+def test_an_engine_imported_by_the_judge_would_be_caught(tmp_path):
+    """The check above on a judge's module that takes the physics package
+    by the package's own name."""
+    f = tmp_path / "bad.py"
+    f.write_text("def f():\n    from lyapmj import physics\n    return physics\n")
+    assert any(_stage(i) in ENGINES for i in _imports("lyapmj.judge.bad", f))

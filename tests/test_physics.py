@@ -126,29 +126,44 @@ CHAIN = """<mujoco><option integrator="discrete"/><worldbody>
   <connect body1="c" body2="b" anchor="0.5 0.5 0"/>
   <connect body1="c" anchor="0.5 0.5 0.1"/>
 </equality></mujoco>"""
+CHAIN_NO_SITES = """<mujoco><option integrator="discrete"/><worldbody>
+  <body name="a"><joint type="hinge" axis="0 0 1"/><geom type="capsule" fromto="0 0 0 1 0 0" size="0.05"/></body>
+  <body name="b" pos="2 0 0"><joint type="hinge" axis="0 0 1"/><geom type="capsule" fromto="0 0 0 -1 0.3 0" size="0.05"/></body>
+</worldbody><equality>
+  <connect body1="a" body2="b" anchor="1 0 0"/>
+  <connect body1="b" anchor="-1 0.3 0.1"/>
+</equality></mujoco>"""
 
 
-def test_a_connect_is_measured_by_its_definition_and_its_force_read_from_mjdata():
+def _one(chain, e):
+    """Equality e of a Chain alone (its rows are the first: for e > 0 only
+    the violation is read)."""
+    return chain._replace(site=chain.site[e:e + 1], body=chain.body[e:e + 1], anchor=chain.anchor[e:e + 1])
+
+
+@pytest.mark.parametrize("xml", [CHAIN, CHAIN_NO_SITES], ids=["sites-and-bodies", "bodies-only"])
+def test_a_connect_is_measured_by_its_definition_and_its_force_read_from_mjdata(xml):
     """The loop's equality stage, on connects between two sites, two bodies'
-    anchors and a body and the world, pulled apart and stepped: the
-    violation from the anchors' world positions is MuJoCo's own efc_pos, bit
-    for bit for sites (a copy of site_xpos) and to round-off for a body's
-    anchor; the force read at mjData's efc_force field is the bindings'."""
+    anchors and a body and the world, pulled apart and stepped: each
+    equality's violation from its anchors' world positions is MuJoCo's own
+    efc_pos for its rows (the largest |component|), bit for bit; the force
+    read at mjData's efc_force field is the norm of the bindings' array."""
     from lyapmj.physics.mjc import _equality
     from lyapmj.physics.scene import chain_of
-    m = mujoco.MjModel.from_xml_string(CHAIN)
+    m = mujoco.MjModel.from_xml_string(xml)
     d = mujoco.MjData(m)
     chain = chain_of(m, "test")
-    assert chain.rows == 9 and chain.site[:, 0].tolist() == [0, -1, -1] and chain.body[0].tolist() == [1, 2]
-    d.qpos[:] = [0.3, -0.2, 0.4, 0.1]
-    d.qvel[:] = [1.0, -2.0, 0.5, 3.0]
+    assert chain.rows == 3 * m.neq
+    d.qpos[:] = [0.3, -0.2, 0.4, 0.1][:m.nq]
+    d.qvel[:] = [1.0, -2.0, 0.5, 3.0][:m.nv]
     for k in range(20):
         mujoco.mj_step(m, d)
+        pos = d.efc_pos[:chain.rows].reshape(m.neq, 3)
+        for e in range(m.neq):
+            viol, _ = _equality(d._address, _one(chain, e), d.site_xpos, d.xpos, d.xmat)
+            assert viol == np.abs(pos[e]).max() > 0.01          # (pulled apart: every row is live)
         viol, force = _equality(d._address, chain, d.site_xpos, d.xpos, d.xmat)
-        pos = d.efc_pos[:chain.rows]
-        assert np.abs(pos).max() > 0.05                     # pulled apart: the rows are live
-        assert viol == pytest.approx(np.abs(pos).max(), rel=1e-15)
-        assert np.abs(pos[:3]).max() == max(abs(a - b) for a, b in zip(*d.site_xpos[:2]))
+        assert viol == np.abs(pos).max()
         assert force == np.linalg.norm(d.efc_force[:chain.rows]) and force > 0
 
 

@@ -337,7 +337,7 @@ def tracking_metrics(s, traj) -> dict:
 def drive_metrics(scene, traj, masks=None) -> dict:
     """What the run asked of its drives (docs/drives.md): the drive's kind
     and, per measured velocity's actuator, the force the joint got (N m or
-    N, the actuator's own, not per unit of v; ``delivered_forces``) at its
+    N, the actuator's own, not per unit of v; lyapmj.physics.drive.delivered_forces) at its
     peak, RMS and 99th percentile, the share of steps at its force limit and
     with its set point at its speed limit (None where the model has none),
     and the work it did and the energy it gave (its positive work);
@@ -442,7 +442,7 @@ def _demand(m, a, traj, i, scale, got, force, speed, spec, needed):
     joint's rate at or beyond the speed limit. A dcmotor gives at most its
     stall torque less its back-EMF's share, tau_stall (1 - w / w_nl) in the
     direction of w. A drive at its limit is not within it: touching is not
-    holding. ``got``: ``delivered_forces``'s (tau, act, rate, clamped);
+    holding. ``got``: the drive record's (tau, act, rate, clamped) of a;
     ``needed``: the joint force u needed at each step (NaN where not
     computed), or None (a computed drive always has it)."""
     tau, act, rate, clamped = got

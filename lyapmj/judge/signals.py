@@ -102,6 +102,9 @@ def _grips(scene, traj, hb):
 
 def _torque(scene, traj, i):
     k = list(scene.velocities.meas_idx).index(i)
+    if traj.physics.drive is None:
+        raise ValueError("signals: the physics record says nothing of its drives; the engine records it "
+                         "(lyapmj.physics.measured) before the judge reads it")
     tau = traj.physics.drive.tau[k]
     return np.append(tau, tau[-1:]) if len(tau) else np.full(len(traj.t), np.nan)
 

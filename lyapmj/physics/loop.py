@@ -159,11 +159,12 @@ def chassis_tilt(qpos, free):
 
 
 def measured(scene, traj):
-    """traj with what the engine measures for the judge where the run did
-    not record it as it ran: its judged pairs' clearance at its full states
-    (``Trajectory.clearance``; the kinematic reference) and, for a physics
-    record without it, what the drives did (``PhysicsRecord.drive``). The
-    same traj."""
+    """traj with what the engine measures for the judge from a run's record,
+    where not measured yet: its judged pairs' clearance at its full states
+    (``Trajectory.clearance``; a physics run measures it as it steps, the
+    kinematic reference does not) and what a physics run's drives did
+    (``PhysicsRecord.drive``, from the record as it stands: a record changed
+    afterwards needs ``drive = None`` and this again). The same traj."""
     if traj.clearance is None:
         traj.clearance = clearance(scene, scene.qpos_along(traj))
     if traj.physics is not None and traj.physics.drive is None:
@@ -787,7 +788,7 @@ def _trajectory(scene, rec, k, status, warned, said, sig, why=None, exit_k=-1):
     else:
         CL = clearance(scene, rec["qpos"][:end])
     r = {key: a[:end] for key, a in rec.items()}
-    tr = Trajectory(
+    return Trajectory(
         engine="physics", t=r["t"], q=r["q"], v=r["v"], u=r["u"], V=r["V"], W=r["W"],
         left_domain=left, diverged=diverged, clearance=CL[:end], fallback=fallback,
         disturbed=None if not scene.scenario.disturbances else {"seeds": sig.seeds, "last_end": sig.last_end},
@@ -795,8 +796,6 @@ def _trajectory(scene, rec, k, status, warned, said, sig, why=None, exit_k=-1):
                               actuator_force=r["act_force"], equality_violation=r["eq_viol"],
                               equality_force=r["eq_force"], computed_u=r["u_cmd"], timestep=dt,
                               integrator=mujoco.mjtIntegrator(m.opt.integrator).name))
-    tr.physics.drive = drive.record(scene, tr)       # what the drives did, for the judge to read
-    return tr
 
 
 def _fallback_took_over(scene, rec, k, why):

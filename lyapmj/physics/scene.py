@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import ctypes
 import threading
 from collections import namedtuple
 from dataclasses import dataclass, replace
@@ -495,11 +496,14 @@ def chain_of(m, where: str) -> Chain:
             name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_EQUALITY, i) or f"#{i}"
             raise ScenarioError(f"{where}: equality {name!r} is not an active connect; the closed loop "
                                 "measures the violation and force of connect equalities only")
+    if m.neq and m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_EQUALITY:
+        raise ScenarioError(f"{where}: the model's equalities are disabled (<flag equality=\"disable\"/>); "
+                            "a closed chain the engine does not close is not one the loop can measure")
     ends = np.stack([m.eq_obj1id, m.eq_obj2id], axis=1).astype(np.int64)
-    by_site = (m.eq_objtype == SITE)[:, None]
-    return Chain(site=np.where(by_site, ends, -1),
-                 body=np.where(by_site, m.site_bodyid[np.where(by_site, ends, 0)], ends).astype(np.int64),
-                 anchor=np.ascontiguousarray(m.eq_data[:, :6].reshape(m.neq, 2, 3)),
+    by_site = m.eq_objtype == SITE
+    site, body = np.full_like(ends, -1), ends.copy()
+    site[by_site], body[by_site] = ends[by_site], m.site_bodyid[ends[by_site]]
+    return Chain(site=site, body=body, anchor=np.ascontiguousarray(m.eq_data[:, :6].reshape(m.neq, 2, 3)),
                  rows=3 * m.neq, force_at=field_offset("efc_force"))
 
 
@@ -511,8 +515,12 @@ def _chain(m, scenario, scene) -> Chain:
         d = scene.data_at(scenario.q0, scenario.v0)
         check_layout(d)
         EQ = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
-        if not np.all(d.efc_type[:chain.rows] == EQ) or np.sum(d.efc_type[:d.nefc] == EQ) != chain.rows:
-            raise RuntimeError("scene: the equality constraints' rows are not the first constraint rows")
+        for _ in range(2):                      # (the forces' array moves within the arena: checked after a step)
+            if not np.all(d.efc_type[:chain.rows] == EQ) or np.sum(d.efc_type[:d.nefc] == EQ) != chain.rows:
+                raise RuntimeError("scene: the equality constraints' rows are not the first constraint rows")
+            if ctypes.c_void_p.from_address(d._address + chain.force_at).value != d.efc_force.ctypes.data:
+                raise RuntimeError("scene: mjData's efc_force is not at the offset MuJoCo's headers give")
+            mujoco.mj_step(m, d)
     return chain
 
 
