@@ -46,6 +46,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from lyapmj import Controller, physics
+from lyapmj.physics.mjc import _mj_step
 from lyapmj.reference import integrate as kinematic
 from lyapmj.scenarios import scenario
 from lyapmj.scenarios.controller import LyapunovController
@@ -101,30 +102,47 @@ def bare_along(scene, tr, every=4):
     return t / len(qpos)
 
 
+def _steps_along(maddr, daddr, dqpos, dqvel, qpos, qvel):
+    """MuJoCo's mj_step from each recorded state in turn, from compiled
+    code as the loop calls it (no Python between steps)."""
+    for i in range(qpos.shape[0]):
+        dqpos[:] = qpos[i]
+        dqvel[:] = qvel[i]
+        _mj_step(maddr, daddr)
+
+
 def where_it_goes(s, scene, tr, loop, bare):
     """The closed loop's step split into what exact verdicts cannot do
-    without: the bare step, the law's u, V and W at the run's states (the
-    one-state kernel in a compiled loop over them) and the exact clearance of
-    every judged pair there (MuJoCo's mj_geomDistance per pair, the
-    kinematics pass it needs taken out: the loop reads the step's own); the
-    rest is the loop's own (its records, the maps, the copies). Their sum is
-    the floor that an exact clearance of every pair at every step sets; then
-    the loop as a sweep's row runs it (``bounded_clearance``: a pair a bound
-    proves far keeps its bound, every verdict's number the same)."""
+    without: MuJoCo's step along the run's own motion (from each recorded
+    state, stepped from compiled code as the loop steps), the law's u, V and
+    W at the run's states (the one-state kernel in a compiled loop over them)
+    and the exact clearance of every judged pair there (MuJoCo's
+    mj_geomDistance per pair, the kinematics pass it needs taken out: the
+    loop reads the step's own); the rest is the loop's own (its records, the
+    maps, the copies). Their sum is the floor that an exact clearance of
+    every pair at every step sets, against ``bare``, the bare step of the
+    headline ratio; then the loop as a sweep's row runs it
+    (``bounded_clearance``: a pair a bound proves far keeps its bound, every
+    verdict's number the same)."""
+    from numba import njit
     from lyapmj.physics.distance import _clearance
     n, m, d = len(tr.t), scene.model, scene.spare("bench")
     qpos = np.ascontiguousarray(tr.physics.qpos)
+    qvel = np.ascontiguousarray(tr.physics.qdot) if tr.physics.qdot.shape[1] == m.nv else np.zeros((n, m.nv))
     out = np.empty((n, len(scene.pairs)))
+    along = njit(_steps_along)
 
     def pairs_at(ids):
         return best_of(lambda: _clearance(m._address, d._address, d.qpos, qpos, ids, out))[0] / n
+    step = best_of(lambda: along(m._address, d._address, d.qpos, d.qvel, qpos, qvel))[0] / n
     law = best_of(lambda: s.controller.evaluate(tr.q, tr.v))[0] / n
     pairs = pairs_at(scene.pair_ids) - pairs_at(scene.pair_ids[:0])
-    rest = loop - bare - law - pairs
+    rest = loop - step - law - pairs
     bounded = best_of(lambda: physics.simulate(s, tr.t[-1] - tr.t[0], scene, bounded_clearance=True))[0] / (n - 1)
-    print(f"  {'':26s} where it goes: the step {bare * 1e6:6.2f} us, u/V/W {law * 1e6:5.2f} us, {len(scene.pairs)} pairs' "
-          f"clearance {pairs * 1e6:6.2f} us, the loop's own {rest * 1e6:5.2f} us: floor {(bare + law + pairs) / bare:5.2f} x; "
-          f"bounded as a sweep's row {bounded * 1e6:6.2f} us: {bounded / bare:5.2f} x")
+    print(f"  {'':26s} where it goes: the step along the motion {step * 1e6:6.2f} us, u/V/W {law * 1e6:5.2f} us, "
+          f"{len(scene.pairs)} pairs' clearance {pairs * 1e6:6.2f} us, the loop's own {rest * 1e6:5.2f} us: "
+          f"floor {(step + law + pairs) / bare:5.2f} x the bare step; bounded as a sweep's row "
+          f"{bounded * 1e6:6.2f} us: {bounded / bare:5.2f} x")
 
 
 # --------------------------------------------------- the naive baseline ----
