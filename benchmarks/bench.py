@@ -1,6 +1,6 @@
 """Speed of lyapmj, measured as ratios in one run (not a test).
 
-    python benchmarks/bench.py [--validate | --closed-loop | --drives | --claims]
+    python benchmarks/bench.py [--validate | --closed-loop | --loop-parts | --drives | --claims]
 
 1. closed-loop physics (controller + step) against a bare ``mj_step`` of the
    same model from the same state, per step, on every kind of built-in scene,
@@ -29,7 +29,10 @@
    rtamt's own interpreter and by lyapmj's evaluator, against the run;
 7. with ``--validate``: ``lyapmj validate`` (every scenario and variant, both
    engines, figures and searches, no video), first with an empty compilation
-   cache, then with the cache the first run left.
+   cache, then with the cache the first run left;
+8. ``--loop-parts`` alone: the compiled loop's own sample with its parts
+   left out in turn (the pairs' clearance, the step's records, MuJoCo's
+   step), compiled here from the loop's own stages, against the whole.
 """
 
 from __future__ import annotations
@@ -45,7 +48,10 @@ import mujoco
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from lyapmj import Controller, physics
+from numba import njit as njit_parts
+
+from lyapmj import Controller, core, physics
+from lyapmj.physics import loop as _loop
 from lyapmj.physics.mjc import _mj_step
 from lyapmj.reference import integrate as kinematic
 from lyapmj.scenarios import scenario
@@ -143,6 +149,80 @@ def where_it_goes(s, scene, tr, loop, bare):
           f"{len(scene.pairs)} pairs' clearance {pairs * 1e6:6.2f} us, the loop's own {rest * 1e6:5.2f} us: "
           f"floor {(step + law + pairs) / bare:5.2f} x the bare step; bounded as a sweep's row "
           f"{bounded * 1e6:6.2f} us: {bounded / bare:5.2f} x")
+
+
+@njit_parts
+def _run_parts(F, I, time, native, mj, maps, run, state, judge, rec, step, judged, stepped):
+    """physics.loop._run with its step (MuJoCo's), its clearance stage and
+    its step's records each left out where its flag is False."""
+    t = core.unpack(I)
+    wk = _loop._scratch(t)
+    least = np.inf
+    for k in range(run.n + 1):
+        rec.t[k] = time
+        status = _loop._sample(F, I, t, wk, k, run, mj, maps, state, rec)
+        if status:
+            return k
+        if step:
+            _loop._advance(native, maps, mj.ctrl, rec.u[k])
+        time += run.dt
+        if _loop._warned(native):
+            return k
+        if stepped:
+            _loop._stepped(k, run.dt, mj, maps, rec.v[k], rec)
+        if native.chain.rows:
+            rec.eq_viol[k], rec.eq_force[k] = _loop._equality(native.data, native.chain, native.site_xpos,
+                                                               mj.xpos, mj.xmat)
+        if judged and judge.in_step:
+            least = _loop._clearances(native, judge, k, least, rec.CL)
+    return run.n
+
+
+def _loop_args(s, T):
+    """simulate's own records and arguments for the loop of scenario s over T."""
+    L = _loop
+    sc = physics.Scene(s)
+    m, tab, act = sc.model, s.controller.tables, sc.actuation
+    n = L.run_steps(sc, T)
+    d = sc.data_at(s.q0, s.v0, into=sc.spare("run"))
+    rec = {key: a[0] for key, a in L._records(1, n, sc).items()}
+    nq, nv = len(s.q0), len(s.v0)
+    state = L.State(v_int=np.asarray(s.v0, float).copy(), prev=np.zeros(nq), u_cmd=np.zeros(nv),
+                    obs_line=np.zeros((act.obs_delay + 1, nq + nv)), act_line=np.zeros((act.act_delay + 1, nv)),
+                    exit=np.full(1, -1, np.int64))
+    native = L.Native(m._address, d._address, d.warning.number, L._warnings(d), sc.chain, d.site_xpos,
+                      L.torque_of(sc, d))
+    sig = L.signals_of(sc, n)
+    run = L.Run(n=n, dt=m.opt.timestep, period=act.control_period, sigma=act.obs_noise, noise=L._noise(sc, n),
+                obs_delay=act.obs_delay, act_delay=act.act_delay, d_obs=sig.obs, d_act=sig.act, d_qfrc=sig.qfrc,
+                d_push=sig.push, push_body=sig.bodies, push_point=sig.points, push_com=sig.at_com,
+                fallback=L.FALLBACKS[act.outside_domain], alpha=np.asarray(s.controller.alpha, float))
+    judge = L.Judge(sc.pair_ids, L._judged_in_step(m), np.zeros((0, 4), np.int32),
+                    (d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound))
+    return (tab.F, tab.I, float(d.time), native, L.mj_of(d), L.maps_of(sc), run, state, judge), L.Rec(**rec)
+
+
+def loop_parts():
+    """The compiled loop's sample with its parts left out in turn: what each
+    costs inside the loop (not alone, as ``where_it_goes`` times them)."""
+    print("\nthe compiled loop's own sample, its parts left out in turn (us a sample, 4 units):")
+    for name, variant in (("arm-wall", None), ("diffdrive-1", None), ("arm-rectangle", "whole-body"),
+                          ("carlike-1", "wheeled")):
+        s = scenario.load(name, variant)
+        got = {}
+        for label, flags in (("whole", (True, True, True)), ("no clearance", (True, False, True)),
+                             ("no step records", (True, True, False)), ("no MuJoCo step", (False, True, True)),
+                             ("no step, no clearance", (False, False, True))):
+            def go():
+                args, rec = _loop_args(s, 4.0)
+                t0 = time.perf_counter()
+                k = _run_parts(*args, rec, *flags)
+                return (time.perf_counter() - t0) / max(k, 1)
+            got[label] = min(go() for _ in range(4))
+        print(f"  {name + '/' + s.variant:26s} " + ", ".join(f"{k} {v * 1e6:5.2f}" for k, v in got.items())
+              + f"; so the pairs {(got['whole'] - got['no clearance']) * 1e6:5.2f}, MuJoCo's step "
+              f"{(got['whole'] - got['no MuJoCo step']) * 1e6:5.2f}, the rest (u, V, W and the loop's books) "
+              f"{got['no step, no clearance'] * 1e6:5.2f}")
 
 
 # --------------------------------------------------- the naive baseline ----
@@ -317,6 +397,9 @@ def main():
     print(f"mujoco {mujoco.__version__}, numpy {np.__version__}")
     if "--drives" in sys.argv:
         drives()
+        return
+    if "--loop-parts" in sys.argv:
+        loop_parts()
         return
     if "--claims" in sys.argv:
         claims_cost()
