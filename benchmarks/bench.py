@@ -48,7 +48,7 @@ import mujoco
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from numba import njit as njit_parts
+from numba import njit
 
 from lyapmj import Controller, core, physics
 from lyapmj.physics import loop as _loop
@@ -134,24 +134,28 @@ def where_it_goes(s, scene, tr, loop, bare):
     from lyapmj.physics.distance import _clearance
     n, m, d = len(tr.t), scene.model, scene.spare("bench")
     qpos = np.ascontiguousarray(tr.physics.qpos)
-    qvel = np.ascontiguousarray(tr.physics.qdot) if tr.physics.qdot.shape[1] == m.nv else np.zeros((n, m.nv))
+    # the record's rates are the model's qvel only where its coordinates are the model's dofs in order
+    whole = tr.physics.qdot.shape[1] == m.nv and np.array_equal(scene.coords.vadr, np.arange(m.nv))
+    qvel = np.ascontiguousarray(tr.physics.qdot) if whole else None
     out = np.empty((n, len(scene.pairs)))
     along = njit(_steps_along)
 
     def pairs_at(ids):
         return best_of(lambda: _clearance(m._address, d._address, d.qpos, qpos, ids, out))[0] / n
-    step = best_of(lambda: along(m._address, d._address, d.qpos, d.qvel, qpos, qvel))[0] / n
+    # (else the bare step of the headline ratio, from the start along its own motion)
+    step = best_of(lambda: along(m._address, d._address, d.qpos, d.qvel, qpos, qvel))[0] / n if whole else bare
     law = best_of(lambda: s.controller.evaluate(tr.q, tr.v))[0] / n
     pairs = pairs_at(scene.pair_ids) - pairs_at(scene.pair_ids[:0])
     rest = loop - step - law - pairs
     bounded = best_of(lambda: physics.simulate(s, tr.t[-1] - tr.t[0], scene, bounded_clearance=True))[0] / (n - 1)
-    print(f"  {'':26s} where it goes: the step along the motion {step * 1e6:6.2f} us, u/V/W {law * 1e6:5.2f} us, "
+    print(f"  {'':26s} where it goes: the step {'along the motion' if whole else '(bare)'} {step * 1e6:6.2f} us, "
+          f"u/V/W {law * 1e6:5.2f} us, "
           f"{len(scene.pairs)} pairs' clearance {pairs * 1e6:6.2f} us, the loop's own {rest * 1e6:5.2f} us: "
           f"floor {(step + law + pairs) / bare:5.2f} x the bare step; bounded as a sweep's row "
           f"{bounded * 1e6:6.2f} us: {bounded / bare:5.2f} x")
 
 
-@njit_parts
+@njit(error_model="numpy")                  # (as physics.loop._run is compiled)
 def _run_parts(F, I, time, native, mj, maps, run, state, judge, rec, step, judged, stepped):
     """physics.loop._run with its step (MuJoCo's), its clearance stage and
     its step's records each left out where its flag is False."""
@@ -204,7 +208,10 @@ def _loop_args(s, T):
 
 def loop_parts():
     """The compiled loop's sample with its parts left out in turn: what each
-    costs inside the loop (not alone, as ``where_it_goes`` times them)."""
+    costs inside the loop (not alone, as ``where_it_goes`` times them), and
+    against a bare step in the same run. Without MuJoCo's step the state
+    stays at the start: the law, the pairs and the books are then timed at
+    one state, so the parts need not add up to the whole."""
     print("\nthe compiled loop's own sample, its parts left out in turn (us a sample, 4 units):")
     for name, variant in (("arm-wall", None), ("diffdrive-1", None), ("arm-rectangle", "whole-body"),
                           ("carlike-1", "wheeled")):
@@ -217,12 +224,15 @@ def loop_parts():
                 args, rec = _loop_args(s, 4.0)
                 t0 = time.perf_counter()
                 k = _run_parts(*args, rec, *flags)
-                return (time.perf_counter() - t0) / max(k, 1)
-            got[label] = min(go() for _ in range(4))
-        print(f"  {name + '/' + s.variant:26s} " + ", ".join(f"{k} {v * 1e6:5.2f}" for k, v in got.items())
+                return (time.perf_counter() - t0) / max(k, 1), k
+            got[label], n = min(go() for _ in range(4))
+        bare = bare_step(physics.Scene(s), n)
+        law = best_of(lambda: s.controller.evaluate(np.repeat(s.q0[None], 1024, 0), np.repeat(s.v0[None], 1024, 0)))[0] / 1024
+        books = got["no step, no clearance"] - law
+        print(f"  {name + '/' + s.variant:26s} bare step {bare * 1e6:5.2f}; " + ", ".join(f"{k} {v * 1e6:5.2f}" for k, v in got.items())
               + f"; so the pairs {(got['whole'] - got['no clearance']) * 1e6:5.2f}, MuJoCo's step "
-              f"{(got['whole'] - got['no MuJoCo step']) * 1e6:5.2f}, the rest (u, V, W and the loop's books) "
-              f"{got['no step, no clearance'] * 1e6:5.2f}")
+              f"{(got['whole'] - got['no MuJoCo step']) * 1e6:5.2f}, the law {law * 1e6:5.2f}, the books {books * 1e6:5.2f}: "
+              f"the whole {got['whole'] / bare:4.2f} x the bare step, without the books {(got['whole'] - books) / bare:4.2f} x")
 
 
 # --------------------------------------------------- the naive baseline ----

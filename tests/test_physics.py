@@ -136,8 +136,8 @@ CHAIN_NO_SITES = """<mujoco><option integrator="discrete"/><worldbody>
 
 
 def _one(chain, e):
-    """Equality e of a Chain alone (its rows are the first: for e > 0 only
-    the violation is read)."""
+    """Equality e of a Chain alone, for its violation (the force it reads
+    is still every row's)."""
     return chain._replace(site=chain.site[e:e + 1], body=chain.body[e:e + 1], anchor=chain.anchor[e:e + 1])
 
 
@@ -164,7 +164,8 @@ def test_a_connect_is_measured_by_its_definition_and_its_force_read_from_mjdata(
             assert viol == np.abs(pos[e]).max() > 0.01          # (pulled apart: every row is live)
         viol, force = _equality(d._address, chain, d.site_xpos, d.xpos, d.xmat)
         assert viol == np.abs(pos).max()
-        assert force == np.linalg.norm(d.efc_force[:chain.rows]) and force > 0
+        # (numpy's norm may sum in another order on another CPU: to round-off)
+        assert force == pytest.approx(np.linalg.norm(d.efc_force[:chain.rows]), rel=1e-14) and force > 0
 
 
 def test_a_model_with_an_equality_the_loop_cannot_measure_is_refused_naming_it():
@@ -173,6 +174,18 @@ def test_a_model_with_an_equality_the_loop_cannot_measure_is_refused_naming_it()
     m = mujoco.MjModel.from_xml_string(CHAIN.replace('<connect site1="a_tip" site2="b_tip"/>',
                                                      '<weld name="glue" body1="a" body2="b"/>'))
     with pytest.raises(ScenarioError, match=r"^test: equality 'glue' is not an active connect"):
+        chain_of(m, "test")
+
+
+def test_a_model_whose_equalities_are_disabled_is_refused():
+    """A chain the engine does not close measures nothing: refused, not
+    judged as a chain that holds."""
+    from lyapmj.errors import ScenarioError
+    from lyapmj.physics.scene import chain_of
+    m = mujoco.MjModel.from_xml_string(CHAIN.replace("<mujoco><option integrator=\"discrete\"/>",
+                                                     "<mujoco><option integrator=\"discrete\"><flag equality=\"disable\"/></option>"))
+    assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_EQUALITY
+    with pytest.raises(ScenarioError, match=r"^test: the model's equalities are disabled"):
         chain_of(m, "test")
 
 
