@@ -156,30 +156,32 @@ def where_it_goes(s, scene, tr, loop, bare):
 
 
 @njit(error_model="numpy")                  # (as physics.loop._run is compiled)
-def _run_parts(F, I, time, native, mj, maps, run, state, judge, rec, step, judged, stepped):
+def _run_parts(a, rec, parts):
     """physics.loop._run with its step (MuJoCo's), its clearance stage and
-    its step's records each left out where its flag is False."""
-    t = core.unpack(I)
+    its step's records each left out where its flag in ``parts`` (step,
+    judged, stepped) is False."""
+    step, judged, stepped = parts
+    t = core.unpack(a.I)
     wk = _loop._scratch(t)
-    least = np.inf
-    for k in range(run.n + 1):
+    time, least, native, mj, judge = a.time, np.inf, a.native, a.mj, a.judge
+    for k in range(a.run.n + 1):
         rec.t[k] = time
-        status = _loop._sample(F, I, t, wk, k, run, mj, maps, state, rec)
+        status = _loop._sample(a.F, a.I, t, wk, k, a.run, mj, a.maps, a.state, rec)
         if status:
             return k
         if step:
-            _loop._advance(native, maps, mj.ctrl, rec.u[k])
-        time += run.dt
+            _loop._advance(native, a.maps, mj.ctrl, rec.u[k])
+        time += a.run.dt
         if _loop._warned(native):
             return k
         if stepped:
-            _loop._stepped(k, run.dt, mj, maps, rec.v[k], rec)
+            _loop._stepped(k, a.run.dt, mj, a.maps, rec.v[k], rec)
         if native.chain.rows:
             rec.eq_viol[k], rec.eq_force[k] = _loop._equality(native.data, native.chain, native.site_xpos,
                                                                mj.xpos, mj.xmat)
         if judged and judge.in_step:
             least = _loop._clearances(native, judge, k, least, rec.CL)
-    return run.n
+    return a.run.n
 
 
 def _loop_args(s, T):
@@ -203,7 +205,8 @@ def _loop_args(s, T):
                 fallback=L.FALLBACKS[act.outside_domain], alpha=np.asarray(s.controller.alpha, float))
     judge = L.Judge(sc.pair_ids, L._judged_in_step(m), np.zeros((0, 4), np.int32),
                     (d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound))
-    return (tab.F, tab.I, float(d.time), native, L.mj_of(d), L.maps_of(sc), run, state, judge), L.Rec(**rec)
+    return L.Inputs(F=tab.F, I=tab.I, time=float(d.time), native=native, mj=L.mj_of(d), maps=L.maps_of(sc), run=run,
+                    state=state, judge=judge), L.Rec(**rec)
 
 
 def loop_parts():
@@ -223,7 +226,7 @@ def loop_parts():
             def go():
                 args, rec = _loop_args(s, 4.0)
                 t0 = time.perf_counter()
-                k = _run_parts(*args, rec, *flags)
+                k = _run_parts(args, rec, flags)
                 return (time.perf_counter() - t0) / max(k, 1), k
             got[label], n = min(go() for _ in range(4))
         bare = bare_step(physics.Scene(s), n)

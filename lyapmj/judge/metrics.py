@@ -177,7 +177,7 @@ def target_metrics(s, traj, completed) -> dict:
     """How near the controlled point (and every other judged point) ends to
     its target, and when it settled there."""
     t = traj.t
-    err = np.linalg.norm(_point(s, traj.q, s.controlled_point) - s.target, axis=1)
+    err = s.target_error(traj.q)
     below = err <= s.tolerance
     # first time after which the error stays under the tolerance
     conv = None

@@ -65,7 +65,7 @@ def _makers(scene, traj=None) -> dict:
         out["clearance"] = lambda: np.min(traj.clearance[:, judged], axis=1)
     for j, p in enumerate(scene.pair_names):
         out[f"clearance_{ident(p.replace('|', '_'))}"] = lambda j=j: traj.clearance[:, j]
-    out["error"] = lambda: np.linalg.norm(s.robot.point_path(traj.q, s.controlled_point) - s.target, axis=1)
+    out["error"] = lambda: s.target_error(traj.q)
     for point, (axes, target) in _targets(s).items():
         out[f"error_{ident(point)}"] = lambda p=point, a=axes, g=target: np.linalg.norm(
             (s.robot.point_path(traj.q, p) - g)[:, a], axis=1)

@@ -57,6 +57,9 @@ Run = namedtuple("Run", "n dt period sigma noise obs_delay act_delay d_obs d_act
 State = namedtuple("State", "v_int prev u_cmd obs_line act_line exit")
 # the geom pairs judged as the run steps, and the bounds that skip far ones
 Judge = namedtuple("Judge", "pairs in_step bounds geoms")
+# what a run is given: the controller's tables (F, I), its start time and the
+# records above
+Inputs = namedtuple("Inputs", "F I time native mj maps run state judge")
 # what a run records at its samples 0 .. n (``_records``)
 Rec = namedtuple("Rec", "t q v u u_cmd V W qpos qdot tilt a_real act_force eq_viol eq_force CL")
 # a sample's scratch: ``core.work``'s, then A and q at the step's end (the
@@ -508,32 +511,28 @@ def _step(native, mj, maps, run, judge, rec, k, least):
 
 
 @njit(cache=True, error_model="numpy")
-def _run(F, I, time, native, mj, maps, run, state, judge, rec):
-    """The closed loop's samples 0 .. run.n, each read, judged and (but the
-    last) stepped; returns (k, status, time) with k the last sample. With
-    ``judge.in_step``, every stepped sample's clearance is taken as it steps
-    (``_clearances``); the caller judges the last sample. ``judge.bounds``
-    (``Scene.pair_bounds``, or none): which pairs may keep a bound
-    (``simulate``'s ``bounded_clearance``). ``judge.geoms``: the geoms'
-    (xpos, xmat, size, type, rbound)."""
-    t = core.unpack(I)
+def _run(a, rec):
+    """The closed loop's samples 0 .. run.n of the run ``a`` (``Inputs``),
+    each read, judged and (but the last) stepped; returns (k, status) with k
+    the last sample. With ``judge.in_step``, every stepped sample's
+    clearance is taken as it steps (``_clearances``); the caller judges the
+    last sample. ``judge.bounds`` (``Scene.pair_bounds``, or none): which
+    pairs may keep a bound (``simulate``'s ``bounded_clearance``).
+    ``judge.geoms``: the geoms' (xpos, xmat, size, type, rbound)."""
+    t = core.unpack(a.I)
     wk = _scratch(t)
+    time = a.time
     least = np.inf                           # the least distance measured of a pair that is not intended
-    for k in range(run.n + 1):
+    for k in range(a.run.n + 1):
         rec.t[k] = time
-        status = _sample(F, I, t, wk, k, run, mj, maps, state, rec)
+        status = _sample(a.F, a.I, t, wk, k, a.run, a.mj, a.maps, a.state, rec)
         if status:
-            return k, status, time
-        _advance(native, maps, mj.ctrl, rec.u[k])
-        time += run.dt
-        if _warned(native):
-            return k, WARNED, time           # the run ends at the last good sample
-        _stepped(k, run.dt, mj, maps, rec.v[k], rec)
-        if native.chain.rows:
-            rec.eq_viol[k], rec.eq_force[k] = _equality(native.data, native.chain, native.site_xpos, mj.xpos, mj.xmat)
-        if judge.in_step:
-            least = _clearances(native, judge, k, least, rec.CL)
-    return run.n, DONE, time
+            return k, status
+        status, least = _step(a.native, a.mj, a.maps, a.run, a.judge, rec, k, least)
+        time += a.run.dt
+        if status:
+            return k, status
+    return a.run.n, DONE
 
 
 # a law in Python behind a C callback: int64 law(double t), its u into the
@@ -547,33 +546,39 @@ _LAW_CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int64, ctypes.c_double)
 INTERRUPTED = 5
 
 
+# the law in Python's side of its loop: the loop's scratch (the law reads
+# its q_seen and v_seen), its callback's address and the pending flag (1,)
+Law = namedtuple("Law", "wk address pending")
+
+
 @njit(cache=True, error_model="numpy")
-def _run_python_law(F, I, time, native, mj, maps, run, state, judge, rec, wk, law, pending):
+def _run_python_law(a, rec, law):
     """``_run`` for a law in Python: at every sample whose u is due, the law
-    is called through its C callback at the address ``law``, with q and v as
-    the controller sees them in the scratch ``wk``'s q_seen and v_seen, its
-    u into ``state.u_cmd``; the rest of the sample is the compiled law's.
-    Returns (k, status): INTERRUPTED where a call left ``pending`` (1,) set."""
-    t = core.unpack(I)
+    is called through its C callback at ``law.address``, with q and v as
+    the controller sees them in ``law.wk``'s q_seen and v_seen, its u into
+    ``state.u_cmd``; the rest of the sample is the compiled law's. Returns
+    (k, status): INTERRUPTED where a call left ``law.pending`` set."""
+    t = core.unpack(a.I)
+    wk, time = law.wk, a.time
     least = np.inf
-    for k in range(run.n + 1):
+    for k in range(a.run.n + 1):
         rec.t[k] = time
-        if _observed(F, I, t, wk, k, run, mj, maps, state, rec):
-            if not _sees_other(run):
+        if _observed(a.F, a.I, t, wk, k, a.run, a.mj, a.maps, a.state, rec):
+            if not _sees_other(a.run):
                 wk.q_seen[:] = rec.q[k]
                 wk.v_seen[:] = rec.v[k]
-            pending[0] = 1
-            _call_at(law, rec.t[k])
-            if pending[0]:
+            law.pending[0] = 1
+            _call_at(law.address, rec.t[k])
+            if law.pending[0]:
                 return k, INTERRUPTED
-        status = _acted(F, I, t, wk, k, run, mj, maps, state, rec)
+        status = _acted(a.F, a.I, t, wk, k, a.run, a.mj, a.maps, a.state, rec)
         if status:
             return k, status
-        status, least = _step(native, mj, maps, run, judge, rec, k, least)
-        time += run.dt
+        status, least = _step(a.native, a.mj, a.maps, a.run, a.judge, rec, k, least)
+        time += a.run.dt
         if status:
             return k, status
-    return run.n, DONE
+    return a.run.n, DONE
 
 
 @njit(cache=True, error_model="numpy")
@@ -588,8 +593,7 @@ def _python_law(controller, args, rec):
     ends the run (NONFINITE) with ``why``, or hands it to the fallback.
     Raises what interrupted the run (Ctrl-C, another signal's exception)."""
     from lyapmj.scenarios.controller import guarded_u
-    I, state = args[1], args[7]
-    wk = _fresh_scratch(I)                # the loop's scratch: the law reads its q_seen and v_seen
+    state, wk = args.state, _fresh_scratch(args.I)
     pending = np.zeros(1, np.int64)
     said = {"why": None, "tb": None, "raised": None}
 
@@ -611,7 +615,7 @@ def _python_law(controller, args, rec):
 
     callback = _LAW_CALLBACK(law)             # (kept alive here while the loop runs)
     with _interrupts_kept(said):
-        k, status = _run_python_law(*args, Rec(**rec), wk, ctypes.cast(callback, ctypes.c_void_p).value, pending)
+        k, status = _run_python_law(args, Rec(**rec), Law(wk, ctypes.cast(callback, ctypes.c_void_p).value, pending))
     if status == INTERRUPTED:
         raise said["raised"] if said["raised"] is not None else KeyboardInterrupt()
     return k, status, said["why"], said["tb"]
@@ -888,11 +892,12 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
     judge = Judge(scene.pair_ids, _judged_in_step(m),
                   scene.pair_bounds if bounded_clearance else np.zeros((0, 4), np.int32),
                   (d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound))
-    args = (tab.F, tab.I, float(d.time), native, mj_of(d), maps_of(scene), run, state, judge)
+    args = Inputs(F=tab.F, I=tab.I, time=float(d.time), native=native, mj=mj_of(d), maps=maps_of(scene), run=run,
+                  state=state, judge=judge)
     c, why, tb = scenario.controller, None, None
     with _Warnings() as said:
         if c.compiled:
-            k, status, _ = _run(*args, Rec(**rec))
+            k, status = _run(args, Rec(**rec))
         else:
             k, status, why, tb = _python_law(c, args, rec)
             rec["V"][:k + 1] = c.V_along(rec["q"][:k + 1], rec["v"][:k + 1])   # its own V

@@ -598,8 +598,8 @@ def integrate(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, h_max=0.01,
         the integrator's account.
     """
     if not controller.compiled:                 # a law in Python: scipy's integrators
-        from lyapmj.reference import python_law as python_reference
-        return python_reference.integrate(controller, q0, v0, duration, rtol=rtol, atol=atol, h_max=h_max,
+        from lyapmj.reference import python_law
+        return python_law.integrate(controller, q0, v0, duration, rtol=rtol, atol=atol, h_max=h_max,
                                           max_steps=max_steps, signals=signals)
     q0, v0 = np.asarray(q0, float), np.asarray(v0, float)
     tab, names = controller.tables, controller.potential.names
@@ -899,8 +899,7 @@ def second_look(s, ref, duration) -> Opinion | None:
     or the reference was disturbed (LSODA integrates the undisturbed flow)."""
     if ref.disturbed is not None:
         return None
-    err = np.linalg.norm(s.robot.point_path(ref.q, s.controlled_point) - s.target, axis=1)
-    why = needs_check(ref, duration, float(err[-1]), s.tolerance)
+    why = needs_check(ref, duration, float(s.target_error(ref.q)[-1]), s.tolerance)
     if not why:
         return None
     other = second_opinion(s.controller, s.q0, s.v0, duration, times=ref.t)
@@ -951,8 +950,8 @@ def second_opinion(controller, q0, v0, duration, *, rtol=RTOL, atol=ATOL, times=
     if controller.compiled:
         Z, info = _lsoda(tab, mode, np.concatenate([q0, to_state(mode, v0)]), t_all, rtol, atol)
     else:
-        from lyapmj.reference import python_law as python_reference
-        Z, info = python_reference.second_opinion(controller, q0, v0, duration, rtol=rtol, atol=atol, times=t_all)
+        from lyapmj.reference import python_law
+        Z, info = python_law.second_opinion(controller, q0, v0, duration, rtol=rtol, atol=atol, times=t_all)
         head["method"] = "LSODA (ODEPACK, via scipy's odeint), the law in Python"
     Wd = core.potential_batch(tab, Z[:, :nq])[2]
     out = _outside(Z, Wd, info, t_all, m)

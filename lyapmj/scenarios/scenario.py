@@ -228,6 +228,11 @@ class Scenario:
     def potential(self):
         return self.controller.potential
 
+    def target_error(self, q) -> np.ndarray:
+        """(N,): the controlled point's distance to its target at each of N
+        states q (N, nq)."""
+        return np.linalg.norm(self.robot.point_path(q, self.controlled_point) - self.target, axis=1)
+
 
 def _named_vector(t: Section, key: str, names, placed=()):
     """One value per named coordinate, e.g. q = { theta1 = "pi/3", ... }.
