@@ -406,6 +406,59 @@ def claims_cost(name="arm-wall", T=20.0):
               f"the same robustness: {same}")
 
 
+def closed_loop_case(name, variant, T):
+    """One scene's closed loop against a bare step, where its step goes, pushed
+    and noisy, each controller along its own motion, and the thesis's law in
+    Python."""
+    s = scenario.load(name, variant)
+    scene = physics.Scene(s)
+    loop, tr = closed_loop(s, scene, T)
+    bare = bare_step(scene, len(tr.t) - 1)
+    kind = f"{name}/{s.variant}"
+    print(f"  {kind:26s} bare {bare * 1e6:7.2f} us, closed loop {loop * 1e6:7.2f} us "
+          f"({len(tr.t) - 1} steps): {loop / bare:5.2f} x")
+    where_it_goes(s, scene, tr, loop, bare)
+    # the same with a push on a link at a point and white noise on what the controller reads
+    site = scene.sites[s.robot.point_names.index(s.controlled_point)]        # the end effector's body
+    body = scene.model.body(int(scene.model.site_bodyid[site])).name
+    dist = [{"on": "push", "shape": "impulse", "body": body, "force": [2.0, 0, 0], "start": 0.5, "duration": 0.1,
+             "point": [0.1, 0, 0]}, {"on": "observation", "shape": "white_noise", "amplitude": 1e-4}]
+    sd = scenario.from_dict(scenario.read_dict(name, variant) | {"disturbance": dist}, scenario.origin(name))
+    loop_d, tr_d = closed_loop(sd, physics.Scene(sd), T)
+    print(f"  {'':26s} with a push and white noise {loop_d * 1e6:7.2f} us ({len(tr_d.t) - 1} steps): "
+          f"{loop_d / bare:5.2f} x, {loop_d / loop:5.2f} x the undisturbed loop")
+    # every controller against a bare step along its own motion (targets: apf <= the thesis's
+    # ratio, cbf-qp <= 5 x)
+    print(f"  {'':26s} against a bare step along each controller's own motion:")
+    compiled = None                       # the compiled thesis's law's loop along its own motion
+    for other in ("lbcs", "apf", "cbf-qp"):
+        so = scenario.from_dict(scenario.read_dict(name, variant) | {"controller": {"kind": other}},
+                                scenario.origin(name))
+        sc = physics.Scene(so)
+        loop_o, tr_o = closed_loop(so, sc, T)
+        if len(tr_o.t) < 100:
+            print(f"  {'':28s}{other:7s} ends after {len(tr_o.t) - 1} steps: "
+                  f"{(tr_o.diverged or tr_o.left_domain or {}).get('reason')}")
+            continue
+        bare_o = bare_along(sc, tr_o)
+        compiled = loop_o if other == "lbcs" else compiled
+        print(f"  {'':28s}{other:7s} bare {bare_o * 1e6:7.2f} us, closed loop {loop_o * 1e6:7.2f} us "
+              f"({len(tr_o.t) - 1} steps): {loop_o / bare_o:5.2f} x")
+    # the thesis's law as a user's class: what the protocol's Python path costs beside the compiled one
+    sp = scenario.from_dict(scenario.read_dict(name, variant) | {"controller": {"kind": f"{__file__}:InPython"}},
+                            scenario.origin(name))
+    scp = physics.Scene(sp)
+    loop_p, tr_p = closed_loop(sp, scp, T)
+    # the law's own time: its u at the states of its run, called as the loop calls it
+    states = list(zip(tr_p.t, tr_p.q, tr_p.v))
+    law = best_of(lambda: [sp.controller.u(t, q, v) for t, q, v in states])[0] / len(states)
+    print(f"  {'':26s} the thesis's law (K = |v|^2/2) in Python, lyapmj.Controller: {loop_p * 1e6:7.2f} us "
+          f"({len(tr_p.t) - 1} steps): {loop_p / bare_along(scp, tr_p):5.2f} x a bare step along its motion")
+    if compiled is not None:
+        print(f"  {'':26s}   the law's own u {law * 1e6:5.2f} us: {loop_p / (compiled + law):5.2f} x the compiled "
+              f"law's loop plus it (target <= 2 x)")
+
+
 def main():
     print(f"mujoco {mujoco.__version__}, numpy {np.__version__}")
     if "--drives" in sys.argv:
@@ -421,53 +474,7 @@ def main():
     for name, variant, T in (("arm-wall", None, 4.0), ("arm-rectangle", "whole-body", 4.0),
                              ("arm-moving-obstacle", "whole-body", 4.0), ("dual-arm-bar", "whole-body", 2.0),
                              ("diffdrive-1", None, 4.0), ("carlike-1", "wheeled", 4.0)):
-        s = scenario.load(name, variant)
-        scene = physics.Scene(s)
-        loop, tr = closed_loop(s, scene, T)
-        bare = bare_step(scene, len(tr.t) - 1)
-        kind = f"{name}/{s.variant}"
-        print(f"  {kind:26s} bare {bare * 1e6:7.2f} us, closed loop {loop * 1e6:7.2f} us "
-              f"({len(tr.t) - 1} steps): {loop / bare:5.2f} x")
-        where_it_goes(s, scene, tr, loop, bare)
-        # the same with a push on a link at a point and white noise on what the controller reads
-        site = scene.sites[s.robot.point_names.index(s.controlled_point)]        # the end effector's body
-        body = scene.model.body(int(scene.model.site_bodyid[site])).name
-        dist = [{"on": "push", "shape": "impulse", "body": body, "force": [2.0, 0, 0], "start": 0.5, "duration": 0.1,
-                 "point": [0.1, 0, 0]}, {"on": "observation", "shape": "white_noise", "amplitude": 1e-4}]
-        sd = scenario.from_dict(scenario.read_dict(name, variant) | {"disturbance": dist}, scenario.origin(name))
-        loop_d, tr_d = closed_loop(sd, physics.Scene(sd), T)
-        print(f"  {'':26s} with a push and white noise {loop_d * 1e6:7.2f} us ({len(tr_d.t) - 1} steps): "
-              f"{loop_d / bare:5.2f} x, {loop_d / loop:5.2f} x the undisturbed loop")
-        # every controller against a bare step along its own motion (targets: apf <= the thesis's
-        # ratio, cbf-qp <= 5 x)
-        print(f"  {'':26s} against a bare step along each controller's own motion:")
-        compiled = None                       # the compiled thesis's law's loop along its own motion
-        for other in ("lbcs", "apf", "cbf-qp"):
-            so = scenario.from_dict(scenario.read_dict(name, variant) | {"controller": {"kind": other}},
-                                    scenario.origin(name))
-            sc = physics.Scene(so)
-            loop_o, tr_o = closed_loop(so, sc, T)
-            if len(tr_o.t) < 100:
-                print(f"  {'':28s}{other:7s} ends after {len(tr_o.t) - 1} steps: "
-                      f"{(tr_o.diverged or tr_o.left_domain or {}).get('reason')}")
-                continue
-            bare_o = bare_along(sc, tr_o)
-            compiled = loop_o if other == "lbcs" else compiled
-            print(f"  {'':28s}{other:7s} bare {bare_o * 1e6:7.2f} us, closed loop {loop_o * 1e6:7.2f} us "
-                  f"({len(tr_o.t) - 1} steps): {loop_o / bare_o:5.2f} x")
-        # the thesis's law as a user's class: what the protocol's Python path costs beside the compiled one
-        sp = scenario.from_dict(scenario.read_dict(name, variant) | {"controller": {"kind": f"{__file__}:InPython"}},
-                                scenario.origin(name))
-        scp = physics.Scene(sp)
-        loop_p, tr_p = closed_loop(sp, scp, T)
-        # the law's own time: its u at the states of its run, called as the loop calls it
-        states = list(zip(tr_p.t, tr_p.q, tr_p.v))
-        law = best_of(lambda: [sp.controller.u(t, q, v) for t, q, v in states])[0] / len(states)
-        print(f"  {'':26s} the thesis's law (K = |v|^2/2) in Python, lyapmj.Controller: {loop_p * 1e6:7.2f} us "
-              f"({len(tr_p.t) - 1} steps): {loop_p / bare_along(scp, tr_p):5.2f} x a bare step along its motion")
-        if compiled is not None:
-            print(f"  {'':26s}   the law's own u {law * 1e6:5.2f} us: {loop_p / (compiled + law):5.2f} x the compiled "
-                  f"law's loop plus it (target <= 2 x)")
+        closed_loop_case(name, variant, T)
 
     drives()
     if "--closed-loop" in sys.argv or "--drives" in sys.argv:

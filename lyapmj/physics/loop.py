@@ -519,20 +519,27 @@ def _run(a, rec):
     last sample. ``judge.bounds`` (``Scene.pair_bounds``, or none): which
     pairs may keep a bound (``simulate``'s ``bounded_clearance``).
     ``judge.geoms``: the geoms' (xpos, xmat, size, type, rbound)."""
-    t = core.unpack(a.I)
+    F, I, time, native, mj, maps, run, state, judge = a
+    t = core.unpack(I)
     wk = _scratch(t)
-    time = a.time
     least = np.inf                           # the least distance measured of a pair that is not intended
-    for k in range(a.run.n + 1):
+    for k in range(run.n + 1):
         rec.t[k] = time
-        status = _sample(a.F, a.I, t, wk, k, a.run, a.mj, a.maps, a.state, rec)
+        status = _sample(F, I, t, wk, k, run, mj, maps, state, rec)
         if status:
             return k, status
-        status, least = _step(a.native, a.mj, a.maps, a.run, a.judge, rec, k, least)
-        time += a.run.dt
-        if status:
-            return k, status
-    return a.run.n, DONE
+        # _step's stages written out: called through _step (as the law in
+        # Python's loop does) this loop measured slower
+        _advance(native, maps, mj.ctrl, rec.u[k])
+        time += run.dt
+        if _warned(native):
+            return k, WARNED                 # the run ends at the last good sample
+        _stepped(k, run.dt, mj, maps, rec.v[k], rec)
+        if native.chain.rows:
+            rec.eq_viol[k], rec.eq_force[k] = _equality(native.data, native.chain, native.site_xpos, mj.xpos, mj.xmat)
+        if judge.in_step:
+            least = _clearances(native, judge, k, least, rec.CL)
+    return run.n, DONE
 
 
 # a law in Python behind a C callback: int64 law(double t), its u into the
