@@ -68,25 +68,78 @@ def cold(root: Path = HERE) -> bool:
     return not any(root.rglob("__pycache__/*.nbi"))
 
 
-def compile_all() -> None:
+# compile_all's two parts: each run in a process of its own where the machine
+# has two cores. Each compiles the core's law it calls; the calls of both are
+# those of one process running them in turn
+PARTS = ("reference", "physics")
+
+
+def compile_all(jobs: int | None = None) -> None:
     """Compile every kernel a command uses, in the types it uses them with,
-    by running what the commands run, briefly: every built-in scenario in
-    every variant and both engines (with the feasibility search), a sweep's
-    batch of physics runs, the batched controller, the one-state controller,
-    the potential's calls from Python, the environments' loop and their
-    per-state cost. (The results are dropped.)"""
+    by running what the commands run, briefly (``compile_part``): its parts
+    in ``jobs`` processes at once (default: one per part, up to the cores;
+    one where the system has no ``fcntl`` locks)."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+    try:
+        import fcntl  # noqa: F401
+    except ImportError:
+        jobs = 1
+    keep_whole()                  # (once, here, before either part writes: each finds the stamp as it is)
+    jobs = min(len(PARTS), os.cpu_count() or 1) if jobs is None else jobs
+    if jobs <= 1:
+        for part in PARTS:
+            compile_part(part)
+        return
+    with tempfile.TemporaryDirectory(prefix="lyapmj-locks-") as locks:
+        parts = [subprocess.Popen([sys.executable, "-c",
+                                   f"from lyapmj._kernels import compile_part; compile_part({part!r}, {locks!r})"])
+                 for part in PARTS]
+        failed = [part for part, p in zip(PARTS, parts) if p.wait() != 0]
+    if failed:
+        raise RuntimeError(f"compiling the kernels: the {failed[0]} part failed (its error above)")
+
+
+def compile_part(part: str, locks: str | None = None) -> None:
+    """One of ``PARTS``: ``"reference"`` runs every built-in scenario in
+    every variant in the kinematic engine, with the feasibility search;
+    ``"physics"`` runs each in physics (also as a sweep's row), a sweep's
+    batch of physics runs, the batched controller, the one-state
+    controller, the potential's calls from Python, the environments' loop
+    and their per-state cost. (The results are dropped.) ``locks``: a
+    folder the parts running at once share, so that a kernel one of them is
+    compiling the other waits for and loads from the cache
+    (``_compiles_locked``: for a process of its own, which it changes)."""
+    if part not in PARTS:
+        raise ValueError(f"part: {part!r} is not one of {PARTS}")
+    import sys
+    import time
+    if locks is not None:
+        _compiles_locked(locks)
+    began = time.perf_counter()
+    _compile(part)
+    print(f"lyapmj: the {part} part's kernels in {time.perf_counter() - began:.0f} s", file=sys.stderr)
+
+
+def _compile(part: str) -> None:
     from lyapmj.studies import experiment
-    from lyapmj import physics
     from lyapmj.physics import load
-    for name, variant in experiment.all_cases():
-        experiment.run(name, variant=variant, duration=0.3, search=True)
-        experiment.run(name, variant=variant, duration=0.3, engines=("physics",), drift=False,
-                       for_verdicts_only=True)
-    s = load(*experiment.all_cases()[0])          # any one: the kernels' types are the same for every scenario
-    physics.simulate_batch([s, s], 0.3)
+    cases = experiment.all_cases()
+    if part == "reference":
+        for name, variant in cases:
+            experiment.run(name, variant=variant, duration=0.3, search=True, engines=("kinematic",))
+        return
+    from lyapmj import core, physics
+    s = load(*cases[0])          # any one: the kernels' types are the same for every scenario
     c = s.controller
+    for name, variant in cases:
+        experiment.run(name, variant=variant, duration=0.3, engines=("physics",), drift=False, search=False)
+        experiment.run(name, variant=variant, duration=0.3, engines=("physics",), drift=False, search=False,
+                       for_verdicts_only=True)
+    physics.simulate_batch([s, s], 0.3)
     c.evaluate(s.q0[None], s.v0[None])
-    from lyapmj import core
     core.cbf_multipliers(c.tables.F, c.tables.I, s.q0[None], s.v0[None])    # (a CBF-QP's pieces)
     c.u_one(s.q0, s.v0)
     for fn in (s.potential.evaluate, s.potential.hessian, s.potential.attraction, s.potential.margins,
@@ -97,3 +150,61 @@ def compile_all() -> None:
     loop, d = physics.Loop(scene, s.v0), scene.data_at(s.q0, s.v0)
     q, v = loop.read(d)
     loop.apply(d, q, v, c.u_one(q, v))
+
+
+# how long a part waits for a kernel the other is compiling before it gives
+# up (the longest kernel compiles in about a minute on two busy cores): a
+# circle of calls between kernels would otherwise wait for ever
+LOCK_WAIT = 1800.0
+
+
+def _compiles_locked(locks: str) -> None:
+    """A cached kernel's own compilation done by one part only: a part
+    compiling one holds an exclusive lock (a file in ``locks`` named for the
+    kernel's cache index) until it has compiled it and saved it to the
+    cache. A part that needs it meanwhile waits, then loads it from the cache
+    rather than compiling it again; and two parts never write one index at
+    once (numba's save reads the index, adds its entry and writes it back:
+    two at once could each drop the other's). A kernel inlined into its
+    callers (``inline="always"``) is compiled within each caller, as it
+    would be in one process. A kernel compiling another holds both: the
+    locks a part holds follow a chain of calls, and calls between kernels go
+    round no circle, so a part waits only on one that is compiling (at
+    most ``LOCK_WAIT`` seconds, then it raises)."""
+    import fcntl
+    import hashlib
+    import os
+    import time
+    from numba.core import caching, dispatcher, sigutils
+    compile = dispatcher.Dispatcher.compile
+    held = set()                    # (a lock is taken once per process: flock is not reentrant)
+
+    def locked(self, sig):
+        cache = getattr(self, "_cache", None)
+        args, _ = sigutils.normalize_signature(sig)
+        if isinstance(cache, caching.NullCache) or tuple(args) in self.overloads:
+            return compile(self, sig)              # not cached, or compiled here already
+        index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+        if index is None:
+            raise RuntimeError(f"numba's cache of {self.py_func.__qualname__} has no index path here "
+                               f"(another numba's layout): compile the kernels in one process")
+        if index in held:
+            return compile(self, sig)
+        with open(os.path.join(locks, hashlib.sha256(os.fsencode(index)).hexdigest()), "w") as f:
+            waited = time.monotonic()
+            while True:
+                try:
+                    fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    if time.monotonic() - waited > LOCK_WAIT:
+                        raise RuntimeError(f"waited {LOCK_WAIT:.0f} s for the other part to compile "
+                                           f"{self.py_func.__qualname__}") from None
+                    time.sleep(0.05)
+            held.add(index)
+            try:
+                return compile(self, sig)
+            finally:
+                held.discard(index)
+
+    dispatcher.Dispatcher.compile = locked

@@ -57,3 +57,65 @@ def test_a_command_that_will_compile_says_so_in_one_line_and_a_refusal_does_not(
                      "--out", str(tmp_path / "o")]) == 0
     said = [line for line in capsys.readouterr().err.splitlines() if line]
     assert len(said) == 1 and said[0].startswith("lyapmj: compiling the kernels") and "minutes" in said[0]
+
+
+_CHILD = """
+import fcntl
+import sys
+from lyapmj import _kernels
+flock, said = fcntl.flock, []
+
+
+def flock_telling(f, how):      # says, once, that the lock was held by another
+    try:
+        return flock(f, how)
+    except BlockingIOError:
+        if not said:
+            said.append(print("waiting", flush=True))
+        raise
+
+
+fcntl.flock = flock_telling
+_kernels._compiles_locked(sys.argv[1])
+import lyapmj_locked_kernel as k
+print("ready", flush=True)
+k.f(1.0)
+print(k.f.stats.cache_hits.get(k.f.signatures[0], 0), k.f.stats.cache_misses.get(k.f.signatures[0], 0), flush=True)
+"""
+
+
+def test_a_kernel_one_part_compiles_the_other_waits_for_and_loads(tmp_path):
+    """compile_all's parts: while one holds a kernel's lock (compiling it), the
+    other, needing it, waits (it finds the lock held), then loads what the
+    first saved: one compile, not two. Without the lock, the other part
+    would compile it itself (a cache miss) and never wait."""
+    import fcntl
+    import hashlib
+    import subprocess
+    import sys
+    (tmp_path / "lyapmj_locked_kernel.py").write_text("from numba import njit\n\n\n@njit(cache=True)\n"
+                                                      "def f(x):\n    return x + 1.0\n")
+    locks = tmp_path / "locks"
+    locks.mkdir()
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]))
+    sys.path.insert(0, str(tmp_path))
+    child = None
+    try:
+        import importlib
+        k = importlib.import_module("lyapmj_locked_kernel")
+        index = k.f._cache._cache_file._index_path
+        with open(locks / hashlib.sha256(os.fsencode(index)).hexdigest(), "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)          # "the other part", compiling f
+            child = subprocess.Popen([sys.executable, "-c", _CHILD, str(locks)], cwd=tmp_path, env=env,
+                                     stdout=subprocess.PIPE, text=True)
+            assert child.stdout.readline().strip() == "ready"
+            assert child.stdout.readline().strip() == "waiting"
+            assert k.f(1.0) == 2.0                     # compiled here and saved to the cache
+        out, _ = child.communicate(timeout=120)
+        assert tuple(map(int, out.split())) == (1, 0)     # (cache hits, misses) of the waiting part
+    finally:
+        if child is not None and child.poll() is None:
+            child.kill()
+            child.wait()
+        sys.path.remove(str(tmp_path))
+        sys.modules.pop("lyapmj_locked_kernel", None)

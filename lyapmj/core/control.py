@@ -57,9 +57,10 @@ def control(F, I, t, q, v, u, W, wk):
 
 
 # The same law inlined where a state is cheap (the reference's right-hand
-# side, one state from Python): there a call, with a reference count for each
-# of its arrays, is a sizeable share of the cost. The physics loop and the
-# batch call it.
+# side): there a call, with a reference count for each of its arrays, is a
+# sizeable share of the cost. The physics loop, the batch and the one-state
+# call from Python (whose own call costs more) call it: each inlined copy
+# adds the whole potential's compilation to the install.
 control_inlined = njit(cache=True, error_model="numpy", inline="always")(control.py_func)
 
 
@@ -96,7 +97,7 @@ def _u_one(F, I, q, v, u, S):
     into views here: every array handed to a compiled function from Python
     costs its unboxing, more than the reshapes."""
     t = unpack(I)
-    return control_inlined(F, I, t, q, v, u, S[:t.m], flat_work(t, S))[0]
+    return control(F, I, t, q, v, u, S[:t.m], flat_work(t, S))[0]
 
 
 class OneState:

@@ -554,7 +554,10 @@ INTERRUPTED = 5
 
 
 # the law in Python's side of its loop: the loop's scratch (the law reads
-# its q_seen and v_seen), its callback's address and the pending flag (1,)
+# its q_seen and v_seen), its callback's address and its flags (2,): the
+# call pending, and 1 + the first sample whose u was not finite (0: none;
+# the loop checks u here rather than the callback, where numpy's check
+# costs more than the rest of the call's checks)
 Law = namedtuple("Law", "wk address pending")
 
 
@@ -578,6 +581,8 @@ def _run_python_law(a, rec, law):
             _call_at(law.address, rec.t[k])
             if law.pending[0]:
                 return k, INTERRUPTED
+            if law.pending[1] == 0 and not _each_finite(a.state.u_cmd):
+                law.pending[1] = k + 1
         status = _acted(a.F, a.I, t, wk, k, a.run, a.mj, a.maps, a.state, rec)
         if status:
             return k, status
@@ -588,6 +593,15 @@ def _run_python_law(a, rec, law):
     return a.run.n, DONE
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _each_finite(x):
+    """Every element of x is finite (each looked at: no sum to overflow)."""
+    for i in range(len(x)):
+        if not math.isfinite(x[i]):
+            return False
+    return True
+
+
 @njit(cache=True, error_model="numpy")
 def _fresh_scratch(I):
     return _scratch(core.unpack(I))
@@ -596,23 +610,24 @@ def _fresh_scratch(I):
 def _python_law(controller, args, rec):
     """The loop of a law in Python (``controller.u``), through
     ``_run_python_law``; (k, status, why, traceback): a u that is not (nv,)
-    finite numbers, or a controller that raised (``controller.guarded_u``),
-    ends the run (NONFINITE) with ``why``, or hands it to the fallback.
+    numbers, or a controller that raised (``controller.guarded_u``), or a
+    u that is not finite (checked in the compiled loop), ends the run
+    (NONFINITE) with ``why``, the first of them, or hands it to the fallback.
     Raises what interrupted the run (Ctrl-C, another signal's exception)."""
     from lyapmj.scenarios.controller import guarded_u
     state, wk = args.state, _fresh_scratch(args.I)
-    pending = np.zeros(1, np.int64)
-    said = {"why": None, "tb": None, "raised": None}
+    pending = np.zeros(2, np.int64)
+    said = {"why": None, "tb": None, "at": None, "raised": None}
 
     def law(t):
         try:
             if said["raised"] is not None:
                 return 0                  # (pending left set: the loop stops)
-            u, why, tb = guarded_u(controller, t, wk.q_seen, wk.v_seen)
+            u, why, tb = guarded_u(controller, t, wk.q_seen, wk.v_seen, finite=False)   # (the loop checks it)
             if why:
                 state.u_cmd[:] = np.nan
                 if said["why"] is None:
-                    said["why"], said["tb"] = why, tb
+                    said["why"], said["tb"], said["at"] = why, tb, t
             else:
                 state.u_cmd[:] = u
             pending[0] = 0
@@ -625,7 +640,10 @@ def _python_law(controller, args, rec):
         k, status = _run_python_law(args, Rec(**rec), Law(wk, ctypes.cast(callback, ctypes.c_void_p).value, pending))
     if status == INTERRUPTED:
         raise said["raised"] if said["raised"] is not None else KeyboardInterrupt()
-    return k, status, said["why"], said["tb"]
+    why, tb, first = said["why"], said["tb"], int(pending[1]) - 1
+    if first >= 0 and said["at"] != rec["t"][first]:      # the first bad u was numbers, not finite
+        why, tb = "the controller gave a non-finite u", None
+    return k, status, why, tb
 
 
 @contextlib.contextmanager

@@ -183,12 +183,14 @@ class LyapunovController(Controller):
         return None
 
 
-def guarded_u(controller, t, q, v) -> tuple:
+def guarded_u(controller, t, q, v, finite: bool = True) -> tuple:
     """A law in Python's u at (t, q (nq,), v (nv,)), as the runs take it:
     (u, None, None) where it is (nv,) finite numbers, else (None, why,
     traceback): u of another shape, not numbers or not finite, or the
     controller raised (its exception's type and message in ``why``, its
-    traceback, for the user, in the third; a run ends there as a verdict)."""
+    traceback, for the user, in the third; a run ends there as a verdict).
+    ``finite`` False: u's finiteness left to the caller (the physics loop
+    checks it in compiled code)."""
     nv = len(controller.alpha)
     try:
         got = controller.u(float(t), np.array(q, float), np.array(v, float))
@@ -201,7 +203,7 @@ def guarded_u(controller, t, q, v) -> tuple:
         return None, f"the controller gave u that is not numbers ({type(got).__name__}: {e})", None
     if u.shape != (nv,):
         return None, f"the controller gave u of shape {u.shape}, not ({nv},)", None
-    if not np.isfinite(u).all():                  # (the method: a step of every run, numpy's wrapper costs more)
+    if finite and not np.isfinite(u).all():       # (the method: a step of every run, numpy's wrapper costs more)
         return None, "the controller gave a non-finite u", None
     return u, None, None
 
