@@ -134,6 +134,11 @@ def _compile(part: str) -> None:
     from lyapmj import core, physics
     s = load(*cases[0])          # any one: the kernels' types are the same for every scenario
     c = s.controller
+    # first two kernels the reference's part calls too, later (a batch of the
+    # potential, its Hessian): compiled here first, the reference's part
+    # loads them, and the two parts take about as long
+    s.potential.evaluate(s.q0[None])
+    s.potential.hessian(s.q0[None])
     for name, variant in cases:
         experiment.run(name, variant=variant, duration=0.3, engines=("physics",), drift=False, search=False)
         experiment.run(name, variant=variant, duration=0.3, engines=("physics",), drift=False, search=False,
