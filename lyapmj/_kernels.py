@@ -87,19 +87,36 @@ def compile_all(jobs: int | None = None) -> None:
         import fcntl  # noqa: F401
     except ImportError:
         jobs = 1
-    keep_whole()                  # (once, here, before either part writes: each finds the stamp as it is)
+    keep_whole()                  # (before either part writes, so that neither drops what the other wrote)
     jobs = min(len(PARTS), os.cpu_count() or 1) if jobs is None else jobs
     if jobs <= 1:
         for part in PARTS:
             compile_part(part)
         return
     with tempfile.TemporaryDirectory(prefix="lyapmj-locks-") as locks:
-        parts = [subprocess.Popen([sys.executable, "-c",
-                                   f"from lyapmj._kernels import compile_part; compile_part({part!r}, {locks!r})"])
-                 for part in PARTS]
-        failed = [part for part, p in zip(PARTS, parts) if p.wait() != 0]
+        parts = {part: subprocess.Popen([sys.executable, "-c", "from lyapmj._kernels import compile_part; "
+                                         f"compile_part({part!r}, {locks!r})"]) for part in PARTS}
+        failed = _first_failure(parts)
     if failed:
-        raise RuntimeError(f"compiling the kernels: the {failed[0]} part failed (its error above)")
+        raise RuntimeError(f"compiling the kernels: the {failed} part failed (its error above)")
+
+
+def _first_failure(parts: dict) -> str | None:
+    """Wait for every part's process; at the first that fails, stop the
+    others (their work would be dropped with it) and return its name."""
+    import time
+    while parts:
+        for part, p in list(parts.items()):
+            if p.poll() is None:
+                continue
+            del parts[part]
+            if p.returncode != 0:
+                for other in parts.values():
+                    other.terminate()
+                    other.wait()
+                return part
+        time.sleep(0.2)
+    return None
 
 
 def compile_part(part: str, locks: str | None = None) -> None:

@@ -76,6 +76,7 @@ def flock_telling(f, how):      # says, once, that the lock was held by another
 
 
 fcntl.flock = flock_telling
+_kernels.LOCK_WAIT = 60.0       # (a lock never let go: the part raises within the test's time)
 _kernels._compiles_locked(sys.argv[1])
 import lyapmj_locked_kernel as k
 print("ready", flush=True)
@@ -108,14 +109,50 @@ def test_a_kernel_one_part_compiles_the_other_waits_for_and_loads(tmp_path):
             fcntl.flock(lock, fcntl.LOCK_EX)          # "the other part", compiling f
             child = subprocess.Popen([sys.executable, "-c", _CHILD, str(locks)], cwd=tmp_path, env=env,
                                      stdout=subprocess.PIPE, text=True)
-            assert child.stdout.readline().strip() == "ready"
-            assert child.stdout.readline().strip() == "waiting"
+            lines = _lines(child)
+            assert _line(lines, 120) == "ready"
+            assert _line(lines, 60) == "waiting"
             assert k.f(1.0) == 2.0                     # compiled here and saved to the cache
-        out, _ = child.communicate(timeout=120)
-        assert tuple(map(int, out.split())) == (1, 0)     # (cache hits, misses) of the waiting part
+        counts = _line(lines, 120)
+        assert tuple(map(int, counts.split())) == (1, 0)  # (cache hits, misses) of the waiting part
+        assert child.wait(timeout=60) == 0
     finally:
         if child is not None and child.poll() is None:
             child.kill()
             child.wait()
         sys.path.remove(str(tmp_path))
         sys.modules.pop("lyapmj_locked_kernel", None)
+
+
+
+def _lines(child):
+    """A queue of the child's lines on stdout, read as they come (a thread:
+    a pipe's reads cannot wait with a timeout once lines are buffered)."""
+    import queue
+    import threading
+    q = queue.Queue()
+    threading.Thread(target=lambda: [q.put(line.strip()) for line in child.stdout], daemon=True).start()
+    return q
+
+
+def _line(lines, timeout):
+    """The next line, or "" if none comes within ``timeout`` s."""
+    import queue
+    try:
+        return lines.get(timeout=timeout)
+    except queue.Empty:
+        return ""
+
+
+def test_a_part_that_fails_stops_the_other_and_is_named():
+    import subprocess
+    import sys
+    import time
+    began = time.monotonic()
+    parts = {"reference": subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"]),
+             "physics": subprocess.Popen([sys.executable, "-c", "import sys; sys.exit(3)"])}
+    slow = parts["reference"]
+    assert _kernels._first_failure(dict(parts)) == "physics"
+    assert slow.returncode is not None and time.monotonic() - began < 30      # stopped, not waited for
+    ok = {"reference": subprocess.Popen([sys.executable, "-c", "pass"])}
+    assert _kernels._first_failure(ok) is None
