@@ -130,7 +130,6 @@ def where_it_goes(s, scene, tr, loop, bare):
     headline ratio; then the loop as a sweep's row runs it
     (``bounded_clearance``: a pair a bound proves far keeps its bound, every
     verdict's number the same)."""
-    from numba import njit
     from lyapmj.physics.distance import _clearance
     n, m, d = len(tr.t), scene.model, scene.spare("bench")
     qpos = np.ascontiguousarray(tr.physics.qpos)
@@ -186,27 +185,10 @@ def _run_parts(a, rec, parts):
 
 def _loop_args(s, T):
     """simulate's own records and arguments for the loop of scenario s over T."""
-    L = _loop
     sc = physics.Scene(s)
-    m, tab, act = sc.model, s.controller.tables, sc.actuation
-    n = L.run_steps(sc, T)
     d = sc.data_at(s.q0, s.v0, into=sc.spare("run"))
-    rec = {key: a[0] for key, a in L._records(1, n, sc).items()}
-    nq, nv = len(s.q0), len(s.v0)
-    state = L.State(v_int=np.asarray(s.v0, float).copy(), prev=np.zeros(nq), u_cmd=np.zeros(nv),
-                    obs_line=np.zeros((act.obs_delay + 1, nq + nv)), act_line=np.zeros((act.act_delay + 1, nv)),
-                    exit=np.full(1, -1, np.int64))
-    native = L.Native(m._address, d._address, d.warning.number, L._warnings(d), sc.chain, d.site_xpos,
-                      L.torque_of(sc, d))
-    sig = L.signals_of(sc, n)
-    run = L.Run(n=n, dt=m.opt.timestep, period=act.control_period, sigma=act.obs_noise, noise=L._noise(sc, n),
-                obs_delay=act.obs_delay, act_delay=act.act_delay, d_obs=sig.obs, d_act=sig.act, d_qfrc=sig.qfrc,
-                d_push=sig.push, push_body=sig.bodies, push_point=sig.points, push_com=sig.at_com,
-                fallback=L.FALLBACKS[act.outside_domain], alpha=np.asarray(s.controller.alpha, float))
-    judge = L.Judge(sc.pair_ids, L._judged_in_step(m), np.zeros((0, 4), np.int32),
-                    (d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound))
-    return L.Inputs(F=tab.F, I=tab.I, time=float(d.time), native=native, mj=L.mj_of(d), maps=L.maps_of(sc), run=run,
-                    state=state, judge=judge), L.Rec(**rec)
+    args, rec, _ = _loop.inputs(s, sc, d, _loop.run_steps(sc, T))
+    return args, _loop.Rec(**rec)
 
 
 def loop_parts():
@@ -459,26 +441,7 @@ def closed_loop_case(name, variant, T):
               f"law's loop plus it (target <= 2 x)")
 
 
-def main():
-    print(f"mujoco {mujoco.__version__}, numpy {np.__version__}")
-    if "--drives" in sys.argv:
-        drives()
-        return
-    if "--loop-parts" in sys.argv:
-        loop_parts()
-        return
-    if "--claims" in sys.argv:
-        claims_cost()
-        return
-    print("\nclosed-loop physics against a bare mj_step of the same model, per step (target <= 1.5 x):")
-    for name, variant, T in (("arm-wall", None, 4.0), ("arm-rectangle", "whole-body", 4.0),
-                             ("arm-moving-obstacle", "whole-body", 4.0), ("dual-arm-bar", "whole-body", 2.0),
-                             ("diffdrive-1", None, 4.0), ("carlike-1", "wheeled", 4.0)):
-        closed_loop_case(name, variant, T)
-
-    drives()
-    if "--closed-loop" in sys.argv or "--drives" in sys.argv:
-        return
+def controller_cost():
     print("\nthe controller u (target: <= 3 us for one state; a batch is the one-state kernel in a compiled loop):")
     rng = np.random.default_rng(0)
     for name in scenario.builtin_names():
@@ -494,6 +457,8 @@ def main():
             print(f"  {name + '/' + variant:32s} {len(s.potential.names):3d} margins: one state "
                   f"{t1 / n * 1e6:6.2f} us, batch of {B} {tb / 20 / B * 1e6:6.3f} us/state")
 
+
+def reference_cost():
     print("\nthe kinematic reference against the naive baseline (plain numpy P of Table 3.2, central "
           "differences, LSODA):")
     s = scenario.load("arm-moving-obstacle")
@@ -507,10 +472,8 @@ def main():
           f"({ref.integrator['steps']} steps, {ref.integrator['rhs_evaluations']} evaluations), naive {t_naive:.2f} s "
           f"({nv.nfev} evaluations): {t_naive / t_ref:6.1f} x (target >= 50); final states differ by {gap:.1e}")
 
-    t_phys, t_vid, info = render_cost()
-    print(f"\nvideo of arm-wall ({info['frames']} frames, {info['width']}x{info['height']}, {info['fps']} fps, "
-          f"{info['backend']}): {t_vid:.2f} s against its physics run {t_phys:.2f} s = {t_vid / t_phys:.2f} x")
 
+def sweeps_cost():
     jobs = os.cpu_count() or 1
     for batch in (False, True):                                                  # compile in this process
         sweep_rate("arm-wall", None, "gains.alpha.theta1_dot=60:120", 8, 0.1, 1, batch)
@@ -541,6 +504,33 @@ def main():
         r, st = sweep_rate(name, variant, axis, 64, 2.0, 1)
         print(f"  {name + '/' + (variant or 'thesis'):26s} {r:7.1f} runs/s, {st / 1e3:7.1f} k steps/s")
 
+
+def main():
+    print(f"mujoco {mujoco.__version__}, numpy {np.__version__}")
+    if "--drives" in sys.argv:
+        drives()
+        return
+    if "--loop-parts" in sys.argv:
+        loop_parts()
+        return
+    if "--claims" in sys.argv:
+        claims_cost()
+        return
+    print("\nclosed-loop physics against a bare mj_step of the same model, per step (target <= 1.5 x):")
+    for name, variant, T in (("arm-wall", None, 4.0), ("arm-rectangle", "whole-body", 4.0),
+                             ("arm-moving-obstacle", "whole-body", 4.0), ("dual-arm-bar", "whole-body", 2.0),
+                             ("diffdrive-1", None, 4.0), ("carlike-1", "wheeled", 4.0)):
+        closed_loop_case(name, variant, T)
+
+    drives()
+    if "--closed-loop" in sys.argv or "--drives" in sys.argv:
+        return
+    controller_cost()
+    reference_cost()
+    t_phys, t_vid, info = render_cost()
+    print(f"\nvideo of arm-wall ({info['frames']} frames, {info['width']}x{info['height']}, {info['fps']} fps, "
+          f"{info['backend']}): {t_vid:.2f} s against its physics run {t_phys:.2f} s = {t_vid / t_phys:.2f} x")
+    sweeps_cost()
     if "--validate" in sys.argv:
         first, second = validate_times()
         print(f"\nlyapmj validate: {first:.1f} s with an empty compilation cache, {second:.1f} s with it "

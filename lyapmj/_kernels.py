@@ -175,8 +175,8 @@ def _compile(part: str) -> None:
 
 
 # how long a part waits for a kernel the other is compiling before it gives
-# up (the longest kernel compiles in about a minute on two busy cores): a
-# circle of calls between kernels would otherwise wait for ever
+# up (far longer than any kernel takes): a circle of calls between kernels
+# would otherwise wait for ever
 LOCK_WAIT = 1800.0
 
 

@@ -871,6 +871,31 @@ def run_steps(scene, duration) -> int:
     return n
 
 
+def inputs(scenario, scene: Scene, d: mujoco.MjData, n: int, bounded_clearance: bool = False):
+    """What ``_run`` is given for n steps of ``scenario`` in ``scene`` from
+    the state in ``d``: (Inputs, the records (a dict of arrays, N = n + 1
+    rows), the run's disturbance signals)."""
+    m = scene.model
+    tab, act = scenario.controller.tables, scene.actuation
+    rec = {key: a[0] for key, a in _records(1, n, scene).items()}
+    nq, nv = len(scenario.q0), len(scenario.v0)
+    state = State(v_int=np.asarray(scenario.v0, float).copy(), prev=np.zeros(nq), u_cmd=np.zeros(nv),
+                  obs_line=np.zeros((act.obs_delay + 1, nq + nv)), act_line=np.zeros((act.act_delay + 1, nv)),
+                  exit=np.full(1, -1, np.int64))
+    native = Native(m._address, d._address, d.warning.number, _warnings(d), scene.chain, d.site_xpos,
+                    torque_of(scene, d))
+    sig = signals_of(scene, n)
+    run = Run(n=n, dt=m.opt.timestep, period=act.control_period, sigma=act.obs_noise, noise=_noise(scene, n),
+              obs_delay=act.obs_delay, act_delay=act.act_delay, d_obs=sig.obs, d_act=sig.act, d_qfrc=sig.qfrc,
+              d_push=sig.push, push_body=sig.bodies, push_point=sig.points, push_com=sig.at_com,
+              fallback=FALLBACKS[act.outside_domain], alpha=np.asarray(scenario.controller.alpha, float))
+    judge = Judge(scene.pair_ids, _judged_in_step(m),
+                  scene.pair_bounds if bounded_clearance else np.zeros((0, 4), np.int32),
+                  (d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound))
+    return Inputs(F=tab.F, I=tab.I, time=float(d.time), native=native, mj=mj_of(d), maps=maps_of(scene), run=run,
+                  state=state, judge=judge), rec, sig
+
+
 def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData | None = None,
              bounded_clearance: bool = False) -> Trajectory:
     """The closed loop from the scenario's initial state for ``duration``.
@@ -897,28 +922,10 @@ def simulate(scenario, duration, scene: Scene | None = None, data: mujoco.MjData
         PhysicsRecord (qpos (N, model nq), actuator forces (N, nv), ...).
     """
     scene = scene or Scene(scenario)
-    m, tab = scene.model, scenario.controller.tables
     n = run_steps(scene, duration)
     d = scene.data_at(scenario.q0, scenario.v0, into=scene.spare("run") if data is None else data)
-    dt = m.opt.timestep
-    rec = {key: a[0] for key, a in _records(1, n, scene).items()}
-    nq, nv = len(scenario.q0), len(scenario.v0)
-    act = scene.actuation
-    state = State(v_int=np.asarray(scenario.v0, float).copy(), prev=np.zeros(nq), u_cmd=np.zeros(nv),
-                  obs_line=np.zeros((act.obs_delay + 1, nq + nv)), act_line=np.zeros((act.act_delay + 1, nv)),
-                  exit=np.full(1, -1, np.int64))
-    native = Native(m._address, d._address, d.warning.number, _warnings(d), scene.chain, d.site_xpos,
-                    torque_of(scene, d))
-    sig = signals_of(scene, n)
-    run = Run(n=n, dt=dt, period=act.control_period, sigma=act.obs_noise, noise=_noise(scene, n),
-              obs_delay=act.obs_delay, act_delay=act.act_delay, d_obs=sig.obs, d_act=sig.act, d_qfrc=sig.qfrc,
-              d_push=sig.push, push_body=sig.bodies, push_point=sig.points, push_com=sig.at_com,
-              fallback=FALLBACKS[act.outside_domain], alpha=np.asarray(scenario.controller.alpha, float))
-    judge = Judge(scene.pair_ids, _judged_in_step(m),
-                  scene.pair_bounds if bounded_clearance else np.zeros((0, 4), np.int32),
-                  (d.geom_xpos, d.geom_xmat, m.geom_size, m.geom_type, m.geom_rbound))
-    args = Inputs(F=tab.F, I=tab.I, time=float(d.time), native=native, mj=mj_of(d), maps=maps_of(scene), run=run,
-                  state=state, judge=judge)
+    args, rec, sig = inputs(scenario, scene, d, n, bounded_clearance)
+    state = args.state
     c, why, tb = scenario.controller, None, None
     with _Warnings() as said:
         if c.compiled:
