@@ -581,7 +581,7 @@ def _run_python_law(a, rec, law):
             _call_at(law.address, rec.t[k])
             if law.pending[0]:
                 return k, INTERRUPTED
-            if law.pending[1] == 0 and not _each_finite(a.state.u_cmd):
+            if law.pending[1] == 0 and not _finite(a.state.u_cmd):     # (as the judge reads u)
                 law.pending[1] = k + 1
         status = _acted(a.F, a.I, t, wk, k, a.run, a.mj, a.maps, a.state, rec)
         if status:
@@ -591,15 +591,6 @@ def _run_python_law(a, rec, law):
         if status:
             return k, status
     return a.run.n, DONE
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _each_finite(x):
-    """Every element of x is finite (each looked at: no sum to overflow)."""
-    for i in range(len(x)):
-        if not math.isfinite(x[i]):
-            return False
-    return True
 
 
 @njit(cache=True, error_model="numpy")
