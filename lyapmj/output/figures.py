@@ -29,7 +29,7 @@ matplotlib.use("Agg")
 matplotlib.rcParams["svg.fonttype"] = "none"
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib import patches  # noqa: E402
+from matplotlib import patches, ticker  # noqa: E402
 
 from lyapmj import physics  # noqa: E402
 from lyapmj.judge.metrics import V_RISE_TOL, drive_demands  # noqa: E402
@@ -55,6 +55,53 @@ def _thin(t, *series):
                 keep.update((int(np.nanargmin(finite[:, col])), int(np.nanargmax(finite[:, col]))))
     idx = np.array(sorted(keep))
     return (t[idx], *[y[idx] for y in series])
+
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
+
+
+def plain_power(label: str) -> str:
+    """A label of matplotlib's LogFormatterSciNotation (``$\\mathdefault{-2\\times10^{-3}}$``)
+    as plain text with Unicode superscripts (``\u22122\u00d710\u207b\u00b3``). The
+    formatter still decides which ticks have labels; mathtext's parser, which
+    set them, cost more than every other label of a figure."""
+    head = r"$\mathdefault{"
+    if not (label.startswith(head) and label.endswith("}$")):
+        return label
+    body = label[len(head):-2]
+    sign, body = ("\u2212", body[1:]) if body.startswith("-") else ("", body)
+    coeff, times, power = body.rpartition(r"\times")
+    if "^{" not in power:                        # a plain number: 0, or 1 below min_exponent
+        return sign + body
+    base, exponent = power[:-1].split("^{")
+    return sign + (coeff + "\u00d7" if times else "") + base + exponent.translate(_SUPERSCRIPT)
+
+
+class PlainPowers(ticker.Formatter):
+    """A log or symlog axis's formatter, its labels in plain text
+    (plain_power)."""
+
+    def __init__(self, inner: ticker.Formatter):
+        self.inner = inner
+
+    def set_axis(self, axis):
+        super().set_axis(axis)
+        self.inner.set_axis(axis)
+
+    def set_locs(self, locs):
+        self.inner.set_locs(locs)
+
+    def __call__(self, x, pos=None):
+        return plain_power(self.inner(x, pos))
+
+
+def _plain_powers(axis):
+    """The axis's LogFormatterSciNotation (a log or symlog scale's default)
+    as PlainPowers; call it after setting the scale."""
+    if isinstance(axis.get_major_formatter(), ticker.LogFormatterSciNotation):
+        axis.set_major_formatter(PlainPowers(axis.get_major_formatter()))
+    if isinstance(axis.get_minor_formatter(), ticker.LogFormatterSciNotation):
+        axis.set_minor_formatter(PlainPowers(axis.get_minor_formatter()))
 
 
 PNG = ("png",)
@@ -159,6 +206,8 @@ def controls(res, out, kinds=PNG):
         for j, name in enumerate(s.robot.velocities):
             ax.plot(t, u[:, j], lw=1, label=f"u{j + 1} ({name})")
         ax.set_yscale("symlog", linthresh=1e-2)
+        ax.yaxis.get_major_locator().set_params(numticks=9)     # fifteen labels overlap on an axis this tall
+        _plain_powers(ax.yaxis)
         ax.set_ylabel(f"u, {e}")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, ncol=2, loc="upper right")
@@ -179,6 +228,7 @@ def lyapunov(res, out, kinds=PNG):
         if up.any():
             ax.plot(t[up], V[up], "o", ms=3, color="crimson", label=f"{e}: V above its running minimum")
     ax.set_yscale("log")
+    _plain_powers(ax.yaxis)
     ax.set_xlabel("t")
     ax.set_ylabel("V")
     ax.grid(alpha=0.3, which="both")
@@ -205,6 +255,7 @@ def margins(res, scene, out, kinds=PNG):
         for j, n in enumerate(scene.pair_names):
             a2.plot(t, dist[:, j], lw=0.9, label=n if label else None, ls=ENGINE_STYLE[e]["ls"])
     a1.set_yscale("log")
+    _plain_powers(a1.yaxis)
     a1.set_ylabel("W_i (log; red: <= 0)")
     a1.grid(alpha=0.3, which="both")
     a1.legend(fontsize=6, ncol=6, loc="lower right")
@@ -265,6 +316,7 @@ def torques(res, out, kinds=PNG):
             ax.axhline(max(abs(force[0]), abs(force[1])), color="k", ls="--", lw=1,
                        label=f"limit{' (judged, not enforced)' if s.physics.drive.of(name).kind == 'ideal' else ''}")
         ax.set_yscale("log")
+        _plain_powers(ax.yaxis)
         ax.set_ylabel(f"|force|, {name}", fontsize=8)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper right")
@@ -307,6 +359,7 @@ def clearance_variants(results, out: Path, kinds=PNG) -> list[Path]:
     ax.axhline(0.0, color="crimson", lw=1.2, label="contact")
     # a run that leaves D(V) within milliseconds must stay visible beside a 40-unit one
     ax.set_xscale("symlog", linthresh=0.01, linscale=0.5)
+    _plain_powers(ax.xaxis)
     ax.set_xlim(left=0.0)
     ax.set_xlabel("t, linear below 0.01, logarithmic above  (dashed: kinematic, solid: physics; x, +: end)")
     ax.set_ylabel("least clearance over the pairs")
