@@ -2,7 +2,9 @@
 superscripts, the same ticks labelled as matplotlib's own formatter labels."""
 
 import matplotlib
+import numpy as np
 import pytest
+from PIL import Image
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -68,3 +70,41 @@ def test_a_runs_figures_have_no_mathtext_and_their_font_has_every_glyph(tmp_path
     for t in drawn:
         has = FT2Font(font_manager.findfont(t.get_fontproperties())).get_charmap()
         assert all(ord(c) in has for c in t.get_text()), t.get_text()
+
+
+def _ink_count(px):
+    return int((px[..., :3] != 255).any(axis=2).sum())
+
+
+def test_a_figure_is_its_canvas_cut_to_the_ink_with_a_pad_of_white(tmp_path):
+    fig, ax = plt.subplots(figsize=(5, 4))
+    ax.plot([0, 1], [0, 1], label="a line")
+    ax.set_title("a title")
+    ax.legend()
+    fig.set_dpi(figures.DPI)
+    fig.canvas.draw()
+    canvas = np.asarray(fig.canvas.buffer_rgba()).copy()
+    (path,) = figures._save(fig, tmp_path, "f")
+    png = np.asarray(Image.open(path).convert("RGBA"))
+    pad = round(figures.PAD * figures.DPI)
+    assert _ink_count(png) == _ink_count(canvas) > 0          # nothing cut off
+    ink = (png[..., :3] != 255).any(axis=2)
+    rows, cols = np.flatnonzero(ink.any(axis=1)), np.flatnonzero(ink.any(axis=0))
+    assert (rows[0], cols[0]) == (pad, pad)
+    assert (png.shape[0] - 1 - rows[-1], png.shape[1] - 1 - cols[-1]) == (pad, pad)
+    assert png.shape[0] < canvas.shape[0] and png.shape[1] < canvas.shape[1]
+
+
+def test_a_figure_drawn_past_its_canvas_takes_savefigs_tight_box(tmp_path):
+    def outside():
+        fig, ax = plt.subplots(figsize=(5, 4))
+        ax.plot([0, 1], [0, 1], label="a line whose legend is right of the axes")
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0))
+        return fig
+    (path,) = figures._save(outside(), tmp_path, "f")
+    tight = outside()
+    tight.savefig(tmp_path / "tight.png", dpi=figures.DPI, bbox_inches="tight", pad_inches=figures.PAD)
+    plt.close(tight)
+    got, want = (np.asarray(Image.open(p).convert("RGBA")) for p in (path, tmp_path / "tight.png"))
+    assert got.shape == want.shape and got.shape[1] > 5 * figures.DPI      # wider than the canvas: the legend kept
+    assert np.array_equal(got, want)

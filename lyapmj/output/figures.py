@@ -30,6 +30,7 @@ matplotlib.rcParams["svg.fonttype"] = "none"
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import patches, ticker  # noqa: E402
+from matplotlib.transforms import Bbox  # noqa: E402
 
 from lyapmj import physics  # noqa: E402
 from lyapmj.judge.metrics import V_RISE_TOL, drive_demands  # noqa: E402
@@ -113,16 +114,45 @@ def formats(figures) -> tuple:
     return ("png", "svg") if figures == "svg" else PNG
 
 
+DPI = 110
+PAD = 0.1           # inches of white around what is drawn
+
+
 def _save(fig, out: Path, name: str, kinds=PNG) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"{name}.{k}" for k in kinds]
-    # the tight bounding box once (a draw), then every file inside it: asking
-    # each savefig for a tight box draws every figure twice more
-    box = fig.get_tightbbox(fig.canvas.get_renderer()).padded(0.1)
+    # One draw. The PNG is its canvas cut to the ink and PAD around it; a
+    # tight box from the artists (savefig's bbox_inches) costs a layout pass
+    # of every label as dear as the draw itself. Ink that reaches the
+    # canvas's edge may go on past it (a legend outside the axes): that
+    # figure takes savefig's tight box.
+    fig.set_dpi(DPI)
+    fig.canvas.draw()
+    px = np.asarray(fig.canvas.buffer_rgba())
+    rows, cols = _ink(fig, px)
+    inside = len(rows) and rows[0] > 0 and cols[0] > 0 and rows[-1] < px.shape[0] - 1 and cols[-1] < px.shape[1] - 1
+    box = None
+    if inside:
+        pad = round(PAD * DPI)
+        top, bottom = max(rows[0] - pad, 0), min(rows[-1] + 1 + pad, px.shape[0])
+        left, right = max(cols[0] - pad, 0), min(cols[-1] + 1 + pad, px.shape[1])
+        h = px.shape[0]
+        box = Bbox([[left / DPI, (h - bottom) / DPI], [right / DPI, (h - top) / DPI]])
     for p in paths:
-        fig.savefig(p, dpi=110, bbox_inches=box) if p.suffix == ".png" else fig.savefig(p, bbox_inches=box)
+        if p.suffix == ".png" and inside:
+            plt.imsave(p, px[top:bottom, left:right], format="png", dpi=DPI)
+        else:
+            fig.savefig(p, dpi=DPI, bbox_inches=box or "tight", pad_inches=PAD)
     plt.close(fig)
     return paths
+
+
+def _ink(fig, px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rows and the columns of the drawn canvas ``px`` (RGBA) that hold
+    a pixel other than the figure's background."""
+    bg = np.round(np.asarray(fig.get_facecolor()) * 255).astype(np.uint8)
+    ink = (px != bg).any(axis=2)
+    return np.flatnonzero(ink.any(axis=1)), np.flatnonzero(ink.any(axis=0))
 
 
 def _draw(ax, shape, **style):
@@ -219,6 +249,7 @@ def controls(res, out, kinds=PNG):
 def lyapunov(res, out, kinds=PNG):
     s = res.scenario
     fig, ax = plt.subplots(figsize=(7, 3.2))
+    fig.subplots_adjust(bottom=0.17)        # the axis's label on the canvas: drawn past it, it takes a tight box
     for e, tr in res.trajectories.items():
         rise = tr.V - np.minimum.accumulate(np.where(np.isfinite(tr.V), tr.V, np.inf))
         t, V, rise = _thin(tr.t, tr.V, rise)
