@@ -1,5 +1,6 @@
-"""The figures' log and symlog axes: labels in plain text with Unicode
-superscripts, the same ticks labelled as matplotlib's own formatter labels."""
+"""The figures: their log and symlog axes' labels in plain text with Unicode
+superscripts, on the ticks matplotlib labels; each drawn once and cut to its
+ink, or, where it reaches past its canvas, in the artists' tight box."""
 
 import matplotlib
 import numpy as np
@@ -81,10 +82,9 @@ def test_a_figure_is_its_canvas_cut_to_the_ink_with_a_pad_of_white(tmp_path):
     ax.plot([0, 1], [0, 1], label="a line")
     ax.set_title("a title")
     ax.legend()
-    fig.set_dpi(figures.DPI)
-    fig.canvas.draw()
-    canvas = np.asarray(fig.canvas.buffer_rgba()).copy()
+    agg = fig.canvas
     (path,) = figures._save(fig, tmp_path, "f")
+    canvas = np.asarray(agg.buffer_rgba())                  # as _save drew it
     png = np.asarray(Image.open(path).convert("RGBA"))
     pad = round(figures.PAD * figures.DPI)
     assert _ink_count(png) == _ink_count(canvas) > 0          # nothing cut off
@@ -95,16 +95,20 @@ def test_a_figure_is_its_canvas_cut_to_the_ink_with_a_pad_of_white(tmp_path):
     assert png.shape[0] < canvas.shape[0] and png.shape[1] < canvas.shape[1]
 
 
-def test_a_figure_drawn_past_its_canvas_takes_savefigs_tight_box(tmp_path):
+@pytest.mark.parametrize("anchor", [1.02, 1.6], ids=["across the edge", "wholly past it"])
+def test_a_figure_drawn_past_its_canvas_takes_the_artists_tight_box(tmp_path, anchor):
     def outside():
         fig, ax = plt.subplots(figsize=(5, 4))
         ax.plot([0, 1], [0, 1], label="a line whose legend is right of the axes")
-        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0))
+        ax.legend(loc="upper left", bbox_to_anchor=(anchor, 1.0))
         return fig
     (path,) = figures._save(outside(), tmp_path, "f")
+    got = np.asarray(Image.open(path).convert("RGBA"))
+    # the legend kept: wider than the canvas, and its text's ink right of the axes' frame
+    assert got.shape[1] > 5 * figures.DPI
+    right = (got[:, round(4.6 * figures.DPI):, :3] != 255).any(axis=2).sum()
+    assert right > 200
     tight = outside()
     tight.savefig(tmp_path / "tight.png", dpi=figures.DPI, bbox_inches="tight", pad_inches=figures.PAD)
     plt.close(tight)
-    got, want = (np.asarray(Image.open(p).convert("RGBA")) for p in (path, tmp_path / "tight.png"))
-    assert got.shape == want.shape and got.shape[1] > 5 * figures.DPI      # wider than the canvas: the legend kept
-    assert np.array_equal(got, want)
+    assert np.array_equal(got, np.asarray(Image.open(tmp_path / "tight.png").convert("RGBA")))

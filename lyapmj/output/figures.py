@@ -30,6 +30,7 @@ matplotlib.rcParams["svg.fonttype"] = "none"
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import patches, ticker  # noqa: E402
+from matplotlib.text import Text  # noqa: E402
 from matplotlib.transforms import Bbox  # noqa: E402
 
 from lyapmj import physics  # noqa: E402
@@ -65,14 +66,16 @@ def plain_power(label: str) -> str:
     """A label of matplotlib's LogFormatterSciNotation (``$\\mathdefault{-2\\times10^{-3}}$``)
     as plain text with Unicode superscripts (``\u22122\u00d710\u207b\u00b3``). The
     formatter still decides which ticks have labels; mathtext's parser, which
-    set them, cost more than every other label of a figure."""
+    set them, cost more than every other label of a figure. Under
+    ``text.usetex`` the label goes to LaTeX as it is."""
     head = r"$\mathdefault{"
-    if not (label.startswith(head) and label.endswith("}$")):
+    if matplotlib.rcParams["text.usetex"] or not (label.startswith(head) and label.endswith("}$")):
         return label
     body = label[len(head):-2]
-    sign, body = ("\u2212", body[1:]) if body.startswith("-") else ("", body)
+    minus = "\u2212" if matplotlib.rcParams["axes.unicode_minus"] else "-"
+    sign, body = (minus, body[1:]) if body.startswith("-") else ("", body)
     coeff, times, power = body.rpartition(r"\times")
-    if "^{" not in power:                        # a plain number: 0, or 1 below min_exponent
+    if "^{" not in power:                        # a number as %g: 0, or any below axes.formatter.min_exponent
         return sign + body
     base, exponent = power[:-1].split("^{")
     return sign + (coeff + "\u00d7" if times else "") + base + exponent.translate(_SUPERSCRIPT)
@@ -80,7 +83,7 @@ def plain_power(label: str) -> str:
 
 class PlainPowers(ticker.Formatter):
     """A log or symlog axis's formatter, its labels in plain text
-    (plain_power)."""
+    (plain_power); the rest is the formatter it wraps."""
 
     def __init__(self, inner: ticker.Formatter):
         self.inner = inner
@@ -94,6 +97,12 @@ class PlainPowers(ticker.Formatter):
 
     def __call__(self, x, pos=None):
         return plain_power(self.inner(x, pos))
+
+    def format_data(self, value):
+        return self.inner.format_data(value)
+
+    def format_data_short(self, value):
+        return self.inner.format_data_short(value)
 
 
 def _plain_powers(axis):
@@ -115,44 +124,73 @@ def formats(figures) -> tuple:
 
 
 DPI = 110
-PAD = 0.1           # inches of white around what is drawn
+PAD = 0.1           # inches of background around what is drawn
 
 
 def _save(fig, out: Path, name: str, kinds=PNG) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"{name}.{k}" for k in kinds]
-    # One draw. The PNG is its canvas cut to the ink and PAD around it; a
-    # tight box from the artists (savefig's bbox_inches) costs a layout pass
-    # of every label as dear as the draw itself. Ink that reaches the
-    # canvas's edge may go on past it (a legend outside the axes): that
-    # figure takes savefig's tight box.
+    # The figure drawn once; its PNG is the canvas cut to the ink, PAD of
+    # background around it. A tight box from the artists (savefig's bbox_inches) costs
+    # a layout pass of every label, as dear as the draw. A figure that may
+    # be drawn past its canvas (ink at the edge, or a legend or a text
+    # reaching out of it) takes the artists' tight box instead, once, for
+    # every file; an SVG takes the box too, from the ink or the artists.
     fig.set_dpi(DPI)
     fig.canvas.draw()
     px = np.asarray(fig.canvas.buffer_rgba())
-    rows, cols = _ink(fig, px)
-    inside = len(rows) and rows[0] > 0 and cols[0] > 0 and rows[-1] < px.shape[0] - 1 and cols[-1] < px.shape[1] - 1
-    box = None
-    if inside:
-        pad = round(PAD * DPI)
-        top, bottom = max(rows[0] - pad, 0), min(rows[-1] + 1 + pad, px.shape[0])
-        left, right = max(cols[0] - pad, 0), min(cols[-1] + 1 + pad, px.shape[1])
+    ink = _ink(fig, px)
+    pad = round(PAD * DPI)
+    if ink is None:
+        box = fig.get_tightbbox(fig.canvas.get_renderer()).padded(PAD)
+    else:
+        (top, bottom), (left, right) = ink
         h = px.shape[0]
-        box = Bbox([[left / DPI, (h - bottom) / DPI], [right / DPI, (h - top) / DPI]])
+        box = Bbox([[(left - pad) / DPI, (h - bottom - pad) / DPI], [(right + pad) / DPI, (h - top + pad) / DPI]])
     for p in paths:
-        if p.suffix == ".png" and inside:
-            plt.imsave(p, px[top:bottom, left:right], format="png", dpi=DPI)
+        if p.suffix == ".png" and ink is not None:
+            cut = np.empty((bottom - top + 2 * pad, right - left + 2 * pad, 4), np.uint8)
+            cut[:] = _background(fig)
+            cut[pad:-pad, pad:-pad] = px[top:bottom, left:right]
+            plt.imsave(p, cut, format="png", dpi=DPI)
         else:
-            fig.savefig(p, dpi=DPI, bbox_inches=box or "tight", pad_inches=PAD)
+            fig.savefig(p, dpi=DPI, bbox_inches=box)
     plt.close(fig)
     return paths
 
 
-def _ink(fig, px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The rows and the columns of the drawn canvas ``px`` (RGBA) that hold
-    a pixel other than the figure's background."""
+def _background(fig) -> np.ndarray:
+    """The RGBA of a canvas pixel nothing was drawn on."""
     bg = np.round(np.asarray(fig.get_facecolor()) * 255).astype(np.uint8)
-    ink = (px != bg).any(axis=2)
-    return np.flatnonzero(ink.any(axis=1)), np.flatnonzero(ink.any(axis=0))
+    return np.array([255, 255, 255, 0], np.uint8) if bg[3] == 0 else bg     # how Agg clears a canvas with no face
+
+
+def _ink(fig, px: np.ndarray):
+    """((top, bottom), (left, right)): the rows and columns (ends excluded)
+    of the drawn canvas ``px`` (RGBA, rows from the top) that hold its ink;
+    None where the figure may go on past the canvas (its ink touches the
+    edge, or a legend or a text ends outside it) or has no ink."""
+    ink = (px != _background(fig)).any(axis=2)
+    rows, cols = np.flatnonzero(ink.any(axis=1)), np.flatnonzero(ink.any(axis=0))
+    h, w = ink.shape
+    if not len(rows) or rows[0] == 0 or cols[0] == 0 or rows[-1] == h - 1 or cols[-1] == w - 1:
+        return None
+    renderer = fig.canvas.get_renderer()
+    for a in _placed(fig):
+        if a is not None and a.get_visible() and (not isinstance(a, Text) or a.get_text()):
+            e = a.get_window_extent(renderer)
+            if e.x0 < 0 or e.y0 < 0 or e.x1 > w or e.y1 > h:
+                return None
+    return (int(rows[0]), int(rows[-1]) + 1), (int(cols[0]), int(cols[-1]) + 1)
+
+
+def _placed(fig):
+    """The artists a figure places freely, which may lie wholly off its
+    canvas: legends, titles, axis labels and texts (tick labels sit at their
+    axes' edges)."""
+    for ax in fig.axes:
+        yield from (ax.get_legend(), ax.title, ax.xaxis.label, ax.yaxis.label, *ax.texts)
+    yield from (*fig.legends, *fig.texts)
 
 
 def _draw(ax, shape, **style):
