@@ -1,6 +1,6 @@
 """Speed of lyapmj, measured as ratios in one run (not a test).
 
-    python benchmarks/bench.py [--validate | --closed-loop | --loop-parts | --drives | --claims]
+    python benchmarks/bench.py [--validate | --closed-loop | --loop-parts | --drives | --claims | --figures]
 
 1. closed-loop physics (controller + step) against a bare ``mj_step`` of the
    same model from the same state, per step, on every kind of built-in scene,
@@ -32,7 +32,11 @@
    cache, then with the cache the first run left;
 8. ``--loop-parts`` alone: the compiled loop's own sample with its parts
    left out in turn (the pairs' clearance, the step's records, MuJoCo's
-   step), compiled here from the loop's own stages, against the whole.
+   step), compiled here from the loop's own stages, against the whole;
+9. the figures of every built-in's run (0.3 units), each drawn and written
+   as lyapmj does, against the same figures written by matplotlib's
+   ``savefig`` with a tight box, and against the runs themselves
+   (``--figures``: this section alone).
 """
 
 from __future__ import annotations
@@ -505,6 +509,42 @@ def sweeps_cost():
         print(f"  {name + '/' + (variant or 'thesis'):26s} {r:7.1f} runs/s, {st / 1e3:7.1f} k steps/s")
 
 
+def figures_cost():
+    """Every built-in case's figures, in turns: lyapmj's (one draw, the canvas
+    cut to its ink) and the same figures by ``savefig(bbox_inches="tight")``
+    written here; CPU time of this process, the best of three turns."""
+    from lyapmj.output import figures
+    from lyapmj.studies import experiment
+    runs = [(n, v) for n in scenario.builtin_names() for v in scenario.variant_names(n)]
+    t0 = time.process_time()
+    res = [experiment.run(n, duration=0.3, search=False, variant=v) for n, v in runs]
+    t_runs = time.process_time() - t0
+    own = figures._save
+
+    def tight(fig, out, name, kinds=figures.PNG):
+        out.mkdir(parents=True, exist_ok=True)
+        paths = [out / f"{name}.{k}" for k in kinds]
+        for p in paths:
+            fig.savefig(p, dpi=figures.DPI, bbox_inches="tight", pad_inches=figures.PAD)
+        figures.plt.close(fig)
+        return paths
+    best = {"lyapmj": np.inf, "savefig": np.inf}
+    with tempfile.TemporaryDirectory() as tmp:
+        figures.write_all(res[0], Path(tmp) / "warm")
+        for turn in range(3):
+            for label, save in (("lyapmj", own), ("savefig", tight)):
+                figures._save = save
+                try:
+                    t0 = time.process_time()
+                    n = sum(len(figures.write_all(r, Path(tmp) / label / str(i))) for i, r in enumerate(res))
+                    best[label] = min(best[label], time.process_time() - t0)
+                finally:
+                    figures._save = own
+    print(f"\nthe figures of every built-in's run ({len(res)} runs of 0.3 units, {n} figures), CPU s, best of 3: "
+          f"lyapmj {best['lyapmj']:.1f} s ({best['lyapmj'] / n * 1e3:.0f} ms a figure), savefig with a tight box "
+          f"{best['savefig']:.1f} s: {best['lyapmj'] / best['savefig']:.2f} x; the runs themselves {t_runs:.1f} s")
+
+
 def main():
     print(f"mujoco {mujoco.__version__}, numpy {np.__version__}")
     if "--drives" in sys.argv:
@@ -515,6 +555,9 @@ def main():
         return
     if "--claims" in sys.argv:
         claims_cost()
+        return
+    if "--figures" in sys.argv:
+        figures_cost()
         return
     print("\nclosed-loop physics against a bare mj_step of the same model, per step (target <= 1.5 x):")
     for name, variant, T in (("arm-wall", None, 4.0), ("arm-rectangle", "whole-body", 4.0),
@@ -531,6 +574,7 @@ def main():
     print(f"\nvideo of arm-wall ({info['frames']} frames, {info['width']}x{info['height']}, {info['fps']} fps, "
           f"{info['backend']}): {t_vid:.2f} s against its physics run {t_phys:.2f} s = {t_vid / t_phys:.2f} x")
     sweeps_cost()
+    figures_cost()
     if "--validate" in sys.argv:
         first, second = validate_times()
         print(f"\nlyapmj validate: {first:.1f} s with an empty compilation cache, {second:.1f} s with it "
