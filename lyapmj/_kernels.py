@@ -121,11 +121,12 @@ def _first_failure(parts: dict) -> str | None:
 
 def compile_part(part: str, locks: str | None = None) -> None:
     """One of ``PARTS``: ``"reference"`` runs every built-in scenario in
-    every variant in the kinematic engine, with the feasibility search;
-    ``"physics"`` runs each in physics (also as a sweep's row), a sweep's
-    batch of physics runs, the batched controller, the one-state
-    controller, the potential's calls from Python, the environments' loop
-    and their per-state cost. (The results are dropped.) ``locks``: a
+    every variant in the kinematic engine, with the feasibility search, and
+    one with a disturbance; ``"physics"`` runs each in physics (also as a
+    sweep's row), a sweep's batch of physics runs, the batched controller,
+    the one-state controller, the potential's calls from Python, the
+    environments' loop (also under a computed-torque drive) and their
+    per-state cost, and a law in Python in physics. (The results are dropped.) ``locks``: a
     folder the parts running at once share, so that a kernel one of them is
     compiling the other waits for and loads from the cache
     (``_compiles_locked``: for a process of its own, which it changes)."""
@@ -147,6 +148,11 @@ def _compile(part: str) -> None:
     if part == "reference":
         for name, variant in cases:
             experiment.run(name, variant=variant, duration=0.3, search=True, engines=("kinematic",))
+        # a disturbance the reference meets (its check of the first sample)
+        first = load(*cases[0]).robot.velocities[0]
+        kick = {"on": "action", "shape": "impulse", "amplitude": 1.0, "coords": [first], "duration": 0.1}
+        experiment.run(load(*cases[0], changes={"disturbance": [kick]}), duration=0.3, search=False,
+                       engines=("kinematic",))
         return
     from lyapmj import core, physics
     s = load(*cases[0])          # any one: the kernels' types are the same for every scenario
@@ -172,6 +178,28 @@ def _compile(part: str) -> None:
     loop, d = physics.Loop(scene, s.v0), scene.data_at(s.q0, s.v0)
     q, v = loop.read(d)
     loop.apply(d, q, v, c.u_one(q, v))
+    # the environments' step under a computed-torque drive
+    ct = load("arm-rectangle", "whole-body", changes={"physics.drive": {"kind": "torque"}})
+    scene = physics.Scene(ct)
+    loop, d = physics.Loop(scene, ct.v0), scene.data_at(ct.q0, ct.v0)
+    q, v = loop.read(d)
+    loop.apply(d, q, v, ct.controller.u_one(q, v))
+    # a law in Python (lyapmj.Controller) in physics: its own loop
+    s.controller = _Brake(s.potential, c.alpha)
+    experiment.run(s, duration=0.3, engines=("physics",), drift=False, search=False)
+
+
+def _Brake(potential, alpha):
+    """A law in Python, u = -alpha v, as a user's class is (the protocol's
+    Controller is imported here, not where this module is)."""
+    from lyapmj.scenarios.controller import Controller
+
+    class Brake(Controller):
+        kind = "lyapmj._kernels:Brake"
+
+        def u(self, t, q, v):
+            return -self.alpha * v
+    return Brake(potential, alpha)
 
 
 # how long a part waits for a kernel the other is compiling before it gives
