@@ -142,14 +142,15 @@ def compile_part(part: str, locks: str | None = None) -> None:
 
 
 def _compile(part: str) -> None:
-    from lyapmj.studies import experiment
     from lyapmj.physics import load
+    from lyapmj.scenarios import scenario
+    from lyapmj.studies import experiment
     cases = experiment.all_cases()
     if part == "reference":
         for name, variant in cases:
             experiment.run(name, variant=variant, duration=0.3, search=True, engines=("kinematic",))
         # a disturbance the reference meets (its check of the first sample)
-        first = load(*cases[0]).robot.velocities[0]
+        first = scenario.load(*cases[0]).robot.velocities[0]
         kick = {"on": "action", "shape": "impulse", "amplitude": 1.0, "coords": [first], "duration": 0.1}
         experiment.run(load(*cases[0], changes={"disturbance": [kick]}), duration=0.3, search=False,
                        engines=("kinematic",))
@@ -195,8 +196,6 @@ def _Brake(potential, alpha):
     from lyapmj.scenarios.controller import Controller
 
     class Brake(Controller):
-        kind = "lyapmj._kernels:Brake"
-
         def u(self, t, q, v):
             return -self.alpha * v
     return Brake(potential, alpha)
