@@ -85,7 +85,8 @@ def checked_action(action, nv: int) -> np.ndarray:
         raise ValueError(f"action: expected shape ({nv},), got {a.shape}")
     if not np.all(np.isfinite(a)):
         raise ValueError(f"action: expected finite numbers, shape ({nv},), got {a.tolist()}")
-    return np.ascontiguousarray(a, dtype=float)
+    return np.array(a, dtype=float)          # a copy, writable: see physics.Loop.apply
+
 
 class Task(control.Task):
     def __init__(self, scenario: Scenario, scene: lyphysics.Scene):

@@ -141,3 +141,22 @@ def test_an_action_of_the_wrong_shape_type_or_not_finite_is_refused_naming_the_s
     with pytest.raises(ValueError, match=says):
         g.step(action)
     g.step(np.zeros(3, np.int64))                                        # whole numbers are numbers
+
+
+def test_a_read_only_action_steps_as_a_writable_one_and_compiles_nothing_new():
+    from lyapmj.physics import loop as physics_loop
+    a = np.arange(3.0)
+    a.flags.writeable = False
+    got = lyapmj.env.checked_action(a, 3)
+    assert got.flags.writeable and got.flags.c_contiguous and got.dtype == float and np.array_equal(got, a)
+    assert not np.shares_memory(got, a)
+    s = scenario.load("arm-wall")
+    env = lyapmj.env.load(s, duration=0.01)
+    env.reset()
+    u = s.controller.u_one(s.q0, s.v0)
+    env.step(u.copy())                              # the step's kernel, as a writable action reaches it
+    before = len(physics_loop._apply_one.signatures)
+    u.flags.writeable = False
+    ts = env.step(u)
+    assert len(physics_loop._apply_one.signatures) == before
+    assert np.all(np.isfinite(ts.observation["q"]))
