@@ -176,18 +176,22 @@ def _compile(part: str) -> None:
         fn(s.q0[None])
     scene = physics.Scene(s)
     physics.tilt_of(scene, scene.qpos_of(s.q0[None]))
-    loop, d = physics.Loop(scene, s.v0), scene.data_at(s.q0, s.v0)
-    q, v = loop.read(d)
-    loop.apply(d, q, v, c.u_one(q, v))
+    _environment_step(s)
     # the environments' step under a computed-torque drive
-    ct = load("arm-rectangle", "whole-body", changes={"physics.drive": {"kind": "torque"}})
-    scene = physics.Scene(ct)
-    loop, d = physics.Loop(scene, ct.v0), scene.data_at(ct.q0, ct.v0)
-    q, v = loop.read(d)
-    loop.apply(d, q, v, ct.controller.u_one(q, v))
+    _environment_step(load("arm-rectangle", "whole-body", changes={"physics.drive": {"kind": "torque"}}))
     # a law in Python (lyapmj.Controller) in physics: its own loop
     s.controller = _Brake(s.potential, c.alpha)
     experiment.run(s, duration=0.3, engines=("physics",), drift=False, search=False)
+
+
+
+def _environment_step(s) -> None:
+    """One step of the environments' loop (physics.Loop) of scenario ``s``."""
+    from lyapmj import physics
+    scene = physics.Scene(s)
+    loop, d = physics.Loop(scene, s.v0), scene.data_at(s.q0, s.v0)
+    q, v = loop.read(d)
+    loop.apply(d, q, v, s.controller.u_one(q, v))
 
 
 def _Brake(potential, alpha):

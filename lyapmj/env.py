@@ -85,7 +85,8 @@ def checked_action(action, nv: int) -> np.ndarray:
         raise ValueError(f"action: expected shape ({nv},), got {a.shape}")
     if not np.all(np.isfinite(a)):
         raise ValueError(f"action: expected finite numbers, shape ({nv},), got {a.tolist()}")
-    return np.array(a, dtype=float)          # a copy, writable: see physics.Loop.apply
+    # a writable copy: numba types a read-only array apart, and would compile the step again for it
+    return np.array(a, dtype=float)
 
 
 class Task(control.Task):
